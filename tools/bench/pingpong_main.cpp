@@ -26,7 +26,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <atomic>
 #include <condition_variable>
+#include <functional>
 #include <cstdio>
 #include <cstring>
 #include <ctime>
@@ -48,6 +50,7 @@ namespace {
 
 using ncs::dds::monotonic_ns;
 namespace msg = ncs::msg;
+namespace fdds = eprosima::fastdds::dds;
 
 // ------------------------------------------------------------------ options
 struct Options {
@@ -419,12 +422,49 @@ struct Record {
   std::int64_t send_ns, recv_ns;
 };
 
+// --observer 2: the same readers without listener, taken in batches every 20 ms by one thread
+// (what a recorder that writes nothing until the end could do instead of one wake-up per sample).
+template <typename T>
+struct PolledReader : AnyReader {
+  fdds::DataReader* r{nullptr};
+  std::vector<Record>* rec{nullptr};
+  T sample;
+  int matched() const override {
+    fdds::SubscriptionMatchedStatus st;
+    r->get_subscription_matched_status(st);
+    return st.current_count;
+  }
+  void poll() {
+    fdds::SampleInfo info;
+    while (r->take_next_sample(&sample, &info) == ReturnCode_t::RETCODE_OK)
+      if (info.valid_data) rec->push_back({sample.header().k(), sample.header().send_stamp_ns(), monotonic_ns()});
+  }
+};
+
 template <typename HopType>
 int run_observer(const Options& o, ncs::dds::Participant& p, int hops, HopType hop_type) {
   std::mutex m;
   std::vector<std::vector<Record>> records(static_cast<std::size_t>(hops));
   std::vector<std::unique_ptr<AnyReader>> readers;
+  std::vector<std::function<void()>> polls;
+  fdds::Subscriber* sub = o.observer == 2 ? p.raw()->create_subscriber(fdds::SUBSCRIBER_QOS_DEFAULT) : nullptr;
   for (int j = 0; j < hops; ++j) {
+    if (o.observer == 2) {
+      with_type(hop_type(j), [&](auto tag) {
+        using T = typename decltype(tag)::type;
+        fdds::TypeSupport type(new typename ncs::dds::PubSubOf<T>::type());
+        if (!p.raw()->find_type(type.get_type_name())) type.register_type(p.raw());
+        const std::string name = "bench/" + o.tag + "/h" + std::to_string(j);
+        fdds::Topic* topic = p.raw()->create_topic(name, type.get_type_name(), fdds::TOPIC_QOS_DEFAULT);
+        auto pr = std::make_unique<PolledReader<T>>();
+        pr->r = sub->create_datareader(topic, p.reader_qos(ncs::dds::TopicClass::Sample), nullptr);
+        pr->rec = &records[static_cast<std::size_t>(j)];
+        auto* raw = pr.get();
+        polls.push_back([raw] { raw->poll(); });
+        readers.push_back(std::move(pr));
+      });
+      continue;
+    }
     with_type(hop_type(j), [&](auto tag) {
       using T = typename decltype(tag)::type;
       auto tr = std::make_unique<TypedReader<T>>();
@@ -447,14 +487,31 @@ int run_observer(const Options& o, ncs::dds::Participant& p, int hops, HopType h
     std::this_thread::sleep_for(std::chrono::milliseconds(2));
   }
   say("READY");
+  std::atomic<bool> stop{false};
+  std::thread poller;
+  if (o.observer == 2)
+    poller = std::thread([&] {
+      while (!stop) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+        std::lock_guard<std::mutex> lock(m);
+        for (auto& f : polls) f();
+      }
+    });
   std::string line;
   while (std::getline(std::cin, line))
     if (line == "STOP") break;
+  stop = true;
+  if (poller.joinable()) poller.join();
+  for (auto& f : polls) f();
   std::lock_guard<std::mutex> lock(m);
   std::size_t total = 0;
   for (auto& v : records) total += v.size();
   say("RESULT {\"index\": " + std::to_string(o.index) + ", \"observer\": true, \"received\": " + std::to_string(total) +
       ", \"sent\": 0, \"deadline_misses\": 0}");
+  if (sub) {
+    sub->delete_contained_entities();
+    p.raw()->delete_subscriber(sub);
+  }
   return 0;
 }
 
@@ -772,7 +829,7 @@ int run_coordinator(Options o) {
   const bool shm = o.shm != 0, ds = o.data_sharing != 0;
   const std::string transport = ds ? (shm ? "data-sharing+shm+udp" : "data-sharing+udp") : (shm ? "shm+udp" : "udp");
   j << "{\n  \"mode\": \"" << o.mode << "\", \"domain\": " << o.domain << ", \"processes\": " << o.nproc << ", \"hops\": " << (o.mode == "chain" ? o.hops : o.nproc)
-    << ", \"observer\": " << (o.observer ? "true" : "false") << ", \"qos\": \"" << o.qos << "\", \"types\": \"" << o.types << "\",\n  \"transport\": {\"kind\": \"loopback\", \"shared_memory\": "
+    << ", \"observer\": " << o.observer << ", \"qos\": \"" << o.qos << "\", \"types\": \"" << o.types << "\",\n  \"transport\": {\"kind\": \"loopback\", \"shared_memory\": "
     << (shm ? "true" : "false") << ", \"data_sharing\": " << (ds ? "true" : "false") << ", \"label\": \"" << transport << "\"},\n"
     << "  \"warmup\": " << o.warmup << ", \"match_seconds\": " << num(match_s) << ", \"run_seconds\": " << num(run_s);
   std::uint64_t misses = 0;
@@ -860,7 +917,8 @@ int main(int argc, char** argv) {
   app.add_option("--scenario", o.scenario, "take dds.* and clock.* from this scenario (then --shm etc. apply)");
   app.add_option("--set", o.sets, "scenario override PATH=VALUE");
   app.add_option("--types", o.types, "emulator (each hop the emulator's type) or plantstate");
-  app.add_option("--observer", o.observer, "1: one more process reading every hop topic (as ncs-record)");
+  app.add_option("--observer", o.observer, "1: one more process reading every hop topic (as ncs-record, listener); "
+                 "2: the same, taking batches every 20 ms without listener");
   app.add_option("--domain", o.domain, "DDS domain (default: a free one, as the launcher picks)");
   app.add_option("--json", o.json, "write the figures as JSON here");
   app.add_flag("--quiet", o.quiet, "print nothing");

@@ -298,6 +298,8 @@ class Bench:
         self.errors = []
         self.nudges = {}
         self.domains = set()
+        self.retries = []
+        self.stopping = False
 
     def load_launcher(self):
         path = os.path.join(ROOT, "tools", "ncs")
@@ -323,8 +325,15 @@ class Bench:
         cmd = [self.exe("ncs-bench-pingpong"), "--mode", mode, "--json", path, "--quiet"] + [str(x) for x in extra]
         log(f"raw {name}: {' '.join(cmd[1:])}")
         t0 = time.time()
-        p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=900,
-                           preexec_fn=self.ncs._child_setup)  # dies with this driver (PR_SET_PDEATHSIG)
+        for attempt in (1, 2):
+            p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=900,
+                               preexec_fn=self.ncs._child_setup)  # dies with this driver (PR_SET_PDEATHSIG)
+            if (p.returncode == 0 and os.path.exists(path)) or probe or attempt == 2 or self.stopping:
+                break
+            why = (f"killed by signal {-p.returncode} from outside the benchmark" if p.returncode < 0
+                   else f"exit {p.returncode}: {p.stderr.strip()[-400:]}")
+            self.retries.append({"run": name, "first_attempt": why})
+            log(f"raw {name}: {why}; running it once more")
         err = p.stderr.strip()[-600:]
         if p.returncode != 0 or not os.path.exists(path):
             if probe:
@@ -359,6 +368,8 @@ class Bench:
         res["ring6_udp"] = self.pingpong("ring6_udp", "ring", ring + udp + ["--qos", "realtime"])
         # The same ring with one more process reading every hop, as ncs-record does in the emulator.
         res["ring6_shm_observer"] = self.pingpong("ring6_shm_observer", "ring", ring + ["--observer", 1])
+        # ... and with that reader taking batches every 20 ms instead of a listener per sample.
+        res["ring6_shm_observer_polled"] = self.pingpong("ring6_shm_observer_polled", "ring", ring + ["--observer", 2])
         for hz in (1000, 100):
             res[f"chain4_{hz}hz"] = self.pingpong(f"chain4_{hz}hz", "chain", [
                 "--hops", CHAIN_HOPS, "--rate", hz, "--duration", m["chain_s"], "--warmup", max(1, int(hz * m["chain_warmup_s"]))])
@@ -382,10 +393,23 @@ class Bench:
         if os.path.exists(d):
             shutil.rmtree(d)
         log(f"emulator {name}: {os.path.relpath(scenario, ROOT)} " + " ".join(f"--set {s}" for s in sets))
-        t0, m0 = time.time(), time.monotonic_ns()
-        with ProcSampler(0.25, nudge_after=1.0) as sampler:
-            code, summary = self.ncs.run_scenario(scenario, sets, d, quiet=True, plot=False, label=f"bench {name}")
-        wall, m1 = time.time() - t0, time.monotonic_ns()
+        for attempt in (1, 2):
+            t0, m0 = time.time(), time.monotonic_ns()
+            with ProcSampler(0.25, nudge_after=1.0) as sampler:
+                code, summary = self.ncs.run_scenario(scenario, sets, d, quiet=True, plot=False, label=f"bench {name}")
+            wall, m1 = time.time() - t0, time.monotonic_ns()
+            if (code == 0 and summary) or probe or attempt == 2 or self.stopping:
+                break
+            # A failed run is run once more (and listed in bench.json under `retried`): 130 is a
+            # SIGINT/SIGTERM this driver did not send (another user's cleanup on a shared
+            # machine); anything else is the emulator failing, which the first attempt's logs show.
+            why = "interrupted by a signal from outside the benchmark" if code == 130 else \
+                f"launcher exit {code}: " + self.error_lines(d)
+            self.retries.append({"run": name, "first_attempt": why})
+            log(f"emulator {name}: {why}; running it once more")
+            keep = d + ".failed"
+            shutil.rmtree(keep, ignore_errors=True)
+            shutil.move(d, keep)
         phases = self.phases(d, m0, m1)
         procs = sampler.report()
         self.domains |= sampler.domains()
@@ -412,6 +436,18 @@ class Bench:
         res.update(phases)
         return {"summary": summary, "dir": d, "procs": procs, "resources": res, "launcher_wall_s": wall,
                 "recorder_nudged": bool(sampler.nudged)}
+
+    @staticmethod
+    def error_lines(d):
+        """The error lines of a run's process logs (what a failed run said)."""
+        why = ""
+        logs = os.path.join(d, "logs")
+        for lf in sorted(os.listdir(logs)) if os.path.isdir(logs) else []:
+            with open(os.path.join(logs, lf), errors="replace") as fl:
+                for line in fl:
+                    if "[error]" in line or "Assertion" in line or "terminate called" in line or "what():" in line:
+                        why += f"{lf}: {line.strip()[:240]}; "
+        return why[:1200] or "no error line in the process logs"
 
     def phases(self, d, m0, m1):
         """Start-up (launch -> first state recorded), run (first -> last state) and shutdown
@@ -857,7 +893,7 @@ def markdown(R):
             else:
                 s, fig = r["latency_us"], "source->sink, 4 hops [us]"
                 rate = f"{f(r['rate_hz'], '.0f')} Hz, {r['deadline_misses']} misses, {f(r['lost'], '.0f')} lost"
-            procs = f"{r['processes']} + observer" if r.get("observer") else f"{r['processes']}"
+            procs = f"{r['processes']} + observer" + (" (polled)" if r.get("observer") == 2 else "") if r.get("observer") else f"{r['processes']}"
             o.append(f"| {k} | {procs} | {r['transport']['label']} | {r['qos']} | {fig} | {f(s['p50'])} | {f(s['p90'])} | "
                      f"{f(s['p99'])} | {f(s['p999'])} | {f(s['max'])} | {rate} |")
         o.append("")
@@ -880,10 +916,11 @@ def markdown(R):
         if ls.get("compute_us"):
             c = ls["compute_us"]["sample_total"]
             o.append(f"| compute of one sample, all six units (ncs-bench-compute, p50) | | {f(c['p50'], '.2f')} us per sample | | |")
-        for k in ("ring6_shm", "ring6_shm_observer", "ring6_udp"):
+        for k in ("ring6_shm", "ring6_shm_observer", "ring6_shm_observer_polled", "ring6_udp"):
             r = raw.get(k)
             if r:
-                o.append(f"| raw 6-process ring{' + observer' if r.get('observer') else ''}, {r['transport']['label']}, {r['qos']} QoS | {f(r['steps_per_s'], '.0f')} | "
+                obs = {1: " + observer", 2: " + polled observer"}.get(r.get("observer") or 0, "")
+                o.append(f"| raw 6-process ring{obs}, {r['transport']['label']}, {r['qos']} QoS | {f(r['steps_per_s'], '.0f')} | "
                          f"{f(1e6 / r['steps_per_s'] / RING_HOPS)} | {f(max(x['vm_hwm_kb'] for x in r['resources']) / 1024)} | |")
         o.append("")
     rt = R.get("results", {}).get("realtime") or {}
@@ -928,8 +965,8 @@ def markdown(R):
     od = R.get("results", {}).get("order") or {}
     if od:
         o.append("## Controller step time against the plant order (lockstep)\n")
-        o.append("telemetry step_ns is taken after the command is published (controller/controller_node.cpp), so it is "
-                 "mostly the synchronous DDS write; ncs-bench-compute times the law alone.\n")
+        o.append("telemetry step_ns runs from the sample's arrival in the controller to after its command is published "
+                 "(controller/controller_node.cpp); ncs-bench-compute times the law alone in a hot loop.\n")
         o.append("| n | steps | telemetry step_ns p50 [us] | p99 | max | law alone p50 [us] (as node / no alloc) | whole sample compute p50 [us] | loop steps/s |")
         o.append("|---|---|---|---|---|---|---|---|")
         for k, r in od.items():
@@ -996,8 +1033,13 @@ def markdown(R):
     if R.get("recorder_nudged"):
         o.append("## Recorder nudged\n")
         o.append("The recorder of these runs never saw the plant's DONE heartbeat and would have waited for the launcher's "
-                 "SIGTERM after 30 s (run marked failed); the benchmark sent SIGTERM 5 s after every other process had exited: "
+                 "SIGTERM after 30 s (run marked failed); the benchmark sent it SIGTERM 1 s after every other process had exited: "
                  + ", ".join(f"{k} ({v['after_s']:.1f} s)" for k, v in R["recorder_nudged"].items()) + ".\n")
+    if R.get("retried"):
+        o.append("## Retried runs (failed once, then ran again)\n")
+        for r in R["retried"]:
+            o.append(f"- {r['run']}: {r['first_attempt']}")
+        o.append("")
     if R.get("errors"):
         o.append("## Errors\n")
         for e in R["errors"]:
@@ -1021,7 +1063,11 @@ def main():
     args.mode = args.mode or "quick"
     ensure_netns(sys.argv[1:])
 
+    stopping = {"b": None}
+
     def on_term(signum, frame):
+        if stopping["b"]:
+            stopping["b"].stopping = True
         raise KeyboardInterrupt()
     signal.signal(signal.SIGTERM, on_term)  # stop cleanly: the finally below cleans up and writes what was measured
 
@@ -1034,6 +1080,7 @@ def main():
             raise SystemExit(f"run_bench: --only: unknown section '{s}' (expected {', '.join(SECTIONS)})")
     shm_before = set(os.listdir("/dev/shm")) if os.path.isdir("/dev/shm") else set()
     b = Bench(args, out)
+    stopping["b"] = b
     R = {"mode": args.mode, "started": started.isoformat(timespec="seconds"), "machine": machine_info(),
          "sections": sections, "durations": MODES[args.mode], "targets_goal": TARGETS}
     t0 = time.time()
@@ -1045,6 +1092,7 @@ def main():
         cleanup_shm(b, shm_before)
         R["results"], R["errors"] = b.results, b.errors
         R["recorder_nudged"] = {k: v for k, v in b.nudges.items() if v}
+        R["retried"] = b.retries
         R["wall_seconds"] = time.time() - t0
         R["loadavg_end"] = os.getloadavg()
         left = leftover_processes(b.bin, t0)
