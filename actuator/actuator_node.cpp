@@ -38,6 +38,12 @@ class ActuatorNode : public Node {
     dds::fill_header(msg_.header(), loop_.name, last_k_, last_t_, 0);
     publish(o, o.u, msg::FLAG_TIMEOUT);
   }
+  std::int64_t next_tick(std::int64_t now) const override {
+    if (ctx_.scenario.clock.mode != ClockMode::Realtime) return Node::next_tick(now);
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!have_cmd_ || last_k_ >= last_sample_) return Node::next_tick(now);
+    return std::max(last_cmd_ns_, last_safe_ns_) + timeout_ns_;  // the watchdog's next expiry
+  }
   std::uint64_t last_k() const override { return last_k_; }
   std::uint64_t timeouts() const override { return timeouts_; }
   std::uint64_t deadline_misses() const override { return in_->status.deadline_misses; }
@@ -71,7 +77,7 @@ class ActuatorNode : public Node {
   ActuatorModel model_;
   std::unique_ptr<dds::Writer<msg::AppliedInput>> out_;
   std::unique_ptr<dds::Reader<msg::QuantizedSignal>> in_;
-  std::mutex mutex_;
+  mutable std::mutex mutex_;
   msg::AppliedInput msg_;
   std::int64_t timeout_ns_{0};
   std::uint64_t last_sample_{0};

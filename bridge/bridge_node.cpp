@@ -146,6 +146,11 @@ class BridgeNode : public Node {
     if (elapsed >= c.duration) done_ = true;  // the serial thread commands zero from now on
   }
 
+  // The virtual plant (65) is integrated from here at clock.realtime_step.
+  std::int64_t next_tick(std::int64_t now) const override {
+    return now + static_cast<std::int64_t>(ctx_.scenario.clock.realtime_step * 1e9);
+  }
+
   bool done() const override {
     std::lock_guard<std::mutex> lock(mutex_);
     return done_;

@@ -60,6 +60,13 @@ class ChannelNode : public Node {
     publish_stats_if_due(now);
   }
 
+  std::int64_t next_tick(std::int64_t now) const override {
+    const std::int64_t stats_due = last_stats_ns_ + kStatsPeriodNs;
+    if (link_) return std::min(stats_due, Node::next_tick(now));
+    std::lock_guard<std::mutex> lock(mutex_);
+    return std::min({stats_due, Node::next_tick(now), queue_.empty() ? stats_due : queue_.front().due_ns});
+  }
+
   void finish() override {
     std::lock_guard<std::mutex> lock(mutex_);
     publish_stats(true);
@@ -106,7 +113,9 @@ class ChannelNode : public Node {
       // Keep the queue ordered by arrival time (jitter may reorder packets).
       auto it = queue_.end();
       while (it != queue_.begin() && std::prev(it)->due_ns > p.due_ns) --it;
+      const bool first = it == queue_.begin();
       queue_.insert(it, std::move(p));
+      if (first) ctx_.wake();  // due before whatever the main thread sleeps for
     } catch (const std::exception& e) {
       fail(std::string(uplink_ ? "uplink" : "downlink") + ": " + e.what());
     }
@@ -130,7 +139,7 @@ class ChannelNode : public Node {
   }
 
   void publish_stats_if_due(std::int64_t now) {
-    if (now - last_stats_ns_ < 1000000000LL) return;
+    if (now - last_stats_ns_ < kStatsPeriodNs) return;
     last_stats_ns_ = now;
     if (link_) {
       std::lock_guard<std::mutex> lock(mutex_);
@@ -166,7 +175,8 @@ class ChannelNode : public Node {
   std::unique_ptr<dds::Writer<msg::ChannelStats>> stats_;
   std::unique_ptr<dds::Reader<msg::Measurement>> in_m_;
   std::unique_ptr<dds::Reader<msg::Command>> in_c_;
-  std::mutex mutex_;
+  static constexpr std::int64_t kStatsPeriodNs = 1000000000LL;
+  mutable std::mutex mutex_;
   std::deque<Pending> queue_;
   msg::QuantizedSignal out_msg_;
   bool delivered_any_{false};

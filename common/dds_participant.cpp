@@ -23,6 +23,27 @@ std::int64_t monotonic_ns() {
 }
 
 namespace {
+thread_local std::int64_t t_reception_ns = 0;
+}  // namespace
+
+std::int64_t reception_ns() { return t_reception_ns ? t_reception_ns : monotonic_ns(); }
+
+namespace detail {
+// Fast DDS stamps receptions with the system clock: shift it onto the monotonic clock. A stamp
+// that is missing or implausible (clock stepped) falls back to the time of the take.
+void set_reception(const eprosima::fastrtps::rtps::Time_t& t) {
+  timespec rt{};
+  clock_gettime(CLOCK_REALTIME, &rt);
+  const std::int64_t now_mono = monotonic_ns();
+  const std::int64_t now_real = static_cast<std::int64_t>(rt.tv_sec) * 1000000000LL + rt.tv_nsec;
+  const std::int64_t stamp = static_cast<std::int64_t>(t.seconds()) * 1000000000LL + t.nanosec();
+  const std::int64_t age = now_real - stamp;
+  t_reception_ns = (t.seconds() > 0 && age >= 0 && age < 10000000000LL) ? now_mono - age : now_mono;
+}
+void clear_reception() { t_reception_ns = 0; }
+}  // namespace detail
+
+namespace {
 std::atomic<bool> g_deadlines_armed{false};
 }  // namespace
 void arm_deadlines() { g_deadlines_armed = true; }
@@ -172,9 +193,14 @@ fdds::DataWriterQos Participant::writer_qos(TopicClass cls) const {
   return q;
 }
 
-fdds::DataReaderQos Participant::reader_qos(TopicClass cls) const {
+fdds::DataReaderQos Participant::reader_qos(TopicClass cls, ReaderRole role) const {
   fdds::DataReaderQos q = fdds::DATAREADER_QOS_DEFAULT;
   common_qos(q, cls, scenario_);
+  // Real time: the control path acts on the latest sample; a backlog would only add latency.
+  if (cls == TopicClass::Sample && scenario_.clock.mode == ClockMode::Realtime && role == ReaderRole::Control) {
+    q.history().depth = scenario_.dds.reader_depth;
+    if (!scenario_.dds.reliable_control) q.reliability().kind = fdds::BEST_EFFORT_RELIABILITY_QOS;
+  }
   q.data_sharing().automatic();
   if (!scenario_.dds.data_sharing || cls == TopicClass::Status) q.data_sharing().off();
   q.endpoint().history_memory_policy = eprosima::fastrtps::rtps::PREALLOCATED_WITH_REALLOC_MEMORY_MODE;

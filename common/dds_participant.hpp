@@ -36,12 +36,23 @@ namespace fdds = eprosima::fastdds::dds;
 //  Status: heartbeats and channel statistics. Reliable, TRANSIENT_LOCAL, KEEP_LAST(1).
 //  Every writer asserts automatic liveliness with lease dds.liveliness_lease, so a dead peer is seen.
 enum class TopicClass { Sample, Status };
+// Who reads: the control path wants the latest value (realtime KEEP_LAST(dds.reader_depth)), the
+// recorder every sample (KEEP_LAST(dds.history_depth)). Lockstep readers are KEEP_ALL either way.
+enum class ReaderRole { Control, Record };
 
 // Topic names: one set per loop, no keys (keys rule data-sharing out).
 std::string topic_name(const std::string& loop, const std::string& signal);  // "ncs/<loop>/<signal>"
 inline const char* kHeartbeatTopic = "ncs/heartbeat";
 
 std::int64_t monotonic_ns();
+
+// Inside a reader callback: when the middleware received the sample (CLOCK_MONOTONIC [ns],
+// converted from the sample's reception timestamp); elsewhere: now.
+std::int64_t reception_ns();
+namespace detail {
+void set_reception(const eprosima::fastrtps::rtps::Time_t& t);
+void clear_reception();
+}  // namespace detail
 
 // Deadline misses are counted only once the run has started (start-up silence is not a miss).
 void arm_deadlines();
@@ -86,10 +97,11 @@ class Participant {
   std::unique_ptr<Writer<T>> writer(const std::string& topic, TopicClass cls);
   // on_sample runs on a middleware thread for every sample taken.
   template <typename T>
-  std::unique_ptr<Reader<T>> reader(const std::string& topic, TopicClass cls, std::function<void(const T&)> on_sample);
+  std::unique_ptr<Reader<T>> reader(const std::string& topic, TopicClass cls, std::function<void(const T&)> on_sample,
+                                    ReaderRole role = ReaderRole::Control);
 
   fdds::DataWriterQos writer_qos(TopicClass cls) const;
-  fdds::DataReaderQos reader_qos(TopicClass cls) const;
+  fdds::DataReaderQos reader_qos(TopicClass cls, ReaderRole role = ReaderRole::Control) const;
   fdds::DomainParticipant* raw() { return participant_; }
   // Takes samples waiting in any reader of this participant (see Reader::poll).
   void poll_readers();
@@ -187,8 +199,10 @@ class Reader : public fdds::DataReaderListener, public Pollable {
     while (reader->take_next_sample(&sample_, &info) == ReturnCode_t::RETCODE_OK) {
       if (!info.valid_data) continue;
       status.samples++;
+      detail::set_reception(info.reception_timestamp);
       cb_(sample_);
     }
+    detail::clear_reception();
   }
   // Takes what is waiting without a notification (a safety net: the process runtime calls it
   // every few milliseconds, so a coalesced data-available notification cannot stall a loop).
@@ -238,12 +252,12 @@ std::unique_ptr<Writer<T>> Participant::writer(const std::string& topic_name, To
 
 template <typename T>
 std::unique_ptr<Reader<T>> Participant::reader(const std::string& topic_name, TopicClass cls,
-                                               std::function<void(const T&)> on_sample) {
+                                               std::function<void(const T&)> on_sample, ReaderRole role) {
   const std::string type = register_type<typename PubSubOf<T>::type>();
   fdds::Topic* t = topic(topic_name, type);
   auto r = std::make_unique<Reader<T>>(*this, std::move(on_sample));
   std::lock_guard<std::mutex> lock(mutex_);
-  r->r_ = subscriber_->create_datareader(t, reader_qos(cls), r.get());
+  r->r_ = subscriber_->create_datareader(t, reader_qos(cls, role), r.get());
   if (!r->r_) throw Error("cannot create DDS reader on topic " + topic_name);
   std::lock_guard<std::mutex> rl(readers_mutex_);
   readers_.push_back(r.get());

@@ -2,7 +2,15 @@
 
 #include <unistd.h>
 
+#include <sched.h>
+#include <sys/prctl.h>
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cerrno>
 #include <csignal>
+#include <cstring>
 #include <iostream>
 #include <thread>
 
@@ -22,6 +30,9 @@ void on_signal(int) {
 // would die with the participant (the recorder then never hears that the plant finished).
 constexpr std::int64_t kFinalBeatWaitNs = 1500000000LL;
 std::int64_t g_final_beat_deadline_ns = 0;
+
+constexpr std::int64_t kBeatNs = 250000000LL;  // RUNNING heartbeat period
+constexpr std::int64_t kPollNs = 5000000LL;    // reader poll (safety net) period
 
 }  // namespace
 
@@ -126,6 +137,23 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
     return 2;
   }
 
+  // Timers fire within a microsecond of their due time instead of the default 50 us slack.
+  prctl(PR_SET_TIMERSLACK, 1000UL, 0, 0, 0);
+  // Scheduling in real time, before any middleware thread exists (threads inherit it): the
+  // recorder yields the CPU to the loop, whose processes may run SCHED_FIFO. (In lockstep the
+  // loop waits for nobody but itself, and a reliable recorder must keep its pace.)
+  if (ctx.role == "recorder" && ctx.scenario.clock.mode == ClockMode::Realtime) {
+    if (setpriority(PRIO_PROCESS, 0, ctx.scenario.recording.nice) != 0)
+      spdlog::warn("recording.nice = {}: setpriority failed: {}", ctx.scenario.recording.nice, std::strerror(errno));
+  } else if (ctx.scenario.clock.mode == ClockMode::Realtime && ctx.scenario.clock.realtime_priority > 0) {
+    sched_param sp{};
+    sp.sched_priority = ctx.scenario.clock.realtime_priority;
+    if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0) {
+      spdlog::error("clock.realtime_priority = {}: SCHED_FIFO refused ({}); run as root or grant CAP_SYS_NICE / an "
+                    "rtprio limit, or set clock.realtime_priority: 0", sp.sched_priority, std::strerror(errno));
+      return 1;
+    }
+  }
   g_stop = &ctx.stop;
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
@@ -139,6 +167,7 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
       const LoopConfig& loop = find_loop(ctx.scenario, name);
       auto node = factory(ctx, loop);
       if (!node) continue;  // the role does not apply to this loop
+      node->set_waker([&ctx] { ctx.wake(); });
       nodes.push_back(std::move(node));
       beats.push_back(std::make_unique<HeartbeatLink>(ctx, name));
     }
@@ -178,6 +207,8 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
     for (auto& n : nodes) n->start();
     dds::arm_deadlines();
 
+    // The main thread sleeps until the earliest timer of its nodes, the next heartbeat or the
+    // next reader poll, or until a middleware thread wakes it; it never spins.
     std::int64_t last_beat = dds::monotonic_ns();
     std::int64_t last_poll = last_beat;
     std::string failure;
@@ -185,21 +216,28 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
       const auto now = dds::monotonic_ns();
       bool all_done = !nodes.empty();
       for (std::size_t i = 0; i < nodes.size(); ++i) misses(i);  // freeze as soon as the plant is done
+      std::int64_t next = now + Node::kIdleTickNs;
       for (auto& n : nodes) {
         n->tick(now);
         if (failure.empty()) failure = n->failure();
         all_done = all_done && n->done();
+        next = std::min(next, n->next_tick(now));
       }
       if (!failure.empty() || all_done) break;
-      if (now - last_poll > 5000000LL) {  // safety net for coalesced data-available notifications
+      if (now - last_poll >= kPollNs) {  // safety net for coalesced data-available notifications
         ctx.participant->poll_readers();
         last_poll = now;
       }
-      if (now - last_beat > 250000000LL) {
+      if (now - last_beat >= kBeatNs) {
         beat_all(msg::STATE_RUNNING);
         last_beat = now;
       }
-      std::this_thread::sleep_for(std::chrono::microseconds(500));
+      next = std::min({next, last_poll + kPollNs, last_beat + kBeatNs});
+      std::unique_lock<std::mutex> lock(ctx.wake_mutex);
+      if (!ctx.woken && next > dds::monotonic_ns())
+        ctx.wake_cv.wait_until(lock, std::chrono::steady_clock::time_point(std::chrono::nanoseconds(next)),
+                               [&] { return ctx.woken || ctx.stop; });
+      ctx.woken = false;
     }
     for (auto& n : nodes) n->finish();
     if (!failure.empty()) {

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <atomic>
+#include <condition_variable>
 #include <functional>
 #include <memory>
 #include <mutex>
@@ -22,8 +23,12 @@ class Node {
   virtual bool ready() const = 0;
   // Called once when the process is ready (all of its nodes ready).
   virtual void start() {}
-  // Called about every millisecond from the main thread: timers, timeouts, watchdogs.
+  // Called from the main thread: timers, timeouts, watchdogs. The main thread sleeps between
+  // ticks until the earliest next_tick() of its nodes (or a wake() from a middleware thread).
   virtual void tick(std::int64_t /*now_ns*/) {}
+  // Monotonic time [ns] by which tick() must run next; the default is an idle check.
+  virtual std::int64_t next_tick(std::int64_t now_ns) const { return now_ns + kIdleTickNs; }
+  static constexpr std::int64_t kIdleTickNs = 20000000LL;  // 20 ms
   // True when the node has finished its run by itself (plant after the duration).
   virtual bool done() const { return false; }
   // Non-empty when the node failed; the process exits non-zero with this reason.
@@ -40,13 +45,21 @@ class Node {
   virtual std::string detail() const { return {}; }
 
  protected:
-  // Records the first failure (callable from middleware threads).
+  // Records the first failure (callable from middleware threads) and wakes the main thread.
   void fail(const std::string& why) {
-    std::lock_guard<std::mutex> lock(failure_mutex_);
-    if (failure_.empty()) failure_ = why;
+    {
+      std::lock_guard<std::mutex> lock(failure_mutex_);
+      if (failure_.empty()) failure_ = why;
+    }
+    if (waker_) waker_();
   }
 
+ public:
+  // Set by the process runtime: wakes its main thread (see ProcessContext::wake).
+  void set_waker(std::function<void()> w) { waker_ = std::move(w); }
+
  private:
+  std::function<void()> waker_;
   mutable std::mutex failure_mutex_;
   std::string failure_;
 };
@@ -59,6 +72,18 @@ struct ProcessContext {
   std::vector<std::string> loops;  // loop names this process serves
   std::unique_ptr<dds::Participant> participant;
   std::atomic<bool> stop{false};
+
+  // Wakes the main thread now (a node finished, failed or has a new timer due sooner).
+  void wake() {
+    {
+      std::lock_guard<std::mutex> lock(wake_mutex);
+      woken = true;
+    }
+    wake_cv.notify_one();
+  }
+  std::mutex wake_mutex;
+  std::condition_variable wake_cv;
+  bool woken{false};
 };
 
 using NodeFactory = std::function<std::unique_ptr<Node>(ProcessContext&, const LoopConfig&)>;

@@ -487,6 +487,8 @@ Scenario load_scenario(const std::string& path, const std::vector<std::string>& 
     c.shared_memory = d.get<bool>("shared_memory", c.shared_memory);
     c.data_sharing = d.get<bool>("data_sharing", c.data_sharing);
     c.history_depth = d.get<int>("history_depth", c.history_depth);
+    c.reader_depth = d.get<int>("reader_depth", c.reader_depth);
+    c.reliable_control = d.get<bool>("reliable_control", c.reliable_control);
     c.liveliness_lease = d.get<double>("liveliness_lease", c.liveliness_lease);
     c.deadline_factor = d.get<double>("deadline_factor", c.deadline_factor);
     c.layout = d.get<std::string>("layout", c.layout);
@@ -494,6 +496,8 @@ Scenario load_scenario(const std::string& path, const std::vector<std::string>& 
     if (c.domain < -1 || c.domain > 232) d.fail_key("domain", "expected 0..232 (or -1: chosen by the launcher)");
     if (c.participant_range < 2 || c.participant_range > 512) d.fail_key("participant_range", "expected 2..512");
     if (c.history_depth < 1) d.fail_key("history_depth", "expected >= 1");
+    if (c.reader_depth < 1 || c.reader_depth > c.history_depth)
+      d.fail_key("reader_depth", "expected 1..history_depth (" + std::to_string(c.history_depth) + ")");
     if (!(c.liveliness_lease > 0)) d.fail_key("liveliness_lease", "expected > 0 s");
     if (!(c.deadline_factor >= 1)) d.fail_key("deadline_factor", "expected >= 1");
     if (c.layout != "per-loop" && c.layout != "per-role") d.fail_key("layout", "expected per-loop or per-role");
@@ -511,6 +515,7 @@ Scenario load_scenario(const std::string& path, const std::vector<std::string>& 
     c.startup_timeout = k.get<double>("startup_timeout", c.startup_timeout);
     c.realtime_step = k.get<double>("realtime_step", std::min(c.realtime_step, c.period));
     c.state_rate_factor = k.get<double>("state_rate_factor", c.state_rate_factor);
+    c.realtime_priority = k.get<int>("realtime_priority", c.realtime_priority);
     k.finish();
     if (!(c.period > 0 && c.period <= 10)) k.fail_key("period", "expected 0 < period <= 10 s");
     if (!(c.duration > 0)) k.fail_key("duration", "expected > 0 s");
@@ -518,6 +523,7 @@ Scenario load_scenario(const std::string& path, const std::vector<std::string>& 
     if (!(c.step_timeout > 0)) k.fail_key("step_timeout", "expected > 0 s");
     if (!(c.startup_timeout > 0)) k.fail_key("startup_timeout", "expected > 0 s");
     if (!(c.realtime_step > 0 && c.realtime_step <= c.period)) k.fail_key("realtime_step", "expected 0 < realtime_step <= period");
+    if (c.realtime_priority < 0 || c.realtime_priority > 99) k.fail_key("realtime_priority", "expected 0 (off) or a SCHED_FIFO priority 1..99");
   }
   {
     Reader q = r.sub("recording");
@@ -525,11 +531,13 @@ Scenario load_scenario(const std::string& path, const std::vector<std::string>& 
     c.enabled = q.get<bool>("enabled", c.enabled);
     c.transient = q.get<double>("transient", c.transient);
     c.lipschitz_region = q.get<double>("lipschitz_region", c.lipschitz_region);
+    c.nice = q.get<int>("nice", c.nice);
     c.L_psi = q.optional<double>("L_psi");
     c.L_phi = q.optional<double>("L_phi");
     q.finish();
     if (c.transient < 0) c.transient = 0.5 * s.clock.duration;
     if (!(c.lipschitz_region > 0)) q.fail_key("lipschitz_region", "expected > 0");
+    if (c.nice < 0 || c.nice > 19) q.fail_key("nice", "expected 0..19");
   }
   {
     r.touch("loops");
@@ -617,6 +625,8 @@ std::string to_yaml(const Scenario& s) {
   d["shared_memory"] = s.dds.shared_memory;
   d["data_sharing"] = s.dds.data_sharing;
   d["history_depth"] = s.dds.history_depth;
+  d["reader_depth"] = s.dds.reader_depth;
+  d["reliable_control"] = s.dds.reliable_control;
   d["liveliness_lease"] = s.dds.liveliness_lease;
   d["deadline_factor"] = s.dds.deadline_factor;
   d["layout"] = s.dds.layout;
@@ -629,11 +639,13 @@ std::string to_yaml(const Scenario& s) {
   c["startup_timeout"] = s.clock.startup_timeout;
   c["realtime_step"] = s.clock.realtime_step;
   c["state_rate_factor"] = s.clock.state_rate_factor;
+  c["realtime_priority"] = s.clock.realtime_priority;
   root["clock"] = c;
   YAML::Node rec;
   rec["enabled"] = s.recording.enabled;
   rec["transient"] = s.recording.transient;
   rec["lipschitz_region"] = s.recording.lipschitz_region;
+  rec["nice"] = s.recording.nice;
   if (s.recording.L_psi) rec["L_psi"] = *s.recording.L_psi;
   if (s.recording.L_phi) rec["L_phi"] = *s.recording.L_phi;
   root["recording"] = rec;

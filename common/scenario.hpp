@@ -35,7 +35,9 @@ struct DdsConfig {
   int participant_range{64};             // loopback: initial peers per host (participant ids probed)
   bool shared_memory{true};              // loopback/udp: add the shared-memory transport
   bool data_sharing{true};               // data-sharing delivery for bounded types on one host
-  int history_depth{64};                 // realtime: KEEP_LAST depth of sample topics
+  int history_depth{64};                 // realtime: KEEP_LAST depth of sample writers and of the recorder's readers
+  int reader_depth{1};                   // realtime: KEEP_LAST depth of the control path's readers (1: latest value)
+  bool reliable_control{false};          // realtime: control path readers RELIABLE (false: BEST_EFFORT; the recorder is always reliable)
   double liveliness_lease{2.0};          // [s] automatic liveliness lease of every writer
   double deadline_factor{3.0};           // realtime: reader deadline = factor * period
   std::string layout{"per-loop"};        // "per-loop": one process per role per loop; "per-role": one process per role serving all loops
@@ -49,6 +51,7 @@ struct ClockConfig {
   double startup_timeout{20.0};          // every process: wait for its peers to match [s]
   double realtime_step{1e-3};            // realtime plant: internal integration step [s]
   double state_rate_factor{1.0};         // realtime plant: publish state this many times per period
+  int realtime_priority{0};              // realtime: SCHED_FIFO priority (1..99) of the loop's processes; 0: normal scheduling
 };
 
 struct SensorConfig {
@@ -96,6 +99,7 @@ struct RecordingConfig {
   bool enabled{true};
   double transient{-1.0};                // [s] after this, max ||z|| is compared with Theorem 1 (-1: half the duration)
   double lipschitz_region{2.0};          // half-width of the box around (x_s, 0, ...) for estimated Lipschitz constants
+  int nice{10};                          // realtime: nice value of ncs-record: the loop's processes take the CPU first
   std::optional<double> L_psi;           // given Lipschitz constants (else estimated on the region)
   std::optional<double> L_phi;
 };

@@ -55,6 +55,17 @@ class PlantNode : public Node {
     realtime_tick(now);
   }
 
+  std::int64_t next_tick(std::int64_t now) const override {
+    if (ctx_.scenario.clock.mode == ClockMode::Lockstep) return Node::next_tick(now);
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (done_ || t0_ns_ == 0) return Node::next_tick(now);
+    // Inputs are integrated up to their arrival by on_input, so the plant only has to wake
+    // when the next state is due (and at the end of the run).
+    const ClockConfig& c = ctx_.scenario.clock;
+    const double next_publish = std::min(static_cast<double>(k_ + 1) * c.period / c.state_rate_factor, c.duration);
+    return t0_ns_ + static_cast<std::int64_t>(std::ceil(next_publish * 1e9));
+  }
+
   bool done() const override {
     std::lock_guard<std::mutex> lock(mutex_);
     return done_;
@@ -75,6 +86,8 @@ class PlantNode : public Node {
   void on_input(const msg::AppliedInput& u) {
     std::lock_guard<std::mutex> lock(mutex_);
     if (ctx_.scenario.clock.mode == ClockMode::Realtime) {
+      // The previous input acted until now: integrate up to the arrival, then switch.
+      if (!done_ && t0_ns_ != 0 && !catch_up(dds::monotonic_ns())) return;
       u_ = u.u();
       return;
     }
@@ -85,6 +98,7 @@ class PlantNode : public Node {
     }
     if (k_ == steps_) {  // the last input closes the run
       done_ = true;
+      ctx_.wake();
       return;
     }
     try {
@@ -102,17 +116,24 @@ class PlantNode : public Node {
     if (done_) return;
     const ClockConfig& c = ctx_.scenario.clock;
     const double elapsed = static_cast<double>(now - t0_ns_) * 1e-9;
-    const double h = c.realtime_step;
-    try {
-      // Catch up with the wall clock in fixed steps, the latest input held (zero-order hold).
-      while (plant_.t() + h <= elapsed + 1e-12) plant_.advance(u_, h);
-    } catch (const std::exception& e) {
-      fail(std::string("plant: ") + e.what());
-      return;
-    }
+    if (!catch_up(now)) return;
     const double publish_period = c.period / c.state_rate_factor;
     if (plant_.t() + 1e-12 >= static_cast<double>(k_ + 1) * publish_period) publish_state(k_ + 1);
     if (elapsed >= c.duration) done_ = true;
+  }
+
+  // Catches up with the wall clock in fixed steps of clock.realtime_step, the latest input
+  // held (zero-order hold). False (and the node failed) when the integration failed.
+  bool catch_up(std::int64_t now) {
+    const double elapsed = static_cast<double>(now - t0_ns_) * 1e-9;
+    const double h = ctx_.scenario.clock.realtime_step;
+    try {
+      while (plant_.t() + h <= elapsed + 1e-12) plant_.advance(u_, h);
+    } catch (const std::exception& e) {
+      fail(std::string("plant: ") + e.what());
+      return false;
+    }
+    return true;
   }
 
   void publish_state(std::uint64_t k) {

@@ -36,6 +36,13 @@ class SensorNode : public Node {
     if (now - due > period_ns) misses_++;  // a whole period late: the sampling deadline was missed
     sample(latest_, k_, static_cast<double>(now - t0_ns_) * 1e-9, now);  // sample() advances k_
   }
+  std::int64_t next_tick(std::int64_t now) const override {
+    if (ctx_.scenario.clock.mode != ClockMode::Realtime || !started_) return Node::next_tick(now);
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!have_state_) return now + 1000000LL;  // waiting for the plant's first state
+    if (t0_ns_ == 0) return now;
+    return t0_ns_ + static_cast<std::int64_t>(k_) * static_cast<std::int64_t>(ctx_.scenario.clock.period * 1e9);
+  }
   std::uint64_t last_k() const override { return k_; }
   std::uint64_t deadline_misses() const override { return misses_ + in_->status.deadline_misses; }
 
@@ -66,7 +73,7 @@ class SensorNode : public Node {
   SensorModel model_;
   std::unique_ptr<dds::Writer<msg::Measurement>> out_;
   std::unique_ptr<dds::Reader<msg::PlantState>> in_;
-  std::mutex mutex_;
+  mutable std::mutex mutex_;
   msg::PlantState latest_;
   msg::Measurement m_;
   bool have_state_{false};

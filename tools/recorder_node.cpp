@@ -42,7 +42,7 @@ RunRecord RunCollector::take() {
 namespace {
 
 Stamp stamp(const msg::SampleHeader& h) {
-  return Stamp{h.k(), h.t(), h.sensor_stamp_ns(), h.send_stamp_ns(), dds::monotonic_ns()};
+  return Stamp{h.k(), h.t(), h.sensor_stamp_ns(), h.send_stamp_ns(), dds::reception_ns()};
 }
 SignalRecord signal(const msg::QuantizedSignal& q) {
   return SignalRecord{stamp(q.header()), dds::from_seq(q.value()), std::vector<int>(q.sign().begin(), q.sign().end()),
@@ -83,33 +83,36 @@ class RecorderNode : public Node {
       collector_.progress(rec_.name, m.header().t(), ctx_.scenario.clock.duration);
       // The last state of the run also says the plant finished, should its DONE heartbeat be
       // lost (seen on a loaded host with many participants: a heartbeat stream stalls).
-      if (m.header().k() >= last_state_k_ && plant_done_ns_ == 0) plant_done_ns_ = dds::monotonic_ns();
-    });
+      if (m.header().k() >= last_state_k_) {
+        got_last_state_ = true;
+        if (plant_done_ns_ == 0) plant_done_ns_ = dds::monotonic_ns();
+      }
+    }, dds::ReaderRole::Record);
     meas_ = p.reader<msg::Measurement>(t("measurement"), TopicClass::Sample, [this](const msg::Measurement& m) {
       std::lock_guard<std::mutex> lock(mutex_);
       rec_.measurement.push_back({stamp(m.header()), dds::from_seq(m.y())});
-    });
+    }, dds::ReaderRole::Record);
     mq_ = p.reader<msg::QuantizedSignal>(t("measurement_q"), TopicClass::Sample, [this](const msg::QuantizedSignal& m) {
       std::lock_guard<std::mutex> lock(mutex_);
       rec_.measurement_q.push_back(signal(m));
-    });
+    }, dds::ReaderRole::Record);
     cmd_ = p.reader<msg::Command>(t("command"), TopicClass::Sample, [this](const msg::Command& m) {
       std::lock_guard<std::mutex> lock(mutex_);
       rec_.command.push_back({stamp(m.header()), m.v()});
-    });
+    }, dds::ReaderRole::Record);
     cq_ = p.reader<msg::QuantizedSignal>(t("command_q"), TopicClass::Sample, [this](const msg::QuantizedSignal& m) {
       std::lock_guard<std::mutex> lock(mutex_);
       rec_.command_q.push_back(signal(m));
-    });
+    }, dds::ReaderRole::Record);
     in_ = p.reader<msg::AppliedInput>(t("input"), TopicClass::Sample, [this](const msg::AppliedInput& m) {
       std::lock_guard<std::mutex> lock(mutex_);
       rec_.input.push_back({stamp(m.header()), m.u(), m.u_requested(), m.flags()});
-    });
+    }, dds::ReaderRole::Record);
     tel_ = p.reader<msg::Telemetry>(t("telemetry"), TopicClass::Sample, [this](const msg::Telemetry& m) {
       std::lock_guard<std::mutex> lock(mutex_);
       rec_.telemetry.push_back({stamp(m.header()), dds::from_seq(m.theta_hat()), dds::from_seq(m.z()), m.alpha_n(), m.v(),
                                 m.V(), m.step_ns()});
-    });
+    }, dds::ReaderRole::Record);
     for (const char* dir : {"uplink", "downlink"}) {
       const bool up = std::string(dir) == "uplink";
       stats_.push_back(p.reader<msg::ChannelStats>(t(up ? "uplink_stats" : "downlink_stats"), TopicClass::Status,
@@ -140,7 +143,9 @@ class RecorderNode : public Node {
     std::lock_guard<std::mutex> lock(mutex_);
     if (plant_done_ns_ == 0) return false;
     const auto since = dds::monotonic_ns() - plant_done_ns_;
-    bool all_done = final_up_ && final_down_;
+    // The heartbeats travel apart from the samples: DONE may arrive while the last samples are
+    // still on their way, so the last state must be in as well.
+    bool all_done = final_up_ && final_down_ && got_last_state_;
     for (const auto& [role, p] : rec_.processes) all_done = all_done && p.state >= msg::STATE_DONE;
     return (all_done && since > 20000000LL) || since > 5000000000LL;
   }
@@ -156,6 +161,7 @@ class RecorderNode : public Node {
   LoopRecord rec_;
   bool final_up_{false}, final_down_{false};
   std::int64_t plant_done_ns_{0};
+  bool got_last_state_{false};
   std::uint64_t last_state_k_{0};
   std::unique_ptr<dds::Reader<msg::PlantState>> state_;
   std::unique_ptr<dds::Reader<msg::Measurement>> meas_;

@@ -457,7 +457,7 @@ int run_observer(const Options& o, ncs::dds::Participant& p, int hops, HopType h
         const std::string name = "bench/" + o.tag + "/h" + std::to_string(j);
         fdds::Topic* topic = p.raw()->create_topic(name, type.get_type_name(), fdds::TOPIC_QOS_DEFAULT);
         auto pr = std::make_unique<PolledReader<T>>();
-        pr->r = sub->create_datareader(topic, p.reader_qos(ncs::dds::TopicClass::Sample), nullptr);
+        pr->r = sub->create_datareader(topic, p.reader_qos(ncs::dds::TopicClass::Sample, ncs::dds::ReaderRole::Record), nullptr);
         pr->rec = &records[static_cast<std::size_t>(j)];
         auto* raw = pr.get();
         polls.push_back([raw] { raw->poll(); });
@@ -472,7 +472,7 @@ int run_observer(const Options& o, ncs::dds::Participant& p, int hops, HopType h
       tr->r = p.reader<T>("bench/" + o.tag + "/h" + std::to_string(j), ncs::dds::TopicClass::Sample, [&m, rec](const T& smp) {
         std::lock_guard<std::mutex> lock(m);
         rec->push_back({smp.header().k(), smp.header().send_stamp_ns(), monotonic_ns()});
-      });
+      }, ncs::dds::ReaderRole::Record);
       readers.push_back(std::move(tr));
     });
   }
