@@ -44,6 +44,12 @@ void clear_reception() { t_reception_ns = 0; }
 }  // namespace detail
 
 namespace {
+std::atomic<std::int64_t> g_flush_deadline_ns{0};
+}  // namespace
+void set_flush_deadline(std::int64_t ns) { g_flush_deadline_ns = ns; }
+std::int64_t flush_deadline_ns() { return g_flush_deadline_ns.load(); }
+
+namespace {
 std::atomic<bool> g_deadlines_armed{false};
 }  // namespace
 void arm_deadlines() { g_deadlines_armed = true; }

@@ -2,6 +2,7 @@
 // scenario, one QoS per topic class, typed writers and readers. See docs/TOPICS.md.
 #pragma once
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <functional>
@@ -53,6 +54,10 @@ namespace detail {
 void set_reception(const eprosima::fastrtps::rtps::Time_t& t);
 void clear_reception();
 }  // namespace detail
+
+// Monotonic time [ns] after which Writer::flush no longer waits (0: no deadline).
+void set_flush_deadline(std::int64_t ns);
+std::int64_t flush_deadline_ns();
 
 // Deadline misses are counted only once the run has started (start-up silence is not a miss).
 void arm_deadlines();
@@ -167,8 +172,14 @@ class Writer {
     if (!w_->write(&sample)) throw Error("DDS write failed on topic " + w_->get_topic()->get_name());
   }
   int matched() const { return listener_.matched.load(); }
-  // Blocks until every reliable reader acknowledged (used before exiting so nothing is lost).
-  void flush(double seconds) { w_->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(seconds)); }
+  // Blocks until every reliable reader acknowledged (used before exiting so nothing is lost), at
+  // most `seconds` and never past the process's flush deadline (set_flush_deadline), so a
+  // process serving many loops does not wait once per loop for a reader that is gone.
+  void flush(double seconds) {
+    const std::int64_t deadline = flush_deadline_ns();
+    if (deadline > 0) seconds = std::min(seconds, static_cast<double>(deadline - monotonic_ns()) * 1e-9);
+    if (seconds > 0) w_->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(seconds));
+  }
   WriterListener& listener() { return listener_; }
 
  private:

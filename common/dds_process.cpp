@@ -239,6 +239,8 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
                                [&] { return ctx.woken || ctx.stop; });
       ctx.woken = false;
     }
+    // Final samples and statistics: every node's flush together within 2 s.
+    dds::set_flush_deadline(dds::monotonic_ns() + 2000000000LL);
     for (auto& n : nodes) n->finish();
     if (!failure.empty()) {
       spdlog::error("{}", failure);

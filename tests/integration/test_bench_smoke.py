@@ -11,10 +11,6 @@ import sys
 import tempfile
 import unittest
 
-if os.environ.get("NCS_RUN_BENCH_SMOKE") != "1":
-    print("benchmark smoke test not run: set NCS_RUN_BENCH_SMOKE=1 (not yet stable on a shared 2-core host)")
-    sys.exit(0)
-
 ROOT = os.environ.get("NCS_ROOT") or os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 BUILD = os.environ.get("NCS_BUILD_DIR", os.path.join(ROOT, "build"))
 DRIVER = os.path.join(ROOT, "tools", "bench", "run_bench.py")
@@ -128,6 +124,13 @@ class BenchSmoke(unittest.TestCase):
             self.assertAlmostEqual(rt[k]["per_hop_us"]["p99"] * 4, rt[k]["latency_us"]["p99"], delta=1e-6 * rt[k]["latency_us"]["p99"])
             self.assertGreaterEqual(rt[k]["deadline_misses"], 0)
             self.check_resources(rt[k]["resources"], k)
+            self.assertEqual(rt[k]["expected_samples"], int(rt[k]["rate_hz"] * rt[k]["duration_s"]))
+        if os.geteuid() == 0:  # SCHED_FIFO variant, emulator and raw chain alike
+            self.check_stats(rt["1000hz_fifo"]["latency_us"], "1000hz_fifo")
+            b = rt["1000hz_fifo"]["baseline_chain4"]["latency_us"]  # mean of the chains before and after
+            self.assertGreater(b["p50"], 0)
+            self.assertLessEqual(b["p50"], b["p99"])
+            self.assertIn("realtime_1khz_p99_fifo", self.R["results"]["targets"])
 
     def test_scaling(self):
         sc = self.R["results"]["scaling"]
@@ -138,8 +141,15 @@ class BenchSmoke(unittest.TestCase):
             self.assertEqual(ls["steps_per_s_per_loop"]["count"], n, f"lockstep {key}: not every loop measured")
             self.assertGreater(ls["steps_per_s_per_loop"]["min"], 0)
             self.assertGreater(ls["steps_per_s_total"], 0)
-            expected = 6 * n + 1 if layout == "per-loop" else 7  # six roles per loop (or per role) + the recorder
-            self.assertEqual(ls["resources"]["processes"], expected, f"{key}: processes sampled")
+            # Six roles per loop (or per role) + the recorder; the /proc sampler (every 0.25 s) sees
+            # every role, and at most that many processes.
+            expected = 6 * n + 1 if layout == "per-loop" else 7
+            roles = {p["role"] for p in ls["processes"]}
+            self.assertTrue({"plant", "sensor", "uplink", "controller", "downlink", "actuator", "recorder"} <= roles,
+                            f"{key}: roles sampled {roles}")
+            self.assertLessEqual(ls["resources"]["processes"], expected, f"{key}: processes sampled")
+            if layout == "per-role":
+                self.assertEqual(ls["resources"]["processes"], 7, f"{key}: one process per role")
             if n == 64:
                 continue  # --smoke runs 64 loops in lockstep only (a 64-loop start-up alone takes seconds)
             rt = sc["realtime"].get(key)

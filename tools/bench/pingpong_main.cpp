@@ -24,7 +24,11 @@
 #include <arpa/inet.h>
 #include <unistd.h>
 
+#include <sched.h>
+#include <sys/resource.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <atomic>
 #include <condition_variable>
@@ -65,6 +69,7 @@ struct Options {
   std::string qos;          // lockstep (KEEP_ALL) | realtime (KEEP_LAST + deadline); default by mode
   double period{-1};        // realtime QoS: period for the deadline (default 1/rate)
   std::string scenario;     // optional: take dds.* and clock.* from this scenario
+  int priority{0};          // SCHED_FIFO priority of the stages (0: normal scheduling)
   std::vector<std::string> sets;
   std::string types{"emulator"};  // emulator: each hop carries the emulator's type of that hop; plantstate: all PlantState
   int observer{0};          // 1: one more process reading every hop topic, as ncs-record does
@@ -517,6 +522,17 @@ int run_observer(const Options& o, ncs::dds::Participant& p, int hops, HopType h
 
 int run_stage(const Options& o) {
   const ncs::Scenario s = stage_scenario(o);
+  // Scheduling as the emulator's processes (common/dds_process.cpp), before any DDS thread.
+  if (o.observer && o.index == o.nproc) {
+    if (s.clock.mode == ncs::ClockMode::Realtime) setpriority(PRIO_PROCESS, 0, s.recording.nice);
+  } else if (o.priority > 0) {
+    sched_param sp{};
+    sp.sched_priority = o.priority;
+    if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0) {
+      std::fprintf(stderr, "ncs-bench-pingpong: --priority %d: SCHED_FIFO refused: %s\n", o.priority, std::strerror(errno));
+      return 1;
+    }
+  }
   ncs::dds::Participant p(s, o.domain, "ncs-bench/" + o.mode + "/" + std::to_string(o.index));
   const int K = o.nproc, i = o.index;
   const bool chain = o.mode == "chain";
@@ -667,7 +683,7 @@ std::vector<std::string> stage_args(const Options& o, int index) {
                                 "--rate", num(o.rate), "--duration", num(o.duration), "--shm", std::to_string(o.shm),
                                 "--data-sharing", std::to_string(o.data_sharing), "--qos", o.qos,
                                 "--period", num(o.period), "--types", o.types, "--tag", o.tag,
-                                "--observer", std::to_string(o.observer)};
+                                "--observer", std::to_string(o.observer), "--priority", std::to_string(o.priority)};
   if (!o.scenario.empty()) {
     a.push_back("--scenario");
     a.push_back(o.scenario);
@@ -919,6 +935,7 @@ int main(int argc, char** argv) {
   app.add_option("--types", o.types, "emulator (each hop the emulator's type) or plantstate");
   app.add_option("--observer", o.observer, "1: one more process reading every hop topic (as ncs-record, listener); "
                  "2: the same, taking batches every 20 ms without listener");
+  app.add_option("--priority", o.priority, "SCHED_FIFO priority of the stages (as clock.realtime_priority; 0: off)");
   app.add_option("--domain", o.domain, "DDS domain (default: a free one, as the launcher picks)");
   app.add_option("--json", o.json, "write the figures as JSON here");
   app.add_flag("--quiet", o.quiet, "print nothing");

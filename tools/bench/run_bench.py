@@ -159,16 +159,20 @@ def proc_info(pid):
         ppid = int(rest[1])
         cpu = (int(rest[11]) + int(rest[12])) / CLK_TCK
         start = int(rest[19]) / CLK_TCK
-        hwm = rss = None
+        hwm = rss = anon = shmem = None
         with open(f"/proc/{pid}/status") as f:
             for line in f:
                 if line.startswith("VmHWM:"):
                     hwm = int(line.split()[1])
                 elif line.startswith("VmRSS:"):
                     rss = int(line.split()[1])
+                elif line.startswith("RssAnon:"):
+                    anon = int(line.split()[1])
+                elif line.startswith("RssShmem:"):
+                    shmem = int(line.split()[1])
         with open(f"/proc/{pid}/cmdline", "rb") as f:
             cmd = [a.decode(errors="replace") for a in f.read().split(b"\0") if a]
-        return ppid, cpu, start, hwm, rss, cmd
+        return ppid, cpu, start, hwm, rss, cmd, anon, shmem
     except (OSError, ValueError, IndexError):
         return None
 
@@ -212,10 +216,13 @@ class ProcSampler:
             info = proc_info(int(d))
             if not info or info[0] != self.me:
                 continue
-            ppid, cpu, start, hwm, rss, cmd = info
+            ppid, cpu, start, hwm, rss, cmd, anon, shmem = info
             if not cmd or not os.path.basename(cmd[0]).startswith("ncs-") or os.path.basename(cmd[0]) == "ncs-check":
                 continue
-            e = self.seen.setdefault(int(d), {"cmd": cmd, "start": start, "cpu": 0.0, "hwm_kb": 0, "rss_kb": 0, "last": now})
+            e = self.seen.setdefault(int(d), {"cmd": cmd, "start": start, "cpu": 0.0, "hwm_kb": 0, "rss_kb": 0, "anon_kb": 0,
+                                              "shmem_kb": 0, "last": now})
+            e["anon_kb"] = max(e["anon_kb"], anon or 0)
+            e["shmem_kb"] = max(e["shmem_kb"], shmem or 0)
             e["cpu"], e["last"] = cpu, now
             e["hwm_kb"] = max(e["hwm_kb"], hwm or 0)
             e["rss_kb"] = max(e["rss_kb"], rss or 0)
@@ -265,6 +272,7 @@ class ProcSampler:
             role, loop = role_of(e["cmd"])
             life = max(1e-6, e["last"] - e["start"])
             out.append({"pid": pid, "role": role, "loop": loop, "peak_rss_mb": e["hwm_kb"] / 1024.0,
+                        "peak_private_mb": e["anon_kb"] / 1024.0, "peak_shared_memory_mb": e["shmem_kb"] / 1024.0,
                         "cpu_s": e["cpu"], "cpu_pct": 100.0 * e["cpu"] / life, "seconds": life})
         return out
 
@@ -282,6 +290,8 @@ def resource_summary(procs):
     for r in by_role.values():
         r["cpu_pct_mean"] /= r["processes"]
     return {"processes": len(procs), "max_peak_rss_mb": worst["peak_rss_mb"], "max_rss_role": worst["role"],
+            "max_peak_private_mb": max(p.get("peak_private_mb", 0.0) for p in procs),
+            "max_peak_shared_memory_mb": max(p.get("peak_shared_memory_mb", 0.0) for p in procs),
             "total_cpu_pct": sum(p["cpu_pct"] for p in procs), "by_role": by_role}
 
 
@@ -559,13 +569,15 @@ class Bench:
     def section_realtime(self):
         scen = os.path.join(ROOT, "scenarios", "section5_realtime.yaml")
         res = {}
-        cases = [(100, "", []), (1000, "", [])]
+        cases = [(100, "", [], []), (1000, "", [], [])]
+        if os.geteuid() == 0:  # SCHED_FIFO for the loop's processes and for the raw chain's stages alike
+            cases.append((1000, "_fifo", ["clock.realtime_priority=50"], ["--priority", 50]))
         if self.m["udp_emulator"]:
-            cases.append((1000, "_udp", ["dds.shared_memory=false", "dds.data_sharing=false"]))
-        for hz, suffix, extra in cases:
+            cases.append((1000, "_udp", ["dds.shared_memory=false", "dds.data_sharing=false"], ["--shm", 0, "--data-sharing", 0]))
+        for hz, suffix, extra, chain_extra in cases:
             sets = [f"clock.period={1.0 / hz}", f"clock.duration={self.m['realtime_s']}"] + extra
             chain = ["--hops", CHAIN_HOPS, "--rate", hz, "--duration", min(self.m["chain_s"], max(2.0, self.m["realtime_s"] / 3)),
-                     "--warmup", max(1, int(hz * self.m["chain_warmup_s"]))] + (["--shm", 0, "--data-sharing", 0] if suffix else [])
+                     "--warmup", max(1, int(hz * self.m["chain_warmup_s"]))] + chain_extra
             before = self.pingpong(f"bracket_chain4_{hz}hz{suffix}_before", "chain", chain)
             run = self.emulate(f"realtime_{hz}hz{suffix}", scen, sets)
             after = self.pingpong(f"bracket_chain4_{hz}hz{suffix}_after", "chain", chain)
@@ -712,6 +724,15 @@ class Bench:
                                   "target_max": TARGETS["realtime_1khz_p99_max_ratio"],
                                   "deadline_misses": rt1k.get("deadline_misses"), "raw_chain_deadline_misses": chain1k.get("deadline_misses"),
                                   "duration_s": rt1k.get("duration_s"), "target_duration_s": 60.0}
+        fifo = rt.get("1000hz_fifo")
+        if fifo:
+            fb = fifo.get("baseline_chain4") or {}
+            t["realtime_1khz_p99_fifo"] = {
+                "emulator_p99_us": g(fifo, "latency_us", "p99"), "raw_chain_p99_us": g(fb, "latency_us", "p99"),
+                "ratio": ratio(g(fifo, "latency_us", "p99"), g(fb, "latency_us", "p99")),
+                "target_max": TARGETS["realtime_1khz_p99_max_ratio"], "deadline_misses": fifo.get("deadline_misses"),
+                "raw_chain_deadline_misses": fb.get("deadline_misses"), "duration_s": fifo.get("duration_s"),
+                "target_duration_s": 60.0, "samples": fifo.get("samples"), "expected_samples": fifo.get("expected_samples")}
         sc = g(R, "scaling", "realtime") or {}
         p1, p16 = g(sc, "1_per-loop", "latency_us", "p99"), g(sc, "16_per-role", "latency_us", "p99")
         p1r = g(sc, "1_per-role", "latency_us", "p99")
@@ -737,8 +758,16 @@ class Bench:
                 if r.get("processes") and (worst is None or r["max_peak_rss_mb"] > worst[0]):
                     worst = (r["max_peak_rss_mb"], r["max_rss_role"], f"scaling/{mode}/{k}")
         raw_rss = [x["vm_hwm_kb"] / 1024.0 for v in raw.values() if v for x in v.get("resources", [])]
+        priv = []
+        for sec in ("lockstep", "realtime"):
+            priv += [v["resources"].get("max_peak_private_mb") for v in (R.get(sec) or {}).values()
+                     if isinstance(v, dict) and "resources" in v]
+        for mode in ("lockstep", "realtime"):
+            priv += [v["resources"].get("max_peak_private_mb") for v in (g(R, "scaling", mode) or {}).values()]
+        priv = [x for x in priv if x is not None]
         t["rss_per_process"] = {"max_peak_rss_mb": worst[0] if worst else None, "role": worst[1] if worst else None,
                                 "run": worst[2] if worst else None, "raw_max_peak_rss_mb": max(raw_rss) if raw_rss else None,
+                                "max_peak_private_mb": max(priv) if priv else None,
                                 "target_max_mb": TARGETS["rss_mb_max"]}
         for v in t.values():
             v["met"] = met(v)
@@ -821,7 +850,7 @@ def leftover_processes(bindir, since):
         info = proc_info(int(d))
         if not info or not info[5]:
             continue
-        ppid, _, start, _, _, cmd = info
+        ppid, _, start, _, _, cmd = info[:6]
         ours = cmd[0].startswith(bindir + "/") and boot + start >= since - 1
         if ppid == os.getpid() or ours:
             out.append({"pid": int(d), "cmd": " ".join(cmd)[:200]})
@@ -946,7 +975,7 @@ def markdown(R):
     sc = R.get("results", {}).get("scaling") or {}
     if sc:
         o.append("## Scaling (N copies of the loop)\n")
-        o.append("| loops | layout | processes | lockstep steps/s per loop (p50, min) | total steps/s | RT 100 Hz p50 / p99 / max [us] | per-loop p99 max [us] | misses | max RSS [MB] | CPU total [%] | start-up / shutdown [s] |")
+        o.append("| loops | layout | processes | lockstep steps/s per loop (p50, min) | total steps/s | RT 100 Hz p50 / p99 / max [us] | per-loop p99 max [us] | misses | max RSS (private) [MB] | CPU total [%] | start-up / shutdown [s] |")
         o.append("|---|---|---|---|---|---|---|---|---|---|---|")
         keys = list(dict.fromkeys(list(sc.get("lockstep", {}).keys()) + list(sc.get("realtime", {}).keys())))
         for k in keys:
@@ -954,12 +983,13 @@ def markdown(R):
             any_ = a or b
             pr = any_["resources"].get("processes")
             rss = max([x["resources"].get("max_peak_rss_mb") or 0 for x in (a, b) if x] or [0])
+            prv = max([x["resources"].get("max_peak_private_mb") or 0 for x in (a, b) if x] or [0])
             cpu = (b or a)["resources"].get("total_cpu_pct")
             sa = f"{f(a['steps_per_s_per_loop']['p50'], '.0f')}, {f(a['steps_per_s_per_loop']['min'], '.0f')}" if a else "failed"
             tot = f(a["steps_per_s_total"], ".0f") if a else ""
             sb = f"{f(b['latency_us']['p50'])} / {f(b['latency_us']['p99'])} / {f(b['latency_us']['max'])}" if b else "failed"
             o.append(f"| {any_['loops']} | {any_['layout']} | {pr} | {sa} | {tot} | {sb} | {f(b['per_loop_p99_us']['max']) if b else ''} | "
-                     f"{b['deadline_misses'] if b else ''} | {f(rss)} | {f(cpu, '.0f')} | "
+                     f"{b['deadline_misses'] if b else ''} | {f(rss)} ({f(prv)}) | {f(cpu, '.0f')} | "
                      f"{f(any_['resources'].get('startup_s'))} / {f(any_['resources'].get('shutdown_s'))} |")
         o.append("")
     od = R.get("results", {}).get("order") or {}
@@ -1011,13 +1041,19 @@ def markdown(R):
         t = T.get("realtime_1khz_p99", {})
         o.append(f"| 1 kHz p99, {f(t.get('duration_s'), '.0f')} s | {f(t.get('emulator_p99_us'))} us vs raw chain {f(t.get('raw_chain_p99_us'))} us, "
                  f"{t.get('deadline_misses')} deadline misses | {f(t.get('ratio'), '.2f')}x | <= 1.25x, 0 misses over 60 s | {f(t.get('met'))} |")
+        t = T.get("realtime_1khz_p99_fifo")
+        if t:
+            o.append(f"| 1 kHz p99, {f(t.get('duration_s'), '.0f')} s, SCHED_FIFO 50 (both sides) | {f(t.get('emulator_p99_us'))} us vs raw chain "
+                     f"{f(t.get('raw_chain_p99_us'))} us, {t.get('deadline_misses')} deadline misses | {f(t.get('ratio'), '.2f')}x | "
+                     f"<= 1.25x, 0 misses over 60 s | {f(t.get('met'))} |")
         t = T.get("scaling_p99_16_over_1", {})
         o.append(f"| p99 at 16 loops / 1 loop (100 Hz) | {f(t.get('p99_16_loops_us'))} us / {f(t.get('p99_1_loop_us'))} us "
                  f"(1 loop per-role {f(t.get('p99_1_loop_per_role_us'))} us) | {f(t.get('ratio'), '.2f')}x (same layout {f(t.get('ratio_same_layout'), '.2f')}x) | < 2x | {f(t.get('met'))} |")
         t = T.get("scaling_64_loops", {})
         o.append(f"| 64 loops run | lockstep {f(t.get('lockstep_ran'))}, real time {f(t.get('realtime_ran')) if t.get('realtime_ran') is not None else 'not run'} | | runs | {f(t.get('met'))} |")
         t = T.get("rss_per_process", {})
-        o.append(f"| RSS per process | max {f(t.get('max_peak_rss_mb'))} MB ({t.get('role')}, {t.get('run')}); raw stage {f(t.get('raw_max_peak_rss_mb'))} MB | | < 30 MB | {f(t.get('met'))} |")
+        o.append(f"| RSS per process | max {f(t.get('max_peak_rss_mb'))} MB ({t.get('role')}, {t.get('run')}); largest private (RssAnon) "
+                 f"of any process {f(t.get('max_peak_private_mb'))} MB, the rest is shared memory segments and libraries; raw stage {f(t.get('raw_max_peak_rss_mb'))} MB | | < 30 MB | {f(t.get('met'))} |")
         o.append("")
     pr = R.get("results", {}).get("probes") or {}
     if pr:
