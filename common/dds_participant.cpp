@@ -41,6 +41,7 @@ void set_reception(const eprosima::fastrtps::rtps::Time_t& t) {
   t_reception_ns = (t.seconds() > 0 && age >= 0 && age < 10000000000LL) ? now_mono - age : now_mono;
 }
 void clear_reception() { t_reception_ns = 0; }
+void set_reception_ns(std::int64_t ns) { t_reception_ns = ns; }
 }  // namespace detail
 
 namespace {
@@ -106,7 +107,9 @@ void discovery_server_transport(fdds::DomainParticipantQos& q, const DdsConfig& 
 
 }  // namespace
 
-Participant::Participant(const Scenario& scenario, int domain, const std::string& name) : scenario_(scenario) {
+Participant::Participant(const Scenario& scenario, int domain, const std::string& name, int loops_served,
+                         bool publishes_samples)
+    : scenario_(scenario) {
   if (domain < 0 || domain > 232) throw Error("DDS domain must be 0..232, got " + std::to_string(domain));
   auto* factory = fdds::DomainParticipantFactory::get_instance();
   fdds::DomainParticipantQos q = factory->get_default_participant_qos();
@@ -128,6 +131,14 @@ Participant::Participant(const Scenario& scenario, int domain, const std::string
       eprosima::fastrtps::Duration_t(c.liveliness_lease / 2);
   participant_ = factory->create_participant(static_cast<fdds::DomainId_t>(domain), q);
   if (!participant_) throw Error("cannot create DDS participant '" + name + "' on domain " + std::to_string(domain));
+  // auto: a lockstep process serving several loops (per-role layout) publishes from a worker;
+  // from the listener threads such processes stalled until max_blocking_time and failed the run
+  // ("DDS write failed", 16 loops per-role, 3 runs of 3), with the worker they did not (3 of 3).
+  // One loop per process keeps the listener: 26 % more steps/s than through a worker. The
+  // recorder publishes no samples (nothing to block on) and keeps its listeners.
+  if (c.dispatch == "worker" ||
+      (c.dispatch == "auto" && scenario.clock.mode == ClockMode::Lockstep && loops_served > 1 && publishes_samples))
+    dispatcher_ = std::make_unique<Dispatcher>();
   publisher_ = participant_->create_publisher(fdds::PUBLISHER_QOS_DEFAULT);
   subscriber_ = participant_->create_subscriber(fdds::SUBSCRIBER_QOS_DEFAULT);
   if (!publisher_ || !subscriber_) throw Error("cannot create DDS publisher/subscriber for '" + name + "'");
@@ -137,6 +148,48 @@ Participant::~Participant() {
   if (!participant_) return;
   participant_->delete_contained_entities();
   fdds::DomainParticipantFactory::get_instance()->delete_participant(participant_);
+}
+
+Dispatcher::Dispatcher() : thread_([this] { run(); }) {}
+
+Dispatcher::~Dispatcher() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stop_ = true;
+  }
+  cv_.notify_one();
+  thread_.join();
+}
+
+void Dispatcher::post(const void* owner, std::function<void()> job) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    jobs_.emplace_back(owner, std::move(job));
+  }
+  cv_.notify_one();
+}
+
+void Dispatcher::forget(const void* owner) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    jobs_.erase(std::remove_if(jobs_.begin(), jobs_.end(), [&](const auto& j) { return j.first == owner; }), jobs_.end());
+  }
+  std::lock_guard<std::mutex> wait_running(exec_mutex_);
+}
+
+void Dispatcher::run() {
+  std::unique_lock<std::mutex> lock(mutex_);
+  while (true) {
+    cv_.wait(lock, [&] { return stop_ || !jobs_.empty(); });
+    if (stop_) return;
+    std::unique_lock<std::mutex> exec(exec_mutex_);
+    auto job = std::move(jobs_.front().second);
+    jobs_.pop_front();
+    lock.unlock();
+    job();
+    exec.unlock();
+    lock.lock();
+  }
 }
 
 void Participant::poll_readers() {
@@ -189,6 +242,11 @@ fdds::DataWriterQos Participant::writer_qos(TopicClass cls) const {
   common_qos(q, cls, scenario_);
   q.reliability().max_blocking_time = eprosima::fastrtps::Duration_t(scenario_.clock.step_timeout);
   q.publish_mode().kind = fdds::SYNCHRONOUS_PUBLISH_MODE;
+  // Lockstep keeps every sample until each reader acknowledged it, and readers acknowledge
+  // when the writer asks (heartbeat): ask often enough that the 256-sample history never fills
+  // (the default 3 s is 3600 steps at this rate; small samples carry no piggybacked heartbeat).
+  if (cls == TopicClass::Sample && scenario_.clock.mode == ClockMode::Lockstep)
+    q.reliable_writer_qos().times.heartbeatPeriod = eprosima::fastrtps::Duration_t(0.02);
   q.data_sharing().automatic();
   if (!scenario_.dds.data_sharing || cls == TopicClass::Status) q.data_sharing().off();
   // Preallocated payloads: no allocation per sample for bounded types.

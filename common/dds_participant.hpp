@@ -5,6 +5,9 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
+#include <deque>
+#include <thread>
 #include <functional>
 #include <memory>
 #include <mutex>
@@ -52,6 +55,7 @@ std::int64_t monotonic_ns();
 std::int64_t reception_ns();
 namespace detail {
 void set_reception(const eprosima::fastrtps::rtps::Time_t& t);
+void set_reception_ns(std::int64_t ns);
 void clear_reception();
 }  // namespace detail
 
@@ -82,6 +86,27 @@ class Reader;
 template <typename T>
 class Writer;
 
+// The process's sample worker (dds.dispatch: worker): readers hand their samples to one thread
+// that runs the callbacks in arrival order, so the middleware's receive threads never block in a
+// node's write.
+class Dispatcher {
+ public:
+  Dispatcher();
+  ~Dispatcher();
+  void post(const void* owner, std::function<void()> job);
+  // Drops the jobs of `owner` not yet run and waits for the one running (reader destruction).
+  void forget(const void* owner);
+
+ private:
+  void run();
+  std::mutex mutex_;
+  std::mutex exec_mutex_;
+  std::condition_variable cv_;
+  std::deque<std::pair<const void*, std::function<void()>>> jobs_;
+  bool stop_{false};
+  std::thread thread_;
+};
+
 // What the participant can poll without knowing the sample type.
 class Pollable {
  public:
@@ -93,7 +118,9 @@ class Pollable {
 class Participant {
  public:
   // domain: the run's domain id; name shows up in discovery (e.g. "ncs-sensor/loop0").
-  Participant(const Scenario& scenario, int domain, const std::string& name);
+  // loops_served: how many loops the process serves (dds.dispatch: auto decides on it).
+  Participant(const Scenario& scenario, int domain, const std::string& name, int loops_served = 1,
+              bool publishes_samples = true);
   ~Participant();
   Participant(const Participant&) = delete;
   Participant& operator=(const Participant&) = delete;
@@ -110,6 +137,8 @@ class Participant {
   fdds::DomainParticipant* raw() { return participant_; }
   // Takes samples waiting in any reader of this participant (see Reader::poll).
   void poll_readers();
+  // Non-null when samples are handed to a worker thread (dds.dispatch).
+  Dispatcher* dispatcher() { return dispatcher_.get(); }
 
  private:
   fdds::Topic* topic(const std::string& name, const std::string& type_name);
@@ -124,6 +153,7 @@ class Participant {
   std::vector<fdds::Topic*> topics_;
   std::mutex readers_mutex_;
   std::vector<Pollable*> readers_;
+  std::unique_ptr<Dispatcher> dispatcher_;
   void forget(Pollable* r);
 
   template <typename T>
@@ -198,6 +228,7 @@ class Reader : public fdds::DataReaderListener, public Pollable {
   Reader(Participant& p, std::function<void(const T&)> cb) : p_(p), cb_(std::move(cb)) {}
   ~Reader() override {
     p_.forget(this);
+    if (auto* d = p_.dispatcher()) d->forget(this);
     if (r_) {
       r_->set_listener(nullptr);
       std::lock_guard<std::mutex> lock(p_.mutex_);
@@ -211,6 +242,14 @@ class Reader : public fdds::DataReaderListener, public Pollable {
       if (!info.valid_data) continue;
       status.samples++;
       detail::set_reception(info.reception_timestamp);
+      if (auto* d = p_.dispatcher()) {
+        d->post(this, [this, s = sample_, at = reception_ns()] {
+          detail::set_reception_ns(at);
+          cb_(s);
+          detail::clear_reception();
+        });
+        continue;
+      }
       cb_(sample_);
     }
     detail::clear_reception();

@@ -160,7 +160,8 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
 
   try {
     ctx.participant = std::make_unique<dds::Participant>(
-        ctx.scenario, ctx.domain, "ncs-" + ctx.role + "/" + (ctx.loops.size() == 1 ? ctx.loops[0] : std::string("*")));
+        ctx.scenario, ctx.domain, "ncs-" + ctx.role + "/" + (ctx.loops.size() == 1 ? ctx.loops[0] : std::string("*")),
+        static_cast<int>(ctx.loops.size()), ctx.role != "recorder");
     std::vector<std::unique_ptr<Node>> nodes;
     std::vector<std::unique_ptr<HeartbeatLink>> beats;
     for (const auto& name : ctx.loops) {

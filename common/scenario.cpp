@@ -492,6 +492,7 @@ Scenario load_scenario(const std::string& path, const std::vector<std::string>& 
     c.liveliness_lease = d.get<double>("liveliness_lease", c.liveliness_lease);
     c.deadline_factor = d.get<double>("deadline_factor", c.deadline_factor);
     c.layout = d.get<std::string>("layout", c.layout);
+    c.dispatch = d.get<std::string>("dispatch", c.dispatch);
     d.finish();
     if (c.domain < -1 || c.domain > 232) d.fail_key("domain", "expected 0..232 (or -1: chosen by the launcher)");
     if (c.participant_range < 2 || c.participant_range > 512) d.fail_key("participant_range", "expected 2..512");
@@ -501,6 +502,8 @@ Scenario load_scenario(const std::string& path, const std::vector<std::string>& 
     if (!(c.liveliness_lease > 0)) d.fail_key("liveliness_lease", "expected > 0 s");
     if (!(c.deadline_factor >= 1)) d.fail_key("deadline_factor", "expected >= 1");
     if (c.layout != "per-loop" && c.layout != "per-role") d.fail_key("layout", "expected per-loop or per-role");
+    if (c.dispatch != "auto" && c.dispatch != "listener" && c.dispatch != "worker")
+      d.fail_key("dispatch", "expected auto, listener or worker, got '" + c.dispatch + "'");
   }
   {
     Reader k = r.sub("clock");
@@ -630,6 +633,7 @@ std::string to_yaml(const Scenario& s) {
   d["liveliness_lease"] = s.dds.liveliness_lease;
   d["deadline_factor"] = s.dds.deadline_factor;
   d["layout"] = s.dds.layout;
+  d["dispatch"] = s.dds.dispatch;
   root["dds"] = d;
   YAML::Node c;
   c["mode"] = to_string(s.clock.mode);

@@ -40,6 +40,10 @@ struct DdsConfig {
   bool reliable_control{false};          // realtime: control path readers RELIABLE (false: BEST_EFFORT; the recorder is always reliable)
   double liveliness_lease{2.0};          // [s] automatic liveliness lease of every writer
   double deadline_factor{3.0};           // realtime: reader deadline = factor * period
+  // How samples reach the nodes: "listener" (on the middleware's receive threads), "worker" (one
+  // thread of the process runs every callback), "auto" (worker for a lockstep process serving
+  // several loops, listener otherwise; see common/dds_participant.cpp).
+  std::string dispatch{"auto"};
   std::string layout{"per-loop"};        // "per-loop": one process per role per loop; "per-role": one process per role serving all loops
 };
 

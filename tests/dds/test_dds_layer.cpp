@@ -12,6 +12,7 @@
 
 namespace fdds = eprosima::fastdds::dds;
 using ncs::dds::Participant;
+using ncs::dds::ReaderRole;
 using ncs::dds::TopicClass;
 
 namespace {
@@ -57,6 +58,13 @@ TEST(DdsLayer, QosClassesFollowTheClockMode) {
   EXPECT_EQ(pl.writer_qos(TopicClass::Status).durability().kind, fdds::TRANSIENT_LOCAL_DURABILITY_QOS);
   EXPECT_EQ(pl.writer_qos(TopicClass::Status).history().depth, 1);
   EXPECT_LT(pl.writer_qos(TopicClass::Sample).liveliness().lease_duration, eprosima::fastrtps::Duration_t(10));
+  // Real time: the control path reads the latest value best-effort, the recorder everything.
+  EXPECT_EQ(pr.reader_qos(TopicClass::Sample).history().depth, 1);
+  EXPECT_EQ(pr.reader_qos(TopicClass::Sample).reliability().kind, fdds::BEST_EFFORT_RELIABILITY_QOS);
+  EXPECT_EQ(pr.reader_qos(TopicClass::Sample, ReaderRole::Record).history().depth, 64);
+  EXPECT_EQ(pr.reader_qos(TopicClass::Sample, ReaderRole::Record).reliability().kind, fdds::RELIABLE_RELIABILITY_QOS);
+  EXPECT_EQ(pl.reader_qos(TopicClass::Sample).history().kind, fdds::KEEP_ALL_HISTORY_QOS);
+  EXPECT_EQ(pl.reader_qos(TopicClass::Sample).reliability().kind, fdds::RELIABLE_RELIABILITY_QOS);
 }
 
 TEST(DdsLayer, TypedRoundTripCarriesTheHeader) {

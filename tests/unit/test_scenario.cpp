@@ -92,6 +92,10 @@ TEST(Scenario, ErrorsNameFileLinePathAndExpectation) {
   EXPECT_THAT(e5, HasSubstr("x1 + x3"));
   EXPECT_THAT(e5, HasSubstr("position"));
 
+  const auto e6 = error_of(write("depth.yaml", with("period: 0.01", "period: 0.01, realtime_priority: 120")));
+  EXPECT_THAT(e6, HasSubstr("clock.realtime_priority"));
+  EXPECT_THAT(e6, HasSubstr("1..99"));
+
   EXPECT_THAT(error_of("/nonexistent/s.yaml"), HasSubstr("/nonexistent/s.yaml: cannot open"));
   EXPECT_THAT(error_of(write("syntax.yaml", "name: [unclosed\n")), HasSubstr("YAML syntax error"));
 }
