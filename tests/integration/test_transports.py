@@ -49,6 +49,20 @@ def reference(tmp, sets):
     return out
 
 
+def live_discovery_servers():
+    """PIDs of running (not zombie) fast-discovery-server processes."""
+    out = set()
+    for pid in os.listdir("/proc"):
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                st = f.read()
+        except OSError:
+            continue
+        if "(fast-discovery" in st and st[st.rindex(")") + 2] != "Z":
+            out.add(int(pid))
+    return out
+
+
 @unittest.skipUnless(IN_NETNS, "udp/discovery-server only inside a private network namespace (tools/ncs test as root)")
 class Transports(unittest.TestCase):
     SETS = ["clock.duration=2"]
@@ -70,12 +84,16 @@ class Transports(unittest.TestCase):
         self.check_transport("udp")
 
     def test_discovery_server(self):
+        before = live_discovery_servers()
         self.check_transport("discovery-server")
+        self.assertEqual(live_discovery_servers() - before, set(), "the run's discovery server outlived the run")
 
     def test_two_hosts_over_veth(self):
         """Plant and recorder on host A, sensor, channels, controller and actuator on host B."""
         with tempfile.TemporaryDirectory() as tmp:
-            sets = self.SETS + ["dds.transport=udp", "dds.shared_memory=false", "dds.data_sharing=false"]
+            # 4 s = 400 lockstep steps: more than the 256-sample history, which once filled
+            # without data-sharing before the first acknowledgment ("DDS write failed").
+            sets = ["clock.duration=4", "dds.transport=udp", "dds.shared_memory=false", "dds.data_sharing=false"]
             resolved = os.path.join(tmp, "resolved.yaml")
             subprocess.run([os.path.join(BIN, "ncs-check"), SCENARIO, "--resolved", resolved] +
                            [x for s in sets for x in ("--set", s)], check=True, stdout=subprocess.DEVNULL)
@@ -115,7 +133,7 @@ class Transports(unittest.TestCase):
                 for p in procs[1:-1]:
                     self.assertEqual(p.wait(20), 0)
                 self.assertEqual(recorder.wait(30), 0)
-                self.assertLess(max_difference(out, reference(tmp, self.SETS)), 1e-9)
+                self.assertLess(max_difference(out, reference(tmp, ["clock.duration=4"])), 1e-9)
             finally:
                 for p in procs:
                     if p.poll() is None:
