@@ -26,6 +26,7 @@ int main(int argc, char** argv) {
     }
     std::cout << "{\"name\": \"" << s.name << "\", \"mode\": \"" << ncs::to_string(s.clock.mode)
               << "\", \"period\": " << s.clock.period << ", \"duration\": " << s.clock.duration
+              << ", \"state_rate_factor\": " << s.clock.state_rate_factor
               << ", \"domain\": " << s.dds.domain << ", \"transport\": \"" << ncs::to_string(s.dds.transport)
               << "\", \"discovery_server\": \"" << s.dds.discovery_server << "\", \"layout\": \"" << s.dds.layout << "\", \"recording\": " << (s.recording.enabled ? "true" : "false")
               << ", \"variants\": [";
