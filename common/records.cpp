@@ -68,6 +68,8 @@ void write_signal(const std::filesystem::path& p, const std::vector<SignalRecord
   }
 }
 
+}  // namespace
+
 double percentile(std::vector<double> v, double p) {
   if (v.empty()) return std::nan("");
   std::sort(v.begin(), v.end());
@@ -76,6 +78,8 @@ double percentile(std::vector<double> v, double p) {
   const auto hi = std::min(lo + 1, v.size() - 1);
   return v[lo] + (v[hi] - v[lo]) * (idx - static_cast<double>(lo));
 }
+
+namespace {
 
 constexpr double kBoundTolerance = 1e-3;
 

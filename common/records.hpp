@@ -83,6 +83,9 @@ void write_csv(const RunRecord& run, const std::string& dir);
 // constants from recording.L_psi/L_phi or estimated on the box |x_i - x_s,i| <= lipschitz_region.
 Theorem1Result theorem1_for_loop(const Scenario& s, const LoopConfig& loop);
 
+// p-th percentile (0..100) by linear interpolation between closest ranks; NaN when empty.
+double percentile(std::vector<double> v, double p);
+
 // Per loop: final error, max ||z|| after the transient against the Theorem 1 bound, overshoot,
 // channel cost, deadline misses, timeouts, sensor-to-actuator latency percentiles. JSON text.
 std::string summary_json(const Scenario& s, const RunRecord& run);

@@ -23,41 +23,18 @@
 #include "controller/backstepping.hpp"
 #include "plant/plant_model.hpp"
 #include "sensor/sensor_model.hpp"
+#include "tools/bench/bench_stats.hpp"
 
 namespace {
 
 using ncs::dds::monotonic_ns;
 
-double percentile(std::vector<double> v, double p) {
-  if (v.empty()) return std::nan("");
-  std::sort(v.begin(), v.end());
-  const double idx = p / 100.0 * static_cast<double>(v.size() - 1);
-  const auto lo = static_cast<std::size_t>(std::floor(idx));
-  const auto hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (v[hi] - v[lo]) * (idx - static_cast<double>(lo));
-}
-
-std::string num(double d) {
-  if (std::isnan(d) || std::isinf(d)) return "null";
-  char b[40];
-  std::snprintf(b, sizeof b, "%.6g", d);
-  return b;
-}
-
+// Nanosecond timings as microsecond statistics.
 std::string stats_json(const std::vector<double>& ns) {
   std::vector<double> us;
   us.reserve(ns.size());
-  double mean = 0;
-  for (double x : ns) {
-    us.push_back(x * 1e-3);
-    mean += x * 1e-3;
-  }
-  mean = us.empty() ? std::nan("") : mean / static_cast<double>(us.size());
-  std::ostringstream o;
-  o << "{\"count\": " << us.size() << ", \"mean\": " << num(mean) << ", \"p50\": " << num(percentile(us, 50))
-    << ", \"p99\": " << num(percentile(us, 99)) << ", \"max\": " << num(us.empty() ? std::nan("") : *std::max_element(us.begin(), us.end()))
-    << "}";
-  return o.str();
+  for (double x : ns) us.push_back(x * 1e-3);
+  return ncs::bench::stats_json(us);
 }
 
 }  // namespace

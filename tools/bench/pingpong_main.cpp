@@ -49,6 +49,7 @@
 
 #include "common/dds_participant.hpp"
 #include "common/scenario.hpp"
+#include "tools/bench/bench_stats.hpp"
 
 namespace {
 
@@ -84,35 +85,9 @@ struct Options {
 };
 
 // ------------------------------------------------------------------ stats
-double percentile(std::vector<double> v, double p) {  // as common/records.cpp (linear interpolation)
-  if (v.empty()) return std::nan("");
-  std::sort(v.begin(), v.end());
-  const double idx = p / 100.0 * static_cast<double>(v.size() - 1);
-  const auto lo = static_cast<std::size_t>(std::floor(idx));
-  const auto hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (v[hi] - v[lo]) * (idx - static_cast<double>(lo));
-}
-
-std::string num(double d) {
-  if (std::isnan(d) || std::isinf(d)) return "null";
-  char b[40];
-  std::snprintf(b, sizeof b, "%.6g", d);
-  return b;
-}
-
-// {"count", "mean", "p50", "p90", "p99", "p999", "max", "min"} of values in microseconds.
-std::string stats_json(const std::vector<double>& us) {
-  double mean = 0;
-  for (double x : us) mean += x;
-  mean = us.empty() ? std::nan("") : mean / static_cast<double>(us.size());
-  std::ostringstream o;
-  o << "{\"count\": " << us.size() << ", \"mean\": " << num(mean) << ", \"p50\": " << num(percentile(us, 50))
-    << ", \"p90\": " << num(percentile(us, 90)) << ", \"p99\": " << num(percentile(us, 99))
-    << ", \"p999\": " << num(percentile(us, 99.9))
-    << ", \"max\": " << num(us.empty() ? std::nan("") : *std::max_element(us.begin(), us.end()))
-    << ", \"min\": " << num(us.empty() ? std::nan("") : *std::min_element(us.begin(), us.end())) << "}";
-  return o.str();
-}
+using ncs::bench::num;
+using ncs::bench::stats_json;
+using ncs::percentile;
 
 std::vector<double> to_us(const std::vector<std::int64_t>& ns, double divide = 1.0) {
   std::vector<double> out;
