@@ -76,30 +76,6 @@ def log(msg):
     print(f"run_bench: [{time.time() - T_START:6.1f} s] {msg}", file=sys.stderr, flush=True)
 
 
-def live_shm_files():
-    """Names of /dev/shm files some live process maps or holds open (as tools/ncs clean-shm decides)."""
-    names = set()
-    for pid in os.listdir("/proc"):
-        if not pid.isdigit():
-            continue
-        try:
-            with open(f"/proc/{pid}/maps") as f:
-                for line in f:
-                    i = line.find("/dev/shm/")
-                    if i >= 0:
-                        names.add(line[i + 9:].strip().replace(" (deleted)", ""))
-        except OSError:
-            pass
-        try:
-            for fd in os.listdir(f"/proc/{pid}/fd"):
-                t = os.readlink(f"/proc/{pid}/fd/{fd}")
-                if t.startswith("/dev/shm/"):
-                    names.add(t[9:].replace(" (deleted)", ""))
-        except OSError:
-            pass
-    return names
-
-
 # ---------------------------------------------------------------- network namespace
 def ensure_netns(argv):
     """Re-executes this script inside `unshare -n` (root) with lo up and multicast on."""
@@ -829,7 +805,7 @@ def cleanup_shm(b, before):
         now = set(os.listdir("/dev/shm"))
     except OSError:
         return
-    used = live_shm_files()
+    used = b.ncs.used_shm_files()
     for name in sorted(now - before):
         d = port_domain(name)
         if d is None or d not in b.domains or name in used:
@@ -1133,7 +1109,7 @@ def main():
         R["loadavg_end"] = os.getloadavg()
         left = leftover_processes(b.bin, t0)
         shm_after = set(os.listdir("/dev/shm")) if os.path.isdir("/dev/shm") else set()
-        used = live_shm_files()
+        used = b.ncs.used_shm_files()
         new = sorted(x for x in shm_after - shm_before if x.startswith(("fast_datasharing", "fastrtps_", "sem.fastrtps_")))
         R["leftover_shm_files"] = [x for x in new if x not in used and port_domain(x) in b.domains | {None}]
         R["shm_files_of_other_runs"] = len(new) - len(R["leftover_shm_files"])
