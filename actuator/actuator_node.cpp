@@ -4,6 +4,7 @@
 
 #include "actuator/actuator_model.hpp"
 #include "common/dds_loop.hpp"
+#include "common/sample_check.hpp"
 
 namespace ncs {
 namespace {
@@ -12,7 +13,8 @@ namespace {
 // time, when no command arrives within the timeout it applies the safe input and counts it.
 class ActuatorNode : public Node {
  public:
-  ActuatorNode(ProcessContext& ctx, const LoopConfig& loop) : ctx_(ctx), loop_(loop), model_(loop.actuator) {
+  ActuatorNode(ProcessContext& ctx, const LoopConfig& loop)
+      : ctx_(ctx), loop_(loop), model_(loop.actuator), check_(sample_rules(ctx.scenario, loop, "command_q")) {
     auto& p = *ctx.participant;
     out_ = p.writer<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample);
     in_ = p.reader<msg::QuantizedSignal>(dds::topic_name(loop.name, "command_q"), dds::TopicClass::Sample,
@@ -47,9 +49,20 @@ class ActuatorNode : public Node {
   std::uint64_t last_k() const override { return last_k_; }
   std::uint64_t timeouts() const override { return timeouts_; }
   std::uint64_t deadline_misses() const override { return in_->status.deadline_misses; }
+  std::string detail() const override { return rejection_detail({&check_}); }
+  void finish() override { check_.report_pending(); }
 
  private:
   void on_command(const msg::QuantizedSignal& q) {
+    // Checked before anything else: a rejected command neither feeds the watchdog nor the plant.
+    if (!check_.begin(q.header().loop().c_str(), q.header().k())
+             .finite(q.header().t(), "t")
+             .finite_seq(q.value(), "value")
+             .length(q.value().size(), 1, "value")
+             .length(q.sign().size(), q.value().size(), "sign")
+             .length(q.level().size(), q.value().size(), "level")
+             .accept())
+      return;
     try {
       std::lock_guard<std::mutex> lock(mutex_);
       last_cmd_ns_ = dds::monotonic_ns();
@@ -75,6 +88,7 @@ class ActuatorNode : public Node {
   ProcessContext& ctx_;
   const LoopConfig& loop_;
   ActuatorModel model_;
+  SampleCheck check_;  // the command_q reader's callback only
   std::unique_ptr<dds::Writer<msg::AppliedInput>> out_;
   std::unique_ptr<dds::Reader<msg::QuantizedSignal>> in_;
   mutable std::mutex mutex_;

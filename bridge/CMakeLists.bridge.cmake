@@ -16,6 +16,12 @@ target_compile_options(ncs-kobuki-sim PRIVATE ${NCS_WARNINGS})
 target_link_libraries(ncs-kobuki-sim PRIVATE ncs_kobuki)
 install(TARGETS ncs-kobuki-sim RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
+# The safety holder of the device: stops the base whatever happens to ncs-bridge.
+add_executable(ncs-bridge-guard ${CMAKE_CURRENT_SOURCE_DIR}/guard_main.cpp)
+target_compile_options(ncs-bridge-guard PRIVATE ${NCS_WARNINGS})
+target_link_libraries(ncs-bridge-guard PRIVATE ncs_kobuki)
+install(TARGETS ncs-bridge-guard RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+
 # The DDS bridge process (written by the lead).
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp)
   ncs_process(bridge SOURCES main.cpp bridge_node.cpp LIBS ncs_kobuki)

@@ -1,5 +1,6 @@
 #include "bridge/bridge_node.hpp"
 
+#include <sys/socket.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -7,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <set>
 #include <stdexcept>
 #include <thread>
@@ -46,11 +48,24 @@ std::string hazard_text(std::uint8_t bumper, std::uint8_t wheel_drop, std::uint8
   return s;
 }
 
+// Reads an inherited descriptor number from the environment (set by ncs-bridge-guard), -1 if none.
+int env_fd(const char* name) {
+  const char* v = std::getenv(name);
+  if (!v || !*v) return -1;
+  char* end = nullptr;
+  const long fd = std::strtol(v, &end, 10);
+  return (end && *end == '\0' && fd >= 0 && fd < 65536) ? static_cast<int>(fd) : -1;
+}
+
 // The QBot 2e in the loop (see bridge_node.hpp). Threads:
-//  - DDS listener threads: on_input / on_heartbeat only store values under mutex_ (never touch the port);
-//  - the main thread (tick): integrates the virtual velocity dynamics, publishes the state;
+//  - DDS listener threads: on_input / on_heartbeat store values under mutex_ (never touch the port);
+//  - the main thread (tick): integrates the virtual velocity dynamics and publishes the state
+//    under mutex_;
 //  - the serial thread (serial_loop): the only user of base_ once the node is built: reads feedback,
-//    updates odometry, runs the watchdog and the limits, sends one BaseControl per feedback packet.
+//    updates odometry, runs the watchdog and the limits, sends one BaseControl per feedback packet,
+//    and beats to ncs-bridge-guard. It never takes mutex_: the newest target velocity, the time of
+//    the last fresh input and the run state reach it through atomics, the odometry goes back
+//    through a sequence lock, so no publish on the DDS side can delay a command or a stop.
 class BridgeNode : public Node {
  public:
   BridgeNode(ProcessContext& ctx, const LoopConfig& loop)
@@ -66,20 +81,21 @@ class BridgeNode : public Node {
       throw std::invalid_argument("bridge.device: expected a serial device path, got '" + cfg_.device +
                                   "' ('sim' is replaced by the launcher with the simulator's pty link)");
     const auto timeout = std::chrono::milliseconds(static_cast<long long>(std::llround(cfg_.connect_timeout * 1e3)));
+    guard_fd_ = env_fd("NCS_GUARD_FD");
+    const int device_fd = env_fd("NCS_BRIDGE_FD");
     try {
-      base_.open(cfg_.device, timeout);
+      base_.open(cfg_.device, timeout, device_fd);
     } catch (const kb::KobukiError& e) {
       throw std::runtime_error("bridge.device '" + cfg_.device + "': the base did not answer within bridge.connect_timeout = " +
                                fmt_double(cfg_.connect_timeout, 2) + " s (" + e.what() + ")");
     } catch (const kb::SerialError& e) {
+      if (e.kind() == kb::SerialError::Kind::Busy)
+        throw std::runtime_error("bridge.device '" + cfg_.device + "': refused: " + e.what());
       throw std::runtime_error("bridge.device '" + cfg_.device + "': cannot open the serial line (" + e.what() + ")");
     }
     if (!base_.stop())  // a known state: stopped
       throw std::runtime_error("bridge.device '" + cfg_.device + "': cannot send the initial stop command");
-    {
-      const auto& o = base_.odometry();
-      raw_pose_ = Eigen::Vector3d(o.x(), o.y(), o.heading());
-    }
+    store_pose();
     spdlog::info("loop {}: base on {} answered (battery {} V); watchdog {} s, max speed {} m/s, max accel {} m/s^2, "
                  "position from {}",
                  loop_.name, cfg_.device, base_.latest() ? fmt_double(base_.latest()->battery_volts(), 1) : "?",
@@ -115,8 +131,8 @@ class BridgeNode : public Node {
     std::lock_guard<std::mutex> lock(mutex_);
     t0_ns_ = dds::monotonic_ns();
     last_fresh_ns_ = t0_ns_;  // the watchdog runs from the start
-    pose0_ = raw_pose_;
-    started_ = true;
+    pose0_ = load_pose();
+    started_ = true;  // release: pose0_ is visible to the serial thread from here
     publish_state(0);
     spdlog::info("loop {}: started (x from odometry, relative to the pose at start ({:.4f} m, {:.4f} m, {:.4f} rad))",
                  loop_.name, pose0_(0), pose0_(1), pose0_(2));
@@ -131,6 +147,7 @@ class BridgeNode : public Node {
     try {
       // The virtual velocity dynamics (65) on the wall clock, latest input held (zero-order hold).
       while (plant_.t() + h <= elapsed + 1e-12) plant_.advance(u_, h);
+      target_v_ = plant_.x()(1);  // handed to the serial thread without a lock
     } catch (const std::exception& e) {
       fail_and_halt(std::string("bridge: virtual plant: ") + e.what());
       return;
@@ -151,10 +168,7 @@ class BridgeNode : public Node {
     return now + static_cast<std::int64_t>(ctx_.scenario.clock.realtime_step * 1e9);
   }
 
-  bool done() const override {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return done_;
-  }
+  bool done() const override { return done_; }
 
   void finish() override {
     finished_ = true;
@@ -164,7 +178,7 @@ class BridgeNode : public Node {
     {
       std::lock_guard<std::mutex> lock(mutex_);
       const double virt = plant_.x()(0);
-      const double odo = started_ ? position_locked() : x_offset_;
+      const double odo = started_ ? position(load_pose()) : x_offset_;
       spdlog::info("loop {}: finished: x odometry {:.4f} m, x virtual {:.4f} m, v virtual {:.4f} m/s; {} fresh inputs, "
                    "{} watchdog trips, {} speed-limited and {} accel-limited commands; final stop {}",
                    loop_.name, odo, virt, plant_.x()(1), fresh_inputs_, trips_.load(), speed_limited_.load(),
@@ -227,23 +241,54 @@ class BridgeNode : public Node {
     }
   }
 
-  // x_1 = x0 + displacement since start projected on the heading at start. Caller holds mutex_.
-  double position_locked() const {
-    const double dx = raw_pose_(0) - pose0_(0), dy = raw_pose_(1) - pose0_(1);
+  // Odometry pose (frame of open()) from the serial thread to the others: a sequence lock (the
+  // writer never waits; a reader retries while a write is in progress).
+  void store_pose() {
+    const auto& o = base_.odometry();
+    pose_seq_.fetch_add(1, std::memory_order_acq_rel);  // odd: writing
+    pose_x_.store(o.x(), std::memory_order_relaxed);
+    pose_y_.store(o.y(), std::memory_order_relaxed);
+    pose_h_.store(o.heading(), std::memory_order_relaxed);
+    pose_seq_.fetch_add(1, std::memory_order_release);  // even: consistent
+  }
+  Eigen::Vector3d load_pose() const {
+    for (;;) {
+      const std::uint32_t a = pose_seq_.load(std::memory_order_acquire);
+      const Eigen::Vector3d p(pose_x_.load(std::memory_order_relaxed), pose_y_.load(std::memory_order_relaxed),
+                              pose_h_.load(std::memory_order_relaxed));
+      std::atomic_thread_fence(std::memory_order_acquire);
+      if ((a & 1U) == 0 && pose_seq_.load(std::memory_order_relaxed) == a) return p;
+      std::this_thread::yield();
+    }
+  }
+
+  // x_1 = x0 + displacement since start projected on the heading at start (pose0_ is set before started_).
+  double position(const Eigen::Vector3d& raw) const {
+    const double dx = raw(0) - pose0_(0), dy = raw(1) - pose0_(1);
     return x_offset_ + dx * std::cos(pose0_(2)) + dy * std::sin(pose0_(2));
   }
-  Eigen::Vector3d pose_locked() const {
-    const double dx = raw_pose_(0) - pose0_(0), dy = raw_pose_(1) - pose0_(1);
+  Eigen::Vector3d relative_pose(const Eigen::Vector3d& raw) const {
+    const double dx = raw(0) - pose0_(0), dy = raw(1) - pose0_(1);
     const double c = std::cos(pose0_(2)), s = std::sin(pose0_(2));
-    return Eigen::Vector3d(x_offset_ + c * dx + s * dy, -s * dx + c * dy,
-                           std::remainder(raw_pose_(2) - pose0_(2), 2.0 * kPi));
+    return Eigen::Vector3d(x_offset_ + c * dx + s * dy, -s * dx + c * dy, std::remainder(raw(2) - pose0_(2), 2.0 * kPi));
+  }
+
+  // One byte to ncs-bridge-guard every 20 ms from the serial thread: the guard takes a silence
+  // as a hung bridge (kills it and stops the base itself). False when the guard is gone.
+  bool beat_guard(std::int64_t now) {
+    if (guard_fd_ < 0 || now - last_guard_beat_ns_ < 20000000LL) return true;
+    last_guard_beat_ns_ = now;
+    const char b = 'a';
+    const ssize_t n = ::send(guard_fd_, &b, 1, MSG_NOSIGNAL | MSG_DONTWAIT);
+    if (n == 1 || errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) return true;
+    return false;
   }
 
   // Caller holds mutex_.
   void publish_state(std::uint64_t k) {
     k_ = k;
     dds::fill_header(state_.header(), loop_.name, k, plant_.t(), 0);
-    const Eigen::Vector3d pose = pose_locked();
+    const Eigen::Vector3d pose = relative_pose(load_pose());
     const double xs[2] = {pose(0), plant_.x()(1)};
     state_.x().assign(xs, xs + 2);
     state_.pose().assign(pose.data(), pose.data() + 3);
@@ -251,9 +296,9 @@ class BridgeNode : public Node {
     out_->publish(state_);
   }
 
-  // The watchdog, evaluated by the serial thread every few milliseconds (not only on feedback).
-  // Returns true while no fresh input arrived within bridge.watchdog. Caller holds mutex_.
-  bool stale_locked(std::int64_t now) {
+  // The watchdog, evaluated by the serial thread alone every few milliseconds (not only on
+  // feedback). Returns true while no fresh input arrived within bridge.watchdog.
+  bool stale(std::int64_t now) {
     if (!started_ || done_) return false;
     const std::int64_t age = now - last_fresh_ns_;
     if (age > watchdog_ns_) {
@@ -262,7 +307,7 @@ class BridgeNode : public Node {
         trips_++;
         spdlog::warn("loop {}: watchdog: no fresh input for {:.1f} ms (bridge.watchdog = {} s, last fresh input at "
                      "mono_ns={}): commanding zero speed",
-                     loop_.name, static_cast<double>(age) * 1e-6, cfg_.watchdog, last_fresh_ns_);
+                     loop_.name, static_cast<double>(age) * 1e-6, cfg_.watchdog, last_fresh_ns_.load());
       }
       return true;
     }
@@ -270,31 +315,28 @@ class BridgeNode : public Node {
       tripped_ = false;
       spdlog::info("loop {}: watchdog: fresh input again at mono_ns={}; commanding the virtual velocity again "
                    "(ramped at bridge.max_accel)",
-                   loop_.name, last_fresh_ns_);
+                   loop_.name, last_fresh_ns_.load());
     }
     return false;
   }
 
   // Watchdog check between feedback packets: true exactly when it has just tripped.
   bool watchdog_tripped_now(std::int64_t now) {
-    std::lock_guard<std::mutex> lock(mutex_);
     const bool was = tripped_;
-    return stale_locked(now) && !was;
+    return stale(now) && !was;
   }
 
-  // What to command after a feedback packet, decided under mutex_.
+  // What to command after a feedback packet (serial thread, lock-free).
   struct Target {
     bool zero = true;  // stop at once (no ramp): not started, done, watchdog
     double v = 0.0;
   };
   Target target(std::int64_t now) {
-    std::lock_guard<std::mutex> lock(mutex_);
-    const auto& o = base_.odometry();
-    raw_pose_ = Eigen::Vector3d(o.x(), o.y(), o.heading());
+    store_pose();
     Target t;
-    if (!started_ || done_ || stale_locked(now)) return t;
+    if (!started_ || done_ || stale(now)) return t;
     t.zero = false;
-    t.v = plant_.x()(1);
+    t.v = target_v_;
     return t;
   }
 
@@ -312,6 +354,12 @@ class BridgeNode : public Node {
         }
         const kb::PollResult r = base_.poll(milliseconds(5));
         const std::int64_t now = dds::monotonic_ns();
+        if (!beat_guard(now)) {
+          base_.stop();
+          fail_and_halt("ncs-bridge-guard (the process that stops the base if this one dies) is gone: "
+                        "commanding zero speed and stopping the run");
+          break;
+        }
         if (r.hangup) {
           fail_and_halt("serial line " + cfg_.device + " lost: " + r.error + " (" + counters_text(base_.counters()) + ")");
           break;
@@ -323,13 +371,8 @@ class BridgeNode : public Node {
         }
         if (r.hazard()) {
           const bool sent = base_.stop();
-          double x = 0;
-          {
-            std::lock_guard<std::mutex> lock(mutex_);
-            const auto& o = base_.odometry();
-            raw_pose_ = Eigen::Vector3d(o.x(), o.y(), o.heading());
-            x = started_ ? position_locked() : x_offset_;
-          }
+          store_pose();
+          const double x = started_ ? position(load_pose()) : x_offset_;
           fail_and_halt("safety stop: " + hazard_text(r.bumper, r.wheel_drop, r.cliff) + " at x = " + fmt_double(x) +
                         " m; " + (sent ? "the base was commanded zero speed" : "the stop command could NOT be sent"));
           break;
@@ -407,6 +450,12 @@ class BridgeNode : public Node {
       base_.stop();
       fail_and_halt(std::string("bridge: serial thread: ") + e.what());
     }
+    // The serial thread ends only after a stop; the guard need not take its silence for a hang.
+    base_.stop();
+    if (guard_fd_ >= 0) {
+      const char e = 'e';
+      (void)!::send(guard_fd_, &e, 1, MSG_NOSIGNAL | MSG_DONTWAIT);
+    }
   }
 
   // The process's last heartbeat carries no detail; this one, published after it (the node is destroyed
@@ -440,20 +489,28 @@ class BridgeNode : public Node {
   double x_offset_{0.0};
   double publish_period_{0.01};
 
-  mutable std::mutex mutex_;  // everything below up to the serial-thread section
+  mutable std::mutex mutex_;  // main and DDS threads only (never the serial thread): up to t0_ns_
   Plant plant_;               // virtual velocity dynamics (x_1 of it is the virtual position, for diagnostics)
   std::set<std::string> ready_roles_;
   std::vector<std::string> roles_;
   msg::PlantState state_;
   double u_{0.0};
-  std::int64_t last_fresh_ns_{0};
   std::uint64_t fresh_inputs_{0};
-  bool started_{false};
-  bool done_{false};
-  bool tripped_{false};
   std::int64_t t0_ns_{0};
-  Eigen::Vector3d raw_pose_{Eigen::Vector3d::Zero()};  // odometry, frame of open()
-  Eigen::Vector3d pose0_{Eigen::Vector3d::Zero()};     // raw pose at start()
+  Eigen::Vector3d pose0_{Eigen::Vector3d::Zero()};  // raw pose at start(), written before started_
+
+  // Handed between the threads without a lock.
+  std::atomic<std::int64_t> last_fresh_ns_{0};
+  std::atomic<double> target_v_{0.0};
+  std::atomic<bool> started_{false};
+  std::atomic<bool> done_{false};
+  std::atomic<std::uint32_t> pose_seq_{0};
+  std::atomic<double> pose_x_{0.0}, pose_y_{0.0}, pose_h_{0.0};  // odometry, frame of open()
+
+  // Serial thread only.
+  bool tripped_{false};
+  int guard_fd_{-1};
+  std::int64_t last_guard_beat_ns_{0};
 
   std::atomic<std::uint64_t> k_{0};
   std::atomic<std::uint64_t> trips_{0};

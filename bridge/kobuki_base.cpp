@@ -21,13 +21,16 @@ void KobukiBase::close() noexcept {
   port_.close();
 }
 
-void KobukiBase::open(const std::string& path, std::chrono::milliseconds timeout) {
+void KobukiBase::open(const std::string& path, std::chrono::milliseconds timeout, int inherited_fd) {
   port_.close();
   parser_.reset();
   latest_.reset();
   last_feedback_.reset();
   odom_.rebase();
-  port_.open(path, opt_.baud);  // throws SerialError
+  if (inherited_fd >= 0)
+    port_.adopt(inherited_fd, path, opt_.baud);  // throws SerialError
+  else
+    port_.open(path, opt_.baud);  // exclusive; throws SerialError (Kind::Busy names the holder)
   const auto start_stats = parser_.stats();
   const auto deadline = Clock::now() + timeout;
   for (;;) {

@@ -73,7 +73,9 @@ class KobukiBase {
   // Throws SerialError if the device cannot be opened, KobukiError (with byte/garbage/checksum
   // counts) if no valid feedback arrives in time; the port is closed again in that case.
   // Odometry keeps its pose across re-opens; the encoder baseline is re-taken.
-  void open(const std::string& path, std::chrono::milliseconds timeout);
+  // The device is taken exclusively (flock + TIOCEXCL), or `inherited_fd` (an open descriptor of
+  // `path` whose holder, ncs-bridge-guard, has the lock) is used instead of opening it.
+  void open(const std::string& path, std::chrono::milliseconds timeout, int inherited_fd = -1);
   void close() noexcept;  // sends stop if possible, then closes
   bool is_open() const { return port_.is_open(); }
   bool hung_up() const { return port_.hung_up(); }

@@ -4,9 +4,16 @@
 #include <poll.h>
 #include <termios.h>
 #include <unistd.h>
+#include <sys/file.h>
+#include <sys/ioctl.h>
+#include <sys/stat.h>
+#include <sys/sysmacros.h>
 
 #include <cerrno>
+#include <cstdio>
 #include <cstring>
+#include <fstream>
+#include <sstream>
 #include <utility>
 
 namespace ncs::kobuki {
@@ -54,41 +61,105 @@ std::string SerialPort::err(const std::string& what, int errnum) const {
   return "serial " + path_ + ": " + what + ": " + std::strerror(errnum);
 }
 
-void SerialPort::open(const std::string& path, unsigned baud) {
+std::string device_holders(const std::string& path) {
+  struct stat st{};
+  if (::stat(path.c_str(), &st) != 0) return {};
+  std::ifstream locks("/proc/locks");
+  std::string line, out;
+  char want[64];
+  std::snprintf(want, sizeof want, "%02x:%02x:%llu", major(st.st_dev), minor(st.st_dev),
+                static_cast<unsigned long long>(st.st_ino));
+  while (std::getline(locks, line)) {
+    // "1: FLOCK  ADVISORY  WRITE 12345 00:19:3 0 EOF" (blocked waiters are marked "->")
+    std::istringstream in(line);
+    std::string id, type, advisory, mode, pid, dev;
+    in >> id >> type;
+    if (type == "->") continue;
+    in >> advisory >> mode >> pid >> dev;
+    if (type != "FLOCK" || dev != want) continue;
+    std::string comm;
+    std::ifstream c("/proc/" + pid + "/comm");
+    std::getline(c, comm);
+    out += (out.empty() ? "" : ", ") + std::string("pid ") + pid + (comm.empty() ? "" : " (" + comm + ")");
+  }
+  return out;
+}
+
+void lock_exclusive(int fd, const std::string& path) {
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    const int e = errno;
+    if (e == EWOULDBLOCK) {
+      const std::string who = device_holders(path);
+      throw SerialError(SerialError::Kind::Busy, "serial " + path + ": in use by " +
+                                                      (who.empty() ? std::string("another process") : who) +
+                                                      " (exclusive lock held); stop that run first");
+    }
+    throw SerialError(SerialError::Kind::Open, "serial " + path + ": flock failed: " + std::strerror(e));
+  }
+  if (::ioctl(fd, TIOCEXCL) != 0)
+    throw SerialError(SerialError::Kind::Open, "serial " + path + ": TIOCEXCL failed: " + std::strerror(errno));
+}
+
+void SerialPort::open(const std::string& path, unsigned baud, bool exclusive) {
   close();
   path_ = path;
   hung_up_ = false;
+  const int fd = ::open(path.c_str(), O_RDWR | O_NOCTTY | O_NONBLOCK | O_CLOEXEC);
+  if (fd < 0) {
+    const int e = errno;
+    if (e == EBUSY) {  // TIOCEXCL of another process (root is not refused by it; flock below is)
+      const std::string who = device_holders(path);
+      throw SerialError(SerialError::Kind::Busy, "serial " + path + ": in use by " +
+                                                      (who.empty() ? std::string("another process") : who) +
+                                                      " (opened exclusively); stop that run first");
+    }
+    throw SerialError(SerialError::Kind::Open, err("open failed", e));
+  }
+  try {
+    if (exclusive) lock_exclusive(fd, path);
+    configure(fd, path, baud);
+  } catch (...) {
+    ::close(fd);
+    throw;
+  }
+  fd_ = fd;
+}
+
+void SerialPort::adopt(int fd, const std::string& path, unsigned baud) {
+  close();
+  path_ = path;
+  hung_up_ = false;
+  if (::fcntl(fd, F_GETFD) < 0)
+    throw SerialError(SerialError::Kind::Open, "serial " + path + ": inherited descriptor " + std::to_string(fd) +
+                                                   " is not open");
+  ::fcntl(fd, F_SETFD, FD_CLOEXEC);
+  ::fcntl(fd, F_SETFL, ::fcntl(fd, F_GETFL) | O_NONBLOCK);
+  try {
+    configure(fd, path, baud);
+  } catch (...) {
+    ::close(fd);
+    throw;
+  }
+  fd_ = fd;
+}
+
+void SerialPort::configure(int fd, const std::string& path, unsigned baud) {
   const speed_t speed = baud_constant(baud);
   if (speed == 0)
     throw SerialError(SerialError::Kind::Config,
                       "serial " + path + ": unsupported baud rate " + std::to_string(baud));
-  const int fd = ::open(path.c_str(), O_RDWR | O_NOCTTY | O_NONBLOCK | O_CLOEXEC);
-  if (fd < 0) throw SerialError(SerialError::Kind::Open, err("open failed", errno));
-  if (!::isatty(fd)) {
-    const int e = errno;
-    ::close(fd);
-    throw SerialError(SerialError::Kind::Config, err("not a terminal device", e ? e : ENOTTY));
-  }
+  if (!::isatty(fd)) throw SerialError(SerialError::Kind::Config, err("not a terminal device", errno ? errno : ENOTTY));
   termios tio{};
-  if (::tcgetattr(fd, &tio) != 0) {
-    const int e = errno;
-    ::close(fd);
-    throw SerialError(SerialError::Kind::Config, err("tcgetattr failed", e));
-  }
+  if (::tcgetattr(fd, &tio) != 0) throw SerialError(SerialError::Kind::Config, err("tcgetattr failed", errno));
   ::cfmakeraw(&tio);  // no echo, no canonical mode, no CR/LF translation, 8 data bits
   tio.c_cflag &= ~static_cast<tcflag_t>(PARENB | CSTOPB | CSIZE | CRTSCTS);
   tio.c_cflag |= CS8 | CLOCAL | CREAD;
   tio.c_iflag &= ~static_cast<tcflag_t>(IXON | IXOFF | IXANY);
   tio.c_cc[VMIN] = 0;
   tio.c_cc[VTIME] = 0;
-  if (::cfsetispeed(&tio, speed) != 0 || ::cfsetospeed(&tio, speed) != 0 ||
-      ::tcsetattr(fd, TCSANOW, &tio) != 0) {
-    const int e = errno;
-    ::close(fd);
-    throw SerialError(SerialError::Kind::Config, err("cannot set raw 8N1 mode", e));
-  }
+  if (::cfsetispeed(&tio, speed) != 0 || ::cfsetospeed(&tio, speed) != 0 || ::tcsetattr(fd, TCSANOW, &tio) != 0)
+    throw SerialError(SerialError::Kind::Config, err("cannot set raw 8N1 mode", errno));
   ::tcflush(fd, TCIOFLUSH);
-  fd_ = fd;
 }
 
 void SerialPort::close() noexcept {

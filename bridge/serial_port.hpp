@@ -14,7 +14,7 @@ namespace ncs::kobuki {
 
 class SerialError : public std::runtime_error {
  public:
-  enum class Kind { Open, Config, Io, HangUp, Timeout, NotOpen };
+  enum class Kind { Open, Busy, Config, Io, HangUp, Timeout, NotOpen };
   SerialError(Kind kind, const std::string& what) : std::runtime_error(what), kind_(kind) {}
   Kind kind() const { return kind_; }
   bool hangup() const { return kind_ == Kind::HangUp; }
@@ -36,6 +36,11 @@ struct ReadResult {
   explicit operator bool() const { return status == Status::Data; }
 };
 
+// "pid 123 (ncs-bridge-guard)" for each process holding a flock on the device, "" if none.
+std::string device_holders(const std::string& path);
+// flock(LOCK_EX|LOCK_NB) and TIOCEXCL on an open tty; throws SerialError Kind::Busy naming the holder.
+void lock_exclusive(int fd, const std::string& path);
+
 class SerialPort {
  public:
   SerialPort() = default;
@@ -48,7 +53,12 @@ class SerialPort {
   // Opens `path` O_RDWR|O_NOCTTY|O_NONBLOCK, sets raw 8N1 at `baud`, no flow control, and
   // discards stale input. Throws SerialError (Kind::Open / Kind::Config) with the path and errno
   // text, e.g. "serial /dev/kobuki: open failed: No such file or directory".
-  void open(const std::string& path, unsigned baud = 115200);
+  // With `exclusive` (the default) the device is also taken exclusively: flock(LOCK_EX|LOCK_NB) on
+  // it and TIOCEXCL; a device another process holds throws Kind::Busy naming the holder's pid.
+  void open(const std::string& path, unsigned baud = 115200, bool exclusive = true);
+  // Takes over an open descriptor (inherited from ncs-bridge-guard, which holds the lock) and
+  // configures it like open(); it becomes close-on-exec and non-blocking.
+  void adopt(int fd, const std::string& path, unsigned baud = 115200);
   void close() noexcept;
   bool is_open() const { return fd_ >= 0; }
   // True once a hang-up was detected (the port is closed at that point); cleared by open().
@@ -68,6 +78,7 @@ class SerialPort {
   void flush() noexcept;
 
  private:
+  void configure(int fd, const std::string& path, unsigned baud);
   std::string err(const std::string& what, int errnum) const;
   void mark_hangup() noexcept;
   int fd_ = -1;

@@ -5,6 +5,7 @@
 #include "channel/network.hpp"
 #include "common/dds_loop.hpp"
 #include "common/records.hpp"
+#include "common/sample_check.hpp"
 
 namespace ncs {
 namespace {
@@ -23,7 +24,8 @@ void fill_signal(msg::QuantizedSignal& out, const Eigen::VectorXd& value, const 
 class ChannelNode : public Node {
  public:
   ChannelNode(ProcessContext& ctx, const LoopConfig& loop, bool uplink)
-      : ctx_(ctx), loop_(loop), uplink_(uplink), cfg_(uplink ? loop.uplink : loop.downlink) {
+      : ctx_(ctx), loop_(loop), uplink_(uplink), cfg_(uplink ? loop.uplink : loop.downlink),
+        check_(sample_rules(ctx.scenario, loop, uplink ? "measurement" : "command")) {
     const int dim = uplink ? loop.plant.order : 1;
     const double T = ctx.scenario.clock.period;
     if (ctx.scenario.clock.mode == ClockMode::Lockstep)
@@ -37,10 +39,23 @@ class ChannelNode : public Node {
                                          dds::TopicClass::Status);
     if (uplink)
       in_m_ = p.reader<msg::Measurement>(dds::topic_name(loop.name, "measurement"), dds::TopicClass::Sample,
-                                         [this](const msg::Measurement& m) { on_input(m.header(), dds::from_seq(m.y())); });
+                                         [this](const msg::Measurement& m) {
+                                           if (!check_.begin(m.header().loop().c_str(), m.header().k())
+                                                    .finite(m.header().t(), "t")
+                                                    .finite_seq(m.y(), "y")
+                                                    .length(m.y().size(), static_cast<std::size_t>(loop_.plant.order), "y")
+                                                    .accept())
+                                             return;
+                                           on_input(m.header(), dds::from_seq(m.y()));
+                                         });
     else
       in_c_ = p.reader<msg::Command>(dds::topic_name(loop.name, "command"), dds::TopicClass::Sample,
                                      [this](const msg::Command& c) {
+                                       if (!check_.begin(c.header().loop().c_str(), c.header().k())
+                                                .finite(c.header().t(), "t")
+                                                .finite(c.v(), "v")
+                                                .accept())
+                                         return;
                                        on_input(c.header(), Eigen::VectorXd::Constant(1, c.v()));
                                      });
   }
@@ -68,10 +83,12 @@ class ChannelNode : public Node {
   }
 
   void finish() override {
+    check_.report_pending();
     std::lock_guard<std::mutex> lock(mutex_);
     publish_stats(true);
     stats_->flush(1.0);
   }
+  std::string detail() const override { return rejection_detail({&check_}); }
   std::uint64_t last_k() const override { return k_; }
   std::uint64_t deadline_misses() const override {
     return uplink_ ? in_m_->status.deadline_misses.load() : in_c_->status.deadline_misses.load();
@@ -169,6 +186,7 @@ class ChannelNode : public Node {
   const LoopConfig& loop_;
   bool uplink_;
   ChannelConfig cfg_;
+  SampleCheck check_;  // the input reader's callback only: lockstep k = last + 1, real time newer than the last
   std::unique_ptr<LockstepLink> link_;
   std::unique_ptr<ChannelEncoder> encoder_;
   std::unique_ptr<dds::Writer<msg::QuantizedSignal>> out_;

@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cerrno>
 #include <csignal>
+#include <cstdlib>
 #include <cstring>
 #include <iostream>
 #include <thread>
@@ -21,9 +22,32 @@ namespace ncs {
 namespace {
 
 std::atomic<bool>* g_stop = nullptr;
-void on_signal(int) {
+volatile std::sig_atomic_t g_signal = 0;  // the signal that stopped the process, 0 if none
+volatile std::sig_atomic_t g_fast_stop = 0;
+// SIGTERM/SIGINT: stop, publishing final reports (flushes within 2 s). SIGUSR1: the launcher's
+// stop of a failed run (peers are dead or stopped and will not acknowledge): flushes within 0.3 s.
+void on_signal(int sig) {
+  if (sig == SIGUSR1) g_fast_stop = 1;
+  if (g_signal == 0) g_signal = sig;
   if (g_stop) g_stop->store(true);
 }
+std::int64_t flush_budget_ns() { return g_fast_stop ? 300000000LL : 2000000000LL; }
+
+// Liveness records to the launcher (NCS_ALIVE_FD, the write end of one pipe shared by every
+// process of a run, non-blocking): 16 bytes {pid, kind, arg, 0}, kind 'A' alive (from the main
+// thread, so a stopped or stuck process goes silent) and 'E' (the process is ending: its final
+// flushes may be silent for a while). A write that would block is dropped.
+int g_alive_fd = -2;
+void alive_record(std::int32_t kind) {
+  if (g_alive_fd == -2) {
+    const char* v = std::getenv("NCS_ALIVE_FD");
+    g_alive_fd = v && *v ? std::atoi(v) : -1;
+  }
+  if (g_alive_fd < 0) return;
+  const std::int32_t rec[4] = {static_cast<std::int32_t>(getpid()), kind, 0, 0};
+  if (::write(g_alive_fd, rec, sizeof rec) < 0 && errno == EBADF) g_alive_fd = -1;
+}
+constexpr std::int64_t kAliveNs = 100000000LL;  // alive record period
 
 // The final heartbeats (DONE, FAILED) of a process wait for every reader's acknowledgment, all
 // of them together at most this long: a busy recorder may be seconds behind, and the sample
@@ -70,7 +94,7 @@ void HeartbeatLink::publish(short state, std::uint64_t k, std::uint64_t misses, 
   writer_->publish(h);
   if (state == msg::STATE_DONE || state == msg::STATE_FAILED) {
     const auto now = dds::monotonic_ns();
-    if (g_final_beat_deadline_ns == 0) g_final_beat_deadline_ns = now + kFinalBeatWaitNs;
+    if (g_final_beat_deadline_ns == 0) g_final_beat_deadline_ns = now + (g_fast_stop ? 300000000LL : kFinalBeatWaitNs);
     if (now < g_final_beat_deadline_ns) writer_->flush(static_cast<double>(g_final_beat_deadline_ns - now) * 1e-9);
   }
 }
@@ -122,6 +146,7 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
   spdlog::set_pattern("[%H:%M:%S.%e] [ncs-" + ctx.role + "] [%l] %v");
 
   int code = 0;
+  bool nodes_done = false;
   try {
     ctx.scenario = load_scenario(scenario_file, overrides);
     if (ctx.role == "channel") throw ScenarioError("ncs-channel needs --role uplink or --role downlink");
@@ -157,6 +182,7 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
   g_stop = &ctx.stop;
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
+  std::signal(SIGUSR1, on_signal);
 
   try {
     ctx.participant = std::make_unique<dds::Participant>(
@@ -189,6 +215,8 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
                           detail.empty() ? nodes[i]->detail() : detail);
     };
     beat_all(msg::STATE_STARTING);
+    alive_record('A');
+    std::int64_t last_alive = dds::monotonic_ns();
 
     // Start gating: every node matched within the startup timeout.
     const auto t0 = dds::monotonic_ns();
@@ -201,6 +229,10 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
       if (dds::monotonic_ns() - t0 > startup_ns) {
         throw dds::Error("peers did not match within clock.startup_timeout = " +
                          std::to_string(ctx.scenario.clock.startup_timeout) + " s");
+      }
+      if (dds::monotonic_ns() - last_alive >= kAliveNs) {
+        alive_record('A');
+        last_alive = dds::monotonic_ns();
       }
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }
@@ -233,15 +265,26 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
         beat_all(msg::STATE_RUNNING);
         last_beat = now;
       }
-      next = std::min({next, last_poll + kPollNs, last_beat + kBeatNs});
+      if (now - last_alive >= kAliveNs) {
+        alive_record('A');
+        last_alive = now;
+      }
+      next = std::min({next, last_poll + kPollNs, last_beat + kBeatNs, last_alive + kAliveNs});
       std::unique_lock<std::mutex> lock(ctx.wake_mutex);
       if (!ctx.woken && next > dds::monotonic_ns())
         ctx.wake_cv.wait_until(lock, std::chrono::steady_clock::time_point(std::chrono::nanoseconds(next)),
                                [&] { return ctx.woken || ctx.stop; });
       ctx.woken = false;
     }
+    // Stopped by a signal before the run ended (not by the launcher's orderly end, which stops
+    // the middle units only after the plant is done and ignores their exit codes): a failure.
+    nodes_done = !nodes.empty();
+    for (auto& n : nodes) nodes_done = nodes_done && n->done();
+    if (failure.empty() && g_signal != 0 && !nodes_done && (ctx.role == "plant" || ctx.role == "bridge"))
+      failure = std::string("stopped by SIG") + sigabbrev_np(g_signal) + " before the run ended";
+    alive_record('E');
     // Final samples and statistics: every node's flush together within 2 s.
-    dds::set_flush_deadline(dds::monotonic_ns() + 2000000000LL);
+    dds::set_flush_deadline(dds::monotonic_ns() + flush_budget_ns());
     for (auto& n : nodes) n->finish();
     if (!failure.empty()) {
       spdlog::error("{}", failure);
@@ -258,6 +301,12 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
   } catch (const std::exception& e) {
     spdlog::error("{}", e.what());
     code = 1;
+  }
+  alive_record('E');
+  // A signal from outside the launcher's orderly end: the exit status says which (128 + signal).
+  if (g_signal != 0 && (code != 0 || !nodes_done)) {
+    std::cerr << "ncs-" << ctx.role << ": stopped by SIG" << sigabbrev_np(g_signal) << "\n";
+    return 128 + g_signal;
   }
   return code;
 }

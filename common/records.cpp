@@ -8,6 +8,7 @@
 #include <iomanip>
 #include <sstream>
 
+#include "common/sample_check.hpp"
 #include "controller/backstepping.hpp"
 
 namespace ncs {
@@ -243,6 +244,36 @@ Theorem1Result theorem1_for_loop(const Scenario& s, const LoopConfig& loop) {
   return theorem1(in);
 }
 
+namespace {
+// {"<role>": {"<topic>": {"<reason>": n}}}: the samples each role rejected (common/sample_check.hpp).
+void rejections_json(std::ostream& o, const std::map<std::string, RejectTable>& by_role) {
+  o << "{";
+  bool fr = true;
+  for (const auto& [role, table] : by_role) {
+    std::map<std::string, std::map<std::string, std::uint64_t>> by_topic;
+    for (const auto& [key, n] : table) {
+      const auto dot = key.rfind('.');
+      by_topic[key.substr(0, dot)][dot == std::string::npos ? "?" : key.substr(dot + 1)] += n;
+    }
+    o << (fr ? "" : ", ") << "\"" << json_escape(role) << "\": {";
+    bool ft = true;
+    for (const auto& [topic, reasons] : by_topic) {
+      o << (ft ? "" : ", ") << "\"" << json_escape(topic) << "\": {";
+      bool fn = true;
+      for (const auto& [reason, n] : reasons) {
+        o << (fn ? "" : ", ") << "\"" << json_escape(reason) << "\": " << n;
+        fn = false;
+      }
+      o << "}";
+      ft = false;
+    }
+    o << "}";
+    fr = false;
+  }
+  o << "}";
+}
+}  // namespace
+
 std::string summary_json(const Scenario& s, const RunRecord& run) {
   std::ostringstream o;
   o << "{\n  \"scenario\": \"" << s.name << "\",\n  \"mode\": \"" << run.mode << "\",\n  \"period\": " << num(s.clock.period)
@@ -270,13 +301,21 @@ std::string summary_json(const Scenario& s, const RunRecord& run) {
       << ", \"max\": " << num(L.latency_us.empty() ? std::nan("") : *std::max_element(L.latency_us.begin(), L.latency_us.end()))
       << "},\n     \"processes\": {";
     bool pf = true;
+    std::map<std::string, RejectTable> rejected;  // role -> "topic.reason" -> count
     for (const auto& [role, p] : rec.processes) {
+      RejectTable t = parse_rejections(p.detail);
+      std::uint64_t total = 0;
+      for (const auto& [key, n] : t) total += n;
       o << (pf ? "" : ", ") << "\"" << role << "\": {\"pid\": " << p.pid << ", \"state\": " << p.state << ", \"k\": " << p.k
         << ", \"deadline_misses\": " << p.deadline_misses << ", \"timeouts\": " << p.timeouts
-        << ", \"detail\": \"" << json_escape(p.detail) << "\"}";
+        << ", \"rejected\": " << total << ", \"detail\": \"" << json_escape(p.detail) << "\"}";
       pf = false;
+      if (total) rejected[role] = std::move(t);
     }
-    o << "}}";
+    if (!rec.recorder_rejected.empty()) rejected["recorder"] = rec.recorder_rejected;
+    o << "},\n     \"rejected\": ";
+    rejections_json(o, rejected);
+    o << "}";
     first = false;
   }
   o << "\n  ]\n}\n";

@@ -67,6 +67,9 @@ struct LoopRecord {
   std::vector<TelemetryRecord> telemetry;
   ChannelCounters uplink, downlink;
   std::map<std::string, ProcessReport> processes;  // by role
+  // Samples ncs-record rejected (common/sample_check.hpp), "topic.reason" -> count; the other
+  // roles report theirs in their heartbeat detail ("rejected topic.reason=n ...").
+  std::map<std::string, std::uint64_t> recorder_rejected;
 };
 
 struct RunRecord {

@@ -3,6 +3,8 @@
 #include <cmath>
 #include <fstream>
 #include <functional>
+#include <iterator>
+#include <map>
 #include <set>
 #include <sstream>
 
@@ -13,6 +15,20 @@
 namespace ncs {
 namespace {
 
+// MAX_DIM of idl/ncs.idl: the longest vector a topic carries (plant order n, number of parameters r).
+constexpr int kMaxDim = kScenarioMaxDim;
+// Every float read from a scenario must be finite and |value| <= kMaxMagnitude unless its field allows
+// infinity (actuator.u_min/u_max); tighter ranges are checked per field.
+constexpr double kMaxMagnitude = kScenarioMaxMagnitude;
+constexpr double kMaxTimeout = 3600.0;  // [s] upper bound of every timeout and lease
+
+std::string num_text(double d) {
+  std::ostringstream os;
+  os.precision(17);
+  os << d;
+  return os.str();
+}
+
 // A YAML map being decoded: remembers its path, which keys were read, and reports
 // errors as "<file>:<line>: <path>: <message>".
 class Reader {
@@ -22,8 +38,26 @@ class Reader {
     if (node_ && !node_.IsNull() && !node_.IsMap()) fail("expected a mapping");
   }
 
-  [[noreturn]] void fail(const std::string& msg, const YAML::Node& at = YAML::Node()) const {
-    const int line = at.Mark().line >= 0 ? at.Mark().line : node_.Mark().line;
+  // The line (0-based) of `at`, else of this map, else of its first key with a position (maps
+  // rebuilt by loop_defaults/replicate have none of their own); -1 if nothing has one.
+  int line_of(const YAML::Node& at) const {
+    if (at.Mark().line >= 0) return at.Mark().line;
+    if (node_.Mark().line >= 0) return node_.Mark().line;
+    if (node_ && node_.IsMap())
+      for (const auto& kv : node_)
+        if (kv.first.Mark().line >= 0) return kv.first.Mark().line;
+    return -1;
+  }
+  // The line of a key's value, else of the key itself (values rebuilt by loop_defaults/replicate have none).
+  int key_line(const std::string& key) const {
+    if (child(key).Mark().line >= 0) return child(key).Mark().line;
+    if (node_ && node_.IsMap())
+      for (const auto& kv : node_)
+        if (kv.first.IsScalar() && kv.first.Scalar() == key && kv.first.Mark().line >= 0) return kv.first.Mark().line;
+    return line_of(YAML::Node());
+  }
+  [[noreturn]] void fail(const std::string& msg, const YAML::Node& at = YAML::Node()) const { fail_at(msg, line_of(at)); }
+  [[noreturn]] void fail_at(const std::string& msg, int line) const {
     std::ostringstream os;
     os << file_;
     if (line >= 0) os << ":" << line + 1;
@@ -31,7 +65,7 @@ class Reader {
     throw ScenarioError(os.str());
   }
   [[noreturn]] void fail_key(const std::string& key, const std::string& msg) const {
-    Reader(YAML::Node(), join(key), file_).fail(msg, child(key));
+    Reader(YAML::Node(), join(key), file_).fail_at(msg, key_line(key));
   }
 
   std::string join(const std::string& key) const { return path_.empty() ? key : path_ + "." + key; }
@@ -43,6 +77,9 @@ class Reader {
   void touch(const std::string& key) { used_.insert(key); }
   Reader sub(const std::string& key) {
     used_.insert(key);
+    // `key:` with nothing after it is almost always a cut or mangled file: say so (`key: {}` means defaults).
+    if (has(key) && child(key).IsNull())
+      fail_key(key, "expected a mapping, got nothing (null); write '" + key + ": {}' for the defaults or remove the key");
     return Reader(child(key), join(key), file_);
   }
 
@@ -51,6 +88,12 @@ class Reader {
     used_.insert(key);
     if (!has(key)) return fallback;
     return as<T>(key, child(key));
+  }
+  // A float that may also be -inf/+inf (documented per field in docs/SCENARIOS.md).
+  double get_unbounded(const std::string& key, double fallback) {
+    used_.insert(key);
+    if (!has(key)) return fallback;
+    return as<double>(key, child(key), true);
   }
   template <typename T>
   T require(const std::string& key) {
@@ -71,6 +114,8 @@ class Reader {
     YAML::Node n = child(key);
     if (n.IsScalar()) return Eigen::VectorXd::Constant(1, as<double>(key, n));
     if (!n.IsSequence()) fail_key(key, "expected a number or a list of numbers");
+    if (n.size() > static_cast<std::size_t>(kMaxDim))
+      fail_key(key, "expected at most " + std::to_string(kMaxDim) + " values (MAX_DIM of idl/ncs.idl), got " + std::to_string(n.size()));
     Eigen::VectorXd v(static_cast<Eigen::Index>(n.size()));
     for (std::size_t i = 0; i < n.size(); ++i) v(static_cast<Eigen::Index>(i)) = as<double>(key + "[" + std::to_string(i) + "]", n[i]);
     return v;
@@ -83,26 +128,34 @@ class Reader {
     YAML::Node n = child(key);
     if (n.IsScalar()) return as<double>(key, n) * Eigen::MatrixXd::Identity(dim, dim);
     if (!n.IsSequence()) fail_key(key, "expected a number, a list (diagonal) or a list of rows");
+    if (n.size() > static_cast<std::size_t>(kMaxDim) || (n.size() > 0 && n[0].IsSequence() && n[0].size() > static_cast<std::size_t>(kMaxDim)))
+      fail_key(key, "expected at most " + std::to_string(kMaxDim) + " rows and columns (MAX_DIM of idl/ncs.idl)");
     if (n.size() > 0 && n[0].IsSequence()) {
       Eigen::MatrixXd m(static_cast<Eigen::Index>(n.size()), static_cast<Eigen::Index>(n[0].size()));
       for (std::size_t i = 0; i < n.size(); ++i) {
         if (!n[i].IsSequence() || n[i].size() != n[0].size()) fail_key(key, "rows of unequal length");
         for (std::size_t j = 0; j < n[i].size(); ++j)
-          m(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) = as<double>(key, n[i][j]);
+          m(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) =
+              as<double>(key + "[" + std::to_string(i) + "][" + std::to_string(j) + "]", n[i][j]);
       }
       return m;
     }
     return vector(key, Eigen::VectorXd()).asDiagonal();
   }
 
-  std::vector<std::string> strings(const std::string& key, const std::vector<std::string>& fallback) {
+  std::vector<std::string> strings(const std::string& key, const std::vector<std::string>& fallback,
+                                   std::size_t max_entries = static_cast<std::size_t>(kMaxDim)) {
     used_.insert(key);
     if (!has(key)) return fallback;
     YAML::Node n = child(key);
-    if (n.IsScalar()) return {n.as<std::string>()};
+    if (n.IsScalar()) return {as<std::string>(key, n)};
     if (!n.IsSequence()) fail_key(key, "expected a string or a list of strings");
+    if (n.size() > max_entries)
+      fail_key(key, "expected at most " + std::to_string(max_entries) + " entries" +
+                        (max_entries == static_cast<std::size_t>(kMaxDim) ? " (MAX_DIM of idl/ncs.idl)" : "") + ", got " +
+                        std::to_string(n.size()));
     std::vector<std::string> out;
-    for (const auto& e : n) out.push_back(as<std::string>(key, e));
+    for (std::size_t i = 0; i < n.size(); ++i) out.push_back(as<std::string>(key + "[" + std::to_string(i) + "]", n[i]));
     return out;
   }
 
@@ -118,27 +171,49 @@ class Reader {
     }
   }
 
+  // The one place a scalar is decoded. Floats: NaN is always refused; +-inf only with allow_inf; finite
+  // values must satisfy |value| <= kMaxMagnitude. Strings must be scalars (not lists, maps or null).
   template <typename T>
-  T as(const std::string& key, const YAML::Node& n) const {
+  T as(const std::string& key, const YAML::Node& n, bool allow_inf = false) const {
+    T out{};
     try {
+      if (!n.IsScalar()) throw YAML::Exception(n.Mark(), "not a scalar");
       if constexpr (std::is_same_v<T, bool>) {
-        return n.as<bool>();
+        out = n.as<bool>();
       } else if constexpr (std::is_floating_point_v<T>) {
         const auto s = n.as<std::string>();
-        if (s == "inf" || s == ".inf" || s == "+inf") return std::numeric_limits<T>::infinity();
-        if (s == "-inf" || s == "-.inf") return -std::numeric_limits<T>::infinity();
-        return n.as<T>();
+        if (s == "inf" || s == ".inf" || s == "+inf" || s == "+.inf" || s == ".Inf" || s == ".INF" || s == "+.Inf" || s == "+.INF")
+          out = std::numeric_limits<T>::infinity();
+        else if (s == "-inf" || s == "-.inf" || s == "-.Inf" || s == "-.INF")
+          out = -std::numeric_limits<T>::infinity();
+        else
+          out = n.as<T>();
+      } else if constexpr (std::is_integral_v<T> && std::is_unsigned_v<T>) {
+        const auto s = n.as<std::string>();
+        if (s.empty() || s.find_first_not_of("0123456789") != std::string::npos) throw YAML::Exception(n.Mark(), "not unsigned");
+        out = n.as<T>();
       } else {
-        return n.as<T>();
+        out = n.as<T>();
       }
     } catch (const YAML::Exception&) {
       std::string what = std::is_same_v<T, bool> ? "true or false"
                          : std::is_floating_point_v<T> ? "a number"
-                         : std::is_integral_v<T>       ? "an integer"
+                         : std::is_integral_v<T>       ? (std::is_unsigned_v<T> ? "an integer >= 0" : "an integer")
                                                        : "a string";
-      std::string got = n.IsScalar() ? "'" + n.Scalar() + "'" : (n.IsSequence() ? "a list" : "a mapping");
+      std::string got = n.IsScalar() ? "'" + n.Scalar() + "'"
+                        : n.IsSequence() ? "a list"
+                        : n.IsMap()      ? "a mapping"
+                                         : "nothing (null)";
       Reader(YAML::Node(), join(key), file_).fail("expected " + what + ", got " + got, n);
     }
+    if constexpr (std::is_floating_point_v<T>) {
+      if (std::isnan(out)) Reader(YAML::Node(), join(key), file_).fail("expected a finite number, got '" + n.Scalar() + "'", n);
+      if (std::isinf(out) && !allow_inf)
+        Reader(YAML::Node(), join(key), file_).fail("expected a finite number, got '" + n.Scalar() + "'", n);
+      if (std::isfinite(out) && !(std::fabs(out) <= kMaxMagnitude))
+        Reader(YAML::Node(), join(key), file_).fail("expected |value| <= 1e9, got '" + n.Scalar() + "'", n);
+    }
+    return out;
   }
 
   const std::string& path() const { return path_; }
@@ -151,7 +226,9 @@ class Reader {
   std::set<std::string> used_;
 };
 
-// Runs a validate() of a unit and re-throws its std::invalid_argument with file and path.
+// Runs a validate() of a unit and re-throws its std::invalid_argument with file and path. Messages
+// start with the field ("delta: ...", "phi[1]: ...", "controller.c: ..."): when that field is a key
+// of this map, the error points at its line and names its full path.
 template <typename F>
 void checked(const Reader& r, F&& f) {
   try {
@@ -159,7 +236,18 @@ void checked(const Reader& r, F&& f) {
   } catch (const ScenarioError&) {
     throw;
   } catch (const std::exception& e) {
-    r.fail(e.what());
+    const std::string msg = e.what();
+    const auto colon = msg.find(": ");
+    if (colon != std::string::npos && colon > 0 && msg.find(' ') > colon) {
+      std::string field = msg.substr(0, colon);
+      const auto last_dot = r.path().rfind('.');
+      const std::string section = r.path().substr(last_dot == std::string::npos ? 0 : last_dot + 1);
+      if (field.rfind(section + ".", 0) == 0) field = field.substr(section.size() + 1);
+      const std::string key = field.substr(0, field.find('['));
+      if (!key.empty() && key.find('.') == std::string::npos && r.has(key))
+        Reader(YAML::Node(), r.join(field), r.file()).fail_at(msg.substr(colon + 2), r.key_line(key));
+    }
+    r.fail(msg);
   }
 }
 
@@ -174,6 +262,10 @@ QuantizerConfig decode_quantizer(Reader r) {
   q.max_magnitude = r.get<double>("max_magnitude", q.max_magnitude);
   q.latch = r.get<bool>("latch", q.latch);
   r.finish();
+  // Also for the kinds that do not use them: a negative or out-of-range value is a mistake.
+  if (!(q.delta >= 0 && q.delta < 1)) r.fail_key("delta", "expected 0 <= delta < 1 (0 < delta < 1 for logarithmic/hysteresis), got " + num_text(q.delta));
+  if (!(q.y_min >= 0)) r.fail_key("y_min", "expected y_min >= 0 (> 0 for logarithmic/hysteresis), got " + num_text(q.y_min));
+  if (!(q.step >= 0)) r.fail_key("step", "expected step >= 0 (> 0 for uniform/uniform-hysteresis), got " + num_text(q.step));
   checked(r, [&] { validate(q); });
   return q;
 }
@@ -193,6 +285,8 @@ NetworkConfig decode_network(Reader r) {
   n.seed = r.get<std::uint64_t>("seed", n.seed);
   r.finish();
   checked(r, [&] { validate(n); });
+  if (!(n.delay <= kMaxTimeout)) r.fail_key("delay", "expected 0 <= delay <= 3600 s, got " + num_text(n.delay));
+  if (!(n.jitter <= kMaxTimeout)) r.fail_key("jitter", "expected 0 <= jitter <= 3600 s, got " + num_text(n.jitter));
   return n;
 }
 
@@ -208,6 +302,8 @@ PlantConfig decode_plant(Reader r) {
   PlantConfig p;
   p.model = r.get<std::string>("model", p.model);
   p.order = r.get<int>("order", p.model == "qbot" ? 2 : p.order);
+  if (p.order < 1 || p.order > kMaxDim)
+    r.fail_key("order", "expected 1.." + std::to_string(kMaxDim) + " (MAX_DIM of idl/ncs.idl), got " + std::to_string(p.order));
   p.psi = r.get<std::string>("psi", p.psi);
   p.phi = r.strings("phi", p.phi);
   p.theta = r.vector("theta", p.theta);
@@ -219,6 +315,9 @@ PlantConfig decode_plant(Reader r) {
   p.abs_tol = r.get<double>("abs_tol", p.abs_tol);
   p.rel_tol = r.get<double>("rel_tol", p.rel_tol);
   r.finish();
+  if (p.substeps < 1 || p.substeps > 100000) r.fail_key("substeps", "expected 1..100000, got " + std::to_string(p.substeps));
+  if (!(p.abs_tol > 0 && p.abs_tol <= 1)) r.fail_key("abs_tol", "expected 0 < abs_tol <= 1, got " + num_text(p.abs_tol));
+  if (!(p.rel_tol >= 0 && p.rel_tol <= 1)) r.fail_key("rel_tol", "expected 0 <= rel_tol <= 1, got " + num_text(p.rel_tol));
   checked(r, [&] {
     validate(p);
     Plant check(p);  // compiles the expressions: errors carry text and position
@@ -229,8 +328,7 @@ PlantConfig decode_plant(Reader r) {
 LoopConfig decode_loop(Reader r) {
   LoopConfig l;
   l.name = r.require<std::string>("name");
-  if (l.name.empty() || l.name.size() > 31 ||
-      l.name.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-") != std::string::npos)
+  if (!valid_scenario_name(l.name))
     r.fail_key("name", "expected 1-31 characters from [A-Za-z0-9_-], got '" + l.name + "'");
   l.plant_process = r.get<std::string>("plant_process", l.plant_process);
   if (l.plant_process != "plant" && l.plant_process != "bridge")
@@ -241,7 +339,7 @@ LoopConfig decode_loop(Reader r) {
     l.sensor.noise_std = s.get<double>("noise_std", l.sensor.noise_std);
     l.sensor.seed = s.get<std::uint64_t>("seed", l.sensor.seed);
     s.finish();
-    if (l.sensor.noise_std < 0) s.fail_key("noise_std", "expected >= 0");
+    if (!(l.sensor.noise_std >= 0)) s.fail_key("noise_std", "expected noise_std >= 0, got " + num_text(l.sensor.noise_std));
   }
   l.uplink = decode_channel(r.sub("uplink"));
   l.downlink = decode_channel(r.sub("downlink"));
@@ -269,13 +367,20 @@ LoopConfig decode_loop(Reader r) {
   }
   {
     Reader a = r.sub("actuator");
-    l.actuator.u_min = a.get<double>("u_min", l.actuator.u_min);
-    l.actuator.u_max = a.get<double>("u_max", l.actuator.u_max);
+    l.actuator.u_min = a.get_unbounded("u_min", l.actuator.u_min);  // -inf: no lower limit
+    l.actuator.u_max = a.get_unbounded("u_max", l.actuator.u_max);  // +inf: no upper limit
     l.actuator.timeout = a.get<double>("timeout", l.actuator.timeout);
     l.actuator.safe_input = a.get<double>("safe_input", l.actuator.safe_input);
     a.finish();
-    if (!(l.actuator.u_min < l.actuator.u_max)) a.fail("expected u_min < u_max");
-    if (l.actuator.timeout < 0) a.fail_key("timeout", "expected >= 0");
+    if (l.actuator.u_min == std::numeric_limits<double>::infinity())
+      a.fail_key("u_min", "expected a finite number or -.inf (no lower limit), got +inf");
+    if (l.actuator.u_max == -std::numeric_limits<double>::infinity())
+      a.fail_key("u_max", "expected a finite number or .inf (no upper limit), got -inf");
+    if (!(l.actuator.u_min < l.actuator.u_max))
+      a.fail_key(a.has("u_max") ? "u_max" : "u_min", "expected u_min < u_max, got u_min = " + num_text(l.actuator.u_min) +
+                                                         ", u_max = " + num_text(l.actuator.u_max));
+    if (!(l.actuator.timeout >= 0 && l.actuator.timeout <= kMaxTimeout))
+      a.fail_key("timeout", "expected 0 <= timeout <= 3600 s (0: 5 periods), got " + num_text(l.actuator.timeout));
   }
   {
     Reader b = r.sub("bridge");
@@ -289,27 +394,62 @@ LoopConfig decode_loop(Reader r) {
     b.finish();
     if (!(c.watchdog > 0 && c.watchdog < 0.6)) b.fail_key("watchdog", "expected 0 < watchdog < 0.6 s");
     if (!(c.max_speed > 0 && c.max_speed <= 0.7)) b.fail_key("max_speed", "expected 0 < max_speed <= 0.7 m/s (Kobuki limit)");
-    if (!(c.max_accel > 0)) b.fail_key("max_accel", "expected > 0");
+    if (!(c.max_accel > 0 && c.max_accel <= 100)) b.fail_key("max_accel", "expected 0 < max_accel <= 100 m/s^2, got " + num_text(c.max_accel));
+    if (!(c.connect_timeout > 0 && c.connect_timeout <= kMaxTimeout))
+      b.fail_key("connect_timeout", "expected 0 < connect_timeout <= 3600 s, got " + num_text(c.connect_timeout));
     if (c.position_source != "odometry" && c.position_source != "topic")
       b.fail_key("position_source", "expected 'odometry' or 'topic'");
   }
-  if (!(l.bridge.connect_timeout > 0)) r.fail("bridge.connect_timeout: expected > 0 s");
   r.finish();
   if (l.plant_process == "bridge" && l.plant.model != "qbot")
     r.fail("plant_process 'bridge' needs plant.model 'qbot'");
   return l;
 }
 
-// Deep-merges `defaults` under `node` (node's values win).
-// The loop's own nodes are kept (not cloned) so that errors still carry their line numbers.
+// A deep copy of the maps and sequences (fresh nodes: an override of one loop never reaches another)
+// that shares the original key and scalar nodes, so that errors still carry their line numbers.
+// Shared scalars are only ever replaced (node[key] = YAML::Node(...)), never assigned in place.
+YAML::Node copy_tree(const YAML::Node& n) {
+  if (n.IsMap()) {
+    YAML::Node out(YAML::NodeType::Map);
+    for (const auto& kv : n) out[kv.first] = copy_tree(kv.second);
+    return out;
+  }
+  if (n.IsSequence()) {
+    YAML::Node out(YAML::NodeType::Sequence);
+    for (const auto& e : n) out.push_back(copy_tree(e));
+    return out;
+  }
+  return n;
+}
+
+// Deep-merges `defaults` under `node` (node's values win), as a fresh tree (copy_tree).
 YAML::Node merged(const YAML::Node& defaults, const YAML::Node& node) {
-  if (!defaults || !defaults.IsMap() || !node.IsMap()) return node;
-  YAML::Node out = YAML::Clone(defaults);
+  if (!defaults || !defaults.IsMap() || !node.IsMap()) return copy_tree(node);
+  YAML::Node out = copy_tree(defaults);
   for (const auto& kv : node) {
     const auto key = kv.first.as<std::string>();
-    out[key] = (out[key] && out[key].IsMap() && kv.second.IsMap()) ? merged(out[key], kv.second) : kv.second;
+    const YAML::Node& cout = out;
+    const YAML::Node prev = cout[key];
+    if (prev && prev.IsMap() && kv.second.IsMap())
+      out[key] = merged(prev, kv.second);
+    else if (prev)
+      out[key] = copy_tree(kv.second);
+    else
+      out[kv.first] = copy_tree(kv.second);
   }
   return out;
+}
+
+// A seed of a loop being replicated (an unsigned integer), with the error naming its place.
+std::uint64_t seed_of(const YAML::Node& n, const std::string& path, const std::string& file) {
+  if (!n) return 1;
+  try {
+    const auto s = n.IsScalar() ? n.Scalar() : std::string();
+    if (!s.empty() && s.find_first_not_of("0123456789") == std::string::npos) return n.as<std::uint64_t>();
+  } catch (const YAML::Exception&) {
+  }
+  Reader(YAML::Node(), path, file).fail("expected an integer >= 0, got " + (n.IsScalar() ? "'" + n.Scalar() + "'" : std::string("a non-scalar")), n);
 }
 
 // loop_defaults merged into each loop; `replicate: N` expands a loop into name0..name{N-1}
@@ -318,11 +458,14 @@ YAML::Node expand_loops(const YAML::Node& root, const std::string& file) {
   YAML::Node loops = root["loops"];
   YAML::Node defaults = root["loop_defaults"];
   YAML::Node out(YAML::NodeType::Sequence);
+  if (defaults && !defaults.IsMap() && !defaults.IsNull())
+    Reader(YAML::Node(), "loop_defaults", file).fail("expected a mapping (keys of a loop)", defaults);
   if (!loops) return out;
   if (!loops.IsSequence()) Reader(YAML::Node(), "loops", file).fail("expected a list of loops", loops);
   for (std::size_t i = 0; i < loops.size(); ++i) {
+    const std::string where = "loops[" + std::to_string(i) + "]";
     YAML::Node l = merged(defaults, loops[i]);
-    if (!l["replicate"]) {
+    if (!l.IsMap() || !l["replicate"]) {
       out.push_back(l);
       continue;
     }
@@ -332,21 +475,70 @@ YAML::Node expand_loops(const YAML::Node& root, const std::string& file) {
     } catch (const YAML::Exception&) {
     }
     if (count < 1 || count > 1024)
-      Reader(YAML::Node(), "loops[" + std::to_string(i) + "].replicate", file).fail("expected an integer 1..1024", l["replicate"]);
+      Reader(YAML::Node(), where + ".replicate", file).fail("expected an integer 1..1024", l["replicate"]);
+    if (l["name"] && !l["name"].IsScalar()) Reader(YAML::Node(), where + ".name", file).fail("expected a string", l["name"]);
     const std::string base = l["name"] ? l["name"].as<std::string>() : "loop";
+    const std::uint64_t sensor_seed = l["sensor"] && l["sensor"].IsMap() ? seed_of(l["sensor"]["seed"], where + ".sensor.seed", file) : 1;
+    std::uint64_t net_seed[2] = {1, 1};
+    const char* channels[2] = {"uplink", "downlink"};
+    for (int ch = 0; ch < 2; ++ch) {
+      const YAML::Node c = l[channels[ch]];
+      if (c && c.IsMap() && c["network"] && c["network"].IsMap())
+        net_seed[ch] = seed_of(c["network"]["seed"], where + "." + channels[ch] + ".network.seed", file);
+    }
     for (int j = 0; j < count; ++j) {
-      YAML::Node c = YAML::Clone(l);
+      YAML::Node c = copy_tree(l);
       c.remove("replicate");
-      c["name"] = base + std::to_string(j);
-      c["sensor"]["seed"] = (c["sensor"]["seed"] ? c["sensor"]["seed"].as<std::uint64_t>() : 1) + j;
-      for (const char* ch : {"uplink", "downlink"}) {
-        YAML::Node net = c[ch]["network"];
-        net["seed"] = (net["seed"] ? net["seed"].as<std::uint64_t>() : 1) + 1000 * j;
+      c["name"] = YAML::Node(base + std::to_string(j));
+      if (!c["sensor"] || !c["sensor"].IsMap()) c["sensor"] = YAML::Node(YAML::NodeType::Map);
+      c["sensor"]["seed"] = YAML::Node(sensor_seed + static_cast<std::uint64_t>(j));
+      for (int ch = 0; ch < 2; ++ch) {
+        if (!c[channels[ch]] || !c[channels[ch]].IsMap()) c[channels[ch]] = YAML::Node(YAML::NodeType::Map);
+        YAML::Node chan = c[channels[ch]];
+        if (!chan["network"] || !chan["network"].IsMap()) chan["network"] = YAML::Node(YAML::NodeType::Map);
+        chan["network"]["seed"] = YAML::Node(net_seed[ch] + 1000 * static_cast<std::uint64_t>(j));
       }
       out.push_back(c);
     }
   }
   return out;
+}
+
+// Every map of a document, recursively: keys are strings and appear once. `count` bounds the work
+// (aliases can make a small file a huge tree).
+void check_keys(const YAML::Node& n, const std::string& path, const std::string& file, std::size_t& count, int depth) {
+  if (++count > 1000000 || depth > 64)
+    Reader(YAML::Node(), path.empty() ? "<top>" : path, file).fail("document too large or too deeply nested", n);
+  if (n.IsSequence()) {
+    for (std::size_t i = 0; i < n.size(); ++i) check_keys(n[i], path + "[" + std::to_string(i) + "]", file, count, depth + 1);
+    return;
+  }
+  if (!n.IsMap()) return;
+  std::map<std::string, int> first_line;
+  for (const auto& kv : n) {
+    if (!kv.first.IsScalar())
+      Reader(YAML::Node(), path.empty() ? "<top>" : path, file).fail("expected a plain key (a string), got a complex key", kv.first);
+    const std::string key = kv.first.Scalar();
+    const std::string where = path.empty() ? key : path + "." + key;
+    const auto [it, inserted] = first_line.emplace(key, kv.first.Mark().line);
+    if (!inserted)
+      Reader(YAML::Node(), where, file)
+          .fail(it->second >= 0 ? "duplicate key (first at line " + std::to_string(it->second + 1) + ")" : "duplicate key", kv.first);
+    check_keys(kv.second, where, file, count, depth + 1);
+  }
+}
+
+// YAML forbids tabs in indentation; say so with the line instead of a puzzling parser message.
+void check_tabs(const std::string& text, const std::string& file) {
+  std::size_t line = 1;
+  for (std::size_t i = 0; i < text.size();) {
+    const std::size_t end = std::min(text.find('\n', i), text.size());
+    const std::size_t first = text.find_first_not_of(" \t", i);
+    if (first < end && text.find('\t', i) < first && text[first] != '\r')
+      throw ScenarioError(file + ":" + std::to_string(line) + ": tab character in indentation (YAML indents with spaces only)");
+    i = end + 1;
+    ++line;
+  }
 }
 
 // Applies one PATH=VALUE override; VALUE is parsed as YAML ("[0.5, 0]", "true", "0.1").
@@ -358,8 +550,12 @@ void apply_override(YAML::Node root, const std::string& spec, const std::string&
   YAML::Node value;
   try {
     value = YAML::Load(spec.substr(eq + 1));
+    std::size_t count = 0;
+    check_keys(value, path, "override '" + spec + "'", count, 0);
   } catch (const YAML::Exception& e) {
     throw ScenarioError(file + ": override '" + spec + "': value is not valid YAML: " + e.msg);
+  } catch (const ScenarioError& e) {
+    throw ScenarioError(file + ": " + e.what());
   }
   std::vector<std::string> parts;
   std::stringstream ss(path);
@@ -374,7 +570,7 @@ void apply_override(YAML::Node root, const std::string& spec, const std::string&
         for (std::size_t j = 0; j < node.size(); ++j) idx.push_back(j);
       } else {
         std::size_t j = 0;
-        bool numeric = !key.empty() && key.find_first_not_of("0123456789") == std::string::npos;
+        bool numeric = !key.empty() && key.size() <= 9 && key.find_first_not_of("0123456789") == std::string::npos;
         if (numeric) j = std::stoul(key);
         if (!numeric) {  // a loop may be addressed by name
           numeric = false;
@@ -415,6 +611,11 @@ void apply_override(YAML::Node root, const std::string& spec, const std::string&
 
 }  // namespace
 
+bool valid_scenario_name(const std::string& n) {
+  return !n.empty() && n.size() <= 31 &&
+         n.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-") == std::string::npos;
+}
+
 std::string to_string(Transport t) {
   switch (t) {
     case Transport::Loopback: return "loopback";
@@ -452,18 +653,25 @@ const LoopConfig& find_loop(const Scenario& s, const std::string& name) {
 
 namespace ncs {
 
-Scenario load_scenario(const std::string& path, const std::vector<std::string>& overrides) {
+namespace {
+Scenario load_unchecked(const std::string& path, const std::vector<std::string>& overrides) {
   YAML::Node root;
   {
-    std::ifstream in(path);
+    std::ifstream in(path, std::ios::binary);
     if (!in) throw ScenarioError(path + ": cannot open scenario file");
+    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    check_tabs(text, path);
     try {
-      root = YAML::Load(in);
-    } catch (const YAML::ParserException& e) {
-      throw ScenarioError(path + ":" + std::to_string(e.mark.line + 1) + ": YAML syntax error: " + e.msg);
+      root = YAML::Load(text);
+    } catch (const YAML::Exception& e) {
+      throw ScenarioError(path + ":" + std::to_string(std::max(e.mark.line, 0) + 1) + ": YAML syntax error: " + e.msg);
     }
+    std::size_t count = 0;
+    check_keys(root, "", path, count, 0);
   }
-  if (!root.IsMap()) throw ScenarioError(path + ": expected a mapping at the top (name, dds, clock, loops, ...)");
+  if (!root.IsMap())
+    throw ScenarioError(path + ":" + std::to_string(std::max(root.Mark().line, 0) + 1) +
+                        ": expected a mapping at the top (name, dds, clock, loops, ...)");
   root["loops"] = expand_loops(root, path);
   root.remove("loop_defaults");
   for (const auto& o : overrides) apply_override(root, o, path);
@@ -496,12 +704,21 @@ Scenario load_scenario(const std::string& path, const std::vector<std::string>& 
     d.finish();
     if (c.domain < -1 || c.domain > 232) d.fail_key("domain", "expected 0..232 (or -1: chosen by the launcher)");
     if (c.participant_range < 2 || c.participant_range > 512) d.fail_key("participant_range", "expected 2..512");
-    if (c.history_depth < 1) d.fail_key("history_depth", "expected >= 1");
+    if (c.history_depth < 1 || c.history_depth > 10000) d.fail_key("history_depth", "expected 1..10000");
     if (c.reader_depth < 1 || c.reader_depth > c.history_depth)
       d.fail_key("reader_depth", "expected 1..history_depth (" + std::to_string(c.history_depth) + ")");
-    if (!(c.liveliness_lease > 0)) d.fail_key("liveliness_lease", "expected > 0 s");
-    if (!(c.deadline_factor >= 1)) d.fail_key("deadline_factor", "expected >= 1");
+    if (!(c.liveliness_lease >= 1e-3 && c.liveliness_lease <= kMaxTimeout))
+      d.fail_key("liveliness_lease", "expected 0.001 <= liveliness_lease <= 3600 s, got " + num_text(c.liveliness_lease));
+    if (!(c.deadline_factor >= 1 && c.deadline_factor <= 1000))
+      d.fail_key("deadline_factor", "expected 1 <= deadline_factor <= 1000, got " + num_text(c.deadline_factor));
     if (c.layout != "per-loop" && c.layout != "per-role") d.fail_key("layout", "expected per-loop or per-role");
+    {
+      const auto colon = c.discovery_server.rfind(':');
+      const std::string port = colon == std::string::npos ? "" : c.discovery_server.substr(colon + 1);
+      if (colon == std::string::npos || colon == 0 || port.empty() || port.size() > 5 ||
+          port.find_first_not_of("0123456789") != std::string::npos || std::stoi(port) < 1 || std::stoi(port) > 65535)
+        d.fail_key("discovery_server", "expected HOST:PORT with a port 1..65535, got '" + c.discovery_server + "'");
+    }
     if (c.dispatch != "auto" && c.dispatch != "listener" && c.dispatch != "worker")
       d.fail_key("dispatch", "expected auto, listener or worker, got '" + c.dispatch + "'");
   }
@@ -520,12 +737,18 @@ Scenario load_scenario(const std::string& path, const std::vector<std::string>& 
     c.state_rate_factor = k.get<double>("state_rate_factor", c.state_rate_factor);
     c.realtime_priority = k.get<int>("realtime_priority", c.realtime_priority);
     k.finish();
-    if (!(c.period > 0 && c.period <= 10)) k.fail_key("period", "expected 0 < period <= 10 s");
-    if (!(c.duration > 0)) k.fail_key("duration", "expected > 0 s");
-    if (!(c.duration / c.period < 1e8)) k.fail_key("duration", "expected fewer than 1e8 samples");
-    if (!(c.step_timeout > 0)) k.fail_key("step_timeout", "expected > 0 s");
-    if (!(c.startup_timeout > 0)) k.fail_key("startup_timeout", "expected > 0 s");
-    if (!(c.realtime_step > 0 && c.realtime_step <= c.period)) k.fail_key("realtime_step", "expected 0 < realtime_step <= period");
+    if (!(c.period >= 1e-6 && c.period <= 10)) k.fail_key("period", "expected 1e-6 <= period <= 10 s, got " + num_text(c.period));
+    if (!(c.duration > 0)) k.fail_key("duration", "expected duration > 0 s, got " + num_text(c.duration));
+    if (!(c.duration / c.period <= 1e8))
+      k.fail_key("duration", "expected at most 1e8 samples (duration / period), got " + num_text(c.duration / c.period));
+    if (!(c.step_timeout > 0 && c.step_timeout <= kMaxTimeout))
+      k.fail_key("step_timeout", "expected 0 < step_timeout <= 3600 s, got " + num_text(c.step_timeout));
+    if (!(c.startup_timeout > 0 && c.startup_timeout <= kMaxTimeout))
+      k.fail_key("startup_timeout", "expected 0 < startup_timeout <= 3600 s, got " + num_text(c.startup_timeout));
+    if (!(c.realtime_step >= 1e-6 && c.realtime_step <= c.period))
+      k.fail_key("realtime_step", "expected 1e-6 <= realtime_step <= period (" + num_text(c.period) + " s), got " + num_text(c.realtime_step));
+    if (!(c.state_rate_factor >= 1 && c.state_rate_factor <= 1000))
+      k.fail_key("state_rate_factor", "expected 1 <= state_rate_factor <= 1000, got " + num_text(c.state_rate_factor));
     if (c.realtime_priority < 0 || c.realtime_priority > 99) k.fail_key("realtime_priority", "expected 0 (off) or a SCHED_FIFO priority 1..99");
   }
   {
@@ -538,8 +761,14 @@ Scenario load_scenario(const std::string& path, const std::vector<std::string>& 
     c.L_psi = q.optional<double>("L_psi");
     c.L_phi = q.optional<double>("L_phi");
     q.finish();
-    if (c.transient < 0) c.transient = 0.5 * s.clock.duration;
-    if (!(c.lipschitz_region > 0)) q.fail_key("lipschitz_region", "expected > 0");
+    if (c.transient == -1.0)
+      c.transient = 0.5 * s.clock.duration;
+    else if (!(c.transient >= 0))  // >= duration is allowed: `--set clock.duration=2` on a file with transient 10
+      q.fail_key("transient", "expected -1 (half the duration) or a time >= 0 s, got " + num_text(c.transient));
+    if (!(c.lipschitz_region > 0 && c.lipschitz_region <= 1e6))
+      q.fail_key("lipschitz_region", "expected 0 < lipschitz_region <= 1e6, got " + num_text(c.lipschitz_region));
+    if (c.L_psi && !(*c.L_psi >= 0)) q.fail_key("L_psi", "expected a Lipschitz constant >= 0, got " + num_text(*c.L_psi));
+    if (c.L_phi && !(*c.L_phi >= 0)) q.fail_key("L_phi", "expected a Lipschitz constant >= 0, got " + num_text(*c.L_phi));
     if (c.nice < 0 || c.nice > 19) q.fail_key("nice", "expected 0..19");
   }
   {
@@ -561,7 +790,14 @@ Scenario load_scenario(const std::string& path, const std::vector<std::string>& 
       Reader v(vs[i], "variants[" + std::to_string(i) + "]", path);
       Variant var;
       var.name = v.require<std::string>("name");
-      var.sets = v.strings("set", {});
+      if (!valid_scenario_name(var.name))
+        v.fail_key("name", "expected 1-31 characters from [A-Za-z0-9_-] (it names the output folder), got '" + var.name + "'");
+      for (const auto& other : s.variants)
+        if (other.name == var.name) v.fail_key("name", "duplicate variant name '" + var.name + "'");
+      var.sets = v.strings("set", {}, 1000);
+      for (std::size_t j = 0; j < var.sets.size(); ++j)
+        if (var.sets[j].find('=') == std::string::npos || var.sets[j].find('=') == 0)
+          v.fail_key("set", "expected PATH=VALUE entries, got '" + var.sets[j] + "' (entry " + std::to_string(j) + ")");
       v.finish();
       s.variants.push_back(var);
     }
@@ -572,6 +808,15 @@ Scenario load_scenario(const std::string& path, const std::vector<std::string>& 
       Reader(root["clock"], "clock.mode", path)
           .fail("loop '" + s.loops[i].name + "' runs through the QBot bridge (plant_process: bridge), which needs 'realtime', got 'lockstep'");
   return s;
+}
+}  // namespace
+
+Scenario load_scenario(const std::string& path, const std::vector<std::string>& overrides) {
+  try {
+    return load_unchecked(path, overrides);
+  } catch (const YAML::Exception& e) {  // a structure the decoders did not expect (e.g. a list where a map belongs)
+    throw ScenarioError(path + ":" + std::to_string(std::max(e.mark.line, 0) + 1) + ": unexpected YAML structure: " + e.msg);
+  }
 }
 
 namespace {

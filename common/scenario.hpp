@@ -19,6 +19,14 @@
 
 namespace ncs {
 
+// MAX_DIM of idl/ncs.idl: upper bound of plant.order and of every vector/matrix size in a scenario.
+inline constexpr int kScenarioMaxDim = 32;
+// Every float of a scenario is finite with |value| <= this, unless its field documents +-inf (actuator limits).
+inline constexpr double kScenarioMaxMagnitude = 1e9;
+
+// Loop and variant names: 1-31 characters from [A-Za-z0-9_-] (they become folder and file names).
+bool valid_scenario_name(const std::string& name);
+
 // Thrown for any problem in a scenario file or override; what() is the full message.
 class ScenarioError : public std::runtime_error {
  public:

@@ -6,6 +6,7 @@
 #include <spdlog/spdlog.h>
 
 #include "common/dds_loop.hpp"
+#include "common/sample_check.hpp"
 #include "plant/plant_model.hpp"
 
 namespace ncs {
@@ -16,7 +17,12 @@ namespace {
 // at clock.realtime_step on the wall clock with the latest applied input.
 class PlantNode : public Node {
  public:
-  PlantNode(ProcessContext& ctx, const LoopConfig& loop) : ctx_(ctx), loop_(loop), plant_(loop.plant) {
+  PlantNode(ProcessContext& ctx, const LoopConfig& loop)
+      : ctx_(ctx),
+        loop_(loop),
+        plant_(loop.plant),
+        input_check_(sample_rules(ctx.scenario, loop, "input")),
+        beat_check_(sample_rules(ctx.scenario, loop, "heartbeat")) {
     auto& p = *ctx.participant;
     const ClockConfig& c = ctx.scenario.clock;
     steps_ = static_cast<std::uint64_t>(std::llround(c.duration / c.period));
@@ -70,13 +76,20 @@ class PlantNode : public Node {
     std::lock_guard<std::mutex> lock(mutex_);
     return done_;
   }
-  void finish() override { out_->flush(1.0); }
+  void finish() override {
+    input_check_.report_pending();
+    beat_check_.report_pending();
+    out_->flush(1.0);
+  }
+  std::string detail() const override { return rejection_detail({&input_check_, &beat_check_}); }
   std::uint64_t last_k() const override { return k_; }
   std::uint64_t deadline_misses() const override { return in_->status.deadline_misses; }
 
  private:
   void on_heartbeat(const msg::Heartbeat& h) {
     std::lock_guard<std::mutex> lock(mutex_);
+    // Another loop's heartbeat (its FAILED would stop this loop) is counted and dropped.
+    if (!beat_check_.begin(h.loop().c_str()).accept()) return;
     const std::string role = h.role().to_string();
     if (h.state() >= msg::STATE_READY && h.state() != msg::STATE_FAILED) ready_roles_.insert(role);
     if (h.state() == msg::STATE_FAILED)
@@ -85,15 +98,25 @@ class PlantNode : public Node {
 
   void on_input(const msg::AppliedInput& u) {
     std::lock_guard<std::mutex> lock(mutex_);
-    if (ctx_.scenario.clock.mode == ClockMode::Realtime) {
+    const bool lockstep = ctx_.scenario.clock.mode == ClockMode::Lockstep;
+    // Lockstep: exactly input k for the state k just published (none before state 0 and after
+    // the last input); a duplicate, old or future one is counted and dropped, the loop goes on.
+    // Real time: not older than the last applied input, within the run.
+    input_check_.begin(u.header().loop().c_str(), u.header().k())
+        .finite(u.header().t(), "t")
+        .finite(u.u(), "u")
+        .finite(u.u_requested(), "u_requested");
+    if (lockstep) {
+      if (t0_ns_ == 0 || done_)
+        input_check_.expect_none();
+      else
+        input_check_.expect(k_);
+    }
+    if (!input_check_.accept()) return;
+    if (!lockstep) {
       // The previous input acted until now: integrate up to the arrival, then switch.
       if (!done_ && t0_ns_ != 0 && !catch_up(dds::monotonic_ns())) return;
       u_ = u.u();
-      return;
-    }
-    if (done_) return;
-    if (u.header().k() != k_) {
-      fail("lockstep: expected input for k = " + std::to_string(k_) + ", got k = " + std::to_string(u.header().k()));
       return;
     }
     if (k_ == steps_) {  // the last input closes the run
@@ -160,6 +183,7 @@ class PlantNode : public Node {
   const LoopConfig& loop_;
   Plant plant_;
   std::uint64_t steps_{0};
+  SampleCheck input_check_, beat_check_;  // used under mutex_
   std::vector<std::string> roles_;
   mutable std::mutex mutex_;
   std::set<std::string> ready_roles_;

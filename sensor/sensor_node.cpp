@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "common/dds_loop.hpp"
+#include "common/sample_check.hpp"
 #include "sensor/sensor_model.hpp"
 
 namespace ncs {
@@ -12,7 +13,8 @@ namespace {
 // state on its own timer every period and stamps the sampling time.
 class SensorNode : public Node {
  public:
-  SensorNode(ProcessContext& ctx, const LoopConfig& loop) : ctx_(ctx), loop_(loop), model_(loop.sensor) {
+  SensorNode(ProcessContext& ctx, const LoopConfig& loop)
+      : ctx_(ctx), loop_(loop), model_(loop.sensor), check_(sample_rules(ctx.scenario, loop, "state")) {
     auto& p = *ctx.participant;
     out_ = p.writer<msg::Measurement>(dds::topic_name(loop.name, "measurement"), dds::TopicClass::Sample);
     in_ = p.reader<msg::PlantState>(dds::topic_name(loop.name, "state"), dds::TopicClass::Sample,
@@ -45,9 +47,25 @@ class SensorNode : public Node {
   }
   std::uint64_t last_k() const override { return k_; }
   std::uint64_t deadline_misses() const override { return misses_ + in_->status.deadline_misses; }
+  std::string detail() const override { return rejection_detail({&check_}); }
+  void finish() override { check_.report_pending(); }
 
  private:
+  // Lockstep: state k must be the one after the last measured (the plant publishes k + 1 only
+  // after input k); real time: newer than the last accepted state, within the run.
+  bool valid(const msg::PlantState& s) {
+    const auto n = static_cast<std::size_t>(loop_.plant.order);
+    return check_.begin(s.header().loop().c_str(), s.header().k())
+        .finite(s.header().t(), "t")
+        .finite_seq(s.x(), "x")
+        .length(s.x().size(), n, "x")
+        .finite_seq(s.pose(), "pose")
+        .length_either(s.pose().size(), 0, 3, "pose")
+        .finite(s.u_applied(), "u_applied")
+        .accept();
+  }
   void on_state(const msg::PlantState& s) {
+    if (!valid(s)) return;
     if (ctx_.scenario.clock.mode == ClockMode::Lockstep) {
       sample(s, s.header().k(), s.header().t(), dds::monotonic_ns());
       return;
@@ -71,6 +89,7 @@ class SensorNode : public Node {
   ProcessContext& ctx_;
   const LoopConfig& loop_;
   SensorModel model_;
+  SampleCheck check_;  // used by the state reader's callback only
   std::unique_ptr<dds::Writer<msg::Measurement>> out_;
   std::unique_ptr<dds::Reader<msg::PlantState>> in_;
   mutable std::mutex mutex_;

@@ -2,7 +2,10 @@
 ncs_process(sim SOURCES sim_main.cpp)
 ncs_process(record SOURCES record_main.cpp recorder_node.cpp)
 ncs_process(bounds SOURCES bounds_main.cpp)
-ncs_process(check SOURCES check_main.cpp)
+find_package(nlohmann_json 3 REQUIRED)  # Debian nlohmann-json3-dev: ncs-check's JSON output
+ncs_process(check SOURCES check_main.cpp LIBS nlohmann_json::nlohmann_json)
 install(PROGRAMS ncs DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(FILES plot.py DESTINATION ${CMAKE_INSTALL_DATADIR}/ncs/tools OPTIONAL)
 add_subdirectory(bench)
+# ncs-inject: publishes bad samples on a running loop's topics (tests/integration/test_bad_input.py).
+ncs_process(inject SOURCES inject_main.cpp)

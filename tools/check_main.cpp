@@ -1,9 +1,10 @@
-// ncs-check: validates a scenario (with overrides), writes the fully resolved copy and
-// prints what the launcher needs to start the run, as JSON. Exit 2 on any error.
+// ncs-check: validates a scenario (with overrides) and every variant it lists, writes the fully
+// resolved copy and prints what the launcher needs to start the run, as JSON. Exit 2 on any error.
 #include <fstream>
 #include <iostream>
 
 #include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
 
 #include "common/scenario.hpp"
 
@@ -17,6 +18,16 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   try {
     const ncs::Scenario s = ncs::load_scenario(file, sets);
+    // Each variant (what `ncs compare` runs) must be valid too, before anything starts.
+    for (const auto& v : s.variants) {
+      std::vector<std::string> with = sets;
+      with.insert(with.end(), v.sets.begin(), v.sets.end());
+      try {
+        ncs::load_scenario(file, with);
+      } catch (const std::exception& e) {
+        throw ncs::ScenarioError("variant '" + v.name + "': " + e.what());
+      }
+    }
     if (!resolved.empty()) {
       std::ofstream f(resolved);
       if (!f) throw ncs::ScenarioError("cannot write " + resolved);
@@ -24,25 +35,30 @@ int main(int argc, char** argv) {
       f.close();
       ncs::load_scenario(resolved);  // the resolved copy must load to the same run
     }
-    std::cout << "{\"name\": \"" << s.name << "\", \"mode\": \"" << ncs::to_string(s.clock.mode)
-              << "\", \"period\": " << s.clock.period << ", \"duration\": " << s.clock.duration
-              << ", \"state_rate_factor\": " << s.clock.state_rate_factor
-              << ", \"domain\": " << s.dds.domain << ", \"transport\": \"" << ncs::to_string(s.dds.transport)
-              << "\", \"discovery_server\": \"" << s.dds.discovery_server << "\", \"layout\": \"" << s.dds.layout << "\", \"recording\": " << (s.recording.enabled ? "true" : "false")
-              << ", \"variants\": [";
-    for (std::size_t i = 0; i < s.variants.size(); ++i) {
-      std::cout << (i ? ", " : "") << "{\"name\": \"" << s.variants[i].name << "\", \"set\": [";
-      for (std::size_t j = 0; j < s.variants[i].sets.size(); ++j)
-        std::cout << (j ? ", " : "") << "\"" << s.variants[i].sets[j] << "\"";
-      std::cout << "]}";
-    }
-    std::cout << "], \"loops\": [";
-    for (std::size_t i = 0; i < s.loops.size(); ++i) {
-      const auto& l = s.loops[i];
-      std::cout << (i ? ", " : "") << "{\"name\": \"" << l.name << "\", \"plant_process\": \"" << l.plant_process
-                << "\", \"bridge_device\": \"" << l.bridge.device << "\", \"setpoint\": " << l.controller.setpoint << "}";
-    }
-    std::cout << "]}\n";
+    nlohmann::ordered_json j;
+    j["name"] = s.name;
+    j["mode"] = ncs::to_string(s.clock.mode);
+    j["period"] = s.clock.period;
+    j["duration"] = s.clock.duration;
+    j["state_rate_factor"] = s.clock.state_rate_factor;
+    j["step_timeout"] = s.clock.step_timeout;
+    j["startup_timeout"] = s.clock.startup_timeout;
+    j["domain"] = s.dds.domain;
+    j["transport"] = ncs::to_string(s.dds.transport);
+    j["discovery_server"] = s.dds.discovery_server;
+    j["layout"] = s.dds.layout;
+    j["recording"] = s.recording.enabled;
+    j["variants"] = nlohmann::ordered_json::array();
+    for (const auto& v : s.variants) j["variants"].push_back({{"name", v.name}, {"set", v.sets}});
+    j["loops"] = nlohmann::ordered_json::array();
+    for (const auto& l : s.loops)
+      j["loops"].push_back({{"name", l.name},
+                            {"plant_process", l.plant_process},
+                            {"bridge_device", l.bridge.device},
+                            {"setpoint", l.controller.setpoint},
+                            {"bridge_watchdog", l.bridge.watchdog}});
+    // Invalid UTF-8 in a string (e.g. a description cut in the middle of a character) is replaced, not fatal.
+    std::cout << j.dump(-1, ' ', false, nlohmann::ordered_json::error_handler_t::replace) << "\n";
   } catch (const std::exception& e) {
     std::cerr << "ncs-check: error: " << e.what() << "\n";
     return 2;

@@ -6,7 +6,7 @@ PACKAGES=(
   cmake make g++ pkg-config
   libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools
   libeigen3-dev libyaml-cpp-dev libspdlog-dev libgtest-dev libgmock-dev
-  libmuparser-dev libboost-dev libcli11-dev
+  libmuparser-dev libboost-dev libcli11-dev nlohmann-json3-dev
   python3 python3-matplotlib python3-numpy python3-yaml
   iproute2 util-linux procps
 )

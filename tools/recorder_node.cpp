@@ -6,6 +6,7 @@
 #include <fstream>
 
 #include "common/dds_loop.hpp"
+#include "common/sample_check.hpp"
 
 namespace ncs {
 
@@ -64,7 +65,20 @@ ChannelCounters counters(const msg::ChannelStats& s) {
 class RecorderNode : public Node {
  public:
   RecorderNode(ProcessContext& ctx, const LoopConfig& loop, RunCollector& collector)
-      : ctx_(ctx), collector_(collector) {
+      : ctx_(ctx),
+        collector_(collector),
+        n_(static_cast<std::size_t>(loop.plant.order)),
+        r_(static_cast<std::size_t>(loop.controller.theta_hat0.size())),
+        c_state_(sample_rules(ctx.scenario, loop, "state")),
+        c_meas_(sample_rules(ctx.scenario, loop, "measurement")),
+        c_mq_(sample_rules(ctx.scenario, loop, "measurement_q")),
+        c_cmd_(sample_rules(ctx.scenario, loop, "command")),
+        c_cq_(sample_rules(ctx.scenario, loop, "command_q")),
+        c_in_(sample_rules(ctx.scenario, loop, "input")),
+        c_tel_(sample_rules(ctx.scenario, loop, "telemetry")),
+        c_up_(sample_rules(ctx.scenario, loop, "uplink_stats")),
+        c_down_(sample_rules(ctx.scenario, loop, "downlink_stats")),
+        c_beat_(sample_rules(ctx.scenario, loop, "heartbeat")) {
     rec_.name = loop.name;
     {
       const ClockConfig& c = ctx.scenario.clock;
@@ -75,8 +89,19 @@ class RecorderNode : public Node {
     auto& p = *ctx.participant;
     const auto t = [&](const char* s) { return dds::topic_name(loop.name, s); };
     using dds::TopicClass;
+    // Every sample is checked (common/sample_check.hpp) before it is recorded: lockstep k = one
+    // past the last recorded of the topic, real time newer than it and within the run.
     state_ = p.reader<msg::PlantState>(t("state"), TopicClass::Sample, [this](const msg::PlantState& m) {
       std::lock_guard<std::mutex> lock(mutex_);
+      if (!c_state_.begin(m.header().loop().c_str(), m.header().k())
+               .finite(m.header().t(), "t")
+               .finite_seq(m.x(), "x")
+               .length(m.x().size(), n_, "x")
+               .finite_seq(m.pose(), "pose")
+               .length_either(m.pose().size(), 0, 3, "pose")
+               .finite(m.u_applied(), "u_applied")
+               .accept())
+        return;
       StateRecord r{stamp(m.header()), dds::from_seq(m.x()), Eigen::Vector3d::Zero(), m.u_applied()};
       if (m.pose().size() == 3) r.pose = Eigen::Vector3d(m.pose()[0], m.pose()[1], m.pose()[2]);
       rec_.state.push_back(std::move(r));
@@ -90,26 +115,54 @@ class RecorderNode : public Node {
     }, dds::ReaderRole::Record);
     meas_ = p.reader<msg::Measurement>(t("measurement"), TopicClass::Sample, [this](const msg::Measurement& m) {
       std::lock_guard<std::mutex> lock(mutex_);
+      if (!c_meas_.begin(m.header().loop().c_str(), m.header().k())
+               .finite(m.header().t(), "t")
+               .finite_seq(m.y(), "y")
+               .length(m.y().size(), n_, "y")
+               .accept())
+        return;
       rec_.measurement.push_back({stamp(m.header()), dds::from_seq(m.y())});
     }, dds::ReaderRole::Record);
     mq_ = p.reader<msg::QuantizedSignal>(t("measurement_q"), TopicClass::Sample, [this](const msg::QuantizedSignal& m) {
       std::lock_guard<std::mutex> lock(mutex_);
+      if (!valid_signal(c_mq_, m, n_)) return;
       rec_.measurement_q.push_back(signal(m));
     }, dds::ReaderRole::Record);
     cmd_ = p.reader<msg::Command>(t("command"), TopicClass::Sample, [this](const msg::Command& m) {
       std::lock_guard<std::mutex> lock(mutex_);
+      if (!c_cmd_.begin(m.header().loop().c_str(), m.header().k()).finite(m.header().t(), "t").finite(m.v(), "v").accept())
+        return;
       rec_.command.push_back({stamp(m.header()), m.v()});
     }, dds::ReaderRole::Record);
     cq_ = p.reader<msg::QuantizedSignal>(t("command_q"), TopicClass::Sample, [this](const msg::QuantizedSignal& m) {
       std::lock_guard<std::mutex> lock(mutex_);
+      if (!valid_signal(c_cq_, m, 1)) return;
       rec_.command_q.push_back(signal(m));
     }, dds::ReaderRole::Record);
     in_ = p.reader<msg::AppliedInput>(t("input"), TopicClass::Sample, [this](const msg::AppliedInput& m) {
       std::lock_guard<std::mutex> lock(mutex_);
+      if (!c_in_.begin(m.header().loop().c_str(), m.header().k())
+               .finite(m.header().t(), "t")
+               .finite(m.u(), "u")
+               .finite(m.u_requested(), "u_requested")
+               .accept())
+        return;
       rec_.input.push_back({stamp(m.header()), m.u(), m.u_requested(), m.flags()});
     }, dds::ReaderRole::Record);
     tel_ = p.reader<msg::Telemetry>(t("telemetry"), TopicClass::Sample, [this](const msg::Telemetry& m) {
       std::lock_guard<std::mutex> lock(mutex_);
+      if (!c_tel_.begin(m.header().loop().c_str(), m.header().k())
+               .finite(m.header().t(), "t")
+               .finite_seq(m.theta_hat(), "theta_hat")
+               .length(m.theta_hat().size(), r_, "theta_hat")
+               .finite_seq(m.z(), "z")
+               .length(m.z().size(), n_, "z")
+               .finite(m.alpha_n(), "alpha_n")
+               .finite(m.v(), "v")
+               .finite(m.V(), "V")
+               .finite(m.step_ns(), "step_ns")
+               .accept())
+        return;
       rec_.telemetry.push_back({stamp(m.header()), dds::from_seq(m.theta_hat()), dds::from_seq(m.z()), m.alpha_n(), m.v(),
                                 m.V(), m.step_ns()});
     }, dds::ReaderRole::Record);
@@ -118,12 +171,19 @@ class RecorderNode : public Node {
       stats_.push_back(p.reader<msg::ChannelStats>(t(up ? "uplink_stats" : "downlink_stats"), TopicClass::Status,
                                                    [this, up](const msg::ChannelStats& m) {
                                                      std::lock_guard<std::mutex> lock(mutex_);
+                                                     if (!(up ? c_up_ : c_down_)
+                                                              .begin(m.loop().c_str())
+                                                              .field(std::string_view(m.direction().c_str()) == (up ? "uplink" : "downlink"),
+                                                                     "direction")
+                                                              .accept())
+                                                       return;
                                                      (up ? rec_.uplink : rec_.downlink) = counters(m);
                                                      if (m.final_report()) (up ? final_up_ : final_down_) = true;
                                                    }));
     }
     beats_ = p.reader<msg::Heartbeat>(t("heartbeat"), TopicClass::Status, [this](const msg::Heartbeat& h) {
       std::lock_guard<std::mutex> lock(mutex_);
+      if (!c_beat_.begin(h.loop().c_str()).accept()) return;
       const std::string role = h.role().to_string();
       if (role == "recorder") return;
       rec_.processes[role] = ProcessReport{role, h.pid(), h.state(), h.k(), h.deadline_misses(), h.timeouts(),
@@ -151,12 +211,35 @@ class RecorderNode : public Node {
   }
   void finish() override {
     std::lock_guard<std::mutex> lock(mutex_);
+    for (auto* c : checks()) {
+      c->report_pending();
+      add_counts(*c, rec_.recorder_rejected);
+    }
     collector_.add(std::move(rec_));
+  }
+  std::string detail() const override {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return rejection_detail({&c_state_, &c_meas_, &c_mq_, &c_cmd_, &c_cq_, &c_in_, &c_tel_, &c_up_, &c_down_, &c_beat_});
   }
 
  private:
+  std::vector<SampleCheck*> checks() {
+    return {&c_state_, &c_meas_, &c_mq_, &c_cmd_, &c_cq_, &c_in_, &c_tel_, &c_up_, &c_down_, &c_beat_};
+  }
+  static bool valid_signal(SampleCheck& c, const msg::QuantizedSignal& m, std::size_t n) {
+    return c.begin(m.header().loop().c_str(), m.header().k())
+        .finite(m.header().t(), "t")
+        .finite_seq(m.value(), "value")
+        .length(m.value().size(), n, "value")
+        .length(m.sign().size(), m.value().size(), "sign")
+        .length(m.level().size(), m.value().size(), "level")
+        .accept();
+  }
+
   ProcessContext& ctx_;
   RunCollector& collector_;
+  std::size_t n_, r_;  // plant order, parameter dimension
+  SampleCheck c_state_, c_meas_, c_mq_, c_cmd_, c_cq_, c_in_, c_tel_, c_up_, c_down_, c_beat_;
   mutable std::mutex mutex_;
   LoopRecord rec_;
   bool final_up_{false}, final_down_{false};

@@ -148,3 +148,150 @@ TEST(Scenario, BridgeLoopsNeedTheRobotModel) {
   EXPECT_THAT(e, HasSubstr("bridge"));
   EXPECT_THAT(error_of(write("wd.yaml", kSection5), {"loops.0.bridge.watchdog=0.9"}), HasSubstr("watchdog"));
 }
+
+// --- Validation holes: non-finite numbers, ranges, duplicate keys, tabs, truncation, names. ---
+
+TEST(ScenarioValidation, NonFiniteNumbersAreRefusedPerFieldKind) {
+  struct Case {
+    std::string set, field;
+  };
+  const std::vector<Case> cases = {
+      {"recording.transient=.nan", "recording.transient"},          // scalar float
+      {"recording.lipschitz_region=.inf", "recording.lipschitz_region"},
+      {"recording.L_psi=-.inf", "recording.L_psi"},                 // optional float
+      {"loops.0.actuator.safe_input=.nan", "loops[0].actuator.safe_input"},
+      {"loops.0.actuator.timeout=.inf", "loops[0].actuator.timeout"},
+      {"loops.0.actuator.u_max=.nan", "loops[0].actuator.u_max"},    // may be +inf, never NaN
+      {"loops.0.plant.x0=[0, .nan]", "loops[0].plant.x0[1]"},        // vector entry
+      {"loops.0.controller.gamma=[[.inf]]", "loops[0].controller.gamma[0][0]"},  // matrix entry
+      {"loops.0.controller.gamma=.nan", "loops[0].controller.gamma"},  // matrix as scalar
+      {"loops.0.uplink.network.delay=.inf", "loops[0].uplink.network.delay"},
+      {"loops.0.uplink.quantizer.max_magnitude=.inf", "loops[0].uplink.quantizer.max_magnitude"},
+      {"clock.period=.nan", "clock.period"},
+      {"clock.step_timeout=.inf", "clock.step_timeout"},
+      {"dds.liveliness_lease=.inf", "dds.liveliness_lease"},
+      {"loops.0.sensor.noise_std=.nan", "loops[0].sensor.noise_std"},
+      {"loops.0.controller.setpoint=1e300", "loops[0].controller.setpoint"},  // beyond |x| <= 1e9
+  };
+  const auto f = write("nonfinite.yaml", kSection5);
+  for (const auto& c : cases) {
+    const auto e = error_of(f, {c.set});
+    EXPECT_THAT(e, HasSubstr(c.field + ":")) << c.set;
+    EXPECT_THAT(e, HasSubstr("nonfinite.yaml")) << c.set;
+  }
+  // In the file, the error also names the line.
+  const auto e = error_of(write("nan_line.yaml", with("setpoint: 1.0", "setpoint: .nan")));
+  EXPECT_THAT(e, HasSubstr("nan_line.yaml:7: loops[0].controller.setpoint: expected a finite number"));
+  // The documented exception: actuator limits may be infinite.
+  const auto s = load_scenario(f, {"loops.0.actuator.u_min=-.inf", "loops.0.actuator.u_max=.inf"});
+  EXPECT_TRUE(std::isinf(s.loops[0].actuator.u_max));
+  EXPECT_THAT(error_of(f, {"loops.0.actuator.u_min=.inf"}), HasSubstr("loops[0].actuator.u_min"));
+}
+
+TEST(ScenarioValidation, RangesWithUpperBounds) {
+  const auto f = write("ranges.yaml", kSection5);
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"clock.realtime_step=1e-7", "clock.realtime_step"},
+      {"clock.realtime_step=0.02", "clock.realtime_step"},  // > period
+      {"clock.state_rate_factor=0.5", "clock.state_rate_factor"},
+      {"clock.state_rate_factor=2000", "clock.state_rate_factor"},
+      {"clock.duration=0", "clock.duration"},
+      {"clock.duration=2e6", "clock.duration"},  // 2e8 samples
+      {"clock.step_timeout=0", "clock.step_timeout"},
+      {"clock.startup_timeout=7200", "clock.startup_timeout"},
+      {"recording.transient=2e9", "recording.transient"},  // beyond |x| <= 1e9
+      {"recording.transient=-0.5", "recording.transient"},  // only -1 means "default"
+      {"loops.0.actuator.timeout=-1", "loops[0].actuator.timeout"},
+      {"loops.0.bridge.connect_timeout=0", "loops[0].bridge.connect_timeout"},
+      {"loops.0.plant.substeps=200000", "loops[0].plant.substeps"},
+      {"loops.0.sensor.noise_std=-0.1", "loops[0].sensor.noise_std"},
+      {"loops.0.sensor.seed=-1", "loops[0].sensor.seed"},
+      {"loops.0.uplink.network.loss_probability=1.5", "loops[0].uplink.network.loss_probability"},
+      {"loops.0.uplink.network.jitter=-1", "loops[0].uplink.network.jitter"},
+      {"loops.0.uplink.quantizer.delta=1.0", "loops[0].uplink.quantizer.delta"},
+      {"loops.0.uplink.quantizer.y_min=0", "loops[0].uplink.quantizer.y_min"},
+      {"dds.history_depth=100000", "dds.history_depth"},
+      {"dds.deadline_factor=1e4", "dds.deadline_factor"},
+  };
+  for (const auto& c : cases) EXPECT_THAT(error_of(f, {c.first}), HasSubstr(c.second + ":")) << c.first;
+  // Valid edges are accepted.
+  const auto s = load_scenario(f, {"recording.transient=0", "loops.0.actuator.timeout=0", "clock.realtime_step=0.01",
+                                   "loops.0.sensor.seed=0", "clock.state_rate_factor=1000"});
+  EXPECT_DOUBLE_EQ(s.recording.transient, 0.0);
+  EXPECT_DOUBLE_EQ(load_scenario(f, {"recording.transient=-1"}).recording.transient, 0.5);
+}
+
+TEST(ScenarioValidation, OrderAndSizesAtMostMaxDim) {
+  std::string x0 = "[0";
+  for (int i = 1; i < 33; ++i) x0 += ", 0";
+  x0 += "]";
+  const auto f = write("order.yaml", with("plant: {model: qbot, theta: [0.1], x0: [0.0, 0.0]}",
+                                          "plant: {model: nth-order, order: 33, phi: ['x1'], theta: [0.1], x0: " + x0 + "}"));
+  const auto e = error_of(f);
+  EXPECT_THAT(e, HasSubstr("order.yaml:5: loops[0].plant.order: expected 1..32"));
+  const auto g = write("x0big.yaml", with("x0: [0.0, 0.0]", "x0: " + x0));
+  EXPECT_THAT(error_of(g), HasSubstr("loops[0].plant.x0: expected at most 32 values"));
+  EXPECT_THAT(error_of(write("order0.yaml", kSection5), {"loops.0.plant.order=0"}), HasSubstr("loops[0].plant.order"));
+}
+
+TEST(ScenarioValidation, DuplicateKeysNameBothLines) {
+  const std::string text = "name: d\nclock:\n  period: 0.01\n  duration: 1.0\n  period: 0.02\n" +
+                           std::string(kSection5).substr(std::string(kSection5).find("loops:"));
+  EXPECT_THAT(error_of(write("dupkey.yaml", text)), HasSubstr("dupkey.yaml:5: clock.period: duplicate key (first at line 3)"));
+  // In a flow map inside a loop, and inside variants.
+  EXPECT_THAT(error_of(write("dupflow.yaml", with("setpoint: 1.0", "setpoint: 1.0, c: [1, 1]"))),
+              HasSubstr("dupflow.yaml:7: loops[0].controller.c: duplicate key (first at line 7)"));
+  EXPECT_THAT(error_of(write("dupvar.yaml", std::string(kSection5) + "variants:\n  - {name: a, set: [], name: b}\n")),
+              HasSubstr("dupvar.yaml:10: variants[0].name: duplicate key (first at line 10)"));
+  EXPECT_THAT(error_of(write("duptop.yaml", std::string(kSection5) + "name: again\n")),
+              HasSubstr("duptop.yaml:9: name: duplicate key (first at line 1)"));
+  EXPECT_THAT(error_of(write("dupset.yaml", kSection5), {"loops.0.actuator={u_max: 1, u_max: 2}"}), HasSubstr("duplicate key"));
+}
+
+TEST(ScenarioValidation, TabsAndTruncationNameTheLine) {
+  std::string tab = kSection5;
+  tab.replace(tab.find("    plant"), 4, "\t");
+  EXPECT_THAT(error_of(write("tab.yaml", tab)), HasSubstr("tab.yaml:5: tab character in indentation"));
+  // Cut at every byte: never a crash, always the file and a line (or a valid prefix).
+  const std::string full = kSection5;
+  int rejected = 0;
+  for (std::size_t n = 0; n < full.size(); ++n) {
+    const auto f = write("cut.yaml", full.substr(0, n));
+    const auto e = error_of(f);
+    if (e.empty()) continue;
+    ++rejected;
+    EXPECT_THAT(e, ::testing::MatchesRegex(".*cut\\.yaml:[0-9]+: .*")) << "cut at " << n << ": " << e;
+  }
+  EXPECT_GT(rejected, static_cast<int>(full.size()) / 2);
+}
+
+TEST(ScenarioValidation, LoopAndVariantNames) {
+  EXPECT_THAT(error_of(write("ln.yaml", with("name: qbot", "name: ../x"))),
+              HasSubstr("ln.yaml:4: loops[0].name: expected 1-31 characters from [A-Za-z0-9_-], got '../x'"));
+  EXPECT_THAT(error_of(write("ln2.yaml", with("name: qbot", "name: " + std::string(32, 'a')))), HasSubstr("loops[0].name"));
+  EXPECT_THAT(error_of(write("vn.yaml", std::string(kSection5) + "variants:\n  - {name: ../x, set: []}\n")),
+              HasSubstr("vn.yaml:10: variants[0].name: expected 1-31 characters"));
+  EXPECT_THAT(error_of(write("vn2.yaml", std::string(kSection5) + "variants:\n  - {name: a}\n  - {name: a}\n")),
+              HasSubstr("duplicate variant name 'a'"));
+  EXPECT_THAT(error_of(write("vn3.yaml", std::string(kSection5) + "variants:\n  - {name: a, set: [nonsense]}\n")),
+              HasSubstr("variants[0].set"));
+  // A replicated name must stay within 31 characters.
+  EXPECT_THAT(error_of(write("rep.yaml", with("name: qbot", "name: " + std::string(31, 'a') + "\n    replicate: 2"))),
+              ::testing::MatchesRegex(".*rep\\.yaml:[0-9]+: loops\\[0\\]\\.name: expected 1-31.*"));
+  EXPECT_TRUE(ncs::valid_scenario_name("case_1-b"));
+  EXPECT_FALSE(ncs::valid_scenario_name("a b"));
+}
+
+TEST(ScenarioValidation, LoopDefaultsKeepLinesAndLoopsStayIndependent) {
+  const std::string text = "name: multi\nloop_defaults:\n  plant: {model: qbot, theta: [0.1]}\n"
+                           "  controller: {c: [1.5, 0.9], gamma: 0.1, L_theta: 0.2, setpoint: .nan}\n"
+                           "loops:\n  - {name: a, replicate: 2}\n";
+  EXPECT_THAT(error_of(write("ld.yaml", text)), HasSubstr("ld.yaml:4: loops[0].controller.setpoint: expected a finite number"));
+  std::string ok = text;
+  ok.replace(ok.find(".nan"), 4, "1.0");
+  const auto f = write("ld_ok.yaml", ok);
+  const auto s = load_scenario(f, {"loops.a0.controller.setpoint=2.0"});
+  EXPECT_DOUBLE_EQ(s.loops[0].controller.setpoint, 2.0);
+  EXPECT_DOUBLE_EQ(s.loops[1].controller.setpoint, 1.0);  // an override of one copy does not reach the other
+  EXPECT_NE(s.loops[0].uplink.network.seed, s.loops[1].uplink.network.seed);
+}
