@@ -17,6 +17,7 @@
 
 #include "bridge/kobuki_base.hpp"
 #include "common/dds_loop.hpp"
+#include "common/sample_check.hpp"
 #include "plant/plant_model.hpp"
 
 namespace ncs {
@@ -69,7 +70,13 @@ int env_fd(const char* name) {
 class BridgeNode : public Node {
  public:
   BridgeNode(ProcessContext& ctx, const LoopConfig& loop)
-      : ctx_(ctx), loop_(loop), cfg_(loop.bridge), plant_(loop.plant), base_(base_options(loop.bridge)) {
+      : ctx_(ctx),
+        loop_(loop),
+        cfg_(loop.bridge),
+        plant_(loop.plant),
+        input_check_(sample_rules(ctx.scenario, loop, "input")),
+        beat_check_(sample_rules(ctx.scenario, loop, "heartbeat")),
+        base_(base_options(loop.bridge)) {
     const ClockConfig& c = ctx.scenario.clock;
     watchdog_ns_ = static_cast<std::int64_t>(cfg_.watchdog * 1e9);
     feedback_timeout_ns_ = static_cast<std::int64_t>(std::max(cfg_.connect_timeout, 0.1) * 1e9);
@@ -172,6 +179,8 @@ class BridgeNode : public Node {
 
   void finish() override {
     finished_ = true;
+    input_check_.report_pending();
+    beat_check_.report_pending();
     stop_serial();
     const bool stopped = base_.stop();
     const kb::KobukiCounters k = base_.counters();
@@ -189,6 +198,7 @@ class BridgeNode : public Node {
   }
 
   std::uint64_t last_k() const override { return k_; }
+  std::string detail() const override { return rejection_detail({&input_check_, &beat_check_}); }
   std::uint64_t deadline_misses() const override { return in_ ? in_->status.deadline_misses.load() : 0; }
   std::uint64_t timeouts() const override { return trips_; }
 
@@ -223,16 +233,21 @@ class BridgeNode : public Node {
     const std::string role = h.role().to_string();
     if (role == ctx_.role) return;  // our own (process or final) heartbeats
     std::lock_guard<std::mutex> lock(mutex_);
+    if (!beat_check_.begin(h.loop().c_str()).accept()) return;  // another loop's: counted, ignored
     if (h.state() >= msg::STATE_READY && h.state() != msg::STATE_FAILED) ready_roles_.insert(role);
     if (h.state() == msg::STATE_FAILED) fail_and_halt(role + " of loop " + loop_.name + " failed: " + h.detail().to_string());
   }
 
   void on_input(const msg::AppliedInput& u) {
     std::lock_guard<std::mutex> lock(mutex_);
-    if (!std::isfinite(u.u())) {
-      fail_and_halt("bridge: non-finite input u = " + std::to_string(u.u()) + " for k = " + std::to_string(u.header().k()));
+    // Checked before use (loop, k in range and not older than the last accepted, finite values):
+    // a rejected sample is counted and logged, never applied, and never feeds the watchdog.
+    if (!input_check_.begin(u.header().loop().c_str(), u.header().k())
+             .finite(u.header().t(), "t")
+             .finite(u.u(), "u")
+             .finite(u.u_requested(), "u_requested")
+             .accept())
       return;
-    }
     u_ = u.u();
     // The actuator's own timeout samples (safe input) are applied but are not fresh: they do not feed the watchdog.
     if ((u.flags() & msg::FLAG_TIMEOUT) == 0) {
@@ -464,7 +479,9 @@ class BridgeNode : public Node {
     try {
       if (!beat_ || !finished_) return;  // only after the process's own final heartbeat
       const std::string why = failure();
-      const std::string counters = "serial " + counters_text(base_.counters()) + " watchdog_trips=" + std::to_string(trips_);
+      std::string counters = "serial " + counters_text(base_.counters()) + " watchdog_trips=" + std::to_string(trips_);
+      const std::string rejected = rejection_detail({&input_check_, &beat_check_});
+      if (!rejected.empty()) counters += " " + rejected;
       msg::Heartbeat h;
       h.loop(loop_.name);
       h.role(ctx_.role);
@@ -497,6 +514,7 @@ class BridgeNode : public Node {
   double u_{0.0};
   std::uint64_t fresh_inputs_{0};
   std::int64_t t0_ns_{0};
+  SampleCheck input_check_, beat_check_;  // before the readers whose callbacks use them
   Eigen::Vector3d pose0_{Eigen::Vector3d::Zero()};  // raw pose at start(), written before started_
 
   // Handed between the threads without a lock.

@@ -242,7 +242,8 @@ int main(int argc, char** argv) {
       forwarded = true;
       term_at = t;
     }
-    if (forwarded && t - term_at > 5000000000LL) ::kill(child, SIGKILL);
+    // The bridge stops the base on the signal first thing; one that does not exit in time is killed.
+    if (forwarded && t - term_at > (g_term == SIGUSR1 ? 1500000000LL : 5000000000LL)) ::kill(child, SIGKILL);
     // A hang: the serial thread stopped beating before it said it ended (a stopped or deadlocked
     // bridge must not come back and move the base: it is killed).
     const double limit = ended_cleanly ? 10.0 : hang_timeout;

@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <iostream>
+#include <chrono>
 #include <string>
 
 #include <spdlog/sinks/stdout_color_sinks.h>
@@ -17,9 +18,14 @@
 namespace {
 
 ncs::kobuki::BaseSimulator* g_sim = nullptr;
+volatile std::sig_atomic_t g_signalled = 0;
+double g_linger = 0.0;
 
+// With --linger, a signal does not end the base at once: like a real base, it outlives the host
+// software, so whatever stops it last is still received and logged.
 extern "C" void on_signal(int) {
-  if (g_sim) g_sim->request_stop();
+  g_signalled = 1;
+  if (g_sim && g_linger <= 0.0) g_sim->request_stop();
 }
 
 const char* kUsage =
@@ -38,7 +44,10 @@ const char* kUsage =
     "  --tau S                first-order motor lag time constant s (default 0.05, 0 = none)\n"
     "  --max-speed V          wheel speed limit m/s (default 0.7)\n"
     "  --unknown-every N      add an unknown sub-payload every N packets (default 7, 0 = never)\n"
-    "  --cmd-timeout S        stop the wheels if no BaseControl for S seconds (default 0 = never)\n"
+    "  --cmd-timeout S        stop the wheels if no BaseControl for S seconds (default 0 = never,\n"
+    "                         like the worst real base: it keeps the last command forever)\n"
+    "  --linger S             on SIGINT/SIGTERM/SIGHUP keep running (and logging) until the client\n"
+    "                         closes the line or S seconds have passed (default 0: stop at once)\n"
     "  --battery V            reported battery voltage (default 16.5)\n"
     "  --seed N               random seed for garbage / unknown payloads (default 12345)\n"
     "  --quiet                only warnings and errors on stderr\n"
@@ -112,6 +121,10 @@ int main(int argc, char** argv) {
       cfg.unknown_every = static_cast<unsigned>(to_ulong(a, val()));
     } else if (a == "--cmd-timeout") {
       cfg.cmd_timeout = to_double(a, val());
+      if (!(cfg.cmd_timeout >= 0.0 && cfg.cmd_timeout <= 60.0)) usage_error("--cmd-timeout: expected 0..60 s");
+    } else if (a == "--linger") {
+      g_linger = to_double(a, val());
+      if (!(g_linger >= 0.0 && g_linger <= 60.0)) usage_error("--linger: expected 0..60 s");
     } else if (a == "--battery") {
       const double v = to_double(a, val());
       if (!(v >= 0.0 && v <= 25.5)) usage_error("--battery: expected 0..25.5 V, got " + std::to_string(v));
@@ -151,7 +164,14 @@ int main(int argc, char** argv) {
     sim.start();
     std::string pending;
     bool stdin_open = stdin_control;
+    std::chrono::steady_clock::time_point signalled_at{};
     while (!sim.stopped()) {
+      if (g_signalled && g_linger > 0.0) {
+        const auto now = std::chrono::steady_clock::now();
+        if (signalled_at == std::chrono::steady_clock::time_point{}) signalled_at = now;
+        if (!sim.stats().client_connected || now - signalled_at > std::chrono::duration<double>(g_linger))
+          sim.request_stop();
+      }
       pollfd p{STDIN_FILENO, POLLIN, 0};
       const int pr = ::poll(&p, stdin_open ? 1 : 0, 100);
       if (pr > 0 && (p.revents & (POLLIN | POLLHUP))) {

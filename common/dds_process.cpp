@@ -70,6 +70,7 @@ HeartbeatLink::HeartbeatLink(ProcessContext& ctx, const std::string& loop) : ctx
   const auto topic = dds::topic_name(loop, "heartbeat");
   writer_ = ctx.participant->writer<msg::Heartbeat>(topic, dds::TopicClass::Status);
   reader_ = ctx.participant->reader<msg::Heartbeat>(topic, dds::TopicClass::Status, [this](const msg::Heartbeat& h) {
+    if (h.loop().to_string() != loop_) return;  // another loop's name on this loop's topic: ignored
     std::lock_guard<std::mutex> lock(mutex_);
     for (auto& [role, state] : seen_)
       if (role == h.role().to_string()) {

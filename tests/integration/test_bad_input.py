@@ -70,8 +70,10 @@ class BadInput(unittest.TestCase):
         p = t.start_launcher(t.scenario(scenario_file), out, sets)
         try:
             injected = inject(out, after_k)
-        finally:
+        except AssertionError as e:
             r = t.finish_launcher(p, timeout=180)
+            raise AssertionError(f"{e}\n--- the run ---\n{r.describe()}") from None
+        r = t.finish_launcher(p, timeout=180)
         self.assertEqual(r.returncode, 0, r.describe())
         return out, r, injected
 

@@ -1,0 +1,136 @@
+"""Safety of the QBot bridge beyond the fault matrix (test_fault_matrix.py), against the Kobuki
+base simulator on a pseudo-terminal:
+
+  - two runs on one device: the second is refused before anything moves, naming the device and
+    the pid holding it; ncs-bridge started by hand on that device is refused too; the first run
+    goes on undisturbed;
+  - the guard dies (SIGKILL of ncs-bridge-guard): the bridge stops the base itself (zero speed
+    within 0.3 s) and the launcher fails naming the bridge;
+  - the launcher dies (SIGKILL): every process of the run follows it, and the base receives zero
+    speed within 0.3 s.
+"""
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+import unittest
+
+import ncs_testlib as t
+
+SCEN = "section5_bridge.yaml"
+SETS = ["clock.duration=30", "recording.transient=5"]
+
+
+def commands(path):
+    rows = []
+    try:
+        with open(path) as f:
+            for line in f:
+                p = line.strip().split(",")
+                if len(p) >= 2 and p[0].isdigit():
+                    rows.append((int(p[0]), int(p[1])))
+    except OSError:
+        pass
+    return rows
+
+
+class BridgeSafety(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.scratch = t.Scratch("bridge-safety")
+        cls.lock = t.HostLock(exclusive=True).acquire()
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.lock.release()
+        cls.scratch.cleanup()
+
+    def start_moving(self, name):
+        out = self.scratch.sub(name)
+        p = t.start_launcher(t.scenario(SCEN), out, SETS)
+        found = t.wait_for_processes(out, ["ncs-bridge-guard", "ncs-bridge"], timeout=60)
+        log = os.path.join(out, "qbot_kobuki_commands.csv")
+        deadline = time.time() + 30
+        while time.time() < deadline and not any(s != 0 for _, s in commands(log)):
+            if p.poll() is not None:
+                self.fail(t.finish_launcher(p).describe())
+            time.sleep(0.05)
+        self.assertTrue(any(s != 0 for _, s in commands(log)), "the base never moved")
+        return p, out, found, log
+
+    def assert_zero_after(self, log, t_ns, within=0.3):
+        cmds = commands(log)
+        after = [(ts, s) for ts, s in cmds if ts >= t_ns]
+        zeros = [ts for ts, s in after if s == 0]
+        self.assertTrue(zeros, "no zero-speed command after the fault")
+        first = (zeros[0] - t_ns) * 1e-9
+        self.assertLessEqual(first, within, f"first zero {first:.3f} s after the fault")
+        self.assertEqual([s for ts, s in after if ts > zeros[0] and s != 0], [], "non-zero commands after the stop")
+        return first
+
+    def test_second_run_on_the_same_device_is_refused(self):
+        p, out, found, log = self.start_moving("first")
+        try:
+            with open(out.rstrip("/") + ".stderr") as f:
+                domain = re.search(r"\bdomain (\d+)\b", f.read()).group(1)
+            device = f"/tmp/ncs-kobuki-{domain}-qbot"
+            self.assertTrue(os.path.exists(device), device)
+            t0 = time.time()
+            r = t.run_launcher(t.scenario(SCEN), self.scratch.sub("second"),
+                               SETS + [f"loops.qbot.bridge.device={device}"], timeout=60)
+            took = time.time() - t0
+            print(f"\n  second run refused after {took:.1f} s: exit {r.returncode}", file=sys.stderr)
+            self.assertNotEqual(r.returncode, 0, r.describe())
+            self.assertIn(device, r.stderr)
+            self.assertIn(f"in use by pid {found['ncs-bridge-guard']}", r.stderr, r.describe())
+            # ncs-bridge by hand, without the guard: refused the same way (flock + TIOCEXCL).
+            b = subprocess.run([os.path.join(t.BIN, "ncs-bridge"), "--scenario",
+                                os.path.join(out, "scenario.resolved.yaml"), "--domain", "230", "--loop", "qbot",
+                                "--set", f"loops.qbot.bridge.device={device}"],
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60, env=t.env())
+            self.assertNotEqual(b.returncode, 0, b.stdout)
+            self.assertIn("in use by pid", b.stdout)
+            self.assertIsNone(p.poll(), "the first run was disturbed")
+        finally:
+            p.send_signal(signal.SIGINT)
+            r1 = t.finish_launcher(p, timeout=60)
+        self.assertEqual(r1.returncode, 130, r1.describe())
+        self.assertEqual(commands(log)[-1][1], 0, "the first run's base was not left at zero")
+
+    def test_guard_death_stops_the_base(self):
+        p, out, found, log = self.start_moving("guard")
+        try:
+            t_ns = time.monotonic_ns()
+            os.kill(found["ncs-bridge-guard"], signal.SIGKILL)
+            r = t.finish_launcher(p, timeout=60)
+        finally:
+            if p.poll() is None:
+                p.kill()
+        first = self.assert_zero_after(log, t_ns)
+        print(f"\n  guard killed: zero speed {first * 1e3:.0f} ms later; launcher exit {r.returncode}", file=sys.stderr)
+        self.assertNotEqual(r.returncode, 0, r.describe())
+        self.assertIn("bridge/qbot", r.stderr)
+        self.assertEqual(t.run_processes(out), [])
+
+    def test_launcher_death_stops_the_base(self):
+        p, out, found, log = self.start_moving("launcher")
+        pids = [q for q, _ in t.run_processes(out)]
+        t_ns = time.monotonic_ns()
+        p.kill()
+        p.wait()
+        left = t.wait_gone(pids, 10.0)
+        first = self.assert_zero_after(log, t_ns)
+        print(f"\n  launcher killed: zero speed {first * 1e3:.0f} ms later; {len(pids)} processes gone", file=sys.stderr)
+        self.assertEqual(left, [], "processes of the run outlived the launcher")
+        for f in p.ncs_files[:2]:
+            f.close()
+        # The launcher could not clean up after itself: its shared-memory files go with clean-shm.
+        subprocess.run([t.PYTHON, t.LAUNCHER, "clean-shm"], env=t.env(), stdout=subprocess.DEVNULL)
+        # The simulator (a child of the launcher too) is gone, and so is its link.
+        self.assertEqual([q for q, a in t.ncs_processes() if "kobuki" in " ".join(a) and out in " ".join(a)], [])
+
+
+if __name__ == "__main__":
+    unittest.main(verbosity=2)
