@@ -1,8 +1,8 @@
 # tools: ncs-sim, ncs-record, ncs-bounds, ncs-check (the launcher itself is tools/ncs).
 ncs_process(sim SOURCES sim_main.cpp)
 ncs_process(record SOURCES record_main.cpp recorder_node.cpp)
-ncs_process(bounds SOURCES bounds_main.cpp)
-find_package(nlohmann_json 3 REQUIRED)  # Debian nlohmann-json3-dev: ncs-check's JSON output
+find_package(nlohmann_json 3 REQUIRED)  # Debian nlohmann-json3-dev: ncs-check's and ncs-bounds' JSON output
+ncs_process(bounds SOURCES bounds_main.cpp LIBS nlohmann_json::nlohmann_json)
 ncs_process(check SOURCES check_main.cpp LIBS nlohmann_json::nlohmann_json)
 install(PROGRAMS ncs DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(FILES plot.py DESTINATION ${CMAKE_INSTALL_DATADIR}/ncs/tools OPTIONAL)

@@ -4,6 +4,7 @@
 #include <iostream>
 
 #include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
 
 #include "common/records.hpp"
 
@@ -17,14 +18,15 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   try {
     const ncs::Scenario s = ncs::load_scenario(file, sets);
-    std::string out = "{\"scenario\": \"" + s.name + "\", \"loops\": {";
-    for (std::size_t i = 0; i < s.loops.size(); ++i) {
-      const auto r = ncs::theorem1_for_loop(s, s.loops[i]);
-      std::cout << "== loop " << s.loops[i].name << "\n" << r.table() << "\n";
-      out += (i ? ", \"" : "\"") + s.loops[i].name + "\": " + r.json();
+    nlohmann::ordered_json out;
+    out["scenario"] = s.name;
+    out["loops"] = nlohmann::ordered_json::object();
+    for (const auto& loop : s.loops) {
+      const auto r = ncs::theorem1_for_loop(s, loop);
+      std::cout << "== loop " << loop.name << "\n" << r.table() << "\n";
+      out["loops"][loop.name] = nlohmann::ordered_json::parse(r.json());  // re-read: checked, escaped once
     }
-    out += "}}\n";
-    if (!json.empty()) std::ofstream(json) << out;
+    if (!json.empty()) std::ofstream(json) << out.dump(1) << "\n";
   } catch (const std::exception& e) {
     std::cerr << "ncs-bounds: error: " << e.what() << "\n";
     return 2;

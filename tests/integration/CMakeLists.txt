@@ -9,8 +9,13 @@ foreach(src ${NCS_INTEGRATION_TESTS})
     ENVIRONMENT "NCS_BUILD_DIR=${CMAKE_BINARY_DIR};NCS_ROOT=${CMAKE_SOURCE_DIR};NCS_NO_BUILD=1")
 endforeach()
 # Wall-clock tests measure latency and deadlines: they run alone, never next to another DDS run.
-foreach(t test_realtime test_bridge test_bench_smoke)
+foreach(t test_realtime test_bridge test_bench_smoke test_fault_matrix test_bridge_safety test_bad_input)
   if(TEST integration.${t})
     set_tests_properties(integration.${t} PROPERTIES RUN_SERIAL TRUE)
   endif()
 endforeach()
+# The fault matrix (63 runs, ~6 min): a labelled slow group, run by `tools/ncs test` and CI like
+# everything else (`tools/ncs test -LE slow` leaves it out while iterating).
+if(TEST integration.test_fault_matrix)
+  set_tests_properties(integration.test_fault_matrix PROPERTIES LABELS "integration;dds;slow" TIMEOUT 1500)
+endif()
