@@ -277,23 +277,28 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
                                [&] { return ctx.woken || ctx.stop; });
       ctx.woken = false;
     }
-    // Stopped by a signal before the run ended (not by the launcher's orderly end, which stops
-    // the middle units only after the plant is done and ignores their exit codes): a failure.
+    // The run is over for a node when it is done itself or its loop's plant (or bridge) is DONE:
+    // a middle unit stopped after that (the launcher's orderly end) exits 0.
     nodes_done = !nodes.empty();
-    for (auto& n : nodes) nodes_done = nodes_done && n->done();
-    if (failure.empty() && g_signal != 0 && !nodes_done && (ctx.role == "plant" || ctx.role == "bridge"))
+    for (std::size_t i = 0; i < nodes.size(); ++i)
+      nodes_done = nodes_done && (nodes[i]->done() || beats[i]->state_of("plant") == msg::STATE_DONE ||
+                                  beats[i]->state_of("bridge") == msg::STATE_DONE);
+    // A signal before the run ended is a failure of this unit: its peers hear FAILED at once (the
+    // plant and the bridge then fail too, and the bridge keeps the base stopped).
+    if (failure.empty() && g_signal != 0 && !nodes_done)
       failure = std::string("stopped by SIG") + sigabbrev_np(g_signal) + " before the run ended";
     alive_record('E');
     // Final samples and statistics: every node's flush together within 2 s.
     dds::set_flush_deadline(dds::monotonic_ns() + flush_budget_ns());
-    for (auto& n : nodes) n->finish();
+    // A failure is announced before the final flushes, so peers stop at once (a bridge must not
+    // see the loop resume on a sample flushed by a unit that is going away).
     if (!failure.empty()) {
       spdlog::error("{}", failure);
       beat_all(msg::STATE_FAILED, failure);
       code = 1;
-    } else {
-      beat_all(msg::STATE_DONE);
     }
+    for (auto& n : nodes) n->finish();
+    if (failure.empty()) beat_all(msg::STATE_DONE);
     // Let reliable peers receive the final reports before the participant goes away.
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
     beats.clear();

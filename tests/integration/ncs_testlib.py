@@ -376,3 +376,17 @@ def _zombie(pid):
             return f.read().rsplit(")", 1)[1].split()[0] == "Z"
     except OSError:
         return True
+
+
+def kobuki_commands(path):
+    """(mono_ns, speed_mm_s) of every BaseControl the simulated base logged (ncs-kobuki-sim --log)."""
+    rows = []
+    try:
+        with open(path) as f:
+            for line in f:
+                parts = line.strip().split(",")
+                if len(parts) >= 2 and parts[0].isdigit():
+                    rows.append((int(parts[0]), int(parts[1])))
+    except OSError:
+        pass
+    return rows

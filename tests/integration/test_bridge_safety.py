@@ -23,17 +23,7 @@ SCEN = "section5_bridge.yaml"
 SETS = ["clock.duration=30", "recording.transient=5"]
 
 
-def commands(path):
-    rows = []
-    try:
-        with open(path) as f:
-            for line in f:
-                p = line.strip().split(",")
-                if len(p) >= 2 and p[0].isdigit():
-                    rows.append((int(p[0]), int(p[1])))
-    except OSError:
-        pass
-    return rows
+commands = t.kobuki_commands
 
 
 class BridgeSafety(unittest.TestCase):

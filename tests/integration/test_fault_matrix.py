@@ -51,18 +51,7 @@ def target_pid(out, role):
     return None
 
 
-def commands(path):
-    """(mono_ns, speed_mm_s) of every BaseControl the simulated base received."""
-    rows = []
-    try:
-        with open(path) as f:
-            for line in f:
-                parts = line.strip().split(",")
-                if len(parts) >= 2 and parts[0].isdigit():
-                    rows.append((int(parts[0]), int(parts[1])))
-    except OSError:
-        pass
-    return rows
+commands = t.kobuki_commands
 
 
 class FaultMatrix(unittest.TestCase):
@@ -78,11 +67,15 @@ class FaultMatrix(unittest.TestCase):
         cls.lock.release()
         cls.scratch.cleanup()
         if RESULTS:
-            print("\n| mode | role | fault | at [s] | launcher exit after [s] | bound [s] | exit | base after fault |",
-                  file=sys.stderr)
-            print("|---|---|---|---|---|---|---|---|", file=sys.stderr)
-            for r in RESULTS:
-                print("| " + " | ".join(str(x) for x in r) + " |", file=sys.stderr)
+            lines = ["| mode | role | fault | at [s] | launcher exit after [s] | bound [s] | exit | base after fault |",
+                     "|---|---|---|---|---|---|---|---|"]
+            lines += ["| " + " | ".join(str(x) for x in r) + " |" for r in RESULTS]
+            print("\n" + "\n".join(lines), file=sys.stderr)
+            try:  # also kept in the build folder (ctest shows a passing test's output only with -V)
+                with open(os.path.join(t.BUILD, "fault_matrix.md"), "w") as f:
+                    f.write(f"seed {SEED}\n\n" + "\n".join(lines) + "\n")
+            except OSError:
+                pass
 
     def run_case(self, mode, role, fault):
         only = os.environ.get("NCS_FAULT_ONLY")
