@@ -100,7 +100,16 @@ class Transports(unittest.TestCase):
             host_b = subprocess.Popen(["unshare", "-n", "sleep", "600"])
             procs = []
             try:
-                time.sleep(0.2)
+                # Wait until the child is in its own network namespace (unshare, then exec sleep).
+                mine = os.readlink("/proc/self/ns/net")
+                for _ in range(200):
+                    try:
+                        if os.readlink(f"/proc/{host_b.pid}/ns/net") != mine and \
+                                open(f"/proc/{host_b.pid}/comm").read().strip() == "sleep":
+                            break
+                    except OSError:
+                        pass
+                    time.sleep(0.02)
                 pid = str(host_b.pid)
                 nsb = ["nsenter", "-t", pid, "-n"]
                 sh = lambda *c: subprocess.run(list(c), check=True)
