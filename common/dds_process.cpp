@@ -24,10 +24,16 @@ namespace {
 std::atomic<bool>* g_stop = nullptr;
 volatile std::sig_atomic_t g_signal = 0;  // the signal that stopped the process, 0 if none
 volatile std::sig_atomic_t g_fast_stop = 0;
+volatile std::sig_atomic_t g_run_over = 0;  // SIGUSR2: "the run is over" (stop, not a failure)
 // SIGTERM/SIGINT: stop, publishing final reports (flushes within 2 s). SIGUSR1: the launcher's
 // stop of a failed run (peers are dead or stopped and will not acknowledge): flushes within 0.3 s.
 void on_signal(int sig) {
   if (sig == SIGUSR1) g_fast_stop = 1;
+  if (sig == SIGUSR2) {
+    g_run_over = 1;
+    if (g_stop) g_stop->store(true);
+    return;
+  }
   if (g_signal == 0) g_signal = sig;
   if (g_stop) g_stop->store(true);
 }
@@ -184,6 +190,7 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
   std::signal(SIGUSR1, on_signal);
+  std::signal(SIGUSR2, on_signal);
 
   try {
     ctx.participant = std::make_unique<dds::Participant>(
@@ -279,8 +286,8 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
     }
     // The run is over for a node when it is done itself or its loop's plant (or bridge) is DONE:
     // a middle unit stopped after that (the launcher's orderly end) exits 0.
-    nodes_done = !nodes.empty();
-    for (std::size_t i = 0; i < nodes.size(); ++i)
+    nodes_done = !nodes.empty() || g_run_over;
+    for (std::size_t i = 0; i < nodes.size() && !g_run_over; ++i)
       nodes_done = nodes_done && (nodes[i]->done() || beats[i]->state_of("plant") == msg::STATE_DONE ||
                                   beats[i]->state_of("bridge") == msg::STATE_DONE);
     // A signal before the run ended is a failure of this unit: its peers hear FAILED at once (the

@@ -208,8 +208,8 @@ class ProcSampler:
     def check_recorder(self, now):
         """The recorder ends 5 s after the plant's DONE heartbeat at the latest; when that heartbeat
         is lost (docs/BENCHMARKS.md) it waits for the launcher's SIGTERM after 30 s. Once every
-        plant and middle process has exited, give it the same 5 s, then SIGTERM it (it then
-        writes everything, as on the launcher's SIGTERM)."""
+        plant and middle process has exited, give it the same 5 s, then SIGUSR2 it ("the run is
+        over": it writes everything and exits 0; SIGTERM before its loops ended is a failure)."""
         if self.nudged or not self.nudge_after:
             return
         alive = {pid: e for pid, e in self.seen.items() if e.get("alive_at") == now}
@@ -223,7 +223,7 @@ class ProcSampler:
         self.idle_since = self.idle_since or now
         if now - self.idle_since >= self.nudge_after:
             try:
-                os.kill(rec[0], signal.SIGTERM)
+                os.kill(rec[0], signal.SIGUSR2)
                 self.nudged = {"pid": rec[0], "after_s": now - self.idle_since}
             except OSError:
                 pass
@@ -402,7 +402,7 @@ class Bench:
         log(f"emulator {name}: launcher returned {code} after {wall:.1f} s")
         if sampler.nudged:
             log(f"emulator {name}: the recorder was still waiting {sampler.nudged['after_s']:.1f} s after every other "
-                f"process had exited (plant DONE heartbeat lost): sent it SIGTERM")
+                f"process had exited (plant DONE heartbeat lost): sent it SIGUSR2")
         if probe:
             samples = summary["loops"][0]["samples"] if summary else None
             why = ""
@@ -1045,7 +1045,7 @@ def markdown(R):
     if R.get("recorder_nudged"):
         o.append("## Recorder nudged\n")
         o.append("The recorder of these runs never saw the plant's DONE heartbeat and would have waited for the launcher's "
-                 "SIGTERM after 30 s (run marked failed); the benchmark sent it SIGTERM 1 s after every other process had exited: "
+                 "SIGTERM after 30 s (run marked failed); the benchmark sent it SIGUSR2 (the run is over) 1 s after every other process had exited: "
                  + ", ".join(f"{k} ({v['after_s']:.1f} s)" for k, v in R["recorder_nudged"].items()) + ".\n")
     if R.get("retried"):
         o.append("## Retried runs (failed once, then ran again)\n")
