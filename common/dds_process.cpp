@@ -193,6 +193,7 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
   std::signal(SIGUSR2, on_signal);
 
   try {
+    alive_record('A');
     ctx.participant = std::make_unique<dds::Participant>(
         ctx.scenario, ctx.domain, "ncs-" + ctx.role + "/" + (ctx.loops.size() == 1 ? ctx.loops[0] : std::string("*")),
         static_cast<int>(ctx.loops.size()), ctx.role != "recorder");
@@ -204,6 +205,7 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
       if (!node) continue;  // the role does not apply to this loop
       node->set_waker([&ctx] { ctx.wake(); });
       nodes.push_back(std::move(node));
+      alive_record('A');  // building many loops' endpoints takes a while: still alive
       beats.push_back(std::make_unique<HeartbeatLink>(ctx, name));
     }
     if (nodes.empty()) throw ScenarioError("ncs-" + ctx.role + ": none of the requested loops has a " + ctx.role);

@@ -425,7 +425,9 @@ YAML::Node copy_tree(const YAML::Node& n) {
 
 // Deep-merges `defaults` under `node` (node's values win), as a fresh tree (copy_tree).
 YAML::Node merged(const YAML::Node& defaults, const YAML::Node& node) {
-  if (!defaults || !defaults.IsMap() || !node.IsMap()) return copy_tree(node);
+  // Without defaults the loop is its own subtree of the document: no copy (copying a big resolved
+  // file's loops one by one is quadratic in yaml-cpp's node memory; replicate still copies).
+  if (!defaults || !defaults.IsMap() || !node.IsMap()) return node;
   YAML::Node out = copy_tree(defaults);
   for (const auto& kv : node) {
     const auto key = kv.first.as<std::string>();
