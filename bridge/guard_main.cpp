@@ -243,7 +243,7 @@ int main(int argc, char** argv) {
       term_at = t;
     }
     // The bridge stops the base on the signal first thing; one that does not exit in time is killed.
-    if (forwarded && t - term_at > (g_term == SIGUSR1 ? 1500000000LL : 5000000000LL)) ::kill(child, SIGKILL);
+    if (forwarded && t - term_at > (g_term == SIGUSR1 ? 1000000000LL : 5000000000LL)) ::kill(child, SIGKILL);
     // A hang: the serial thread stopped beating before it said it ended (a stopped or deadlocked
     // bridge must not come back and move the base: it is killed).
     const double limit = ended_cleanly ? 10.0 : hang_timeout;
@@ -273,7 +273,7 @@ int main(int argc, char** argv) {
     if (code > 128 && code < 160) what += std::string(" (stopped by SIG") + sigabbrev_np(code - 128) + ")";
   }
   // After a stop asked by the launcher the bridge has stopped the base itself: a short hold.
-  const double secs = code == 0 ? 0.2 : forwarded && !hung ? 0.3 : hold;
+  const double secs = code == 0 ? 0.2 : forwarded && !hung ? 0.1 : hold;
   if (code != 0)
     say(name + " (pid " + std::to_string(child) + ") " + what + ": commanding zero speed on " + device + " for " +
         std::to_string(secs).substr(0, 4) + " s");
