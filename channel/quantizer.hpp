@@ -1,4 +1,4 @@
-// Scalar quantizers of the networked channel (paper (2), (3), (6); /work/shared/paper/QUANTIZERS.md).
+// Scalar quantizers of the networked channel (paper (2), (3), (6); the quantizer kinds and their parameters are described in docs/SCENARIOS.md).
 #pragma once
 
 #include <string>
