@@ -20,6 +20,7 @@ find_package(muparser REQUIRED)
 find_package(GTest REQUIRED)
 find_package(Boost 1.74 REQUIRED)          # header-only: odeint
 find_package(Threads REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)     # Debian nlohmann-json3-dev: summary.json, progress.json, ncs-check
 find_program(FASTDDSGEN fastddsgen REQUIRED)
 
 set(NCS_WARNINGS -Wall -Wextra -Wpedantic)

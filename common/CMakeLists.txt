@@ -12,7 +12,7 @@ list(FILTER NCS_CORE_SOURCES EXCLUDE REGEX "(/main\\.cpp|_main\\.cpp|_node\\.cpp
 add_library(ncs_core STATIC ${NCS_CORE_SOURCES})
 target_include_directories(ncs_core PUBLIC ${CMAKE_SOURCE_DIR})
 target_compile_options(ncs_core PRIVATE ${NCS_WARNINGS})
-target_link_libraries(ncs_core PUBLIC Eigen3::Eigen yaml-cpp muparser::muparser spdlog::spdlog Boost::headers Threads::Threads)
+target_link_libraries(ncs_core PUBLIC Eigen3::Eigen yaml-cpp muparser::muparser spdlog::spdlog Boost::headers Threads::Threads nlohmann_json::nlohmann_json)
 set_target_properties(ncs_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 # ncs_dds: participants, QoS, transports, generated IDL types.

@@ -79,6 +79,11 @@ struct ReaderStatus {
   std::atomic<int> lost_writers{0};             // liveliness lost (peer died or hung)
   std::atomic<std::uint64_t> deadline_misses{0};
   std::atomic<std::uint64_t> samples{0};
+  // Samples a writer published that this reader never got: the middleware's sample-lost count
+  // and the gaps in the writer's sequence numbers (e.g. a KEEP_LAST history that overflowed);
+  // both may count the same sample, so lost() is the larger of the two.
+  std::atomic<std::uint64_t> lost_reported{0}, lost_seq{0};
+  std::uint64_t lost() const { return std::max(lost_reported.load(), lost_seq.load()); }
 };
 
 template <typename T>
@@ -170,6 +175,7 @@ struct PubSubOf;
     using type = ncs::msg::T##PubSubType;        \
   };
 NCS_PUBSUB(PlantState)
+NCS_PUBSUB(RecordAck)
 NCS_PUBSUB(Measurement)
 NCS_PUBSUB(QuantizedSignal)
 NCS_PUBSUB(Command)
@@ -214,7 +220,8 @@ class Writer {
 
  private:
   static constexpr bool has_header() {
-    return !std::is_same_v<T, ncs::msg::ChannelStats> && !std::is_same_v<T, ncs::msg::Heartbeat>;
+    return !std::is_same_v<T, ncs::msg::ChannelStats> && !std::is_same_v<T, ncs::msg::Heartbeat> &&
+           !std::is_same_v<T, ncs::msg::RecordAck>;
   }
   Participant& p_;
   fdds::DataWriter* w_;
@@ -241,6 +248,16 @@ class Reader : public fdds::DataReaderListener, public Pollable {
     while (reader->take_next_sample(&sample_, &info) == ReturnCode_t::RETCODE_OK) {
       if (!info.valid_data) continue;
       status.samples++;
+      {
+        const auto& id = info.sample_identity;
+        const std::uint64_t seq = id.sequence_number().to64long();
+        if (!(id.writer_guid() == last_writer_)) {  // a new writer: its first sample is 1
+          last_writer_ = id.writer_guid();
+          last_seq_ = 0;
+        }
+        if (seq > last_seq_ + 1) status.lost_seq += seq - last_seq_ - 1;
+        if (seq > last_seq_) last_seq_ = seq;
+      }
       detail::set_reception(info.reception_timestamp);
       if (auto* d = p_.dispatcher()) {
         d->post(this, [this, s = sample_, at = reception_ns()] {
@@ -262,6 +279,9 @@ class Reader : public fdds::DataReaderListener, public Pollable {
   void on_subscription_matched(fdds::DataReader*, const fdds::SubscriptionMatchedStatus& s) override {
     status.matched = s.current_count;
   }
+  void on_sample_lost(fdds::DataReader*, const fdds::SampleLostStatus& s) override {
+    if (s.total_count_change > 0) status.lost_reported += static_cast<std::uint64_t>(s.total_count_change);
+  }
   void on_requested_deadline_missed(fdds::DataReader*, const fdds::RequestedDeadlineMissedStatus&) override {
     if (deadlines_armed()) status.deadline_misses++;
   }
@@ -277,6 +297,8 @@ class Reader : public fdds::DataReaderListener, public Pollable {
   fdds::DataReader* r_{nullptr};
   std::mutex take_mutex_;
   T sample_;
+  eprosima::fastrtps::rtps::GUID_t last_writer_;  // under take_mutex_
+  std::uint64_t last_seq_{0};
   friend class Participant;
 };
 

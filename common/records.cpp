@@ -1,8 +1,14 @@
 #include "common/records.hpp"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -12,199 +18,194 @@
 #include "controller/backstepping.hpp"
 
 namespace ncs {
+
+const char* const kSignals[7] = {"state", "measurement", "measurement_q", "command", "command_q", "input", "telemetry"};
+
 namespace {
 
-std::string num(double d) {
-  if (std::isnan(d) || std::isinf(d)) return "null";
+void num(std::string& o, double d) {
   char buf[32];
-  std::snprintf(buf, sizeof buf, "%.17g", d);
-  return buf;
+  const int n = std::snprintf(buf, sizeof buf, "%.17g", d);
+  o.append(buf, static_cast<std::size_t>(n));
 }
-std::string json_escape(const std::string& in) {
-  std::string out;
-  for (char c : in) {
-    if (c == '"' || c == '\\') out += '\\';
-    if (static_cast<unsigned char>(c) < 0x20) continue;
-    out += c;
-  }
-  return out;
+template <typename I>
+void integer(std::string& o, I v) {
+  o += std::to_string(v);
 }
-std::string csvnum(double d) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.17g", d);
-  return buf;
+void stamp_row(std::string& o, const Stamp& s) {
+  integer(o, s.k);
+  o += ',';
+  num(o, s.t);
+  o += ',';
+  integer(o, s.sensor_ns);
+  o += ',';
+  integer(o, s.send_ns);
+  o += ',';
+  integer(o, s.recv_ns);
 }
-
-void stamp_header(std::ostream& o) { o << "k,t,sensor_ns,send_ns,recv_ns"; }
-void stamp_row(std::ostream& o, const Stamp& s) {
-  o << s.k << ',' << csvnum(s.t) << ',' << s.sensor_ns << ',' << s.send_ns << ',' << s.recv_ns;
-}
-void vec_header(std::ostream& o, const std::string& name, Eigen::Index n) {
-  for (Eigen::Index i = 0; i < n; ++i) o << ',' << name << i + 1;
-}
-void vec_row(std::ostream& o, const Eigen::VectorXd& v) {
-  for (Eigen::Index i = 0; i < v.size(); ++i) o << ',' << csvnum(v(i));
-}
-
-std::ofstream open(const std::filesystem::path& p) {
-  std::ofstream f(p);
-  if (!f) throw std::runtime_error("cannot write " + p.string());
-  return f;
-}
-
-void write_signal(const std::filesystem::path& p, const std::vector<SignalRecord>& rows, const std::string& name) {
-  auto f = open(p);
-  const Eigen::Index n = rows.empty() ? 0 : rows.front().value.size();
-  stamp_header(f);
-  vec_header(f, name + "q", n);
-  vec_header(f, "sign", n);
-  vec_header(f, "level", n);
-  f << ",flags,source_k,bits\n";
-  for (const auto& r : rows) {
-    stamp_row(f, r.s);
-    vec_row(f, r.value);
-    for (int s : r.sign) f << ',' << s;
-    for (long l : r.level) f << ',' << l;
-    f << ',' << r.flags << ',' << r.source_k << ',' << r.bits << '\n';
+void vec_row(std::string& o, const Eigen::VectorXd& v) {
+  for (Eigen::Index i = 0; i < v.size(); ++i) {
+    o += ',';
+    num(o, v(i));
   }
 }
+std::string vec_header(const std::string& name, Eigen::Index n) {
+  std::string o;
+  for (Eigen::Index i = 0; i < n; ++i) o += ',' + name + std::to_string(i + 1);
+  return o;
+}
+const std::string kStampHeader = "k,t,sensor_ns,send_ns,recv_ns";
 
 }  // namespace
 
-double percentile(std::vector<double> v, double p) {
-  if (v.empty()) return std::nan("");
-  std::sort(v.begin(), v.end());
-  const double idx = p / 100.0 * static_cast<double>(v.size() - 1);
-  const auto lo = static_cast<std::size_t>(std::floor(idx));
-  const auto hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (v[hi] - v[lo]) * (idx - static_cast<double>(lo));
+std::string state_header(Eigen::Index n) { return kStampHeader + vec_header("x", n) + ",pose_x,pose_y,pose_heading,u_applied\n"; }
+std::string measurement_header(Eigen::Index n) { return kStampHeader + vec_header("y", n) + "\n"; }
+std::string signal_header(Eigen::Index n, const std::string& name) {
+  return kStampHeader + vec_header(name + "q", n) + vec_header("sign", n) + vec_header("level", n) + ",flags,source_k,bits\n";
+}
+std::string command_header() { return kStampHeader + ",v\n"; }
+std::string input_header() { return kStampHeader + ",u,u_requested,flags\n"; }
+std::string telemetry_header(Eigen::Index r, Eigen::Index n) {
+  return kStampHeader + vec_header("theta_hat", r) + vec_header("zq", n) + ",alpha_n,v,Vq,step_ns\n";
 }
 
+void append_row(std::string& o, const StateRecord& r) {
+  stamp_row(o, r.s);
+  vec_row(o, r.x);
+  vec_row(o, r.pose);
+  o += ',';
+  num(o, r.u_applied);
+  o += '\n';
+}
+void append_row(std::string& o, const MeasurementRecord& r) {
+  stamp_row(o, r.s);
+  vec_row(o, r.y);
+  o += '\n';
+}
+void append_row(std::string& o, const SignalRecord& r) {
+  stamp_row(o, r.s);
+  vec_row(o, r.value);
+  for (int s : r.sign) {
+    o += ',';
+    integer(o, s);
+  }
+  for (long l : r.level) {
+    o += ',';
+    integer(o, l);
+  }
+  o += ',';
+  integer(o, r.flags);
+  o += ',';
+  integer(o, r.source_k);
+  o += ',';
+  integer(o, r.bits);
+  o += '\n';
+}
+void append_row(std::string& o, const CommandRecord& r) {
+  stamp_row(o, r.s);
+  o += ',';
+  num(o, r.v);
+  o += '\n';
+}
+void append_row(std::string& o, const InputRecord& r) {
+  stamp_row(o, r.s);
+  o += ',';
+  num(o, r.u);
+  o += ',';
+  num(o, r.u_requested);
+  o += ',';
+  integer(o, r.flags);
+  o += '\n';
+}
+void append_row(std::string& o, const TelemetryRecord& r) {
+  stamp_row(o, r.s);
+  vec_row(o, r.theta_hat);
+  vec_row(o, r.z);
+  for (double d : {r.alpha_n, r.v, r.V, r.step_ns}) {
+    o += ',';
+    num(o, d);
+  }
+  o += '\n';
+}
+
+// ---------------------------------------------------------------- streaming files
 namespace {
-
-constexpr double kBoundTolerance = 1e-3;
-
-struct LoopSummary {
-  std::string name;
-  std::size_t samples{0};
-  double final_time{0}, final_x1{0}, final_error{0}, overshoot{0}, max_z_after{0}, final_theta_hat{0};
-  Theorem1Result bound;
-  bool bound_held{false};
-  std::uint64_t deadline_misses{0}, timeouts{0};
-  std::vector<double> latency_us;  // sensor sample -> actuator apply
-  std::size_t saturated_inputs{0};
-};
-
-LoopSummary summarize(const Scenario& s, const LoopRecord& rec) {
-  LoopSummary out;
-  out.name = rec.name;
-  const LoopConfig& loop = find_loop(s, rec.name);
-  out.samples = rec.state.size();
-  const BacksteppingController law(loop.controller, controller_model(loop));
-  const double xs = loop.controller.setpoint;
-  if (!rec.state.empty()) {
-    const auto& last = rec.state.back();
-    out.final_time = last.s.t;
-    out.final_x1 = last.x(0);
-    out.final_error = std::abs(last.x(0) - xs);
-    const double x10 = rec.state.front().x(0);
-    double worst = 0;
-    for (const auto& r : rec.state) {
-      worst = std::max(worst, (xs >= x10) ? r.x(0) - xs : xs - r.x(0));
-      if (r.s.t >= s.recording.transient) out.max_z_after = std::max(out.max_z_after, law.errors(r.x).norm());
+void write_all(int fd, const std::string& text, const std::string& path) {
+  std::size_t done = 0;
+  while (done < text.size()) {
+    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      throw std::runtime_error("cannot write " + path + ": " + std::strerror(errno));
     }
-    out.overshoot = std::abs(xs - x10) > 1e-12 ? worst / std::abs(xs - x10) : worst;
+    done += static_cast<std::size_t>(n);
   }
-  if (!rec.telemetry.empty() && rec.telemetry.back().theta_hat.size() > 0)
-    out.final_theta_hat = rec.telemetry.back().theta_hat(0);
-  out.bound = theorem1_for_loop(s, loop);
-  // A bound of 0 (no quantization: M = 0) is asymptotic; allow what a finite run leaves.
-  out.bound_held = out.bound.condition_holds && out.max_z_after <= out.bound.bound + kBoundTolerance;
-  for (const auto& [role, p] : rec.processes) {
-    out.deadline_misses += p.deadline_misses;
-    out.timeouts += p.timeouts;
-  }
-  for (const auto& u : rec.input) {
-    if (u.s.sensor_ns > 0 && u.s.send_ns > u.s.sensor_ns) out.latency_us.push_back(static_cast<double>(u.s.send_ns - u.s.sensor_ns) * 1e-3);
-    if (u.flags & 8u) out.saturated_inputs++;
-  }
-  return out;
 }
-
-void channel_json(std::ostream& o, const ChannelCounters& c) {
-  o << "{\"samples\": " << c.samples << ", \"transmissions\": " << c.transmissions << ", \"bits_sent\": " << c.bits_sent
-    << ", \"raw_bits\": " << c.raw_bits << ", \"bits_ratio\": "
-    << num(c.raw_bits ? static_cast<double>(c.bits_sent) / static_cast<double>(c.raw_bits) : std::nan(""))
-    << ", \"drops\": " << c.drops << ", \"holds\": " << c.holds << ", \"saturations\": " << c.saturations << "}";
-}
-
 }  // namespace
+
+CsvStream::CsvStream(const std::string& path, const std::string& header) : path_(path) {
+  fd_ = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd_ < 0) throw std::runtime_error("cannot write " + path + ": " + std::strerror(errno));
+  write_all(fd_, header, path_);
+  pending_.reserve(1 << 16);
+  writing_.reserve(1 << 16);
+}
+
+CsvStream::~CsvStream() {
+  try {
+    flush();
+  } catch (...) {
+  }
+  if (fd_ >= 0) ::close(fd_);
+}
+
+void CsvStream::flush() {
+  std::lock_guard<std::mutex> w(write_mutex_);
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (pending_.empty()) return;
+    pending_.swap(writing_);  // both keep their capacity: no allocation in the steady state
+  }
+  write_all(fd_, writing_, path_);
+  writing_.clear();
+  if (writing_.capacity() > (1u << 22)) writing_.shrink_to_fit();  // after a burst, give the memory back
+}
+
+void write_file_atomic(const std::string& path, const std::string& text) {
+  const std::string tmp = path + ".tmp";
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) throw std::runtime_error("cannot write " + tmp + ": " + std::strerror(errno));
+  try {
+    write_all(fd, text, tmp);
+  } catch (...) {
+    ::close(fd);
+    throw;
+  }
+  ::close(fd);
+  if (std::rename(tmp.c_str(), path.c_str()) != 0)
+    throw std::runtime_error("cannot rename " + tmp + " to " + path + ": " + std::strerror(errno));
+}
 
 void write_csv(const RunRecord& run, const std::string& dir) {
   namespace fs = std::filesystem;
   for (const auto& l : run.loops) {
     const fs::path d = fs::path(dir) / l.name;
     fs::create_directories(d);
-    {
-      auto f = open(d / "state.csv");
-      const Eigen::Index n = l.state.empty() ? 0 : l.state.front().x.size();
-      stamp_header(f);
-      vec_header(f, "x", n);
-      f << ",pose_x,pose_y,pose_heading,u_applied\n";
-      for (const auto& r : l.state) {
-        stamp_row(f, r.s);
-        vec_row(f, r.x);
-        vec_row(f, r.pose);
-        f << ',' << csvnum(r.u_applied) << '\n';
-      }
-    }
-    {
-      auto f = open(d / "measurement.csv");
-      const Eigen::Index n = l.measurement.empty() ? 0 : l.measurement.front().y.size();
-      stamp_header(f);
-      vec_header(f, "y", n);
-      f << '\n';
-      for (const auto& r : l.measurement) {
-        stamp_row(f, r.s);
-        vec_row(f, r.y);
-        f << '\n';
-      }
-    }
-    write_signal(d / "measurement_q.csv", l.measurement_q, "x");
-    {
-      auto f = open(d / "command.csv");
-      stamp_header(f);
-      f << ",v\n";
-      for (const auto& r : l.command) {
-        stamp_row(f, r.s);
-        f << ',' << csvnum(r.v) << '\n';
-      }
-    }
-    write_signal(d / "command_q.csv", l.command_q, "v");
-    {
-      auto f = open(d / "input.csv");
-      stamp_header(f);
-      f << ",u,u_requested,flags\n";
-      for (const auto& r : l.input) {
-        stamp_row(f, r.s);
-        f << ',' << csvnum(r.u) << ',' << csvnum(r.u_requested) << ',' << r.flags << '\n';
-      }
-    }
-    {
-      auto f = open(d / "telemetry.csv");
-      const Eigen::Index r_dim = l.telemetry.empty() ? 0 : l.telemetry.front().theta_hat.size();
-      const Eigen::Index n = l.telemetry.empty() ? 0 : l.telemetry.front().z.size();
-      stamp_header(f);
-      vec_header(f, "theta_hat", r_dim);
-      vec_header(f, "zq", n);
-      f << ",alpha_n,v,Vq,step_ns\n";
-      for (const auto& r : l.telemetry) {
-        stamp_row(f, r.s);
-        vec_row(f, r.theta_hat);
-        vec_row(f, r.z);
-        f << ',' << csvnum(r.alpha_n) << ',' << csvnum(r.v) << ',' << csvnum(r.V) << ',' << csvnum(r.step_ns) << '\n';
-      }
-    }
+    const auto write = [&](const char* name, const std::string& header, const auto& rows) {
+      CsvStream f((d / (std::string(name) + ".csv")).string(), header);
+      for (const auto& r : rows) f.append(r);
+    };
+    write("state", state_header(l.state.empty() ? 0 : l.state.front().x.size()), l.state);
+    write("measurement", measurement_header(l.measurement.empty() ? 0 : l.measurement.front().y.size()), l.measurement);
+    write("measurement_q", signal_header(l.measurement_q.empty() ? 0 : l.measurement_q.front().value.size(), "x"),
+          l.measurement_q);
+    write("command", command_header(), l.command);
+    write("command_q", signal_header(l.command_q.empty() ? 0 : l.command_q.front().value.size(), "v"), l.command_q);
+    write("input", input_header(), l.input);
+    write("telemetry",
+          telemetry_header(l.telemetry.empty() ? 0 : l.telemetry.front().theta_hat.size(),
+                           l.telemetry.empty() ? 0 : l.telemetry.front().z.size()),
+          l.telemetry);
   }
 }
 
@@ -244,101 +245,389 @@ Theorem1Result theorem1_for_loop(const Scenario& s, const LoopConfig& loop) {
   return theorem1(in);
 }
 
+double percentile(std::vector<double> v, double p) {
+  if (v.empty()) return std::nan("");
+  std::sort(v.begin(), v.end());
+  const double idx = p / 100.0 * static_cast<double>(v.size() - 1);
+  const auto lo = static_cast<std::size_t>(std::floor(idx));
+  const auto hi = std::min(lo + 1, v.size() - 1);
+  return v[lo] + (v[hi] - v[lo]) * (idx - static_cast<double>(lo));
+}
+
+// ---------------------------------------------------------------- run metadata
 namespace {
-// {"<role>": {"<topic>": {"<reason>": n}}}: the samples each role rejected (common/sample_check.hpp).
-void rejections_json(std::ostream& o, const std::map<std::string, RejectTable>& by_role) {
-  o << "{";
-  bool fr = true;
-  for (const auto& [role, table] : by_role) {
-    std::map<std::string, std::map<std::string, std::uint64_t>> by_topic;
-    for (const auto& [key, n] : table) {
-      const auto dot = key.rfind('.');
-      by_topic[key.substr(0, dot)][dot == std::string::npos ? "?" : key.substr(dot + 1)] += n;
-    }
-    o << (fr ? "" : ", ") << "\"" << json_escape(role) << "\": {";
-    bool ft = true;
-    for (const auto& [topic, reasons] : by_topic) {
-      o << (ft ? "" : ", ") << "\"" << json_escape(topic) << "\": {";
-      bool fn = true;
-      for (const auto& [reason, n] : reasons) {
-        o << (fn ? "" : ", ") << "\"" << json_escape(reason) << "\": " << n;
-        fn = false;
-      }
-      o << "}";
-      ft = false;
-    }
-    o << "}";
-    fr = false;
-  }
-  o << "}";
+nlohmann::json counters_json(const ChannelCounters& c) {
+  return {{"samples", c.samples},     {"transmissions", c.transmissions}, {"bits_sent", c.bits_sent},
+          {"raw_bits", c.raw_bits},   {"drops", c.drops},                 {"holds", c.holds},
+          {"saturations", c.saturations}};
+}
+ChannelCounters counters_of(const nlohmann::json& j) {
+  ChannelCounters c;
+  c.samples = j.value("samples", std::uint64_t{0});
+  c.transmissions = j.value("transmissions", std::uint64_t{0});
+  c.bits_sent = j.value("bits_sent", std::uint64_t{0});
+  c.raw_bits = j.value("raw_bits", std::uint64_t{0});
+  c.drops = j.value("drops", std::uint64_t{0});
+  c.holds = j.value("holds", std::uint64_t{0});
+  c.saturations = j.value("saturations", std::uint64_t{0});
+  return c;
 }
 }  // namespace
 
-std::string summary_json(const Scenario& s, const RunRecord& run) {
-  std::ostringstream o;
-  o << "{\n  \"scenario\": \"" << s.name << "\",\n  \"mode\": \"" << run.mode << "\",\n  \"period\": " << num(s.clock.period)
-    << ",\n  \"duration\": " << num(s.clock.duration) << ",\n  \"transient\": " << num(s.recording.transient)
-    << ",\n  \"wall_seconds\": " << num(run.wall_seconds) << ",\n  \"loops\": [";
-  bool first = true;
-  for (const auto& rec : run.loops) {
-    const LoopSummary L = summarize(s, rec);
-    o << (first ? "\n" : ",\n") << "    {\"name\": \"" << L.name << "\", \"samples\": " << L.samples
-      << ", \"final_time\": " << num(L.final_time) << ", \"final_x1\": " << num(L.final_x1)
-      << ", \"final_error\": " << num(L.final_error) << ", \"overshoot\": " << num(L.overshoot)
-      << ", \"final_theta_hat\": " << num(L.final_theta_hat) << ",\n     \"max_z_after_transient\": " << num(L.max_z_after)
-      << ", \"theorem1\": {\"condition_49_holds\": " << (L.bound.condition_holds ? "true" : "false")
-      << ", \"bound\": " << num(L.bound.bound) << ", \"held\": "
-      << (!L.bound.condition_holds || L.bound.bound == 0.0 ? "null" : (L.bound_held ? "true" : "false"))
-      << ", \"margin\": " << num(L.bound.margin) << ", \"lipschitz\": \"" << json_escape(L.bound.in.lipschitz_source) << "\"}"
-      << ",\n     \"uplink\": ";
-    channel_json(o, rec.uplink);
-    o << ",\n     \"downlink\": ";
-    channel_json(o, rec.downlink);
-    o << ",\n     \"deadline_misses\": " << L.deadline_misses << ", \"actuator_timeouts\": " << L.timeouts
-      << ", \"saturated_inputs\": " << L.saturated_inputs << ",\n     \"latency_us\": {\"count\": " << L.latency_us.size()
-      << ", \"p50\": " << num(percentile(L.latency_us, 50)) << ", \"p90\": " << num(percentile(L.latency_us, 90))
-      << ", \"p99\": " << num(percentile(L.latency_us, 99)) << ", \"p999\": " << num(percentile(L.latency_us, 99.9))
-      << ", \"max\": " << num(L.latency_us.empty() ? std::nan("") : *std::max_element(L.latency_us.begin(), L.latency_us.end()))
-      << "},\n     \"processes\": {";
-    bool pf = true;
-    std::map<std::string, RejectTable> rejected;  // role -> "topic.reason" -> count
-    for (const auto& [role, p] : rec.processes) {
+nlohmann::json meta_to_json(const RunMeta& m) {
+  nlohmann::json loops = nlohmann::json::array();
+  for (const auto& l : m.loops) {
+    nlohmann::json procs = nlohmann::json::object();
+    for (const auto& [role, p] : l.processes)
+      procs[role] = {{"pid", p.pid},   {"state", p.state},     {"k", p.k}, {"deadline_misses", p.deadline_misses},
+                     {"timeouts", p.timeouts}, {"detail", p.detail}};
+    loops.push_back({{"name", l.name},
+                     {"uplink", counters_json(l.uplink)},
+                     {"downlink", counters_json(l.downlink)},
+                     {"processes", procs},
+                     {"recorder_rejected", l.recorder_rejected},
+                     {"lost_middleware", l.lost_middleware}});
+  }
+  return {{"mode", m.mode}, {"wall_seconds", m.wall_seconds}, {"status", m.status}, {"reason", m.reason}, {"loops", loops}};
+}
+
+RunMeta meta_from_json(const nlohmann::json& j) {
+  RunMeta m;
+  m.mode = j.value("mode", std::string{});
+  m.wall_seconds = j.value("wall_seconds", 0.0);
+  m.status = j.value("status", std::string{"ok"});
+  m.reason = j.value("reason", std::string{});
+  for (const auto& jl : j.value("loops", nlohmann::json::array())) {
+    LoopMeta l;
+    l.name = jl.value("name", std::string{});
+    l.uplink = counters_of(jl.value("uplink", nlohmann::json::object()));
+    l.downlink = counters_of(jl.value("downlink", nlohmann::json::object()));
+    for (const auto& [role, p] : jl.value("processes", nlohmann::json::object()).items())
+      l.processes[role] = ProcessReport{role,
+                                        p.value("pid", 0),
+                                        p.value("state", short{0}),
+                                        p.value("k", std::uint64_t{0}),
+                                        p.value("deadline_misses", std::uint64_t{0}),
+                                        p.value("timeouts", std::uint64_t{0}),
+                                        p.value("detail", std::string{})};
+    l.recorder_rejected = jl.value("recorder_rejected", std::map<std::string, std::uint64_t>{});
+    l.lost_middleware = jl.value("lost_middleware", std::map<std::string, std::uint64_t>{});
+    m.loops.push_back(std::move(l));
+  }
+  return m;
+}
+
+RunMeta meta_of(const RunRecord& run) {
+  RunMeta m;
+  m.mode = run.mode;
+  m.wall_seconds = run.wall_seconds;
+  for (const auto& l : run.loops) m.loops.push_back(LoopMeta{l.name, l.uplink, l.downlink, l.processes, l.recorder_rejected, {}});
+  return m;
+}
+
+// ---------------------------------------------------------------- summary from the files
+namespace {
+
+constexpr double kBoundTolerance = 1e-3;
+
+// Reads a records CSV row by row; a last line without its newline (a killed writer) is ignored.
+class CsvReader {
+ public:
+  explicit CsvReader(const std::string& path) : f_(path) {
+    std::string line;
+    if (!f_ || !std::getline(f_, line) || f_.eof()) return;
+    std::size_t a = 0;
+    while (a <= line.size()) {
+      const auto b = std::min(line.find(',', a), line.size());
+      header_.push_back(line.substr(a, b - a));
+      a = b + 1;
+    }
+    ok_ = true;
+  }
+  bool ok() const { return ok_; }
+  int col(const std::string& name) const {
+    const auto it = std::find(header_.begin(), header_.end(), name);
+    return it == header_.end() ? -1 : static_cast<int>(it - header_.begin());
+  }
+  // Next complete row with as many fields as the header; false at the end.
+  bool next() {
+    while (ok_ && std::getline(f_, line_)) {
+      if (f_.eof()) return false;  // partial last line
+      fields_.clear();
+      std::size_t a = 0;
+      while (a <= line_.size()) {
+        const auto b = std::min(line_.find(',', a), line_.size());
+        fields_.emplace_back(a, b);
+        a = b + 1;
+      }
+      if (fields_.size() == header_.size()) return true;
+      bad_++;
+    }
+    return false;
+  }
+  double num(int i) const { return i < 0 ? std::nan("") : std::strtod(line_.c_str() + fields_[i].first, nullptr); }
+  std::int64_t integer(int i) const { return i < 0 ? 0 : std::strtoll(line_.c_str() + fields_[i].first, nullptr, 10); }
+  std::uint64_t k() const { return std::strtoull(line_.c_str() + fields_[0].first, nullptr, 10); }
+  std::size_t bad() const { return bad_; }
+
+ private:
+  std::ifstream f_;
+  std::vector<std::string> header_;
+  std::string line_;
+  std::vector<std::pair<std::size_t, std::size_t>> fields_;
+  bool ok_{false};
+  std::size_t bad_{0};
+};
+
+// Bounded-memory percentiles: 400 logarithmic bins per decade over 1e-3 .. 1e7 (0.6 % wide),
+// exact minimum and maximum. The percentile is the linear-interpolation rank of percentile().
+class LogHistogram {
+ public:
+  static constexpr double kLo = 1e-3;
+  static constexpr int kPerDecade = 400, kDecades = 10, kBins = kPerDecade * kDecades + 2;
+  void add(double v) {
+    if (std::isnan(v)) return;
+    count_++;
+    min_ = std::min(min_, v);
+    max_ = std::max(max_, v);
+    int b = 0;
+    if (v > kLo) b = std::min(kBins - 1, 1 + static_cast<int>(std::floor(std::log10(v / kLo) * kPerDecade)));
+    bins_[static_cast<std::size_t>(b)]++;
+  }
+  std::uint64_t count() const { return count_; }
+  double max() const { return count_ ? max_ : std::nan(""); }
+  double percentile(double p) const {
+    if (!count_) return std::nan("");
+    const double rank = p / 100.0 * static_cast<double>(count_ - 1);
+    std::uint64_t seen = 0;
+    for (int b = 0; b < kBins; ++b) {
+      const auto n = bins_[static_cast<std::size_t>(b)];
+      if (n && static_cast<double>(seen + n) > rank) {
+        const double lo = b == 0 ? min_ : kLo * std::pow(10.0, static_cast<double>(b - 1) / kPerDecade);
+        const double hi = b == 0 ? kLo : kLo * std::pow(10.0, static_cast<double>(b) / kPerDecade);
+        const double frac = (rank - static_cast<double>(seen) + 0.5) / static_cast<double>(n);
+        return std::clamp(lo + (hi - lo) * std::min(1.0, frac), min_, max_);
+      }
+      seen += n;
+    }
+    return max_;
+  }
+
+ private:
+  std::vector<std::uint64_t> bins_ = std::vector<std::uint64_t>(kBins, 0);
+  std::uint64_t count_{0};
+  double min_{INFINITY}, max_{-INFINITY};
+};
+
+// Rows of one file: count, first and last k, gaps in k (in real time also what the control
+// path itself dropped), rows out of k order.
+struct Extent {
+  std::uint64_t rows{0}, first_k{0}, last_k{0}, k_gaps{0}, disordered{0};
+  void add(std::uint64_t k) {
+    if (rows == 0) {
+      first_k = k;
+      k_gaps += k;  // k starts at 0
+    } else if (k > last_k + 1) {
+      k_gaps += k - last_k - 1;
+    } else if (k < last_k) {
+      disordered++;
+    }
+    if (rows == 0 || k > last_k) last_k = k;
+    rows++;
+  }
+};
+
+std::uint64_t lockstep_steps(const Scenario& s) {
+  return static_cast<std::uint64_t>(std::llround(s.clock.duration / s.clock.period));
+}
+
+nlohmann::json rejections_json(const std::map<std::string, RejectTable>& by_role) {
+  nlohmann::json o = nlohmann::json::object();
+  for (const auto& [role, table] : by_role) {
+    nlohmann::json& r = o[role];
+    r = nlohmann::json::object();
+    for (const auto& [key, n] : table) {
+      const auto dot = key.rfind('.');
+      const std::string topic = key.substr(0, dot), reason = dot == std::string::npos ? "?" : key.substr(dot + 1);
+      nlohmann::json& slot = r[topic][reason];
+      slot = (slot.is_number() ? slot.get<std::uint64_t>() : 0) + n;
+    }
+  }
+  return o;
+}
+
+nlohmann::json channel_json(const ChannelCounters& c) {
+  nlohmann::json j = counters_json(c);
+  j["bits_ratio"] = c.raw_bits ? static_cast<double>(c.bits_sent) / static_cast<double>(c.raw_bits) : std::nan("");
+  return j;
+}
+
+}  // namespace
+
+nlohmann::json summarize_records(const Scenario& s, const std::string& dir, const RunMeta& meta) {
+  namespace fs = std::filesystem;
+  nlohmann::json out = {{"scenario", s.name},
+                        {"mode", meta.mode},
+                        {"period", s.clock.period},
+                        {"duration", s.clock.duration},
+                        {"transient", s.recording.transient},
+                        {"wall_seconds", meta.wall_seconds}};
+  const bool lockstep = meta.mode == "lockstep" || meta.mode == "sim";
+  const std::uint64_t N = lockstep_steps(s);
+  std::string status = meta.status, reason = meta.reason;
+  std::vector<std::string> incomplete;
+  std::uint64_t lost_total = 0;
+  nlohmann::json loops = nlohmann::json::array();
+  for (const LoopConfig& loop : s.loops) {
+    const LoopMeta* lm = nullptr;
+    for (const auto& l : meta.loops)
+      if (l.name == loop.name) lm = &l;
+    const fs::path d = fs::path(dir) / loop.name;
+    if (!lm && !fs::exists(d / "state.csv")) continue;  // a loop this run did not record
+    const LoopMeta empty{loop.name, {}, {}, {}, {}, {}};
+    const LoopMeta& m = lm ? *lm : empty;
+    nlohmann::json L;
+    L["name"] = loop.name;
+    // Extent of every file.
+    std::map<std::string, Extent> ext;
+    const BacksteppingController law(loop.controller, controller_model(loop));
+    const double xs = loop.controller.setpoint;
+    double x10 = 0, worst = 0, max_z_after = 0, final_t = 0, final_x1 = 0, final_theta = 0;
+    LogHistogram latency;
+    std::uint64_t saturated = 0;
+    for (const char* sig : kSignals) {
+      CsvReader f((d / (std::string(sig) + ".csv")).string());
+      Extent& e = ext[sig];
+      const std::string name = sig;
+      std::vector<int> xcols;
+      int c_t = f.col("t"), c_sensor = f.col("sensor_ns"), c_send = f.col("send_ns"), c_flags = f.col("flags"),
+          c_theta = f.col("theta_hat1");
+      for (int i = 1; f.col("x" + std::to_string(i)) >= 0; ++i) xcols.push_back(f.col("x" + std::to_string(i)));
+      Eigen::VectorXd x(static_cast<Eigen::Index>(xcols.size()));
+      while (f.next()) {
+        e.add(f.k());
+        if (name == "state" && !xcols.empty()) {
+          for (std::size_t i = 0; i < xcols.size(); ++i) x(static_cast<Eigen::Index>(i)) = f.num(xcols[i]);
+          if (e.rows == 1) x10 = x(0);
+          worst = std::max(worst, (xs >= x10) ? x(0) - xs : xs - x(0));
+          final_t = f.num(c_t);
+          final_x1 = x(0);
+          if (final_t >= s.recording.transient) max_z_after = std::max(max_z_after, law.errors(x).norm());
+        } else if (name == "telemetry") {
+          if (c_theta >= 0) final_theta = f.num(c_theta);
+        } else if (name == "input") {
+          const std::int64_t sensor = f.integer(c_sensor), send = f.integer(c_send);
+          if (sensor > 0 && send > sensor) latency.add(static_cast<double>(send - sensor) * 1e-3);
+          if (static_cast<std::uint32_t>(f.integer(c_flags)) & kFlagSaturated) saturated++;
+        }
+      }
+    }
+    const Extent& st = ext["state"];
+    L["samples"] = st.rows;
+    L["final_time"] = final_t;
+    L["final_x1"] = st.rows ? final_x1 : 0.0;
+    L["final_error"] = st.rows ? std::abs(final_x1 - xs) : 0.0;
+    L["overshoot"] = st.rows ? (std::abs(xs - x10) > 1e-12 ? worst / std::abs(xs - x10) : worst) : 0.0;
+    L["final_theta_hat"] = final_theta;
+    L["max_z_after_transient"] = max_z_after;
+    const Theorem1Result bound = theorem1_for_loop(s, loop);
+    const bool held = bound.condition_holds && max_z_after <= bound.bound + kBoundTolerance;
+    L["theorem1"] = {{"condition_49_holds", bound.condition_holds},
+                     {"bound", bound.bound},
+                     {"held", (!bound.condition_holds || bound.bound == 0.0) ? nlohmann::json(nullptr) : nlohmann::json(held)},
+                     {"margin", bound.margin},
+                     {"lipschitz", bound.in.lipschitz_source}};
+    L["uplink"] = channel_json(m.uplink);
+    L["downlink"] = channel_json(m.downlink);
+    std::uint64_t misses = 0, timeouts = 0;
+    for (const auto& [role, p] : m.processes) {
+      misses += p.deadline_misses;
+      timeouts += p.timeouts;
+    }
+    L["deadline_misses"] = misses;
+    L["actuator_timeouts"] = timeouts;
+    L["saturated_inputs"] = saturated;
+    L["latency_us"] = {{"count", latency.count()},           {"p50", latency.percentile(50)},
+                       {"p90", latency.percentile(90)},      {"p99", latency.percentile(99)},
+                       {"p999", latency.percentile(99.9)},   {"max", latency.max()}};
+    nlohmann::json procs = nlohmann::json::object();
+    std::map<std::string, RejectTable> rejected;
+    for (const auto& [role, p] : m.processes) {
       RejectTable t = parse_rejections(p.detail);
       std::uint64_t total = 0;
       for (const auto& [key, n] : t) total += n;
-      o << (pf ? "" : ", ") << "\"" << role << "\": {\"pid\": " << p.pid << ", \"state\": " << p.state << ", \"k\": " << p.k
-        << ", \"deadline_misses\": " << p.deadline_misses << ", \"timeouts\": " << p.timeouts
-        << ", \"rejected\": " << total << ", \"detail\": \"" << json_escape(p.detail) << "\"}";
-      pf = false;
+      procs[role] = {{"pid", p.pid},           {"state", p.state},       {"k", p.k},
+                     {"deadline_misses", p.deadline_misses}, {"timeouts", p.timeouts}, {"rejected", total},
+                     {"detail", p.detail}};
       if (total) rejected[role] = std::move(t);
     }
-    if (!rec.recorder_rejected.empty()) rejected["recorder"] = rec.recorder_rejected;
-    o << "},\n     \"rejected\": ";
-    rejections_json(o, rejected);
-    o << "}";
-    first = false;
+    if (!m.recorder_rejected.empty()) rejected["recorder"] = RejectTable(m.recorder_rejected.begin(), m.recorder_rejected.end());
+    L["processes"] = procs;
+    L["rejected"] = rejections_json(rejected);
+    // The records' extent; "lost": samples published that the recorder did not record (the
+    // middleware's count and gaps in the writer's sequence numbers); lockstep: "missing" rows of 0..N.
+    nlohmann::json recs = nlohmann::json::object();
+    std::uint64_t loop_lost = 0;
+    for (const char* sig : kSignals) {
+      const Extent& e = ext[sig];
+      const auto it = m.lost_middleware.find(sig);
+      const std::uint64_t lost = it == m.lost_middleware.end() ? 0 : it->second;
+      nlohmann::json r = {{"rows", e.rows}, {"first_k", e.rows ? nlohmann::json(e.first_k) : nlohmann::json(nullptr)},
+                          {"last_k", e.rows ? nlohmann::json(e.last_k) : nlohmann::json(nullptr)},
+                          {"k_gaps", e.k_gaps}, {"disordered", e.disordered}, {"lost", lost}};
+      if (lockstep) {
+        const std::uint64_t missing = e.rows >= N + 1 ? 0 : N + 1 - e.rows;
+        r["missing"] = missing;
+        if (missing || e.k_gaps || e.disordered)
+          incomplete.push_back(loop.name + "/" + sig + ".csv has " + std::to_string(e.rows) + " of " +
+                               std::to_string(N + 1) + " rows (" + std::to_string(missing) + " missing)");
+      }
+      loop_lost += lost;
+      recs[sig] = r;
+    }
+    L["records"] = recs;
+    L["records_lost"] = loop_lost;
+    lost_total += loop_lost;
+    loops.push_back(L);
   }
-  o << "\n  ]\n}\n";
-  return o.str();
+  out["loops"] = loops;
+  out["records_lost"] = lost_total;
+  if (status == "ok" && meta.mode == "lockstep" && !incomplete.empty()) {
+    status = "failed";
+    reason = "incomplete lockstep records: " + incomplete.front() +
+             (incomplete.size() > 1 ? " (and " + std::to_string(incomplete.size() - 1) + " more files)" : "");
+  }
+  if (status == "ok" && meta.mode == "realtime" && lost_total > 0 && !s.recording.allow_loss) {
+    status = "failed";
+    reason = "the recorder lost " + std::to_string(lost_total) + " samples (recording.allow_loss: false)";
+  }
+  out["status"] = status;
+  out["reason"] = reason;
+  if (!incomplete.empty()) out["incomplete"] = incomplete;
+  return out;
 }
 
-std::string summary_table(const Scenario& s, const RunRecord& run) {
+std::string summary_table(const nlohmann::json& sum) {
   std::ostringstream o;
   o << std::left << std::setw(14) << "loop" << std::right << std::setw(9) << "samples" << std::setw(11) << "final x1"
     << std::setw(11) << "|e(T)|" << std::setw(10) << "oversh." << std::setw(12) << "max||z||" << std::setw(11) << "Thm1 bnd"
     << std::setw(7) << "held" << std::setw(10) << "up bits%" << std::setw(10) << "dn bits%" << std::setw(9) << "misses"
     << std::setw(11) << "p99 [us]" << "\n";
-  for (const auto& rec : run.loops) {
-    const LoopSummary L = summarize(s, rec);
-    auto pct = [](const ChannelCounters& c) {
-      return c.raw_bits ? 100.0 * static_cast<double>(c.bits_sent) / static_cast<double>(c.raw_bits) : 0.0;
+  const auto d = [](const nlohmann::json& j) { return j.is_number() ? j.get<double>() : std::nan(""); };
+  for (const auto& L : sum["loops"]) {
+    const auto& th = L["theorem1"];
+    const auto pct = [&](const nlohmann::json& c) {
+      const double raw = d(c["raw_bits"]);
+      return raw > 0 ? 100.0 * d(c["bits_sent"]) / raw : 0.0;
     };
-    o << std::left << std::setw(14) << L.name << std::right << std::setw(9) << L.samples << std::fixed << std::setprecision(4)
-      << std::setw(11) << L.final_x1 << std::setw(11) << L.final_error << std::setw(10) << L.overshoot << std::setw(12)
-      << L.max_z_after << std::setw(11) << (L.bound.condition_holds ? L.bound.bound : std::nan("")) << std::setw(7)
-      << (L.bound.condition_holds && L.bound.bound > 0 ? (L.bound_held ? "yes" : "NO") : "n/a") << std::setprecision(1) << std::setw(10)
-      << pct(rec.uplink) << std::setw(10) << pct(rec.downlink) << std::setw(9) << L.deadline_misses << std::setw(11)
-      << percentile(L.latency_us, 99) << "\n";
+    const bool cond = th["condition_49_holds"].get<bool>();
+    o << std::left << std::setw(14) << L["name"].get<std::string>() << std::right << std::setw(9) << L["samples"].get<std::uint64_t>()
+      << std::fixed << std::setprecision(4) << std::setw(11) << d(L["final_x1"]) << std::setw(11) << d(L["final_error"])
+      << std::setw(10) << d(L["overshoot"]) << std::setw(12) << d(L["max_z_after_transient"]) << std::setw(11)
+      << (cond ? d(th["bound"]) : std::nan("")) << std::setw(7)
+      << (th["held"].is_null() ? "n/a" : (th["held"].get<bool>() ? "yes" : "NO")) << std::setprecision(1) << std::setw(10)
+      << pct(L["uplink"]) << std::setw(10) << pct(L["downlink"]) << std::setw(9) << L["deadline_misses"].get<std::uint64_t>()
+      << std::setw(11) << d(L["latency_us"]["p99"]) << "\n";
   }
   return o.str();
 }

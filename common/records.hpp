@@ -5,10 +5,12 @@
 
 #include <cstdint>
 #include <map>
+#include <mutex>
 #include <string>
 #include <vector>
 
 #include <Eigen/Dense>
+#include <nlohmann/json.hpp>
 
 #include "channel/network.hpp"
 #include "common/scenario.hpp"
@@ -78,9 +80,75 @@ struct RunRecord {
   double wall_seconds{0};
 };
 
+// The seven signal files of a loop, in this order.
+extern const char* const kSignals[7];
+
 // Writes <dir>/<loop>/{state,measurement,measurement_q,command,command_q,input,telemetry}.csv
 // (numbers with 17 significant digits, so files compare exactly).
 void write_csv(const RunRecord& run, const std::string& dir);
+
+// CSV headers (with newline) and rows (appended, with newline) of each signal: the one format
+// of write_csv (ncs-sim) and of the streaming recorder. n: plant order, r: parameter dimension.
+std::string state_header(Eigen::Index n);
+std::string measurement_header(Eigen::Index n);
+std::string signal_header(Eigen::Index n, const std::string& name);  // "x" (measurement_q) or "v" (command_q)
+std::string command_header();
+std::string input_header();
+std::string telemetry_header(Eigen::Index r, Eigen::Index n);
+void append_row(std::string& o, const StateRecord& r);
+void append_row(std::string& o, const MeasurementRecord& r);
+void append_row(std::string& o, const SignalRecord& r);
+void append_row(std::string& o, const CommandRecord& r);
+void append_row(std::string& o, const InputRecord& r);
+void append_row(std::string& o, const TelemetryRecord& r);
+
+// One CSV file written as rows arrive: append() (any thread, cheap: a string append under a
+// mutex) queues whole rows, flush() writes what is queued with write(2) (whole rows only, so
+// a killed process leaves valid CSV up to its last flush). The header is written at open.
+class CsvStream {
+ public:
+  CsvStream(const std::string& path, const std::string& header);
+  ~CsvStream();
+  CsvStream(const CsvStream&) = delete;
+  CsvStream& operator=(const CsvStream&) = delete;
+  template <typename R>
+  void append(const R& row) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    append_row(pending_, row);
+  }
+  void flush();
+
+ private:
+  int fd_{-1};
+  std::string path_;
+  std::mutex mutex_;        // pending_
+  std::mutex write_mutex_;  // one flush at a time
+  std::string pending_, writing_;
+};
+
+// Writes text to path atomically (path.tmp, then rename).
+void write_file_atomic(const std::string& path, const std::string& text);
+
+// What a run knows besides its CSV files: channel counters, process reports, rejections,
+// samples the middleware reported lost. The recorder keeps it in <out>/progress.json ("meta")
+// so that ncs-summarize can rebuild summary.json of an interrupted run.
+struct LoopMeta {
+  std::string name;
+  ChannelCounters uplink, downlink;
+  std::map<std::string, ProcessReport> processes;
+  std::map<std::string, std::uint64_t> recorder_rejected;
+  std::map<std::string, std::uint64_t> lost_middleware;  // topic -> samples the middleware reported lost
+};
+struct RunMeta {
+  std::string mode;
+  double wall_seconds{0};
+  std::string status{"ok"};  // "ok" or "failed"
+  std::string reason;
+  std::vector<LoopMeta> loops;
+};
+nlohmann::json meta_to_json(const RunMeta& m);
+RunMeta meta_from_json(const nlohmann::json& j);
+RunMeta meta_of(const RunRecord& run);  // ncs-sim: everything is in the run
 
 // Theorem 1 for a loop of the scenario: sector constants from the quantizers, Lipschitz
 // constants from recording.L_psi/L_phi or estimated on the box |x_i - x_s,i| <= lipschitz_region.
@@ -89,10 +157,15 @@ Theorem1Result theorem1_for_loop(const Scenario& s, const LoopConfig& loop);
 // p-th percentile (0..100) by linear interpolation between closest ranks; NaN when empty.
 double percentile(std::vector<double> v, double p);
 
-// Per loop: final error, max ||z|| after the transient against the Theorem 1 bound, overshoot,
-// channel cost, deadline misses, timeouts, sensor-to-actuator latency percentiles. JSON text.
-std::string summary_json(const Scenario& s, const RunRecord& run);
+// The summary of a run, computed from its CSV files in dir (read row by row, nothing of the run
+// kept in memory; a final partial line of a killed run is ignored) and meta. Per loop: final
+// error, max ||z|| after the transient against the Theorem 1 bound, overshoot, channel cost,
+// deadline misses, timeouts, latency percentiles (a bounded histogram), and the records'
+// extent per file ("records": rows, first_k, last_k, missing, lost). Status: meta's; an "ok" run
+// becomes "failed" when a lockstep record is incomplete, or when a real-time run lost records
+// and recording.allow_loss is false.
+nlohmann::json summarize_records(const Scenario& s, const std::string& dir, const RunMeta& meta);
 // A short fixed-width table of the same figures for the terminal.
-std::string summary_table(const Scenario& s, const RunRecord& run);
+std::string summary_table(const nlohmann::json& summary);
 
 }  // namespace ncs

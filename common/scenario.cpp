@@ -758,6 +758,7 @@ Scenario load_unchecked(const std::string& path, const std::vector<std::string>&
     c.transient = q.get<double>("transient", c.transient);
     c.lipschitz_region = q.get<double>("lipschitz_region", c.lipschitz_region);
     c.nice = q.get<int>("nice", c.nice);
+    c.allow_loss = q.get<bool>("allow_loss", c.allow_loss);
     c.L_psi = q.optional<double>("L_psi");
     c.L_phi = q.optional<double>("L_phi");
     q.finish();
@@ -895,6 +896,7 @@ std::string to_yaml(const Scenario& s) {
   rec["transient"] = s.recording.transient;
   rec["lipschitz_region"] = s.recording.lipschitz_region;
   rec["nice"] = s.recording.nice;
+  rec["allow_loss"] = s.recording.allow_loss;
   if (s.recording.L_psi) rec["L_psi"] = *s.recording.L_psi;
   if (s.recording.L_phi) rec["L_phi"] = *s.recording.L_phi;
   root["recording"] = rec;

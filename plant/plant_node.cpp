@@ -32,10 +32,16 @@ class PlantNode : public Node {
     peers_ = p.reader<msg::Heartbeat>(dds::topic_name(loop.name, "heartbeat"), dds::TopicClass::Status,
                                       [this](const msg::Heartbeat& h) { on_heartbeat(h); });
     roles_ = loop_peer_roles(ctx.scenario);
+    // Lockstep with a recorder: state k is published only once the recorder acknowledged k - W
+    // (every topic recorded up to it), so a slow recorder slows the run instead of losing rows.
+    if (c.mode == ClockMode::Lockstep && ctx.scenario.recording.enabled)
+      ack_ = p.reader<msg::RecordAck>(dds::topic_name(loop.name, "record_ack"), dds::TopicClass::Status,
+                                      [this](const msg::RecordAck& a) { on_ack(a); });
   }
 
   bool ready() const override {
     if (!dds::reader_ready(in_) || !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1))) return false;
+    if (ack_ && !dds::reader_ready(ack_)) return false;
     std::lock_guard<std::mutex> lock(mutex_);
     for (const auto& r : roles_)
       if (!ready_roles_.count(r)) return false;
@@ -53,7 +59,12 @@ class PlantNode : public Node {
     if (ctx_.scenario.clock.mode == ClockMode::Lockstep) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (done_) return;
-      if (now - last_progress_ns_ > static_cast<std::int64_t>(ctx_.scenario.clock.step_timeout * 1e9))
+      if (now - last_progress_ns_ > static_cast<std::int64_t>(ctx_.scenario.clock.step_timeout * 1e9) && waiting_)
+        fail("lockstep: the recorder fell behind: state k = " + std::to_string(k_ + 1) + " waits for the recorder to "
+             "acknowledge k = " + std::to_string(k_ + 1 - kRecordWindow) + ", it acknowledged " +
+             (acked_rows_ ? "k = " + std::to_string(acked_rows_ - 1) : std::string("nothing")) +
+             " within clock.step_timeout = " + std::to_string(ctx_.scenario.clock.step_timeout) + " s");
+      else if (now - last_progress_ns_ > static_cast<std::int64_t>(ctx_.scenario.clock.step_timeout * 1e9))
         fail("lockstep: no input for sample k = " + std::to_string(k_) + " within clock.step_timeout = " +
              std::to_string(ctx_.scenario.clock.step_timeout) + " s (peers not answering: " + stale_roles() + ")");
       return;
@@ -110,7 +121,7 @@ class PlantNode : public Node {
       if (t0_ns_ == 0 || done_)
         input_check_.expect_none();
       else
-        input_check_.expect(k_);
+        input_check_.expect(waiting_ ? k_.load() + 1 : k_.load());  // waiting for the recorder: input k_ is in
     }
     if (!input_check_.accept()) return;
     if (!lockstep) {
@@ -128,9 +139,26 @@ class PlantNode : public Node {
       u_ = u.u();
       plant_.advance(u_, ctx_.scenario.clock.period);
       last_progress_ns_ = dds::monotonic_ns();
-      publish_state(k_ + 1);
+      if (recorder_allows(k_ + 1))
+        publish_state(k_ + 1);
+      else
+        waiting_ = true;  // on_ack publishes it
     } catch (const std::exception& e) {
       fail(std::string("plant: ") + e.what());
+    }
+  }
+
+  static constexpr std::uint64_t kRecordWindow = 32;  // well below the readers' 256-sample KEEP_ALL histories
+  bool recorder_allows(std::uint64_t k) const { return !ack_ || k < kRecordWindow || acked_rows_ + kRecordWindow > k; }
+
+  void on_ack(const msg::RecordAck& a) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (a.loop().to_string() != loop_.name) return;
+    acked_rows_ = std::max<std::uint64_t>(acked_rows_, a.k() + 1);
+    if (waiting_ && !done_ && recorder_allows(k_ + 1)) {
+      waiting_ = false;
+      last_progress_ns_ = dds::monotonic_ns();
+      publish_state(k_ + 1);
     }
   }
 
@@ -191,12 +219,15 @@ class PlantNode : public Node {
   double u_{0.0};
   std::atomic<std::uint64_t> k_{0};
   bool done_{false};
+  bool waiting_{false};           // lockstep: state k_ + 1 integrated, waiting for the recorder's acknowledgment
+  std::uint64_t acked_rows_{0};   // the recorder has every topic up to k = acked_rows_ - 1
   std::int64_t t0_ns_{0};
   std::int64_t last_progress_ns_{0};
   // Endpoints last: destroyed first, so no listener runs on destroyed members.
   std::unique_ptr<dds::Writer<msg::PlantState>> out_;
   std::unique_ptr<dds::Reader<msg::AppliedInput>> in_;
   std::unique_ptr<dds::Reader<msg::Heartbeat>> peers_;
+  std::unique_ptr<dds::Reader<msg::RecordAck>> ack_;
 };
 
 }  // namespace

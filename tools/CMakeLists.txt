@@ -2,7 +2,8 @@
 ncs_process(sim SOURCES sim_main.cpp)
 ncs_process(record SOURCES record_main.cpp recorder_node.cpp)
 ncs_process(bounds SOURCES bounds_main.cpp)
-find_package(nlohmann_json 3 REQUIRED)  # Debian nlohmann-json3-dev: ncs-check's JSON output
+# ncs-summarize: summary.json of a run folder from its CSV files (an interrupted run too).
+ncs_process(summarize SOURCES summarize_main.cpp)
 ncs_process(check SOURCES check_main.cpp LIBS nlohmann_json::nlohmann_json)
 install(PROGRAMS ncs DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(FILES plot.py DESTINATION ${CMAKE_INSTALL_DATADIR}/ncs/tools OPTIONAL)

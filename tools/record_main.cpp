@@ -1,7 +1,9 @@
-// ncs-record: subscribes to every topic of the run's loops and writes <out>/<loop>/<signal>.csv
-// and <out>/summary.json when the run ends (or on SIGINT/SIGTERM, with what it has).
+// ncs-record: subscribes to every topic of the run's loops and streams <out>/<loop>/<signal>.csv
+// while the run goes (tools/recorder_node.cpp); at the end (or on SIGINT/SIGTERM) it writes
+// <out>/summary.json from the files (the code of ncs-summarize: common/records.hpp).
+// Exit status: the process's, or 3 when the records are incomplete (lockstep: a missing row;
+// real time: a lost sample unless recording.allow_loss).
 #include <filesystem>
-#include <fstream>
 #include <iostream>
 
 #include "tools/recorder_node.hpp"
@@ -22,21 +24,31 @@ std::string scenario_of(int argc, char** argv) {
 int main(int argc, char** argv) {
   const std::string out = out_dir_of(argc, argv);
   std::filesystem::create_directories(out);
-  ncs::RunCollector collector(out);
+  std::unique_ptr<ncs::RunCollector> collector;
   const auto t0 = std::chrono::steady_clock::now();
   std::string mode;
   const int code = ncs::run_process("recorder", argc, argv, [&](ncs::ProcessContext& ctx, const ncs::LoopConfig& loop) {
-    mode = ncs::to_string(ctx.scenario.clock.mode);
-    return ncs::make_recorder_node(ctx, loop, collector);
+    if (!collector) {
+      collector = std::make_unique<ncs::RunCollector>(out, ctx.scenario.clock.duration);
+      mode = ncs::to_string(ctx.scenario.clock.mode);
+      collector->set_mode(mode);
+    }
+    return ncs::make_recorder_node(ctx, loop, *collector);
   });
-  if (mode.empty()) return code;  // never started (bad arguments or scenario)
+  if (mode.empty() || !collector) return code;  // never started (bad arguments or scenario)
   try {
     const ncs::Scenario s = ncs::load_scenario(scenario_of(argc, argv));
-    ncs::RunRecord run = collector.take();
-    run.mode = mode;
-    run.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    ncs::write_csv(run, out);
-    std::ofstream(std::filesystem::path(out) / "summary.json") << ncs::summary_json(s, run);
+    ncs::RunMeta meta = collector->finish(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    if (code != 0) {
+      meta.status = "failed";
+      meta.reason = "ncs-record ended with exit code " + std::to_string(code) + " before the run finished";
+    }
+    const nlohmann::json summary = ncs::summarize_records(s, out, meta);
+    ncs::write_file_atomic((std::filesystem::path(out) / "summary.json").string(), summary.dump(2) + "\n");
+    if (code == 0 && summary["status"] != "ok") {
+      std::cerr << "ncs-record: " << summary["reason"].get<std::string>() << "\n";
+      return 3;
+    }
   } catch (const std::exception& e) {
     std::cerr << "ncs-record: error writing records: " << e.what() << "\n";
     return 1;

@@ -5,39 +5,50 @@
 #include <filesystem>
 #include <fstream>
 
+#include <spdlog/spdlog.h>
+
 #include "common/dds_loop.hpp"
 #include "common/sample_check.hpp"
 
 namespace ncs {
 
-void RunCollector::add(LoopRecord rec) {
+void RunCollector::set_mode(const std::string& mode) {
   std::lock_guard<std::mutex> lock(mutex_);
-  run_.loops.push_back(std::move(rec));
+  meta_.mode = mode;
 }
 
-void RunCollector::progress(const std::string& loop, double t, double duration) {
+void RunCollector::update(const LoopMeta& meta, double t, bool force) {
   std::lock_guard<std::mutex> lock(mutex_);
-  progress_[loop] = t;
-  const auto now = dds::monotonic_ns();
-  if (now - last_write_ns_ < 250000000LL || out_dir_.empty()) return;
-  last_write_ns_ = now;
-  const auto path = std::filesystem::path(out_dir_) / "progress.json";
-  {
-    std::ofstream f(path.string() + ".tmp");
-    f << "{\"duration\": " << duration << ", \"loops\": {";
-    bool first = true;
-    for (const auto& [name, tt] : progress_) {
-      f << (first ? "" : ", ") << "\"" << name << "\": " << tt;
-      first = false;
+  bool found = false;
+  for (auto& l : meta_.loops)
+    if (l.name == meta.name) {
+      l = meta;
+      found = true;
     }
-    f << "}}\n";
-  }
-  std::filesystem::rename(path.string() + ".tmp", path);
+  if (!found) meta_.loops.push_back(meta);
+  progress_[meta.name] = t;
+  const auto now = dds::monotonic_ns();
+  if (!force && now - last_write_ns_ < 250000000LL) return;
+  last_write_ns_ = now;
+  write_locked(false);
 }
 
-RunRecord RunCollector::take() {
+void RunCollector::write_locked(bool final) {
+  if (out_dir_.empty()) return;
+  nlohmann::json j = {{"duration", duration_}, {"loops", progress_}, {"meta", meta_to_json(meta_)}};
+  if (final) j["final"] = true;
+  try {
+    write_file_atomic((std::filesystem::path(out_dir_) / "progress.json").string(), j.dump() + "\n");
+  } catch (const std::exception& e) {
+    spdlog::warn("ncs-record: {}", e.what());
+  }
+}
+
+RunMeta RunCollector::finish(double wall_seconds) {
   std::lock_guard<std::mutex> lock(mutex_);
-  return std::move(run_);
+  meta_.wall_seconds = wall_seconds;
+  write_locked(true);
+  return meta_;
 }
 
 namespace {
@@ -61,11 +72,17 @@ ChannelCounters counters(const msg::ChannelStats& s) {
   return c;
 }
 
-// Subscribes to every topic of one loop and keeps every sample with its receive time.
+// Subscribes to every topic of one loop and streams every sample, with its receive time, to
+// <out>/<loop>/<signal>.csv: a callback formats the row and queues it (CsvStream), the main
+// thread writes the queued rows every 100 ms. Nothing of the run stays in memory. In lockstep
+// it acknowledges on ncs/<loop>/record_ack the last k recorded on every topic; the plant waits
+// for it (plant/plant_node.cpp), so the readers' histories never overflow.
+enum Topic { kState, kMeas, kMq, kCmd, kCq, kIn, kTel, kTopics };
 class RecorderNode : public Node {
  public:
   RecorderNode(ProcessContext& ctx, const LoopConfig& loop, RunCollector& collector)
       : ctx_(ctx),
+        lockstep_(ctx.scenario.clock.mode == ClockMode::Lockstep),
         collector_(collector),
         n_(static_cast<std::size_t>(loop.plant.order)),
         r_(static_cast<std::size_t>(loop.controller.theta_hat0.size())),
@@ -79,7 +96,20 @@ class RecorderNode : public Node {
         c_up_(sample_rules(ctx.scenario, loop, "uplink_stats")),
         c_down_(sample_rules(ctx.scenario, loop, "downlink_stats")),
         c_beat_(sample_rules(ctx.scenario, loop, "heartbeat")) {
-    rec_.name = loop.name;
+    meta_.name = loop.name;
+    {
+      const auto dir = std::filesystem::path(collector.out_dir()) / loop.name;
+      std::filesystem::create_directories(dir);
+      const auto f = [&](const char* sig) { return (dir / (std::string(sig) + ".csv")).string(); };
+      const auto n = static_cast<Eigen::Index>(n_), r = static_cast<Eigen::Index>(r_);
+      sinks_[kState] = std::make_unique<CsvStream>(f("state"), state_header(n));
+      sinks_[kMeas] = std::make_unique<CsvStream>(f("measurement"), measurement_header(n));
+      sinks_[kMq] = std::make_unique<CsvStream>(f("measurement_q"), signal_header(n, "x"));
+      sinks_[kCmd] = std::make_unique<CsvStream>(f("command"), command_header());
+      sinks_[kCq] = std::make_unique<CsvStream>(f("command_q"), signal_header(1, "v"));
+      sinks_[kIn] = std::make_unique<CsvStream>(f("input"), input_header());
+      sinks_[kTel] = std::make_unique<CsvStream>(f("telemetry"), telemetry_header(r, n));
+    }
     {
       const ClockConfig& c = ctx.scenario.clock;
       const double per_period = c.mode == ClockMode::Lockstep ? 1.0 : c.state_rate_factor;
@@ -89,6 +119,7 @@ class RecorderNode : public Node {
     auto& p = *ctx.participant;
     const auto t = [&](const char* s) { return dds::topic_name(loop.name, s); };
     using dds::TopicClass;
+    if (lockstep_) ack_ = p.writer<msg::RecordAck>(t("record_ack"), TopicClass::Status);
     // Every sample is checked (common/sample_check.hpp) before it is recorded: lockstep k = one
     // past the last recorded of the topic, real time newer than it and within the run.
     state_ = p.reader<msg::PlantState>(t("state"), TopicClass::Sample, [this](const msg::PlantState& m) {
@@ -104,8 +135,9 @@ class RecorderNode : public Node {
         return;
       StateRecord r{stamp(m.header()), dds::from_seq(m.x()), Eigen::Vector3d::Zero(), m.u_applied()};
       if (m.pose().size() == 3) r.pose = Eigen::Vector3d(m.pose()[0], m.pose()[1], m.pose()[2]);
-      rec_.state.push_back(std::move(r));
-      collector_.progress(rec_.name, m.header().t(), ctx_.scenario.clock.duration);
+      sinks_[kState]->append(r);
+      last_t_ = m.header().t();
+      recorded(kState);
       // The last state of the run also says the plant finished, should its DONE heartbeat be
       // lost (seen on a loaded host with many participants: a heartbeat stream stalls).
       if (m.header().k() >= last_state_k_) {
@@ -121,23 +153,27 @@ class RecorderNode : public Node {
                .length(m.y().size(), n_, "y")
                .accept())
         return;
-      rec_.measurement.push_back({stamp(m.header()), dds::from_seq(m.y())});
+      sinks_[kMeas]->append(MeasurementRecord{stamp(m.header()), dds::from_seq(m.y())});
+      recorded(kMeas);
     }, dds::ReaderRole::Record);
     mq_ = p.reader<msg::QuantizedSignal>(t("measurement_q"), TopicClass::Sample, [this](const msg::QuantizedSignal& m) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!valid_signal(c_mq_, m, n_)) return;
-      rec_.measurement_q.push_back(signal(m));
+      sinks_[kMq]->append(signal(m));
+      recorded(kMq);
     }, dds::ReaderRole::Record);
     cmd_ = p.reader<msg::Command>(t("command"), TopicClass::Sample, [this](const msg::Command& m) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!c_cmd_.begin(m.header().loop().c_str(), m.header().k()).finite(m.header().t(), "t").finite(m.v(), "v").accept())
         return;
-      rec_.command.push_back({stamp(m.header()), m.v()});
+      sinks_[kCmd]->append(CommandRecord{stamp(m.header()), m.v()});
+      recorded(kCmd);
     }, dds::ReaderRole::Record);
     cq_ = p.reader<msg::QuantizedSignal>(t("command_q"), TopicClass::Sample, [this](const msg::QuantizedSignal& m) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!valid_signal(c_cq_, m, 1)) return;
-      rec_.command_q.push_back(signal(m));
+      sinks_[kCq]->append(signal(m));
+      recorded(kCq);
     }, dds::ReaderRole::Record);
     in_ = p.reader<msg::AppliedInput>(t("input"), TopicClass::Sample, [this](const msg::AppliedInput& m) {
       std::lock_guard<std::mutex> lock(mutex_);
@@ -147,7 +183,8 @@ class RecorderNode : public Node {
                .finite(m.u_requested(), "u_requested")
                .accept())
         return;
-      rec_.input.push_back({stamp(m.header()), m.u(), m.u_requested(), m.flags()});
+      sinks_[kIn]->append(InputRecord{stamp(m.header()), m.u(), m.u_requested(), m.flags()});
+      recorded(kIn);
     }, dds::ReaderRole::Record);
     tel_ = p.reader<msg::Telemetry>(t("telemetry"), TopicClass::Sample, [this](const msg::Telemetry& m) {
       std::lock_guard<std::mutex> lock(mutex_);
@@ -163,8 +200,9 @@ class RecorderNode : public Node {
                .finite(m.step_ns(), "step_ns")
                .accept())
         return;
-      rec_.telemetry.push_back({stamp(m.header()), dds::from_seq(m.theta_hat()), dds::from_seq(m.z()), m.alpha_n(), m.v(),
-                                m.V(), m.step_ns()});
+      sinks_[kTel]->append(TelemetryRecord{stamp(m.header()), dds::from_seq(m.theta_hat()), dds::from_seq(m.z()),
+                                           m.alpha_n(), m.v(), m.V(), m.step_ns()});
+      recorded(kTel);
     }, dds::ReaderRole::Record);
     for (const char* dir : {"uplink", "downlink"}) {
       const bool up = std::string(dir) == "uplink";
@@ -177,7 +215,7 @@ class RecorderNode : public Node {
                                                                      "direction")
                                                               .accept())
                                                        return;
-                                                     (up ? rec_.uplink : rec_.downlink) = counters(m);
+                                                     (up ? meta_.uplink : meta_.downlink) = counters(m);
                                                      if (m.final_report()) (up ? final_up_ : final_down_) = true;
                                                    }));
     }
@@ -186,7 +224,7 @@ class RecorderNode : public Node {
       if (!c_beat_.begin(h.loop().c_str()).accept()) return;
       const std::string role = h.role().to_string();
       if (role == "recorder") return;
-      rec_.processes[role] = ProcessReport{role, h.pid(), h.state(), h.k(), h.deadline_misses(), h.timeouts(),
+      meta_.processes[role] = ProcessReport{role, h.pid(), h.state(), h.k(), h.deadline_misses(), h.timeouts(),
                                            h.detail().to_string()};
       if ((role == "plant" || role == "bridge") && h.state() >= msg::STATE_DONE && plant_done_ns_ == 0)
         plant_done_ns_ = dds::monotonic_ns();
@@ -206,16 +244,28 @@ class RecorderNode : public Node {
     // The heartbeats travel apart from the samples: DONE may arrive while the last samples are
     // still on their way, so the last state must be in as well.
     bool all_done = final_up_ && final_down_ && got_last_state_;
-    for (const auto& [role, p] : rec_.processes) all_done = all_done && p.state >= msg::STATE_DONE;
+    for (const auto& [role, p] : meta_.processes) all_done = all_done && p.state >= msg::STATE_DONE;
     return (all_done && since > 20000000LL) || since > 5000000000LL;
   }
-  void finish() override {
-    std::lock_guard<std::mutex> lock(mutex_);
-    for (auto* c : checks()) {
-      c->report_pending();
-      add_counts(*c, rec_.recorder_rejected);
+  // The main thread writes the queued rows every 100 ms and the metadata every 250 ms.
+  void tick(std::int64_t now) override {
+    if (now >= next_flush_ns_) {
+      next_flush_ns_ = now + kFlushNs;
+      flush();
+      collector_.update(meta(), t_now());
     }
-    collector_.add(std::move(rec_));
+  }
+  std::int64_t next_tick(std::int64_t now) const override {
+    return std::min(Node::next_tick(now), std::max(now, next_flush_ns_));
+  }
+  void finish() override {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      for (auto* c : checks()) c->report_pending();
+    }
+    flush();
+    if (lockstep_) publish_ack(true);
+    collector_.update(meta(), t_now(), true);
   }
   std::string detail() const override {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -236,12 +286,62 @@ class RecorderNode : public Node {
         .accept();
   }
 
+  static constexpr std::int64_t kFlushNs = 100000000LL;  // 100 ms
+  static constexpr std::uint64_t kAckEvery = 4;          // lockstep: acknowledge every 4 steps (window 32)
+
+  void flush() {
+    for (auto& s : sinks_) {
+      try {
+        s->flush();
+      } catch (const std::exception& e) {
+        fail(std::string("ncs-record: ") + e.what());
+      }
+    }
+  }
+  double t_now() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return last_t_;
+  }
+  LoopMeta meta() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    LoopMeta m = meta_;
+    m.recorder_rejected.clear();
+    for (auto* c : const_cast<RecorderNode*>(this)->checks()) add_counts(*c, m.recorder_rejected);
+    const std::uint64_t lost[kTopics] = {state_->status.lost(), meas_->status.lost(), mq_->status.lost(), cmd_->status.lost(),
+                                         cq_->status.lost(),    in_->status.lost(),   tel_->status.lost()};
+    for (int i = 0; i < kTopics; ++i) m.lost_middleware[kSignals[i]] = lost[i];
+    return m;
+  }
+  // Under mutex_: one more row of topic i. Lockstep rows are 0, 1, ... per topic (the checks
+  // drop anything else), so every topic is recorded up to min(rows) - 1.
+  void recorded(int i) {
+    rows_[i]++;
+    if (lockstep_) publish_ack(false);
+  }
+  void publish_ack(bool force) {
+    std::uint64_t low = rows_[0];
+    for (int i = 1; i < kTopics; ++i) low = std::min(low, rows_[i]);
+    if (low == 0 || low <= acked_rows_ || (!force && low < acked_rows_ + kAckEvery)) return;
+    acked_rows_ = low;
+    ack_msg_.loop(meta_.name);
+    ack_msg_.k(low - 1);
+    ack_->publish(ack_msg_);
+  }
+
   ProcessContext& ctx_;
+  bool lockstep_;
   RunCollector& collector_;
   std::size_t n_, r_;  // plant order, parameter dimension
   SampleCheck c_state_, c_meas_, c_mq_, c_cmd_, c_cq_, c_in_, c_tel_, c_up_, c_down_, c_beat_;
   mutable std::mutex mutex_;
-  LoopRecord rec_;
+  LoopMeta meta_;
+  double last_t_{0};
+  std::uint64_t rows_[kTopics]{};
+  std::uint64_t acked_rows_{0};
+  msg::RecordAck ack_msg_;
+  std::int64_t next_flush_ns_{0};
+  std::unique_ptr<CsvStream> sinks_[kTopics];
+  std::unique_ptr<dds::Writer<msg::RecordAck>> ack_;
   bool final_up_{false}, final_down_{false};
   std::int64_t plant_done_ns_{0};
   bool got_last_state_{false};

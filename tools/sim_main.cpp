@@ -6,6 +6,8 @@
 #include <fstream>
 #include <iostream>
 
+#include <unistd.h>
+
 #include <CLI/CLI.hpp>
 
 #include "tools/reference_run.hpp"
@@ -25,13 +27,23 @@ int main(int argc, char** argv) {
     const auto t0 = std::chrono::steady_clock::now();
     ncs::RunRecord run = ncs::reference_run(s);
     run.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    if (!out.empty()) {
-      std::filesystem::create_directories(out);
-      ncs::write_csv(run, out);
-      std::ofstream(std::filesystem::path(out) / "summary.json") << ncs::summary_json(s, run);
-      std::ofstream(std::filesystem::path(out) / "scenario.resolved.yaml") << ncs::to_yaml(s);
+    // The summary is computed from the files, as for every run (common/records.hpp); without
+    // --out the files go to a temporary folder that is removed.
+    const bool keep = !out.empty();
+    if (!keep) {
+      if (quiet) return 0;
+      out = (std::filesystem::temp_directory_path() / ("ncs-sim-" + std::to_string(getpid()))).string();
     }
-    if (!quiet) std::cout << ncs::summary_table(s, run);
+    std::filesystem::create_directories(out);
+    ncs::write_csv(run, out);
+    const nlohmann::json summary = ncs::summarize_records(s, out, ncs::meta_of(run));
+    if (keep) {
+      ncs::write_file_atomic((std::filesystem::path(out) / "summary.json").string(), summary.dump(2) + "\n");
+      std::ofstream(std::filesystem::path(out) / "scenario.resolved.yaml") << ncs::to_yaml(s);
+    } else {
+      std::filesystem::remove_all(out);
+    }
+    if (!quiet) std::cout << ncs::summary_table(summary);
   } catch (const std::exception& e) {
     std::cerr << "ncs-sim: error: " << e.what() << "\n";
     return 2;
