@@ -166,9 +166,10 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
   // Timers fire within a microsecond of their due time instead of the default 50 us slack.
   prctl(PR_SET_TIMERSLACK, 1000UL, 0, 0, 0);
   // Scheduling in real time, before any middleware thread exists (threads inherit it): the
-  // recorder yields the CPU to the loop, whose processes may run SCHED_FIFO. (In lockstep the
-  // loop waits for nobody but itself, and a reliable recorder must keep its pace.)
-  if (ctx.role == "recorder" && ctx.scenario.clock.mode == ClockMode::Realtime) {
+  // recorder yields the CPU to the loop, whose processes may run SCHED_FIFO. In lockstep too:
+  // the plant waits for the recorder's acknowledgments (a window of 32 steps), so a starved
+  // recorder slows the run down and loses nothing.
+  if (ctx.role == "recorder") {
     if (setpriority(PRIO_PROCESS, 0, ctx.scenario.recording.nice) != 0)
       spdlog::warn("recording.nice = {}: setpriority failed: {}", ctx.scenario.recording.nice, std::strerror(errno));
   } else if (ctx.scenario.clock.mode == ClockMode::Realtime && ctx.scenario.clock.realtime_priority > 0) {

@@ -297,12 +297,14 @@ RunMeta meta_from_json(const nlohmann::json& j) {
   m.wall_seconds = j.value("wall_seconds", 0.0);
   m.status = j.value("status", std::string{"ok"});
   m.reason = j.value("reason", std::string{});
-  for (const auto& jl : j.value("loops", nlohmann::json::array())) {
+  const nlohmann::json loops = j.value("loops", nlohmann::json::array());
+  for (const auto& jl : loops) {
     LoopMeta l;
     l.name = jl.value("name", std::string{});
     l.uplink = counters_of(jl.value("uplink", nlohmann::json::object()));
     l.downlink = counters_of(jl.value("downlink", nlohmann::json::object()));
-    for (const auto& [role, p] : jl.value("processes", nlohmann::json::object()).items())
+    const nlohmann::json procs = jl.value("processes", nlohmann::json::object());
+    for (const auto& [role, p] : procs.items())
       l.processes[role] = ProcessReport{role,
                                         p.value("pid", 0),
                                         p.value("state", short{0}),

@@ -100,9 +100,13 @@ def _parse(name, text):
 
 def read_csv(path):
     """Reads a records CSV. An empty file or a header alone give a table with no rows; malformed
-    rows (a line cut off when a run was stopped) are skipped with a warning."""
+    rows are skipped with a warning; a last line without its newline (cut off when a run was
+    killed) is ignored."""
     with open(path, newline="") as f:
-        lines = list(csv.reader(f))
+        text = f.read()
+    # A killed recorder may leave a last line without its newline: a partial row, ignored.
+    text = text[:text.rfind("\n") + 1]
+    lines = list(csv.reader(text.splitlines()))
     if not lines:
         return Table(path, [], [])
     header = [h.strip() for h in lines[0]]

@@ -47,6 +47,13 @@ int main(int argc, char** argv) {
     if (!reason.empty()) meta.reason = reason;
     if (!mode.empty()) meta.mode = mode;
     if (meta.status != "ok" && meta.status != "failed") throw std::runtime_error("--status: expected ok or failed");
+    // An explicit verdict (the launcher's, after a failed run) is kept in progress.json too, so
+    // that a later rebuild of the summary says the same.
+    if ((!status.empty() || !reason.empty()) && progress.is_object()) {
+      nlohmann::json p = progress;
+      p["meta"] = ncs::meta_to_json(meta);
+      ncs::write_file_atomic((fs::path(out) / "progress.json").string(), p.dump() + "\n");
+    }
     const nlohmann::json summary = ncs::summarize_records(s, out, meta);
     ncs::write_file_atomic((fs::path(out) / "summary.json").string(), summary.dump(2) + "\n");
     if (print) std::cout << ncs::summary_table(summary);

@@ -177,9 +177,12 @@ class Table:
     def __init__(self, path):
         self.path = path
         with open(path, newline="") as f:
-            r = csv.reader(f)
-            self.header = next(r)
-            self.rows = [[float(x) for x in row] for row in r if row]
+            text = f.read()
+        # A killed recorder may leave a last line without its newline: a partial row, ignored.
+        self.partial = not text.endswith("\n") and "\n" in text
+        r = csv.reader(text[:text.rfind("\n") + 1].splitlines())
+        self.header = next(r)
+        self.rows = [[float(x) for x in row] for row in r if row]
 
     def __len__(self):
         return len(self.rows)
