@@ -166,10 +166,11 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
   // Timers fire within a microsecond of their due time instead of the default 50 us slack.
   prctl(PR_SET_TIMERSLACK, 1000UL, 0, 0, 0);
   // Scheduling in real time, before any middleware thread exists (threads inherit it): the
-  // recorder yields the CPU to the loop, whose processes may run SCHED_FIFO. In lockstep too:
-  // the plant waits for the recorder's acknowledgments (a window of 32 steps), so a starved
-  // recorder slows the run down and loses nothing.
-  if (ctx.role == "recorder") {
+  // recorder yields the CPU to the loop, whose processes may run SCHED_FIFO. (Not in lockstep,
+  // where the plant waits for the recorder's acknowledgments: a niced recorder among many busy
+  // units (4 loops, 24 processes) was starved of CPU for more than the launcher's 1 s hang
+  // limit and killed as hung; it would lose nothing, but slow the whole run down.)
+  if (ctx.role == "recorder" && ctx.scenario.clock.mode == ClockMode::Realtime) {
     if (setpriority(PRIO_PROCESS, 0, ctx.scenario.recording.nice) != 0)
       spdlog::warn("recording.nice = {}: setpriority failed: {}", ctx.scenario.recording.nice, std::strerror(errno));
   } else if (ctx.scenario.clock.mode == ClockMode::Realtime && ctx.scenario.clock.realtime_priority > 0) {

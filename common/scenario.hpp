@@ -111,7 +111,7 @@ struct RecordingConfig {
   bool enabled{true};
   double transient{-1.0};                // [s] after this, max ||z|| is compared with Theorem 1 (-1: half the duration)
   double lipschitz_region{2.0};          // half-width of the box around (x_s, 0, ...) for estimated Lipschitz constants
-  int nice{10};                          // nice value of ncs-record: the loop's processes take the CPU first
+  int nice{10};                          // realtime: nice value of ncs-record: the loop's processes take the CPU first
   bool allow_loss{false};                // realtime: a run whose recorder lost samples still succeeds (the loss is reported)
   std::optional<double> L_psi;           // given Lipschitz constants (else estimated on the region)
   std::optional<double> L_phi;

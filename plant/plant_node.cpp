@@ -35,7 +35,7 @@ class PlantNode : public Node {
     // Lockstep with a recorder: state k is published only once the recorder acknowledged k - W
     // (every topic recorded up to it), so a slow recorder slows the run instead of losing rows.
     if (c.mode == ClockMode::Lockstep && ctx.scenario.recording.enabled)
-      ack_ = p.reader<msg::RecordAck>(dds::topic_name(loop.name, "record_ack"), dds::TopicClass::Status,
+      ack_ = p.reader<msg::RecordAck>(dds::topic_name(loop.name, "record_ack"), dds::TopicClass::Sample,
                                       [this](const msg::RecordAck& a) { on_ack(a); });
   }
 
@@ -132,6 +132,9 @@ class PlantNode : public Node {
     }
     if (k_ == steps_) {  // the last input closes the run
       done_ = true;
+      const double secs = static_cast<double>(dds::monotonic_ns() - t0_ns_) * 1e-9;
+      spdlog::info("loop {}: lockstep: {} steps in {:.3f} s ({:.1f} steps/s)", loop_.name, steps_, secs,
+                   secs > 0 ? static_cast<double>(steps_) / secs : 0.0);
       ctx_.wake();
       return;
     }

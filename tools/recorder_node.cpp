@@ -119,7 +119,10 @@ class RecorderNode : public Node {
     auto& p = *ctx.participant;
     const auto t = [&](const char* s) { return dds::topic_name(loop.name, s); };
     using dds::TopicClass;
-    if (lockstep_) ack_ = p.writer<msg::RecordAck>(t("record_ack"), TopicClass::Status);
+    // Sample QoS (lockstep: reliable KEEP_ALL, 20 ms writer heartbeats), as the chain: with the
+    // Status QoS (KEEP_LAST 1, default heartbeats) a write could wait for the previous one to be
+    // acknowledged.
+    if (lockstep_) ack_ = p.writer<msg::RecordAck>(t("record_ack"), TopicClass::Sample);
     // Every sample is checked (common/sample_check.hpp) before it is recorded: lockstep k = one
     // past the last recorded of the topic, real time newer than it and within the run.
     state_ = p.reader<msg::PlantState>(t("state"), TopicClass::Sample, [this](const msg::PlantState& m) {
@@ -249,6 +252,10 @@ class RecorderNode : public Node {
   }
   // The main thread writes the queued rows every 100 ms and the metadata every 250 ms.
   void tick(std::int64_t now) override {
+    if (lockstep_ && ack_due_.exchange(false)) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      publish_ack(false);
+    }
     if (now >= next_flush_ns_) {
       next_flush_ns_ = now + kFlushNs;
       flush();
@@ -314,9 +321,15 @@ class RecorderNode : public Node {
   }
   // Under mutex_: one more row of topic i. Lockstep rows are 0, 1, ... per topic (the checks
   // drop anything else), so every topic is recorded up to min(rows) - 1.
+  // The acknowledgment is published by the main thread (tick), never from a middleware
+  // callback: a recorder publishing from its listener threads while the plants publish from
+  // theirs deadlocked 4-loop runs (the shared-memory transport's interprocess mutex timed out).
   void recorded(int i) {
     rows_[i]++;
-    if (lockstep_) publish_ack(false);
+    if (!lockstep_) return;
+    std::uint64_t low = rows_[0];
+    for (int j = 1; j < kTopics; ++j) low = std::min(low, rows_[j]);
+    if (low >= acked_rows_ + kAckEvery && !ack_due_.exchange(true)) ctx_.wake();
   }
   void publish_ack(bool force) {
     std::uint64_t low = rows_[0];
@@ -338,6 +351,7 @@ class RecorderNode : public Node {
   double last_t_{0};
   std::uint64_t rows_[kTopics]{};
   std::uint64_t acked_rows_{0};
+  std::atomic<bool> ack_due_{false};
   msg::RecordAck ack_msg_;
   std::int64_t next_flush_ns_{0};
   std::unique_ptr<CsvStream> sinks_[kTopics];

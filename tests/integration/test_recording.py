@@ -2,7 +2,7 @@
 
 - lockstep under load: 20000 steps (scenarios/section5.yaml, clock.duration = 200) with two
   busy-looping processes competing for the CPU (at nice 10: the loop's units, at nice 0, take
-  the CPU first, the recorder, at nice 19 through recording.nice, last; with the hogs at nice 0
+  the CPU first, the recorder, reniced to 19 (every thread) once the run started, last; with the hogs at nice 0
   the recorder gets ~1.5 % of a core, ~40 steps/s on 2 cores: 20000 steps would take 8 min) and
   the launcher's hang detection at 10 s (a nice-19 process starved for more than 1 s is not
   hung): every row of every
@@ -80,7 +80,7 @@ class LockstepUnderLoad(unittest.TestCase):
         old = os.environ.get("NCS_HANG_AFTER")
         os.environ["NCS_HANG_AFTER"] = "10"
         try:
-            p = t.start_launcher(LOCKSTEP, out, sets + ["recording.nice=19"])
+            p = t.start_launcher(LOCKSTEP, out, sets)
         finally:
             if old is None:
                 del os.environ["NCS_HANG_AFTER"]
@@ -88,6 +88,13 @@ class LockstepUnderLoad(unittest.TestCase):
                 os.environ["NCS_HANG_AFTER"] = old
         pids = t.wait_for_processes(out, ["ncs-record"], timeout=60)
         rec = pids["ncs-record"]
+        # Once the run started (progress.json: every middleware thread exists), nice 19 for
+        # every thread of the recorder (renice -p changes one thread on Linux).
+        deadline = time.time() + 60
+        while not os.path.exists(os.path.join(out, "progress.json")) and time.time() < deadline:
+            time.sleep(0.05)
+        tids = os.listdir(f"/proc/{rec}/task")
+        subprocess.run(["renice", "-n", "19", "-p"] + tids, stdout=subprocess.DEVNULL, check=True)
         rss, hwm = [], 0
         while p.poll() is None:
             v, h = status_kb(rec, "VmRSS"), status_kb(rec, "VmHWM")

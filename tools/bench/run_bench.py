@@ -66,6 +66,7 @@ TARGETS = {
     "realtime_1khz_deadline_misses": 0,
     "scaling_p99_16_over_1_max": 2.0,
     "rss_mb_max": 30.0,
+    "recording_on_off_min_ratio": 0.95,
 }
 
 
@@ -372,7 +373,18 @@ class Bench:
                 "probe_lockstep_qos_udp", "pingpong", ["--samples", 400, "--warmup", 0] + udp, probe=True)
 
     # ---- emulator runs
-    def emulate(self, name, scenario, sets, probe=False):
+    @staticmethod
+    def plant_rate(d):
+        """Steps/s the plant reports at the end of a lockstep run (logs/plant*.log)."""
+        import re
+        for lf in glob.glob(os.path.join(d, "logs", "plant*.log")):
+            with open(lf, errors="replace") as fl:
+                m = re.search(r"lockstep: (\d+) steps in ([0-9.]+) s", fl.read())
+            if m and float(m.group(2)) > 0:
+                return int(m.group(1)) / float(m.group(2))
+        return None
+
+    def emulate(self, name, scenario, sets, probe=False, no_summary=False):
         """One run through the launcher's run_scenario (what `tools/ncs run ... --no-plot --quiet` does
         after its build check), sampled from /proc. Returns (summary, run dir, resources) or None."""
         d = os.path.join(self.out, "runs", name)
@@ -384,7 +396,7 @@ class Bench:
             with ProcSampler(0.25, nudge_after=1.0) as sampler:
                 code, summary = self.ncs.run_scenario(scenario, sets, d, quiet=True, plot=False, label=f"bench {name}")
             wall, m1 = time.time() - t0, time.monotonic_ns()
-            if (code == 0 and summary) or probe or attempt == 2 or self.stopping:
+            if (code == 0 and (summary or no_summary)) or probe or attempt == 2 or self.stopping:
                 break
             # A failed run is run once more (and listed in bench.json under `retried`): 130 is a
             # SIGINT/SIGTERM this driver did not send (another user's cleanup on a shared
@@ -413,7 +425,7 @@ class Bench:
                             why += f"{lf}: {line.strip()}; "
             return {"probe": True, "failed": code != 0, "launcher_exit": code, "samples_recorded": samples,
                     "errors": why[:1000], "seconds": wall}
-        if code != 0 or not summary:
+        if code != 0 or not (summary or no_summary):
             self.errors.append(f"emulator {name}: launcher exit {code} (logs in {d}/logs)")
             log(self.errors[-1])
             return None
@@ -532,6 +544,18 @@ class Bench:
                           "latency_us": L["latency_us"], "resources": run["resources"], "processes": run["procs"],
                           "final_error": L["final_error"], "recorder_wall_seconds": run["summary"]["wall_seconds"]}
             self.drop_csv(run)
+        # Recording on against off, runs back to back (the plant's own steps/s, from its log, in
+        # both; with recording on the plant waits for the recorder's acknowledgments, window 32),
+        # and the recorder's peak RSS (VmHWM) of the recorded run.
+        off = self.emulate("lockstep_section5_norecord", scen, sets + ["recording.enabled=false"], no_summary=True)
+        on_rate = self.plant_rate(run["dir"]) if run else None
+        off_rate = self.plant_rate(off["dir"]) if off else None
+        rec_rss = max((p["peak_rss_mb"] for p in run["procs"] if p["role"] == "recorder"), default=None) if run else None
+        res["recording_on_off"] = {"on_steps_per_s": on_rate, "off_steps_per_s": off_rate, "ratio": ratio(on_rate, off_rate),
+                                   "target_min": TARGETS["recording_on_off_min_ratio"], "recorder_peak_rss_mb": rec_rss,
+                                   "steps": int(round(float(self.m["lockstep_s"]) / 0.01))}
+        log(f"lockstep recording on {f(on_rate)} steps/s, off {f(off_rate)} steps/s, ratio {f(ratio(on_rate, off_rate), '.3f')}, "
+            f"recorder peak RSS {f(rec_rss)} MB")
         res["ncs_sim"] = self.sim(scen, sets)
         res["compute_us"] = self.compute("section5", scen, sets)
         self.results["lockstep"] = res
@@ -928,6 +952,11 @@ def markdown(R):
                 o.append(f"| raw 6-process ring{obs}, {r['transport']['label']}, {r['qos']} QoS | {f(r['steps_per_s'], '.0f')} | "
                          f"{f(1e6 / r['steps_per_s'] / RING_HOPS)} | {f(max(x['vm_hwm_kb'] for x in r['resources']) / 1024)} | |")
         o.append("")
+        oo = ls.get("recording_on_off")
+        if oo:
+            o.append(f"Recording on against off ({oo['steps']} steps, the plant's steps/s, runs back to back): on "
+                     f"{f(oo['on_steps_per_s'], '.0f')}, off {f(oo['off_steps_per_s'], '.0f')}, ratio {f(oo['ratio'], '.3f')} "
+                     f"(target >= {oo['target_min']}); recorder peak RSS {f(oo['recorder_peak_rss_mb'])} MB.\n")
     rt = R.get("results", {}).get("realtime") or {}
     if rt:
         o.append("## Real time (Section V, sensor-to-actuator latency, 4 hops)\n")
