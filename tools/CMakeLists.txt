@@ -3,6 +3,8 @@ ncs_process(sim SOURCES sim_main.cpp)
 ncs_process(record SOURCES record_main.cpp recorder_node.cpp)
 find_package(nlohmann_json 3 REQUIRED)  # Debian nlohmann-json3-dev: ncs-check's and ncs-bounds' JSON output
 ncs_process(bounds SOURCES bounds_main.cpp LIBS nlohmann_json::nlohmann_json)
+# ncs-summarize: summary.json of a run folder from its CSV files (an interrupted run too).
+ncs_process(summarize SOURCES summarize_main.cpp)
 ncs_process(check SOURCES check_main.cpp LIBS nlohmann_json::nlohmann_json)
 install(PROGRAMS ncs DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(FILES plot.py DESTINATION ${CMAKE_INSTALL_DATADIR}/ncs/tools OPTIONAL)
