@@ -9,6 +9,7 @@
 #include <deque>
 #include <thread>
 #include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <stdexcept>
@@ -249,14 +250,13 @@ class Reader : public fdds::DataReaderListener, public Pollable {
       if (!info.valid_data) continue;
       status.samples++;
       {
+        // Per writer: several writers may publish on one topic (a stray or injected one must
+        // not make the real writer's sequence look like a gap). A new writer starts at 1.
         const auto& id = info.sample_identity;
         const std::uint64_t seq = id.sequence_number().to64long();
-        if (!(id.writer_guid() == last_writer_)) {  // a new writer: its first sample is 1
-          last_writer_ = id.writer_guid();
-          last_seq_ = 0;
-        }
-        if (seq > last_seq_ + 1) status.lost_seq += seq - last_seq_ - 1;
-        if (seq > last_seq_) last_seq_ = seq;
+        std::uint64_t& last = last_seq_[id.writer_guid()];
+        if (seq > last + 1) status.lost_seq += seq - last - 1;
+        if (seq > last) last = seq;
       }
       detail::set_reception(info.reception_timestamp);
       if (auto* d = p_.dispatcher()) {
@@ -297,8 +297,7 @@ class Reader : public fdds::DataReaderListener, public Pollable {
   fdds::DataReader* r_{nullptr};
   std::mutex take_mutex_;
   T sample_;
-  eprosima::fastrtps::rtps::GUID_t last_writer_;  // under take_mutex_
-  std::uint64_t last_seq_{0};
+  std::map<eprosima::fastrtps::rtps::GUID_t, std::uint64_t> last_seq_;  // per writer, under take_mutex_
   friend class Participant;
 };
 

@@ -390,6 +390,9 @@ class Bench:
         d = os.path.join(self.out, "runs", name)
         if os.path.exists(d):
             shutil.rmtree(d)
+        # The benchmark measures timing; a real-time recorder starved of CPU (SCHED_FIFO stages,
+        # 16+ loops) loses records, which is counted and reported, not a failed measurement.
+        sets = list(sets) + ["recording.allow_loss=true"]
         log(f"emulator {name}: {os.path.relpath(scenario, ROOT)} " + " ".join(f"--set {s}" for s in sets))
         for attempt in (1, 2):
             t0, m0 = time.time(), time.monotonic_ns()
