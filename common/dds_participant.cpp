@@ -125,8 +125,15 @@ Participant::Participant(const Scenario& scenario, int domain, const std::string
       break;
     case Transport::DiscoveryServer: discovery_server_transport(q, c); break;
   }
-  // Lease of the participant itself: a killed process disappears after this.
-  q.wire_protocol().builtin.discovery_config.leaseDuration = eprosima::fastrtps::Duration_t(3 * c.liveliness_lease);
+  // Lease of the participant itself: infinite. Fast DDS 2.9.1 (Debian keeps its assertions) aborts
+  // in PDP::check_remote_participant_liveliness when a remote participant's lease timer fires while
+  // that participant is being removed (it left): the callback runs on the cleared proxy
+  // (assert GUID_t::unknown() != m_guid). With 25 participants leaving at the end of a 4-loop run
+  // this aborted the recorder in 3 of 8 runs. With no lease timer there is no race. A dead peer is
+  // still seen: every writer has an automatic liveliness lease (dds.liveliness_lease, kept by the
+  // writer liveliness protocol, not by this lease), readers have deadlines, and the launcher watches
+  // every process; a killed participant merely stays in the others' discovery until the run ends.
+  q.wire_protocol().builtin.discovery_config.leaseDuration = eprosima::fastrtps::c_TimeInfinite;
   q.wire_protocol().builtin.discovery_config.leaseDuration_announcementperiod =
       eprosima::fastrtps::Duration_t(c.liveliness_lease / 2);
   participant_ = factory->create_participant(static_cast<fdds::DomainId_t>(domain), q);
