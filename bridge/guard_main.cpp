@@ -272,6 +272,10 @@ int main(int argc, char** argv) {
     what = "exited with code " + std::to_string(code);
     if (code > 128 && code < 160) what += std::string(" (stopped by SIG") + sigabbrev_np(code - 128) + ")";
   }
+  // The launcher hears at once that the bridge failed ('X', arg = this guard's exit code), not
+  // only when the hold below is over: the bridge's failure is then what the run is stopped for,
+  // not whatever a peer suffers meanwhile (a peer blocked on the dead bridge's shared memory).
+  if (code != 0) alive.send('X', code);
   // After a stop asked by the launcher the bridge has stopped the base itself: a short hold.
   const double secs = code == 0 ? 0.2 : forwarded && !hung ? 0.1 : hold;
   if (code != 0)

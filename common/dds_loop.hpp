@@ -7,7 +7,11 @@
 namespace ncs::dds {
 
 // Readers a sample writer must have matched before the loop starts: the next unit, plus the recorder.
-inline int expected_readers(const Scenario& s, int downstream) { return downstream + (s.recording.enabled ? 1 : 0); }
+// Readers a Sample writer waits for before the run starts: the downstream unit(s), and the
+// recorder when it observes the samples (not with local recording: the unit writes the rows).
+inline int expected_readers(const Scenario& s, int downstream) {
+  return downstream + (s.recording.enabled && !records_locally(s) ? 1 : 0);
+}
 
 inline void fill_header(msg::SampleHeader& h, const std::string& loop, std::uint64_t k, double t, std::int64_t sensor_ns) {
   h.loop(loop);

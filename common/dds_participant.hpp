@@ -27,6 +27,7 @@
 #include <fastdds/dds/topic/Topic.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
 
+#include "common/dds_record_tap.hpp"
 #include "common/scenario.hpp"
 #include "ncs.h"
 #include "ncsPubSubTypes.h"
@@ -145,6 +146,10 @@ class Participant {
   void poll_readers();
   // Non-null when samples are handed to a worker thread (dds.dispatch).
   Dispatcher* dispatcher() { return dispatcher_.get(); }
+  // Local recording: every Sample writer created after this appends the rows of what it
+  // publishes to `records` (common/dds_record_tap.hpp).
+  void record_locally(std::shared_ptr<LocalRecords> records) { local_records_ = std::move(records); }
+  LocalRecords* local_records() { return local_records_.get(); }
 
  private:
   fdds::Topic* topic(const std::string& name, const std::string& type_name);
@@ -160,6 +165,7 @@ class Participant {
   std::mutex readers_mutex_;
   std::vector<Pollable*> readers_;
   std::unique_ptr<Dispatcher> dispatcher_;
+  std::shared_ptr<LocalRecords> local_records_;
   void forget(Pollable* r);
 
   template <typename T>
@@ -207,6 +213,7 @@ class Writer {
   void publish(T& sample) {
     if constexpr (has_header()) sample.header().send_stamp_ns(monotonic_ns());
     if (!w_->write(&sample)) throw Error("DDS write failed on topic " + w_->get_topic()->get_name());
+    if (tap_) tap_(sample);  // local recording (recording.collect: local)
   }
   int matched() const { return listener_.matched.load(); }
   // Blocks until every reliable reader acknowledged (used before exiting so nothing is lost), at
@@ -227,6 +234,7 @@ class Writer {
   Participant& p_;
   fdds::DataWriter* w_;
   WriterListener listener_;
+  std::function<void(const T&)> tap_;
   friend class Participant;
 };
 
@@ -318,6 +326,7 @@ std::unique_ptr<Writer<T>> Participant::writer(const std::string& topic_name, To
   std::lock_guard<std::mutex> lock(mutex_);
   w->w_ = publisher_->create_datawriter(t, writer_qos(cls), &w->listener_, fdds::StatusMask::publication_matched());
   if (!w->w_) throw Error("cannot create DDS writer on topic " + topic_name);
+  if (local_records_ && cls == TopicClass::Sample) w->tap_ = record_tap<T>(*local_records_, topic_name);
   return w;
 }
 

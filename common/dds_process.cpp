@@ -199,6 +199,15 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
     ctx.participant = std::make_unique<dds::Participant>(
         ctx.scenario, ctx.domain, "ncs-" + ctx.role + "/" + (ctx.loops.size() == 1 ? ctx.loops[0] : std::string("*")),
         static_cast<int>(ctx.loops.size()), ctx.role != "recorder");
+    // Lockstep local recording: this process writes the rows of the samples it publishes.
+    std::shared_ptr<dds::LocalRecords> records;
+    if (records_locally(ctx.scenario) && ctx.role != "recorder" && !ctx.out_dir.empty()) {
+      records = std::make_shared<dds::LocalRecords>(ctx.scenario, ctx.out_dir);
+      ctx.participant->record_locally(records);
+    }
+    auto flush_records = [&] {
+      if (records) records->flush();
+    };
     std::vector<std::unique_ptr<Node>> nodes;
     std::vector<std::unique_ptr<HeartbeatLink>> beats;
     for (const auto& name : ctx.loops) {
@@ -279,6 +288,7 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
       }
       if (now - last_alive >= kAliveNs) {
         alive_record('A');
+        flush_records();  // rows reach the files every 100 ms
         last_alive = now;
       }
       next = std::min({next, last_poll + kPollNs, last_beat + kBeatNs, last_alive + kAliveNs});
@@ -309,6 +319,7 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
       code = 1;
     }
     for (auto& n : nodes) n->finish();
+    flush_records();  // before DONE: the recorder summarizes the files once every unit is DONE
     if (failure.empty()) beat_all(msg::STATE_DONE);
     // Let reliable peers receive the final reports before the participant goes away.
     std::this_thread::sleep_for(std::chrono::milliseconds(50));

@@ -116,6 +116,10 @@ class CsvStream {
     std::lock_guard<std::mutex> lock(mutex_);
     append_row(pending_, row);
   }
+  void append_rows(const std::string& rows) {  // whole rows, formatted
+    std::lock_guard<std::mutex> lock(mutex_);
+    pending_ += rows;
+  }
   void flush();
 
  private:

@@ -761,6 +761,7 @@ Scenario load_unchecked(const std::string& path, const std::vector<std::string>&
     c.lipschitz_region = q.get<double>("lipschitz_region", c.lipschitz_region);
     c.nice = q.get<int>("nice", c.nice);
     c.allow_loss = q.get<bool>("allow_loss", c.allow_loss);
+    c.collect = q.get<std::string>("collect", c.collect);
     c.L_psi = q.optional<double>("L_psi");
     c.L_phi = q.optional<double>("L_phi");
     q.finish();
@@ -773,6 +774,12 @@ Scenario load_unchecked(const std::string& path, const std::vector<std::string>&
     if (c.L_psi && !(*c.L_psi >= 0)) q.fail_key("L_psi", "expected a Lipschitz constant >= 0, got " + num_text(*c.L_psi));
     if (c.L_phi && !(*c.L_phi >= 0)) q.fail_key("L_phi", "expected a Lipschitz constant >= 0, got " + num_text(*c.L_phi));
     if (c.nice < 0 || c.nice > 19) q.fail_key("nice", "expected 0..19");
+    if (c.collect == "auto") c.collect = s.clock.mode == ClockMode::Lockstep ? "local" : "observer";
+    if (c.collect != "local" && c.collect != "observer")
+      q.fail_key("collect", "expected auto, local or observer, got '" + c.collect + "'");
+    if (c.collect == "local" && s.clock.mode != ClockMode::Lockstep)
+      q.fail_key("collect", "local is for lockstep runs (in real time a unit writing files would be on the control "
+                            "path): use auto or observer");
   }
   {
     r.touch("loops");
@@ -899,6 +906,7 @@ std::string to_yaml(const Scenario& s) {
   rec["lipschitz_region"] = s.recording.lipschitz_region;
   rec["nice"] = s.recording.nice;
   rec["allow_loss"] = s.recording.allow_loss;
+  rec["collect"] = s.recording.collect;
   if (s.recording.L_psi) rec["L_psi"] = *s.recording.L_psi;
   if (s.recording.L_phi) rec["L_phi"] = *s.recording.L_phi;
   root["recording"] = rec;

@@ -113,6 +113,11 @@ struct RecordingConfig {
   double lipschitz_region{2.0};          // half-width of the box around (x_s, 0, ...) for estimated Lipschitz constants
   int nice{10};                          // realtime: nice value of ncs-record: the loop's processes take the CPU first
   bool allow_loss{false};                // realtime: a run whose recorder lost samples still succeeds (the loss is reported)
+  // Who writes the signal files: "local" (lockstep: each unit appends the rows of the samples it
+  // publishes to the run's folder, so nothing on the control path waits for an observer),
+  // "observer" (ncs-record subscribes to every topic; the plant waits for its acknowledgments in
+  // lockstep), "auto" (local in lockstep, observer in real time). Resolved at load: never "auto".
+  std::string collect{"auto"};
   std::optional<double> L_psi;           // given Lipschitz constants (else estimated on the region)
   std::optional<double> L_phi;
 };
@@ -132,6 +137,9 @@ struct Scenario {
   std::vector<LoopConfig> loops;
   std::vector<Variant> variants;
 };
+
+// True when the units write the signal files themselves (recording.collect resolved to local).
+inline bool records_locally(const Scenario& s) { return s.recording.enabled && s.recording.collect == "local"; }
 
 // Loads a scenario file, applies overrides ("loops.0.uplink.quantizer.delta=0.1",
 // "loops.*.plant.x0=[0.5, 0]", "clock.period=0.001") and validates everything.

@@ -34,7 +34,8 @@ class PlantNode : public Node {
     roles_ = loop_peer_roles(ctx.scenario);
     // Lockstep with a recorder: state k is published only once the recorder acknowledged k - W
     // (every topic recorded up to it), so a slow recorder slows the run instead of losing rows.
-    if (c.mode == ClockMode::Lockstep && ctx.scenario.recording.enabled)
+    // (Local recording, recording.collect: local: the units write the files, nothing to wait for.)
+    if (c.mode == ClockMode::Lockstep && ctx.scenario.recording.enabled && !records_locally(ctx.scenario))
       ack_ = p.reader<msg::RecordAck>(dds::topic_name(loop.name, "record_ack"), dds::TopicClass::Sample,
                                       [this](const msg::RecordAck& a) { on_ack(a); });
   }

@@ -99,12 +99,14 @@ int inject_main(int argc, char** argv) {
       progress.state = h.state();
     });
 
-    // Every reader of the loop: the unit downstream and the recorder.
+    // Every reader of the loop: the unit downstream and the recorder (of the samples only when it
+    // observes them: not with local recording).
     const int rec = s.recording.enabled ? 1 : 0;
-    bool ok = wait_matched(w_state, 1 + rec, deadline, "state") && wait_matched(w_meas, 1 + rec, deadline, "measurement") &&
-              wait_matched(w_mq, 1 + rec, deadline, "measurement_q") && wait_matched(w_cmd, 1 + rec, deadline, "command") &&
-              wait_matched(w_cq, 1 + rec, deadline, "command_q") && wait_matched(w_in, 1 + rec, deadline, "input") &&
-              wait_matched(w_tel, rec, deadline, "telemetry") && wait_matched(w_up, rec, deadline, "uplink_stats") &&
+    const int srec = s.recording.enabled && !records_locally(s) ? 1 : 0;
+    bool ok = wait_matched(w_state, 1 + srec, deadline, "state") && wait_matched(w_meas, 1 + srec, deadline, "measurement") &&
+              wait_matched(w_mq, 1 + srec, deadline, "measurement_q") && wait_matched(w_cmd, 1 + srec, deadline, "command") &&
+              wait_matched(w_cq, 1 + srec, deadline, "command_q") && wait_matched(w_in, 1 + srec, deadline, "input") &&
+              wait_matched(w_tel, srec, deadline, "telemetry") && wait_matched(w_up, rec, deadline, "uplink_stats") &&
               wait_matched(w_down, rec, deadline, "downlink_stats") && wait_matched(w_beat, 1 + rec, deadline, "heartbeat");
     if (!ok) return 3;
     std::uint64_t k = 0;

@@ -83,6 +83,7 @@ class RecorderNode : public Node {
   RecorderNode(ProcessContext& ctx, const LoopConfig& loop, RunCollector& collector)
       : ctx_(ctx),
         lockstep_(ctx.scenario.clock.mode == ClockMode::Lockstep),
+        local_(records_locally(ctx.scenario)),
         collector_(collector),
         n_(static_cast<std::size_t>(loop.plant.order)),
         r_(static_cast<std::size_t>(loop.controller.theta_hat0.size())),
@@ -97,7 +98,9 @@ class RecorderNode : public Node {
         c_down_(sample_rules(ctx.scenario, loop, "downlink_stats")),
         c_beat_(sample_rules(ctx.scenario, loop, "heartbeat")) {
     meta_.name = loop.name;
-    {
+    roles_ = loop_peer_roles(ctx.scenario);
+    roles_.push_back(loop.plant_process);
+    if (!local_) {  // local recording: the units write the signal files (common/dds_record_tap.hpp)
       const auto dir = std::filesystem::path(collector.out_dir()) / loop.name;
       std::filesystem::create_directories(dir);
       const auto f = [&](const char* sig) { return (dir / (std::string(sig) + ".csv")).string(); };
@@ -122,7 +125,16 @@ class RecorderNode : public Node {
     // Sample QoS (lockstep: reliable KEEP_ALL, 20 ms writer heartbeats), as the chain: with the
     // Status QoS (KEEP_LAST 1, default heartbeats) a write could wait for the previous one to be
     // acknowledged.
-    if (lockstep_) ack_ = p.writer<msg::RecordAck>(t("record_ack"), TopicClass::Sample);
+    if (lockstep_ && !local_) ack_ = p.writer<msg::RecordAck>(t("record_ack"), TopicClass::Sample);
+    if (!local_) sample_readers(loop);
+    status_readers(loop);
+  }
+
+ private:
+  void sample_readers(const LoopConfig& loop) {
+    auto& p = *ctx_.participant;
+    const auto t = [&](const char* s) { return dds::topic_name(loop.name, s); };
+    using dds::TopicClass;
     // Every sample is checked (common/sample_check.hpp) before it is recorded: lockstep k = one
     // past the last recorded of the topic, real time newer than it and within the run.
     state_ = p.reader<msg::PlantState>(t("state"), TopicClass::Sample, [this](const msg::PlantState& m) {
@@ -207,6 +219,12 @@ class RecorderNode : public Node {
                                            m.alpha_n(), m.v(), m.V(), m.step_ns()});
       recorded(kTel);
     }, dds::ReaderRole::Record);
+  }
+
+  void status_readers(const LoopConfig& loop) {
+    auto& p = *ctx_.participant;
+    const auto t = [&](const char* s) { return dds::topic_name(loop.name, s); };
+    using dds::TopicClass;
     for (const char* dir : {"uplink", "downlink"}) {
       const bool up = std::string(dir) == "uplink";
       stats_.push_back(p.reader<msg::ChannelStats>(t(up ? "uplink_stats" : "downlink_stats"), TopicClass::Status,
@@ -231,10 +249,14 @@ class RecorderNode : public Node {
                                            h.detail().to_string()};
       if ((role == "plant" || role == "bridge") && h.state() >= msg::STATE_DONE && plant_done_ns_ == 0)
         plant_done_ns_ = dds::monotonic_ns();
+      if (local_ && (role == "plant" || role == "bridge"))
+        last_t_ = static_cast<double>(h.k()) * ctx_.scenario.clock.period;
     });
   }
 
+ public:
   bool ready() const override {
+    if (local_) return true;
     return dds::reader_ready(state_) && dds::reader_ready(meas_) && dds::reader_ready(mq_) && dds::reader_ready(cmd_) &&
            dds::reader_ready(cq_) && dds::reader_ready(in_) && dds::reader_ready(tel_);
   }
@@ -246,13 +268,17 @@ class RecorderNode : public Node {
     const auto since = dds::monotonic_ns() - plant_done_ns_;
     // The heartbeats travel apart from the samples: DONE may arrive while the last samples are
     // still on their way, so the last state must be in as well.
-    bool all_done = final_up_ && final_down_ && got_last_state_;
+    bool all_done = final_up_ && final_down_ && (local_ || got_last_state_);
     for (const auto& [role, p] : meta_.processes) all_done = all_done && p.state >= msg::STATE_DONE;
+    // Local recording: every unit writes its files before it reports DONE, so all must have.
+    if (local_)
+      for (const auto& role : roles_)
+        if (role != "recorder") all_done = all_done && meta_.processes.count(role);
     return (all_done && since > 20000000LL) || since > 5000000000LL;
   }
   // The main thread writes the queued rows every 100 ms and the metadata every 250 ms.
   void tick(std::int64_t now) override {
-    if (lockstep_ && ack_due_.exchange(false)) {
+    if (ack_ && ack_due_.exchange(false)) {
       std::lock_guard<std::mutex> lock(mutex_);
       publish_ack(false);
     }
@@ -271,7 +297,7 @@ class RecorderNode : public Node {
       for (auto* c : checks()) c->report_pending();
     }
     flush();
-    if (lockstep_) publish_ack(true);
+    if (ack_) publish_ack(true);
     collector_.update(meta(), t_now(), true);
   }
   std::string detail() const override {
@@ -298,6 +324,7 @@ class RecorderNode : public Node {
 
   void flush() {
     for (auto& s : sinks_) {
+      if (!s) continue;
       try {
         s->flush();
       } catch (const std::exception& e) {
@@ -314,6 +341,7 @@ class RecorderNode : public Node {
     LoopMeta m = meta_;
     m.recorder_rejected.clear();
     for (auto* c : const_cast<RecorderNode*>(this)->checks()) add_counts(*c, m.recorder_rejected);
+    if (local_) return m;  // nothing observed, nothing lost
     const std::uint64_t lost[kTopics] = {state_->status.lost(), meas_->status.lost(), mq_->status.lost(), cmd_->status.lost(),
                                          cq_->status.lost(),    in_->status.lost(),   tel_->status.lost()};
     for (int i = 0; i < kTopics; ++i) m.lost_middleware[kSignals[i]] = lost[i];
@@ -343,6 +371,8 @@ class RecorderNode : public Node {
 
   ProcessContext& ctx_;
   bool lockstep_;
+  bool local_;                      // recording.collect: local (the units write the signal files)
+  std::vector<std::string> roles_;  // every role of the loop
   RunCollector& collector_;
   std::size_t n_, r_;  // plant order, parameter dimension
   SampleCheck c_state_, c_meas_, c_mq_, c_cmd_, c_cq_, c_in_, c_tel_, c_up_, c_down_, c_beat_;

@@ -77,12 +77,17 @@ class BadInput(unittest.TestCase):
         self.assertEqual(r.returncode, 0, r.describe())
         return out, r, injected
 
-    def check_rejected(self, loop, injected, exact):
+    def check_rejected(self, loop, injected, exact, recorder_observes=True):
+        """recorder_observes: False in lockstep, where the units write the signal files themselves
+        (recording.collect: local) and the recorder reads only the status topics."""
         rejected = loop["rejected"]
         self.assertEqual(set(injected["injected"]), set(READERS), "ncs-inject skipped a topic")
         problems = []
         for topic, kinds in injected["injected"].items():
             for role in READERS[topic]:
+                if role == "recorder" and not recorder_observes and topic not in STATUS_TOPICS:
+                    self.assertNotIn(topic, rejected.get("recorder", {}), "the recorder read a sample topic")
+                    continue
                 for kind, n in kinds.items():
                     got = rejected.get(role, {}).get(topic, {}).get(kind, 0)
                     if got <= 0 or (exact and topic not in STATUS_TOPICS and got != n):
@@ -124,7 +129,8 @@ class BadInput(unittest.TestCase):
                 self.assertTrue(all(x == x and abs(x) != float("inf") for x in row), f"{sig}: {row}")
 
     def test_lockstep_equals_sim(self):
-        sets = ["clock.duration=15"]
+        # 6000 steps: a few seconds at ~1500 steps/s, time for ncs-inject to join mid-run.
+        sets = ["clock.duration=60"]
         out, r, injected = self.run_injected("section5.yaml", "ls-injected", sets, after_k=300)
         sim = self.scratch.sub("ls-sim")
         s = t.run_sim(t.scenario("section5.yaml"), sim, sets)
@@ -133,10 +139,10 @@ class BadInput(unittest.TestCase):
         cmp = t.compare_runs(out, sim)
         print(f"\n  lockstep: injected after k = {injected['after_k']}; {cmp}; rejected {json.dumps(loop['rejected'])}",
               file=sys.stderr)
-        self.check_rejected(loop, injected, exact=True)
+        self.check_rejected(loop, injected, exact=True, recorder_observes=False)
         self.assertFalse(cmp.problems, str(cmp))
         self.assertEqual(cmp.max_diff, 0.0, f"lockstep run with injected samples differs from ncs-sim: {cmp}")
-        self.assertEqual(len(t.load(out, LOOP, "state")), 1501)
+        self.assertEqual(len(t.load(out, LOOP, "state")), 6001)
 
 
 if __name__ == "__main__":

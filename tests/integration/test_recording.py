@@ -1,6 +1,8 @@
 """Recording that never loses a sample (tools/recorder_node.cpp, docs/TOPICS.md "Recording"):
 
-- lockstep under load: 20000 steps (scenarios/section5.yaml, clock.duration = 200) with two
+- lockstep under load, twice: the units writing the files (recording.collect: local, the
+  default) and the recorder observing every topic (collect: observer): 20000 steps
+  (scenarios/section5.yaml, clock.duration = 200) with two
   busy-looping processes competing for the CPU (at nice 10: the loop's units, at nice 0, take
   the CPU first, the recorder, reniced to 19 (every thread) once the run started, last; with the hogs at nice 0
   the recorder gets ~1.5 % of a core, ~40 steps/s on 2 cores: 20000 steps would take 8 min) and
@@ -9,7 +11,8 @@
   signal is recorded (summary.json "records": no row missing, nothing lost) and equals ncs-sim
   bit for bit; the recorder's memory stays bounded while it runs (VmRSS / VmHWM of
   /proc/<pid>/status below 30 MB) since rows are streamed to disk;
-- crash safety in real time (scenarios/section5_realtime.yaml): kill -9 of the recorder, and
+- crash safety in real time (scenarios/section5_realtime.yaml) and in lockstep (local
+  recording, 20000 steps): kill -9 of the recorder, and
   separately of the plant, mid-run: the CSV files on disk hold the samples up to at most 1 s
   before the kill (the last row's send_ns, CLOCK_MONOTONIC, against the kill time), every
   file is valid CSV up to its last complete row, summary.json exists and says "failed" with a
@@ -71,8 +74,18 @@ class LockstepUnderLoad(unittest.TestCase):
         self.scratch.cleanup()
         self.lock.release()
 
-    def test_every_step_recorded_under_load_bounded_memory(self):
-        sets = [f"clock.duration={STEPS * 0.01:g}"]
+    def test_every_step_recorded_under_load_observer(self):
+        """recording.collect: observer: the recorder reads every topic, at nice 19, and the plant
+        waits for its acknowledgments; its memory stays bounded."""
+        self.loaded_run("observer", "ncs-record")
+
+    def test_every_step_recorded_under_load_local(self):
+        """recording.collect: local (the lockstep default): the units write the files; the
+        controller (two files, the widest rows) keeps bounded memory."""
+        self.loaded_run("local", "ncs-controller")
+
+    def loaded_run(self, collect, watched):
+        sets = [f"clock.duration={STEPS * 0.01:g}", f"recording.collect={collect}"]
         sim = t.run_sim(LOCKSTEP, self.scratch.sub("sim"), sets)
         self.assertEqual(sim.returncode, 0, sim.describe())
         self.hogs = [subprocess.Popen(["nice", "-n", "10", t.PYTHON, "-c", "while True: pass"]) for _ in range(2)]
@@ -86,7 +99,7 @@ class LockstepUnderLoad(unittest.TestCase):
                 del os.environ["NCS_HANG_AFTER"]
             else:
                 os.environ["NCS_HANG_AFTER"] = old
-        pids = t.wait_for_processes(out, ["ncs-record"], timeout=60)
+        pids = t.wait_for_processes(out, ["ncs-record", watched], timeout=60)
         rec = pids["ncs-record"]
         # Once the run started (progress.json: every middleware thread exists), nice 19 for
         # every thread of the recorder (renice -p changes one thread on Linux).
@@ -97,7 +110,7 @@ class LockstepUnderLoad(unittest.TestCase):
         subprocess.run(["renice", "-n", "19", "-p"] + tids, stdout=subprocess.DEVNULL, check=True)
         rss, hwm = [], 0
         while p.poll() is None:
-            v, h = status_kb(rec, "VmRSS"), status_kb(rec, "VmHWM")
+            v, h = status_kb(pids[watched], "VmRSS"), status_kb(pids[watched], "VmHWM")
             if v is not None:
                 rss.append(v)
                 hwm = max(hwm, h or 0)
@@ -106,7 +119,7 @@ class LockstepUnderLoad(unittest.TestCase):
         for h in self.hogs:
             h.kill()
         self.assertEqual(r.returncode, 0, r.describe())
-        sys.stderr.write(f"[{STEPS} lockstep steps under load in {r.seconds:.1f} s; recorder VmRSS max "
+        sys.stderr.write(f"[collect {collect}: {STEPS} lockstep steps under load in {r.seconds:.1f} s; {watched} VmRSS max "
                          f"{max(rss) / 1024:.1f} MB over {len(rss)} samples, VmHWM {hwm / 1024:.1f} MB]\n")
         s = r.summary()
         self.assertEqual(s["status"], "ok", s.get("reason"))
@@ -119,11 +132,11 @@ class LockstepUnderLoad(unittest.TestCase):
         cmp = t.compare_runs(out, sim.out)
         self.assertTrue(cmp.ok(0.0), f"lockstep run under load differs from ncs-sim: {cmp}")
         # Memory: bounded whatever the duration (nothing of the run is kept in memory).
-        self.assertGreater(len(rss), 10, "too few memory samples of the recorder")
-        self.assertLess(hwm, RSS_LIMIT_KB, f"recorder peak RSS {hwm} kB")
+        self.assertGreater(len(rss), 10, f"too few memory samples of {watched}")
+        self.assertLess(hwm, RSS_LIMIT_KB, f"{watched} peak RSS {hwm} kB")
         # No growth with the run: the last quarter's RSS is within 2 MB of the first quarter's.
         q = max(1, len(rss) // 4)
-        self.assertLess(max(rss[-q:]) - max(rss[:q]), 2048, f"recorder RSS grows: {rss[:q]} ... {rss[-q:]}")
+        self.assertLess(max(rss[-q:]) - max(rss[:q]), 2048, f"{watched} RSS grows: {rss[:q]} ... {rss[-q:]}")
 
 
 class CrashSafety(unittest.TestCase):
@@ -135,9 +148,12 @@ class CrashSafety(unittest.TestCase):
         self.scratch.cleanup()
         self.lock.release()
 
-    def kill_mid_run(self, victim, name):
+    def kill_mid_run(self, victim, name, scenario=REALTIME, sets=("clock.duration=12",)):
         out = self.scratch.sub(name)
-        p = t.start_launcher(REALTIME, out, ["clock.duration=12"])
+        p = t.start_launcher(scenario, out, list(sets))
+        # Lockstep: the units write the signal files themselves (recording.collect: local), so a
+        # killed unit may leave a partial last line in its own files; everything else never does.
+        own = {"ncs-plant": {"state"}} if scenario == LOCKSTEP else {}
         pids = t.wait_for_processes(out, ["ncs-record", victim], timeout=60)
         # Wait until the run is well under way (state rows on disk), then kill.
         state = os.path.join(out, "qbot", "state.csv")
@@ -157,7 +173,8 @@ class CrashSafety(unittest.TestCase):
             path = os.path.join(out, "qbot", sig + ".csv")
             row, partial = last_row(path)
             self.assertIsNotNone(row, f"{path}: no row recorded")
-            self.assertFalse(partial and victim != "ncs-record", f"{path}: partial last line")
+            self.assertFalse(partial and victim != "ncs-record" and sig not in own.get(victim, ()),
+                             f"{path}: partial last line")
             age = (kill_ns - int(row["send_ns"])) * 1e-9
             self.assertLess(age, 1.0, f"{path}: last row sent {age:.2f} s before the kill of {victim}")
             table = t.load(out, "qbot", sig)  # the tests' loader ignores a partial last line
@@ -186,6 +203,14 @@ class CrashSafety(unittest.TestCase):
 
     def test_kill_plant(self):
         self.kill_mid_run("ncs-plant", "kill-plant")
+
+    # Lockstep, the units writing the files (recording.collect: local, the default): 20000 steps
+    # (~13 s here), killed ~2 s after the first 20 kB of state rows reached the disk.
+    def test_kill_recorder_lockstep(self):
+        self.kill_mid_run("ncs-record", "kill-recorder-ls", LOCKSTEP, [f"clock.duration={STEPS * 0.01:g}"])
+
+    def test_kill_plant_lockstep(self):
+        self.kill_mid_run("ncs-plant", "kill-plant-ls", LOCKSTEP, [f"clock.duration={STEPS * 0.01:g}"])
 
 
 if __name__ == "__main__":

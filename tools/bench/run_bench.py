@@ -32,6 +32,7 @@ import importlib.util
 import json
 import math
 import os
+import statistics
 import platform
 import shutil
 import signal
@@ -547,18 +548,36 @@ class Bench:
                           "latency_us": L["latency_us"], "resources": run["resources"], "processes": run["procs"],
                           "final_error": L["final_error"], "recorder_wall_seconds": run["summary"]["wall_seconds"]}
             self.drop_csv(run)
-        # Recording on against off, runs back to back (the plant's own steps/s, from its log, in
-        # both; with recording on the plant waits for the recorder's acknowledgments, window 32),
-        # and the recorder's peak RSS (VmHWM) of the recorded run.
-        off = self.emulate("lockstep_section5_norecord", scen, sets + ["recording.enabled=false"], no_summary=True)
-        on_rate = self.plant_rate(run["dir"]) if run else None
-        off_rate = self.plant_rate(off["dir"]) if off else None
-        rec_rss = max((p["peak_rss_mb"] for p in run["procs"] if p["role"] == "recorder"), default=None) if run else None
-        res["recording_on_off"] = {"on_steps_per_s": on_rate, "off_steps_per_s": off_rate, "ratio": ratio(on_rate, off_rate),
+        # Recording on against off: pairs of runs alternating on/off (the machine is shared and
+        # run-to-run noise is ~10 %: the ratio is that of the medians), the plant's own steps/s
+        # from its log. "on" is the default (recording.collect: local, the units write the
+        # files); "observer" (the recorder reads every topic, the plant waits for its
+        # acknowledgments, window 32) is measured in the same rounds. The recorder's peak RSS
+        # (VmHWM) is that of the first recorded run.
+        rounds = {"smoke": 1, "quick": 3, "full": 5}.get(self.args.mode, 3)
+        rates = {"on": [], "off": [], "observer": []}
+        first_on = run
+        for i in range(rounds):
+            on = run if i == 0 else self.emulate(f"lockstep_section5_on_{i}", scen, sets, no_summary=True)
+            off = self.emulate(f"lockstep_section5_norecord_{i}", scen, sets + ["recording.enabled=false"], no_summary=True)
+            obs = self.emulate(f"lockstep_section5_observer_{i}", scen, sets + ["recording.collect=observer"],
+                               no_summary=True)
+            for key, r in (("on", on), ("off", off), ("observer", obs)):
+                rate = self.plant_rate(r["dir"]) if r else None
+                if rate:
+                    rates[key].append(rate)
+        med = {k: (statistics.median(v) if v else None) for k, v in rates.items()}
+        rec_rss = max((p["peak_rss_mb"] for p in first_on["procs"] if p["role"] == "recorder"),
+                      default=None) if first_on else None
+        res["recording_on_off"] = {"on_steps_per_s": med["on"], "off_steps_per_s": med["off"],
+                                   "observer_steps_per_s": med["observer"], "ratio": ratio(med["on"], med["off"]),
+                                   "observer_ratio": ratio(med["observer"], med["off"]), "rounds": rounds,
+                                   "all_steps_per_s": rates,
                                    "target_min": TARGETS["recording_on_off_min_ratio"], "recorder_peak_rss_mb": rec_rss,
                                    "steps": int(round(float(self.m["lockstep_s"]) / 0.01))}
-        log(f"lockstep recording on {f(on_rate)} steps/s, off {f(off_rate)} steps/s, ratio {f(ratio(on_rate, off_rate), '.3f')}, "
-            f"recorder peak RSS {f(rec_rss)} MB")
+        log(f"lockstep recording on (local) {f(med['on'])} steps/s, off {f(med['off'])} steps/s, ratio "
+            f"{f(ratio(med['on'], med['off']), '.3f')}; observer {f(med['observer'])} steps/s, ratio "
+            f"{f(ratio(med['observer'], med['off']), '.3f')} (medians of {rounds}); recorder peak RSS {f(rec_rss)} MB")
         res["ncs_sim"] = self.sim(scen, sets)
         res["compute_us"] = self.compute("section5", scen, sets)
         self.results["lockstep"] = res
@@ -957,9 +976,11 @@ def markdown(R):
         o.append("")
         oo = ls.get("recording_on_off")
         if oo:
-            o.append(f"Recording on against off ({oo['steps']} steps, the plant's steps/s, runs back to back): on "
+            o.append(f"Recording on against off ({oo['steps']} steps, the plant's steps/s, medians of "
+                     f"{oo.get('rounds', 1)} alternating rounds): on (units write the files) "
                      f"{f(oo['on_steps_per_s'], '.0f')}, off {f(oo['off_steps_per_s'], '.0f')}, ratio {f(oo['ratio'], '.3f')} "
-                     f"(target >= {oo['target_min']}); recorder peak RSS {f(oo['recorder_peak_rss_mb'])} MB.\n")
+                     f"(target >= {oo['target_min']}); observer {f(oo.get('observer_steps_per_s'), '.0f')}, ratio "
+                     f"{f(oo.get('observer_ratio'), '.3f')}; recorder peak RSS {f(oo['recorder_peak_rss_mb'])} MB.\n")
     rt = R.get("results", {}).get("realtime") or {}
     if rt:
         o.append("## Real time (Section V, sensor-to-actuator latency, 4 hops)\n")

@@ -1,0 +1,93 @@
+#include "common/dds_record_tap.hpp"
+
+#include <filesystem>
+
+#include "common/dds_participant.hpp"
+
+namespace ncs::dds {
+
+Stamp stamp_of(const msg::SampleHeader& h, std::int64_t recv_ns) {
+  return Stamp{h.k(), h.t(), h.sensor_stamp_ns(), h.send_stamp_ns(), recv_ns};
+}
+StateRecord record_of(const msg::PlantState& m, std::int64_t recv_ns) {
+  StateRecord r{stamp_of(m.header(), recv_ns), from_seq(m.x()), Eigen::Vector3d::Zero(), m.u_applied()};
+  if (m.pose().size() == 3) r.pose = Eigen::Vector3d(m.pose()[0], m.pose()[1], m.pose()[2]);
+  return r;
+}
+MeasurementRecord record_of(const msg::Measurement& m, std::int64_t recv_ns) {
+  return MeasurementRecord{stamp_of(m.header(), recv_ns), from_seq(m.y())};
+}
+SignalRecord record_of(const msg::QuantizedSignal& m, std::int64_t recv_ns) {
+  return SignalRecord{stamp_of(m.header(), recv_ns),
+                      from_seq(m.value()),
+                      std::vector<int>(m.sign().begin(), m.sign().end()),
+                      std::vector<long>(m.level().begin(), m.level().end()),
+                      m.flags(),
+                      m.source_k(),
+                      m.bits()};
+}
+CommandRecord record_of(const msg::Command& m, std::int64_t recv_ns) {
+  return CommandRecord{stamp_of(m.header(), recv_ns), m.v()};
+}
+InputRecord record_of(const msg::AppliedInput& m, std::int64_t recv_ns) {
+  return InputRecord{stamp_of(m.header(), recv_ns), m.u(), m.u_requested(), m.flags()};
+}
+TelemetryRecord record_of(const msg::Telemetry& m, std::int64_t recv_ns) {
+  return TelemetryRecord{stamp_of(m.header(), recv_ns), from_seq(m.theta_hat()), from_seq(m.z()), m.alpha_n(), m.v(),
+                         m.V(), m.step_ns()};
+}
+
+LocalRecords::LocalRecords(const Scenario& scenario, std::string out_dir)
+    : scenario_(scenario), out_dir_(std::move(out_dir)) {}
+
+LocalRecords::~LocalRecords() {
+  try {
+    flush();
+  } catch (...) {
+  }
+}
+
+LocalRecords::Stream* LocalRecords::open_locked(const std::string& topic) {
+  // "ncs/<loop>/<signal>"
+  const auto a = topic.find('/'), b = topic.rfind('/');
+  if (a == std::string::npos || b == a || topic.compare(0, a, "ncs") != 0) return nullptr;
+  const std::string loop_name = topic.substr(a + 1, b - a - 1), signal = topic.substr(b + 1);
+  const LoopConfig* loop = nullptr;
+  for (const auto& l : scenario_.loops)
+    if (l.name == loop_name) loop = &l;
+  if (!loop) return nullptr;
+  const auto n = static_cast<Eigen::Index>(loop->plant.order);
+  const auto r = static_cast<Eigen::Index>(loop->controller.theta_hat0.size());
+  std::string header;
+  if (signal == "state") header = state_header(n);
+  else if (signal == "measurement") header = measurement_header(n);
+  else if (signal == "measurement_q") header = signal_header(n, "x");
+  else if (signal == "command") header = command_header();
+  else if (signal == "command_q") header = signal_header(1, "v");
+  else if (signal == "input") header = input_header();
+  else if (signal == "telemetry") header = telemetry_header(r, n);
+  else return nullptr;
+  Stream& s = streams_[topic];
+  if (!s.csv) {
+    const auto dir = std::filesystem::path(out_dir_) / loop_name;
+    std::filesystem::create_directories(dir);
+    s.csv = std::make_unique<CsvStream>((dir / (signal + ".csv")).string(), header);
+  }
+  return &s;
+}
+
+void LocalRecords::flush() {
+  std::lock_guard<std::mutex> f(flush_mutex_);
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (auto& [topic, s] : streams_) {
+    if (!s.queue) continue;
+    rows_.clear();
+    s.queue->format(rows_);
+    if (rows_.empty()) continue;
+    s.csv->append_rows(rows_);
+    s.csv->flush();
+  }
+  if (rows_.capacity() > (1u << 22)) rows_.shrink_to_fit();
+}
+
+}  // namespace ncs::dds
