@@ -53,12 +53,10 @@ RunMeta RunCollector::finish(double wall_seconds) {
 
 namespace {
 
-Stamp stamp(const msg::SampleHeader& h) {
-  return Stamp{h.k(), h.t(), h.sensor_stamp_ns(), h.send_stamp_ns(), dds::reception_ns()};
-}
-SignalRecord signal(const msg::QuantizedSignal& q) {
-  return SignalRecord{stamp(q.header()), dds::from_seq(q.value()), std::vector<int>(q.sign().begin(), q.sign().end()),
-                      std::vector<long>(q.level().begin(), q.level().end()), q.flags(), q.source_k(), q.bits()};
+// The row of a received sample, stamped with the middleware's reception time.
+template <typename M>
+auto received(const M& m) {
+  return dds::record_of(m, dds::reception_ns());
 }
 ChannelCounters counters(const msg::ChannelStats& s) {
   ChannelCounters c;
@@ -148,9 +146,7 @@ class RecorderNode : public Node {
                .finite(m.u_applied(), "u_applied")
                .accept())
         return;
-      StateRecord r{stamp(m.header()), dds::from_seq(m.x()), Eigen::Vector3d::Zero(), m.u_applied()};
-      if (m.pose().size() == 3) r.pose = Eigen::Vector3d(m.pose()[0], m.pose()[1], m.pose()[2]);
-      sinks_[kState]->append(r);
+      sinks_[kState]->append(received(m));
       last_t_ = m.header().t();
       recorded(kState);
       // The last state of the run also says the plant finished, should its DONE heartbeat be
@@ -168,26 +164,26 @@ class RecorderNode : public Node {
                .length(m.y().size(), n_, "y")
                .accept())
         return;
-      sinks_[kMeas]->append(MeasurementRecord{stamp(m.header()), dds::from_seq(m.y())});
+      sinks_[kMeas]->append(received(m));
       recorded(kMeas);
     }, dds::ReaderRole::Record);
     mq_ = p.reader<msg::QuantizedSignal>(t("measurement_q"), TopicClass::Sample, [this](const msg::QuantizedSignal& m) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!valid_signal(c_mq_, m, n_)) return;
-      sinks_[kMq]->append(signal(m));
+      sinks_[kMq]->append(received(m));
       recorded(kMq);
     }, dds::ReaderRole::Record);
     cmd_ = p.reader<msg::Command>(t("command"), TopicClass::Sample, [this](const msg::Command& m) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!c_cmd_.begin(m.header().loop().c_str(), m.header().k()).finite(m.header().t(), "t").finite(m.v(), "v").accept())
         return;
-      sinks_[kCmd]->append(CommandRecord{stamp(m.header()), m.v()});
+      sinks_[kCmd]->append(received(m));
       recorded(kCmd);
     }, dds::ReaderRole::Record);
     cq_ = p.reader<msg::QuantizedSignal>(t("command_q"), TopicClass::Sample, [this](const msg::QuantizedSignal& m) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!valid_signal(c_cq_, m, 1)) return;
-      sinks_[kCq]->append(signal(m));
+      sinks_[kCq]->append(received(m));
       recorded(kCq);
     }, dds::ReaderRole::Record);
     in_ = p.reader<msg::AppliedInput>(t("input"), TopicClass::Sample, [this](const msg::AppliedInput& m) {
@@ -198,7 +194,7 @@ class RecorderNode : public Node {
                .finite(m.u_requested(), "u_requested")
                .accept())
         return;
-      sinks_[kIn]->append(InputRecord{stamp(m.header()), m.u(), m.u_requested(), m.flags()});
+      sinks_[kIn]->append(received(m));
       recorded(kIn);
     }, dds::ReaderRole::Record);
     tel_ = p.reader<msg::Telemetry>(t("telemetry"), TopicClass::Sample, [this](const msg::Telemetry& m) {
@@ -215,8 +211,7 @@ class RecorderNode : public Node {
                .finite(m.step_ns(), "step_ns")
                .accept())
         return;
-      sinks_[kTel]->append(TelemetryRecord{stamp(m.header()), dds::from_seq(m.theta_hat()), dds::from_seq(m.z()),
-                                           m.alpha_n(), m.v(), m.V(), m.step_ns()});
+      sinks_[kTel]->append(received(m));
       recorded(kTel);
     }, dds::ReaderRole::Record);
   }
