@@ -1,9 +1,10 @@
 #include "tools/reference_run.hpp"
 
 #include <cmath>
+#include <stdexcept>
 
-#include "actuator/actuator_model.hpp"
-#include "controller/backstepping.hpp"
+#include "actuator/actuator_unit.hpp"
+#include "controller/controller_unit.hpp"
 #include "plant/plant_model.hpp"
 #include "sensor/sensor_model.hpp"
 
@@ -23,12 +24,11 @@ LoopRecord reference_loop(const Scenario& s, const LoopConfig& loop) {
   LockstepLink up(loop.uplink.quantizer, loop.uplink.network, n, T,
                   loop.plant.x0.size() == n ? loop.plant.x0 : Eigen::VectorXd::Zero(n));
   LockstepLink down(loop.downlink.quantizer, loop.downlink.network, 1, T, Eigen::VectorXd::Zero(1));
-  const BacksteppingController law(loop.controller, controller_model(loop));
-  const ActuatorModel actuator(loop.actuator);
+  ControllerUnit controller(loop.controller, controller_model(loop), T, false);
+  ActuatorUnit actuator(loop.actuator, T, N, false);
 
   LoopRecord rec;
   rec.name = loop.name;
-  Eigen::VectorXd theta_hat = loop.controller.theta_hat0;
   double u_prev = 0.0;
   for (std::uint64_t k = 0; k <= N; ++k) {
     const Stamp st{k, static_cast<double>(k) * T, 0, 0, 0};
@@ -37,15 +37,14 @@ LoopRecord reference_loop(const Scenario& s, const LoopConfig& loop) {
     rec.measurement.push_back({st, y});
     const Delivery xq = up.step(k, y);
     rec.measurement_q.push_back(signal(st, xq));
-    const ControlStep c = law.step(xq.value, theta_hat, T);
+    const ControllerOutput c = controller.step(k, st.t, xq.value);
+    if (!c.failure.empty()) throw std::runtime_error("loop " + loop.name + ": controller: " + c.failure);
     rec.command.push_back({st, c.v});
-    rec.telemetry.push_back({st, theta_hat, c.z, c.alpha_n, c.v, c.V, 0.0});
-    theta_hat = c.theta_hat_next;
+    rec.telemetry.push_back({st, c.theta_hat, c.z, c.alpha_n, c.v, c.V, 0.0});
     const Delivery uq = down.step(k, Eigen::VectorXd::Constant(1, c.v));
     rec.command_q.push_back(signal(st, uq));
-    const double requested = uq.value(0);
-    const ActuatorOutput o = actuator.apply(requested);
-    rec.input.push_back({st, o.u, requested, (flags_of(uq) & kFlagHeld) | (o.saturated ? kFlagSaturated : 0u)});
+    const AppliedOutput o = actuator.command(k, st.t, uq.value(0), (flags_of(uq) & kFlagHeld) != 0, 0);
+    rec.input.push_back({st, o.u, o.u_requested, o.flags});
     if (k < N) {
       plant.advance(o.u, T);
       u_prev = o.u;
