@@ -1,8 +1,7 @@
 #include "channel/channel_node.hpp"
 
-#include <deque>
-
 #include "channel/network.hpp"
+#include "channel/realtime_link.hpp"
 #include "common/dds_loop.hpp"
 #include "common/records.hpp"
 #include "common/sample_check.hpp"
@@ -17,10 +16,11 @@ void fill_signal(msg::QuantizedSignal& out, const Eigen::VectorXd& value, const 
   out.level().assign(level.begin(), level.end());
 }
 
-// One channel of Fig. 1. Lockstep: every input sample yields exactly one delivered sample
-// (fresh, or held with the reason in flags), delays in whole periods. Realtime: packets
-// are published when they arrive (after delay + jitter); nothing is published for a
-// dropped or suppressed packet, and the receiver holds its last value.
+// The DDS adapter of one channel of Fig. 1. Lockstep (LockstepLink, network.hpp): every input
+// sample yields exactly one delivered sample (fresh, or held with the reason in flags), delays
+// in whole periods. Real time (RealtimeLink, realtime_link.hpp): packets are published when
+// they arrive (after delay + jitter); nothing is published for a dropped or suppressed packet,
+// and the receiver holds its last value.
 class ChannelNode : public Node {
  public:
   ChannelNode(ProcessContext& ctx, const LoopConfig& loop, bool uplink)
@@ -31,7 +31,7 @@ class ChannelNode : public Node {
     if (ctx.scenario.clock.mode == ClockMode::Lockstep)
       link_ = std::make_unique<LockstepLink>(cfg_.quantizer, cfg_.network, dim, T, initial_value(dim));
     else
-      encoder_ = std::make_unique<ChannelEncoder>(cfg_.quantizer, cfg_.network, dim);
+      rt_ = std::make_unique<RealtimeLink<msg::SampleHeader>>(cfg_.quantizer, cfg_.network, dim);
     auto& p = *ctx.participant;
     out_ = p.writer<msg::QuantizedSignal>(dds::topic_name(loop.name, uplink ? "measurement_q" : "command_q"),
                                           dds::TopicClass::Sample);
@@ -68,10 +68,7 @@ class ChannelNode : public Node {
   void tick(std::int64_t now) override {
     if (link_) return publish_stats_if_due(now);
     std::lock_guard<std::mutex> lock(mutex_);
-    while (!queue_.empty() && queue_.front().due_ns <= now) {
-      deliver(queue_.front());
-      queue_.pop_front();
-    }
+    for (const auto& d : rt_->poll(now)) deliver(d);
     publish_stats_if_due(now);
   }
 
@@ -79,7 +76,7 @@ class ChannelNode : public Node {
     const std::int64_t stats_due = last_stats_ns_ + kStatsPeriodNs;
     if (link_) return std::min(stats_due, Node::next_tick(now));
     std::lock_guard<std::mutex> lock(mutex_);
-    return std::min({stats_due, Node::next_tick(now), queue_.empty() ? stats_due : queue_.front().due_ns});
+    return std::min({stats_due, Node::next_tick(now), rt_->next_due()});
   }
 
   void finish() override {
@@ -95,12 +92,6 @@ class ChannelNode : public Node {
   }
 
  private:
-  struct Pending {
-    std::int64_t due_ns;
-    msg::SampleHeader header;
-    Packet packet;
-  };
-
   // Before the first delivery the receiver holds the plant's initial state (uplink) or 0 (downlink).
   Eigen::VectorXd initial_value(int dim) const {
     if (!uplink_) return Eigen::VectorXd::Zero(1);
@@ -122,32 +113,17 @@ class ChannelNode : public Node {
         out_->publish(out_msg_);
         return;
       }
-      Packet pk = encoder_->encode(h.k(), y);
-      if (!pk.transmitted || pk.dropped) return;
-      const auto now = dds::monotonic_ns();
-      Pending p{now + static_cast<std::int64_t>(pk.delay * 1e9), h, std::move(pk)};
-      if (p.due_ns <= now && queue_.empty()) return deliver(p);
-      // Keep the queue ordered by arrival time (jitter may reorder packets).
-      auto it = queue_.end();
-      while (it != queue_.begin() && std::prev(it)->due_ns > p.due_ns) --it;
-      const bool first = it == queue_.begin();
-      queue_.insert(it, std::move(p));
+      bool first = false;
+      for (const auto& d : rt_->send(h.k(), y, h, dds::monotonic_ns(), &first)) deliver(d);
       if (first) ctx_.wake();  // due before whatever the main thread sleeps for
     } catch (const std::exception& e) {
       fail(std::string(uplink_ ? "uplink" : "downlink") + ": " + e.what());
     }
   }
 
-  // Realtime delivery; a packet older than what the receiver already holds is discarded.
-  void deliver(const Pending& p) {
-    if (delivered_any_ && p.packet.k <= last_delivered_k_) {
-      late_discards_++;
-      return;
-    }
-    delivered_any_ = true;
-    last_delivered_k_ = p.packet.k;
-    delivered_++;
-    out_msg_.header() = p.header;
+  // Real-time delivery (under mutex_): the link discarded what is older than the receiver holds.
+  void deliver(const RealtimeLink<msg::SampleHeader>::Delivery& p) {
+    out_msg_.header() = p.tag;
     fill_signal(out_msg_, p.packet.value, p.packet.sign, p.packet.level);
     out_msg_.flags(msg::FLAG_TRANSMITTED | (p.packet.saturated ? msg::FLAG_SATURATED : 0));
     out_msg_.source_k(p.packet.k);
@@ -166,8 +142,7 @@ class ChannelNode : public Node {
     }
   }
   void publish_stats(bool final_report) {
-    ChannelCounters c = link_ ? link_->counters() : encoder_->counters();
-    if (!link_) c.holds = c.samples - delivered_;
+    const ChannelCounters c = link_ ? link_->counters() : rt_->counters();
     msg::ChannelStats s;
     s.loop(loop_.name);
     s.direction(uplink_ ? "uplink" : "downlink");
@@ -187,22 +162,18 @@ class ChannelNode : public Node {
   bool uplink_;
   ChannelConfig cfg_;
   SampleCheck check_;  // the input reader's callback only: lockstep k = last + 1, real time newer than the last
-  std::unique_ptr<LockstepLink> link_;
-  std::unique_ptr<ChannelEncoder> encoder_;
+  std::unique_ptr<LockstepLink> link_;                    // lockstep
+  std::unique_ptr<RealtimeLink<msg::SampleHeader>> rt_;  // real time
+  static constexpr std::int64_t kStatsPeriodNs = 1000000000LL;
+  mutable std::mutex mutex_;  // the links, out_msg_
+  msg::QuantizedSignal out_msg_;
+  std::int64_t last_stats_ns_{0};
+  std::atomic<std::uint64_t> k_{0};
+  // Endpoints last: destroyed first, so no callback runs on destroyed members.
   std::unique_ptr<dds::Writer<msg::QuantizedSignal>> out_;
   std::unique_ptr<dds::Writer<msg::ChannelStats>> stats_;
   std::unique_ptr<dds::Reader<msg::Measurement>> in_m_;
   std::unique_ptr<dds::Reader<msg::Command>> in_c_;
-  static constexpr std::int64_t kStatsPeriodNs = 1000000000LL;
-  mutable std::mutex mutex_;
-  std::deque<Pending> queue_;
-  msg::QuantizedSignal out_msg_;
-  bool delivered_any_{false};
-  std::uint64_t last_delivered_k_{0};
-  std::uint64_t delivered_{0};
-  std::uint64_t late_discards_{0};
-  std::int64_t last_stats_ns_{0};
-  std::atomic<std::uint64_t> k_{0};
 };
 
 }  // namespace

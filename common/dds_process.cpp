@@ -164,6 +164,10 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
       for (const auto& l : ctx.scenario.loops) ctx.loops.push_back(l.name);
     }
     for (const auto& name : ctx.loops) find_loop(ctx.scenario, name);  // throws on unknown names
+    if (records_locally(ctx.scenario) && ctx.role != "recorder" && ctx.out_dir.empty())
+      throw ScenarioError(scenario_file + ": recording.collect is local (the lockstep default): every unit writes the "
+                          "rows it publishes and needs the run's folder, --out DIR (the recorder's); or set "
+                          "recording.collect: observer, or recording.enabled: false");
   } catch (const std::exception& e) {
     std::cerr << "ncs-" << ctx.role << ": error: " << e.what() << "\n";
     return 2;

@@ -4,17 +4,23 @@
 
 #include "common/dds_loop.hpp"
 #include "common/sample_check.hpp"
-#include "sensor/sensor_model.hpp"
+#include "sensor/sensor_unit.hpp"
 
 namespace ncs {
 namespace {
 
-// Lockstep: measures every state sample on arrival. Realtime: samples the latest
-// state on its own timer every period and stamps the sampling time.
+// The DDS adapter of the sensor unit (sensor_unit.hpp): state in, measurement out. Lockstep:
+// measures every state sample on arrival. Real time: samples the latest state on the unit's
+// timer every period and stamps the sampling time.
 class SensorNode : public Node {
  public:
   SensorNode(ProcessContext& ctx, const LoopConfig& loop)
-      : ctx_(ctx), loop_(loop), model_(loop.sensor), check_(sample_rules(ctx.scenario, loop, "state")) {
+      : ctx_(ctx),
+        loop_(loop),
+        realtime_(ctx.scenario.clock.mode == ClockMode::Realtime),
+        unit_(loop.sensor, ctx.scenario.clock.period,
+              static_cast<std::uint64_t>(std::llround(ctx.scenario.clock.duration / ctx.scenario.clock.period))),
+        check_(sample_rules(ctx.scenario, loop, "state")) {
     auto& p = *ctx.participant;
     out_ = p.writer<msg::Measurement>(dds::topic_name(loop.name, "measurement"), dds::TopicClass::Sample);
     in_ = p.reader<msg::PlantState>(dds::topic_name(loop.name, "state"), dds::TopicClass::Sample,
@@ -25,28 +31,20 @@ class SensorNode : public Node {
   }
   void start() override { started_ = true; }
   void tick(std::int64_t now) override {
-    if (ctx_.scenario.clock.mode != ClockMode::Realtime || !started_) return;
+    if (!realtime_ || !started_) return;
     std::lock_guard<std::mutex> lock(mutex_);
-    if (!have_state_) return;
-    // Samples k = 0..N of the run (N = duration / period), as in lockstep; none after the end.
-    const auto last = static_cast<std::uint64_t>(std::llround(ctx_.scenario.clock.duration / ctx_.scenario.clock.period));
-    if (k_ > last) return;
-    const auto period_ns = static_cast<std::int64_t>(ctx_.scenario.clock.period * 1e9);
-    if (t0_ns_ == 0) t0_ns_ = now;
-    const std::int64_t due = t0_ns_ + static_cast<std::int64_t>(k_) * period_ns;
-    if (now < due) return;
-    if (now - due > period_ns) misses_++;  // a whole period late: the sampling deadline was missed
-    sample(latest_, k_, static_cast<double>(now - t0_ns_) * 1e-9, now);  // sample() advances k_
+    if (const auto d = unit_.due(now)) sample(latest_, d->k, d->t, now);
   }
   std::int64_t next_tick(std::int64_t now) const override {
-    if (ctx_.scenario.clock.mode != ClockMode::Realtime || !started_) return Node::next_tick(now);
+    if (!realtime_ || !started_) return Node::next_tick(now);
     std::lock_guard<std::mutex> lock(mutex_);
-    if (!have_state_) return now + 1000000LL;  // waiting for the plant's first state
-    if (t0_ns_ == 0) return now;
-    return t0_ns_ + static_cast<std::int64_t>(k_) * static_cast<std::int64_t>(ctx_.scenario.clock.period * 1e9);
+    return std::min(unit_.next_tick(now), Node::next_tick(now));
   }
   std::uint64_t last_k() const override { return k_; }
-  std::uint64_t deadline_misses() const override { return misses_ + in_->status.deadline_misses; }
+  std::uint64_t deadline_misses() const override {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return unit_.misses() + in_->status.deadline_misses;
+  }
   std::string detail() const override { return rejection_detail({&check_}); }
   void finish() override { check_.report_pending(); }
 
@@ -66,20 +64,22 @@ class SensorNode : public Node {
   }
   void on_state(const msg::PlantState& s) {
     if (!valid(s)) return;
-    if (ctx_.scenario.clock.mode == ClockMode::Lockstep) {
+    if (!realtime_) {  // lockstep: only this callback uses the unit (the main thread never publishes)
       sample(s, s.header().k(), s.header().t(), dds::monotonic_ns());
       return;
     }
     std::lock_guard<std::mutex> lock(mutex_);
     latest_ = s;
-    have_state_ = true;
+    unit_.state_known();
   }
+  // Real time: under mutex_ (from tick); lockstep: from the state callback alone.
   void sample(const msg::PlantState& s, std::uint64_t k, double t, std::int64_t stamp) {
     try {
-      const Eigen::VectorXd y = model_.measure(dds::from_seq(s.x()));
+      const Eigen::VectorXd y = unit_.measure(dds::from_seq(s.x()));
       dds::fill_header(m_.header(), loop_.name, k, t, stamp);
       dds::to_seq(y, m_.y());
       out_->publish(m_);
+      unit_.taken(k);
       k_ = k + 1;
     } catch (const std::exception& e) {
       fail(e.what());
@@ -88,18 +88,17 @@ class SensorNode : public Node {
 
   ProcessContext& ctx_;
   const LoopConfig& loop_;
-  SensorModel model_;
+  bool realtime_;
+  mutable std::mutex mutex_;  // real time: unit_, latest_, m_
+  SensorUnit unit_;
   SampleCheck check_;  // used by the state reader's callback only
-  std::unique_ptr<dds::Writer<msg::Measurement>> out_;
-  std::unique_ptr<dds::Reader<msg::PlantState>> in_;
-  mutable std::mutex mutex_;
   msg::PlantState latest_;
   msg::Measurement m_;
-  bool have_state_{false};
-  bool started_{false};
-  std::int64_t t0_ns_{0};
+  std::atomic<bool> started_{false};
   std::atomic<std::uint64_t> k_{0};
-  std::atomic<std::uint64_t> misses_{0};
+  // Endpoints last: destroyed first, so no callback runs on destroyed members.
+  std::unique_ptr<dds::Writer<msg::Measurement>> out_;
+  std::unique_ptr<dds::Reader<msg::PlantState>> in_;
 };
 
 }  // namespace

@@ -6,7 +6,7 @@
 #include "actuator/actuator_unit.hpp"
 #include "controller/controller_unit.hpp"
 #include "plant/plant_model.hpp"
-#include "sensor/sensor_model.hpp"
+#include "sensor/sensor_unit.hpp"
 
 namespace ncs {
 namespace {
@@ -20,7 +20,7 @@ LoopRecord reference_loop(const Scenario& s, const LoopConfig& loop) {
   const auto N = static_cast<std::uint64_t>(std::llround(s.clock.duration / T));
   const int n = loop.plant.order;
   Plant plant(loop.plant);
-  SensorModel sensor(loop.sensor);
+  SensorUnit sensor(loop.sensor, T, N);
   LockstepLink up(loop.uplink.quantizer, loop.uplink.network, n, T,
                   loop.plant.x0.size() == n ? loop.plant.x0 : Eigen::VectorXd::Zero(n));
   LockstepLink down(loop.downlink.quantizer, loop.downlink.network, 1, T, Eigen::VectorXd::Zero(1));

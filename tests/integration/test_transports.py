@@ -89,11 +89,20 @@ class Transports(unittest.TestCase):
         self.assertEqual(live_discovery_servers() - before, set(), "the run's discovery server outlived the run")
 
     def test_two_hosts_over_veth(self):
-        """Plant and recorder on host A, sensor, channels, controller and actuator on host B."""
+        """Plant and recorder on host A, sensor, channels, controller and actuator on host B: the
+        units writing the files into the one folder both hosts see (recording.collect: local,
+        the lockstep default), and the recorder observing the samples across the veth with only
+        the recorder given the folder (collect: observer, hosts that share no folder)."""
+        for collect in ("local", "observer"):
+            with self.subTest(collect=collect):
+                self.two_hosts(collect)
+
+    def two_hosts(self, collect):
         with tempfile.TemporaryDirectory() as tmp:
             # 4 s = 400 lockstep steps: more than the 256-sample history, which once filled
             # without data-sharing before the first acknowledgment ("DDS write failed").
-            sets = ["clock.duration=4", "dds.transport=udp", "dds.shared_memory=false", "dds.data_sharing=false"]
+            sets = ["clock.duration=4", "dds.transport=udp", "dds.shared_memory=false", "dds.data_sharing=false",
+                    f"recording.collect={collect}"]
             resolved = os.path.join(tmp, "resolved.yaml")
             subprocess.run([os.path.join(BIN, "ncs-check"), SCENARIO, "--resolved", resolved] +
                            [x for s in sets for x in ("--set", s)], check=True, stdout=subprocess.DEVNULL)
@@ -125,13 +134,14 @@ class Transports(unittest.TestCase):
                 common = ["--scenario", resolved, "--domain", "7", "--loop", "qbot"]
                 out = os.path.join(tmp, "emu")
                 log = open(os.path.join(tmp, "procs.log"), "w")
+                units_out = ["--out", out] if collect == "local" else []
                 start = lambda prefix, exe, extra=(): procs.append(subprocess.Popen(
                     prefix + [os.path.join(BIN, exe)] + common + list(extra), stdout=log, stderr=subprocess.STDOUT))
                 start([], "ncs-record", ["--out", out])
                 for exe, extra in (("ncs-sensor", []), ("ncs-channel", ["--role", "uplink"]), ("ncs-controller", []),
                                    ("ncs-channel", ["--role", "downlink"]), ("ncs-actuator", [])):
-                    start(nsb, exe, extra)
-                start([], "ncs-plant")
+                    start(nsb, exe, extra + units_out)
+                start([], "ncs-plant", units_out)
                 plant, recorder = procs[-1], procs[0]
                 plant_rc = plant.wait(120)
                 log.close()

@@ -139,3 +139,131 @@ TEST(ControllerUnit, NonFiniteResultFailsAndKeepsTheEstimate) {
 }
 
 }  // namespace
+
+// The real-time channel (realtime_link.hpp): what the node publishes and when.
+#include "channel/realtime_link.hpp"
+
+namespace {
+
+using Link = ncs::RealtimeLink<int>;  // the tag: any value carried with the packet
+
+Eigen::VectorXd one(double v) { return Eigen::VectorXd::Constant(1, v); }
+
+TEST(RealtimeLink, WithoutDelayDeliversAtOnce) {
+  Link l(QuantizerConfig{}, NetworkConfig{}, 1);
+  const auto d = l.send(0, one(0.5), 42, 1000);
+  ASSERT_EQ(d.size(), 1u);
+  EXPECT_EQ(d[0].tag, 42);
+  EXPECT_EQ(d[0].packet.k, 0u);
+  EXPECT_EQ(d[0].packet.value(0), 0.5);
+  EXPECT_EQ(l.next_due(), std::numeric_limits<std::int64_t>::max());
+  EXPECT_EQ(l.counters().holds, 0u);
+}
+
+TEST(RealtimeLink, DelayedPacketsWaitAndArriveInOrder) {
+  NetworkConfig net;
+  net.delay = 0.005;
+  Link l(QuantizerConfig{}, net, 1);
+  bool first = false;
+  EXPECT_TRUE(l.send(0, one(1), 0, 0, &first).empty());
+  EXPECT_TRUE(first);
+  EXPECT_EQ(l.next_due(), 5 * kMs);
+  first = false;
+  EXPECT_TRUE(l.send(1, one(2), 1, 1 * kMs, &first).empty());
+  EXPECT_FALSE(first);  // behind the earlier one
+  EXPECT_TRUE(l.poll(4 * kMs).empty());
+  auto d = l.poll(5 * kMs);
+  ASSERT_EQ(d.size(), 1u);
+  EXPECT_EQ(d[0].packet.k, 0u);
+  EXPECT_EQ(l.next_due(), 6 * kMs);
+  d = l.poll(10 * kMs);
+  ASSERT_EQ(d.size(), 1u);
+  EXPECT_EQ(d[0].tag, 1);
+  EXPECT_EQ(l.delivered(), 2u);
+}
+
+TEST(RealtimeLink, JitterReordersAndTheOlderPacketIsDiscarded) {
+  NetworkConfig net;
+  net.delay = 0.0;
+  net.jitter = 0.02;  // uniform in [0, 20 ms]
+  Link l(QuantizerConfig{}, net, 1);
+  // Many samples 1 ms apart with up to 20 ms of jitter: arrivals overtake each other, and
+  // the receiver never goes back to an older k.
+  std::vector<std::uint64_t> got;
+  for (std::uint64_t k = 0; k < 200; ++k)
+    for (const auto& d : l.send(k, one(static_cast<double>(k)), 0, static_cast<std::int64_t>(k) * kMs))
+      got.push_back(d.packet.k);
+  for (std::int64_t t = 0; t <= 300; ++t)
+    for (const auto& d : l.poll(t * kMs)) got.push_back(d.packet.k);
+  ASSERT_FALSE(got.empty());
+  for (std::size_t i = 1; i < got.size(); ++i) EXPECT_LT(got[i - 1], got[i]) << i;
+  EXPECT_GT(l.late_discards(), 0u);  // some packet was overtaken
+  EXPECT_EQ(l.delivered() + l.late_discards(), 200u);
+  EXPECT_EQ(l.counters().holds, 200u - l.delivered());
+  EXPECT_EQ(l.queued(), 0u);
+}
+
+TEST(RealtimeLink, DroppedPacketsAreNeverDelivered) {
+  NetworkConfig net;
+  net.loss = LossModel::Bernoulli;
+  net.loss_probability = 1.0;
+  Link l(QuantizerConfig{}, net, 1);
+  for (std::uint64_t k = 0; k < 10; ++k) EXPECT_TRUE(l.send(k, one(1.0), 0, 0).empty());
+  EXPECT_TRUE(l.poll(1000 * kMs).empty());
+  EXPECT_EQ(l.counters().drops, 10u);
+  EXPECT_EQ(l.counters().holds, 10u);
+}
+
+}  // namespace
+
+// The sensor's sampling timer (sensor_unit.hpp).
+#include "sensor/sensor_unit.hpp"
+
+namespace {
+
+TEST(SensorUnit, SamplesOnItsTimerFromTheFirstStateToTheLastSample) {
+  SensorUnit s(SensorConfig{}, 0.01, 3);  // samples 0..3
+  EXPECT_FALSE(s.due(0));                // no state yet: nothing to sample
+  EXPECT_EQ(s.next_tick(0), 1 * kMs);    // poll again soon
+  s.state_known();
+  EXPECT_EQ(s.next_tick(5 * kMs), 5 * kMs);  // t0 is the next tick
+  auto d = s.due(5 * kMs);
+  ASSERT_TRUE(d);
+  EXPECT_EQ(d->k, 0u);
+  EXPECT_EQ(d->t, 0.0);
+  s.taken(d->k);
+  EXPECT_EQ(s.next_tick(6 * kMs), 15 * kMs);  // t0 + T
+  EXPECT_FALSE(s.due(14 * kMs));
+  d = s.due(15 * kMs);
+  ASSERT_TRUE(d);
+  EXPECT_EQ(d->k, 1u);
+  EXPECT_NEAR(d->t, 0.01, 1e-12);
+  s.taken(1);
+  EXPECT_EQ(s.misses(), 0u);
+  // Sample 2 taken more than a period late: a missed sampling deadline, on the same grid.
+  d = s.due(37 * kMs);
+  ASSERT_TRUE(d);
+  EXPECT_EQ(d->k, 2u);
+  EXPECT_EQ(s.misses(), 1u);
+  s.taken(2);
+  EXPECT_EQ(s.next_tick(38 * kMs), 35 * kMs);  // sample 3 is already due
+  s.taken(s.due(38 * kMs)->k);
+  // After the last sample: nothing more, and no timer (no busy wake-ups until the end).
+  EXPECT_FALSE(s.due(1000 * kMs));
+  EXPECT_EQ(s.next_tick(1000 * kMs), std::numeric_limits<std::int64_t>::max());
+}
+
+TEST(SensorUnit, NoiseIsSeededAndPerComponent) {
+  SensorConfig c;
+  c.noise_std = 0.1;
+  c.seed = 7;
+  SensorUnit a(c, 0.01, 10), b(c, 0.01, 10);
+  const Eigen::Vector2d x(1.0, -1.0);
+  const Eigen::VectorXd ya = a.measure(x), yb = b.measure(x);
+  EXPECT_EQ(ya, yb);  // same seed, same draws
+  EXPECT_NE(ya(0), x(0));
+  EXPECT_NE(ya(0) - x(0), ya(1) - x(1));
+  EXPECT_EQ(SensorUnit(SensorConfig{}, 0.01, 10).measure(x), Eigen::VectorXd(x));  // no noise: exact
+}
+
+}  // namespace
