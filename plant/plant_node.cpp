@@ -1,13 +1,14 @@
 #include "plant/plant_node.hpp"
 
 #include <cmath>
+#include <optional>
 #include <set>
 
 #include <spdlog/spdlog.h>
 
 #include "common/dds_loop.hpp"
 #include "common/sample_check.hpp"
-#include "plant/plant_model.hpp"
+#include "plant/plant_unit.hpp"
 
 namespace ncs {
 namespace {
@@ -20,7 +21,7 @@ class PlantNode : public Node {
   PlantNode(ProcessContext& ctx, const LoopConfig& loop)
       : ctx_(ctx),
         loop_(loop),
-        plant_(loop.plant),
+        unit_(loop.plant, ctx.scenario.clock),
         input_check_(sample_rules(ctx.scenario, loop, "input")),
         beat_check_(sample_rules(ctx.scenario, loop, "heartbeat")) {
     auto& p = *ctx.participant;
@@ -79,9 +80,7 @@ class PlantNode : public Node {
     if (done_ || t0_ns_ == 0) return Node::next_tick(now);
     // Inputs are integrated up to their arrival by on_input, so the plant only has to wake
     // when the next state is due (and at the end of the run).
-    const ClockConfig& c = ctx_.scenario.clock;
-    const double next_publish = std::min(static_cast<double>(k_ + 1) * c.period / c.state_rate_factor, c.duration);
-    return t0_ns_ + static_cast<std::int64_t>(std::ceil(next_publish * 1e9));
+    return t0_ns_ + static_cast<std::int64_t>(std::ceil(unit_.publish_time(k_ + 1) * 1e9));
   }
 
   bool done() const override {
@@ -127,8 +126,10 @@ class PlantNode : public Node {
     if (!input_check_.accept()) return;
     if (!lockstep) {
       // The previous input acted until now: integrate up to the arrival, then switch.
-      if (!done_ && t0_ns_ != 0 && !catch_up(dds::monotonic_ns())) return;
-      u_ = u.u();
+      if (!done_ && t0_ns_ != 0)
+        catch_up(dds::monotonic_ns(), u.u());
+      else
+        unit_.hold(u.u());  // before the start (it acts from the start) or after the end
       return;
     }
     if (k_ == steps_) {  // the last input closes the run
@@ -140,8 +141,7 @@ class PlantNode : public Node {
       return;
     }
     try {
-      u_ = u.u();
-      plant_.advance(u_, ctx_.scenario.clock.period);
+      unit_.step(u.u());
       last_progress_ns_ = dds::monotonic_ns();
       if (recorder_allows(k_ + 1))
         publish_state(k_ + 1);
@@ -169,21 +169,21 @@ class PlantNode : public Node {
   void realtime_tick(std::int64_t now) {
     std::lock_guard<std::mutex> lock(mutex_);
     if (done_) return;
-    const ClockConfig& c = ctx_.scenario.clock;
     const double elapsed = static_cast<double>(now - t0_ns_) * 1e-9;
     if (!catch_up(now)) return;
-    const double publish_period = c.period / c.state_rate_factor;
-    if (plant_.t() + 1e-12 >= static_cast<double>(k_ + 1) * publish_period) publish_state(k_ + 1);
-    if (elapsed >= c.duration) done_ = true;
+    if (unit_.state_due(k_ + 1)) publish_state(k_ + 1);
+    if (elapsed >= ctx_.scenario.clock.duration) done_ = true;
   }
 
-  // Catches up with the wall clock in fixed steps of clock.realtime_step, the latest input
-  // held (zero-order hold). False (and the node failed) when the integration failed.
-  bool catch_up(std::int64_t now) {
+  // Catches up with the wall clock (the unit's fixed steps, the latest input held), then
+  // switches to a new input if one is given. False (and the node failed) when the integration failed.
+  bool catch_up(std::int64_t now, std::optional<double> new_input = std::nullopt) {
     const double elapsed = static_cast<double>(now - t0_ns_) * 1e-9;
-    const double h = ctx_.scenario.clock.realtime_step;
     try {
-      while (plant_.t() + h <= elapsed + 1e-12) plant_.advance(u_, h);
+      if (new_input)
+        unit_.input(*new_input, elapsed);
+      else
+        unit_.catch_up(elapsed);
     } catch (const std::exception& e) {
       fail(std::string("plant: ") + e.what());
       return false;
@@ -193,14 +193,11 @@ class PlantNode : public Node {
 
   void publish_state(std::uint64_t k) {
     k_ = k;
-    dds::fill_header(state_.header(), loop_.name, k, ctx_.scenario.clock.mode == ClockMode::Lockstep
-                                                      ? static_cast<double>(k) * ctx_.scenario.clock.period
-                                                      : plant_.t(),
-                     0);
-    dds::to_seq(plant_.x(), state_.x());
-    const Eigen::Vector3d pose = plant_.pose();
+    dds::fill_header(state_.header(), loop_.name, k, unit_.state_time(k), 0);
+    dds::to_seq(unit_.plant().x(), state_.x());
+    const Eigen::Vector3d pose = unit_.plant().pose();
     state_.pose().assign(pose.data(), pose.data() + 3);
-    state_.u_applied(u_);
+    state_.u_applied(unit_.u());
     out_->publish(state_);
   }
 
@@ -213,14 +210,13 @@ class PlantNode : public Node {
 
   ProcessContext& ctx_;
   const LoopConfig& loop_;
-  Plant plant_;
+  PlantUnit unit_;
   std::uint64_t steps_{0};
   SampleCheck input_check_, beat_check_;  // used under mutex_
   std::vector<std::string> roles_;
   mutable std::mutex mutex_;
   std::set<std::string> ready_roles_;
   msg::PlantState state_;
-  double u_{0.0};
   std::atomic<std::uint64_t> k_{0};
   bool done_{false};
   bool waiting_{false};           // lockstep: state k_ + 1 integrated, waiting for the recorder's acknowledgment

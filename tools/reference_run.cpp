@@ -5,7 +5,7 @@
 
 #include "actuator/actuator_unit.hpp"
 #include "controller/controller_unit.hpp"
-#include "plant/plant_model.hpp"
+#include "plant/plant_unit.hpp"
 #include "sensor/sensor_unit.hpp"
 
 namespace ncs {
@@ -19,7 +19,8 @@ LoopRecord reference_loop(const Scenario& s, const LoopConfig& loop) {
   const double T = s.clock.period;
   const auto N = static_cast<std::uint64_t>(std::llround(s.clock.duration / T));
   const int n = loop.plant.order;
-  Plant plant(loop.plant);
+  PlantUnit unit(loop.plant, s.clock);
+  const Plant& plant = unit.plant();
   SensorUnit sensor(loop.sensor, T, N);
   LockstepLink up(loop.uplink.quantizer, loop.uplink.network, n, T,
                   loop.plant.x0.size() == n ? loop.plant.x0 : Eigen::VectorXd::Zero(n));
@@ -46,7 +47,7 @@ LoopRecord reference_loop(const Scenario& s, const LoopConfig& loop) {
     const AppliedOutput o = actuator.command(k, st.t, uq.value(0), (flags_of(uq) & kFlagHeld) != 0, 0);
     rec.input.push_back({st, o.u, o.u_requested, o.flags});
     if (k < N) {
-      plant.advance(o.u, T);
+      unit.step(o.u);
       u_prev = o.u;
     }
   }

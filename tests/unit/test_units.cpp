@@ -267,3 +267,70 @@ TEST(SensorUnit, NoiseIsSeededAndPerComponent) {
 }
 
 }  // namespace
+
+// The plant's stepping rules (plant_unit.hpp).
+#include "plant/plant_unit.hpp"
+
+namespace {
+
+PlantConfig qbot_plant() {
+  PlantConfig p;
+  p.model = "qbot";
+  p.order = 2;
+  p.theta = Eigen::VectorXd::Constant(1, 0.1);
+  p.x0 = Eigen::Vector2d(0.0, 0.0);
+  return p;
+}
+ClockConfig clock_of(ClockMode mode) {
+  ClockConfig c;
+  c.mode = mode;
+  c.period = 0.01;
+  c.duration = 1.0;
+  c.realtime_step = 0.001;
+  c.state_rate_factor = 2;
+  return c;
+}
+
+TEST(PlantUnit, LockstepStepIsOnePeriodOfTheIntegratorWithTheInputHeld) {
+  PlantUnit unit(qbot_plant(), clock_of(ClockMode::Lockstep));
+  Plant ref(qbot_plant());
+  for (int k = 0; k < 20; ++k) {
+    const double u = 0.5 - 0.05 * k;
+    unit.step(u);
+    ref.advance(u, 0.01);
+    EXPECT_EQ(unit.plant().x(), ref.x()) << k;
+    EXPECT_EQ(unit.u(), u);
+  }
+  EXPECT_EQ(unit.state_time(7), 7 * 0.01);  // lockstep stamps k T
+}
+
+TEST(PlantUnit, RealTimeCatchesUpInFixedStepsAndSwitchesInputsAtArrival) {
+  PlantUnit unit(qbot_plant(), clock_of(ClockMode::Realtime));
+  Plant ref(qbot_plant());
+  unit.hold(1.0);  // an input before the start acts from the start
+  unit.catch_up(0.0105);  // 10 steps of 1 ms (the 11th would pass the wall clock)
+  for (int i = 0; i < 10; ++i) ref.advance(1.0, 0.001);
+  EXPECT_EQ(unit.plant().x(), ref.x());
+  EXPECT_NEAR(unit.plant().t(), 0.010, 1e-12);
+  unit.input(-1.0, 0.0125);  // the old input acted until the arrival (2 more steps), then -1
+  for (int i = 0; i < 2; ++i) ref.advance(1.0, 0.001);
+  EXPECT_EQ(unit.plant().x(), ref.x());
+  unit.catch_up(0.0135);
+  ref.advance(-1.0, 0.001);
+  EXPECT_EQ(unit.plant().x(), ref.x());
+  EXPECT_EQ(unit.state_time(3), unit.plant().t());  // real time stamps the integrator's time
+}
+
+TEST(PlantUnit, RealTimeStatesAreDueEveryPeriodOverTheRateFactor) {
+  PlantUnit unit(qbot_plant(), clock_of(ClockMode::Realtime));
+  EXPECT_EQ(unit.publish_time(1), 0.005);  // T / 2
+  EXPECT_EQ(unit.publish_time(1000), 1.0);  // never past the run
+  EXPECT_FALSE(unit.state_due(1));
+  unit.catch_up(0.0049);
+  EXPECT_FALSE(unit.state_due(1));
+  unit.catch_up(0.0050);
+  EXPECT_TRUE(unit.state_due(1));
+  EXPECT_FALSE(unit.state_due(2));
+}
+
+}  // namespace
