@@ -72,7 +72,8 @@ std::vector<std::string> loop_peer_roles(const Scenario& s) {
   return roles;
 }
 
-HeartbeatLink::HeartbeatLink(ProcessContext& ctx, const std::string& loop) : ctx_(ctx), loop_(loop) {
+HeartbeatLink::HeartbeatLink(ProcessContext& ctx, const std::string& loop)
+    : ctx_(ctx), loop_(loop), clock_role_(find_loop(ctx.scenario, loop).plant_process) {
   const auto topic = dds::topic_name(loop, "heartbeat");
   writer_ = ctx.participant->writer<msg::Heartbeat>(topic, dds::TopicClass::Status);
   reader_ = ctx.participant->reader<msg::Heartbeat>(topic, dds::TopicClass::Status, [this](const msg::Heartbeat& h) {
@@ -126,7 +127,8 @@ std::string HeartbeatLink::missing(const std::vector<std::string>& roles, short 
   return out;
 }
 
-int run_process(const std::string& default_role, int argc, char** argv, const NodeFactory& factory) {
+int run_process(const std::string& default_role, int argc, char** argv, const NodeFactory& factory,
+                const ProcessTraits& traits) {
   ProcessContext ctx;
   ctx.role = default_role;
   std::string scenario_file;
@@ -156,7 +158,11 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
   bool nodes_done = false;
   try {
     ctx.scenario = load_scenario(scenario_file, overrides);
-    if (ctx.role == "channel") throw ScenarioError("ncs-channel needs --role uplink or --role downlink");
+    if (!traits.roles.empty() && std::find(traits.roles.begin(), traits.roles.end(), ctx.role) == traits.roles.end()) {
+      std::string choices;
+      for (const auto& r : traits.roles) choices += (choices.empty() ? "--role " : " or --role ") + r;
+      throw ScenarioError("ncs-" + default_role + " needs " + choices);
+    }
     ctx.domain = domain >= 0 ? domain : ctx.scenario.dds.domain;
     if (ctx.domain < 0) throw ScenarioError(scenario_file + ": dds.domain is -1 (chosen by the launcher); pass --domain N");
     if (all_loops || ctx.loops.empty()) {
@@ -164,7 +170,7 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
       for (const auto& l : ctx.scenario.loops) ctx.loops.push_back(l.name);
     }
     for (const auto& name : ctx.loops) find_loop(ctx.scenario, name);  // throws on unknown names
-    if (records_locally(ctx.scenario) && ctx.role != "recorder" && ctx.out_dir.empty())
+    if (records_locally(ctx.scenario) && !traits.observer && ctx.out_dir.empty())
       throw ScenarioError(scenario_file + ": recording.collect is local (the lockstep default): every unit writes the "
                           "rows it publishes and needs the run's folder, --out DIR (the recorder's); or set "
                           "recording.collect: observer, or recording.enabled: false");
@@ -180,7 +186,7 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
   // where the plant waits for the recorder's acknowledgments: a niced recorder among many busy
   // units (4 loops, 24 processes) was starved of CPU for more than the launcher's 1 s hang
   // limit and killed as hung; it would lose nothing, but slow the whole run down.)
-  if (ctx.role == "recorder" && ctx.scenario.clock.mode == ClockMode::Realtime) {
+  if (traits.observer && ctx.scenario.clock.mode == ClockMode::Realtime) {
     if (setpriority(PRIO_PROCESS, 0, ctx.scenario.recording.nice) != 0)
       spdlog::warn("recording.nice = {}: setpriority failed: {}", ctx.scenario.recording.nice, std::strerror(errno));
   } else if (ctx.scenario.clock.mode == ClockMode::Realtime && ctx.scenario.clock.realtime_priority > 0) {
@@ -202,10 +208,10 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
     alive_record('A');
     ctx.participant = std::make_unique<dds::Participant>(
         ctx.scenario, ctx.domain, "ncs-" + ctx.role + "/" + (ctx.loops.size() == 1 ? ctx.loops[0] : std::string("*")),
-        static_cast<int>(ctx.loops.size()), ctx.role != "recorder");
+        static_cast<int>(ctx.loops.size()), !traits.observer);
     // Lockstep local recording: this process writes the rows of the samples it publishes.
     std::shared_ptr<dds::LocalRecords> records;
-    if (records_locally(ctx.scenario) && ctx.role != "recorder" && !ctx.out_dir.empty()) {
+    if (records_locally(ctx.scenario) && !traits.observer && !ctx.out_dir.empty()) {
       records = std::make_shared<dds::LocalRecords>(ctx.scenario, ctx.out_dir);
       ctx.participant->record_locally(records);
     }
@@ -229,8 +235,7 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
     // readers until this process is stopped is not a miss, so the count is frozen there.
     std::vector<std::int64_t> frozen_misses(nodes.size(), -1);
     auto misses = [&](std::size_t i) {
-      if (frozen_misses[i] < 0 && (beats[i]->state_of("plant") == msg::STATE_DONE ||
-                                   beats[i]->state_of("bridge") == msg::STATE_DONE))
+      if (frozen_misses[i] < 0 && beats[i]->clock_done())
         frozen_misses[i] = static_cast<std::int64_t>(nodes[i]->deadline_misses());
       return frozen_misses[i] >= 0 ? static_cast<std::uint64_t>(frozen_misses[i]) : nodes[i]->deadline_misses();
     };
@@ -306,8 +311,7 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
     // a middle unit stopped after that (the launcher's orderly end) exits 0.
     nodes_done = !nodes.empty() || g_run_over;
     for (std::size_t i = 0; i < nodes.size() && !g_run_over; ++i)
-      nodes_done = nodes_done && (nodes[i]->done() || beats[i]->state_of("plant") == msg::STATE_DONE ||
-                                  beats[i]->state_of("bridge") == msg::STATE_DONE);
+      nodes_done = nodes_done && (nodes[i]->done() || beats[i]->clock_done());
     // A signal before the run ended is a failure of this unit: its peers hear FAILED at once (the
     // plant and the bridge then fail too, and the bridge keeps the base stopped).
     if (failure.empty() && g_signal != 0 && !nodes_done)

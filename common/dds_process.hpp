@@ -88,9 +88,19 @@ struct ProcessContext {
 
 using NodeFactory = std::function<std::unique_ptr<Node>(ProcessContext&, const LoopConfig&)>;
 
+// What the runtime needs to know of a process, instead of its role's name.
+struct ProcessTraits {
+  bool observer{false};       // reads the loop, publishes no samples (the recorder): keeps the middleware's
+                              // listener threads, writes no local records, and in real time yields the
+                              // CPU (recording.nice) instead of running SCHED_FIFO
+  std::vector<std::string> roles;  // one executable, several roles: --role must name one of these (the channels)
+};
+
 // Parses: --scenario FILE [--domain N] [--loop NAME]... [--all-loops] [--role R] [--out DIR] [--set P=V]...
-// and runs the process. `role` is the default role; channels pass "channel" and need --role.
-int run_process(const std::string& role, int argc, char** argv, const NodeFactory& factory);
+// and runs the process. `role` is the default role (with traits.roles, a placeholder that --role
+// must replace by one of them).
+int run_process(const std::string& role, int argc, char** argv, const NodeFactory& factory,
+                const ProcessTraits& traits = {});
 
 // Publishes heartbeats of one (loop, role) and tracks the heartbeats of the loop's peers.
 class HeartbeatLink {
@@ -102,10 +112,13 @@ class HeartbeatLink {
   bool peers_at_least(const std::vector<std::string>& roles, short state) const;
   std::string missing(const std::vector<std::string>& roles, short state) const;
   short state_of(const std::string& role) const;
+  // The loop's clock (its plant, or the bridge in its place) said DONE: the run is over for the loop.
+  bool clock_done() const { return state_of(clock_role_) == msg::STATE_DONE; }
 
  private:
   ProcessContext& ctx_;
   std::string loop_;
+  std::string clock_role_;  // loop.plant_process
   std::unique_ptr<dds::Writer<msg::Heartbeat>> writer_;
   std::unique_ptr<dds::Reader<msg::Heartbeat>> reader_;
   mutable std::mutex mutex_;

@@ -27,6 +27,8 @@ int main(int argc, char** argv) {
   std::unique_ptr<ncs::RunCollector> collector;
   const auto t0 = std::chrono::steady_clock::now();
   std::string mode;
+  ncs::ProcessTraits observer;
+  observer.observer = true;
   const int code = ncs::run_process("recorder", argc, argv, [&](ncs::ProcessContext& ctx, const ncs::LoopConfig& loop) {
     if (!collector) {
       collector = std::make_unique<ncs::RunCollector>(out, ctx.scenario.clock.duration);
@@ -34,7 +36,7 @@ int main(int argc, char** argv) {
       collector->set_mode(mode);
     }
     return ncs::make_recorder_node(ctx, loop, *collector);
-  });
+  }, observer);
   if (mode.empty() || !collector) return code;  // never started (bad arguments or scenario)
   try {
     const ncs::Scenario s = ncs::load_scenario(scenario_of(argc, argv));
