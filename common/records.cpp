@@ -168,7 +168,7 @@ void CsvStream::flush() {
   }
   write_all(fd_, writing_, path_);
   writing_.clear();
-  if (writing_.capacity() > (1u << 22)) writing_.shrink_to_fit();  // after a burst, give the memory back
+  if (writing_.capacity() > (1u << 20)) writing_.shrink_to_fit();  // after a burst, give the memory back
 }
 
 void write_file_atomic(const std::string& path, const std::string& text) {

@@ -113,14 +113,25 @@ class CsvStream {
   CsvStream& operator=(const CsvStream&) = delete;
   template <typename R>
   void append(const R& row) {
-    std::lock_guard<std::mutex> lock(mutex_);
-    append_row(pending_, row);
+    bool full;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      append_row(pending_, row);
+      full = pending_.size() >= kFlushAt;
+    }
+    if (full) flush();  // the periodic flush is late (a starved main thread): memory stays bounded
   }
   void append_rows(const std::string& rows) {  // whole rows, formatted
-    std::lock_guard<std::mutex> lock(mutex_);
-    pending_ += rows;
+    bool full;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      pending_ += rows;
+      full = pending_.size() >= kFlushAt;
+    }
+    if (full) flush();
   }
   void flush();
+  static constexpr std::size_t kFlushAt = 1u << 18;  // 256 KiB of queued rows
 
  private:
   int fd_{-1};
