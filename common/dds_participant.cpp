@@ -22,26 +22,18 @@ std::int64_t monotonic_ns() {
   return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
 }
 
-namespace {
-thread_local std::int64_t t_reception_ns = 0;
-}  // namespace
-
-std::int64_t reception_ns() { return t_reception_ns ? t_reception_ns : monotonic_ns(); }
-
 namespace detail {
 // Fast DDS stamps receptions with the system clock: shift it onto the monotonic clock. A stamp
 // that is missing or implausible (clock stepped) falls back to the time of the take.
-void set_reception(const eprosima::fastrtps::rtps::Time_t& t) {
+std::int64_t reception_ns(const eprosima::fastrtps::rtps::Time_t& t) {
   timespec rt{};
   clock_gettime(CLOCK_REALTIME, &rt);
   const std::int64_t now_mono = monotonic_ns();
   const std::int64_t now_real = static_cast<std::int64_t>(rt.tv_sec) * 1000000000LL + rt.tv_nsec;
   const std::int64_t stamp = static_cast<std::int64_t>(t.seconds()) * 1000000000LL + t.nanosec();
   const std::int64_t age = now_real - stamp;
-  t_reception_ns = (t.seconds() > 0 && age >= 0 && age < 10000000000LL) ? now_mono - age : now_mono;
+  return (t.seconds() > 0 && age >= 0 && age < 10000000000LL) ? now_mono - age : now_mono;
 }
-void clear_reception() { t_reception_ns = 0; }
-void set_reception_ns(std::int64_t ns) { t_reception_ns = ns; }
 }  // namespace detail
 
 namespace {

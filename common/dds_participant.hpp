@@ -52,13 +52,14 @@ inline const char* kHeartbeatTopic = "ncs/heartbeat";
 
 std::int64_t monotonic_ns();
 
-// Inside a reader callback: when the middleware received the sample (CLOCK_MONOTONIC [ns],
-// converted from the sample's reception timestamp); elsewhere: now.
-std::int64_t reception_ns();
+// What a reader callback may want to know of the sample besides its data: when the middleware
+// received it (CLOCK_MONOTONIC [ns], converted from the sample's reception timestamp; the time
+// of the take when the stamp is missing or implausible).
+struct Received {
+  std::int64_t reception_ns{0};
+};
 namespace detail {
-void set_reception(const eprosima::fastrtps::rtps::Time_t& t);
-void set_reception_ns(std::int64_t ns);
-void clear_reception();
+std::int64_t reception_ns(const eprosima::fastrtps::rtps::Time_t& t);
 }  // namespace detail
 
 // Monotonic time [ns] after which Writer::flush no longer waits (0: no deadline).
@@ -137,7 +138,14 @@ class Participant {
   // on_sample runs on a middleware thread for every sample taken.
   template <typename T>
   std::unique_ptr<Reader<T>> reader(const std::string& topic, TopicClass cls, std::function<void(const T&)> on_sample,
-                                    ReaderRole role = ReaderRole::Control);
+                                    ReaderRole role = ReaderRole::Control) {
+    return reader_rx<T>(topic, cls, [f = std::move(on_sample)](const T& m, const Received&) { f(m); }, role);
+  }
+  // The same, the callback also given the sample's reception info.
+  template <typename T>
+  std::unique_ptr<Reader<T>> reader_rx(const std::string& topic, TopicClass cls,
+                                       std::function<void(const T&, const Received&)> on_sample,
+                                       ReaderRole role = ReaderRole::Control);
 
   fdds::DataWriterQos writer_qos(TopicClass cls) const;
   fdds::DataReaderQos reader_qos(TopicClass cls, ReaderRole role = ReaderRole::Control) const;
@@ -241,7 +249,7 @@ class Writer {
 template <typename T>
 class Reader : public fdds::DataReaderListener, public Pollable {
  public:
-  Reader(Participant& p, std::function<void(const T&)> cb) : p_(p), cb_(std::move(cb)) {}
+  Reader(Participant& p, std::function<void(const T&, const Received&)> cb) : p_(p), cb_(std::move(cb)) {}
   ~Reader() override {
     p_.forget(this);
     if (auto* d = p_.dispatcher()) d->forget(this);
@@ -266,18 +274,13 @@ class Reader : public fdds::DataReaderListener, public Pollable {
         if (seq > last + 1) status.lost_seq += seq - last - 1;
         if (seq > last) last = seq;
       }
-      detail::set_reception(info.reception_timestamp);
+      const Received rx{detail::reception_ns(info.reception_timestamp)};
       if (auto* d = p_.dispatcher()) {
-        d->post(this, [this, s = sample_, at = reception_ns()] {
-          detail::set_reception_ns(at);
-          cb_(s);
-          detail::clear_reception();
-        });
+        d->post(this, [this, s = sample_, rx] { cb_(s, rx); });
         continue;
       }
-      cb_(sample_);
+      cb_(sample_, rx);
     }
-    detail::clear_reception();
   }
   // Takes what is waiting without a notification (a safety net: the process runtime calls it
   // every few milliseconds, so a coalesced data-available notification cannot stall a loop).
@@ -301,7 +304,7 @@ class Reader : public fdds::DataReaderListener, public Pollable {
 
  private:
   Participant& p_;
-  std::function<void(const T&)> cb_;
+  std::function<void(const T&, const Received&)> cb_;
   fdds::DataReader* r_{nullptr};
   std::mutex take_mutex_;
   T sample_;
@@ -331,8 +334,9 @@ std::unique_ptr<Writer<T>> Participant::writer(const std::string& topic_name, To
 }
 
 template <typename T>
-std::unique_ptr<Reader<T>> Participant::reader(const std::string& topic_name, TopicClass cls,
-                                               std::function<void(const T&)> on_sample, ReaderRole role) {
+std::unique_ptr<Reader<T>> Participant::reader_rx(const std::string& topic_name, TopicClass cls,
+                                                  std::function<void(const T&, const Received&)> on_sample,
+                                                  ReaderRole role) {
   const std::string type = register_type<typename PubSubOf<T>::type>();
   fdds::Topic* t = topic(topic_name, type);
   auto r = std::make_unique<Reader<T>>(*this, std::move(on_sample));

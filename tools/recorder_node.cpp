@@ -55,8 +55,8 @@ namespace {
 
 // The row of a received sample, stamped with the middleware's reception time.
 template <typename M>
-auto received(const M& m) {
-  return dds::record_of(m, dds::reception_ns());
+auto received(const M& m, const dds::Received& rx) {
+  return dds::record_of(m, rx.reception_ns);
 }
 ChannelCounters counters(const msg::ChannelStats& s) {
   ChannelCounters c;
@@ -135,7 +135,7 @@ class RecorderNode : public Node {
     using dds::TopicClass;
     // Every sample is checked (common/sample_check.hpp) before it is recorded: lockstep k = one
     // past the last recorded of the topic, real time newer than it and within the run.
-    state_ = p.reader<msg::PlantState>(t("state"), TopicClass::Sample, [this](const msg::PlantState& m) {
+    state_ = p.reader_rx<msg::PlantState>(t("state"), TopicClass::Sample, [this](const msg::PlantState& m, const dds::Received& rx) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!c_state_.begin(m.header().loop().c_str(), m.header().k())
                .finite(m.header().t(), "t")
@@ -146,7 +146,7 @@ class RecorderNode : public Node {
                .finite(m.u_applied(), "u_applied")
                .accept())
         return;
-      sinks_[kState]->append(received(m));
+      sinks_[kState]->append(received(m, rx));
       last_t_ = m.header().t();
       recorded(kState);
       // The last state of the run also says the plant finished, should its DONE heartbeat be
@@ -156,7 +156,7 @@ class RecorderNode : public Node {
         if (plant_done_ns_ == 0) plant_done_ns_ = dds::monotonic_ns();
       }
     }, dds::ReaderRole::Record);
-    meas_ = p.reader<msg::Measurement>(t("measurement"), TopicClass::Sample, [this](const msg::Measurement& m) {
+    meas_ = p.reader_rx<msg::Measurement>(t("measurement"), TopicClass::Sample, [this](const msg::Measurement& m, const dds::Received& rx) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!c_meas_.begin(m.header().loop().c_str(), m.header().k())
                .finite(m.header().t(), "t")
@@ -164,29 +164,29 @@ class RecorderNode : public Node {
                .length(m.y().size(), n_, "y")
                .accept())
         return;
-      sinks_[kMeas]->append(received(m));
+      sinks_[kMeas]->append(received(m, rx));
       recorded(kMeas);
     }, dds::ReaderRole::Record);
-    mq_ = p.reader<msg::QuantizedSignal>(t("measurement_q"), TopicClass::Sample, [this](const msg::QuantizedSignal& m) {
+    mq_ = p.reader_rx<msg::QuantizedSignal>(t("measurement_q"), TopicClass::Sample, [this](const msg::QuantizedSignal& m, const dds::Received& rx) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!valid_signal(c_mq_, m, n_)) return;
-      sinks_[kMq]->append(received(m));
+      sinks_[kMq]->append(received(m, rx));
       recorded(kMq);
     }, dds::ReaderRole::Record);
-    cmd_ = p.reader<msg::Command>(t("command"), TopicClass::Sample, [this](const msg::Command& m) {
+    cmd_ = p.reader_rx<msg::Command>(t("command"), TopicClass::Sample, [this](const msg::Command& m, const dds::Received& rx) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!c_cmd_.begin(m.header().loop().c_str(), m.header().k()).finite(m.header().t(), "t").finite(m.v(), "v").accept())
         return;
-      sinks_[kCmd]->append(received(m));
+      sinks_[kCmd]->append(received(m, rx));
       recorded(kCmd);
     }, dds::ReaderRole::Record);
-    cq_ = p.reader<msg::QuantizedSignal>(t("command_q"), TopicClass::Sample, [this](const msg::QuantizedSignal& m) {
+    cq_ = p.reader_rx<msg::QuantizedSignal>(t("command_q"), TopicClass::Sample, [this](const msg::QuantizedSignal& m, const dds::Received& rx) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!valid_signal(c_cq_, m, 1)) return;
-      sinks_[kCq]->append(received(m));
+      sinks_[kCq]->append(received(m, rx));
       recorded(kCq);
     }, dds::ReaderRole::Record);
-    in_ = p.reader<msg::AppliedInput>(t("input"), TopicClass::Sample, [this](const msg::AppliedInput& m) {
+    in_ = p.reader_rx<msg::AppliedInput>(t("input"), TopicClass::Sample, [this](const msg::AppliedInput& m, const dds::Received& rx) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!c_in_.begin(m.header().loop().c_str(), m.header().k())
                .finite(m.header().t(), "t")
@@ -194,10 +194,10 @@ class RecorderNode : public Node {
                .finite(m.u_requested(), "u_requested")
                .accept())
         return;
-      sinks_[kIn]->append(received(m));
+      sinks_[kIn]->append(received(m, rx));
       recorded(kIn);
     }, dds::ReaderRole::Record);
-    tel_ = p.reader<msg::Telemetry>(t("telemetry"), TopicClass::Sample, [this](const msg::Telemetry& m) {
+    tel_ = p.reader_rx<msg::Telemetry>(t("telemetry"), TopicClass::Sample, [this](const msg::Telemetry& m, const dds::Received& rx) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!c_tel_.begin(m.header().loop().c_str(), m.header().k())
                .finite(m.header().t(), "t")
@@ -211,7 +211,7 @@ class RecorderNode : public Node {
                .finite(m.step_ns(), "step_ns")
                .accept())
         return;
-      sinks_[kTel]->append(received(m));
+      sinks_[kTel]->append(received(m, rx));
       recorded(kTel);
     }, dds::ReaderRole::Record);
   }
