@@ -1,4 +1,5 @@
-# tools: ncs-sim, ncs-record, ncs-bounds, ncs-check (the launcher itself is tools/ncs).
+# tools: ncs-sim, ncs-record, ncs-bounds, ncs-check (the launcher itself is tools/ncs, an entry over
+# the package tools/ncslib).
 ncs_process(sim SOURCES sim_main.cpp)
 ncs_process(record SOURCES record_main.cpp recorder_node.cpp)
 find_package(nlohmann_json 3 REQUIRED)  # Debian nlohmann-json3-dev: ncs-check's and ncs-bounds' JSON output
@@ -7,6 +8,7 @@ ncs_process(bounds SOURCES bounds_main.cpp LIBS nlohmann_json::nlohmann_json)
 ncs_process(summarize SOURCES summarize_main.cpp)
 ncs_process(check SOURCES check_main.cpp LIBS nlohmann_json::nlohmann_json)
 install(PROGRAMS ncs DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY ncslib/ DESTINATION ${CMAKE_INSTALL_DATADIR}/ncs/tools/ncslib FILES_MATCHING PATTERN "*.py")
 install(FILES plot.py DESTINATION ${CMAKE_INSTALL_DATADIR}/ncs/tools OPTIONAL)
 add_subdirectory(bench)
 # ncs-inject: publishes bad samples on a running loop's topics (tests/integration/test_bad_input.py).

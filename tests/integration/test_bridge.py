@@ -25,8 +25,6 @@ NCS_TEST_BRIDGE_SHM=1 to run on the scenario's transport unchanged. For the same
 clean-up here removes only files that this test's own (dead) processes held, never others'.
 """
 import csv
-import importlib.machinery
-import importlib.util
 import json
 import os
 import pty
@@ -50,11 +48,9 @@ LOOP = "qbot"
 # See the module docstring.
 TRANSPORT = [] if os.environ.get("NCS_TEST_BRIDGE_SHM") == "1" else ["dds.shared_memory=false"]
 
-# The launcher as a module: its Proc (children die with us), DomainLock, terminate() and clean_shm().
-_loader = importlib.machinery.SourceFileLoader("ncs_launcher", NCS)
-_spec = importlib.util.spec_from_loader("ncs_launcher", _loader)
-launcher = importlib.util.module_from_spec(_spec)
-_loader.exec_module(launcher)
+# The launcher's package (tools/ncslib): its Proc (children die with us), DomainLock, terminate() and clean_shm().
+sys.path.insert(0, os.path.join(ROOT, "tools"))
+import ncslib as launcher  # noqa: E402
 
 
 def exe(name):
@@ -205,7 +201,7 @@ class BridgeTestBase(unittest.TestCase):
     def setUp(self):
         for name in ("ncs-bridge", "ncs-kobuki-sim", "ncs-check", "ncs-controller", "ncs-record"):
             if not os.access(exe(name), os.X_OK):
-                self.skipTest(f"{exe(name)} not built")
+                self.fail(f"{exe(name)} not built: build first (tools/ncs build)")
         self.dir = tempfile.mkdtemp(prefix="ncs-test-bridge-")
         self.sims = []
         self.procs = []

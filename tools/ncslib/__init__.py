@@ -1,0 +1,28 @@
+"""The launcher of the networked control system emulator (tools/ncs is its entry).
+
+  paths      the source or installed tree, the build folder, the binaries
+  bootstrap  packages, configure and build when stale
+  domains    the Fast DDS port formula and the per-run domain lock
+  plan       the plan of a run from ncs-check
+  supervise  the processes of a run, their alive records, hang detection, the run loop
+  shm        shared-memory files: tracking and cleanup
+  report     progress, the summary table, missing-record warnings, ncs-summarize
+  commands   the ncs subcommands and main()
+
+The names below are the launcher's API for scripts (tests, tools/bench/run_bench.py).
+"""
+from .bootstrap import bootstrap, run_or_die
+from .commands import main
+from .domains import DomainLock, domain_in_use, domain_of_port, lock_dir, port_base
+from .paths import OUT_BASE, PYTHON, ROOT, binary, build_dir, data_path, log
+from .plan import plan
+from .report import print_summary, summarize, warn_incomplete_records
+from .shm import clean_domain_ports, clean_shm, remove_run_shm, shm_files_of, used_shm_files
+from .supervise import (AlivePipe, Interrupted, Proc, _child_setup, exit_text, process_state, run_scenario,
+                        signal_name, terminate)
+
+__all__ = ["bootstrap", "run_or_die", "main", "DomainLock", "domain_in_use", "domain_of_port", "lock_dir",
+           "port_base", "OUT_BASE", "PYTHON", "ROOT", "binary", "build_dir", "data_path", "log", "plan",
+           "print_summary", "summarize", "warn_incomplete_records", "clean_domain_ports", "clean_shm",
+           "remove_run_shm", "shm_files_of", "used_shm_files", "AlivePipe", "Interrupted", "Proc", "_child_setup",
+           "exit_text", "process_state", "run_scenario", "signal_name", "terminate"]

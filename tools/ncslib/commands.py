@@ -1,0 +1,183 @@
+"""ncs: launcher of the networked control system emulator.
+
+  ncs main                       run the paper's Section V (Case I and II) and draw Figs. 3-5
+  ncs run SCENARIO [--set P=V]   validate, start every process of every loop, supervise, collect
+  ncs compare SCENARIO --variant NAME:P=V[,P=V] ...   run variants and overlay them
+  ncs sim SCENARIO               in-process reference run (ncs-sim)
+  ncs bounds SCENARIO            Theorem 1 calculator (ncs-bounds)
+  ncs summarize OUT              rebuild OUT/summary.json and the figures from the run's files
+  ncs test                       build and run the whole test suite
+  ncs build                      install missing packages (root) and build when stale
+
+Every run gets its own DDS domain (unless the scenario fixes one), its own output folder,
+and leaves no process and no shared-memory file behind.
+"""
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+
+from .bootstrap import bootstrap
+from .paths import OUT_BASE, PYTHON, binary, build_dir, data_path, log
+from .plan import plan
+from .report import summarize
+from .shm import clean_shm
+from .supervise import run_scenario
+
+
+def cmd_summarize(a):
+    """Rebuilds summary.json and the figures of a run folder (an interrupted run too) from its files."""
+    bootstrap()
+    if not os.path.exists(os.path.join(a.out, "scenario.resolved.yaml")):
+        raise SystemExit(f"ncs: {a.out}: no scenario.resolved.yaml (not a run folder)")
+    if not summarize(a.out, status=a.status, reason=a.reason, quiet=a.quiet):
+        return 1
+    with open(os.path.join(a.out, "summary.json")) as f:
+        s = json.load(f)
+    if not a.quiet:
+        print(f"ncs: {os.path.join(a.out, 'summary.json')}: status {s.get('status')}"
+              + (f" ({s['reason']})" if s.get("reason") else ""))
+    if not a.no_plot:
+        return subprocess.run([PYTHON, data_path("tools", "plot.py"), a.out]).returncode
+    return 0
+
+
+# ---------------------------------------------------------------- commands
+def cmd_run(a):
+    bootstrap()
+    out = a.out or os.path.join(OUT_BASE, os.path.splitext(os.path.basename(a.scenario))[0])
+    code, _ = run_scenario(a.scenario, a.set or [], out, quiet=a.quiet, timeout=a.timeout, plot=not a.no_plot)
+    return code
+
+
+NAME_RE = re.compile(r"[A-Za-z0-9_-]{1,31}")
+
+
+def check_variant_name(name, where):
+    """Variant names become folder names: only [A-Za-z0-9_-], 1-31 characters."""
+    if not NAME_RE.fullmatch(name):
+        raise SystemExit(f"ncs: {where}: variant name '{name}': expected 1-31 characters from [A-Za-z0-9_-]")
+    return name
+
+
+def parse_variant(v):
+    if ":" not in v:
+        raise SystemExit(f"ncs: --variant '{v}': expected NAME:PATH=VALUE[,PATH=VALUE...]")
+    name, sets = v.split(":", 1)
+    return check_variant_name(name, "--variant"), [s for s in sets.split(",") if s]
+
+
+def cmd_compare(a, variants=None, out=None, sim=False):
+    bootstrap()
+    out = out or a.out or os.path.join(OUT_BASE, os.path.splitext(os.path.basename(a.scenario))[0] + "-compare")
+    if variants is None:
+        variants = [parse_variant(v) for v in (a.variant or [])]
+        if not variants:
+            import tempfile
+            with tempfile.TemporaryDirectory(prefix="ncs-plan-") as tmp:
+                info = plan(a.scenario, a.set or [], os.path.join(tmp, "resolved.yaml"))
+            variants = [(check_variant_name(v["name"], f"{a.scenario}: variants"), v["set"]) for v in info["variants"]]
+        if not variants:
+            raise SystemExit("ncs: compare needs --variant NAME:PATH=VALUE or a 'variants' list in the scenario")
+    dirs, code = [], 0
+    for name, sets in variants:
+        d = os.path.join(out, name)
+        if sim:
+            os.makedirs(d, exist_ok=True)
+            c = subprocess.run([binary("ncs-sim"), a.scenario, "--out", d, "--quiet"] +
+                               [x for s in (a.set or []) + sets for x in ("--set", s)]).returncode
+        else:
+            c, _ = run_scenario(a.scenario, (a.set or []) + sets, d, quiet=getattr(a, "quiet", False), plot=False, label=name)
+        code = code or c
+        dirs.append(f"{name}={d}")
+    if code == 0:
+        subprocess.run([PYTHON, data_path("tools", "plot.py"), "--compare", "--out", out] + dirs)
+        print(f"ncs: figures and summaries in {out}")
+    return code
+
+
+def cmd_main(a):
+    """The paper's Section V: Case I (no quantization) against Case II (logarithmic quantizers)."""
+    out = a.out or os.path.join(OUT_BASE, "section5")
+    a.scenario = data_path("scenarios", "section5.yaml")
+    a.set = a.set or []
+    variants = [("case1", ["loops.*.uplink.quantizer.kind=none", "loops.*.downlink.quantizer.kind=none"]),
+                ("case2", [])]
+    code = cmd_compare(a, variants=variants, out=out)
+    if code == 0:
+        subprocess.run([binary("ncs-bounds"), a.scenario, "--json", os.path.join(out, "theorem1.json")],
+                       stdout=open(os.path.join(out, "theorem1.txt"), "w"))
+        print(f"ncs: Section V figures (fig3_x.png, fig4_v.png, fig5_u.png, ...) and summaries are in {out}")
+    return code
+
+
+def cmd_test(a):
+    bootstrap()
+    ctest = ["ctest", "--test-dir", build_dir(), "--output-on-failure", "-j", "2"] + (a.ctest_args or [])
+    if os.geteuid() == 0 and not os.environ.get("NCS_IN_NETNS") and shutil.which("unshare"):
+        # DDS tests in a private network namespace: no traffic can leave, parallel runs cannot hear each other.
+        script = "ip link set lo up && ip link set lo multicast on && exec \"$@\""
+        env = dict(os.environ, NCS_IN_NETNS="1")
+        return subprocess.run(["unshare", "-n", "--", "sh", "-c", script, "sh"] + ctest, env=env).returncode
+    if os.geteuid() != 0:
+        log("not root: DDS tests run on the loopback transport outside a network namespace")
+    return subprocess.run(ctest).returncode
+
+
+def cmd_passthrough(exe):
+    def f(a):
+        bootstrap()
+        return subprocess.run([binary(exe)] + a.args).returncode
+    return f
+
+
+def main():
+    ap = argparse.ArgumentParser(prog="ncs", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="run a scenario as separate processes over DDS")
+    r.add_argument("scenario")
+    r.add_argument("--set", action="append", metavar="PATH=VALUE")
+    r.add_argument("--out")
+    r.add_argument("--timeout", type=float)
+    r.add_argument("--quiet", action="store_true")
+    r.add_argument("--no-plot", action="store_true")
+    r.set_defaults(f=cmd_run)
+    c = sub.add_parser("compare", help="run variants of a scenario and overlay them")
+    c.add_argument("scenario")
+    c.add_argument("--variant", action="append", metavar="NAME:PATH=VALUE[,PATH=VALUE]")
+    c.add_argument("--set", action="append", metavar="PATH=VALUE")
+    c.add_argument("--out")
+    c.add_argument("--quiet", action="store_true")
+    c.add_argument("--sim", action="store_true", help="use the in-process reference run (fast sweeps)")
+    c.set_defaults(f=lambda a: cmd_compare(a, sim=a.sim))
+    m = sub.add_parser("main", help="Section V of the paper: Case I vs Case II, Figs. 3-5")
+    m.add_argument("--out")
+    m.add_argument("--set", action="append", metavar="PATH=VALUE")
+    m.add_argument("--quiet", action="store_true")
+    m.set_defaults(f=cmd_main)
+    t = sub.add_parser("test", help="build and run the test suite")
+    t.add_argument("ctest_args", nargs=argparse.REMAINDER)
+    t.set_defaults(f=cmd_test)
+    b = sub.add_parser("build", help="install packages (root) and build")
+    b.set_defaults(f=lambda a: bootstrap() or 0)
+    su = sub.add_parser("summarize", help="rebuild summary.json and the figures of a run folder from its CSV files")
+    su.add_argument("out")
+    su.add_argument("--status", choices=("ok", "failed"))
+    su.add_argument("--reason")
+    su.add_argument("--quiet", action="store_true")
+    su.add_argument("--no-plot", action="store_true")
+    su.set_defaults(f=cmd_summarize)
+    cs = sub.add_parser("clean-shm", help="remove Fast DDS shared-memory files of dead processes")
+    cs.set_defaults(f=lambda a: print(f"removed {clean_shm(0.0)} file(s)") or 0)
+    for name, exe in (("sim", "ncs-sim"), ("bounds", "ncs-bounds"), ("check", "ncs-check")):
+        p = sub.add_parser(name, help=f"run {exe}")
+        p.add_argument("args", nargs=argparse.REMAINDER)
+        p.set_defaults(f=cmd_passthrough(exe))
+    if len(sys.argv) > 1 and sys.argv[1] == "test":  # everything after `test` goes to ctest as is
+        a = argparse.Namespace(ctest_args=sys.argv[2:])
+        sys.exit(cmd_test(a) or 0)
+    a = ap.parse_args()
+    sys.exit(a.f(a) or 0)

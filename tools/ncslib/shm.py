@@ -1,0 +1,109 @@
+"""Fast DDS shared-memory files: which ones live processes use, and removal of a run's own files
+and of the leftovers of dead processes."""
+import os
+import shutil
+import subprocess
+import time
+
+from .domains import DG, port_base
+
+
+def shm_files_of(pids):
+    """/dev/shm files the given processes map or hold open."""
+    names = set()
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/maps") as f:
+                for line in f:
+                    i = line.find("/dev/shm/")
+                    if i >= 0:
+                        names.add(line[i + 9:].strip().replace(" (deleted)", ""))
+            for fd in os.listdir(f"/proc/{pid}/fd"):
+                try:
+                    target = os.readlink(f"/proc/{pid}/fd/{fd}")
+                except OSError:
+                    continue
+                if target.startswith("/dev/shm/"):
+                    names.add(target[9:].replace(" (deleted)", ""))
+        except OSError:
+            pass
+    return names
+
+
+def used_shm_files():
+    """Names of /dev/shm files some live process has mapped or open (Fast DDS lock files
+    `<segment>_el` and port files are held open, not mapped)."""
+    return shm_files_of(p for p in os.listdir("/proc") if p.isdigit())
+
+
+def remove_run_shm(owned):
+    """Removes the /dev/shm files the run's own processes used (segments of a killed process
+    stay behind, however young) once no live process uses them."""
+    if not owned:
+        return 0
+    used, removed = used_shm_files(), 0
+    for f in sorted(owned):
+        for name in (f, f + "_el", "sem." + f):
+            if name in used:
+                continue
+            try:
+                os.remove(os.path.join("/dev/shm", name))
+                removed += 1
+            except OSError:
+                pass
+    return removed
+
+
+def clean_shm(min_age=2.0, tool=True):
+    """Removes Fast DDS shared-memory files that no live process maps any more (segments of
+    killed processes stay in /dev/shm), then lets `fastdds shm clean` release zombie ports."""
+    exe = shutil.which("fastdds") if tool else None
+    if exe:  # ~0.9 s (a Python script): `ncs clean-shm` runs it, the end of a run does not
+        subprocess.run([exe, "shm", "clean"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        files = [f for f in os.listdir("/dev/shm") if f.startswith(("fast_datasharing", "fastrtps_", "sem.fastrtps_"))]
+    except OSError:
+        return 0
+    if not files:
+        return 0
+    used, now, removed = used_shm_files(), time.time(), 0
+    for f in files:
+        p = os.path.join("/dev/shm", f)
+        base = f[:-3] if f.endswith("_el") else f
+        try:
+            if f in used or base in used or ("sem." + base) in used or now - os.stat(p).st_mtime < min_age:
+                continue
+            if f.startswith("fastrtps_port") or f.endswith("_el"):
+                continue  # port and segment lock files: fastdds shm clean decides, it tests their locks
+            os.remove(p)
+            removed += 1
+        except OSError:
+            pass
+    return removed
+
+
+def clean_domain_ports(domain):
+    """Removes the Fast DDS shared-memory port files of a finished run's domain that no live
+    process holds. When every process of a run stops at once (Ctrl-C in a terminal signals the
+    whole group) each one leaves the port to the others and the files stay; their `_el` locks
+    are gone with the processes, so `fastdds shm clean` no longer sees them. The domain is this
+    run's (DomainLock), so no other run can be using these ports."""
+    base = port_base(domain)
+    try:
+        files = os.listdir("/dev/shm")
+    except OSError:
+        return 0
+    used, removed = used_shm_files(), 0
+    for f in files:
+        name = f[4:] if f.startswith("sem.") else f
+        if not name.startswith("fastrtps_port") or f in used:
+            continue
+        digits = name[len("fastrtps_port"):].split("_")[0]
+        if not digits.isdigit() or not base <= int(digits) < base + DG:
+            continue
+        try:
+            os.remove(os.path.join("/dev/shm", f))
+            removed += 1
+        except OSError:
+            pass
+    return removed

@@ -1,0 +1,410 @@
+"""Supervision of a run: the processes it starts (Proc), their alive records (AlivePipe), hang
+detection, stopping them (terminate), and the run loop itself (run_scenario)."""
+import ctypes
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+from .domains import DomainLock
+from .paths import PYTHON, binary, data_path, log
+from .plan import plan
+from .report import print_summary, show_progress, summarize, warn_incomplete_records
+from .shm import clean_domain_ports, clean_shm, remove_run_shm, shm_files_of
+
+
+PR_SET_PDEATHSIG = 1
+
+
+def _child_setup():
+    # A child dies with the launcher even if the launcher is killed with SIGKILL.
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except OSError:
+        pass
+
+
+def signal_name(n):
+    try:
+        return signal.Signals(n).name
+    except ValueError:
+        return f"signal {n}"
+
+
+def exit_text(rc):
+    """'exit code 143 (stopped by SIGTERM)', 'killed by signal SIGKILL', ..."""
+    if rc is None:
+        return "still running"
+    if rc < 0:
+        return f"killed by signal {signal_name(-rc)}"
+    if rc == 124:
+        return "exit code 124 (hung: killed by its guard)"
+    if 128 < rc < 160:
+        return f"exit code {rc} ({'killed by' if rc - 128 in (6, 9, 11) else 'stopped by'} {signal_name(rc - 128)})"
+    return f"exit code {rc}"
+
+
+def process_state(pid):
+    """The state letter of /proc/<pid>/stat, with its meaning; None if the process is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            st = f.read()
+    except OSError:
+        return None
+    letter = st[st.rfind(")") + 2:][:1]
+    return {"T": "T (stopped, e.g. SIGSTOP)", "t": "t (stopped by a tracer)", "D": "D (uninterruptible sleep)",
+            "R": "R (running)", "S": "S (sleeping)", "Z": "Z (zombie)"}.get(letter, letter)
+
+
+class AlivePipe:
+    """One pipe for every process of a run: each process's main thread writes 16-byte records
+    {pid, kind, arg, 0} (kind 'A' alive, every 100 ms; 'E' ending; 'C' from ncs-bridge-guard: arg
+    is its child, the bridge; 'X' from ncs-bridge-guard: its child failed, arg is the guard's exit
+    code, sent before it holds the base at zero). A process whose records stop while it still
+    exists is hung."""
+
+    REC = 16
+
+    def __init__(self):
+        self.r, self.w = os.pipe()
+        os.set_blocking(self.r, False)
+        os.set_blocking(self.w, False)  # a full pipe drops records, never blocks a process
+        os.set_inheritable(self.w, True)
+        self.buf = b""
+        self.last = {}      # pid -> monotonic time of its last record
+        self.ended = set()  # pids that said 'E'
+        self.owner = {}     # pid -> pid of the process the launcher started (the guard for a bridge)
+        self.child_failed = {}  # guard pid -> its exit code to come (its bridge failed)
+
+    def read(self):
+        import struct
+        while True:
+            try:
+                chunk = os.read(self.r, 65536)
+            except BlockingIOError:
+                break
+            if not chunk:
+                break
+            self.buf += chunk
+        now = time.monotonic()
+        n = len(self.buf) // self.REC * self.REC
+        for i in range(0, n, self.REC):
+            pid, kind, arg, _ = struct.unpack("<iiii", self.buf[i:i + self.REC])
+            self.last[pid] = now
+            if kind == ord("E"):
+                self.ended.add(pid)
+            elif kind == ord("C"):
+                self.owner[arg] = pid
+                self.last[arg] = now
+            elif kind == ord("X"):
+                self.child_failed.setdefault(pid, arg)
+        self.buf = self.buf[n:]
+
+    def hung(self, procs, after, stopped_after=0.5):
+        """(proc, pid, seconds silent, state) of a hung process: stopped (state T, SIGSTOP) and
+        silent for longer than `after`, or silent for max(10 s, 5 after) in any other state (a
+        deadlock; a process merely starved of CPU or of a lock on a loaded host must not be
+        taken for one). A stopped one first, else the one silent longest."""
+        now = time.monotonic()
+        by_pid = {p.p.pid: p for p in procs if p.poll() is None}
+        found = []
+        for pid, t in self.last.items():
+            owner = by_pid.get(self.owner.get(pid, pid))
+            if owner is None or pid in self.ended or now - t <= after:
+                continue
+            state = process_state(pid)
+            if state is None or state.startswith("Z"):
+                continue  # gone: its exit is reported by its parent
+            if state.lower().startswith("t"):
+                if now - t <= min(after, stopped_after):
+                    continue  # stopped (SIGSTOP): unambiguous, caught after 0.5 s of silence
+            elif now - t <= max(10.0, 5 * after):
+                continue  # not stopped: starved of CPU or of a lock on a loaded host, or deadlocked; 10 s
+            found.append((not state.lower().startswith("t"), t, owner, pid, now - t, state))
+        if not found:
+            return None
+        found.sort(key=lambda f: (f[0], f[1]))
+        return found[0][2:]
+
+    def close(self):
+        for fd in (self.r, self.w):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+
+class Proc:
+    def __init__(self, name, cmd, logdir, kind, alive=None):
+        self.name, self.cmd, self.kind = name, cmd, kind
+        self.log_path = os.path.join(logdir, name.replace("/", "_") + ".log")
+        self.log = open(self.log_path, "w")
+        self.log.write("$ " + " ".join(cmd) + "\n")
+        self.log.flush()
+        env, fds = None, ()
+        if alive is not None:
+            env, fds = dict(os.environ, NCS_ALIVE_FD=str(alive.w)), (alive.w,)
+        self.p = subprocess.Popen(cmd, stdout=self.log, stderr=subprocess.STDOUT, preexec_fn=_child_setup,
+                                  env=env, pass_fds=fds)
+        self.started = time.monotonic()
+
+    def poll(self):
+        return self.p.poll()
+
+    def describe_exit(self):
+        return exit_text(self.p.returncode)
+
+    def tail(self, n=8):
+        try:
+            with open(self.log_path) as f:
+                return "".join(f.readlines()[-n:])
+        except OSError:
+            return ""
+
+
+def terminate(procs, grace=5.0, sig=signal.SIGTERM):
+    """Stops the processes: SIGTERM (final reports, flushed within 2 s) or SIGUSR1 (a failed
+    run: flushed within 0.3 s, since dead peers never acknowledge); SIGKILL after `grace`."""
+    alive = [p for p in procs if p.poll() is None]
+    for p in alive:
+        try:
+            p.p.send_signal(sig)
+        except ProcessLookupError:
+            pass
+    deadline = time.monotonic() + grace
+    for p in alive:
+        try:
+            p.p.wait(max(0.05, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            log(f"{p.name} did not stop within {grace:.0f} s of SIGTERM: killing it")
+            p.p.kill()
+            p.p.wait()
+
+
+class Interrupted(Exception):
+    pass
+
+
+def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, label=None):
+    """One run: returns (exit code, summary dict or None)."""
+    os.makedirs(out, exist_ok=True)
+    resolved = os.path.join(out, "scenario.resolved.yaml")
+    info = plan(scenario, sets, resolved)   # validation: nothing starts on a bad scenario
+    lock = DomainLock(info["domain"])
+    domain = lock.domain
+    logdir = os.path.join(out, "logs")
+    os.makedirs(logdir, exist_ok=True)
+    for stale in ("summary.json", "progress.json", "summary.json.tmp", "progress.json.tmp"):
+        if os.path.exists(os.path.join(out, stale)):
+            os.remove(os.path.join(out, stale))
+    # --out for every process: in lockstep the units write the signal files themselves
+    # (recording.collect: local); the recorder writes the metadata and the summary.
+    common = ["--scenario", resolved, "--domain", str(domain), "--out", out]
+    procs = []
+    sims = []
+    alive = AlivePipe()
+    owned_shm = set()
+    label = label or info["name"]
+    log(f"{label}: {len(info['loops'])} loop(s), {info['mode']}, T = {info['period']} s, "
+        f"{info['duration']} s, domain {domain}, output {out}")
+
+    def on_sigint(signum, frame):
+        raise Interrupted()
+
+    old_int = signal.signal(signal.SIGINT, on_sigint)
+    old_term = signal.signal(signal.SIGTERM, on_sigint)
+    code = 0
+    why = []  # why the run failed (the launcher's own words), for summary.json
+    try:
+        loops = info["loops"]
+        per_role = info["layout"] == "per-role"
+        bridge_sets, bridge_devices = {}, {}
+        for l in loops:
+            if l["plant_process"] == "bridge" and l["bridge_device"] == "sim":
+                link = f"/tmp/ncs-kobuki-{domain}-{l['name']}"
+                # --linger: the simulated base outlives the launcher's death like a real one does,
+                # so the last commands of the bridge and its guard are received and logged.
+                sims.append(Proc(f"kobuki-sim/{l['name']}", [binary("ncs-kobuki-sim"), "--link", link, "--linger", "3",
+                                                              "--log", os.path.join(out, l["name"] + "_kobuki_commands.csv")],
+                                 logdir, "sim"))
+                bridge_sets[l["name"]] = ["--set", f"loops.{l['name']}.bridge.device={link}"]
+                bridge_devices[l["name"]] = link
+                for _ in range(100):
+                    if os.path.exists(link):
+                        break
+                    time.sleep(0.02)
+        if info["transport"] == "discovery-server" and not os.environ.get("NCS_EXTERNAL_DISCOVERY_SERVER"):
+            # The run's own discovery server (Debian's fastdds-tools); set NCS_EXTERNAL_DISCOVERY_SERVER to use yours.
+            ip, port = info["discovery_server"].rsplit(":", 1)
+            # The server binary itself, not the `fastdds discovery` wrapper: the wrapper is a Python
+            # script whose child survived the wrapper's SIGTERM (a leftover server per run).
+            server = shutil.which("fast-discovery-server")
+            cmd = [server] if server else [shutil.which("fastdds") or "fastdds", "discovery"]
+            sims.append(Proc("discovery-server", cmd + ["-i", "0", "-l", ip, "-p", port], logdir, "sim"))
+            time.sleep(0.5)
+        if info["recording"]:
+            procs.append(Proc("recorder", [binary("ncs-record")] + common + ["--all-loops"], logdir, "recorder",
+                              alive))
+        # The middle roles of a loop come from ncs-check (loop_peer_roles in C++: the roles the plant waits for).
+        roles = [(r["role"], r["exe"], list(r["args"])) for r in info["roles"]]
+        if per_role:
+            sim_loops = [l["name"] for l in loops if l["plant_process"] == "plant"]
+            for role, exe, extra in roles:
+                procs.append(Proc(role, [binary(exe)] + common + ["--all-loops"] + extra, logdir, "middle", alive))
+            if sim_loops:
+                procs.append(Proc("plant", [binary("ncs-plant")] + common + [a for n in sim_loops for a in ("--loop", n)],
+                                  logdir, "plant", alive))
+        else:
+            for l in loops:
+                for role, exe, extra in roles:
+                    procs.append(Proc(f"{role}/{l['name']}", [binary(exe)] + common + ["--loop", l["name"]] + extra,
+                                      logdir, "middle", alive))
+        for l in loops:
+            if l["plant_process"] == "bridge":
+                # ncs-bridge-guard holds the device for the whole run and stops the base whatever
+                # happens to the bridge (killed, aborted, hung: see bridge/README.md).
+                device = bridge_devices.get(l["name"], l["bridge_device"])
+                hang = min(0.15, float(l.get("bridge_watchdog", 0.2)))
+                guard = [binary("ncs-bridge-guard"), "--device", device, "--hang-timeout", f"{hang:g}", "--"]
+                procs.append(Proc(f"bridge/{l['name']}", guard + [binary("ncs-bridge")] + common + ["--loop", l["name"]]
+                                  + bridge_sets.get(l["name"], []), logdir, "plant", alive))
+            elif not per_role:
+                procs.append(Proc(f"plant/{l['name']}", [binary("ncs-plant")] + common + ["--loop", l["name"]], logdir,
+                                  "plant", alive))
+
+        t_start = time.monotonic()
+        limit = timeout or max(120.0, 30.0 * info["duration"] + 60.0)
+        # A process of the run that stops answering (SIGSTOP, a deadlock) is named and the run
+        # stopped: no alive record for HANG_AFTER s, or none at all within the startup time.
+        # 1 s for a loop; a process serving many loops (or many processes on 2 cores) gets more.
+        hang_after = float(os.environ.get("NCS_HANG_AFTER", 1.0 + 0.05 * max(0, len(info["loops"]) - 1)))
+        # Loading a scenario of many loops and building their endpoints takes a while on 2 cores.
+        first_alive_within = float(info.get("startup_timeout", 20.0)) + 15.0 + 1.0 * len(info["loops"])
+        last_shown, last_shm = 0.0, 0.0
+        while True:
+            alive.read()
+            if time.monotonic() - last_shm > (0.2 if len(procs) <= 16 else 1.0):  # the run's own shm files
+                last_shm = time.monotonic()
+                owned_shm |= shm_files_of([p.p.pid for p in procs if p.poll() is None] + list(alive.owner))
+            # A guard that reported its bridge's failure comes first: it is still holding the base
+            # at zero (and exits after), while peers may fail because of the dead bridge meanwhile.
+            failed = [p for p in procs if p.poll() is None and p.p.pid in alive.child_failed]
+            failed += [p for p in procs + sims if p.poll() not in (None, 0)]
+            if failed:
+                p = failed[0]
+                how = exit_text(alive.child_failed[p.p.pid]) if p.poll() is None else p.describe_exit()
+                log(f"{p.name} failed ({how}); stopping the run. Last lines of {p.log_path}:")
+                why.append(f"{p.name} failed ({how})" + "".join(
+                    f": {l}" for l in p.tail(3).strip().splitlines() if l.strip() and not l.startswith("$ "))[:300])
+                sys.stderr.write("  " + p.tail().replace("\n", "\n  ") + "\n")
+                code = 1
+                break
+            h = alive.hung(procs, hang_after)
+            if h:
+                p, pid, silent, state = h
+                who = p.name if pid == p.p.pid else f"{p.name} (pid {pid} under pid {p.p.pid})"
+                log(f"{who} stopped answering: no sign of life for {silent:.1f} s, process state {state}; "
+                    f"killing it and stopping the run")
+                why.append(f"{who} stopped answering (process state {state})")
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except OSError:
+                    pass
+                code = 1
+                break
+            silent = [p for p in procs if p.poll() is None and p.p.pid not in alive.last
+                      and time.monotonic() - p.started > first_alive_within
+                      and (not (process_state(p.p.pid) or "").startswith(("R", "D"))
+                           or time.monotonic() - p.started > 3 * first_alive_within)]
+            if silent:
+                log(f"{silent[0].name} never reported alive within {first_alive_within:.0f} s "
+                    f"(process state {process_state(silent[0].p.pid)}); stopping the run")
+                why.append(f"{silent[0].name} never reported alive")
+                code = 1
+                break
+            quit_early = [p for p in procs if p.kind == "middle" and p.poll() == 0]
+            if quit_early:
+                log(f"{quit_early[0].name} exited before the plant finished; stopping the run")
+                why.append(f"{quit_early[0].name} exited before the plant finished")
+                code = 1
+                break
+            if all(p.poll() == 0 for p in procs if p.kind == "plant"):
+                break
+            if time.monotonic() - t_start > limit:
+                log(f"run did not finish within {limit:.0f} s; stopping it")
+                why.append(f"run did not finish within {limit:.0f} s")
+                code = 1
+                break
+            if not quiet and time.monotonic() - last_shown > 1.0:
+                last_shown = time.monotonic()
+                show_progress(out, info["duration"])
+            time.sleep(0.1)
+        if code != 0:  # a failed run: everything stops at once, without waiting for dead peers
+            guards = [p for p in procs if p.name.startswith("bridge/")]  # they stop the base: never cut short
+            for g in guards:
+                if g.poll() is None:
+                    g.p.send_signal(signal.SIGUSR1)
+            terminate([p for p in procs if p not in guards], grace=1.0, sig=signal.SIGUSR1)
+            terminate(guards, sig=signal.SIGUSR1)
+        # Orderly end: the middle units publish their final reports, then the recorder writes.
+        # SIGUSR2 says "the run is over" (a unit that missed its plant's DONE heartbeat must not
+        # take the stop for a failure); guards (bridge/...) have exited with their bridge by now.
+        terminate([p for p in procs if p.kind == "middle"], sig=signal.SIGUSR2)
+        terminate([p for p in procs if p.kind == "plant"])
+        rec = [p for p in procs if p.kind == "recorder"]
+        if rec and code == 0:
+            try:
+                rec[0].p.wait(30)
+            except subprocess.TimeoutExpired:
+                log("recorder did not finish writing within 30 s")
+                why.append("recorder did not finish writing within 30 s")
+                code = 1
+            if rec[0].poll() not in (None, 0):
+                log(f"recorder failed ({rec[0].describe_exit()}):\n" + rec[0].tail())
+                why.append(f"recorder failed ({rec[0].describe_exit()})" + "".join(
+                    f": {l}" for l in rec[0].tail(2).strip().splitlines() if l.strip() and not l.startswith("$ "))[:300])
+                code = 1
+        terminate(procs + sims)
+    except Interrupted:
+        log("interrupted: stopping every process of the run")
+        terminate(procs + sims)
+        code = 130
+        why.append("interrupted (SIGINT/SIGTERM to the launcher)")
+    finally:
+        signal.signal(signal.SIGINT, old_int)
+        signal.signal(signal.SIGTERM, old_term)
+        for p in procs + sims:
+            p.log.close()
+        alive.close()
+        remove_run_shm(owned_shm)
+        clean_domain_ports(domain)  # before the domain is free for another run
+        lock.release()
+        clean_shm(tool=False)  # this run's own files went with remove_run_shm and clean_domain_ports
+    if not quiet:
+        sys.stderr.write("\n")
+    summary = None
+    spath = os.path.join(out, "summary.json")
+    if info["recording"] and (code != 0 or not os.path.exists(spath)):
+        # A failed run still gets its summary: from the rows on disk (ncs-summarize), with the
+        # launcher's reason (the recorder may be dead, or wrote its summary before the failure).
+        if code == 0:
+            why.append("the recorder wrote no summary.json")
+        summarize(out, status="failed", reason="; ".join(why) or f"run failed (exit code {code})")
+    if os.path.exists(spath):
+        with open(spath) as f:
+            summary = json.load(f)
+        if not quiet:
+            print_summary(summary)
+        warn_incomplete_records(summary, info)
+        if code == 0 and summary.get("status", "ok") != "ok":
+            log(f"run failed: {summary.get('reason')}")
+            code = 1
+    elif info["recording"]:
+        log("no summary.json was written")
+        code = code or 1
+    if code == 0 and plot and summary:
+        subprocess.run([PYTHON, data_path("tools", "plot.py"), out])
+    return code, summary
