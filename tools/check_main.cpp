@@ -6,6 +6,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include "common/dds_process.hpp"
 #include "common/scenario.hpp"
 
 int main(int argc, char** argv) {
@@ -50,6 +51,17 @@ int main(int argc, char** argv) {
     j["recording"] = s.recording.enabled;
     j["variants"] = nlohmann::ordered_json::array();
     for (const auto& v : s.variants) j["variants"].push_back({{"name", v.name}, {"set", v.sets}});
+    // The middle processes of a loop: the roles its plant waits for (loop_peer_roles, defined once),
+    // but the recorder, started once for every loop. One process per role (layout per-role, with
+    // --all-loops) or one per loop and role (per-loop, with --loop NAME); channels take --role.
+    j["roles"] = nlohmann::ordered_json::array();
+    for (const auto& role : ncs::loop_peer_roles(s)) {
+      if (role == "recorder") continue;
+      const bool channel = role == "uplink" || role == "downlink";
+      j["roles"].push_back({{"role", role},
+                            {"exe", channel ? std::string("ncs-channel") : "ncs-" + role},
+                            {"args", channel ? std::vector<std::string>{"--role", role} : std::vector<std::string>{}}});
+    }
     j["loops"] = nlohmann::ordered_json::array();
     for (const auto& l : s.loops)
       j["loops"].push_back({{"name", l.name},
