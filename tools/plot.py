@@ -172,8 +172,13 @@ class Loop:
         return f"$x_{{{i + 1}}}$"
 
     def z_norm(self):
-        """||z(t)|| from the true state, (8)-(11) with z_1 = x_1 - x_s. None if c does not fit n."""
+        """||z(t)|| of the true state: its z1..zn columns when the records carry them (written in C++
+        with the controller's own gains), else computed here by (8)-(11) with z_1 = x_1 - x_s.
+        None if c does not fit n."""
         st = self.tables["state"]
+        zs = st.indexed("z")
+        if zs and len(st):
+            return np.linalg.norm(np.column_stack([st.get(c) for c in zs]), axis=1)
         if len(self.c) != self.n or self.n == 0:
             if len(st):
                 warn(f"{self.run.dir}/{self.name}: controller.c has {len(self.c)} entries for n = {self.n}: no ||z||")

@@ -2,7 +2,8 @@
 """tools/plot.py on real records: ncs-sim runs Section V Case I (no quantization) and Case II
 (logarithmic quantizers) for a few seconds; plot.py draws each run and the comparison (Figs. 3-5),
 and its compare.md must carry the numbers of each summary.json. Also: ||z|| computed by plot.py
-from the true state equals the recorder's max ||z|| after the transient (C++ BacksteppingController),
+from the true state (records without z columns) equals the recorder's max ||z|| after the
+transient (C++ BacksteppingController), z columns in the records are plotted as they are,
 the gains equal finite differences of (10)-(11) evaluated by definition for n = 1..5, missing
 records give a non-zero exit naming the file, and empty CSVs (a run stopped early) do not crash.
 
@@ -198,6 +199,24 @@ class PlotTest(unittest.TestCase):
         p = plot_cmd(out)
         self.assertEqual(p.returncode, 0, p.stderr)
         self.assert_figure(os.path.join(out, "figures", "four_states"))
+
+    def test_z_columns_of_the_records_are_plotted_as_they_are(self):
+        """A state.csv with z1..zn columns (z of the true state, written in C++): ||z|| is theirs,
+        not recomputed from x and controller.c."""
+        d = os.path.join(self.tmp, "zcols")
+        shutil.copytree(self.case1, d)
+        path = os.path.join(d, self.sum1["loops"][0]["name"], "state.csv")
+        with open(path, newline="") as f:
+            rows = list(csv.reader(f))
+        rows[0] += ["z1", "z2"]
+        for i, r in enumerate(rows[1:]):
+            r += [repr(3.0 * i), repr(4.0 * i)]  # ||z|| = 5 i, nothing like the state's
+        with open(path, "w", newline="") as f:
+            csv.writer(f, lineterminator="\n").writerows(rows)
+        z = plot.Run(d).loops[0].z_norm()
+        np.testing.assert_allclose(z, 5.0 * np.arange(len(rows) - 1))
+        p = plot_cmd(d)
+        self.assertEqual(p.returncode, 0, p.stderr)
 
     def test_gains_equal_finite_differences_of_the_definition(self):
         rng = np.random.default_rng(7)
