@@ -1,9 +1,13 @@
 #!/usr/bin/python3
 """The benchmark driver end to end: `tools/bench/run_bench.py --smoke` into a temporary folder,
-then the JSON must hold every section with sane numbers (positive latencies, p50 <= p99 <= max,
-throughput > 0, peak RSS > 0) and the run must leave no process and no shared-memory file behind.
+then the JSON must hold every section with sane numbers (positive, finite latencies, integer
+counts, throughput > 0, peak RSS > 0) and the run must leave no process and no shared-memory file
+behind. The order p50 <= p99 <= max of one sample is the percentile function's, checked on known
+data (test_percentiles), not on the run's figures where it cannot fail.
 No timing thresholds: the figures depend on the machine."""
+import importlib.util
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -21,7 +25,7 @@ class BenchSmoke(unittest.TestCase):
     def setUpClass(cls):
         for exe in ("ncs-bench-pingpong", "ncs-bench-compute", "ncs-plant", "ncs-record", "ncs-sim", "ncs-check"):
             if not os.access(os.path.join(BUILD, "bin", exe), os.X_OK):
-                raise unittest.SkipTest(f"{exe} is not built in {BUILD}")
+                raise AssertionError(f"{exe} is not built in {BUILD}: build first (tools/ncs build)")
         cls.tmp = tempfile.mkdtemp(prefix="ncs-bench-smoke-")
         out = os.path.join(cls.tmp, "results")
         env = dict(os.environ, NCS_BUILD_DIR=BUILD, NCS_ROOT=ROOT)
@@ -46,24 +50,38 @@ class BenchSmoke(unittest.TestCase):
     def check_stats(self, s, what, positive=True):
         self.assertIsInstance(s, dict, what)
         self.assertGreater(s["count"], 0, f"{what}: no samples")
+        self.assertIsInstance(s["count"], int, f"{what}: count")
         for k in ("p50", "p99", "max"):
             self.assertIsNotNone(s[k], f"{what}: {k} missing")
+            self.assertTrue(math.isfinite(s[k]), f"{what}: {k} = {s[k]}")
         if positive:
             self.assertGreater(s["p50"], 0, f"{what}: p50 <= 0")
-        self.assertLessEqual(s["p50"], s["p99"], f"{what}: p50 > p99")
-        self.assertLessEqual(s["p99"], s["max"], f"{what}: p99 > max")
-        if s.get("p999") is not None:
-            self.assertLessEqual(s["p99"], s["p999"], f"{what}: p99 > p99.9")
-            self.assertLessEqual(s["p999"], s["max"], f"{what}: p99.9 > max")
 
     def check_resources(self, r, what):
         self.assertGreater(r["processes"], 0, f"{what}: no process sampled")
         self.assertGreater(r["max_peak_rss_mb"], 0, f"{what}: peak RSS not positive")
         for role, v in r["by_role"].items():
             self.assertGreater(v["peak_rss_mb"], 0, f"{what}/{role}")
-            self.assertGreaterEqual(v["cpu_pct_mean"], 0, f"{what}/{role}")
+            # A mean of /proc CPU shares: at most every core of the machine (with rounding slack).
+            self.assertLessEqual(v["cpu_pct_mean"], 100.0 * (os.cpu_count() or 1) + 1.0, f"{what}/{role}")
 
     # -------------------------------------------------------------- tests
+    def test_percentiles(self):
+        """The driver's percentiles (linear interpolation between closest ranks, as common/records.cpp)
+        on known data: what makes p50 <= p99 <= max of every figure hold."""
+        spec = importlib.util.spec_from_file_location("run_bench", DRIVER)
+        rb = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(rb)
+        s = rb.stats([float(v) for v in range(101, 0, -1)])  # 1..101, unsorted
+        self.assertEqual((s["count"], s["min"], s["max"]), (101, 1.0, 101.0))
+        self.assertAlmostEqual(s["p50"], 51.0)
+        self.assertAlmostEqual(s["p90"], 91.0)
+        self.assertAlmostEqual(s["p99"], 100.0)
+        self.assertAlmostEqual(s["p999"], 100.9)
+        self.assertAlmostEqual(s["mean"], 51.0)
+        self.assertAlmostEqual(rb.percentile([0.0, 10.0], 25), 2.5)
+        self.assertEqual(rb.stats([])["count"], 0)
+
     def test_driver_succeeded(self):
         self.assertEqual(self.proc.returncode, 0, "run_bench.py --smoke failed:\n" + self.log[-4000:])
         self.assertEqual(self.R["errors"], [], "\n".join(self.R["errors"]) + "\n" + self.log[-3000:])
@@ -85,7 +103,7 @@ class BenchSmoke(unittest.TestCase):
             self.check_stats(raw[k]["rtt_us"], k + " rtt")
             self.assertGreater(raw[k]["round_trips_per_s"], 0)
             self.assertAlmostEqual(raw[k]["one_hop_us"]["p50"] * 2, raw[k]["rtt_us"]["p50"], delta=1e-3 * raw[k]["rtt_us"]["p50"])
-        self.assertFalse(raw["pingpong_shm"]["transport"]["shared_memory"] is False)
+        self.assertIs(raw["pingpong_shm"]["transport"]["shared_memory"], True)
         self.assertFalse(raw["pingpong_udp"]["transport"]["shared_memory"])
         self.assertFalse(raw["pingpong_udp"]["transport"]["data_sharing"])
         for k in ("ring6_shm", "ring6_udp"):
@@ -100,7 +118,7 @@ class BenchSmoke(unittest.TestCase):
             self.check_stats(c["latency_us"], k)
             self.check_stats(c["per_hop_us"], k)
             self.assertGreater(c["received"], 0)
-            self.assertGreaterEqual(c["deadline_misses"], 0)
+            self.assertIsInstance(c["deadline_misses"], int, k)  # an unsigned count: only its type can be wrong
             for r in c["resources"]:
                 self.assertGreater(r["vm_hwm_kb"], 0)
 
@@ -122,7 +140,7 @@ class BenchSmoke(unittest.TestCase):
             self.check_stats(rt[k]["latency_us"], k)
             self.check_stats(rt[k]["per_hop_us"], k + " per hop")
             self.assertAlmostEqual(rt[k]["per_hop_us"]["p99"] * 4, rt[k]["latency_us"]["p99"], delta=1e-6 * rt[k]["latency_us"]["p99"])
-            self.assertGreaterEqual(rt[k]["deadline_misses"], 0)
+            self.assertIsInstance(rt[k]["deadline_misses"], int, k)
             self.check_resources(rt[k]["resources"], k)
             self.assertEqual(rt[k]["expected_samples"], int(rt[k]["rate_hz"] * rt[k]["duration_s"]))
         if os.geteuid() == 0:  # SCHED_FIFO variant, emulator and raw chain alike

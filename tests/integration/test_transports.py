@@ -3,7 +3,8 @@
 and two hosts made of network namespaces joined by a veth pair (UDP only, no shared memory).
 
 udp and discovery-server participants may only run inside a private network namespace, so
-these tests run only when `tools/ncs test` put the suite in one as root (NCS_IN_NETNS=1)."""
+these tests need `tools/ncs test` as root to put the suite in one (NCS_IN_NETNS=1); anywhere else
+the class fails with the reason instead of skipping."""
 import csv
 import os
 import shutil
@@ -63,9 +64,16 @@ def live_discovery_servers():
     return out
 
 
-@unittest.skipUnless(IN_NETNS, "udp/discovery-server only inside a private network namespace (tools/ncs test as root)")
 class Transports(unittest.TestCase):
     SETS = ["clock.duration=2"]
+
+    @classmethod
+    def setUpClass(cls):
+        # Not a skip: a suite run outside a namespace (not root) must say so by failing, not pass silently.
+        if not IN_NETNS:
+            raise AssertionError("udp/discovery-server run only inside a private network namespace: run the suite "
+                                 "as root with tools/ncs test (NCS_IN_NETNS=1, euid 0); here NCS_IN_NETNS="
+                                 f"{os.environ.get('NCS_IN_NETNS', 'unset')}, euid {os.geteuid()}")
 
     def run_launcher(self, out, sets):
         env = dict(os.environ, NCS_BUILD_DIR=BUILD)
