@@ -26,15 +26,3 @@ install(TARGETS ncs-bridge-guard RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp)
   ncs_process(bridge SOURCES main.cpp bridge_node.cpp LIBS ncs_kobuki)
 endif()
-
-# tests/unit/test_kobuki_sim runs the ncs-kobuki-sim executable as a child process. The test
-# targets are created later (tests/ is added after bridge/), so wire the dependency and the
-# executable path at the end of the top-level directory.
-function(ncs_kobuki_wire_sim_test)
-  if(TARGET test_kobuki_sim AND TARGET ncs-kobuki-sim)
-    add_dependencies(test_kobuki_sim ncs-kobuki-sim)
-    target_compile_definitions(test_kobuki_sim PRIVATE
-      NCS_KOBUKI_SIM_EXE="$<TARGET_FILE:ncs-kobuki-sim>")
-  endif()
-endfunction()
-cmake_language(DEFER DIRECTORY ${CMAKE_SOURCE_DIR} CALL ncs_kobuki_wire_sim_test)
