@@ -101,7 +101,10 @@ class Transports(unittest.TestCase):
         with tempfile.TemporaryDirectory() as tmp:
             # 4 s = 400 lockstep steps: more than the 256-sample history, which once filled
             # without data-sharing before the first acknowledgment ("DDS write failed").
-            sets = ["clock.duration=4", "dds.transport=udp", "dds.shared_memory=false", "dds.data_sharing=false"]
+            # recording.collect observer: the recorder on host A records every sample it receives over
+            # the veth (local collection, the lockstep default, would have each unit write its own rows).
+            sets = ["clock.duration=4", "dds.transport=udp", "dds.shared_memory=false", "dds.data_sharing=false",
+                    "recording.collect=observer"]
             resolved = os.path.join(tmp, "resolved.yaml")
             subprocess.run([os.path.join(BIN, "ncs-check"), SCENARIO, "--resolved", resolved] +
                            [x for s in sets for x in ("--set", s)], check=True, stdout=subprocess.DEVNULL)
