@@ -24,6 +24,8 @@ BIN = os.path.join(BUILD, "bin")
 LAUNCHER = os.path.join(ROOT, "tools", "ncs")
 PYTHON = "/usr/bin/python3"
 SCENARIOS = os.path.join(ROOT, "scenarios")
+sys.path.insert(0, os.path.join(ROOT, "tools"))
+from ncslib.shm import shm_files_of  # noqa: E402  (the launcher's own /proc scanner)
 
 # Files every loop of a run records (common/records.cpp, write_csv).
 SIGNALS = ("state", "measurement", "measurement_q", "command", "command_q", "input", "telemetry")
@@ -340,27 +342,7 @@ def shm_files(prefix="fast"):
 def shm_mapped_by(procs):
     """/dev/shm files the given processes map or hold open (/proc/PID/maps and /proc/PID/fd:
     Fast DDS keeps a segment's `_el` lock file open, not mapped)."""
-    names = set()
-    for pid, _ in procs:
-        try:
-            with open(f"/proc/{pid}/maps") as f:
-                for line in f:
-                    i = line.find("/dev/shm/")
-                    if i >= 0:
-                        names.add(line[i + 9:].strip().replace(" (deleted)", ""))
-        except OSError:
-            pass
-        try:
-            for fd in os.listdir(f"/proc/{pid}/fd"):
-                try:
-                    target = os.readlink(f"/proc/{pid}/fd/{fd}")
-                except OSError:
-                    continue
-                if target.startswith("/dev/shm/"):
-                    names.add(target[9:].replace(" (deleted)", ""))
-        except OSError:
-            pass
-    return names
+    return shm_files_of(pid for pid, _ in procs)
 
 
 def wait_gone(pids, timeout=10.0):

@@ -63,26 +63,7 @@ def is_fast_shm(name):
 
 def shm_held_by(pid):
     """/dev/shm Fast DDS files a process has mapped or open (segment lock files are only open)."""
-    names = set()
-    try:
-        with open(f"/proc/{pid}/maps") as f:
-            for line in f:
-                i = line.find("/dev/shm/")
-                if i >= 0:
-                    names.add(line[i + 9:].strip().replace(" (deleted)", ""))
-    except OSError:
-        pass
-    try:
-        for fd in os.listdir(f"/proc/{pid}/fd"):
-            try:
-                target = os.readlink(f"/proc/{pid}/fd/{fd}")
-            except OSError:
-                continue
-            if target.startswith("/dev/shm/"):
-                names.add(target[9:].replace(" (deleted)", ""))
-    except OSError:
-        pass
-    return {n for n in names if is_fast_shm(n)}
+    return {n for n in launcher.shm_files_of([pid]) if is_fast_shm(n)}
 
 
 def shm_held_by_anyone():

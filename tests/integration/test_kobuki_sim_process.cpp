@@ -23,6 +23,7 @@
 
 #include "bridge/kobuki_base.hpp"
 #include "bridge/kobuki_protocol.hpp"
+#include "tests/kobuki_test_util.hpp"
 
 #ifndef NCS_KOBUKI_SIM_EXE
 #error "NCS_KOBUKI_SIM_EXE: the path of ncs-kobuki-sim, defined by the build"
@@ -34,20 +35,7 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-// Polls until `n` CoreSensors were collected or the deadline passes; optionally re-sends a
-// command every poll, like the bridge's control loop.
-std::vector<CoreSensors> collect(KobukiBase& b, std::size_t n, std::chrono::milliseconds deadline = 5000ms,
-                                 std::optional<double> speed = std::nullopt) {
-  std::vector<CoreSensors> out;
-  const auto end = Clock::now() + deadline;
-  while (out.size() < n && Clock::now() < end) {
-    PollResult r = b.poll(50ms);
-    out.insert(out.end(), r.samples.begin(), r.samples.end());
-    if (r.hangup) break;
-    if (speed) b.command(*speed);
-  }
-  return out;
-}
+using ncs::kobuki::testing::collect;
 
 std::int64_t mono_ns() {
   timespec ts{};

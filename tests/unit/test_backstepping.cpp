@@ -1,3 +1,4 @@
+#include "tests/eigen_test_util.hpp"
 #include "controller/backstepping.hpp"
 #include "controller/gains.hpp"
 
@@ -16,12 +17,7 @@ using ::testing::HasSubstr;
 
 namespace {
 
-Eigen::VectorXd vec(std::initializer_list<double> v) {
-  Eigen::VectorXd x(static_cast<Eigen::Index>(v.size()));
-  Eigen::Index i = 0;
-  for (double d : v) x[i++] = d;
-  return x;
-}
+using ncs::testing::vec;
 
 // Section V: robot (64)-(65), x1' = x2, x2' = -theta x2^2 + u, theta = 0.1.
 constexpr double kTheta = 0.1;

@@ -1,3 +1,4 @@
+#include "tests/eigen_test_util.hpp"
 #include "common/expr.hpp"
 
 #include <gmock/gmock.h>
@@ -13,12 +14,7 @@ using ::testing::HasSubstr;
 
 namespace {
 
-Eigen::VectorXd vec(std::initializer_list<double> v) {
-  Eigen::VectorXd x(static_cast<Eigen::Index>(v.size()));
-  Eigen::Index i = 0;
-  for (double d : v) x[i++] = d;
-  return x;
-}
+using ncs::testing::vec;
 
 }  // namespace
 

@@ -24,6 +24,7 @@
 #include "bridge/base_simulator.hpp"
 #include "bridge/kobuki_base.hpp"
 #include "bridge/kobuki_protocol.hpp"
+#include "tests/kobuki_test_util.hpp"
 #include "bridge/serial_port.hpp"
 
 using namespace ncs::kobuki;
@@ -32,20 +33,7 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-// Polls until `n` CoreSensors were collected or the deadline passes; optionally re-sends a
-// command every poll, like the bridge's control loop.
-std::vector<CoreSensors> collect(KobukiBase& b, std::size_t n, std::chrono::milliseconds deadline = 5000ms,
-                                 std::optional<double> speed = std::nullopt) {
-  std::vector<CoreSensors> out;
-  const auto end = Clock::now() + deadline;
-  while (out.size() < n && Clock::now() < end) {
-    PollResult r = b.poll(50ms);
-    out.insert(out.end(), r.samples.begin(), r.samples.end());
-    if (r.hangup) break;
-    if (speed) b.command(*speed);
-  }
-  return out;
-}
+using ncs::kobuki::testing::collect;
 
 // Polls (re-commanding `speed`) until the firmware clock has advanced by `ms` from `from`.
 CoreSensors run_for_sim_ms(KobukiBase& b, std::uint16_t from, int ms, double speed) {

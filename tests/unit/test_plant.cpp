@@ -1,4 +1,5 @@
 // Plant models (7) and (64)-(65): integration accuracy, exactness, determinism and configuration errors.
+#include "tests/eigen_test_util.hpp"
 #include "plant/plant_model.hpp"
 
 #include <gmock/gmock.h>
@@ -17,12 +18,7 @@ using ncs::PlantConfig;
 using ::testing::HasSubstr;
 using ::testing::StartsWith;
 
-Eigen::VectorXd vec(std::initializer_list<double> v) {
-  Eigen::VectorXd x(static_cast<Eigen::Index>(v.size()));
-  Eigen::Index i = 0;
-  for (double e : v) x[i++] = e;
-  return x;
-}
+using ncs::testing::vec;
 
 PlantConfig nth(int n, const std::string& psi, std::vector<std::string> phi, Eigen::VectorXd theta, Eigen::VectorXd x0) {
   PlantConfig cfg;

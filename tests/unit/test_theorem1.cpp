@@ -1,6 +1,7 @@
 // Theorem 1 calculator: hand-checked constants, the Section V check, the optimal choice of eps and r_i, the
 // Lipschitz estimator, and closed-loop runs (Plant + Quantizer + BacksteppingController, 1 ms ZOH) against the
 // reported ultimate bound.
+#include "tests/eigen_test_util.hpp"
 #include "controller/theorem1.hpp"
 
 #include "channel/quantizer.hpp"
@@ -22,12 +23,7 @@ using ncs::Theorem1Result;
 using ::testing::HasSubstr;
 using ::testing::StartsWith;
 
-Eigen::VectorXd vec(std::initializer_list<double> v) {
-  Eigen::VectorXd x(static_cast<Eigen::Index>(v.size()));
-  Eigen::Index i = 0;
-  for (double e : v) x[i++] = e;
-  return x;
-}
+using ncs::testing::vec;
 
 constexpr double kTol = 1e-12;
 
