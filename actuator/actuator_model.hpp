@@ -5,7 +5,7 @@
 #include <algorithm>
 #include <cstdint>
 
-#include "common/scenario.hpp"
+#include "actuator/actuator_config.hpp"
 
 namespace ncs {
 

@@ -1,7 +1,7 @@
 // ncs-bridge: the QBot 2e (Kobuki base) in the loop, in place of ncs-plant for loops with
 // `plant_process: bridge` (see bridge/README.md, "The bridge process").
 //
-// Hardware-in-the-loop split of the paper's Section V (ERRATA.md): the velocity dynamics (65)
+// Hardware-in-the-loop split of the paper's Section V (docs/paper/errata.md): the velocity dynamics (65)
 // are integrated here on the wall clock with the latest applied input (ncs/<loop>/input); the
 // base is commanded that virtual velocity (radius 0, straight), limited by bridge.max_speed and
 // bridge.max_accel, after each feedback packet (50 Hz); the position comes from the wheel

@@ -141,7 +141,6 @@ class ChannelNode : public Node {
   // Realtime delivery; a packet older than what the receiver already holds is discarded.
   void deliver(const Pending& p) {
     if (delivered_any_ && p.packet.k <= last_delivered_k_) {
-      late_discards_++;
       return;
     }
     delivered_any_ = true;
@@ -200,7 +199,6 @@ class ChannelNode : public Node {
   bool delivered_any_{false};
   std::uint64_t last_delivered_k_{0};
   std::uint64_t delivered_{0};
-  std::uint64_t late_discards_{0};
   std::int64_t last_stats_ns_{0};
   std::atomic<std::uint64_t> k_{0};
 };

@@ -14,23 +14,6 @@
 
 namespace ncs {
 
-enum class LossModel { None, Bernoulli, GilbertElliott };
-
-struct NetworkConfig {
-  double delay{0.0};   // fixed delay [s], >= 0
-  double jitter{0.0};  // extra delay uniform in [0, jitter] [s], >= 0
-  LossModel loss{LossModel::None};
-  double loss_probability{0.0};  // Bernoulli: P(drop) per transmitted packet
-  // Gilbert-Elliott: two-state Markov chain advanced once per sample (starts Good); P(drop) = loss_good / loss_bad.
-  double p_good_to_bad{0.0}, p_bad_to_good{1.0}, loss_good{0.0}, loss_bad{1.0};
-  bool send_on_change{false};  // transmit only when some component's symbol (sign, level) or value changed
-  std::uint64_t seed{1};
-};
-
-LossModel parse_loss_model(const std::string&);  // "none", "bernoulli", "gilbert-elliott"
-std::string to_string(LossModel);                // addition
-void validate(const NetworkConfig&);             // throws std::invalid_argument naming the field
-
 struct Packet {  // what the sender produces for sample k
   std::uint64_t k{0};
   Eigen::VectorXd value;  // quantized values

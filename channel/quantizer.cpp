@@ -274,7 +274,7 @@ QuantizedValue Quantizer::hysteresis(double y) {
     }
     return from_static();
   };
-  // Table of QUANTIZERS.md on the grid G_m, intervals I_m = (G_m, G_{m+1}]: increasing -> a_m, decreasing -> a_{m+1}.
+  // Table of docs/paper/quantizers.md on the grid G_m, intervals I_m = (G_m, G_{m+1}]: increasing -> a_m, decreasing -> a_{m+1}.
   auto table = [&](bool increasing) {
     const long m = std::isinf(a) ? max_index_ + 1 : interval(a);
     return hysteresis_value(increasing ? m : m + 1, s, false);

@@ -3,33 +3,9 @@
 
 #include <string>
 
+#include "channel/channel_config.hpp"
+
 namespace ncs {
-
-enum class QuantizerKind { None, Logarithmic, Hysteresis, Uniform, UniformHysteresis };
-
-// "none", "logarithmic", "hysteresis", "uniform", "uniform-hysteresis"; throws std::invalid_argument listing them.
-QuantizerKind parse_quantizer_kind(const std::string& s);
-std::string to_string(QuantizerKind);
-
-struct QuantizerConfig {
-  QuantizerKind kind{QuantizerKind::None};
-  double delta{0.0};          // logarithmic/hysteresis: 0 < delta < 1
-  double y_min{0.0};          // logarithmic/hysteresis: > 0
-  double step{0.0};           // uniform: q > 0 ; uniform-hysteresis: threshold D > 0
-  long max_level{0};          // finite range as a level count (0 = unbounded):
-                              //   logarithmic: levels i = 1..max_level; hysteresis: y_i and y_i(1+delta), i = 1..max_level;
-                              //   uniform: |code| <= max_level; not allowed for none / uniform-hysteresis
-  double max_magnitude{0.0};  // finite range as a magnitude: |output| <= max_magnitude (0 = unbounded);
-                              //   if both limits are given the stricter one applies
-  // Addition. Hysteresis only. false (default): the direction-dependent table of QUANTIZERS.md taken literally,
-  // with sgn(y') = sgn(y_k - y_{k-1}). true: a latched ("true") hysteresis: the previous output is kept while |y|
-  // stays inside that output's band (the union of the two half-intervals where the table may output it), and the
-  // table is applied only when y leaves the band. Same alphabet, same sector bound, no chattering on noisy inputs.
-  bool latch{false};
-};
-
-// Throws std::invalid_argument naming the field, e.g. "delta: expected 0 < delta < 1, got 1.5".
-void validate(const QuantizerConfig&);
 
 struct QuantizedValue {
   double value{0.0};  // Q(y)

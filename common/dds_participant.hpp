@@ -48,7 +48,6 @@ enum class ReaderRole { Control, Record };
 
 // Topic names: one set per loop, no keys (keys rule data-sharing out).
 std::string topic_name(const std::string& loop, const std::string& signal);  // "ncs/<loop>/<signal>"
-inline const char* kHeartbeatTopic = "ncs/heartbeat";
 
 std::int64_t monotonic_ns();
 

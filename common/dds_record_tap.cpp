@@ -6,6 +6,12 @@
 
 namespace ncs::dds {
 
+// The DDS-free core (common/records.hpp) keeps copies of the FLAG_* constants of idl/ncs.idl so that it
+// needs no generated header; here, where both are visible, the copies must equal the IDL.
+static_assert(kFlagTransmitted == msg::FLAG_TRANSMITTED && kFlagDropped == msg::FLAG_DROPPED && kFlagHeld == msg::FLAG_HELD &&
+                  kFlagSaturated == msg::FLAG_SATURATED && kFlagTimeout == msg::FLAG_TIMEOUT,
+              "common/records.hpp kFlag* differ from the FLAG_* constants of idl/ncs.idl");
+
 Stamp stamp_of(const msg::SampleHeader& h, std::int64_t recv_ns) {
   return Stamp{h.k(), h.t(), h.sensor_stamp_ns(), h.send_stamp_ns(), recv_ns};
 }

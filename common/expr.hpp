@@ -90,7 +90,7 @@ ModelFunctions make_model(const std::string& psi, const std::vector<std::string>
 
 // Named presets (names are case-sensitive):
 //   "qbot"      n = 2: psi = 0, phi = {-x2^2}          robot of Section V, (64)-(65): x2' = -theta x2^2 + u
-//   "qbot-abs"  n = 2: psi = 0, phi = {-x2*abs(x2)}    odd damping variant (ERRATA)
+//   "qbot-abs"  n = 2: psi = 0, phi = {-x2*abs(x2)}    odd damping variant (docs/paper/errata.md)
 //   "linear"    n >= 1: psi = 0, phi = {x1, ..., xn}   x_n' = theta^T x + u (unknown linear plant)
 //   "pendulum"  n = 2: psi = 0, phi = {-sin(x1), -x2}  x2' = -theta1 sin(x1) - theta2 x2 + u
 //   "integrator" n >= 1: psi = 0, phi = {} (r = 0)     chain of integrators, nothing to adapt

@@ -18,7 +18,8 @@
 
 namespace ncs {
 
-// Sample flags, equal to the FLAG_* constants of idl/ncs.idl.
+// Sample flags: copies of the FLAG_* constants of idl/ncs.idl (the core includes no generated header);
+// common/dds_record_tap.cpp static_asserts that they are equal.
 constexpr std::uint32_t kFlagTransmitted = 1, kFlagDropped = 2, kFlagHeld = 4, kFlagSaturated = 8, kFlagTimeout = 16;
 inline std::uint32_t flags_of(const Delivery& d) {
   return (d.transmitted ? kFlagTransmitted : 0u) | (d.dropped ? kFlagDropped : 0u) | (d.held ? kFlagHeld : 0u) |

@@ -1,6 +1,8 @@
 #include "common/scenario.hpp"
 
 #include <cmath>
+#include <optional>
+#include <type_traits>
 #include <fstream>
 #include <functional>
 #include <iterator>
@@ -11,6 +13,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include "common/expr.hpp"
+#include "plant/plant_model.hpp"
 
 namespace ncs {
 namespace {
@@ -20,14 +23,6 @@ constexpr int kMaxDim = kScenarioMaxDim;
 // Every float read from a scenario must be finite and |value| <= kMaxMagnitude unless its field allows
 // infinity (actuator.u_min/u_max); tighter ranges are checked per field.
 constexpr double kMaxMagnitude = kScenarioMaxMagnitude;
-constexpr double kMaxTimeout = 3600.0;  // [s] upper bound of every timeout and lease
-
-std::string num_text(double d) {
-  std::ostringstream os;
-  os.precision(17);
-  os << d;
-  return os.str();
-}
 
 // A YAML map being decoded: remembers its path, which keys were read, and reports
 // errors as "<file>:<line>: <path>: <message>".
@@ -251,73 +246,109 @@ void checked(const Reader& r, F&& f) {
   }
 }
 
-QuantizerConfig decode_quantizer(Reader r) {
-  QuantizerConfig q;
-  const auto kind = r.get<std::string>("kind", "none");
-  checked(r, [&] { q.kind = parse_quantizer_kind(kind); });
-  q.delta = r.get<double>("delta", q.delta);
-  q.y_min = r.get<double>("y_min", q.y_min);
-  q.step = r.get<double>("step", q.step);
-  q.max_level = r.get<long>("max_level", q.max_level);
-  q.max_magnitude = r.get<double>("max_magnitude", q.max_magnitude);
-  q.latch = r.get<bool>("latch", q.latch);
-  r.finish();
-  // Also for the kinds that do not use them: a negative or out-of-range value is a mistake.
-  if (!(q.delta >= 0 && q.delta < 1)) r.fail_key("delta", "expected 0 <= delta < 1 (0 < delta < 1 for logarithmic/hysteresis), got " + num_text(q.delta));
-  if (!(q.y_min >= 0)) r.fail_key("y_min", "expected y_min >= 0 (> 0 for logarithmic/hysteresis), got " + num_text(q.y_min));
-  if (!(q.step >= 0)) r.fail_key("step", "expected step >= 0 (> 0 for uniform/uniform-hysteresis), got " + num_text(q.step));
-  checked(r, [&] { validate(q); });
-  return q;
-}
+class YamlReadArchive;
+template <typename T, typename = void>
+struct has_serialize : std::false_type {};
+template <typename T>
+struct has_serialize<T, std::void_t<decltype(std::declval<T&>().Serialize(std::declval<YamlReadArchive*>()))>>
+    : std::true_type {};
+template <typename T, typename = void>
+struct has_validate : std::false_type {};
+template <typename T>
+struct has_validate<T, std::void_t<decltype(validate(std::declval<const T&>()))>> : std::true_type {};
+template <typename T>
+struct is_optional : std::false_type {};
+template <typename T>
+struct is_optional<std::optional<T>> : std::true_type {};
 
-NetworkConfig decode_network(Reader r) {
-  NetworkConfig n;
-  n.delay = r.get<double>("delay", n.delay);
-  n.jitter = r.get<double>("jitter", n.jitter);
-  const auto loss = r.get<std::string>("loss", "none");
-  checked(r, [&] { n.loss = parse_loss_model(loss); });
-  n.loss_probability = r.get<double>("loss_probability", n.loss_probability);
-  n.p_good_to_bad = r.get<double>("p_good_to_bad", n.p_good_to_bad);
-  n.p_bad_to_good = r.get<double>("p_bad_to_good", n.p_bad_to_good);
-  n.loss_good = r.get<double>("loss_good", n.loss_good);
-  n.loss_bad = r.get<double>("loss_bad", n.loss_bad);
-  n.send_on_change = r.get<bool>("send_on_change", n.send_on_change);
-  n.seed = r.get<std::uint64_t>("seed", n.seed);
-  r.finish();
-  checked(r, [&] { validate(n); });
-  if (!(n.delay <= kMaxTimeout)) r.fail_key("delay", "expected 0 <= delay <= 3600 s, got " + num_text(n.delay));
-  if (!(n.jitter <= kMaxTimeout)) r.fail_key("jitter", "expected 0 <= jitter <= 3600 s, got " + num_text(n.jitter));
-  return n;
-}
+// The reading archive: decodes the fields of one map in list order (the struct's values before
+// decoding are the defaults), then, at finish(), rejects unknown keys and runs the range checks in list
+// order. A field that is itself a config struct is a nested map, decoded, finished and validated
+// (its validate(), if it has one) before the next field.
+class YamlReadArchive {
+ public:
+  explicit YamlReadArchive(Reader& r) : r_(r) {}
+  YamlReadArchive(const YamlReadArchive&) = delete;
+  YamlReadArchive& operator=(const YamlReadArchive&) = delete;
 
-ChannelConfig decode_channel(Reader r) {
-  ChannelConfig c;
-  c.quantizer = decode_quantizer(r.sub("quantizer"));
-  c.network = decode_network(r.sub("network"));
-  r.finish();
-  return c;
+  template <typename T>
+  void Visit(const Field<T>& f) {
+    *f.value = read(f);
+    if (f.check_now_fn) report(f.name, f.check_now_fn(*f.value));
+    if (f.check_fn) checks_.push_back([this, name = std::string(f.name), check = f.check_fn, value = f.value] { report(name, check(*value)); });
+  }
+  // Unknown keys, then the range checks.
+  void finish() {
+    r_.finish();
+    for (const auto& c : checks_) c();
+  }
+
+ private:
+  void report(const std::string& name, const std::string& msg) const {
+    if (!msg.empty()) r_.fail_key(name, msg);
+  }
+  template <typename T>
+  T read(const Field<T>& f) {
+    const std::string name = f.name;
+    T fallback = f.fallback_fn ? f.fallback_fn() : *f.value;
+    if constexpr (has_serialize<T>::value) {
+      Reader sub = r_.sub(name);
+      decode_into(sub, fallback);
+      return fallback;
+    } else if constexpr (std::is_enum_v<T>) {
+      if (!r_.has(name)) {
+        r_.touch(name);
+        return fallback;
+      }
+      const auto text = r_.get<std::string>(name, "");
+      T out = fallback;
+      checked(r_, [&] { out = f.parse_fn(text); });
+      return out;
+    } else if constexpr (std::is_same_v<T, double>) {
+      return f.allow_inf ? r_.get_unbounded(name, fallback) : r_.get<double>(name, fallback);
+    } else if constexpr (std::is_same_v<T, Eigen::VectorXd>) {
+      return r_.vector(name, fallback);
+    } else if constexpr (std::is_same_v<T, Eigen::MatrixXd>) {
+      return r_.matrix(name, fallback.rows(), fallback);  // a scalar stands for itself times the default's identity
+    } else if constexpr (std::is_same_v<T, std::vector<std::string>>) {
+      return r_.strings(name, fallback, f.max_entries ? f.max_entries : static_cast<std::size_t>(kMaxDim));
+    } else if constexpr (is_optional<T>::value) {
+      if (!r_.has(name)) {
+        r_.touch(name);
+        return fallback;
+      }
+      return r_.optional<typename T::value_type>(name);
+    } else {
+      return r_.get<T>(name, fallback);
+    }
+  }
+
+ public:
+  // Decodes a config struct from its own map: fields, unknown keys, range checks, validate().
+  template <typename T>
+  static void decode_into(Reader& r, T& cfg) {
+    YamlReadArchive a(r);
+    cfg.Serialize(&a);
+    a.finish();
+    if constexpr (has_validate<T>::value) checked(r, [&] { validate(cfg); });
+  }
+
+ private:
+  Reader& r_;
+  std::vector<std::function<void()>> checks_;
+};
+
+template <typename T>
+T decode(Reader r, T cfg = T()) {
+  YamlReadArchive::decode_into(r, cfg);
+  return cfg;
 }
 
 PlantConfig decode_plant(Reader r) {
   PlantConfig p;
-  p.model = r.get<std::string>("model", p.model);
-  p.order = r.get<int>("order", p.model == "qbot" ? 2 : p.order);
-  if (p.order < 1 || p.order > kMaxDim)
-    r.fail_key("order", "expected 1.." + std::to_string(kMaxDim) + " (MAX_DIM of idl/ncs.idl), got " + std::to_string(p.order));
-  p.psi = r.get<std::string>("psi", p.psi);
-  p.phi = r.strings("phi", p.phi);
-  p.theta = r.vector("theta", p.theta);
-  p.x0 = r.vector("x0", Eigen::VectorXd::Zero(p.order));
-  p.disturbance = r.get<std::string>("disturbance", p.disturbance);
-  p.damping = r.get<std::string>("damping", p.damping);
-  p.integrator = r.get<std::string>("integrator", p.integrator);
-  p.substeps = r.get<int>("substeps", p.substeps);
-  p.abs_tol = r.get<double>("abs_tol", p.abs_tol);
-  p.rel_tol = r.get<double>("rel_tol", p.rel_tol);
-  r.finish();
-  if (p.substeps < 1 || p.substeps > 100000) r.fail_key("substeps", "expected 1..100000, got " + std::to_string(p.substeps));
-  if (!(p.abs_tol > 0 && p.abs_tol <= 1)) r.fail_key("abs_tol", "expected 0 < abs_tol <= 1, got " + num_text(p.abs_tol));
-  if (!(p.rel_tol >= 0 && p.rel_tol <= 1)) r.fail_key("rel_tol", "expected 0 <= rel_tol <= 1, got " + num_text(p.rel_tol));
+  YamlReadArchive a(r);
+  p.Serialize(&a);
+  a.finish();
   checked(r, [&] {
     validate(p);
     Plant check(p);  // compiles the expressions: errors carry text and position
@@ -334,20 +365,14 @@ LoopConfig decode_loop(Reader r) {
   if (l.plant_process != "plant" && l.plant_process != "bridge")
     r.fail_key("plant_process", "expected 'plant' or 'bridge', got '" + l.plant_process + "'");
   l.plant = decode_plant(r.sub("plant"));
+  l.sensor = decode<SensorConfig>(r.sub("sensor"));
+  l.uplink = decode<ChannelConfig>(r.sub("uplink"));
+  l.downlink = decode<ChannelConfig>(r.sub("downlink"));
   {
-    Reader s = r.sub("sensor");
-    l.sensor.noise_std = s.get<double>("noise_std", l.sensor.noise_std);
-    l.sensor.seed = s.get<std::uint64_t>("seed", l.sensor.seed);
-    s.finish();
-    if (!(l.sensor.noise_std >= 0)) s.fail_key("noise_std", "expected noise_std >= 0, got " + num_text(l.sensor.noise_std));
-  }
-  l.uplink = decode_channel(r.sub("uplink"));
-  l.downlink = decode_channel(r.sub("downlink"));
-  {
+    // The controller's map also holds what the controller knows of psi/phi (a loop-level choice: the
+    // default is the plant's own functions); its defaults depend on n and r of that model.
     Reader c = r.sub("controller");
     const int n = l.plant.order;
-    ControllerConfig& k = l.controller;
-    k.c = c.vector("c", Eigen::VectorXd::Ones(n));
     l.controller_psi = c.optional<std::string>("psi");
     if (c.has("phi")) l.controller_phi = c.strings("phi", {});
     const ModelFunctions model = [&] {
@@ -357,49 +382,17 @@ LoopConfig decode_loop(Reader r) {
         c.fail(e.what());
       }
     }();
-    k.gamma = c.matrix("gamma", model.r, Eigen::MatrixXd::Identity(model.r, model.r));
-    k.L_theta = c.get<double>("L_theta", k.L_theta);
-    k.theta_hat0 = c.vector("theta_hat0", Eigen::VectorXd::Zero(model.r));
-    k.setpoint = c.get<double>("setpoint", k.setpoint);
-    k.projection = c.get<bool>("projection", k.projection);
-    c.finish();
+    ControllerConfig& k = l.controller;
+    k.c = Eigen::VectorXd::Ones(n);
+    k.gamma = Eigen::MatrixXd::Identity(model.r, model.r);
+    k.theta_hat0 = Eigen::VectorXd::Zero(model.r);
+    YamlReadArchive a(c);
+    k.Serialize(&a);
+    a.finish();
     checked(c, [&] { validate(k, model); });
   }
-  {
-    Reader a = r.sub("actuator");
-    l.actuator.u_min = a.get_unbounded("u_min", l.actuator.u_min);  // -inf: no lower limit
-    l.actuator.u_max = a.get_unbounded("u_max", l.actuator.u_max);  // +inf: no upper limit
-    l.actuator.timeout = a.get<double>("timeout", l.actuator.timeout);
-    l.actuator.safe_input = a.get<double>("safe_input", l.actuator.safe_input);
-    a.finish();
-    if (l.actuator.u_min == std::numeric_limits<double>::infinity())
-      a.fail_key("u_min", "expected a finite number or -.inf (no lower limit), got +inf");
-    if (l.actuator.u_max == -std::numeric_limits<double>::infinity())
-      a.fail_key("u_max", "expected a finite number or .inf (no upper limit), got -inf");
-    if (!(l.actuator.u_min < l.actuator.u_max))
-      a.fail_key(a.has("u_max") ? "u_max" : "u_min", "expected u_min < u_max, got u_min = " + num_text(l.actuator.u_min) +
-                                                         ", u_max = " + num_text(l.actuator.u_max));
-    if (!(l.actuator.timeout >= 0 && l.actuator.timeout <= kMaxTimeout))
-      a.fail_key("timeout", "expected 0 <= timeout <= 3600 s (0: 5 periods), got " + num_text(l.actuator.timeout));
-  }
-  {
-    Reader b = r.sub("bridge");
-    BridgeConfig& c = l.bridge;
-    c.device = b.get<std::string>("device", c.device);
-    c.watchdog = b.get<double>("watchdog", c.watchdog);
-    c.max_speed = b.get<double>("max_speed", c.max_speed);
-    c.max_accel = b.get<double>("max_accel", c.max_accel);
-    c.connect_timeout = b.get<double>("connect_timeout", c.connect_timeout);
-    c.position_source = b.get<std::string>("position_source", c.position_source);
-    b.finish();
-    if (!(c.watchdog > 0 && c.watchdog < 0.6)) b.fail_key("watchdog", "expected 0 < watchdog < 0.6 s");
-    if (!(c.max_speed > 0 && c.max_speed <= 0.7)) b.fail_key("max_speed", "expected 0 < max_speed <= 0.7 m/s (Kobuki limit)");
-    if (!(c.max_accel > 0 && c.max_accel <= 100)) b.fail_key("max_accel", "expected 0 < max_accel <= 100 m/s^2, got " + num_text(c.max_accel));
-    if (!(c.connect_timeout > 0 && c.connect_timeout <= kMaxTimeout))
-      b.fail_key("connect_timeout", "expected 0 < connect_timeout <= 3600 s, got " + num_text(c.connect_timeout));
-    if (c.position_source != "odometry" && c.position_source != "topic")
-      b.fail_key("position_source", "expected 'odometry' or 'topic'");
-  }
+  l.actuator = decode<ActuatorConfig>(r.sub("actuator"));
+  l.bridge = decode<BridgeConfig>(r.sub("bridge"));
   r.finish();
   if (l.plant_process == "bridge" && l.plant.model != "qbot")
     r.fail("plant_process 'bridge' needs plant.model 'qbot'");
@@ -628,6 +621,18 @@ std::string to_string(Transport t) {
 }
 std::string to_string(ClockMode m) { return m == ClockMode::Lockstep ? "lockstep" : "realtime"; }
 
+Transport parse_transport(const std::string& t) {
+  if (t == "loopback") return Transport::Loopback;
+  if (t == "udp") return Transport::Udp;
+  if (t == "discovery-server") return Transport::DiscoveryServer;
+  throw std::invalid_argument("transport: expected loopback, udp or discovery-server, got '" + t + "'");
+}
+ClockMode parse_clock_mode(const std::string& m) {
+  if (m == "lockstep") return ClockMode::Lockstep;
+  if (m == "realtime") return ClockMode::Realtime;
+  throw std::invalid_argument("mode: expected lockstep or realtime, got '" + m + "'");
+}
+
 ModelFunctions controller_model(const LoopConfig& loop) {
   const PlantConfig& p = loop.plant;
   std::string psi = p.psi;
@@ -683,100 +688,15 @@ Scenario load_unchecked(const std::string& path, const std::vector<std::string>&
   Reader r(root, "", path);
   s.name = r.require<std::string>("name");
   s.description = r.get<std::string>("description", "");
-  {
-    Reader d = r.sub("dds");
-    DdsConfig& c = s.dds;
-    c.domain = d.get<int>("domain", c.domain);
-    const auto t = d.get<std::string>("transport", "loopback");
-    if (t == "loopback") c.transport = Transport::Loopback;
-    else if (t == "udp") c.transport = Transport::Udp;
-    else if (t == "discovery-server") c.transport = Transport::DiscoveryServer;
-    else d.fail_key("transport", "expected loopback, udp or discovery-server, got '" + t + "'");
-    c.discovery_server = d.get<std::string>("discovery_server", c.discovery_server);
-    c.participant_range = d.get<int>("participant_range", c.participant_range);
-    c.shared_memory = d.get<bool>("shared_memory", c.shared_memory);
-    c.data_sharing = d.get<bool>("data_sharing", c.data_sharing);
-    c.history_depth = d.get<int>("history_depth", c.history_depth);
-    c.reader_depth = d.get<int>("reader_depth", c.reader_depth);
-    c.reliable_control = d.get<bool>("reliable_control", c.reliable_control);
-    c.liveliness_lease = d.get<double>("liveliness_lease", c.liveliness_lease);
-    c.deadline_factor = d.get<double>("deadline_factor", c.deadline_factor);
-    c.layout = d.get<std::string>("layout", c.layout);
-    c.dispatch = d.get<std::string>("dispatch", c.dispatch);
-    d.finish();
-    if (c.domain < -1 || c.domain > 232) d.fail_key("domain", "expected 0..232 (or -1: chosen by the launcher)");
-    if (c.participant_range < 2 || c.participant_range > 512) d.fail_key("participant_range", "expected 2..512");
-    if (c.history_depth < 1 || c.history_depth > 10000) d.fail_key("history_depth", "expected 1..10000");
-    if (c.reader_depth < 1 || c.reader_depth > c.history_depth)
-      d.fail_key("reader_depth", "expected 1..history_depth (" + std::to_string(c.history_depth) + ")");
-    if (!(c.liveliness_lease >= 1e-3 && c.liveliness_lease <= kMaxTimeout))
-      d.fail_key("liveliness_lease", "expected 0.001 <= liveliness_lease <= 3600 s, got " + num_text(c.liveliness_lease));
-    if (!(c.deadline_factor >= 1 && c.deadline_factor <= 1000))
-      d.fail_key("deadline_factor", "expected 1 <= deadline_factor <= 1000, got " + num_text(c.deadline_factor));
-    if (c.layout != "per-loop" && c.layout != "per-role") d.fail_key("layout", "expected per-loop or per-role");
-    {
-      const auto colon = c.discovery_server.rfind(':');
-      const std::string port = colon == std::string::npos ? "" : c.discovery_server.substr(colon + 1);
-      if (colon == std::string::npos || colon == 0 || port.empty() || port.size() > 5 ||
-          port.find_first_not_of("0123456789") != std::string::npos || std::stoi(port) < 1 || std::stoi(port) > 65535)
-        d.fail_key("discovery_server", "expected HOST:PORT with a port 1..65535, got '" + c.discovery_server + "'");
-    }
-    if (c.dispatch != "auto" && c.dispatch != "listener" && c.dispatch != "worker")
-      d.fail_key("dispatch", "expected auto, listener or worker, got '" + c.dispatch + "'");
-  }
-  {
-    Reader k = r.sub("clock");
-    ClockConfig& c = s.clock;
-    const auto m = k.get<std::string>("mode", "lockstep");
-    if (m == "lockstep") c.mode = ClockMode::Lockstep;
-    else if (m == "realtime") c.mode = ClockMode::Realtime;
-    else k.fail_key("mode", "expected lockstep or realtime, got '" + m + "'");
-    c.period = k.get<double>("period", c.period);
-    c.duration = k.get<double>("duration", c.duration);
-    c.step_timeout = k.get<double>("step_timeout", c.step_timeout);
-    c.startup_timeout = k.get<double>("startup_timeout", c.startup_timeout);
-    c.realtime_step = k.get<double>("realtime_step", std::min(c.realtime_step, c.period));
-    c.state_rate_factor = k.get<double>("state_rate_factor", c.state_rate_factor);
-    c.realtime_priority = k.get<int>("realtime_priority", c.realtime_priority);
-    k.finish();
-    if (!(c.period >= 1e-6 && c.period <= 10)) k.fail_key("period", "expected 1e-6 <= period <= 10 s, got " + num_text(c.period));
-    if (!(c.duration > 0)) k.fail_key("duration", "expected duration > 0 s, got " + num_text(c.duration));
-    if (!(c.duration / c.period <= 1e8))
-      k.fail_key("duration", "expected at most 1e8 samples (duration / period), got " + num_text(c.duration / c.period));
-    if (!(c.step_timeout > 0 && c.step_timeout <= kMaxTimeout))
-      k.fail_key("step_timeout", "expected 0 < step_timeout <= 3600 s, got " + num_text(c.step_timeout));
-    if (!(c.startup_timeout > 0 && c.startup_timeout <= kMaxTimeout))
-      k.fail_key("startup_timeout", "expected 0 < startup_timeout <= 3600 s, got " + num_text(c.startup_timeout));
-    if (!(c.realtime_step >= 1e-6 && c.realtime_step <= c.period))
-      k.fail_key("realtime_step", "expected 1e-6 <= realtime_step <= period (" + num_text(c.period) + " s), got " + num_text(c.realtime_step));
-    if (!(c.state_rate_factor >= 1 && c.state_rate_factor <= 1000))
-      k.fail_key("state_rate_factor", "expected 1 <= state_rate_factor <= 1000, got " + num_text(c.state_rate_factor));
-    if (c.realtime_priority < 0 || c.realtime_priority > 99) k.fail_key("realtime_priority", "expected 0 (off) or a SCHED_FIFO priority 1..99");
-  }
+  s.dds = decode<DdsConfig>(r.sub("dds"));
+  s.clock = decode<ClockConfig>(r.sub("clock"));
   {
     Reader q = r.sub("recording");
     RecordingConfig& c = s.recording;
-    c.enabled = q.get<bool>("enabled", c.enabled);
-    c.transient = q.get<double>("transient", c.transient);
-    c.lipschitz_region = q.get<double>("lipschitz_region", c.lipschitz_region);
-    c.nice = q.get<int>("nice", c.nice);
-    c.allow_loss = q.get<bool>("allow_loss", c.allow_loss);
-    c.collect = q.get<std::string>("collect", c.collect);
-    c.L_psi = q.optional<double>("L_psi");
-    c.L_phi = q.optional<double>("L_phi");
-    q.finish();
-    if (c.transient == -1.0)
-      c.transient = 0.5 * s.clock.duration;
-    else if (!(c.transient >= 0))  // >= duration is allowed: `--set clock.duration=2` on a file with transient 10
-      q.fail_key("transient", "expected -1 (half the duration) or a time >= 0 s, got " + num_text(c.transient));
-    if (!(c.lipschitz_region > 0 && c.lipschitz_region <= 1e6))
-      q.fail_key("lipschitz_region", "expected 0 < lipschitz_region <= 1e6, got " + num_text(c.lipschitz_region));
-    if (c.L_psi && !(*c.L_psi >= 0)) q.fail_key("L_psi", "expected a Lipschitz constant >= 0, got " + num_text(*c.L_psi));
-    if (c.L_phi && !(*c.L_phi >= 0)) q.fail_key("L_phi", "expected a Lipschitz constant >= 0, got " + num_text(*c.L_phi));
-    if (c.nice < 0 || c.nice > 19) q.fail_key("nice", "expected 0..19");
+    c = decode<RecordingConfig>(q);
+    // Cross-field: what -1 and auto mean depends on the clock.
+    if (c.transient == -1.0) c.transient = 0.5 * s.clock.duration;
     if (c.collect == "auto") c.collect = s.clock.mode == ClockMode::Lockstep ? "local" : "observer";
-    if (c.collect != "local" && c.collect != "observer")
-      q.fail_key("collect", "expected auto, local or observer, got '" + c.collect + "'");
     if (c.collect == "local" && s.clock.mode != ClockMode::Lockstep)
       q.fail_key("collect", "local is for lockstep runs (in real time a unit writing files would be on the control "
                             "path): use auto or observer");
@@ -840,121 +760,73 @@ YAML::Node num(double d) {
   if (std::isinf(d)) return YAML::Node(d > 0 ? ".inf" : "-.inf");
   return YAML::Node(d);
 }
-YAML::Node quantizer_yaml(const QuantizerConfig& q) {
-  YAML::Node n;
-  n["kind"] = to_string(q.kind);
-  n["delta"] = q.delta;
-  n["y_min"] = q.y_min;
-  n["step"] = q.step;
-  n["max_level"] = q.max_level;
-  n["max_magnitude"] = q.max_magnitude;
-  n["latch"] = q.latch;
-  return n;
-}
-YAML::Node channel_yaml(const ChannelConfig& c) {
-  YAML::Node n;
-  n["quantizer"] = quantizer_yaml(c.quantizer);
-  YAML::Node w;
-  const NetworkConfig& k = c.network;
-  w["delay"] = k.delay;
-  w["jitter"] = k.jitter;
-  w["loss"] = k.loss == LossModel::None ? "none" : (k.loss == LossModel::Bernoulli ? "bernoulli" : "gilbert-elliott");
-  w["loss_probability"] = k.loss_probability;
-  w["p_good_to_bad"] = k.p_good_to_bad;
-  w["p_bad_to_good"] = k.p_bad_to_good;
-  w["loss_good"] = k.loss_good;
-  w["loss_bad"] = k.loss_bad;
-  w["send_on_change"] = k.send_on_change;
-  w["seed"] = k.seed;
-  n["network"] = w;
-  return n;
-}
+
+// The writing archive: every field in list order (an empty list of strings and an unset optional are
+// left out; they read back as the same value).
+class YamlWriteArchive {
+ public:
+  explicit YamlWriteArchive(YAML::Node node) : n_(std::move(node)) {}
+  template <typename T>
+  void Visit(const Field<T>& f) {
+    put(f.name, *f.value, f);
+  }
+  template <typename T>
+  static YAML::Node write(T cfg) {  // a copy: Serialize is not const
+    YamlWriteArchive a{YAML::Node(YAML::NodeType::Map)};
+    cfg.Serialize(&a);
+    return a.n_;
+  }
+
+ private:
+  template <typename T, typename U>
+  void put(const char* name, const U& v, const Field<T>& f) {
+    if constexpr (has_serialize<U>::value) {
+      n_[name] = write(v);
+    } else if constexpr (std::is_enum_v<U>) {
+      n_[name] = f.print_fn(v);
+    } else if constexpr (std::is_same_v<U, double>) {
+      n_[name] = num(v);
+    } else if constexpr (std::is_same_v<U, Eigen::VectorXd>) {
+      n_[name] = vec(v);
+    } else if constexpr (std::is_same_v<U, Eigen::MatrixXd>) {
+      YAML::Node g(YAML::NodeType::Sequence);
+      for (Eigen::Index i = 0; i < v.rows(); ++i) g.push_back(vec(v.row(i).transpose()));
+      n_[name] = g;
+    } else if constexpr (std::is_same_v<U, std::vector<std::string>>) {
+      for (const auto& s : v) n_[name].push_back(s);
+    } else if constexpr (is_optional<U>::value) {
+      if (v) put(name, *v, f);
+    } else {
+      n_[name] = v;
+    }
+  }
+
+  YAML::Node n_;
+};
 }  // namespace
 
 std::string to_yaml(const Scenario& s) {
   YAML::Node root;
   root["name"] = s.name;
   root["description"] = s.description;
-  YAML::Node d;
-  d["domain"] = s.dds.domain;
-  d["transport"] = to_string(s.dds.transport);
-  d["discovery_server"] = s.dds.discovery_server;
-  d["participant_range"] = s.dds.participant_range;
-  d["shared_memory"] = s.dds.shared_memory;
-  d["data_sharing"] = s.dds.data_sharing;
-  d["history_depth"] = s.dds.history_depth;
-  d["reader_depth"] = s.dds.reader_depth;
-  d["reliable_control"] = s.dds.reliable_control;
-  d["liveliness_lease"] = s.dds.liveliness_lease;
-  d["deadline_factor"] = s.dds.deadline_factor;
-  d["layout"] = s.dds.layout;
-  d["dispatch"] = s.dds.dispatch;
-  root["dds"] = d;
-  YAML::Node c;
-  c["mode"] = to_string(s.clock.mode);
-  c["period"] = s.clock.period;
-  c["duration"] = s.clock.duration;
-  c["step_timeout"] = s.clock.step_timeout;
-  c["startup_timeout"] = s.clock.startup_timeout;
-  c["realtime_step"] = s.clock.realtime_step;
-  c["state_rate_factor"] = s.clock.state_rate_factor;
-  c["realtime_priority"] = s.clock.realtime_priority;
-  root["clock"] = c;
-  YAML::Node rec;
-  rec["enabled"] = s.recording.enabled;
-  rec["transient"] = s.recording.transient;
-  rec["lipschitz_region"] = s.recording.lipschitz_region;
-  rec["nice"] = s.recording.nice;
-  rec["allow_loss"] = s.recording.allow_loss;
-  rec["collect"] = s.recording.collect;
-  if (s.recording.L_psi) rec["L_psi"] = *s.recording.L_psi;
-  if (s.recording.L_phi) rec["L_phi"] = *s.recording.L_phi;
-  root["recording"] = rec;
+  root["dds"] = YamlWriteArchive::write(s.dds);
+  root["clock"] = YamlWriteArchive::write(s.clock);
+  root["recording"] = YamlWriteArchive::write(s.recording);
   for (const auto& l : s.loops) {
     YAML::Node n;
     n["name"] = l.name;
     n["plant_process"] = l.plant_process;
-    YAML::Node p;
-    p["model"] = l.plant.model;
-    p["order"] = l.plant.order;
-    p["psi"] = l.plant.psi;
-    for (const auto& f : l.plant.phi) p["phi"].push_back(f);
-    p["theta"] = vec(l.plant.theta);
-    p["x0"] = vec(l.plant.x0);
-    p["disturbance"] = l.plant.disturbance;
-    p["damping"] = l.plant.damping;
-    p["integrator"] = l.plant.integrator;
-    p["substeps"] = l.plant.substeps;
-    p["abs_tol"] = l.plant.abs_tol;
-    p["rel_tol"] = l.plant.rel_tol;
-    n["plant"] = p;
-    n["sensor"]["noise_std"] = l.sensor.noise_std;
-    n["sensor"]["seed"] = l.sensor.seed;
-    n["uplink"] = channel_yaml(l.uplink);
-    n["downlink"] = channel_yaml(l.downlink);
-    YAML::Node k;
-    k["c"] = vec(l.controller.c);
-    YAML::Node g(YAML::NodeType::Sequence);
-    for (Eigen::Index i = 0; i < l.controller.gamma.rows(); ++i) g.push_back(vec(l.controller.gamma.row(i).transpose()));
-    k["gamma"] = g;
-    k["L_theta"] = l.controller.L_theta;
-    k["theta_hat0"] = vec(l.controller.theta_hat0);
-    k["setpoint"] = l.controller.setpoint;
-    k["projection"] = l.controller.projection;
+    n["plant"] = YamlWriteArchive::write(l.plant);
+    n["sensor"] = YamlWriteArchive::write(l.sensor);
+    n["uplink"] = YamlWriteArchive::write(l.uplink);
+    n["downlink"] = YamlWriteArchive::write(l.downlink);
+    YAML::Node k = YamlWriteArchive::write(l.controller);
     if (l.controller_psi) k["psi"] = *l.controller_psi;
     if (l.controller_phi)
       for (const auto& f : *l.controller_phi) k["phi"].push_back(f);
     n["controller"] = k;
-    n["actuator"]["u_min"] = num(l.actuator.u_min);
-    n["actuator"]["u_max"] = num(l.actuator.u_max);
-    n["actuator"]["timeout"] = l.actuator.timeout;
-    n["actuator"]["safe_input"] = l.actuator.safe_input;
-    n["bridge"]["device"] = l.bridge.device;
-    n["bridge"]["watchdog"] = l.bridge.watchdog;
-    n["bridge"]["max_speed"] = l.bridge.max_speed;
-    n["bridge"]["max_accel"] = l.bridge.max_accel;
-    n["bridge"]["connect_timeout"] = l.bridge.connect_timeout;
-    n["bridge"]["position_source"] = l.bridge.position_source;
+    n["actuator"] = YamlWriteArchive::write(l.actuator);
+    n["bridge"] = YamlWriteArchive::write(l.bridge);
     root["loops"].push_back(n);
   }
   for (const auto& v : s.variants) {

@@ -3,6 +3,7 @@
 // the file, the YAML path, the line and what was expected.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <limits>
 #include <optional>
@@ -12,17 +13,16 @@
 
 #include <Eigen/Dense>
 
-#include "channel/network.hpp"
-#include "channel/quantizer.hpp"
-#include "controller/backstepping.hpp"
-#include "plant/plant_model.hpp"
+#include "actuator/actuator_config.hpp"
+#include "bridge/bridge_config.hpp"
+#include "channel/channel_config.hpp"
+#include "common/config_archive.hpp"
+#include "common/expr.hpp"
+#include "controller/controller_config.hpp"
+#include "plant/plant_config.hpp"
+#include "sensor/sensor_config.hpp"
 
 namespace ncs {
-
-// MAX_DIM of idl/ncs.idl: upper bound of plant.order and of every vector/matrix size in a scenario.
-inline constexpr int kScenarioMaxDim = 32;
-// Every float of a scenario is finite with |value| <= this, unless its field documents +-inf (actuator limits).
-inline constexpr double kScenarioMaxMagnitude = 1e9;
 
 // Loop and variant names: 1-31 characters from [A-Za-z0-9_-] (they become folder and file names).
 bool valid_scenario_name(const std::string& name);
@@ -35,6 +35,12 @@ class ScenarioError : public std::runtime_error {
 
 enum class Transport { Loopback, Udp, DiscoveryServer };
 enum class ClockMode { Lockstep, Realtime };
+
+std::string to_string(Transport t);
+std::string to_string(ClockMode m);
+// "loopback", "udp", "discovery-server" / "lockstep", "realtime"; throw std::invalid_argument naming the field.
+Transport parse_transport(const std::string& s);
+ClockMode parse_clock_mode(const std::string& s);
 
 struct DdsConfig {
   int domain{-1};                        // -1: the launcher chooses a free one
@@ -53,6 +59,47 @@ struct DdsConfig {
   // several loops, listener otherwise; see common/dds_participant.cpp).
   std::string dispatch{"auto"};
   std::string layout{"per-loop"};        // "per-loop": one process per role per loop; "per-role": one process per role serving all loops
+
+  template <typename Archive>
+  void Serialize(Archive* a) {
+    a->Visit(NCS_NVP(domain).doc("DDS domain 0..232 (-1: the launcher chooses a free one)").check([](const int& v) {
+      return expect(v >= -1 && v <= 232, "expected 0..232 (or -1: chosen by the launcher)");
+    }));
+    a->Visit(NCS_NVP(transport)
+                 .doc("loopback, udp or discovery-server")
+                 .text_as(parse_transport, [](const Transport& t) { return to_string(t); }));
+    a->Visit(NCS_NVP(discovery_server).doc("discovery-server: HOST:PORT of `fastdds discovery`").check([](const std::string& v) {
+      const auto colon = v.rfind(':');
+      const std::string port = colon == std::string::npos ? "" : v.substr(colon + 1);
+      const bool ok = colon != std::string::npos && colon != 0 && !port.empty() && port.size() <= 5 &&
+                      port.find_first_not_of("0123456789") == std::string::npos && std::stoi(port) >= 1 && std::stoi(port) <= 65535;
+      return expect(ok, "expected HOST:PORT with a port 1..65535, got '" + v + "'");
+    }));
+    a->Visit(NCS_NVP(participant_range).doc("loopback: initial peers per host (participant ids probed)").check([](const int& v) {
+      return expect(v >= 2 && v <= 512, "expected 2..512");
+    }));
+    a->Visit(NCS_NVP(shared_memory).doc("loopback/udp: add the shared-memory transport"));
+    a->Visit(NCS_NVP(data_sharing).doc("data-sharing delivery for bounded types on one host"));
+    a->Visit(NCS_NVP(history_depth).doc("realtime: KEEP_LAST depth of sample writers and of the recorder's readers").check([](const int& v) {
+      return expect(v >= 1 && v <= 10000, "expected 1..10000");
+    }));
+    a->Visit(NCS_NVP(reader_depth).doc("realtime: KEEP_LAST depth of the control path's readers").check([this](const int& v) {
+      return expect(v >= 1 && v <= history_depth, "expected 1..history_depth (" + std::to_string(history_depth) + ")");
+    }));
+    a->Visit(NCS_NVP(reliable_control).doc("realtime: control path readers RELIABLE (false: BEST_EFFORT)"));
+    a->Visit(NCS_NVP(liveliness_lease).doc("[s] automatic liveliness lease of every writer").check([](const double& v) {
+      return expect(v >= 1e-3 && v <= kConfigMaxTimeout, "expected 0.001 <= liveliness_lease <= 3600 s, got " + config_number(v));
+    }));
+    a->Visit(NCS_NVP(deadline_factor).doc("realtime: reader deadline = factor * period").check([](const double& v) {
+      return expect(v >= 1 && v <= 1000, "expected 1 <= deadline_factor <= 1000, got " + config_number(v));
+    }));
+    a->Visit(NCS_NVP(layout).doc("per-loop or per-role (one process per role serving all loops)").check([](const std::string& v) {
+      return expect(v == "per-loop" || v == "per-role", "expected per-loop or per-role");
+    }));
+    a->Visit(NCS_NVP(dispatch).doc("auto, listener or worker: which thread runs the sample callbacks").check([](const std::string& v) {
+      return expect(v == "auto" || v == "listener" || v == "worker", "expected auto, listener or worker, got '" + v + "'");
+    }));
+  }
 };
 
 struct ClockConfig {
@@ -64,32 +111,37 @@ struct ClockConfig {
   double realtime_step{1e-3};            // realtime plant: internal integration step [s]
   double state_rate_factor{1.0};         // realtime plant: publish state this many times per period
   int realtime_priority{0};              // realtime: SCHED_FIFO priority (1..99) of the loop's processes; 0: normal scheduling
-};
 
-struct SensorConfig {
-  double noise_std{0.0};                 // additive Gaussian measurement noise (per component)
-  std::uint64_t seed{1};
-};
-
-struct ChannelConfig {
-  QuantizerConfig quantizer;
-  NetworkConfig network;
-};
-
-struct ActuatorConfig {
-  double u_min{-std::numeric_limits<double>::infinity()};
-  double u_max{std::numeric_limits<double>::infinity()};
-  double timeout{0.0};                   // realtime: command timeout [s] (0: 5 periods)
-  double safe_input{0.0};                // applied after a timeout
-};
-
-struct BridgeConfig {
-  std::string device{"sim"};             // "sim": start ncs-kobuki-sim on a pty; else a tty path (/dev/kobuki)
-  double watchdog{0.2};                  // [s] zero speed when no fresh input within this time
-  double max_speed{0.5};                 // [m/s] |speed| limit (Kobuki max 0.7)
-  double max_accel{1.0};                 // [m/s^2] speed change limit
-  double connect_timeout{2.0};           // [s] refuse to run if the base does not answer
-  std::string position_source{"odometry"};  // "odometry" or "topic" (external positioning system)
+  template <typename Archive>
+  void Serialize(Archive* a) {
+    a->Visit(NCS_NVP(mode).doc("lockstep or realtime").text_as(parse_clock_mode, [](const ClockMode& m) { return to_string(m); }));
+    a->Visit(NCS_NVP(period).doc("sample period T [s]").check([](const double& v) {
+      return expect(v >= 1e-6 && v <= 10, "expected 1e-6 <= period <= 10 s, got " + config_number(v));
+    }));
+    a->Visit(NCS_NVP(duration).doc("simulated (lockstep) or wall (realtime) length [s]").check([this](const double& v) {
+      if (!(v > 0)) return "expected duration > 0 s, got " + config_number(v);
+      return expect(v / period <= 1e8, "expected at most 1e8 samples (duration / period), got " + config_number(v / period));
+    }));
+    a->Visit(NCS_NVP(step_timeout).doc("lockstep: bounded wait for a peer [s]").check([](const double& v) {
+      return expect(v > 0 && v <= kConfigMaxTimeout, "expected 0 < step_timeout <= 3600 s, got " + config_number(v));
+    }));
+    a->Visit(NCS_NVP(startup_timeout).doc("every process: wait for its peers to match [s]").check([](const double& v) {
+      return expect(v > 0 && v <= kConfigMaxTimeout, "expected 0 < startup_timeout <= 3600 s, got " + config_number(v));
+    }));
+    a->Visit(NCS_NVP(realtime_step)
+                 .doc("realtime plant: internal integration step [s] (default: min(1 ms, period))")
+                 .fallback([this] { return std::min(realtime_step, period); })
+                 .check([this](const double& v) {
+                   return expect(v >= 1e-6 && v <= period, "expected 1e-6 <= realtime_step <= period (" + config_number(period) +
+                                                               " s), got " + config_number(v));
+                 }));
+    a->Visit(NCS_NVP(state_rate_factor).doc("realtime plant: publish state this many times per period").check([](const double& v) {
+      return expect(v >= 1 && v <= 1000, "expected 1 <= state_rate_factor <= 1000, got " + config_number(v));
+    }));
+    a->Visit(NCS_NVP(realtime_priority).doc("realtime: SCHED_FIFO priority 1..99 of the loop's processes (0: normal)").check([](const int& v) {
+      return expect(v >= 0 && v <= 99, "expected 0 (off) or a SCHED_FIFO priority 1..99");
+    }));
+  }
 };
 
 struct LoopConfig {
@@ -120,6 +172,30 @@ struct RecordingConfig {
   std::string collect{"auto"};
   std::optional<double> L_psi;           // given Lipschitz constants (else estimated on the region)
   std::optional<double> L_phi;
+
+  // transient -1 and collect auto are resolved by load_scenario (they depend on the clock).
+  template <typename Archive>
+  void Serialize(Archive* a) {
+    a->Visit(NCS_NVP(enabled).doc("record the signals and write the summary"));
+    // >= duration is allowed: `--set clock.duration=2` on a file with transient 10.
+    a->Visit(NCS_NVP(transient).doc("[s] after this, max ||z|| is compared with Theorem 1 (-1: half the duration)").check([](const double& v) {
+      return expect(v == -1.0 || v >= 0, "expected -1 (half the duration) or a time >= 0 s, got " + config_number(v));
+    }));
+    a->Visit(NCS_NVP(lipschitz_region).doc("half-width of the box around (x_s, 0, ...) for estimated Lipschitz constants").check([](const double& v) {
+      return expect(v > 0 && v <= 1e6, "expected 0 < lipschitz_region <= 1e6, got " + config_number(v));
+    }));
+    a->Visit(NCS_NVP(nice).doc("realtime: nice value 0..19 of ncs-record").check([](const int& v) { return expect(v >= 0 && v <= 19, "expected 0..19"); }));
+    a->Visit(NCS_NVP(allow_loss).doc("realtime: a run whose recorder lost samples still succeeds"));
+    a->Visit(NCS_NVP(collect).doc("auto, local (lockstep: the units write the rows) or observer (ncs-record)").check([](const std::string& v) {
+      return expect(v == "auto" || v == "local" || v == "observer", "expected auto, local or observer, got '" + v + "'");
+    }));
+    a->Visit(NCS_NVP(L_psi).doc("given Lipschitz constant of psi (else estimated on the region)").check([](const std::optional<double>& v) {
+      return expect(!v || *v >= 0, "expected a Lipschitz constant >= 0, got " + config_number(v.value_or(0)));
+    }));
+    a->Visit(NCS_NVP(L_phi).doc("given Lipschitz constant of phi (else estimated on the region)").check([](const std::optional<double>& v) {
+      return expect(!v || *v >= 0, "expected a Lipschitz constant >= 0, got " + config_number(v.value_or(0)));
+    }));
+  }
 };
 
 struct Variant {
@@ -146,9 +222,6 @@ inline bool records_locally(const Scenario& s) { return s.recording.enabled && s
 Scenario load_scenario(const std::string& path, const std::vector<std::string>& overrides = {});
 // The fully resolved scenario (every default filled in) as YAML, loadable again by load_scenario.
 std::string to_yaml(const Scenario& s);
-
-std::string to_string(Transport t);
-std::string to_string(ClockMode m);
 
 // The model the controller of a loop uses (plant's functions unless overridden).
 ModelFunctions controller_model(const LoopConfig& loop);

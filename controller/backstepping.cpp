@@ -88,7 +88,7 @@ Eigen::VectorXd project_ball(const Eigen::VectorXd& theta_hat, const Eigen::Vect
 bool clamp_to_ball(Eigen::VectorXd& theta, double L) {
   const double nrm = theta.norm();
   if (!(nrm > L)) return false;
-  theta *= L / nrm;  // radial map (QUANTIZERS.md)
+  theta *= L / nrm;  // radial map (docs/paper/quantizers.md)
   // Rounding may leave the norm a few ulps above L; shrink until it is not.
   while (theta.norm() > L) theta *= (1.0 - std::numeric_limits<double>::epsilon());
   return true;

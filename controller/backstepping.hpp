@@ -1,26 +1,13 @@
 // Quantized adaptive backstepping law (19)-(25) of the paper; with identity quantizers it is the unquantized
-// design (10)-(13). Set-point regulation per ERRATA: z_1 = x_1 - x_s, z_1^q = x_1^q - x_s.
+// design (10)-(13). Set-point regulation per docs/paper/errata.md: z_1 = x_1 - x_s, z_1^q = x_1^q - x_s.
 #pragma once
 
 #include "common/expr.hpp"
+#include "controller/controller_config.hpp"
 
 #include <Eigen/Dense>
 
 namespace ncs {
-
-struct ControllerConfig {
-  Eigen::VectorXd c;           // c_1..c_n > 0
-  Eigen::MatrixXd gamma;       // r x r symmetric positive definite
-  double L_theta{1.0};         // projection radius ||theta_hat|| <= L_theta
-  Eigen::VectorXd theta_hat0;  // r, must satisfy ||theta_hat0|| <= L_theta
-  double setpoint{0.0};        // x_s: z_1 = x_1 - x_s
-  bool projection{true};       // false: plain integrator theta' = tau (no ball, no radial map)
-};
-
-// Throws std::invalid_argument naming the field and both sizes on: c size != n, gamma not r x r,
-// theta_hat0 size != r, model psi/phi missing or r/n inconsistent, c_i <= 0, gamma not symmetric or not
-// positive definite, L_theta <= 0 (or not finite), ||theta_hat0|| > L_theta (with projection), setpoint not finite.
-void validate(const ControllerConfig&, const ModelFunctions&);
 
 struct ControlStep {
   double v{0.0};                   // (24)
@@ -32,7 +19,7 @@ struct ControlStep {
   bool projected{false};           // did the projection of (25) (or the radial map) act in this step?
 };
 
-// Projection (25) per QUANTIZERS.md: Proj(tau) = tau if ||theta_hat|| < L or theta_hat^T tau <= 0, else
+// Projection (25) per docs/paper/quantizers.md: Proj(tau) = tau if ||theta_hat|| < L or theta_hat^T tau <= 0, else
 // (I - Gamma g g^T / (g^T Gamma g)) tau with g = grad P = 2 theta_hat. Sizes must agree (throws otherwise).
 Eigen::VectorXd project_ball(const Eigen::VectorXd& theta_hat, const Eigen::VectorXd& tau, const Eigen::MatrixXd& gamma,
                              double L);

@@ -1,4 +1,4 @@
-// Theorem 1 calculator. Derivation notes (equation numbers are the paper's; ERRATA.md overrides the print).
+// Theorem 1 calculator. Derivation notes (equation numbers are the paper's; docs/paper/errata.md overrides the print).
 //
 // Lemma 1 (Appendix A). |x_i| <= L_{x_i} ||zbar_i|| and |alpha_i| <= L_{alpha_i} ||zbar_i|| by induction:
 //   L_{x_1} = 1, L_{alpha_1} = c_1, L_{x_i} = 1 + L_{alpha_{i-1}},
@@ -12,7 +12,7 @@
 //   (like (60)) uses |psi(y)| <= L_psi ||y||, ||phi(y)|| <= L_phi ||y||: psi(0) = 0, phi(0) = 0 is implied.
 //
 // Lemma 2 (Appendix B). |Q1(x_i) - x_i| <= Delta1 + delta1 |x_i| with |x_i| <= L_{x_i} ||zbar_i||:
-//   |z_i^q - z_i| <= |x_i^q - x_i| + |alpha_{i-1}^q - alpha_{i-1}|  ->  (42), (44), (45) (ERRATA reading),
+//   |z_i^q - z_i| <= |x_i^q - x_i| + |alpha_{i-1}^q - alpha_{i-1}|  ->  (42), (44), (45) (docs/paper/errata.md reading),
 //   |alpha_i^q - alpha_i| <= c_i |z_i^q - z_i| + |z_{i-1}^q - z_{i-1}| + sum_k |d alpha_{i-1}/d x_k| |x_{k+1}^q - x_{k+1}|
 //     -> (46) and (47) with L_{x_{k+1}} in the last sum: (83) has exactly that for i = 2 (|d alpha_1/dx_1| L_{x_2});
 //   the printed L_{x_k} of (47) would under-estimate delta1 |x_{k+1}|. `printed_sums` reproduces the print.
@@ -43,7 +43,7 @@
 // (S* = margin/2 when M0 = 0). f -> inf at both ends and has one stationary point, so S* is the minimiser.
 // a_j = 0 terms need no budget; their r_j get a negligible 1e-12 margin (r_i > 0 is required).
 //
-// Set point x_s (ERRATA: z_1 = x_1 - x_s, the uplink quantizes the absolute x_1). With xbar_s = (x_s, 0, .., 0)
+// Set point x_s (docs/paper/errata.md: z_1 = x_1 - x_s, the uplink quantizes the absolute x_1). With xbar_s = (x_s, 0, .., 0)
 // every bound above holds for xbar - xbar_s in place of xbar, except |Q1(x_1) - x_1| <= Delta1 + delta1 |x_1|
 // <= (Delta1 + delta1 |x_s|) + delta1 |z_1|. So the whole theorem holds with Delta1_eff = Delta1 + delta1 |x_s| for
 // Delta1 (only M changes, (49) does not), provided psi(xbar_s) = 0 and phi(xbar_s) = 0 (true for the robot).
@@ -186,7 +186,7 @@ Theorem1Constants theorem1_constants(const Theorem1Input& in) {
   k.Delta1_z_i[0] = k.Delta2_z_i[0] = 1.0;      // (42)
   k.Delta1_alpha_i[0] = k.Delta2_alpha_i[0] = c[0];  // (43)
   for (int i = 1; i < n; ++i) {
-    k.Delta1_z_i[i] = 1.0 + k.Delta1_alpha_i[i - 1];           // (44), ERRATA
+    k.Delta1_z_i[i] = 1.0 + k.Delta1_alpha_i[i - 1];           // (44), docs/paper/errata.md
     k.Delta2_z_i[i] = k.L_x_i[i] + k.Delta2_alpha_i[i - 1];    // (45)
     double s1 = 0.0, s2 = 0.0;
     for (int j = 0; j < i; ++j) {
@@ -209,8 +209,8 @@ Theorem1Constants theorem1_constants(const Theorem1Input& in) {
          kappa * in.L_theta * in.L_phi * (d1 * Dz2n + (1.0 + d1) * k.L_x * Dz1n);
   k.B2 = in.L_theta * k.Delta2_phi + kappa * in.L_theta * in.L_phi * (1.0 + d1) * k.L_x * Dz2n;
   k.beta1 = k.L_v * (1.0 + d1 * k.Delta2_z);
-  k.beta2 = k.Delta2_alpha_i[n - 1] + k.Delta2_psi + k.B2;  // (52), ERRATA
-  k.c_min = c.minCoeff();                                     // (50), ERRATA
+  k.beta2 = k.Delta2_alpha_i[n - 1] + k.Delta2_psi + k.B2;  // (52), docs/paper/errata.md
+  k.c_min = c.minCoeff();                                     // (50), docs/paper/errata.md
   k.Delta1_eff = in.Delta1 + d1 * std::abs(in.setpoint);
   return k;
 }
@@ -229,8 +229,8 @@ double M_for(const Theorem1Result& res, const std::array<double, 5>& r) {
 Theorem1Result theorem1(const Theorem1Input& in) {
   Theorem1Result res;
   res.in = in;
-  res.k = theorem1_constants(in);
-  const Theorem1Constants& k = res.k;
+  res.constants = theorem1_constants(in);
+  const Theorem1Constants& k = res.constants;
   const int n = k.n;
   const double D1 = k.Delta1_eff;
   res.margin = k.c_min - in.delta2 * k.beta1 - in.delta1 * k.beta2;
@@ -281,7 +281,7 @@ double theorem1_bound_for(const Theorem1Result& res, double epsilon, const std::
 }
 
 std::string Theorem1Result::table() const {
-  const Theorem1Constants& K = k;
+  const Theorem1Constants& K = constants;
   std::ostringstream os;
   os << "Theorem 1 (sufficient condition (49), ultimate bound (53))\n";
   os << "  inputs:  n = " << K.n << ", c = " << text_vec(in.c) << "\n";
@@ -330,7 +330,7 @@ std::string Theorem1Result::table() const {
 }
 
 std::string Theorem1Result::json() const {
-  const Theorem1Constants& K = k;
+  const Theorem1Constants& K = constants;
   std::ostringstream os;
   os << "{\n";
   os << "  \"input\": {\"c\": " << json_vec(in.c) << ", \"delta1\": " << json_num(in.delta1)

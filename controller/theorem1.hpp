@@ -2,7 +2,7 @@
 // with the free constants epsilon, r_1..r_5 chosen to minimise the bound; plus a sampled Lipschitz estimator.
 //
 // Readings taken (see theorem1.cpp for the derivations):
-//  * ERRATA: (44) Delta^1_{z_i} = 1 + Delta^1_{alpha_{i-1}}; (45) Delta^2_{z_i} = L_{x_i} + Delta^2_{alpha_{i-1}};
+//  * docs/paper/errata.md: (44) Delta^1_{z_i} = 1 + Delta^1_{alpha_{i-1}}; (45) Delta^2_{z_i} = L_{x_i} + Delta^2_{alpha_{i-1}};
 //    (50) c = min c_i; (52) beta_2 = Delta^2_{alpha_n} + Delta^2_psi + B_2.
 //  * (34) and (47): the sums over k of |d alpha_{i-1}/d x_k| multiply |x_{k+1}|, so the factor is L_{x_{k+1}}
 //    (as (69) and (83) have it for i = 2), not the printed L_{x_i} in (34) / L_{x_k} in (47). The printed
@@ -30,7 +30,7 @@ struct Theorem1Input {
   double L_psi{0}, L_phi{0}, L_theta{0};
   std::string lipschitz_source;    // "scenario" or e.g. "estimated on |x_i - x_s| <= 2 (box ...), 20000 samples"
   // --- additions ---
-  // Set point x_s (ERRATA: z_1 = x_1 - x_s while the uplink quantizes the absolute x_1). Then
+  // Set point x_s (docs/paper/errata.md: z_1 = x_1 - x_s while the uplink quantizes the absolute x_1). Then
   // |Q1(x_1) - x_1| <= delta1 |z_1| + (Delta1 + delta1 |x_s|), so Lemmas 1-2 and Theorem 1 hold about the set
   // point with Delta1 replaced by Delta1_eff = Delta1 + delta1 |x_s|, provided psi and phi vanish at
   // (x_s, 0, ..., 0) (as they must vanish at the origin for (77) and (60) as printed). 0 = the paper's origin.
@@ -69,7 +69,7 @@ struct Theorem1Constants {
 
 struct Theorem1Result {
   Theorem1Input in;                // the input (for the reports)
-  Theorem1Constants k;
+  Theorem1Constants constants;     // the constants of the proof, (40)-(57)
   bool condition_holds{false};     // (49) feasible for some eps>0, r_i>0
   double margin{0};                // c - delta2 beta1 - delta1 beta2 (must be > 0 for (49) to be satisfiable)
   double epsilon{0}; std::array<double,5> r{}; // chosen to minimise sqrt(M/eps) subject to (49); report the choice

@@ -9,35 +9,13 @@
 #include <vector>
 
 #include "common/expr.hpp"
+#include "plant/plant_config.hpp"
 
 namespace ncs {
 
 namespace detail {
 struct PlantImpl;  // compiled expressions and integrator work space (plant_model.cpp)
 }
-
-struct PlantConfig {
-  std::string model{"nth-order"};    // "nth-order" (eq. 7) or "qbot" (eqs. 64-65, n=2, hardware-in-the-loop model)
-  int order{2};                      // n (qbot: must be 2)
-  std::string psi{"0"};              // nth-order: expression in x1..xn
-  std::vector<std::string> phi;      // nth-order: r expressions
-  Eigen::VectorXd theta;             // true parameter (r)
-  Eigen::VectorXd x0;                // initial state (n)
-  std::string disturbance{"0"};      // additive d(t, x) on xdot_n: expression in t, x1..xn
-  std::string damping{"v2"};         // qbot: "v2" -> -theta v^2 as printed (65); "v-abs-v" -> -theta v|v|
-  std::string integrator{"rk4"};     // "rk4": fixed step with `substeps` per sample period (lockstep-reproducible);
-                                     // "dopri5": error-controlled (abs_tol, rel_tol)
-  int substeps{10};
-  double abs_tol{1e-9}, rel_tol{1e-9};
-};
-
-// Checks every field; throws std::invalid_argument whose message starts with the field name, e.g.
-// "x0: expected 2 values (order), got 3" or "phi[1]: in expression 'x3' ...". Expression errors are
-// ncs::ExpressionError (a std::invalid_argument).
-void validate(const PlantConfig& cfg);
-
-// The number of unknown parameters r of the configured model (phi.size() for nth-order, 1 for qbot).
-int parameter_count(const PlantConfig& cfg);
 
 // Plant (7):  x_i' = x_{i+1} (i < n),  x_n' = u + psi(x) + theta^T phi(x) + d(t, x)
 // or the robot (64)-(65):  x' = v,  v' = -theta v^2 + u  (or -theta v|v| + u), with d(t, x) added to v'.

@@ -2,7 +2,7 @@
 # ncs-bridge replaces ncs-plant (plant_process: bridge): it integrates the virtual velocity
 # dynamics (65) v' = -theta v^2 + u on the computer, commands the base that velocity with
 # omega = 0 (radius 0) after every feedback packet (50 Hz), and measures x with the wheel
-# odometry (ERRATA.md, "hardware-in-the-loop"). State on the wire: x = [x_odometry, v_virtual].
+# odometry (docs/paper/errata.md, "hardware in the loop"). State on the wire: x = [x_odometry, v_virtual].
 #
 # Default: a simulated base (ncs-kobuki-sim on a pty, started by the launcher; its received
 # commands are logged to <out>/qbot_kobuki_commands.csv). The real robot, by one override:

@@ -6,7 +6,7 @@
 
 #include <Eigen/Dense>
 
-#include "common/scenario.hpp"
+#include "sensor/sensor_config.hpp"
 
 namespace ncs {
 

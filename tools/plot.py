@@ -23,7 +23,7 @@ DIR/<loop>/{state,command,input,telemetry}.csv (measurement_q.csv when present).
 record is an error (exit 2) that names the file; empty CSVs (a run stopped early) give figures
 saying "no samples".
 
-||z|| uses (8)-(11) with z_1 = x_1 - x_s (ERRATA): every alpha_i is linear in
+||z|| uses (8)-(11) with z_1 = x_1 - x_s (docs/paper/errata.md): every alpha_i is linear in
 e = (x_1 - x_s, x_2, ..., x_n) and is carried as a coefficient vector through the recursion
 (10)-(11), not through the printed Remark 1 recursion.
 """

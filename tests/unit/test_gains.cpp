@@ -30,7 +30,7 @@ struct Oracle {
     return -c[i - 1] * z(i, x) - z(i - 1, x) + sum;  // (11)
   }
   double z(int i, const Eigen::VectorXd& x) const {
-    if (i == 1) return x[0] - xs;      // (8), set point per ERRATA
+    if (i == 1) return x[0] - xs;      // (8), set point per docs/paper/errata.md
     return x[i - 1] - alpha(i - 1, x);  // (9)
   }
   // d alpha_i / d x_k, central difference
@@ -84,7 +84,7 @@ TEST(BacksteppingGains, OrderThreeClosedFormDiffersFromPrintedRemark1) {
   EXPECT_NEAR(A(2, 1), -2.0 - c1 * c2 - c1 * c3 - c2 * c3, 1e-14);
   EXPECT_NEAR(A(2, 2), -c1 - c2 - c3, 1e-14);
   // The printed Remark 1 recursion, d alpha_3/d x_1 = c_3 d alpha_2/d x_1 - d alpha_1/d x_1, gives another value
-  // (ERRATA): make sure we did not implement it.
+  // (docs/paper/errata.md): make sure we did not implement it.
   const double printed = c3 * (-1.0 - c1 * c2) - (-c1);
   EXPECT_GT(std::abs(A(2, 0) - printed), 0.1);
 }

@@ -1,4 +1,4 @@
-// Quantizers: sector bound (6), reference levels of Section V (ERRATA.md), hysteresis table (QUANTIZERS.md),
+// Quantizers: sector bound (6), reference levels of Section V (docs/paper/errata.md), hysteresis table (docs/paper/quantizers.md),
 // saturation, validation, symbol lengths.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -346,7 +346,7 @@ TEST(QuantizerUniform, CodesAndValues) {
 }
 
 // --------------------------------------------------------------------------------------------------------------
-// The hysteresis table of QUANTIZERS.md, point by point. Grid G_0 = y_min/(1+d), G_{2i-1} = y_i, G_{2i} = y_i/(1-d);
+// The hysteresis table of docs/paper/quantizers.md, point by point. Grid G_0 = y_min/(1+d), G_{2i-1} = y_i, G_{2i} = y_i/(1-d);
 // y increasing on (G_m, G_{m+1}] gives a_m, decreasing gives a_{m+1}; a_0 = 0, a_{2i-1} = y_i, a_{2i} = y_i(1+d).
 TEST(QuantizerHysteresis, FollowsTheTableOfQuantizersMd) {
   const double d = kDelta, ym = kYminState, rho = (1 - d) / (1 + d);

@@ -61,7 +61,7 @@ Theorem1Input first_order() {
 
 TEST(Theorem1, FirstOrderByHand) {
   const Theorem1Result res = ncs::theorem1(first_order());
-  const auto& k = res.k;
+  const auto& k = res.constants;
   EXPECT_EQ(k.n, 1);
   EXPECT_NEAR(k.L_x_i[0], 1.0, kTol);
   EXPECT_NEAR(k.L_alpha_i[0], 2.0, kTol);
@@ -118,7 +118,7 @@ TEST(Theorem1, SecondOrderByHand) {
   in.L_phi = 1.0;
   in.L_theta = 0.3;
   const Theorem1Result res = ncs::theorem1(in);
-  const auto& k = res.k;
+  const auto& k = res.constants;
   const double s10 = std::sqrt(10.0), s26 = std::sqrt(26.0);
   EXPECT_NEAR(k.dalpha(0, 0), -2.0, kTol);
   EXPECT_NEAR(k.dalpha(1, 0), -7.0, kTol);
@@ -254,12 +254,12 @@ TEST(Theorem1, SectionVConditionDoesNotHold) {
   // L_v = 5.65 + 0.2 * 2 * sqrt(7.25) = 6.72703; Delta^2_z = (1, 4) -> sqrt(17); beta1 = L_v (1 + 0.06 sqrt(17)) = 8.39121;
   // Delta^2_alpha2 = 0.9 * 4 + 1 + 1.5 * 2.5 = 8.35; B2 = 0.2 * 2 sqrt(7.25) + 0.2 * 2 * 1.06 sqrt(7.25) * 4 = 5.64365;
   // beta2 = 8.35 + 0 + 5.64365 = 13.99365; margin = 0.9 - 0.06 * 8.39121 - 0.06 * 13.99365 = -0.44309.
-  EXPECT_NEAR(res.k.L_v, 5.65 + 0.4 * std::sqrt(7.25), 1e-5);
-  EXPECT_NEAR(res.k.beta1, 8.391209, 1e-5);
-  EXPECT_NEAR(res.k.beta2, 13.993653, 1e-5);
+  EXPECT_NEAR(res.constants.L_v, 5.65 + 0.4 * std::sqrt(7.25), 1e-5);
+  EXPECT_NEAR(res.constants.beta1, 8.391209, 1e-5);
+  EXPECT_NEAR(res.constants.beta2, 13.993653, 1e-5);
   EXPECT_NEAR(res.margin, -0.443092, 1e-5);
   // The paper says "(49) is satisfied" for these parameters. With the constants as defined in Lemmas 1-2 and
-  // Theorem 1 (ERRATA readings) it is not: the maths gives margin < 0, so no eps > 0, r_i > 0 exist.
+  // Theorem 1 (docs/paper/errata.md readings) it is not: the maths gives margin < 0, so no eps > 0, r_i > 0 exist.
   EXPECT_FALSE(res.condition_holds);
   EXPECT_TRUE(std::isinf(res.bound));
 
@@ -313,7 +313,7 @@ void check_choice_is_optimal(const Theorem1Result& res) {
   }
   EXPECT_GT(res.epsilon, 0.0);
   const double residual =
-      res.k.c_min - res.in.delta2 * res.k.beta1 - res.in.delta1 * res.k.beta2 - sum_r - res.epsilon;
+      res.constants.c_min - res.in.delta2 * res.constants.beta1 - res.in.delta1 * res.constants.beta2 - sum_r - res.epsilon;
   EXPECT_NEAR(residual, 0.0, 1e-14);
   EXPECT_NEAR(res.residual, 0.0, 1e-14);
   // The bound is reproduced by the evaluator, which refuses choices that violate (49).
@@ -396,7 +396,7 @@ TEST(Theorem1, BoundShrinksWithFinerQuantizers) {
   Theorem1Input strict = third_order();
   strict.theta_tilde_factor = 2.0;
   const Theorem1Result rs = ncs::theorem1(strict);
-  EXPECT_GT(rs.k.B2, ncs::theorem1(third_order()).k.B2);
+  EXPECT_GT(rs.constants.B2, ncs::theorem1(third_order()).constants.B2);
   EXPECT_GT(rs.bound, b0);
 }
 

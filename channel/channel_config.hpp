@@ -1,0 +1,110 @@
+// The configuration of a channel of Fig. 1 (the uplink sensor -> controller and the downlink
+// controller -> actuator): its quantizer and its network, with their field lists (common/config_archive.hpp)
+// and their validation. The quantizer kinds are defined in docs/paper/quantizers.md.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+
+#include "common/config_archive.hpp"
+
+namespace ncs {
+
+enum class QuantizerKind { None, Logarithmic, Hysteresis, Uniform, UniformHysteresis };
+
+// "none", "logarithmic", "hysteresis", "uniform", "uniform-hysteresis"; throws std::invalid_argument listing them.
+QuantizerKind parse_quantizer_kind(const std::string& s);
+std::string to_string(QuantizerKind);
+
+struct QuantizerConfig {
+  QuantizerKind kind{QuantizerKind::None};
+  double delta{0.0};          // logarithmic/hysteresis: 0 < delta < 1
+  double y_min{0.0};          // logarithmic/hysteresis: > 0
+  double step{0.0};           // uniform: q > 0 ; uniform-hysteresis: threshold D > 0
+  long max_level{0};          // finite range as a level count (0 = unbounded):
+                              //   logarithmic: levels i = 1..max_level; hysteresis: y_i and y_i(1+delta), i = 1..max_level;
+                              //   uniform: |code| <= max_level; not allowed for none / uniform-hysteresis
+  double max_magnitude{0.0};  // finite range as a magnitude: |output| <= max_magnitude (0 = unbounded);
+                              //   if both limits are given the stricter one applies
+  // Addition. Hysteresis only. false (default): the direction-dependent table of docs/paper/quantizers.md taken
+  // literally, with sgn(y') = sgn(y_k - y_{k-1}). true: a latched ("true") hysteresis: the previous output is kept
+  // while |y| stays inside that output's band (the union of the two half-intervals where the table may output it),
+  // and the table is applied only when y leaves the band. Same alphabet, same sector bound, no chattering on noisy
+  // inputs.
+  bool latch{false};
+
+  // Also for the kinds that do not use them, a negative or out-of-range value is refused (it is a mistake).
+  template <typename Archive>
+  void Serialize(Archive* a) {
+    a->Visit(NCS_NVP(kind)
+                 .doc("none, logarithmic, hysteresis, uniform or uniform-hysteresis")
+                 .text_as(parse_quantizer_kind, [](const QuantizerKind& k) { return to_string(k); }));
+    a->Visit(NCS_NVP(delta).doc("logarithmic/hysteresis: 0 < delta < 1 (rho = (1-delta)/(1+delta))").check([](const double& v) {
+      return expect(v >= 0 && v < 1, "expected 0 <= delta < 1 (0 < delta < 1 for logarithmic/hysteresis), got " + config_number(v));
+    }));
+    a->Visit(NCS_NVP(y_min).doc("logarithmic/hysteresis: smallest nonzero level > 0").check([](const double& v) {
+      return expect(v >= 0, "expected y_min >= 0 (> 0 for logarithmic/hysteresis), got " + config_number(v));
+    }));
+    a->Visit(NCS_NVP(step).doc("uniform: step q > 0; uniform-hysteresis: threshold D > 0").check([](const double& v) {
+      return expect(v >= 0, "expected step >= 0 (> 0 for uniform/uniform-hysteresis), got " + config_number(v));
+    }));
+    a->Visit(NCS_NVP(max_level).doc("finite range as a level count (0: unbounded)"));
+    a->Visit(NCS_NVP(max_magnitude).doc("finite range as a magnitude |output| <= max_magnitude (0: unbounded)"));
+    a->Visit(NCS_NVP(latch).doc("hysteresis: keep the output while |y| stays in its band"));
+  }
+};
+
+// Throws std::invalid_argument naming the field, e.g. "delta: expected 0 < delta < 1, got 1.5".
+void validate(const QuantizerConfig&);
+
+enum class LossModel { None, Bernoulli, GilbertElliott };
+
+LossModel parse_loss_model(const std::string&);  // "none", "bernoulli", "gilbert-elliott"
+std::string to_string(LossModel);                // addition
+
+struct NetworkConfig {
+  double delay{0.0};   // fixed delay [s], >= 0
+  double jitter{0.0};  // extra delay uniform in [0, jitter] [s], >= 0
+  LossModel loss{LossModel::None};
+  double loss_probability{0.0};  // Bernoulli: P(drop) per transmitted packet
+  // Gilbert-Elliott: two-state Markov chain advanced once per sample (starts Good); P(drop) = loss_good / loss_bad.
+  double p_good_to_bad{0.0}, p_bad_to_good{1.0}, loss_good{0.0}, loss_bad{1.0};
+  bool send_on_change{false};  // transmit only when some component's symbol (sign, level) or value changed
+  std::uint64_t seed{1};
+
+  template <typename Archive>
+  void Serialize(Archive* a) {
+    a->Visit(NCS_NVP(delay).doc("fixed delay [s]").check([](const double& v) {
+      return expect(v <= kConfigMaxTimeout, "expected 0 <= delay <= 3600 s, got " + config_number(v));
+    }));
+    a->Visit(NCS_NVP(jitter).doc("extra delay uniform in [0, jitter] [s]").check([](const double& v) {
+      return expect(v <= kConfigMaxTimeout, "expected 0 <= jitter <= 3600 s, got " + config_number(v));
+    }));
+    a->Visit(NCS_NVP(loss)
+                 .doc("none, bernoulli or gilbert-elliott")
+                 .text_as(parse_loss_model, [](const LossModel& m) { return to_string(m); }));
+    a->Visit(NCS_NVP(loss_probability).doc("bernoulli: P(drop) per transmitted packet"));
+    a->Visit(NCS_NVP(p_good_to_bad).doc("gilbert-elliott: P(good -> bad) per sample"));
+    a->Visit(NCS_NVP(p_bad_to_good).doc("gilbert-elliott: P(bad -> good) per sample"));
+    a->Visit(NCS_NVP(loss_good).doc("gilbert-elliott: P(drop) in the good state"));
+    a->Visit(NCS_NVP(loss_bad).doc("gilbert-elliott: P(drop) in the bad state"));
+    a->Visit(NCS_NVP(send_on_change).doc("transmit only when a component's symbol or value changed"));
+    a->Visit(NCS_NVP(seed).doc("seed of the loss and jitter streams"));
+  }
+};
+
+void validate(const NetworkConfig&);  // throws std::invalid_argument naming the field
+
+struct ChannelConfig {
+  QuantizerConfig quantizer;
+  NetworkConfig network;
+
+  template <typename Archive>
+  void Serialize(Archive* a) {
+    a->Visit(NCS_NVP(quantizer).doc("the quantizer of every component"));
+    a->Visit(NCS_NVP(network).doc("delay, jitter, loss and send-on-change"));
+  }
+};
+
+}  // namespace ncs
