@@ -13,6 +13,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include "common/expr.hpp"
+#include "common/scenario_fields.hpp"
 #include "plant/plant_model.hpp"
 
 namespace ncs {
@@ -776,6 +777,7 @@ class YamlWriteArchive {
     cfg.Serialize(&a);
     return a.n_;
   }
+  const YAML::Node& node() const { return n_; }
 
  private:
   template <typename T, typename U>
@@ -803,7 +805,64 @@ class YamlWriteArchive {
 
   YAML::Node n_;
 };
+
+// The doc archive: path, default (written by the writing archive) and doc line of every field.
+class DocArchive {
+ public:
+  DocArchive(std::string prefix, std::vector<ScenarioField>& out) : prefix_(std::move(prefix)), out_(out) {}
+  template <typename T>
+  void Visit(const Field<T>& f) {
+    const std::string path = prefix_ + f.name;
+    if constexpr (has_serialize<T>::value) {
+      out_.push_back({path, "", f.text});
+      T copy = *f.value;
+      DocArchive sub(path + ".", out_);
+      copy.Serialize(&sub);
+    } else {
+      // The default as the writing archive writes it, in flow style.
+      YamlWriteArchive w{YAML::Node(YAML::NodeType::Map)};
+      w.Visit(f);
+      const YAML::Node n = w.node()[f.name];
+      std::string text;
+      bool sized_by_plant = false;  // c, gamma, theta_hat0, x0: their defaults depend on n and r
+      if constexpr (std::is_same_v<T, Eigen::VectorXd> || std::is_same_v<T, Eigen::MatrixXd>) sized_by_plant = f.value->size() == 0;
+      if (n && !sized_by_plant) {
+        YAML::Emitter e;
+        e.SetDoublePrecision(17);
+        e << YAML::Flow << n;
+        text = e.c_str();
+      }
+      out_.push_back({path, text, f.text});
+    }
+  }
+  template <typename T>
+  static void list(const std::string& prefix, T cfg, std::vector<ScenarioField>& out) {
+    DocArchive a(prefix, out);
+    cfg.Serialize(&a);
+  }
+
+ private:
+  std::string prefix_;
+  std::vector<ScenarioField>& out_;
+};
 }  // namespace
+
+std::vector<ScenarioField> scenario_fields() {
+  std::vector<ScenarioField> out;
+  DocArchive::list("dds.", DdsConfig(), out);
+  DocArchive::list("clock.", ClockConfig(), out);
+  DocArchive::list("recording.", RecordingConfig(), out);
+  DocArchive::list("loops[].plant.", PlantConfig(), out);
+  DocArchive::list("loops[].sensor.", SensorConfig(), out);
+  DocArchive::list("loops[].uplink.", ChannelConfig(), out);
+  DocArchive::list("loops[].controller.", ControllerConfig(), out);
+  out.push_back({"loops[].controller.psi", "", "what the controller knows of psi (default: the plant's)"});
+  out.push_back({"loops[].controller.phi", "", "what the controller knows of phi (default: the plant's)"});
+  DocArchive::list("loops[].downlink.", ChannelConfig(), out);
+  DocArchive::list("loops[].actuator.", ActuatorConfig(), out);
+  DocArchive::list("loops[].bridge.", BridgeConfig(), out);
+  return out;
+}
 
 std::string to_yaml(const Scenario& s) {
   YAML::Node root;

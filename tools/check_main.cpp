@@ -7,15 +7,27 @@
 #include <nlohmann/json.hpp>
 
 #include "common/scenario.hpp"
+#include "common/scenario_fields.hpp"
 
 int main(int argc, char** argv) {
   std::string file, resolved;
   std::vector<std::string> sets;
   CLI::App app{"ncs-check: validate a scenario and print its run plan"};
-  app.add_option("scenario", file, "scenario YAML")->required();
+  bool fields = false;
+  app.add_option("scenario", file, "scenario YAML");
+  app.add_flag("--fields", fields, "print every scenario field with its default and documentation, and exit");
   app.add_option("--set", sets, "override PATH=VALUE (repeatable)");
   app.add_option("--resolved", resolved, "write the resolved scenario here");
   CLI11_PARSE(app, argc, argv);
+  if (fields) {
+    for (const auto& f : ncs::scenario_fields())
+      std::cout << f.path << (f.default_yaml.empty() ? "" : " = " + f.default_yaml) << "  # " << f.doc << "\n";
+    return 0;
+  }
+  if (file.empty()) {
+    std::cerr << "ncs-check: error: a scenario file is required\n";
+    return 2;
+  }
   try {
     const ncs::Scenario s = ncs::load_scenario(file, sets);
     // Each variant (what `ncs compare` runs) must be valid too, before anything starts.

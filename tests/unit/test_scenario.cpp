@@ -6,7 +6,12 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <set>
+
+#include <yaml-cpp/yaml.h>
+
 #include "common/scenario.hpp"
+#include "common/scenario_fields.hpp"
 
 using ncs::load_scenario;
 using ncs::ScenarioError;
@@ -294,4 +299,28 @@ TEST(ScenarioValidation, LoopDefaultsKeepLinesAndLoopsStayIndependent) {
   EXPECT_DOUBLE_EQ(s.loops[0].controller.setpoint, 2.0);
   EXPECT_DOUBLE_EQ(s.loops[1].controller.setpoint, 1.0);  // an override of one copy does not reach the other
   EXPECT_NE(s.loops[0].uplink.network.seed, s.loops[1].uplink.network.seed);
+}
+
+// The field lists drive the reference too: every field has a documentation line, and every key the
+// writer emits for a resolved scenario is listed.
+TEST(Scenario, FieldReferenceCoversEveryKey) {
+  const auto fields = ncs::scenario_fields();
+  std::set<std::string> paths;
+  for (const auto& f : fields) {
+    EXPECT_FALSE(f.doc.empty()) << f.path;
+    paths.insert(f.path);
+  }
+  EXPECT_TRUE(paths.count("clock.period"));
+  EXPECT_TRUE(paths.count("loops[].uplink.quantizer.delta"));
+  EXPECT_TRUE(paths.count("loops[].downlink.network.seed"));
+  const YAML::Node n = YAML::Load(ncs::to_yaml(load_scenario(write("fields.yaml", kSection5))));
+  for (const char* section : {"dds", "clock", "recording"})
+    for (const auto& kv : n[section]) EXPECT_TRUE(paths.count(std::string(section) + "." + kv.first.as<std::string>())) << kv.first;
+  for (const auto& unit : n["loops"][0]) {
+    if (!unit.second.IsMap()) continue;
+    for (const auto& kv : unit.second) {
+      const std::string p = "loops[]." + unit.first.as<std::string>() + "." + kv.first.as<std::string>();
+      EXPECT_TRUE(paths.count(p)) << p;
+    }
+  }
 }
