@@ -37,6 +37,8 @@ add_subdirectory(channel)
 add_subdirectory(controller)
 add_subdirectory(actuator)
 add_subdirectory(bridge)
+add_subdirectory(recorder)
+add_subdirectory(sim)
 add_subdirectory(tools)
 add_subdirectory(tests)
 

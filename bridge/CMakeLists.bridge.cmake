@@ -1,17 +1,17 @@
 # Kobuki / QBot 2e serial side (included from bridge/CMakeLists.txt).
 # ncs_kobuki: protocol, parser, odometry, serial port, KobukiBase and the base simulator model.
 add_library(ncs_kobuki STATIC
-  ${CMAKE_CURRENT_SOURCE_DIR}/kobuki_protocol.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/serial_port.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/kobuki_base.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/base_simulator.cpp)
+  ${CMAKE_CURRENT_SOURCE_DIR}/kobuki/kobuki_protocol.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/kobuki/serial_port.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/kobuki/kobuki_base.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/kobuki_sim/base_simulator.cpp)
 target_include_directories(ncs_kobuki PUBLIC ${CMAKE_SOURCE_DIR})
 target_compile_options(ncs_kobuki PRIVATE ${NCS_WARNINGS})
 target_link_libraries(ncs_kobuki PUBLIC Threads::Threads spdlog::spdlog)
 set_target_properties(ncs_kobuki PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 # The simulated base on a pseudo-terminal.
-add_executable(ncs-kobuki-sim ${CMAKE_CURRENT_SOURCE_DIR}/sim_main.cpp)
+add_executable(ncs-kobuki-sim ${CMAKE_CURRENT_SOURCE_DIR}/kobuki_sim/sim_main.cpp)
 target_compile_options(ncs-kobuki-sim PRIVATE ${NCS_WARNINGS})
 target_link_libraries(ncs-kobuki-sim PRIVATE ncs_kobuki)
 install(TARGETS ncs-kobuki-sim RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

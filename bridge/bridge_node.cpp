@@ -15,7 +15,7 @@
 
 #include <spdlog/spdlog.h>
 
-#include "bridge/kobuki_base.hpp"
+#include "bridge/kobuki/kobuki_base.hpp"
 #include "common/dds_loop.hpp"
 #include "common/sample_check.hpp"
 #include "plant/plant_model.hpp"

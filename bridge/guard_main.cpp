@@ -30,8 +30,8 @@
 #include <string>
 #include <vector>
 
-#include "bridge/kobuki_protocol.hpp"
-#include "bridge/serial_port.hpp"
+#include "bridge/kobuki/kobuki_protocol.hpp"
+#include "bridge/kobuki/serial_port.hpp"
 
 namespace {
 

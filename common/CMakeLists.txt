@@ -1,14 +1,17 @@
-# ncs_core: everything without DDS. Every .cpp in common/, channel/, controller/, plant/
-# except process code (main.cpp, *_main.cpp, *_node.cpp) and the middleware (common/dds_*.cpp).
-file(GLOB NCS_CORE_SOURCES CONFIGURE_DEPENDS
-  ${CMAKE_SOURCE_DIR}/common/*.cpp
-  ${CMAKE_SOURCE_DIR}/channel/*.cpp
-  ${CMAKE_SOURCE_DIR}/controller/*.cpp
-  ${CMAKE_SOURCE_DIR}/plant/*.cpp
-  ${CMAKE_SOURCE_DIR}/sensor/*.cpp
-  ${CMAKE_SOURCE_DIR}/actuator/*.cpp
-  ${CMAKE_SOURCE_DIR}/tools/*.cpp)
-list(FILTER NCS_CORE_SOURCES EXCLUDE REGEX "(/main\\.cpp|_main\\.cpp|_node\\.cpp|/dds_[^/]*\\.cpp)$")
+# ncs_core: everything without DDS (pure maths, units, scenario, records, the reference run).
+set(NCS_CORE_SOURCES
+  ${CMAKE_SOURCE_DIR}/common/expr.cpp
+  ${CMAKE_SOURCE_DIR}/common/records.cpp
+  ${CMAKE_SOURCE_DIR}/common/sample_check.cpp
+  ${CMAKE_SOURCE_DIR}/common/scenario.cpp
+  ${CMAKE_SOURCE_DIR}/channel/network.cpp
+  ${CMAKE_SOURCE_DIR}/channel/quantizer.cpp
+  ${CMAKE_SOURCE_DIR}/controller/backstepping.cpp
+  ${CMAKE_SOURCE_DIR}/controller/controller_unit.cpp
+  ${CMAKE_SOURCE_DIR}/controller/gains.cpp
+  ${CMAKE_SOURCE_DIR}/controller/theorem1.cpp
+  ${CMAKE_SOURCE_DIR}/plant/plant_model.cpp
+  ${CMAKE_SOURCE_DIR}/sim/reference_run.cpp)
 add_library(ncs_core STATIC ${NCS_CORE_SOURCES})
 target_include_directories(ncs_core PUBLIC ${CMAKE_SOURCE_DIR})
 target_compile_options(ncs_core PRIVATE ${NCS_WARNINGS})
@@ -16,7 +19,10 @@ target_link_libraries(ncs_core PUBLIC Eigen3::Eigen yaml-cpp muparser::muparser 
 set_target_properties(ncs_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 # ncs_dds: participants, QoS, transports, generated IDL types.
-file(GLOB NCS_DDS_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/common/dds_*.cpp)
+set(NCS_DDS_SOURCES
+  ${CMAKE_SOURCE_DIR}/common/dds_participant.cpp
+  ${CMAKE_SOURCE_DIR}/common/dds_process.cpp
+  ${CMAKE_SOURCE_DIR}/common/dds_record_tap.cpp)
 add_library(ncs_dds STATIC ${NCS_DDS_SOURCES})
 target_compile_options(ncs_dds PRIVATE ${NCS_WARNINGS})
 target_link_libraries(ncs_dds PUBLIC ncs_core ncs_idl fastrtps fastcdr)

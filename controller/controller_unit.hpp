@@ -1,6 +1,6 @@
 // The controller of Fig. 1 as a unit without DDS: the adaptive backstepping law (23)-(25) with
 // its one state, the estimate theta_hat. ncs-controller (controller_node.cpp) feeds it what the
-// uplink delivers and publishes what it returns; ncs-sim (tools/reference_run.cpp) composes the
+// uplink delivers and publishes what it returns; ncs-sim (sim/reference_run.cpp) composes the
 // same unit, so the lockstep step exists once.
 #pragma once
 

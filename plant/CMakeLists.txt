@@ -1,4 +1,3 @@
-file(GLOB NODE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_node.cpp)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp)
-  ncs_process(plant SOURCES main.cpp ${NODE_SOURCES})
+  ncs_process(plant SOURCES main.cpp plant_node.cpp)
 endif()

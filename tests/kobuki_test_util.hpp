@@ -6,8 +6,8 @@
 #include <optional>
 #include <vector>
 
-#include "bridge/kobuki_base.hpp"
-#include "bridge/kobuki_protocol.hpp"
+#include "bridge/kobuki/kobuki_base.hpp"
+#include "bridge/kobuki/kobuki_protocol.hpp"
 
 namespace ncs::kobuki::testing {
 

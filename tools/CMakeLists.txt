@@ -1,7 +1,5 @@
-# tools: ncs-sim, ncs-record, ncs-bounds, ncs-check (the launcher itself is tools/ncs, an entry over
-# the package tools/ncslib).
-ncs_process(sim SOURCES sim_main.cpp)
-ncs_process(record SOURCES record_main.cpp recorder_node.cpp)
+# tools: ncs-bounds, ncs-check, ncs-summarize, ncs-inject (the launcher itself is tools/ncs, an entry
+# over the package tools/ncslib; ncs-record is in recorder/, ncs-sim in sim/).
 find_package(nlohmann_json 3 REQUIRED)  # Debian nlohmann-json3-dev: ncs-check's and ncs-bounds' JSON output
 ncs_process(bounds SOURCES bounds_main.cpp LIBS nlohmann_json::nlohmann_json)
 # ncs-summarize: summary.json of a run folder from its CSV files (an interrupted run too).

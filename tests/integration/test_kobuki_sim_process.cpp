@@ -21,8 +21,8 @@
 #include <thread>
 #include <vector>
 
-#include "bridge/kobuki_base.hpp"
-#include "bridge/kobuki_protocol.hpp"
+#include "bridge/kobuki/kobuki_base.hpp"
+#include "bridge/kobuki/kobuki_protocol.hpp"
 #include "tests/kobuki_test_util.hpp"
 
 #ifndef NCS_KOBUKI_SIM_EXE

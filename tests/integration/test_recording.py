@@ -1,4 +1,4 @@
-"""Recording that never loses a sample (tools/recorder_node.cpp, docs/TOPICS.md "Recording"):
+"""Recording that never loses a sample (recorder/recorder_node.cpp, docs/TOPICS.md "Recording"):
 
 - lockstep under load, twice: the units writing the files (recording.collect: local, the
   default) and the recorder observing every topic (collect: observer): 20000 steps

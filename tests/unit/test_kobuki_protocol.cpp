@@ -6,8 +6,8 @@
 #include <random>
 #include <stdexcept>
 
-#include "bridge/base_simulator.hpp"
-#include "bridge/kobuki_protocol.hpp"
+#include "bridge/kobuki_sim/base_simulator.hpp"
+#include "bridge/kobuki/kobuki_protocol.hpp"
 
 using namespace ncs::kobuki;
 

@@ -21,11 +21,11 @@
 #include <sstream>
 #include <thread>
 
-#include "bridge/base_simulator.hpp"
-#include "bridge/kobuki_base.hpp"
-#include "bridge/kobuki_protocol.hpp"
+#include "bridge/kobuki_sim/base_simulator.hpp"
+#include "bridge/kobuki/kobuki_base.hpp"
+#include "bridge/kobuki/kobuki_protocol.hpp"
 #include "tests/kobuki_test_util.hpp"
-#include "bridge/serial_port.hpp"
+#include "bridge/kobuki/serial_port.hpp"
 
 using namespace ncs::kobuki;
 using namespace std::chrono_literals;

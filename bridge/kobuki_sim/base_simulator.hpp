@@ -23,7 +23,7 @@
 #include <string>
 #include <thread>
 
-#include "bridge/kobuki_protocol.hpp"
+#include "bridge/kobuki/kobuki_protocol.hpp"
 
 namespace ncs::kobuki {
 

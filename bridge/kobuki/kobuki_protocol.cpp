@@ -1,4 +1,4 @@
-#include "bridge/kobuki_protocol.hpp"
+#include "bridge/kobuki/kobuki_protocol.hpp"
 
 #include <algorithm>
 #include <climits>

@@ -13,7 +13,7 @@
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
-#include "bridge/base_simulator.hpp"
+#include "bridge/kobuki_sim/base_simulator.hpp"
 
 namespace {
 

@@ -1,4 +1,4 @@
-#include "tools/reference_run.hpp"
+#include "sim/reference_run.hpp"
 
 #include <cmath>
 #include <stdexcept>

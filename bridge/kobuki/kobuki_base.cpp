@@ -1,4 +1,4 @@
-#include "bridge/kobuki_base.hpp"
+#include "bridge/kobuki/kobuki_base.hpp"
 
 #include <cstdio>
 

@@ -1,4 +1,4 @@
-#include "bridge/base_simulator.hpp"
+#include "bridge/kobuki_sim/base_simulator.hpp"
 
 #include <fcntl.h>
 #include <poll.h>

@@ -10,7 +10,7 @@
 
 #include <CLI/CLI.hpp>
 
-#include "tools/reference_run.hpp"
+#include "sim/reference_run.hpp"
 
 int main(int argc, char** argv) {
   std::string file, out;

@@ -1,4 +1,4 @@
-#include "bridge/serial_port.hpp"
+#include "bridge/kobuki/serial_port.hpp"
 
 #include <fcntl.h>
 #include <poll.h>

@@ -1,12 +1,12 @@
 // ncs-record: subscribes to every topic of the run's loops and streams <out>/<loop>/<signal>.csv
-// while the run goes (tools/recorder_node.cpp); at the end (or on SIGINT/SIGTERM) it writes
+// while the run goes (recorder/recorder_node.cpp); at the end (or on SIGINT/SIGTERM) it writes
 // <out>/summary.json from the files (the code of ncs-summarize: common/records.hpp).
 // Exit status: the process's, or 3 when the records are incomplete (lockstep: a missing row;
 // real time: a lost sample unless recording.allow_loss).
 #include <filesystem>
 #include <iostream>
 
-#include "tools/recorder_node.hpp"
+#include "recorder/recorder_node.hpp"
 
 namespace {
 std::string out_dir_of(int argc, char** argv) {

@@ -1,4 +1,4 @@
-#include "tools/recorder_node.hpp"
+#include "recorder/recorder_node.hpp"
 
 #include <algorithm>
 #include <cmath>
