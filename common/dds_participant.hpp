@@ -156,7 +156,6 @@ class Participant {
   // Local recording: every Sample writer created after this appends the rows of what it
   // publishes to `records` (common/dds_record_tap.hpp).
   void record_locally(std::shared_ptr<LocalRecords> records) { local_records_ = std::move(records); }
-  LocalRecords* local_records() { return local_records_.get(); }
 
  private:
   fdds::Topic* topic(const std::string& name, const std::string& type_name);

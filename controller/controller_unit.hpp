@@ -33,7 +33,6 @@ class ControllerUnit {
   ControllerOutput step(std::uint64_t k, double t, const Eigen::VectorXd& xq);
 
   const Eigen::VectorXd& theta_hat() const { return theta_hat_; }
-  const BacksteppingController& law() const { return law_; }
 
  private:
   BacksteppingController law_;

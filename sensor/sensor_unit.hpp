@@ -50,7 +50,6 @@ class SensorUnit {
     return t0_ns_ + static_cast<std::int64_t>(k_) * period_ns_;
   }
 
-  std::uint64_t next_k() const { return k_; }
   std::uint64_t misses() const { return misses_; }
 
  private:
