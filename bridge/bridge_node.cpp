@@ -15,6 +15,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "bridge/base_safety.hpp"
 #include "bridge/kobuki/kobuki_base.hpp"
 #include "common/dds_loop.hpp"
 #include "common/sample_check.hpp"
@@ -76,10 +77,12 @@ class BridgeNode : public Node {
         plant_(loop.plant),
         input_check_(sample_rules(ctx.scenario, loop, "input")),
         beat_check_(sample_rules(ctx.scenario, loop, "heartbeat")),
+        limiter_(loop.bridge.max_speed, loop.bridge.max_accel),
+        watchdog_(static_cast<std::int64_t>(loop.bridge.watchdog * 1e9)),
+        feedback_(static_cast<std::int64_t>(loop.bridge.watchdog * 1e9),
+                  static_cast<std::int64_t>(std::max(loop.bridge.connect_timeout, 0.1) * 1e9)),
         base_(base_options(loop.bridge)) {
     const ClockConfig& c = ctx.scenario.clock;
-    watchdog_ns_ = static_cast<std::int64_t>(cfg_.watchdog * 1e9);
-    feedback_timeout_ns_ = static_cast<std::int64_t>(std::max(cfg_.connect_timeout, 0.1) * 1e9);
     x_offset_ = loop.plant.x0.size() > 0 ? loop.plant.x0(0) : 0.0;
     publish_period_ = c.period / c.state_rate_factor;
 
@@ -190,8 +193,8 @@ class BridgeNode : public Node {
       const double odo = started_ ? position(load_pose()) : x_offset_;
       spdlog::info("loop {}: finished: x odometry {:.4f} m, x virtual {:.4f} m, v virtual {:.4f} m/s; {} fresh inputs, "
                    "{} watchdog trips, {} speed-limited and {} accel-limited commands; final stop {}",
-                   loop_.name, odo, virt, plant_.x()(1), fresh_inputs_, trips_.load(), speed_limited_.load(),
-                   accel_limited_.load(), stopped ? "sent" : "NOT sent (line lost)");
+                   loop_.name, odo, virt, plant_.x()(1), fresh_inputs_, watchdog_.trips(), limiter_.speed_limited(),
+                   limiter_.accel_limited(), stopped ? "sent" : "NOT sent (line lost)");
     }
     spdlog::info("loop {}: serial counters: {}", loop_.name, counters_text(k));
     if (out_) out_->flush(1.0);
@@ -200,7 +203,7 @@ class BridgeNode : public Node {
   std::uint64_t last_k() const override { return k_; }
   std::string detail() const override { return rejection_detail({&input_check_, &beat_check_}); }
   std::uint64_t deadline_misses() const override { return in_ ? in_->status.deadline_misses.load() : 0; }
-  std::uint64_t timeouts() const override { return trips_; }
+  std::uint64_t timeouts() const override { return watchdog_.trips(); }
 
  private:
   static kb::KobukiBase::Options base_options(const BridgeConfig& b) {
@@ -312,147 +315,110 @@ class BridgeNode : public Node {
   }
 
   // The watchdog, evaluated by the serial thread alone every few milliseconds (not only on
-  // feedback). Returns true while no fresh input arrived within bridge.watchdog.
+  // feedback). Returns true while the loop runs and no fresh input arrived within bridge.watchdog.
   bool stale(std::int64_t now) {
-    if (!started_ || done_) return false;
-    const std::int64_t age = now - last_fresh_ns_;
-    if (age > watchdog_ns_) {
-      if (!tripped_) {
-        tripped_ = true;
-        trips_++;
+    const std::int64_t fresh = last_fresh_ns_.load();
+    switch (watchdog_.update(started_ && !done_, now, fresh)) {
+      case InputWatchdog::Change::Tripped:
         spdlog::warn("loop {}: watchdog: no fresh input for {:.1f} ms (bridge.watchdog = {} s, last fresh input at "
                      "mono_ns={}): commanding zero speed",
-                     loop_.name, static_cast<double>(age) * 1e-6, cfg_.watchdog, last_fresh_ns_.load());
-      }
+                     loop_.name, static_cast<double>(now - fresh) * 1e-6, cfg_.watchdog, fresh);
+        break;
+      case InputWatchdog::Change::Recovered:
+        spdlog::info("loop {}: watchdog: fresh input again at mono_ns={}; commanding the virtual velocity again "
+                     "(ramped at bridge.max_accel)",
+                     loop_.name, fresh);
+        break;
+      case InputWatchdog::Change::None:
+        break;
+    }
+    return started_ && !done_ && watchdog_.tripped();
+  }
+
+  // What to command after a feedback packet: zero at once (not started, done, watchdog), else the
+  // virtual velocity through the limits.
+  double command_for_packet(std::int64_t now) {
+    store_pose();
+    if (!started_ || done_ || stale(now)) return limiter_.zero(now);
+    return limiter_.limit(target_v_, now);
+  }
+
+  // One poll of the serial line and what follows from it. False when the serial thread must end
+  // (the run failed; the base was stopped, or the line is gone).
+  bool serial_step() {
+    const kb::PollResult r = base_.poll(std::chrono::milliseconds(5));
+    const std::int64_t now = dds::monotonic_ns();
+    if (!beat_guard(now)) {
+      base_.stop();
+      return halt("ncs-bridge-guard (the process that stops the base if this one dies) is gone: "
+                  "commanding zero speed and stopping the run");
+    }
+    if (r.hangup) return halt("serial line " + cfg_.device + " lost: " + r.error + " (" + counters_text(base_.counters()) + ")");
+    if (!r.error.empty()) {
+      base_.stop();
+      return halt("serial line " + cfg_.device + ": read error: " + r.error);
+    }
+    if (r.hazard()) {
+      const bool sent = base_.stop();
+      store_pose();
+      const double x = started_ ? position(load_pose()) : x_offset_;
+      return halt("safety stop: " + hazard_text(r.bumper, r.wheel_drop, r.cliff) + " at x = " + fmt_double(x) + " m; " +
+                  (sent ? "the base was commanded zero speed" : "the stop command could NOT be sent"));
+    }
+    if (r.packets > 0) {
+      if (feedback_.packet()) spdlog::info("loop {}: feedback from the base again", loop_.name);
+      base_.command(command_for_packet(now), 0.0);  // one command per feedback packet, as kobuki_core does
       return true;
     }
-    if (tripped_) {
-      tripped_ = false;
-      spdlog::info("loop {}: watchdog: fresh input again at mono_ns={}; commanding the virtual velocity again "
-                   "(ramped at bridge.max_accel)",
-                   loop_.name, last_fresh_ns_.load());
+    const bool was_tripped = watchdog_.tripped();
+    if (stale(now) && !was_tripped) {  // tripped just now: zero at once, not at the next packet
+      base_.command(limiter_.zero(now), 0.0);
+      return true;
     }
+    const std::int64_t age = std::chrono::duration_cast<std::chrono::nanoseconds>(base_.last_feedback_age()).count();
+    const FeedbackWatch::Verdict v = feedback_.no_packet(now, age);
+    if (v.went_silent)
+      spdlog::warn("loop {}: no feedback from the base for {:.0f} ms: commanding zero speed", loop_.name, age * 1e-6);
+    if (v.command_zero) base_.command(limiter_.zero(now), 0.0);
+    if (v.lost) {
+      base_.stop();
+      return halt("base on " + cfg_.device + " stopped answering: no feedback for " + fmt_double(age * 1e-9, 2) +
+                  " s (more than bridge.connect_timeout = " + fmt_double(cfg_.connect_timeout, 2) + " s)");
+    }
+    return true;
+  }
+
+  // Once a second: the serial line's error counters, if they grew.
+  void report_line_errors(std::int64_t now) {
+    if (now - last_report_ns_ <= 1000000000LL) return;
+    last_report_ns_ = now;
+    const kb::KobukiCounters k = base_.counters();
+    const kb::KobukiCounters& r = reported_;
+    if (k.garbage_bytes == r.garbage_bytes && k.checksum_errors == r.checksum_errors &&
+        k.length_errors == r.length_errors && k.malformed_payloads == r.malformed_payloads)
+      return;
+    spdlog::warn("loop {}: serial line errors: +{} garbage bytes, +{} checksum errors, +{} length errors; counters: {}",
+                 loop_.name, k.garbage_bytes - r.garbage_bytes, k.checksum_errors - r.checksum_errors,
+                 k.length_errors - r.length_errors, counters_text(k));
+    reported_ = k;
+  }
+
+  bool halt(const std::string& why) {
+    fail_and_halt(why);
     return false;
   }
 
-  // Watchdog check between feedback packets: true exactly when it has just tripped.
-  bool watchdog_tripped_now(std::int64_t now) {
-    const bool was = tripped_;
-    return stale(now) && !was;
-  }
-
-  // What to command after a feedback packet (serial thread, lock-free).
-  struct Target {
-    bool zero = true;  // stop at once (no ramp): not started, done, watchdog
-    double v = 0.0;
-  };
-  Target target(std::int64_t now) {
-    store_pose();
-    Target t;
-    if (!started_ || done_ || stale(now)) return t;
-    t.zero = false;
-    t.v = target_v_;
-    return t;
-  }
-
   void serial_loop() {
-    using std::chrono::milliseconds;
-    double last_cmd = 0.0;
-    std::int64_t last_cmd_ns = 0, last_silence_stop_ns = 0, last_report_ns = dds::monotonic_ns();
-    bool silent = false;
-    kb::KobukiCounters reported = base_.counters();
+    last_report_ns_ = dds::monotonic_ns();
+    reported_ = base_.counters();
     try {
       while (!quit_) {
         if (halted_ || ctx_.stop) {
           base_.stop();  // safety first: zero at once, then let the main thread wind down
           break;
         }
-        const kb::PollResult r = base_.poll(milliseconds(5));
-        const std::int64_t now = dds::monotonic_ns();
-        if (!beat_guard(now)) {
-          base_.stop();
-          fail_and_halt("ncs-bridge-guard (the process that stops the base if this one dies) is gone: "
-                        "commanding zero speed and stopping the run");
-          break;
-        }
-        if (r.hangup) {
-          fail_and_halt("serial line " + cfg_.device + " lost: " + r.error + " (" + counters_text(base_.counters()) + ")");
-          break;
-        }
-        if (!r.error.empty()) {
-          base_.stop();
-          fail_and_halt("serial line " + cfg_.device + ": read error: " + r.error);
-          break;
-        }
-        if (r.hazard()) {
-          const bool sent = base_.stop();
-          store_pose();
-          const double x = started_ ? position(load_pose()) : x_offset_;
-          fail_and_halt("safety stop: " + hazard_text(r.bumper, r.wheel_drop, r.cliff) + " at x = " + fmt_double(x) +
-                        " m; " + (sent ? "the base was commanded zero speed" : "the stop command could NOT be sent"));
-          break;
-        }
-        if (r.packets > 0) {
-          if (silent) {
-            silent = false;
-            spdlog::info("loop {}: feedback from the base again", loop_.name);
-          }
-          // One command per feedback packet, as kobuki_core does.
-          const Target t = target(now);
-          double cmd = 0.0;
-          if (!t.zero) {
-            cmd = t.v;
-            if (std::abs(cmd) > cfg_.max_speed) {
-              cmd = std::clamp(cmd, -cfg_.max_speed, cfg_.max_speed);
-              speed_limited_++;
-            }
-            const double dt = last_cmd_ns > 0 ? std::min(static_cast<double>(now - last_cmd_ns) * 1e-9, 0.05) : 0.02;
-            const double step = cfg_.max_accel * dt;
-            if (std::abs(cmd - last_cmd) > step) {
-              cmd = std::clamp(cmd, last_cmd - step, last_cmd + step);
-              accel_limited_++;
-            }
-          }
-          base_.command(cmd, 0.0);  // throws SerialError on a hang-up
-          last_cmd = cmd;
-          last_cmd_ns = now;
-        } else if (watchdog_tripped_now(now)) {
-          base_.command(0.0, 0.0);  // at once, not at the next feedback packet
-          last_cmd = 0.0;
-          last_cmd_ns = now;
-        } else if (base_.last_feedback_age() > std::chrono::nanoseconds(watchdog_ns_)) {
-          // No feedback: position unknown, and the base keeps the last speed. Stop it (repeatedly).
-          const double age = std::chrono::duration<double>(base_.last_feedback_age()).count();
-          if (!silent) {
-            silent = true;
-            spdlog::warn("loop {}: no feedback from the base for {:.0f} ms: commanding zero speed", loop_.name, age * 1e3);
-          }
-          if (now - last_silence_stop_ns > 100000000LL) {
-            base_.command(0.0, 0.0);
-            last_silence_stop_ns = now;
-            last_cmd = 0.0;
-            last_cmd_ns = now;
-          }
-          if (age * 1e9 > static_cast<double>(feedback_timeout_ns_)) {
-            base_.stop();
-            fail_and_halt("base on " + cfg_.device + " stopped answering: no feedback for " + fmt_double(age, 2) +
-                          " s (more than bridge.connect_timeout = " + fmt_double(cfg_.connect_timeout, 2) + " s)");
-            break;
-          }
-        }
-        if (now - last_report_ns > 1000000000LL) {
-          last_report_ns = now;
-          const kb::KobukiCounters k = base_.counters();
-          if (k.garbage_bytes != reported.garbage_bytes || k.checksum_errors != reported.checksum_errors ||
-              k.length_errors != reported.length_errors || k.malformed_payloads != reported.malformed_payloads) {
-            spdlog::warn("loop {}: serial line errors: +{} garbage bytes, +{} checksum errors, +{} length errors; "
-                         "counters: {}",
-                         loop_.name, k.garbage_bytes - reported.garbage_bytes,
-                         k.checksum_errors - reported.checksum_errors, k.length_errors - reported.length_errors,
-                         counters_text(k));
-            reported = k;
-          }
-        }
+        if (!serial_step()) break;
+        report_line_errors(dds::monotonic_ns());
       }
     } catch (const kb::SerialError& e) {
       if (e.hangup())
@@ -479,7 +445,7 @@ class BridgeNode : public Node {
     try {
       if (!beat_ || !finished_) return;  // only after the process's own final heartbeat
       const std::string why = failure();
-      std::string counters = "serial " + counters_text(base_.counters()) + " watchdog_trips=" + std::to_string(trips_);
+      std::string counters = "serial " + counters_text(base_.counters()) + " watchdog_trips=" + std::to_string(watchdog_.trips());
       const std::string rejected = rejection_detail({&input_check_, &beat_check_});
       if (!rejected.empty()) counters += " " + rejected;
       msg::Heartbeat h;
@@ -489,7 +455,7 @@ class BridgeNode : public Node {
       h.state(why.empty() ? msg::STATE_DONE : msg::STATE_FAILED);
       h.k(k_);
       h.deadline_misses(deadline_misses());
-      h.timeouts(trips_);
+      h.timeouts(watchdog_.trips());
       std::string detail = why.empty() ? counters : why.substr(0, 150) + " | " + counters;
       h.detail(detail.substr(0, 255));
       beat_->publish(h);
@@ -501,8 +467,6 @@ class BridgeNode : public Node {
   ProcessContext& ctx_;
   const LoopConfig& loop_;
   const BridgeConfig cfg_;
-  std::int64_t watchdog_ns_{0};
-  std::int64_t feedback_timeout_ns_{0};
   double x_offset_{0.0};
   double publish_period_{0.01};
 
@@ -525,14 +489,16 @@ class BridgeNode : public Node {
   std::atomic<std::uint32_t> pose_seq_{0};
   std::atomic<double> pose_x_{0.0}, pose_y_{0.0}, pose_h_{0.0};  // odometry, frame of open()
 
-  // Serial thread only.
-  bool tripped_{false};
+  // Serial thread only (their counters are atomics, read by the main thread).
+  SpeedLimiter limiter_;
+  InputWatchdog watchdog_;
+  FeedbackWatch feedback_;
   int guard_fd_{-1};
   std::int64_t last_guard_beat_ns_{0};
+  std::int64_t last_report_ns_{0};
+  kb::KobukiCounters reported_{};
 
   std::atomic<std::uint64_t> k_{0};
-  std::atomic<std::uint64_t> trips_{0};
-  std::atomic<std::uint64_t> speed_limited_{0}, accel_limited_{0};
   std::atomic<bool> halted_{false};
   std::atomic<bool> quit_{false};
   std::atomic<bool> finished_{false};

@@ -127,83 +127,247 @@ std::string HeartbeatLink::missing(const std::vector<std::string>& roles, short 
   return out;
 }
 
-int run_process(const std::string& default_role, int argc, char** argv, const NodeFactory& factory,
-                const ProcessTraits& traits) {
-  ProcessContext ctx;
-  ctx.role = default_role;
+namespace {
+
+struct CommandLine {
   std::string scenario_file;
   std::vector<std::string> overrides;
-  bool all_loops = false;
-  int domain = -1;
-  std::string level = "info";
+  bool all_loops{false};
+  int domain{-1};
+  std::string level{"info"};
+};
 
+// --scenario FILE [--domain N] [--loop NAME]... [--all-loops] [--role R] [--out DIR] [--set P=V]...
+// Returns -1 when the process goes on, else its exit code (--help, a parse error).
+int parse_command_line(ProcessContext& ctx, const std::string& default_role, int argc, char** argv, CommandLine& cl) {
   CLI::App app{"ncs-" + default_role + ": one unit of the networked control loop (paper Fig. 1) over DDS"};
-  app.add_option("--scenario", scenario_file, "scenario YAML (normally the resolved copy the launcher writes)")->required();
-  app.add_option("--domain", domain, "DDS domain id (default: the scenario's)");
+  app.add_option("--scenario", cl.scenario_file, "scenario YAML (normally the resolved copy the launcher writes)")
+      ->required();
+  app.add_option("--domain", cl.domain, "DDS domain id (default: the scenario's)");
   app.add_option("--loop", ctx.loops, "loop name to serve (repeatable)");
-  app.add_flag("--all-loops", all_loops, "serve every loop of the scenario");
+  app.add_flag("--all-loops", cl.all_loops, "serve every loop of the scenario");
   app.add_option("--role", ctx.role, "role (channel: uplink or downlink)");
   app.add_option("--out", ctx.out_dir, "output folder (recorder)");
-  app.add_option("--set", overrides, "override PATH=VALUE (repeatable)");
-  app.add_option("--log-level", level, "trace, debug, info, warn, error");
+  app.add_option("--set", cl.overrides, "override PATH=VALUE (repeatable)");
+  app.add_option("--log-level", cl.level, "trace, debug, info, warn, error");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   }
-  spdlog::set_level(spdlog::level::from_str(level));
+  spdlog::set_level(spdlog::level::from_str(cl.level));
   spdlog::set_pattern("[%H:%M:%S.%e] [ncs-" + ctx.role + "] [%l] %v");
+  return -1;
+}
 
-  int code = 0;
-  bool nodes_done = false;
+// Loads the scenario and checks what the command line asks of it; throws with the reason.
+void load_and_check(ProcessContext& ctx, const std::string& default_role, const CommandLine& cl,
+                    const ProcessTraits& traits) {
+  ctx.scenario = load_scenario(cl.scenario_file, cl.overrides);
+  if (!traits.roles.empty() && std::find(traits.roles.begin(), traits.roles.end(), ctx.role) == traits.roles.end()) {
+    std::string choices;
+    for (const auto& r : traits.roles) choices += (choices.empty() ? "--role " : " or --role ") + r;
+    throw ScenarioError("ncs-" + default_role + " needs " + choices);
+  }
+  ctx.domain = cl.domain >= 0 ? cl.domain : ctx.scenario.dds.domain;
+  if (ctx.domain < 0) throw ScenarioError(cl.scenario_file + ": dds.domain is -1 (chosen by the launcher); pass --domain N");
+  if (cl.all_loops || ctx.loops.empty()) {
+    ctx.loops.clear();
+    for (const auto& l : ctx.scenario.loops) ctx.loops.push_back(l.name);
+  }
+  for (const auto& name : ctx.loops) find_loop(ctx.scenario, name);  // throws on unknown names
+  if (records_locally(ctx.scenario) && !traits.observer && ctx.out_dir.empty())
+    throw ScenarioError(cl.scenario_file + ": recording.collect is local (the lockstep default): every unit writes the "
+                        "rows it publishes and needs the run's folder, --out DIR (the recorder's); or set "
+                        "recording.collect: observer, or recording.enabled: false");
+}
+
+// Scheduling in real time, before any middleware thread exists (threads inherit it): the
+// recorder yields the CPU to the loop, whose processes may run SCHED_FIFO. (Not in lockstep,
+// where the plant waits for the recorder's acknowledgments: a niced recorder among many busy
+// units (4 loops, 24 processes) was starved of CPU for more than the launcher's 1 s hang
+// limit and killed as hung; it would lose nothing, but slow the whole run down.)
+// False when SCHED_FIFO was asked for and refused.
+bool set_scheduling(const ProcessContext& ctx, const ProcessTraits& traits) {
+  // Timers fire within a microsecond of their due time instead of the default 50 us slack.
+  prctl(PR_SET_TIMERSLACK, 1000UL, 0, 0, 0);
+  const Scenario& s = ctx.scenario;
+  if (traits.observer && s.clock.mode == ClockMode::Realtime) {
+    if (setpriority(PRIO_PROCESS, 0, s.recording.nice) != 0)
+      spdlog::warn("recording.nice = {}: setpriority failed: {}", s.recording.nice, std::strerror(errno));
+  } else if (s.clock.mode == ClockMode::Realtime && s.clock.realtime_priority > 0) {
+    sched_param sp{};
+    sp.sched_priority = s.clock.realtime_priority;
+    if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0) {
+      spdlog::error("clock.realtime_priority = {}: SCHED_FIFO refused ({}); run as root or grant CAP_SYS_NICE / an "
+                    "rtprio limit, or set clock.realtime_priority: 0", sp.sched_priority, std::strerror(errno));
+      return false;
+    }
+  }
+  return true;
+}
+
+// The nodes of one process (one per loop it serves) with their heartbeat links, and the main
+// thread's loop over them: start gating, ticks, heartbeats, alive records, final reports.
+class NodeSet {
+ public:
+  NodeSet(ProcessContext& ctx, const NodeFactory& factory, std::shared_ptr<dds::LocalRecords> records)
+      : ctx_(ctx), records_(std::move(records)) {
+    for (const auto& name : ctx.loops) {
+      const LoopConfig& loop = find_loop(ctx.scenario, name);
+      auto node = factory(ctx, loop);
+      if (!node) continue;  // the role does not apply to this loop
+      node->set_waker([&ctx] { ctx.wake(); });
+      nodes_.push_back(std::move(node));
+      alive_record('A');  // building many loops' endpoints takes a while: still alive
+      beats_.push_back(std::make_unique<HeartbeatLink>(ctx, name));
+    }
+    if (nodes_.empty()) throw ScenarioError("ncs-" + ctx.role + ": none of the requested loops has a " + ctx.role);
+    frozen_misses_.assign(nodes_.size(), -1);
+  }
+
+  // Publishes STARTING, waits until every node matched (within clock.startup_timeout), publishes
+  // READY and starts the nodes.
+  void start() {
+    beat_all(msg::STATE_STARTING);
+    alive();
+    const auto t0 = dds::monotonic_ns();
+    const auto startup_ns = static_cast<std::int64_t>(ctx_.scenario.clock.startup_timeout * 1e9);
+    while (!ctx_.stop && !all_ready()) {
+      if (dds::monotonic_ns() - t0 > startup_ns)
+        throw dds::Error("peers did not match within clock.startup_timeout = " +
+                         std::to_string(ctx_.scenario.clock.startup_timeout) + " s");
+      if (dds::monotonic_ns() - last_alive_ >= kAliveNs) alive();
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    beat_all(msg::STATE_READY);
+    for (auto& n : nodes_) n->start();
+    dds::arm_deadlines();
+  }
+
+  // The main thread sleeps until the earliest timer of its nodes, the next heartbeat or the next
+  // reader poll, or until a middleware thread wakes it; it never spins. Returns the first failure.
+  std::string run() {
+    std::int64_t last_beat = dds::monotonic_ns();
+    std::int64_t last_poll = last_beat;
+    std::string failure;
+    while (!ctx_.stop) {
+      const auto now = dds::monotonic_ns();
+      bool all_done = true;
+      for (std::size_t i = 0; i < nodes_.size(); ++i) misses(i);  // freeze as soon as the plant is done
+      std::int64_t next = now + Node::kIdleTickNs;
+      for (auto& n : nodes_) {
+        n->tick(now);
+        if (failure.empty()) failure = n->failure();
+        all_done = all_done && n->done();
+        next = std::min(next, n->next_tick(now));
+      }
+      if (!failure.empty() || all_done) break;
+      if (now - last_poll >= kPollNs) {  // safety net for coalesced data-available notifications
+        ctx_.participant->poll_readers();
+        last_poll = now;
+      }
+      if (now - last_beat >= kBeatNs) {
+        beat_all(msg::STATE_RUNNING);
+        last_beat = now;
+      }
+      if (now - last_alive_ >= kAliveNs) {
+        alive();
+        flush_records();  // rows reach the files every 100 ms
+      }
+      sleep_until(std::min({next, last_poll + kPollNs, last_beat + kBeatNs, last_alive_ + kAliveNs}));
+    }
+    return failure;
+  }
+
+  // The run is over for a node when it is done itself or its loop's plant (or bridge) is DONE:
+  // a middle unit stopped after that (the launcher's orderly end) exits 0.
+  bool run_over() const {
+    if (g_run_over) return true;
+    for (std::size_t i = 0; i < nodes_.size(); ++i)
+      if (!nodes_[i]->done() && !beats_[i]->clock_done()) return false;
+    return true;
+  }
+
+  // Final samples and statistics: every node's flush together within 2 s. A failure is announced
+  // before the final flushes, so peers stop at once (a bridge must not see the loop resume on a
+  // sample flushed by a unit that is going away).
+  void finish(const std::string& failure) {
+    dds::set_flush_deadline(dds::monotonic_ns() + flush_budget_ns());
+    if (!failure.empty()) {
+      spdlog::error("{}", failure);
+      beat_all(msg::STATE_FAILED, failure);
+    }
+    for (auto& n : nodes_) n->finish();
+    flush_records();  // before DONE: the recorder summarizes the files once every unit is DONE
+    if (failure.empty()) beat_all(msg::STATE_DONE);
+    // Let reliable peers receive the final reports before the participant goes away.
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    beats_.clear();
+    nodes_.clear();
+  }
+
+ private:
+  bool all_ready() const {
+    for (const auto& n : nodes_)
+      if (!n->ready()) return false;
+    return true;
+  }
+  // Deadline misses count while the loop runs: once its plant is DONE, the silence of the
+  // readers until this process is stopped is not a miss, so the count is frozen there.
+  std::uint64_t misses(std::size_t i) {
+    if (frozen_misses_[i] < 0 && beats_[i]->clock_done())
+      frozen_misses_[i] = static_cast<std::int64_t>(nodes_[i]->deadline_misses());
+    return frozen_misses_[i] >= 0 ? static_cast<std::uint64_t>(frozen_misses_[i]) : nodes_[i]->deadline_misses();
+  }
+  void beat_all(short state, const std::string& detail = {}) {
+    for (std::size_t i = 0; i < nodes_.size(); ++i)
+      beats_[i]->publish(state, nodes_[i]->last_k(), misses(i), nodes_[i]->timeouts(),
+                         detail.empty() ? nodes_[i]->detail() : detail);
+  }
+  void alive() {
+    alive_record('A');
+    last_alive_ = dds::monotonic_ns();
+  }
+  void flush_records() {
+    if (records_) records_->flush();
+  }
+  void sleep_until(std::int64_t next) {
+    std::unique_lock<std::mutex> lock(ctx_.wake_mutex);
+    if (!ctx_.woken && next > dds::monotonic_ns())
+      ctx_.wake_cv.wait_until(lock, std::chrono::steady_clock::time_point(std::chrono::nanoseconds(next)),
+                              [&] { return ctx_.woken || ctx_.stop; });
+    ctx_.woken = false;
+  }
+
+  ProcessContext& ctx_;
+  std::shared_ptr<dds::LocalRecords> records_;
+  std::vector<std::unique_ptr<Node>> nodes_;
+  std::vector<std::unique_ptr<HeartbeatLink>> beats_;
+  std::vector<std::int64_t> frozen_misses_;
+  std::int64_t last_alive_{dds::monotonic_ns()};
+};
+
+}  // namespace
+
+int run_process(const std::string& default_role, int argc, char** argv, const NodeFactory& factory,
+                const ProcessTraits& traits) {
+  ProcessContext ctx;
+  ctx.role = default_role;
+  CommandLine cl;
+  if (const int code = parse_command_line(ctx, default_role, argc, argv, cl); code >= 0) return code;
   try {
-    ctx.scenario = load_scenario(scenario_file, overrides);
-    if (!traits.roles.empty() && std::find(traits.roles.begin(), traits.roles.end(), ctx.role) == traits.roles.end()) {
-      std::string choices;
-      for (const auto& r : traits.roles) choices += (choices.empty() ? "--role " : " or --role ") + r;
-      throw ScenarioError("ncs-" + default_role + " needs " + choices);
-    }
-    ctx.domain = domain >= 0 ? domain : ctx.scenario.dds.domain;
-    if (ctx.domain < 0) throw ScenarioError(scenario_file + ": dds.domain is -1 (chosen by the launcher); pass --domain N");
-    if (all_loops || ctx.loops.empty()) {
-      ctx.loops.clear();
-      for (const auto& l : ctx.scenario.loops) ctx.loops.push_back(l.name);
-    }
-    for (const auto& name : ctx.loops) find_loop(ctx.scenario, name);  // throws on unknown names
-    if (records_locally(ctx.scenario) && !traits.observer && ctx.out_dir.empty())
-      throw ScenarioError(scenario_file + ": recording.collect is local (the lockstep default): every unit writes the "
-                          "rows it publishes and needs the run's folder, --out DIR (the recorder's); or set "
-                          "recording.collect: observer, or recording.enabled: false");
+    load_and_check(ctx, default_role, cl, traits);
   } catch (const std::exception& e) {
     std::cerr << "ncs-" << ctx.role << ": error: " << e.what() << "\n";
     return 2;
   }
-
-  // Timers fire within a microsecond of their due time instead of the default 50 us slack.
-  prctl(PR_SET_TIMERSLACK, 1000UL, 0, 0, 0);
-  // Scheduling in real time, before any middleware thread exists (threads inherit it): the
-  // recorder yields the CPU to the loop, whose processes may run SCHED_FIFO. (Not in lockstep,
-  // where the plant waits for the recorder's acknowledgments: a niced recorder among many busy
-  // units (4 loops, 24 processes) was starved of CPU for more than the launcher's 1 s hang
-  // limit and killed as hung; it would lose nothing, but slow the whole run down.)
-  if (traits.observer && ctx.scenario.clock.mode == ClockMode::Realtime) {
-    if (setpriority(PRIO_PROCESS, 0, ctx.scenario.recording.nice) != 0)
-      spdlog::warn("recording.nice = {}: setpriority failed: {}", ctx.scenario.recording.nice, std::strerror(errno));
-  } else if (ctx.scenario.clock.mode == ClockMode::Realtime && ctx.scenario.clock.realtime_priority > 0) {
-    sched_param sp{};
-    sp.sched_priority = ctx.scenario.clock.realtime_priority;
-    if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0) {
-      spdlog::error("clock.realtime_priority = {}: SCHED_FIFO refused ({}); run as root or grant CAP_SYS_NICE / an "
-                    "rtprio limit, or set clock.realtime_priority: 0", sp.sched_priority, std::strerror(errno));
-      return 1;
-    }
-  }
+  if (!set_scheduling(ctx, traits)) return 1;
   g_stop = &ctx.stop;
-  std::signal(SIGINT, on_signal);
-  std::signal(SIGTERM, on_signal);
-  std::signal(SIGUSR1, on_signal);
-  std::signal(SIGUSR2, on_signal);
+  for (const int sig : {SIGINT, SIGTERM, SIGUSR1, SIGUSR2}) std::signal(sig, on_signal);
 
+  int code = 0;
+  bool run_over = false;
   try {
     alive_record('A');
     ctx.participant = std::make_unique<dds::Participant>(
@@ -215,124 +379,17 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
       records = std::make_shared<dds::LocalRecords>(ctx.scenario, ctx.out_dir);
       ctx.participant->record_locally(records);
     }
-    auto flush_records = [&] {
-      if (records) records->flush();
-    };
-    std::vector<std::unique_ptr<Node>> nodes;
-    std::vector<std::unique_ptr<HeartbeatLink>> beats;
-    for (const auto& name : ctx.loops) {
-      const LoopConfig& loop = find_loop(ctx.scenario, name);
-      auto node = factory(ctx, loop);
-      if (!node) continue;  // the role does not apply to this loop
-      node->set_waker([&ctx] { ctx.wake(); });
-      nodes.push_back(std::move(node));
-      alive_record('A');  // building many loops' endpoints takes a while: still alive
-      beats.push_back(std::make_unique<HeartbeatLink>(ctx, name));
-    }
-    if (nodes.empty()) throw ScenarioError("ncs-" + ctx.role + ": none of the requested loops has a " + ctx.role);
-
-    // Deadline misses count while the loop runs: once its plant is DONE, the silence of the
-    // readers until this process is stopped is not a miss, so the count is frozen there.
-    std::vector<std::int64_t> frozen_misses(nodes.size(), -1);
-    auto misses = [&](std::size_t i) {
-      if (frozen_misses[i] < 0 && beats[i]->clock_done())
-        frozen_misses[i] = static_cast<std::int64_t>(nodes[i]->deadline_misses());
-      return frozen_misses[i] >= 0 ? static_cast<std::uint64_t>(frozen_misses[i]) : nodes[i]->deadline_misses();
-    };
-    auto beat_all = [&](short state, const std::string& detail = {}) {
-      for (std::size_t i = 0; i < nodes.size(); ++i)
-        beats[i]->publish(state, nodes[i]->last_k(), misses(i), nodes[i]->timeouts(),
-                          detail.empty() ? nodes[i]->detail() : detail);
-    };
-    beat_all(msg::STATE_STARTING);
-    alive_record('A');
-    std::int64_t last_alive = dds::monotonic_ns();
-
-    // Start gating: every node matched within the startup timeout.
-    const auto t0 = dds::monotonic_ns();
-    const auto startup_ns = static_cast<std::int64_t>(ctx.scenario.clock.startup_timeout * 1e9);
-    bool ready = false;
-    while (!ctx.stop && !ready) {
-      ready = true;
-      for (const auto& n : nodes) ready = ready && n->ready();
-      if (ready) break;
-      if (dds::monotonic_ns() - t0 > startup_ns) {
-        throw dds::Error("peers did not match within clock.startup_timeout = " +
-                         std::to_string(ctx.scenario.clock.startup_timeout) + " s");
-      }
-      if (dds::monotonic_ns() - last_alive >= kAliveNs) {
-        alive_record('A');
-        last_alive = dds::monotonic_ns();
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    }
-    beat_all(msg::STATE_READY);
-    for (auto& n : nodes) n->start();
-    dds::arm_deadlines();
-
-    // The main thread sleeps until the earliest timer of its nodes, the next heartbeat or the
-    // next reader poll, or until a middleware thread wakes it; it never spins.
-    std::int64_t last_beat = dds::monotonic_ns();
-    std::int64_t last_poll = last_beat;
-    std::string failure;
-    while (!ctx.stop) {
-      const auto now = dds::monotonic_ns();
-      bool all_done = !nodes.empty();
-      for (std::size_t i = 0; i < nodes.size(); ++i) misses(i);  // freeze as soon as the plant is done
-      std::int64_t next = now + Node::kIdleTickNs;
-      for (auto& n : nodes) {
-        n->tick(now);
-        if (failure.empty()) failure = n->failure();
-        all_done = all_done && n->done();
-        next = std::min(next, n->next_tick(now));
-      }
-      if (!failure.empty() || all_done) break;
-      if (now - last_poll >= kPollNs) {  // safety net for coalesced data-available notifications
-        ctx.participant->poll_readers();
-        last_poll = now;
-      }
-      if (now - last_beat >= kBeatNs) {
-        beat_all(msg::STATE_RUNNING);
-        last_beat = now;
-      }
-      if (now - last_alive >= kAliveNs) {
-        alive_record('A');
-        flush_records();  // rows reach the files every 100 ms
-        last_alive = now;
-      }
-      next = std::min({next, last_poll + kPollNs, last_beat + kBeatNs, last_alive + kAliveNs});
-      std::unique_lock<std::mutex> lock(ctx.wake_mutex);
-      if (!ctx.woken && next > dds::monotonic_ns())
-        ctx.wake_cv.wait_until(lock, std::chrono::steady_clock::time_point(std::chrono::nanoseconds(next)),
-                               [&] { return ctx.woken || ctx.stop; });
-      ctx.woken = false;
-    }
-    // The run is over for a node when it is done itself or its loop's plant (or bridge) is DONE:
-    // a middle unit stopped after that (the launcher's orderly end) exits 0.
-    nodes_done = !nodes.empty() || g_run_over;
-    for (std::size_t i = 0; i < nodes.size() && !g_run_over; ++i)
-      nodes_done = nodes_done && (nodes[i]->done() || beats[i]->clock_done());
+    NodeSet nodes(ctx, factory, records);
+    nodes.start();
+    std::string failure = nodes.run();
+    run_over = nodes.run_over();
     // A signal before the run ended is a failure of this unit: its peers hear FAILED at once (the
     // plant and the bridge then fail too, and the bridge keeps the base stopped).
-    if (failure.empty() && g_signal != 0 && !nodes_done)
+    if (failure.empty() && g_signal != 0 && !run_over)
       failure = std::string("stopped by SIG") + sigabbrev_np(g_signal) + " before the run ended";
     alive_record('E');
-    // Final samples and statistics: every node's flush together within 2 s.
-    dds::set_flush_deadline(dds::monotonic_ns() + flush_budget_ns());
-    // A failure is announced before the final flushes, so peers stop at once (a bridge must not
-    // see the loop resume on a sample flushed by a unit that is going away).
-    if (!failure.empty()) {
-      spdlog::error("{}", failure);
-      beat_all(msg::STATE_FAILED, failure);
-      code = 1;
-    }
-    for (auto& n : nodes) n->finish();
-    flush_records();  // before DONE: the recorder summarizes the files once every unit is DONE
-    if (failure.empty()) beat_all(msg::STATE_DONE);
-    // Let reliable peers receive the final reports before the participant goes away.
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    beats.clear();
-    nodes.clear();
+    nodes.finish(failure);
+    if (!failure.empty()) code = 1;
     ctx.participant.reset();
   } catch (const std::exception& e) {
     spdlog::error("{}", e.what());
@@ -340,7 +397,7 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
   }
   alive_record('E');
   // A signal from outside the launcher's orderly end: the exit status says which (128 + signal).
-  if (g_signal != 0 && (code != 0 || !nodes_done)) {
+  if (g_signal != 0 && (code != 0 || !run_over)) {
     std::cerr << "ncs-" << ctx.role << ": stopped by SIG" << sigabbrev_np(g_signal) << "\n";
     return 128 + g_signal;
   }

@@ -1,7 +1,8 @@
-// The units of Fig. 1 without DDS (controller_unit.hpp, actuator_unit.hpp): what their nodes
+// The units of Fig. 1 without DDS (controller_unit.hpp, actuator_unit.hpp, bridge/base_safety.hpp): what their nodes
 // and ncs-sim compose, the real-time behaviour (the actuator's watchdog, the controller's dt)
 // included.
 #include "actuator/actuator_unit.hpp"
+#include "bridge/base_safety.hpp"
 #include "common/expr.hpp"
 #include "controller/controller_unit.hpp"
 
@@ -334,3 +335,50 @@ TEST(PlantUnit, RealTimeStatesAreDueEveryPeriodOverTheRateFactor) {
 }
 
 }  // namespace
+
+// The bridge's serial-thread policy (bridge/base_safety.hpp): limits, watchdog, feedback silence.
+TEST(BridgeSpeedLimiter, ClampsToMaxSpeedAndRampsAtMaxAccel) {
+  SpeedLimiter l(0.5, 1.0);                   // 0.5 m/s, 1 m/s^2
+  EXPECT_DOUBLE_EQ(l.limit(2.0, 1000 * kMs), 0.02);  // first command: dt = 20 ms -> 0.02 m/s
+  EXPECT_EQ(l.speed_limited(), 1u);
+  EXPECT_EQ(l.accel_limited(), 1u);
+  EXPECT_DOUBLE_EQ(l.limit(2.0, 1010 * kMs), 0.03);  // +10 ms -> +0.01 m/s
+  EXPECT_DOUBLE_EQ(l.limit(2.0, 2000 * kMs), 0.08);  // a long gap counts as 50 ms at most
+  for (int i = 0; i < 100; ++i) l.limit(2.0, (2050 + 50 * i) * kMs);
+  EXPECT_DOUBLE_EQ(l.last(), 0.5);                   // never above max_speed
+  EXPECT_DOUBLE_EQ(l.limit(-0.5, 8000 * kMs), 0.45);  // reversing is ramped too
+  EXPECT_DOUBLE_EQ(l.zero(8001 * kMs), 0.0);         // a stop is not ramped
+  EXPECT_DOUBLE_EQ(l.limit(0.01, 8011 * kMs), 0.01);  // within one step: not limited
+}
+
+TEST(BridgeInputWatchdog, TripsOnceAfterTheTimeoutAndRecoversOnFreshInput) {
+  InputWatchdog w(200 * kMs);
+  EXPECT_EQ(w.update(true, 100 * kMs, 0), InputWatchdog::Change::None);
+  EXPECT_EQ(w.update(true, 200 * kMs, 0), InputWatchdog::Change::None);  // exactly the timeout: not yet
+  EXPECT_EQ(w.update(true, 201 * kMs, 0), InputWatchdog::Change::Tripped);
+  EXPECT_TRUE(w.tripped());
+  EXPECT_EQ(w.update(true, 500 * kMs, 0), InputWatchdog::Change::None);  // tripped once
+  EXPECT_EQ(w.trips(), 1u);
+  EXPECT_EQ(w.update(true, 510 * kMs, 505 * kMs), InputWatchdog::Change::Recovered);
+  EXPECT_FALSE(w.tripped());
+  EXPECT_EQ(w.update(false, 5000 * kMs, 505 * kMs), InputWatchdog::Change::None);  // not running: never trips
+  EXPECT_EQ(w.update(true, 5000 * kMs, 505 * kMs), InputWatchdog::Change::Tripped);
+  EXPECT_EQ(w.trips(), 2u);
+}
+
+TEST(BridgeFeedbackWatch, CommandsZeroEvery100msWhileSilentAndGivesUpAfterTheLostTime) {
+  FeedbackWatch f(200 * kMs, 1000 * kMs);
+  EXPECT_FALSE(f.no_packet(1000 * kMs, 150 * kMs).command_zero);  // recent feedback: nothing to do
+  FeedbackWatch::Verdict v = f.no_packet(1100 * kMs, 250 * kMs);
+  EXPECT_TRUE(v.went_silent);
+  EXPECT_TRUE(v.command_zero);
+  EXPECT_FALSE(v.lost);
+  v = f.no_packet(1150 * kMs, 300 * kMs);
+  EXPECT_FALSE(v.went_silent);
+  EXPECT_FALSE(v.command_zero);  // 50 ms after the last zero
+  EXPECT_TRUE(f.no_packet(1201 * kMs, 351 * kMs).command_zero);
+  EXPECT_TRUE(f.no_packet(2000 * kMs, 1001 * kMs).lost);
+  EXPECT_TRUE(f.packet());   // ends the silence
+  EXPECT_FALSE(f.packet());
+  EXPECT_TRUE(f.no_packet(3000 * kMs, 300 * kMs).went_silent);
+}
