@@ -136,151 +136,134 @@ class ZeroSender {
   bool warned_ = false;
 };
 
-}  // namespace
-
-int main(int argc, char** argv) {
+struct Args {
   std::string device;
   double hang_timeout = 0.15, hold = 1.5;
+  char** command = nullptr;  // ncs-bridge ARGS..., null-terminated (argv's tail)
+};
+
+Args parse_args(int argc, char** argv) {
+  Args a;
   int i = 1;
   for (; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--") {
+    const std::string opt = argv[i];
+    if (opt == "--") {
       ++i;
       break;
     }
-    if (i + 1 >= argc) usage(a + ": missing value");
-    if (a == "--device")
-      device = argv[++i];
-    else if (a == "--hang-timeout")
-      hang_timeout = number(a, argv[++i]);
-    else if (a == "--hold")
-      hold = number(a, argv[++i]);
+    if (i + 1 >= argc) usage(opt + ": missing value");
+    if (opt == "--device")
+      a.device = argv[++i];
+    else if (opt == "--hang-timeout")
+      a.hang_timeout = number(opt, argv[++i]);
+    else if (opt == "--hold")
+      a.hold = number(opt, argv[++i]);
     else
-      usage("unknown option " + a);
+      usage("unknown option " + opt);
   }
-  if (device.empty()) usage("--device is required");
+  if (a.device.empty()) usage("--device is required");
   if (i >= argc) usage("missing the command to run after --");
+  a.command = argv + i;
+  return a;
+}
 
-  Alive alive;
-  if (const char* v = std::getenv("NCS_ALIVE_FD")) alive.fd = std::atoi(v);
-
-  kb::SerialPort port;
-  try {
-    port.open(device);  // exclusive: flock + TIOCEXCL
-  } catch (const kb::SerialError& e) {
-    say(std::string("error: bridge.device '") + device + "': " +
-        (e.kind() == kb::SerialError::Kind::Busy ? "refused: " : "cannot open: ") + e.what());
-    return 1;
-  }
-  ZeroSender zeros(port, device);
-  zeros.send();  // a known state before anything else: stopped
-
-  int sv[2];
-  if (::socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, sv) != 0) {
-    say(std::string("error: socketpair: ") + std::strerror(errno));
-    return 1;
-  }
+void catch_signals() {
   struct sigaction sa {};
   sa.sa_handler = on_term;
   sigemptyset(&sa.sa_mask);
-  sigaction(SIGTERM, &sa, nullptr);
-  sigaction(SIGINT, &sa, nullptr);
-  sigaction(SIGHUP, &sa, nullptr);
-  sigaction(SIGUSR1, &sa, nullptr);
+  for (const int sig : {SIGTERM, SIGINT, SIGHUP, SIGUSR1}) sigaction(sig, &sa, nullptr);
   signal(SIGPIPE, SIG_IGN);
+}
 
+// Starts the bridge with the device (NCS_BRIDGE_FD) and the beat socket (NCS_GUARD_FD); -1 on failure.
+pid_t start_child(const kb::SerialPort& port, int beat_fd, char** command) {
   const pid_t parent = getpid();
   const pid_t child = fork();
   if (child < 0) {
     say(std::string("error: fork: ") + std::strerror(errno));
-    return 1;
+    return -1;
   }
-  if (child == 0) {
-    prctl(PR_SET_PDEATHSIG, SIGTERM);  // the bridge stops the base if the guard dies
-    if (getppid() != parent) _exit(1);
-    signal(SIGTERM, SIG_DFL);
-    signal(SIGINT, SIG_DFL);
-    signal(SIGHUP, SIG_DFL);
-    signal(SIGUSR1, SIG_DFL);
-    signal(SIGPIPE, SIG_DFL);
-    const int dev = ::dup(port.fd());  // without close-on-exec
-    const int beat = ::dup(sv[1]);
-    if (dev < 0 || beat < 0) _exit(1);
-    setenv("NCS_BRIDGE_FD", std::to_string(dev).c_str(), 1);
-    setenv("NCS_GUARD_FD", std::to_string(beat).c_str(), 1);
-    execvp(argv[i], argv + i);
-    say(std::string("error: cannot run ") + argv[i] + ": " + std::strerror(errno));
-    _exit(127);
-  }
-  ::close(sv[1]);
-  alive.send('C', child);
-  const std::string name = std::string(argv[i]).substr(std::string(argv[i]).rfind('/') + 1);
-  say("holding " + device + " for " + name + " (pid " + std::to_string(child) + "); hang timeout " +
-      std::to_string(static_cast<int>(hang_timeout * 1000)) + " ms");
+  if (child != 0) return child;
+  prctl(PR_SET_PDEATHSIG, SIGTERM);  // the bridge stops the base if the guard dies
+  if (getppid() != parent) _exit(1);
+  for (const int sig : {SIGTERM, SIGINT, SIGHUP, SIGUSR1, SIGPIPE}) signal(sig, SIG_DFL);
+  const int dev = ::dup(port.fd());  // without close-on-exec
+  const int beat = ::dup(beat_fd);
+  if (dev < 0 || beat < 0) _exit(1);
+  setenv("NCS_BRIDGE_FD", std::to_string(dev).c_str(), 1);
+  setenv("NCS_GUARD_FD", std::to_string(beat).c_str(), 1);
+  execvp(command[0], command);
+  say(std::string("error: cannot run ") + command[0] + ": " + std::strerror(errno));
+  _exit(127);
+}
 
-  std::int64_t last_beat = 0, term_at = 0;
-  bool beats_seen = false, ended_cleanly = false, hung = false, forwarded = false;
+struct Outcome {
   int status = 0;
+  bool hung = false, forwarded = false;
+};
+
+// Until the child ends: reads its beats, passes a stop signal on (and kills a child that does not
+// exit in time), and kills a hung one (zero commanded first).
+Outcome supervise(pid_t child, int beat_fd, const Args& a, const std::string& name, ZeroSender& zeros, Alive& alive) {
+  Outcome o;
+  std::int64_t last_beat = 0, term_at = 0;
+  bool beats_seen = false, ended_cleanly = false;
   for (;;) {
-    const std::int64_t now = mono_ns();
-    alive.beat(now);
-    pollfd pfd{sv[0], POLLIN, 0};
+    alive.beat(mono_ns());
+    pollfd pfd{beat_fd, POLLIN, 0};
     if (::poll(&pfd, 1, 10) > 0 && (pfd.revents & POLLIN)) {
       char buf[64];
-      const ssize_t n = ::recv(sv[0], buf, sizeof buf, MSG_DONTWAIT);
+      const ssize_t n = ::recv(beat_fd, buf, sizeof buf, MSG_DONTWAIT);
       if (n > 0) {
         last_beat = mono_ns();
         beats_seen = true;
         if (std::memchr(buf, 'e', static_cast<std::size_t>(n))) ended_cleanly = true;
       }
     }
-    const pid_t w = ::waitpid(child, &status, WNOHANG);
-    if (w == child) break;
+    if (::waitpid(child, &o.status, WNOHANG) == child) return o;
     const std::int64_t t = mono_ns();
-    if (g_term && !forwarded) {
+    if (g_term && !o.forwarded) {
       ::kill(child, g_term);
-      forwarded = true;
+      o.forwarded = true;
       term_at = t;
     }
     // The bridge stops the base on the signal first thing; one that does not exit in time is killed.
-    if (forwarded && t - term_at > (g_term == SIGUSR1 ? 1000000000LL : 5000000000LL)) ::kill(child, SIGKILL);
+    if (o.forwarded && t - term_at > (g_term == SIGUSR1 ? 1000000000LL : 5000000000LL)) ::kill(child, SIGKILL);
     // A hang: the serial thread stopped beating before it said it ended (a stopped or deadlocked
     // bridge must not come back and move the base: it is killed).
-    const double limit = ended_cleanly ? 10.0 : hang_timeout;
+    const double limit = ended_cleanly ? 10.0 : a.hang_timeout;
     if (beats_seen && t - last_beat > static_cast<std::int64_t>(limit * 1e9)) {
       const std::string state = proc_state(child);
       zeros.send();
       ::kill(child, SIGKILL);
-      ::waitpid(child, &status, 0);
-      hung = true;
+      ::waitpid(child, &o.status, 0);
+      o.hung = true;
       say(name + " (pid " + std::to_string(child) + ") hung: its serial thread was silent for " +
           std::to_string((t - last_beat) / 1000000) + " ms; process state " + state + "; killed it");
-      break;
+      return o;
     }
   }
+}
 
-  int code = 0;
-  std::string what;
-  if (hung) {
-    code = 124;
+// The guard's exit code (the child's: 128 + signal, 124 for a hang) and what happened, in words.
+int exit_code(const Outcome& o, std::string& what) {
+  if (o.hung) {
     what = "hung";
-  } else if (WIFSIGNALED(status)) {
-    code = 128 + WTERMSIG(status);
-    what = std::string("was killed by signal SIG") + sigabbrev_np(WTERMSIG(status));
-  } else if (WIFEXITED(status)) {
-    code = WEXITSTATUS(status);
-    what = "exited with code " + std::to_string(code);
-    if (code > 128 && code < 160) what += std::string(" (stopped by SIG") + sigabbrev_np(code - 128) + ")";
+    return 124;
   }
-  // The launcher hears at once that the bridge failed ('X', arg = this guard's exit code), not
-  // only when the hold below is over: the bridge's failure is then what the run is stopped for,
-  // not whatever a peer suffers meanwhile (a peer blocked on the dead bridge's shared memory).
-  if (code != 0) alive.send('X', code);
-  // After a stop asked by the launcher the bridge has stopped the base itself: a short hold.
-  const double secs = code == 0 ? 0.2 : forwarded && !hung ? 0.1 : hold;
-  if (code != 0)
-    say(name + " (pid " + std::to_string(child) + ") " + what + ": commanding zero speed on " + device + " for " +
-        std::to_string(secs).substr(0, 4) + " s");
+  if (WIFSIGNALED(o.status)) {
+    what = std::string("was killed by signal SIG") + sigabbrev_np(WTERMSIG(o.status));
+    return 128 + WTERMSIG(o.status);
+  }
+  if (!WIFEXITED(o.status)) return 0;
+  const int code = WEXITSTATUS(o.status);
+  what = "exited with code " + std::to_string(code);
+  if (code > 128 && code < 160) what += std::string(" (stopped by SIG") + sigabbrev_np(code - 128) + ")";
+  return code;
+}
+
+// Commands zero every 20 ms for secs seconds, draining the feedback nobody reads any more.
+void hold_zero(ZeroSender& zeros, Alive& alive, double secs) {
   const std::int64_t until = mono_ns() + static_cast<std::int64_t>(secs * 1e9);
   while (mono_ns() < until) {
     zeros.send();
@@ -289,7 +272,54 @@ int main(int argc, char** argv) {
     ::usleep(20000);
   }
   zeros.send();
-  say("sent " + std::to_string(zeros.sent()) + " zero-speed commands; releasing " + device);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const Args a = parse_args(argc, argv);
+  Alive alive;
+  if (const char* v = std::getenv("NCS_ALIVE_FD")) alive.fd = std::atoi(v);
+
+  kb::SerialPort port;
+  try {
+    port.open(a.device);  // exclusive: flock + TIOCEXCL
+  } catch (const kb::SerialError& e) {
+    say(std::string("error: bridge.device '") + a.device + "': " +
+        (e.kind() == kb::SerialError::Kind::Busy ? "refused: " : "cannot open: ") + e.what());
+    return 1;
+  }
+  ZeroSender zeros(port, a.device);
+  zeros.send();  // a known state before anything else: stopped
+
+  int sv[2];
+  if (::socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, sv) != 0) {
+    say(std::string("error: socketpair: ") + std::strerror(errno));
+    return 1;
+  }
+  catch_signals();
+  const pid_t child = start_child(port, sv[1], a.command);
+  if (child < 0) return 1;
+  ::close(sv[1]);
+  alive.send('C', child);
+  const std::string name = std::string(a.command[0]).substr(std::string(a.command[0]).rfind('/') + 1);
+  say("holding " + a.device + " for " + name + " (pid " + std::to_string(child) + "); hang timeout " +
+      std::to_string(static_cast<int>(a.hang_timeout * 1000)) + " ms");
+
+  const Outcome o = supervise(child, sv[0], a, name, zeros, alive);
+  std::string what;
+  const int code = exit_code(o, what);
+  // The launcher hears at once that the bridge failed ('X', arg = this guard's exit code), not
+  // only when the hold below is over: the bridge's failure is then what the run is stopped for,
+  // not whatever a peer suffers meanwhile (a peer blocked on the dead bridge's shared memory).
+  if (code != 0) alive.send('X', code);
+  // After a stop asked by the launcher the bridge has stopped the base itself: a short hold.
+  const double secs = code == 0 ? 0.2 : o.forwarded && !o.hung ? 0.1 : a.hold;
+  if (code != 0)
+    say(name + " (pid " + std::to_string(child) + ") " + what + ": commanding zero speed on " + a.device + " for " +
+        std::to_string(secs).substr(0, 4) + " s");
+  hold_zero(zeros, alive, secs);
+  say("sent " + std::to_string(zeros.sent()) + " zero-speed commands; releasing " + a.device);
   alive.send('E');
   return code;
 }

@@ -77,11 +77,13 @@ unsigned long to_ulong(const std::string& opt, const std::string& v) {
   return u;
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
-  ncs::kobuki::SimConfig cfg;
+struct Options {
   bool print_path = false, stdin_control = false, quiet = false;
+};
+
+// Fills cfg from the command line; exits 0 after --help, 2 on bad usage.
+Options parse_options(int argc, char** argv, ncs::kobuki::SimConfig& cfg) {
+  Options o;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto val = [&]() -> std::string {
@@ -90,17 +92,17 @@ int main(int argc, char** argv) {
     };
     if (a == "-h" || a == "--help") {
       std::cout << kUsage;
-      return 0;
+      std::exit(0);
     } else if (a == "--link") {
       cfg.link_path = val();
     } else if (a == "--print-path") {
-      print_path = true;
+      o.print_path = true;
     } else if (a == "--log") {
       cfg.log_path = val();
     } else if (a == "--control") {
       cfg.control_path = val();
     } else if (a == "--stdin-control") {
-      stdin_control = true;
+      o.stdin_control = true;
     } else if (a == "--initial-encoder") {
       const std::string v = val();
       const auto comma = v.find(',');
@@ -132,18 +134,57 @@ int main(int argc, char** argv) {
     } else if (a == "--seed") {
       cfg.seed = static_cast<std::uint32_t>(to_ulong(a, val()));
     } else if (a == "--quiet") {
-      quiet = true;
+      o.quiet = true;
     } else {
       usage_error("unknown option '" + a + "'");
     }
   }
+  return o;
+}
+
+// Control lines from stdin (--stdin-control) until the simulator stops; a signal with --linger
+// stops it once the client closed the line or the linger time is over.
+void serve(ncs::kobuki::BaseSimulator& sim, bool stdin_control) {
+  std::string pending;
+  bool stdin_open = stdin_control;
+  std::chrono::steady_clock::time_point signalled_at{};
+  while (!sim.stopped()) {
+    if (g_signalled && g_linger > 0.0) {
+      const auto now = std::chrono::steady_clock::now();
+      if (signalled_at == std::chrono::steady_clock::time_point{}) signalled_at = now;
+      if (!sim.stats().client_connected || now - signalled_at > std::chrono::duration<double>(g_linger))
+        sim.request_stop();
+    }
+    pollfd p{STDIN_FILENO, POLLIN, 0};
+    const int pr = ::poll(&p, stdin_open ? 1 : 0, 100);
+    if (pr <= 0 || !(p.revents & (POLLIN | POLLHUP))) continue;
+    char buf[512];
+    const ssize_t n = ::read(STDIN_FILENO, buf, sizeof buf);
+    if (n <= 0) {
+      stdin_open = false;
+      continue;
+    }
+    pending.append(buf, static_cast<std::size_t>(n));
+    for (std::size_t nl; (nl = pending.find('\n')) != std::string::npos;) {
+      const std::string r = sim.control(pending.substr(0, nl));
+      pending.erase(0, nl + 1);
+      if (r != "ok") spdlog::warn("{}", r);
+    }
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  ncs::kobuki::SimConfig cfg;
+  const Options o = parse_options(argc, argv, cfg);
 
   // Logs go to stderr: stdout carries only the slave path lines.
   auto logger = spdlog::stderr_color_mt("kobuki-sim");
   spdlog::set_default_logger(logger);
-  spdlog::set_level(quiet ? spdlog::level::warn : spdlog::level::info);
+  spdlog::set_level(o.quiet ? spdlog::level::warn : spdlog::level::info);
 
-  if (print_path) {
+  if (o.print_path) {
     cfg.on_new_pty = [](const std::string& path) {
       std::fprintf(stdout, "%s\n", path.c_str());
       std::fflush(stdout);
@@ -156,41 +197,11 @@ int main(int argc, char** argv) {
     struct sigaction sa {};
     sa.sa_handler = on_signal;
     sigemptyset(&sa.sa_mask);
-    sigaction(SIGINT, &sa, nullptr);
-    sigaction(SIGTERM, &sa, nullptr);
-    sigaction(SIGHUP, &sa, nullptr);
+    for (const int sig : {SIGINT, SIGTERM, SIGHUP}) sigaction(sig, &sa, nullptr);
     std::signal(SIGPIPE, SIG_IGN);
 
     sim.start();
-    std::string pending;
-    bool stdin_open = stdin_control;
-    std::chrono::steady_clock::time_point signalled_at{};
-    while (!sim.stopped()) {
-      if (g_signalled && g_linger > 0.0) {
-        const auto now = std::chrono::steady_clock::now();
-        if (signalled_at == std::chrono::steady_clock::time_point{}) signalled_at = now;
-        if (!sim.stats().client_connected || now - signalled_at > std::chrono::duration<double>(g_linger))
-          sim.request_stop();
-      }
-      pollfd p{STDIN_FILENO, POLLIN, 0};
-      const int pr = ::poll(&p, stdin_open ? 1 : 0, 100);
-      if (pr > 0 && (p.revents & (POLLIN | POLLHUP))) {
-        char buf[512];
-        const ssize_t n = ::read(STDIN_FILENO, buf, sizeof buf);
-        if (n <= 0) {
-          stdin_open = false;
-          continue;
-        }
-        pending.append(buf, static_cast<std::size_t>(n));
-        std::size_t nl;
-        while ((nl = pending.find('\n')) != std::string::npos) {
-          const std::string line = pending.substr(0, nl);
-          pending.erase(0, nl + 1);
-          const std::string r = sim.control(line);
-          if (r != "ok") spdlog::warn("{}", r);
-        }
-      }
-    }
+    serve(sim, o.stdin_control);
     sim.join();
     g_sim = nullptr;
     const auto s = sim.stats();
