@@ -4,7 +4,7 @@
 
 #include "actuator/actuator_unit.hpp"
 #include "common/dds_loop.hpp"
-#include "common/sample_check.hpp"
+#include "common/sample_fields.hpp"
 
 namespace ncs {
 namespace {
@@ -51,14 +51,7 @@ class ActuatorNode : public Node {
  private:
   void on_command(const msg::QuantizedSignal& q) {
     // Checked before anything else: a rejected command neither feeds the watchdog nor the plant.
-    if (!check_.begin(q.header().loop().c_str(), q.header().k())
-             .finite(q.header().t(), "t")
-             .finite_seq(q.value(), "value")
-             .length(q.value().size(), 1, "value")
-             .length(q.sign().size(), q.value().size(), "sign")
-             .length(q.level().size(), q.value().size(), "level")
-             .accept())
-      return;
+    if (!check_sample(check_, q, 1).accept()) return;
     try {
       std::lock_guard<std::mutex> lock(mutex_);
       msg_.header() = q.header();

@@ -18,7 +18,7 @@
 #include "bridge/base_safety.hpp"
 #include "bridge/kobuki/kobuki_base.hpp"
 #include "common/dds_loop.hpp"
-#include "common/sample_check.hpp"
+#include "common/sample_fields.hpp"
 #include "plant/plant_model.hpp"
 
 namespace ncs {
@@ -245,12 +245,7 @@ class BridgeNode : public Node {
     std::lock_guard<std::mutex> lock(mutex_);
     // Checked before use (loop, k in range and not older than the last accepted, finite values):
     // a rejected sample is counted and logged, never applied, and never feeds the watchdog.
-    if (!input_check_.begin(u.header().loop().c_str(), u.header().k())
-             .finite(u.header().t(), "t")
-             .finite(u.u(), "u")
-             .finite(u.u_requested(), "u_requested")
-             .accept())
-      return;
+    if (!check_sample(input_check_, u).accept()) return;
     u_ = u.u();
     // The actuator's own timeout samples (safe input) are applied but are not fresh: they do not feed the watchdog.
     if ((u.flags() & msg::FLAG_TIMEOUT) == 0) {

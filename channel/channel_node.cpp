@@ -4,7 +4,7 @@
 #include "channel/realtime_link.hpp"
 #include "common/dds_loop.hpp"
 #include "common/records.hpp"
-#include "common/sample_check.hpp"
+#include "common/sample_fields.hpp"
 
 namespace ncs {
 namespace {
@@ -40,22 +40,14 @@ class ChannelNode : public Node {
     if (uplink)
       in_m_ = p.reader<msg::Measurement>(dds::topic_name(loop.name, "measurement"), dds::TopicClass::Sample,
                                          [this](const msg::Measurement& m) {
-                                           if (!check_.begin(m.header().loop().c_str(), m.header().k())
-                                                    .finite(m.header().t(), "t")
-                                                    .finite_seq(m.y(), "y")
-                                                    .length(m.y().size(), static_cast<std::size_t>(loop_.plant.order), "y")
-                                                    .accept())
+                                           if (!check_sample(check_, m, static_cast<std::size_t>(loop_.plant.order)).accept())
                                              return;
                                            on_input(m.header(), dds::from_seq(m.y()));
                                          });
     else
       in_c_ = p.reader<msg::Command>(dds::topic_name(loop.name, "command"), dds::TopicClass::Sample,
                                      [this](const msg::Command& c) {
-                                       if (!check_.begin(c.header().loop().c_str(), c.header().k())
-                                                .finite(c.header().t(), "t")
-                                                .finite(c.v(), "v")
-                                                .accept())
-                                         return;
+                                       if (!check_sample(check_, c).accept()) return;
                                        on_input(c.header(), Eigen::VectorXd::Constant(1, c.v()));
                                      });
   }

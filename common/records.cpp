@@ -32,22 +32,35 @@ template <typename I>
 void integer(std::string& o, I v) {
   o += std::to_string(v);
 }
-void stamp_row(std::string& o, const Stamp& s) {
-  integer(o, s.k);
+// Cells after the first of a row: each preceded by a comma (numbers as %.17g, integers exact,
+// vectors one cell per element).
+void cell(std::string& o, double d) {
   o += ',';
-  num(o, s.t);
-  o += ',';
-  integer(o, s.sensor_ns);
-  o += ',';
-  integer(o, s.send_ns);
-  o += ',';
-  integer(o, s.recv_ns);
+  num(o, d);
 }
-void vec_row(std::string& o, const Eigen::VectorXd& v) {
-  for (Eigen::Index i = 0; i < v.size(); ++i) {
-    o += ',';
-    num(o, v(i));
-  }
+template <typename I, typename = std::enable_if_t<std::is_integral_v<I>>>
+void cell(std::string& o, I v) {
+  o += ',';
+  integer(o, v);
+}
+template <typename D>
+void cell(std::string& o, const Eigen::MatrixBase<D>& v) {
+  for (Eigen::Index i = 0; i < v.size(); ++i) cell(o, static_cast<double>(v(i)));
+}
+template <typename I>
+void cell(std::string& o, const std::vector<I>& v) {
+  for (const I x : v) cell(o, x);
+}
+// One row: the stamp, then the cells, then the end of the line.
+template <typename... C>
+void row(std::string& o, const Stamp& s, const C&... cells) {
+  integer(o, s.k);
+  cell(o, s.t);
+  cell(o, s.sensor_ns);
+  cell(o, s.send_ns);
+  cell(o, s.recv_ns);
+  (cell(o, cells), ...);
+  o += '\n';
 }
 std::string vec_header(const std::string& name, Eigen::Index n) {
   std::string o;
@@ -69,63 +82,15 @@ std::string telemetry_header(Eigen::Index r, Eigen::Index n) {
   return kStampHeader + vec_header("theta_hat", r) + vec_header("zq", n) + ",alpha_n,v,Vq,step_ns\n";
 }
 
-void append_row(std::string& o, const StateRecord& r) {
-  stamp_row(o, r.s);
-  vec_row(o, r.x);
-  vec_row(o, r.pose);
-  o += ',';
-  num(o, r.u_applied);
-  o += '\n';
-}
-void append_row(std::string& o, const MeasurementRecord& r) {
-  stamp_row(o, r.s);
-  vec_row(o, r.y);
-  o += '\n';
-}
+void append_row(std::string& o, const StateRecord& r) { row(o, r.s, r.x, r.pose, r.u_applied); }
+void append_row(std::string& o, const MeasurementRecord& r) { row(o, r.s, r.y); }
 void append_row(std::string& o, const SignalRecord& r) {
-  stamp_row(o, r.s);
-  vec_row(o, r.value);
-  for (int s : r.sign) {
-    o += ',';
-    integer(o, s);
-  }
-  for (long l : r.level) {
-    o += ',';
-    integer(o, l);
-  }
-  o += ',';
-  integer(o, r.flags);
-  o += ',';
-  integer(o, r.source_k);
-  o += ',';
-  integer(o, r.bits);
-  o += '\n';
+  row(o, r.s, r.value, r.sign, r.level, r.flags, r.source_k, r.bits);
 }
-void append_row(std::string& o, const CommandRecord& r) {
-  stamp_row(o, r.s);
-  o += ',';
-  num(o, r.v);
-  o += '\n';
-}
-void append_row(std::string& o, const InputRecord& r) {
-  stamp_row(o, r.s);
-  o += ',';
-  num(o, r.u);
-  o += ',';
-  num(o, r.u_requested);
-  o += ',';
-  integer(o, r.flags);
-  o += '\n';
-}
+void append_row(std::string& o, const CommandRecord& r) { row(o, r.s, r.v); }
+void append_row(std::string& o, const InputRecord& r) { row(o, r.s, r.u, r.u_requested, r.flags); }
 void append_row(std::string& o, const TelemetryRecord& r) {
-  stamp_row(o, r.s);
-  vec_row(o, r.theta_hat);
-  vec_row(o, r.z);
-  for (double d : {r.alpha_n, r.v, r.V, r.step_ns}) {
-    o += ',';
-    num(o, d);
-  }
-  o += '\n';
+  row(o, r.s, r.theta_hat, r.z, r.alpha_n, r.v, r.V, r.step_ns);
 }
 
 // ---------------------------------------------------------------- streaming files
@@ -466,6 +431,134 @@ nlohmann::json channel_json(const ChannelCounters& c) {
 
 }  // namespace
 
+namespace {
+
+// What one pass over a loop's files yields: every file's extent, and from the state, telemetry
+// and input files the figures of the summary.
+struct LoopScan {
+  std::map<std::string, Extent> ext;
+  double x10 = 0, worst = 0, max_z_after = 0, final_t = 0, final_x1 = 0, final_theta = 0;
+  LogHistogram latency;
+  std::uint64_t saturated = 0;
+};
+
+LoopScan scan_loop_files(const Scenario& s, const LoopConfig& loop, const std::filesystem::path& d) {
+  LoopScan sc;
+  const BacksteppingController law(loop.controller, controller_model(loop));
+  const double xs = loop.controller.setpoint;
+  for (const char* sig : kSignals) {
+    CsvReader f((d / (std::string(sig) + ".csv")).string());
+    Extent& e = sc.ext[sig];
+    const std::string name = sig;
+    std::vector<int> xcols;
+    int c_t = f.col("t"), c_sensor = f.col("sensor_ns"), c_send = f.col("send_ns"), c_flags = f.col("flags"),
+        c_theta = f.col("theta_hat1");
+    for (int i = 1; f.col("x" + std::to_string(i)) >= 0; ++i) xcols.push_back(f.col("x" + std::to_string(i)));
+    Eigen::VectorXd x(static_cast<Eigen::Index>(xcols.size()));
+    while (f.next()) {
+      e.add(f.k());
+      if (name == "state" && !xcols.empty()) {
+        for (std::size_t i = 0; i < xcols.size(); ++i) x(static_cast<Eigen::Index>(i)) = f.num(xcols[i]);
+        if (e.rows == 1) sc.x10 = x(0);
+        sc.worst = std::max(sc.worst, (xs >= sc.x10) ? x(0) - xs : xs - x(0));
+        sc.final_t = f.num(c_t);
+        sc.final_x1 = x(0);
+        if (sc.final_t >= s.recording.transient) sc.max_z_after = std::max(sc.max_z_after, law.errors(x).norm());
+      } else if (name == "telemetry") {
+        if (c_theta >= 0) sc.final_theta = f.num(c_theta);
+      } else if (name == "input") {
+        const std::int64_t sensor = f.integer(c_sensor), send = f.integer(c_send);
+        if (sensor > 0 && send > sensor) sc.latency.add(static_cast<double>(send - sensor) * 1e-3);
+        if (static_cast<std::uint32_t>(f.integer(c_flags)) & kFlagSaturated) sc.saturated++;
+      }
+    }
+  }
+  return sc;
+}
+
+// Per process: its last heartbeat and what it rejected; the rejections of every process.
+void processes_json(const LoopMeta& m, nlohmann::json& L) {
+  nlohmann::json procs = nlohmann::json::object();
+  std::map<std::string, RejectTable> rejected;
+  std::uint64_t misses = 0, timeouts = 0;
+  for (const auto& [role, p] : m.processes) {
+    misses += p.deadline_misses;
+    timeouts += p.timeouts;
+    RejectTable t = parse_rejections(p.detail);
+    std::uint64_t total = 0;
+    for (const auto& [key, n] : t) total += n;
+    procs[role] = {{"pid", p.pid},           {"state", p.state},       {"k", p.k},
+                   {"deadline_misses", p.deadline_misses}, {"timeouts", p.timeouts}, {"rejected", total},
+                   {"detail", p.detail}};
+    if (total) rejected[role] = std::move(t);
+  }
+  if (!m.recorder_rejected.empty()) rejected["recorder"] = RejectTable(m.recorder_rejected.begin(), m.recorder_rejected.end());
+  L["deadline_misses"] = misses;
+  L["actuator_timeouts"] = timeouts;
+  L["processes"] = procs;
+  L["rejected"] = rejections_json(rejected);
+}
+
+// The records' extent; "lost": samples published that the recorder did not record (the
+// middleware's count and gaps in the writer's sequence numbers); lockstep: "missing" rows of
+// 0..N, each incomplete file named in `incomplete`. Returns the loop's lost samples.
+std::uint64_t records_json(const LoopConfig& loop, const LoopScan& sc, const LoopMeta& m, bool lockstep,
+                           std::uint64_t N, std::vector<std::string>& incomplete, nlohmann::json& L) {
+  nlohmann::json recs = nlohmann::json::object();
+  std::uint64_t loop_lost = 0;
+  for (const char* sig : kSignals) {
+    const Extent& e = sc.ext.at(sig);
+    const auto it = m.lost_middleware.find(sig);
+    const std::uint64_t lost = it == m.lost_middleware.end() ? 0 : it->second;
+    nlohmann::json r = {{"rows", e.rows}, {"first_k", e.rows ? nlohmann::json(e.first_k) : nlohmann::json(nullptr)},
+                        {"last_k", e.rows ? nlohmann::json(e.last_k) : nlohmann::json(nullptr)},
+                        {"k_gaps", e.k_gaps}, {"disordered", e.disordered}, {"lost", lost}};
+    if (lockstep) {
+      const std::uint64_t missing = e.rows >= N + 1 ? 0 : N + 1 - e.rows;
+      r["missing"] = missing;
+      if (missing || e.k_gaps || e.disordered)
+        incomplete.push_back(loop.name + "/" + sig + ".csv has " + std::to_string(e.rows) + " of " +
+                             std::to_string(N + 1) + " rows (" + std::to_string(missing) + " missing)");
+    }
+    loop_lost += lost;
+    recs[sig] = r;
+  }
+  L["records"] = recs;
+  L["records_lost"] = loop_lost;
+  return loop_lost;
+}
+
+nlohmann::json loop_json(const Scenario& s, const LoopConfig& loop, const LoopScan& sc, const LoopMeta& m) {
+  const double xs = loop.controller.setpoint;
+  nlohmann::json L;
+  L["name"] = loop.name;
+  const Extent& st = sc.ext.at("state");
+  L["samples"] = st.rows;
+  L["final_time"] = sc.final_t;
+  L["final_x1"] = st.rows ? sc.final_x1 : 0.0;
+  L["final_error"] = st.rows ? std::abs(sc.final_x1 - xs) : 0.0;
+  L["overshoot"] = st.rows ? (std::abs(xs - sc.x10) > 1e-12 ? sc.worst / std::abs(xs - sc.x10) : sc.worst) : 0.0;
+  L["final_theta_hat"] = sc.final_theta;
+  L["max_z_after_transient"] = sc.max_z_after;
+  const Theorem1Result bound = theorem1_for_loop(s, loop);
+  const bool held = bound.condition_holds && sc.max_z_after <= bound.bound + kBoundTolerance;
+  L["theorem1"] = {{"condition_49_holds", bound.condition_holds},
+                   {"bound", bound.bound},
+                   {"held", (!bound.condition_holds || bound.bound == 0.0) ? nlohmann::json(nullptr) : nlohmann::json(held)},
+                   {"margin", bound.margin},
+                   {"lipschitz", bound.in.lipschitz_source}};
+  L["uplink"] = channel_json(m.uplink);
+  L["downlink"] = channel_json(m.downlink);
+  L["saturated_inputs"] = sc.saturated;
+  const LogHistogram& lat = sc.latency;
+  L["latency_us"] = {{"count", lat.count()},         {"p50", lat.percentile(50)},   {"p90", lat.percentile(90)},
+                     {"p99", lat.percentile(99)},    {"p999", lat.percentile(99.9)}, {"max", lat.max()}};
+  processes_json(m, L);
+  return L;
+}
+
+}  // namespace
+
 nlohmann::json summarize_records(const Scenario& s, const std::string& dir, const RunMeta& meta) {
   namespace fs = std::filesystem;
   nlohmann::json out = {{"scenario", s.name},
@@ -488,108 +581,9 @@ nlohmann::json summarize_records(const Scenario& s, const std::string& dir, cons
     if (!lm && !fs::exists(d / "state.csv")) continue;  // a loop this run did not record
     const LoopMeta empty{loop.name, {}, {}, {}, {}, {}};
     const LoopMeta& m = lm ? *lm : empty;
-    nlohmann::json L;
-    L["name"] = loop.name;
-    // Extent of every file.
-    std::map<std::string, Extent> ext;
-    const BacksteppingController law(loop.controller, controller_model(loop));
-    const double xs = loop.controller.setpoint;
-    double x10 = 0, worst = 0, max_z_after = 0, final_t = 0, final_x1 = 0, final_theta = 0;
-    LogHistogram latency;
-    std::uint64_t saturated = 0;
-    for (const char* sig : kSignals) {
-      CsvReader f((d / (std::string(sig) + ".csv")).string());
-      Extent& e = ext[sig];
-      const std::string name = sig;
-      std::vector<int> xcols;
-      int c_t = f.col("t"), c_sensor = f.col("sensor_ns"), c_send = f.col("send_ns"), c_flags = f.col("flags"),
-          c_theta = f.col("theta_hat1");
-      for (int i = 1; f.col("x" + std::to_string(i)) >= 0; ++i) xcols.push_back(f.col("x" + std::to_string(i)));
-      Eigen::VectorXd x(static_cast<Eigen::Index>(xcols.size()));
-      while (f.next()) {
-        e.add(f.k());
-        if (name == "state" && !xcols.empty()) {
-          for (std::size_t i = 0; i < xcols.size(); ++i) x(static_cast<Eigen::Index>(i)) = f.num(xcols[i]);
-          if (e.rows == 1) x10 = x(0);
-          worst = std::max(worst, (xs >= x10) ? x(0) - xs : xs - x(0));
-          final_t = f.num(c_t);
-          final_x1 = x(0);
-          if (final_t >= s.recording.transient) max_z_after = std::max(max_z_after, law.errors(x).norm());
-        } else if (name == "telemetry") {
-          if (c_theta >= 0) final_theta = f.num(c_theta);
-        } else if (name == "input") {
-          const std::int64_t sensor = f.integer(c_sensor), send = f.integer(c_send);
-          if (sensor > 0 && send > sensor) latency.add(static_cast<double>(send - sensor) * 1e-3);
-          if (static_cast<std::uint32_t>(f.integer(c_flags)) & kFlagSaturated) saturated++;
-        }
-      }
-    }
-    const Extent& st = ext["state"];
-    L["samples"] = st.rows;
-    L["final_time"] = final_t;
-    L["final_x1"] = st.rows ? final_x1 : 0.0;
-    L["final_error"] = st.rows ? std::abs(final_x1 - xs) : 0.0;
-    L["overshoot"] = st.rows ? (std::abs(xs - x10) > 1e-12 ? worst / std::abs(xs - x10) : worst) : 0.0;
-    L["final_theta_hat"] = final_theta;
-    L["max_z_after_transient"] = max_z_after;
-    const Theorem1Result bound = theorem1_for_loop(s, loop);
-    const bool held = bound.condition_holds && max_z_after <= bound.bound + kBoundTolerance;
-    L["theorem1"] = {{"condition_49_holds", bound.condition_holds},
-                     {"bound", bound.bound},
-                     {"held", (!bound.condition_holds || bound.bound == 0.0) ? nlohmann::json(nullptr) : nlohmann::json(held)},
-                     {"margin", bound.margin},
-                     {"lipschitz", bound.in.lipschitz_source}};
-    L["uplink"] = channel_json(m.uplink);
-    L["downlink"] = channel_json(m.downlink);
-    std::uint64_t misses = 0, timeouts = 0;
-    for (const auto& [role, p] : m.processes) {
-      misses += p.deadline_misses;
-      timeouts += p.timeouts;
-    }
-    L["deadline_misses"] = misses;
-    L["actuator_timeouts"] = timeouts;
-    L["saturated_inputs"] = saturated;
-    L["latency_us"] = {{"count", latency.count()},           {"p50", latency.percentile(50)},
-                       {"p90", latency.percentile(90)},      {"p99", latency.percentile(99)},
-                       {"p999", latency.percentile(99.9)},   {"max", latency.max()}};
-    nlohmann::json procs = nlohmann::json::object();
-    std::map<std::string, RejectTable> rejected;
-    for (const auto& [role, p] : m.processes) {
-      RejectTable t = parse_rejections(p.detail);
-      std::uint64_t total = 0;
-      for (const auto& [key, n] : t) total += n;
-      procs[role] = {{"pid", p.pid},           {"state", p.state},       {"k", p.k},
-                     {"deadline_misses", p.deadline_misses}, {"timeouts", p.timeouts}, {"rejected", total},
-                     {"detail", p.detail}};
-      if (total) rejected[role] = std::move(t);
-    }
-    if (!m.recorder_rejected.empty()) rejected["recorder"] = RejectTable(m.recorder_rejected.begin(), m.recorder_rejected.end());
-    L["processes"] = procs;
-    L["rejected"] = rejections_json(rejected);
-    // The records' extent; "lost": samples published that the recorder did not record (the
-    // middleware's count and gaps in the writer's sequence numbers); lockstep: "missing" rows of 0..N.
-    nlohmann::json recs = nlohmann::json::object();
-    std::uint64_t loop_lost = 0;
-    for (const char* sig : kSignals) {
-      const Extent& e = ext[sig];
-      const auto it = m.lost_middleware.find(sig);
-      const std::uint64_t lost = it == m.lost_middleware.end() ? 0 : it->second;
-      nlohmann::json r = {{"rows", e.rows}, {"first_k", e.rows ? nlohmann::json(e.first_k) : nlohmann::json(nullptr)},
-                          {"last_k", e.rows ? nlohmann::json(e.last_k) : nlohmann::json(nullptr)},
-                          {"k_gaps", e.k_gaps}, {"disordered", e.disordered}, {"lost", lost}};
-      if (lockstep) {
-        const std::uint64_t missing = e.rows >= N + 1 ? 0 : N + 1 - e.rows;
-        r["missing"] = missing;
-        if (missing || e.k_gaps || e.disordered)
-          incomplete.push_back(loop.name + "/" + sig + ".csv has " + std::to_string(e.rows) + " of " +
-                               std::to_string(N + 1) + " rows (" + std::to_string(missing) + " missing)");
-      }
-      loop_lost += lost;
-      recs[sig] = r;
-    }
-    L["records"] = recs;
-    L["records_lost"] = loop_lost;
-    lost_total += loop_lost;
+    const LoopScan sc = scan_loop_files(s, loop, d);
+    nlohmann::json L = loop_json(s, loop, sc, m);
+    lost_total += records_json(loop, sc, m, lockstep, N, incomplete, L);
     loops.push_back(L);
   }
   out["loops"] = loops;

@@ -1,7 +1,7 @@
 #include "controller/controller_node.hpp"
 
 #include "common/dds_loop.hpp"
-#include "common/sample_check.hpp"
+#include "common/sample_fields.hpp"
 #include "controller/controller_unit.hpp"
 
 namespace ncs {
@@ -35,14 +35,7 @@ class ControllerNode : public Node {
  private:
   // Lockstep: k one past the last handled; real time: newer than the last, within the run.
   bool valid(const msg::QuantizedSignal& q) {
-    const auto n = static_cast<std::size_t>(loop_.plant.order);
-    return check_.begin(q.header().loop().c_str(), q.header().k())
-        .finite(q.header().t(), "t")
-        .finite_seq(q.value(), "value")
-        .length(q.value().size(), n, "value")
-        .length(q.sign().size(), q.value().size(), "sign")
-        .length(q.level().size(), q.value().size(), "level")
-        .accept();
+    return check_sample(check_, q, static_cast<std::size_t>(loop_.plant.order)).accept();
   }
 
   void on_sample(const msg::QuantizedSignal& q) {

@@ -7,7 +7,7 @@
 #include <spdlog/spdlog.h>
 
 #include "common/dds_loop.hpp"
-#include "common/sample_check.hpp"
+#include "common/sample_fields.hpp"
 #include "plant/plant_unit.hpp"
 
 namespace ncs {
@@ -113,10 +113,7 @@ class PlantNode : public Node {
     // Lockstep: exactly input k for the state k just published (none before state 0 and after
     // the last input); a duplicate, old or future one is counted and dropped, the loop goes on.
     // Real time: not older than the last applied input, within the run.
-    input_check_.begin(u.header().loop().c_str(), u.header().k())
-        .finite(u.header().t(), "t")
-        .finite(u.u(), "u")
-        .finite(u.u_requested(), "u_requested");
+    check_sample(input_check_, u);
     if (lockstep) {
       if (t0_ns_ == 0 || done_)
         input_check_.expect_none();

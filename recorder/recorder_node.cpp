@@ -8,7 +8,7 @@
 #include <spdlog/spdlog.h>
 
 #include "common/dds_loop.hpp"
-#include "common/sample_check.hpp"
+#include "common/sample_fields.hpp"
 
 namespace ncs {
 
@@ -129,91 +129,42 @@ class RecorderNode : public Node {
   }
 
  private:
+  // Every sample is checked (common/sample_fields.hpp) before it is recorded: lockstep k = one
+  // past the last recorded of the topic, real time newer than it and within the run.
   void sample_readers(const LoopConfig& loop) {
-    auto& p = *ctx_.participant;
-    const auto t = [&](const char* s) { return dds::topic_name(loop.name, s); };
-    using dds::TopicClass;
-    // Every sample is checked (common/sample_check.hpp) before it is recorded: lockstep k = one
-    // past the last recorded of the topic, real time newer than it and within the run.
-    state_ = p.reader_rx<msg::PlantState>(t("state"), TopicClass::Sample, [this](const msg::PlantState& m, const dds::Received& rx) {
-      std::lock_guard<std::mutex> lock(mutex_);
-      if (!c_state_.begin(m.header().loop().c_str(), m.header().k())
-               .finite(m.header().t(), "t")
-               .finite_seq(m.x(), "x")
-               .length(m.x().size(), n_, "x")
-               .finite_seq(m.pose(), "pose")
-               .length_either(m.pose().size(), 0, 3, "pose")
-               .finite(m.u_applied(), "u_applied")
-               .accept())
-        return;
-      sinks_[kState]->append(received(m, rx));
-      last_t_ = m.header().t();
-      recorded(kState);
-      // The last state of the run also says the plant finished, should its DONE heartbeat be
-      // lost (seen on a loaded host with many participants: a heartbeat stream stalls).
-      if (m.header().k() >= last_state_k_) {
-        got_last_state_ = true;
-        if (plant_done_ns_ == 0) plant_done_ns_ = dds::monotonic_ns();
-      }
-    }, dds::ReaderRole::Record);
-    meas_ = p.reader_rx<msg::Measurement>(t("measurement"), TopicClass::Sample, [this](const msg::Measurement& m, const dds::Received& rx) {
-      std::lock_guard<std::mutex> lock(mutex_);
-      if (!c_meas_.begin(m.header().loop().c_str(), m.header().k())
-               .finite(m.header().t(), "t")
-               .finite_seq(m.y(), "y")
-               .length(m.y().size(), n_, "y")
-               .accept())
-        return;
-      sinks_[kMeas]->append(received(m, rx));
-      recorded(kMeas);
-    }, dds::ReaderRole::Record);
-    mq_ = p.reader_rx<msg::QuantizedSignal>(t("measurement_q"), TopicClass::Sample, [this](const msg::QuantizedSignal& m, const dds::Received& rx) {
-      std::lock_guard<std::mutex> lock(mutex_);
-      if (!valid_signal(c_mq_, m, n_)) return;
-      sinks_[kMq]->append(received(m, rx));
-      recorded(kMq);
-    }, dds::ReaderRole::Record);
-    cmd_ = p.reader_rx<msg::Command>(t("command"), TopicClass::Sample, [this](const msg::Command& m, const dds::Received& rx) {
-      std::lock_guard<std::mutex> lock(mutex_);
-      if (!c_cmd_.begin(m.header().loop().c_str(), m.header().k()).finite(m.header().t(), "t").finite(m.v(), "v").accept())
-        return;
-      sinks_[kCmd]->append(received(m, rx));
-      recorded(kCmd);
-    }, dds::ReaderRole::Record);
-    cq_ = p.reader_rx<msg::QuantizedSignal>(t("command_q"), TopicClass::Sample, [this](const msg::QuantizedSignal& m, const dds::Received& rx) {
-      std::lock_guard<std::mutex> lock(mutex_);
-      if (!valid_signal(c_cq_, m, 1)) return;
-      sinks_[kCq]->append(received(m, rx));
-      recorded(kCq);
-    }, dds::ReaderRole::Record);
-    in_ = p.reader_rx<msg::AppliedInput>(t("input"), TopicClass::Sample, [this](const msg::AppliedInput& m, const dds::Received& rx) {
-      std::lock_guard<std::mutex> lock(mutex_);
-      if (!c_in_.begin(m.header().loop().c_str(), m.header().k())
-               .finite(m.header().t(), "t")
-               .finite(m.u(), "u")
-               .finite(m.u_requested(), "u_requested")
-               .accept())
-        return;
-      sinks_[kIn]->append(received(m, rx));
-      recorded(kIn);
-    }, dds::ReaderRole::Record);
-    tel_ = p.reader_rx<msg::Telemetry>(t("telemetry"), TopicClass::Sample, [this](const msg::Telemetry& m, const dds::Received& rx) {
-      std::lock_guard<std::mutex> lock(mutex_);
-      if (!c_tel_.begin(m.header().loop().c_str(), m.header().k())
-               .finite(m.header().t(), "t")
-               .finite_seq(m.theta_hat(), "theta_hat")
-               .length(m.theta_hat().size(), r_, "theta_hat")
-               .finite_seq(m.z(), "z")
-               .length(m.z().size(), n_, "z")
-               .finite(m.alpha_n(), "alpha_n")
-               .finite(m.v(), "v")
-               .finite(m.V(), "V")
-               .finite(m.step_ns(), "step_ns")
-               .accept())
-        return;
-      sinks_[kTel]->append(received(m, rx));
-      recorded(kTel);
-    }, dds::ReaderRole::Record);
+    const std::size_t n = n_, r = r_;
+    state_ = record<msg::PlantState>(loop, kState, [this, n](const auto& m) { return check_sample(c_state_, m, n).accept(); });
+    meas_ = record<msg::Measurement>(loop, kMeas, [this, n](const auto& m) { return check_sample(c_meas_, m, n).accept(); });
+    mq_ = record<msg::QuantizedSignal>(loop, kMq, [this, n](const auto& m) { return check_sample(c_mq_, m, n).accept(); });
+    cmd_ = record<msg::Command>(loop, kCmd, [this](const auto& m) { return check_sample(c_cmd_, m).accept(); });
+    cq_ = record<msg::QuantizedSignal>(loop, kCq, [this](const auto& m) { return check_sample(c_cq_, m, 1).accept(); });
+    in_ = record<msg::AppliedInput>(loop, kIn, [this](const auto& m) { return check_sample(c_in_, m).accept(); });
+    tel_ = record<msg::Telemetry>(loop, kTel, [this, n, r](const auto& m) { return check_sample(c_tel_, m, n, r).accept(); });
+  }
+
+  // A reader of topic i that records every sample the check accepts, with its reception time.
+  template <typename M, typename Check>
+  std::unique_ptr<dds::Reader<M>> record(const LoopConfig& loop, int i, Check check) {
+    return ctx_.participant->reader_rx<M>(dds::topic_name(loop.name, kSignals[i]), dds::TopicClass::Sample,
+                                          [this, i, check](const M& m, const dds::Received& rx) {
+                                            std::lock_guard<std::mutex> lock(mutex_);
+                                            if (!check(m)) return;
+                                            sinks_[i]->append(received(m, rx));
+                                            recorded(i);
+                                            after_record(m);
+                                          },
+                                          dds::ReaderRole::Record);
+  }
+  template <typename M>
+  void after_record(const M&) {}
+  // The last state of the run also says the plant finished, should its DONE heartbeat be lost
+  // (seen on a loaded host with many participants: a heartbeat stream stalls).
+  void after_record(const msg::PlantState& m) {
+    last_t_ = m.header().t();
+    if (m.header().k() >= last_state_k_) {
+      got_last_state_ = true;
+      if (plant_done_ns_ == 0) plant_done_ns_ = dds::monotonic_ns();
+    }
   }
 
   void status_readers(const LoopConfig& loop) {
@@ -304,16 +255,6 @@ class RecorderNode : public Node {
   std::vector<SampleCheck*> checks() {
     return {&c_state_, &c_meas_, &c_mq_, &c_cmd_, &c_cq_, &c_in_, &c_tel_, &c_up_, &c_down_, &c_beat_};
   }
-  static bool valid_signal(SampleCheck& c, const msg::QuantizedSignal& m, std::size_t n) {
-    return c.begin(m.header().loop().c_str(), m.header().k())
-        .finite(m.header().t(), "t")
-        .finite_seq(m.value(), "value")
-        .length(m.value().size(), n, "value")
-        .length(m.sign().size(), m.value().size(), "sign")
-        .length(m.level().size(), m.value().size(), "level")
-        .accept();
-  }
-
   static constexpr std::int64_t kFlushNs = 100000000LL;  // 100 ms
   static constexpr std::uint64_t kAckEvery = 4;          // lockstep: acknowledge every 4 steps (window 32)
 

@@ -3,7 +3,7 @@
 #include <cmath>
 
 #include "common/dds_loop.hpp"
-#include "common/sample_check.hpp"
+#include "common/sample_fields.hpp"
 #include "sensor/sensor_unit.hpp"
 
 namespace ncs {
@@ -52,15 +52,7 @@ class SensorNode : public Node {
   // Lockstep: state k must be the one after the last measured (the plant publishes k + 1 only
   // after input k); real time: newer than the last accepted state, within the run.
   bool valid(const msg::PlantState& s) {
-    const auto n = static_cast<std::size_t>(loop_.plant.order);
-    return check_.begin(s.header().loop().c_str(), s.header().k())
-        .finite(s.header().t(), "t")
-        .finite_seq(s.x(), "x")
-        .length(s.x().size(), n, "x")
-        .finite_seq(s.pose(), "pose")
-        .length_either(s.pose().size(), 0, 3, "pose")
-        .finite(s.u_applied(), "u_applied")
-        .accept();
+    return check_sample(check_, s, static_cast<std::size_t>(loop_.plant.order)).accept();
   }
   void on_state(const msg::PlantState& s) {
     if (!valid(s)) return;
