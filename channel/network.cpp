@@ -1,4 +1,5 @@
 #include "channel/network.hpp"
+#include "common/field_text.hpp"
 
 #include <cmath>
 #include <sstream>
@@ -9,15 +10,9 @@ namespace ncs {
 
 namespace {
 
-std::string num(double v) {
-  std::ostringstream os;
-  os.precision(15);
-  os << v;
-  return os.str();
-}
-
+std::string num(double v) { return field_num(v); }
 [[noreturn]] void fail(const std::string& field, const std::string& expected, const std::string& got) {
-  throw std::invalid_argument(field + ": expected " + expected + ", got " + got);
+  field_error(field, expected, got);
 }
 
 void check_probability(const std::string& field, double p) {

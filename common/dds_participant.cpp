@@ -212,8 +212,22 @@ fdds::Topic* Participant::topic(const std::string& name, const std::string& type
 }
 
 namespace {
+// What readers and writers share beyond the class's history and durability: data sharing
+// (never for Status), preallocated payloads (no allocation per sample for bounded types) and,
+// in real time, the deadline of Sample topics (offered = requested: a reader may not ask for more
+// than is offered).
+template <typename Qos>
+void endpoint_qos(Qos& q, TopicClass cls, const Scenario& s) {
+  q.data_sharing().automatic();
+  if (!s.dds.data_sharing || cls == TopicClass::Status) q.data_sharing().off();
+  q.endpoint().history_memory_policy = eprosima::fastrtps::rtps::PREALLOCATED_WITH_REALLOC_MEMORY_MODE;
+  if (cls == TopicClass::Sample && s.clock.mode == ClockMode::Realtime)
+    q.deadline().period = eprosima::fastrtps::Duration_t(s.dds.deadline_factor * s.clock.period);
+}
+
 template <typename Qos>
 void common_qos(Qos& q, TopicClass cls, const Scenario& s) {
+  endpoint_qos(q, cls, s);
   q.reliability().kind = fdds::RELIABLE_RELIABILITY_QOS;
   q.liveliness().kind = fdds::AUTOMATIC_LIVELINESS_QOS;
   q.liveliness().lease_duration = eprosima::fastrtps::Duration_t(s.dds.liveliness_lease);
@@ -246,13 +260,6 @@ fdds::DataWriterQos Participant::writer_qos(TopicClass cls) const {
   // (the default 3 s is 3600 steps at this rate; small samples carry no piggybacked heartbeat).
   if (cls == TopicClass::Sample && scenario_.clock.mode == ClockMode::Lockstep)
     q.reliable_writer_qos().times.heartbeatPeriod = eprosima::fastrtps::Duration_t(0.02);
-  q.data_sharing().automatic();
-  if (!scenario_.dds.data_sharing || cls == TopicClass::Status) q.data_sharing().off();
-  // Preallocated payloads: no allocation per sample for bounded types.
-  q.endpoint().history_memory_policy = eprosima::fastrtps::rtps::PREALLOCATED_WITH_REALLOC_MEMORY_MODE;
-  // Offered deadline equal to the requested one (a reader may not ask for more than is offered).
-  if (cls == TopicClass::Sample && scenario_.clock.mode == ClockMode::Realtime)
-    q.deadline().period = eprosima::fastrtps::Duration_t(scenario_.dds.deadline_factor * scenario_.clock.period);
   return q;
 }
 
@@ -264,11 +271,6 @@ fdds::DataReaderQos Participant::reader_qos(TopicClass cls, ReaderRole role) con
     q.history().depth = scenario_.dds.reader_depth;
     if (!scenario_.dds.reliable_control) q.reliability().kind = fdds::BEST_EFFORT_RELIABILITY_QOS;
   }
-  q.data_sharing().automatic();
-  if (!scenario_.dds.data_sharing || cls == TopicClass::Status) q.data_sharing().off();
-  q.endpoint().history_memory_policy = eprosima::fastrtps::rtps::PREALLOCATED_WITH_REALLOC_MEMORY_MODE;
-  if (cls == TopicClass::Sample && scenario_.clock.mode == ClockMode::Realtime)
-    q.deadline().period = eprosima::fastrtps::Duration_t(scenario_.dds.deadline_factor * scenario_.clock.period);
   return q;
 }
 

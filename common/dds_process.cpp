@@ -15,7 +15,7 @@
 #include <iostream>
 #include <thread>
 
-#include <CLI/CLI.hpp>
+#include "common/cli_args.hpp"
 #include <spdlog/spdlog.h>
 
 namespace ncs {
@@ -150,11 +150,7 @@ int parse_command_line(ProcessContext& ctx, const std::string& default_role, int
   app.add_option("--out", ctx.out_dir, "output folder (recorder)");
   app.add_option("--set", cl.overrides, "override PATH=VALUE (repeatable)");
   app.add_option("--log-level", cl.level, "trace, debug, info, warn, error");
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e);
-  }
+  if (const int code = parse_args(app, argc, argv); code >= 0) return code;
   spdlog::set_level(spdlog::level::from_str(cl.level));
   spdlog::set_pattern("[%H:%M:%S.%e] [ncs-" + ctx.role + "] [%l] %v");
   return -1;

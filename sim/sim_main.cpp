@@ -8,22 +8,21 @@
 
 #include <unistd.h>
 
-#include <CLI/CLI.hpp>
+#include "common/cli_args.hpp"
 
 #include "sim/reference_run.hpp"
 
 int main(int argc, char** argv) {
-  std::string file, out;
-  std::vector<std::string> sets;
+  ncs::ScenarioArgs sa;
+  std::string out;
   bool quiet = false;
   CLI::App app{"ncs-sim: run a scenario in one process (reference run)"};
-  app.add_option("scenario", file, "scenario YAML")->required();
-  app.add_option("--set", sets, "override PATH=VALUE (repeatable)");
+  sa.add_to(app);
   app.add_option("--out", out, "output folder (CSV per signal, summary.json)");
   app.add_flag("--quiet", quiet, "no summary table");
-  CLI11_PARSE(app, argc, argv);
+  if (const int code = ncs::parse_args(app, argc, argv); code >= 0) return code;
   try {
-    const ncs::Scenario s = ncs::load_scenario(file, sets);
+    const ncs::Scenario s = ncs::load_scenario(sa.file, sa.sets);
     const auto t0 = std::chrono::steady_clock::now();
     ncs::RunRecord run = ncs::reference_run(s);
     run.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -3,21 +3,20 @@
 #include <fstream>
 #include <iostream>
 
-#include <CLI/CLI.hpp>
+#include "common/cli_args.hpp"
 #include <nlohmann/json.hpp>
 
 #include "common/records.hpp"
 
 int main(int argc, char** argv) {
-  std::string file, json;
-  std::vector<std::string> sets;
+  ncs::ScenarioArgs sa;
+  std::string json;
   CLI::App app{"ncs-bounds: Theorem 1 calculator"};
-  app.add_option("scenario", file, "scenario YAML")->required();
-  app.add_option("--set", sets, "override PATH=VALUE (repeatable)");
+  sa.add_to(app);
   app.add_option("--json", json, "write the results as JSON here");
   CLI11_PARSE(app, argc, argv);
   try {
-    const ncs::Scenario s = ncs::load_scenario(file, sets);
+    const ncs::Scenario s = ncs::load_scenario(sa.file, sa.sets);
     nlohmann::ordered_json out;
     out["scenario"] = s.name;
     out["loops"] = nlohmann::ordered_json::object();

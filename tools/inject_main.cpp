@@ -15,7 +15,7 @@
 #include <string>
 #include <thread>
 
-#include <CLI/CLI.hpp>
+#include "common/cli_args.hpp"
 
 #include "common/dds_loop.hpp"
 #include "common/dds_participant.hpp"
@@ -291,11 +291,7 @@ int inject_main(int argc, char** argv) {
   app.add_option("--gap-ms", o.gap_ms, "pause between two samples [ms]");
   app.add_option("--round-ms", o.round_ms, "pause between two rounds [ms]");
   app.add_option("--timeout", o.timeout, "give up after this many seconds [s]");
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e);
-  }
+  if (const int code = parse_args(app, argc, argv); code >= 0) return code;
   try {
     const Scenario s = load_scenario(o.scenario_file);
     Injector injector(s, o);

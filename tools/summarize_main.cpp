@@ -7,7 +7,7 @@
 #include <fstream>
 #include <iostream>
 
-#include <CLI/CLI.hpp>
+#include "common/cli_args.hpp"
 
 #include "common/records.hpp"
 
@@ -20,7 +20,7 @@ int main(int argc, char** argv) {
   app.add_option("--reason", reason, "why the run failed");
   app.add_option("--mode", mode, "lockstep or realtime (default: from progress.json, else the scenario)");
   app.add_flag("--print", print, "print the summary table");
-  CLI11_PARSE(app, argc, argv);
+  if (const int code = ncs::parse_args(app, argc, argv); code >= 0) return code;
   namespace fs = std::filesystem;
   try {
     const ncs::Scenario s = ncs::load_scenario((fs::path(out) / "scenario.resolved.yaml").string());

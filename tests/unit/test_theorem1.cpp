@@ -12,6 +12,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <tuple>
+
 #include <cmath>
 #include <iostream>
 #include <random>
@@ -30,6 +32,28 @@ constexpr double kTol = 1e-12;
 // ---------------------------------------------------------------------------------------------------------------
 // Hand-checked constants.
 
+// Each named constant against its hand-computed value, to kTol.
+struct Expected {
+  const char* name;
+  double got, want;
+};
+void expect_near(std::initializer_list<Expected> all) {
+  for (const Expected& e : all) EXPECT_NEAR(e.got, e.want, kTol) << e.name;
+}
+
+// The inputs of Theorem 1: gains c, state quantizer (delta1, Delta1), input quantizer (delta2,
+// Delta2) and the Lipschitz constants.
+struct Sector {
+  double delta, Delta;
+};
+Theorem1Input input(const Eigen::VectorXd& c, Sector state_q, Sector input_q, double L_psi, double L_phi, double L_theta) {
+  Theorem1Input in;
+  in.c = c;
+  std::tie(in.delta1, in.Delta1, in.delta2, in.Delta2) = std::make_tuple(state_q.delta, state_q.Delta, input_q.delta, input_q.Delta);
+  std::tie(in.L_psi, in.L_phi, in.L_theta) = std::make_tuple(L_psi, L_phi, L_theta);
+  return in;
+}
+
 // n = 1, c1 = 2, delta1 = 0.1, Delta1 = 0.02, delta2 = 0.05, Delta2 = 0.04, L_psi = 0.5, L_phi = 1, L_theta = 0.3.
 //   Lemma 1: L_x1 = 1, L_alpha1 = c1 = 2, L_x = 1, L_v = L_alpha1 + L_psi L_x + L_theta L_phi L_x = 2.8.
 //   Lemma 2: Delta^1_z1 = Delta^2_z1 = 1, Delta^1_alpha1 = Delta^2_alpha1 = 2, Delta^{1,2}_z = 1,
@@ -42,15 +66,7 @@ constexpr double kTol = 1e-12;
 //   a = (Delta2, delta2 L_v Delta1 Delta^1_z, Delta1 Delta^1_alpha1, Delta1 Delta^1_psi, Delta1 B1)
 //     = (0.04, 0.0028, 0.04, 0.01, 0.0132), M0 = Delta1^2 B0 = 0.00012.
 Theorem1Input first_order() {
-  Theorem1Input in;
-  in.c = vec({2.0});
-  in.delta1 = 0.1;
-  in.Delta1 = 0.02;
-  in.delta2 = 0.05;
-  in.Delta2 = 0.04;
-  in.L_psi = 0.5;
-  in.L_phi = 1.0;
-  in.L_theta = 0.3;
+  Theorem1Input in = input(vec({2.0}), {0.1, 0.02}, {0.05, 0.04}, 0.5, 1.0, 0.3);
   in.lipschitz_source = "scenario";
   return in;
 }
@@ -59,25 +75,13 @@ TEST(Theorem1, FirstOrderByHand) {
   const Theorem1Result res = ncs::theorem1(first_order());
   const auto& k = res.constants;
   EXPECT_EQ(k.n, 1);
-  EXPECT_NEAR(k.L_x_i[0], 1.0, kTol);
-  EXPECT_NEAR(k.L_alpha_i[0], 2.0, kTol);
-  EXPECT_NEAR(k.L_x, 1.0, kTol);
-  EXPECT_NEAR(k.L_v, 2.8, kTol);
-  EXPECT_NEAR(k.Delta1_z, 1.0, kTol);
-  EXPECT_NEAR(k.Delta2_z, 1.0, kTol);
-  EXPECT_NEAR(k.Delta1_alpha_i[0], 2.0, kTol);
-  EXPECT_NEAR(k.Delta2_alpha_i[0], 2.0, kTol);
-  EXPECT_NEAR(k.Delta1_psi, 0.5, kTol);
-  EXPECT_NEAR(k.Delta2_psi, 0.5, kTol);
-  EXPECT_NEAR(k.Delta1_phi, 1.0, kTol);
-  EXPECT_NEAR(k.Delta2_phi, 1.0, kTol);
-  EXPECT_NEAR(k.B0, 0.3, kTol);
-  EXPECT_NEAR(k.B1, 0.66, kTol);
-  EXPECT_NEAR(k.B2, 0.63, kTol);
-  EXPECT_NEAR(k.beta1, 3.08, kTol);
-  EXPECT_NEAR(k.beta2, 3.13, kTol);
-  EXPECT_NEAR(k.c_min, 2.0, kTol);
-  EXPECT_NEAR(res.margin, 1.533, kTol);
+  expect_near({
+      {"L_x_i[0]", k.L_x_i[0], 1.0}, {"L_alpha_i[0]", k.L_alpha_i[0], 2.0}, {"L_x", k.L_x, 1.0}, {"L_v", k.L_v, 2.8},
+      {"Delta1_z", k.Delta1_z, 1.0}, {"Delta2_z", k.Delta2_z, 1.0}, {"Delta1_alpha_i[0]", k.Delta1_alpha_i[0], 2.0}, {"Delta2_alpha_i[0]", k.Delta2_alpha_i[0], 2.0},
+      {"Delta1_psi", k.Delta1_psi, 0.5}, {"Delta2_psi", k.Delta2_psi, 0.5}, {"Delta1_phi", k.Delta1_phi, 1.0}, {"Delta2_phi", k.Delta2_phi, 1.0},
+      {"B0", k.B0, 0.3}, {"B1", k.B1, 0.66}, {"B2", k.B2, 0.63}, {"beta1", k.beta1, 3.08},
+      {"beta2", k.beta2, 3.13}, {"c_min", k.c_min, 2.0}, {"margin", res.margin, 1.533}
+  });
   const std::array<double, 5> a{0.04, 0.0028, 0.04, 0.01, 0.0132};
   for (int j = 0; j < 5; ++j) EXPECT_NEAR(res.a[j], a[j], kTol) << "a_" << j + 1;
   EXPECT_NEAR(res.M0, 0.00012, kTol);
@@ -104,40 +108,25 @@ TEST(Theorem1, FirstOrderByHand) {
 //              B2 = 0.3 sqrt(10) + 0.3 * 1.01 sqrt(10) * 5; beta1 = L_v (1 + 0.01 sqrt(26));
 //              beta2 = 22 + 0.5 sqrt(10) + B2; c = 2.
 TEST(Theorem1, SecondOrderByHand) {
-  Theorem1Input in;
-  in.c = vec({2.0, 3.0});
-  in.delta1 = 0.01;
-  in.Delta1 = 0.01;
-  in.delta2 = 0.02;
-  in.Delta2 = 0.01;
-  in.L_psi = 0.5;
-  in.L_phi = 1.0;
-  in.L_theta = 0.3;
+  Theorem1Input in = input(vec({2.0, 3.0}), {0.01, 0.01}, {0.02, 0.01}, 0.5, 1.0, 0.3);
   const Theorem1Result res = ncs::theorem1(in);
   const auto& k = res.constants;
   const double s10 = std::sqrt(10.0), s26 = std::sqrt(26.0);
-  EXPECT_NEAR(k.dalpha(0, 0), -2.0, kTol);
-  EXPECT_NEAR(k.dalpha(1, 0), -7.0, kTol);
-  EXPECT_NEAR(k.dalpha(1, 1), -5.0, kTol);
-  EXPECT_NEAR(k.L_x_i[1], 3.0, kTol);
-  EXPECT_NEAR(k.L_alpha_i[1], 10.0, kTol);
-  EXPECT_NEAR(k.L_x, s10, kTol);
+  expect_near({
+      {"dalpha(0, 0)", k.dalpha(0, 0), -2.0}, {"dalpha(1, 0)", k.dalpha(1, 0), -7.0}, {"dalpha(1, 1)", k.dalpha(1, 1), -5.0}, {"L_x_i[1]", k.L_x_i[1], 3.0},
+      {"L_alpha_i[1]", k.L_alpha_i[1], 10.0}, {"L_x", k.L_x, s10}
+  });
   const double Lv = 10.0 + 0.8 * s10;
-  EXPECT_NEAR(k.L_v, Lv, kTol);
-  EXPECT_NEAR(k.Delta1_z_i[1], 3.0, kTol);
-  EXPECT_NEAR(k.Delta2_z_i[1], 5.0, kTol);
-  EXPECT_NEAR(k.Delta1_z, s10, kTol);
-  EXPECT_NEAR(k.Delta2_z, s26, kTol);
-  EXPECT_NEAR(k.Delta1_alpha_i[1], 12.0, kTol);
-  EXPECT_NEAR(k.Delta2_alpha_i[1], 22.0, kTol);
+  expect_near({
+      {"L_v", k.L_v, Lv}, {"Delta1_z_i[1]", k.Delta1_z_i[1], 3.0}, {"Delta2_z_i[1]", k.Delta2_z_i[1], 5.0}, {"Delta1_z", k.Delta1_z, s10},
+      {"Delta2_z", k.Delta2_z, s26}, {"Delta1_alpha_i[1]", k.Delta1_alpha_i[1], 12.0}, {"Delta2_alpha_i[1]", k.Delta2_alpha_i[1], 22.0}
+  });
   const double B1 = 0.3 + 0.3 * (0.01 * 5.0 + 1.01 * s10 * 3.0);
   const double B2 = 0.3 * s10 + 0.3 * 1.01 * s10 * 5.0;
-  EXPECT_NEAR(k.B0, 0.9, kTol);
-  EXPECT_NEAR(k.B1, B1, kTol);
-  EXPECT_NEAR(k.B2, B2, kTol);
-  EXPECT_NEAR(k.beta1, Lv * (1.0 + 0.01 * s26), kTol);
-  EXPECT_NEAR(k.beta2, 22.0 + 0.5 * s10 + B2, kTol);
-  EXPECT_NEAR(res.margin, 2.0 - 0.02 * Lv * (1.0 + 0.01 * s26) - 0.01 * (22.0 + 0.5 * s10 + B2), kTol);
+  expect_near({
+      {"B0", k.B0, 0.9}, {"B1", k.B1, B1}, {"B2", k.B2, B2}, {"beta1", k.beta1, Lv * (1.0 + 0.01 * s26)},
+      {"beta2", k.beta2, 22.0 + 0.5 * s10 + B2}, {"margin", res.margin, 2.0 - 0.02 * Lv * (1.0 + 0.01 * s26) - 0.01 * (22.0 + 0.5 * s10 + B2)}
+  });
   EXPECT_TRUE(res.condition_holds);
 
   in.printed_sums = true;  // the print of (47): |d alpha1/dx1| L_x1
@@ -222,15 +211,7 @@ TEST(Theorem1, LemmaInequalitiesHoldOnSamples) {
 // The robot of Section V: c = (1.5, 0.9), log quantizers delta = 0.06 (both), y_min = 0.04 (state) and 0.08
 // (input), L_theta = 0.2, psi = 0, phi = -x2^2 (L_phi = 2 v_max on |x2| <= v_max), x_s = 1.
 Theorem1Input section_v(double L_phi, const std::string& source) {
-  Theorem1Input in;
-  in.c = vec({1.5, 0.9});
-  in.delta1 = 0.06;
-  in.Delta1 = 0.04;
-  in.delta2 = 0.06;
-  in.Delta2 = 0.08;
-  in.L_theta = 0.2;
-  in.L_psi = 0.0;
-  in.L_phi = L_phi;
+  Theorem1Input in = input(vec({1.5, 0.9}), {0.06, 0.04}, {0.06, 0.08}, 0.0, L_phi, 0.2);
   in.lipschitz_source = source;
   in.setpoint = 1.0;
   in.gamma_min = 0.1;
@@ -285,15 +266,7 @@ TEST(Theorem1, SectionVConditionDoesNotHold) {
 Theorem1Input third_order() {
   // x3' = u - 0.5 sin(x1) + theta * (-x3): L_psi = 0.5 and L_phi = 1 globally; theta = 0.5, L_theta = 1;
   // large-ish c = 1 and fine quantizers (delta = 0.003, Delta = 1e-3).
-  Theorem1Input in;
-  in.c = vec({1.0, 1.0, 1.0});
-  in.delta1 = 0.003;
-  in.Delta1 = 1e-3;
-  in.delta2 = 0.003;
-  in.Delta2 = 1e-3;
-  in.L_psi = 0.5;
-  in.L_phi = 1.0;
-  in.L_theta = 1.0;
+  Theorem1Input in = input(vec({1.0, 1.0, 1.0}), {0.003, 1e-3}, {0.003, 1e-3}, 0.5, 1.0, 1.0);
   in.gamma_min = 1.0;
   in.lipschitz_source = "scenario (global: psi = -0.5 sin(x1), phi = -x3)";
   return in;

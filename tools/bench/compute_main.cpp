@@ -14,7 +14,7 @@
 #include <string>
 #include <vector>
 
-#include <CLI/CLI.hpp>
+#include "common/cli_args.hpp"
 
 #include "actuator/actuator_model.hpp"
 #include "channel/network.hpp"
@@ -40,19 +40,18 @@ std::string stats_json(const std::vector<double>& ns) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string file, json;
-  std::vector<std::string> sets;
+  ncs::ScenarioArgs sa;
+  std::string json;
   long steps = -1;
   bool quiet = false;
   CLI::App app{"ncs-bench-compute: per-unit computation time of one lockstep sample (no DDS)"};
-  app.add_option("scenario", file, "scenario YAML")->required();
-  app.add_option("--set", sets, "override PATH=VALUE");
+  sa.add_to(app);
   app.add_option("--steps", steps, "samples (default: clock.duration / clock.period)");
   app.add_option("--json", json, "write the figures as JSON here");
   app.add_flag("--quiet", quiet, "print nothing");
   CLI11_PARSE(app, argc, argv);
   try {
-    const ncs::Scenario s = ncs::load_scenario(file, sets);
+    const ncs::Scenario s = ncs::load_scenario(sa.file, sa.sets);
     const ncs::LoopConfig& loop = s.loops.at(0);
     const double T = s.clock.period;
     if (steps < 0) steps = static_cast<long>(std::llround(s.clock.duration / T));

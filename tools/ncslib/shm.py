@@ -36,22 +36,25 @@ def used_shm_files():
     return shm_files_of(p for p in os.listdir("/proc") if p.isdigit())
 
 
+def _remove(names):
+    """Removes these /dev/shm files (those already gone are skipped); returns how many."""
+    removed = 0
+    for name in names:
+        try:
+            os.remove(os.path.join("/dev/shm", name))
+            removed += 1
+        except OSError:
+            pass
+    return removed
+
+
 def remove_run_shm(owned):
     """Removes the /dev/shm files the run's own processes used (segments of a killed process
     stay behind, however young) once no live process uses them."""
     if not owned:
         return 0
-    used, removed = used_shm_files(), 0
-    for f in sorted(owned):
-        for name in (f, f + "_el", "sem." + f):
-            if name in used:
-                continue
-            try:
-                os.remove(os.path.join("/dev/shm", name))
-                removed += 1
-            except OSError:
-                pass
-    return removed
+    used = used_shm_files()
+    return _remove(name for f in sorted(owned) for name in (f, f + "_el", "sem." + f) if name not in used)
 
 
 def clean_shm(min_age=2.0, tool=True):
@@ -93,17 +96,13 @@ def clean_domain_ports(domain):
         files = os.listdir("/dev/shm")
     except OSError:
         return 0
-    used, removed = used_shm_files(), 0
-    for f in files:
+    used = used_shm_files()
+
+    def of_domain(f):
         name = f[4:] if f.startswith("sem.") else f
         if not name.startswith("fastrtps_port") or f in used:
-            continue
+            return False
         digits = name[len("fastrtps_port"):].split("_")[0]
-        if not digits.isdigit() or not base <= int(digits) < base + DG:
-            continue
-        try:
-            os.remove(os.path.join("/dev/shm", f))
-            removed += 1
-        except OSError:
-            pass
-    return removed
+        return digits.isdigit() and base <= int(digits) < base + DG
+
+    return _remove(f for f in files if of_domain(f))

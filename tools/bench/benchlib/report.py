@@ -46,6 +46,11 @@ def f(x, spec=".1f"):
     return format(x, spec)
 
 
+def pct(s):
+    """The percentile cells of a latency summary: p50 | p90 | p99 | p99.9 | max."""
+    return " | ".join(f(s[q]) for q in ("p50", "p90", "p99", "p999", "max"))
+
+
 def markdown(R):
     o = []
     M = R["machine"]
@@ -72,8 +77,8 @@ def markdown(R):
                 s, fig = r["latency_us"], "source->sink, 4 hops [us]"
                 rate = f"{f(r['rate_hz'], '.0f')} Hz, {r['deadline_misses']} misses, {f(r['lost'], '.0f')} lost"
             procs = f"{r['processes']} + observer" + (" (polled)" if r.get("observer") == 2 else "") if r.get("observer") else f"{r['processes']}"
-            o.append(f"| {k} | {procs} | {r['transport']['label']} | {r['qos']} | {fig} | {f(s['p50'])} | {f(s['p90'])} | "
-                     f"{f(s['p99'])} | {f(s['p999'])} | {f(s['max'])} | {rate} |")
+            o.append(f"| {k} | {procs} | {r['transport']['label']} | {r['qos']} | {fig} | {pct(s)}"
+                     f" | {rate} |")
         o.append("")
     ls = R.get("results", {}).get("lockstep") or {}
     if ls:
@@ -113,20 +118,19 @@ def markdown(R):
         o.append("## Real time (Section V, sensor-to-actuator latency, 4 hops)\n")
         o.append("| run | duration [s] | samples | p50 | p90 | p99 | p99.9 | max [us] | per-hop p50 / p99 [us] | deadline misses | actuator timeouts |")
         o.append("|---|---|---|---|---|---|---|---|---|---|---|")
-        for k, r in rt.items():
+        def rt_row(label, r, duration="", count="", timeouts=""):
             s, h = r["latency_us"], r["per_hop_us"]
-            o.append(f"| emulator {k} | {f(r['duration_s'], '.0f')} | {s['count']} | {f(s['p50'])} | {f(s['p90'])} | {f(s['p99'])} | "
-                     f"{f(s['p999'])} | {f(s['max'])} | {f(h['p50'])} / {f(h['p99'])} | {r['deadline_misses']} | {r['actuator_timeouts']} |")
+            o.append(f"| {label} | {duration} | {count} | {pct(s)} | {f(h['p50'])} / {f(h['p99'])} | "
+                     f"{r['deadline_misses']} | {timeouts} |")
+
+        for k, r in rt.items():
+            rt_row(f"emulator {k}", r, f(r["duration_s"], ".0f"), r["latency_us"]["count"], r["actuator_timeouts"])
             bb = r.get("baseline_chain4")
             if bb and bb.get("latency_us"):
-                s, h = bb["latency_us"], bb["per_hop_us"]
-                o.append(f"| raw 4-hop chain {k}, right before/after (mean of {bb['runs']}) | | | {f(s['p50'])} | {f(s['p90'])} | "
-                         f"{f(s['p99'])} | {f(s['p999'])} | {f(s['max'])} | {f(h['p50'])} / {f(h['p99'])} | {bb['deadline_misses']} | |")
+                rt_row(f"raw 4-hop chain {k}, right before/after (mean of {bb['runs']})", bb)
             base = raw.get(f"chain4_{k}")
             if base:
-                s, h = base["latency_us"], base["per_hop_us"]
-                o.append(f"| raw 4-hop chain {k} | {f(base['duration_s'], '.0f')} | {s['count']} | {f(s['p50'])} | {f(s['p90'])} | "
-                         f"{f(s['p99'])} | {f(s['p999'])} | {f(s['max'])} | {f(h['p50'])} / {f(h['p99'])} | {base['deadline_misses']} | |")
+                rt_row(f"raw 4-hop chain {k}", base, f(base["duration_s"], ".0f"), base["latency_us"]["count"])
         o.append("")
     sc = R.get("results", {}).get("scaling") or {}
     if sc:
