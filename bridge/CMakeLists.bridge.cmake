@@ -1,14 +1,9 @@
 # Kobuki / QBot 2e serial side (included from bridge/CMakeLists.txt).
 # ncs_kobuki: protocol, parser, odometry, serial port, KobukiBase and the base simulator model.
-add_library(ncs_kobuki STATIC
-  ${CMAKE_CURRENT_SOURCE_DIR}/kobuki/kobuki_protocol.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/kobuki/serial_port.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/kobuki/kobuki_base.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/kobuki_sim/base_simulator.cpp)
-target_include_directories(ncs_kobuki PUBLIC ${CMAKE_SOURCE_DIR})
-target_compile_options(ncs_kobuki PRIVATE ${NCS_WARNINGS})
-target_link_libraries(ncs_kobuki PUBLIC Threads::Threads spdlog::spdlog)
-set_target_properties(ncs_kobuki PROPERTIES POSITION_INDEPENDENT_CODE ON)
+ncs_library(ncs_kobuki
+  SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/kobuki/kobuki_protocol.cpp ${CMAKE_CURRENT_SOURCE_DIR}/kobuki/serial_port.cpp
+          ${CMAKE_CURRENT_SOURCE_DIR}/kobuki/kobuki_base.cpp ${CMAKE_CURRENT_SOURCE_DIR}/kobuki_sim/base_simulator.cpp
+  LIBS Threads::Threads spdlog::spdlog)
 
 # The simulated base on a pseudo-terminal.
 add_executable(ncs-kobuki-sim ${CMAKE_CURRENT_SOURCE_DIR}/kobuki_sim/sim_main.cpp)

@@ -61,7 +61,7 @@ void validate(const QuantizerConfig&);
 enum class LossModel { None, Bernoulli, GilbertElliott };
 
 LossModel parse_loss_model(const std::string&);  // "none", "bernoulli", "gilbert-elliott"
-std::string to_string(LossModel);                // addition
+std::string to_string(LossModel);
 
 struct NetworkConfig {
   double delay{0.0};   // fixed delay [s], >= 0

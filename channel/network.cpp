@@ -1,4 +1,5 @@
 #include "channel/network.hpp"
+#include "common/enum_names.hpp"
 #include "common/field_text.hpp"
 
 #include <cmath>
@@ -30,21 +31,17 @@ int sgn(double v) { return (v > 0.0) - (v < 0.0); }
 
 }  // namespace
 
+namespace {
+constexpr std::pair<LossModel, const char*> kLossNames[] = {
+    {LossModel::None, "none"}, {LossModel::Bernoulli, "bernoulli"}, {LossModel::GilbertElliott, "gilbert-elliott"}};
+}  // namespace
+
 LossModel parse_loss_model(const std::string& s) {
-  if (s == "none") return LossModel::None;
-  if (s == "bernoulli") return LossModel::Bernoulli;
-  if (s == "gilbert-elliott") return LossModel::GilbertElliott;
+  if (const auto m = enum_parse(kLossNames, s)) return *m;
   throw std::invalid_argument("loss: expected one of none, bernoulli, gilbert-elliott, got \"" + s + "\"");
 }
 
-std::string to_string(LossModel m) {
-  switch (m) {
-    case LossModel::None: return "none";
-    case LossModel::Bernoulli: return "bernoulli";
-    case LossModel::GilbertElliott: return "gilbert-elliott";
-  }
-  return "unknown";
-}
+std::string to_string(LossModel m) { return enum_name(kLossNames, m, "unknown"); }
 
 void validate(const NetworkConfig& n) {
   if (!(n.delay >= 0.0 && std::isfinite(n.delay))) fail("delay", "a finite delay >= 0 [s]", num(n.delay));

@@ -12,11 +12,8 @@ set(NCS_CORE_SOURCES
   ${CMAKE_SOURCE_DIR}/controller/theorem1.cpp
   ${CMAKE_SOURCE_DIR}/plant/plant_model.cpp
   ${CMAKE_SOURCE_DIR}/sim/reference_run.cpp)
-add_library(ncs_core STATIC ${NCS_CORE_SOURCES})
-target_include_directories(ncs_core PUBLIC ${CMAKE_SOURCE_DIR})
-target_compile_options(ncs_core PRIVATE ${NCS_WARNINGS})
-target_link_libraries(ncs_core PUBLIC Eigen3::Eigen yaml-cpp muparser::muparser spdlog::spdlog Boost::headers Threads::Threads nlohmann_json::nlohmann_json)
-set_target_properties(ncs_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+ncs_library(ncs_core SOURCES ${NCS_CORE_SOURCES}
+  LIBS Eigen3::Eigen yaml-cpp muparser::muparser spdlog::spdlog Boost::headers Threads::Threads nlohmann_json::nlohmann_json)
 
 # ncs_dds: participants, QoS, transports, generated IDL types.
 set(NCS_DDS_SOURCES

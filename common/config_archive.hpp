@@ -75,7 +75,10 @@ struct Field {
 
 template <typename T>
 Field<T> make_field(const char* name, T* value) {
-  return Field<T>{name, value};
+  Field<T> f{};
+  f.name = name;
+  f.value = value;
+  return f;
 }
 
 }  // namespace ncs

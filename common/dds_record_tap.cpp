@@ -16,7 +16,7 @@ Stamp stamp_of(const msg::SampleHeader& h, std::int64_t recv_ns) {
   return Stamp{h.k(), h.t(), h.sensor_stamp_ns(), h.send_stamp_ns(), recv_ns};
 }
 StateRecord record_of(const msg::PlantState& m, std::int64_t recv_ns) {
-  StateRecord r{stamp_of(m.header(), recv_ns), from_seq(m.x()), Eigen::Vector3d::Zero(), m.u_applied()};
+  StateRecord r{stamp_of(m.header(), recv_ns), from_seq(m.x()), Eigen::Vector3d::Zero(), m.u_applied(), {}};
   if (m.pose().size() == 3) r.pose = Eigen::Vector3d(m.pose()[0], m.pose()[1], m.pose()[2]);
   return r;
 }
@@ -78,6 +78,7 @@ LocalRecords::Stream* LocalRecords::open_locked(const std::string& topic) {
     const auto dir = std::filesystem::path(out_dir_) / loop_name;
     std::filesystem::create_directories(dir);
     s.csv = std::make_unique<CsvStream>((dir / (signal + ".csv")).string(), header);
+    if (signal == "state") s.errors = std::make_shared<const TrueErrors>(*loop);
   }
   return &s;
 }

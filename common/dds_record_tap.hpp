@@ -54,9 +54,13 @@ class LocalRecords {
         std::lock_guard<std::mutex> lock(mutex_);
         queued_.swap(formatting_);
       }
-      for (const auto& r : formatting_) append_row(rows, r);
+      for (auto& r : formatting_) {
+        if (complete) complete(r);
+        append_row(rows, r);
+      }
       formatting_.clear();
     }
+    std::function<void(R&)> complete;  // what the row needs beyond the sample (the state's z), at format time
 
    private:
     std::mutex mutex_;
@@ -70,7 +74,12 @@ class LocalRecords {
     std::lock_guard<std::mutex> lock(mutex_);
     Stream* s = open_locked(topic);
     if (!s) return nullptr;
-    if (!s->queue) s->queue = std::make_unique<TypedQueue<R>>();
+    if (!s->queue) {
+      auto q = std::make_unique<TypedQueue<R>>();
+      if constexpr (std::is_same_v<R, StateRecord>)
+        q->complete = [e = s->errors](StateRecord& r) { r.z = (*e)(r.x); };
+      s->queue = std::move(q);
+    }
     return dynamic_cast<TypedQueue<R>*>(s->queue.get());
   }
   void flush();
@@ -79,6 +88,7 @@ class LocalRecords {
   struct Stream {
     std::unique_ptr<CsvStream> csv;
     std::unique_ptr<Queue> queue;
+    std::shared_ptr<const TrueErrors> errors;  // state: z of the true state
   };
   Stream* open_locked(const std::string& topic);
 

@@ -71,7 +71,14 @@ const std::string kStampHeader = "k,t,sensor_ns,send_ns,recv_ns";
 
 }  // namespace
 
-std::string state_header(Eigen::Index n) { return kStampHeader + vec_header("x", n) + ",pose_x,pose_y,pose_heading,u_applied\n"; }
+TrueErrors::TrueErrors(const LoopConfig& loop)
+    : law_(std::make_shared<const BacksteppingController>(loop.controller, controller_model(loop))) {}
+
+Eigen::VectorXd TrueErrors::operator()(const Eigen::VectorXd& x) const { return law_->errors(x); }
+
+std::string state_header(Eigen::Index n) {
+  return kStampHeader + vec_header("x", n) + ",pose_x,pose_y,pose_heading,u_applied" + vec_header("z", n) + "\n";
+}
 std::string measurement_header(Eigen::Index n) { return kStampHeader + vec_header("y", n) + "\n"; }
 std::string signal_header(Eigen::Index n, const std::string& name) {
   return kStampHeader + vec_header(name + "q", n) + vec_header("sign", n) + vec_header("level", n) + ",flags,source_k,bits\n";
@@ -82,7 +89,7 @@ std::string telemetry_header(Eigen::Index r, Eigen::Index n) {
   return kStampHeader + vec_header("theta_hat", r) + vec_header("zq", n) + ",alpha_n,v,Vq,step_ns\n";
 }
 
-void append_row(std::string& o, const StateRecord& r) { row(o, r.s, r.x, r.pose, r.u_applied); }
+void append_row(std::string& o, const StateRecord& r) { row(o, r.s, r.x, r.pose, r.u_applied, r.z); }
 void append_row(std::string& o, const MeasurementRecord& r) { row(o, r.s, r.y); }
 void append_row(std::string& o, const SignalRecord& r) {
   row(o, r.s, r.value, r.sign, r.level, r.flags, r.source_k, r.bits);

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <string>
 #include <vector>
@@ -17,6 +18,20 @@
 #include "controller/theorem1.hpp"
 
 namespace ncs {
+
+class BacksteppingController;
+
+// z of the true state as the loop's controller law defines it ((8)-(9) with z_1 = x_1 - x_s):
+// every writer of state.csv (ncs-sim, the recorder, the plant's own records) adds these columns,
+// so the summary and the figures read ||z|| instead of recomputing the gains.
+class TrueErrors {
+ public:
+  explicit TrueErrors(const LoopConfig& loop);
+  Eigen::VectorXd operator()(const Eigen::VectorXd& x) const;
+
+ private:
+  std::shared_ptr<const BacksteppingController> law_;
+};
 
 // Sample flags: copies of the FLAG_* constants of idl/ncs.idl (the core includes no generated header);
 // common/dds_record_tap.cpp static_asserts that they are equal.
@@ -34,7 +49,8 @@ struct Stamp {
   std::int64_t recv_ns{0};     // when the recorder received it
 };
 
-struct StateRecord { Stamp s; Eigen::VectorXd x; Eigen::Vector3d pose{0, 0, 0}; double u_applied{0}; };
+// z: the backstepping errors of the true state x ((8)-(9), z_1 = x_1 - x_s), see TrueErrors.
+struct StateRecord { Stamp s; Eigen::VectorXd x; Eigen::Vector3d pose{0, 0, 0}; double u_applied{0}; Eigen::VectorXd z; };
 struct MeasurementRecord { Stamp s; Eigen::VectorXd y; };
 struct SignalRecord {
   Stamp s;

@@ -12,6 +12,7 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include "common/enum_names.hpp"
 #include "common/expr.hpp"
 #include "common/scenario_fields.hpp"
 #include "plant/plant_model.hpp"
@@ -612,20 +613,16 @@ bool valid_scenario_name(const std::string& n) {
          n.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-") == std::string::npos;
 }
 
-std::string to_string(Transport t) {
-  switch (t) {
-    case Transport::Loopback: return "loopback";
-    case Transport::Udp: return "udp";
-    case Transport::DiscoveryServer: return "discovery-server";
-  }
-  return "?";
-}
+namespace {
+constexpr std::pair<Transport, const char*> kTransportNames[] = {
+    {Transport::Loopback, "loopback"}, {Transport::Udp, "udp"}, {Transport::DiscoveryServer, "discovery-server"}};
+}  // namespace
+
+std::string to_string(Transport t) { return enum_name(kTransportNames, t); }
 std::string to_string(ClockMode m) { return m == ClockMode::Lockstep ? "lockstep" : "realtime"; }
 
 Transport parse_transport(const std::string& t) {
-  if (t == "loopback") return Transport::Loopback;
-  if (t == "udp") return Transport::Udp;
-  if (t == "discovery-server") return Transport::DiscoveryServer;
+  if (const auto v = enum_parse(kTransportNames, t)) return *v;
   throw std::invalid_argument("transport: expected loopback, udp or discovery-server, got '" + t + "'");
 }
 ClockMode parse_clock_mode(const std::string& m) {

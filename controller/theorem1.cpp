@@ -101,24 +101,23 @@ std::string json_str(const std::string& s) {
   return out + "\"";
 }
 
-template <class Vec>
-std::string json_vec(const Vec& v) {
+// "[a, b, ...]" with each element written by `one`.
+template <class Vec, class One>
+std::string list_of(const Vec& v, One one) {
   std::string out = "[";
   for (Eigen::Index i = 0; i < static_cast<Eigen::Index>(v.size()); ++i) {
     if (i) out += ", ";
-    out += json_num(v[i]);
+    out += one(v[i]);
   }
   return out + "]";
 }
-
+template <class Vec>
+std::string json_vec(const Vec& v) {
+  return list_of(v, [](double x) { return json_num(x); });
+}
 template <class Vec>
 std::string text_vec(const Vec& v) {
-  std::string out = "[";
-  for (Eigen::Index i = 0; i < static_cast<Eigen::Index>(v.size()); ++i) {
-    if (i) out += ", ";
-    out += fmt(v[i]);
-  }
-  return out + "]";
+  return list_of(v, [](double x) { return fmt(x); });
 }
 
 [[noreturn]] void bad(const std::string& field, const std::string& expected, double got) {

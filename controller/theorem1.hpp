@@ -29,7 +29,7 @@ struct Theorem1Input {
   double delta2{0}, Delta2{0};     // input quantizer sector constants
   double L_psi{0}, L_phi{0}, L_theta{0};
   std::string lipschitz_source;    // "scenario" or e.g. "estimated on |x_i - x_s| <= 2 (box ...), 20000 samples"
-  // --- additions ---
+  // Beyond the paper:
   // Set point x_s (docs/paper/errata.md: z_1 = x_1 - x_s while the uplink quantizes the absolute x_1). Then
   // |Q1(x_1) - x_1| <= delta1 |z_1| + (Delta1 + delta1 |x_s|), so Lemmas 1-2 and Theorem 1 hold about the set
   // point with Delta1 replaced by Delta1_eff = Delta1 + delta1 |x_s|, provided psi and phi vanish at
@@ -74,7 +74,7 @@ struct Theorem1Result {
   double margin{0};                // c - delta2 beta1 - delta1 beta2 (must be > 0 for (49) to be satisfiable)
   double epsilon{0}; std::array<double,5> r{}; // chosen to minimise sqrt(M/eps) subject to (49); report the choice
   double M{0}; double bound{std::numeric_limits<double>::infinity()}; // sqrt(M/eps) (53), inf if (49) fails
-  // --- additions ---
+  // Beyond the paper:
   std::array<double, 5> a{};       // the ||z||-coefficients whose Young split gives the terms of M (see header)
   double M0{0};                    // Delta1_eff^2 B0, the part of M no r_i can reduce
   double residual{0};              // c - delta2 beta1 - delta1 beta2 - sum r_i - eps (0: (49) is tight)

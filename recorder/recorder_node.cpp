@@ -85,6 +85,7 @@ class RecorderNode : public Node {
         collector_(collector),
         n_(static_cast<std::size_t>(loop.plant.order)),
         r_(static_cast<std::size_t>(loop.controller.theta_hat0.size())),
+        true_errors_(loop),
         c_state_(sample_rules(ctx.scenario, loop, "state")),
         c_meas_(sample_rules(ctx.scenario, loop, "measurement")),
         c_mq_(sample_rules(ctx.scenario, loop, "measurement_q")),
@@ -149,12 +150,17 @@ class RecorderNode : public Node {
                                           [this, i, check](const M& m, const dds::Received& rx) {
                                             std::lock_guard<std::mutex> lock(mutex_);
                                             if (!check(m)) return;
-                                            sinks_[i]->append(received(m, rx));
+                                            auto row = received(m, rx);
+                                            complete(row);
+                                            sinks_[i]->append(row);
                                             recorded(i);
                                             after_record(m);
                                           },
                                           dds::ReaderRole::Record);
   }
+  template <typename R>
+  void complete(R&) const {}
+  void complete(StateRecord& r) const { r.z = true_errors_(r.x); }
   template <typename M>
   void after_record(const M&) {}
   // The last state of the run also says the plant finished, should its DONE heartbeat be lost
@@ -311,6 +317,7 @@ class RecorderNode : public Node {
   std::vector<std::string> roles_;  // every role of the loop
   RunCollector& collector_;
   std::size_t n_, r_;  // plant order, parameter dimension
+  TrueErrors true_errors_;  // the z columns of state.csv
   SampleCheck c_state_, c_meas_, c_mq_, c_cmd_, c_cq_, c_in_, c_tel_, c_up_, c_down_, c_beat_;
   mutable std::mutex mutex_;
   LoopMeta meta_;

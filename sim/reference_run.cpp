@@ -28,12 +28,13 @@ LoopRecord reference_loop(const Scenario& s, const LoopConfig& loop) {
   ControllerUnit controller(loop.controller, controller_model(loop), T, false);
   ActuatorUnit actuator(loop.actuator, T, N, false);
 
+  const TrueErrors true_errors(loop);
   LoopRecord rec;
   rec.name = loop.name;
   double u_prev = 0.0;
   for (std::uint64_t k = 0; k <= N; ++k) {
     const Stamp st{k, static_cast<double>(k) * T, 0, 0, 0};
-    rec.state.push_back({st, plant.x(), plant.pose(), u_prev});
+    rec.state.push_back({st, plant.x(), plant.pose(), u_prev, true_errors(plant.x())});
     const Eigen::VectorXd y = sensor.measure(plant.x());
     rec.measurement.push_back({st, y});
     const Delivery xq = up.step(k, y);

@@ -23,9 +23,9 @@ DIR/<loop>/{state,command,input,telemetry}.csv (measurement_q.csv when present).
 record is an error (exit 2) that names the file; empty CSVs (a run stopped early) give figures
 saying "no samples".
 
-||z|| uses (8)-(11) with z_1 = x_1 - x_s (docs/paper/errata.md): every alpha_i is linear in
-e = (x_1 - x_s, x_2, ..., x_n) and is carried as a coefficient vector through the recursion
-(10)-(11), not through the printed Remark 1 recursion.
+||z|| is read from the z1..zn columns of state.csv: z of the true state by (8)-(11) with
+z_1 = x_1 - x_s (docs/paper/errata.md), computed in C++ by the controller's own law when the
+record is written; nothing here recomputes the gains.
 """
 
 import argparse
@@ -172,19 +172,16 @@ class Loop:
         return f"$x_{{{i + 1}}}$"
 
     def z_norm(self):
-        """||z(t)|| of the true state: its z1..zn columns when the records carry them (written in C++
-        with the controller's own gains), else computed here by (8)-(11) with z_1 = x_1 - x_s.
-        None if c does not fit n."""
+        """||z(t)|| of the true state from the z1..zn columns of state.csv (written in C++ with the
+        controller's own law: ncs-sim, the recorder, the plant's own records). None for records
+        without them (written before the columns existed)."""
         st = self.tables["state"]
         zs = st.indexed("z")
         if zs and len(st):
             return np.linalg.norm(np.column_stack([st.get(c) for c in zs]), axis=1)
-        if len(self.c) != self.n or self.n == 0:
-            if len(st):
-                warn(f"{self.run.dir}/{self.name}: controller.c has {len(self.c)} entries for n = {self.n}: no ||z||")
-            return None
-        X = np.column_stack([self.x(i) for i in range(self.n)]) if len(st) else np.zeros((0, self.n))
-        return np.linalg.norm(errors(X, self.c, self.setpoint), axis=1) if len(X) else np.zeros(0)
+        if len(st):
+            warn(f"{self.run.dir}/{self.name}: state.csv has no z1..z{self.n} columns: no ||z|| figure")
+        return None
 
     def zq_norm(self):
         tel = self.tables["telemetry"]
@@ -277,43 +274,6 @@ class Run:
 
 
 # --------------------------------------------------------------------------- maths
-
-
-def backstepping_gains(c):
-    """(A, T) for the virtual controls and errors of (8)-(11), with e = (x_1 - x_s, x_2, ..., x_n):
-    alpha_i = A[i-1] . e and z_i = T[i-1] . e. Each alpha_i is carried as its coefficient vector:
-      z_1 = e_1, alpha_1 = -c_1 z_1,
-      z_i = e_i - alpha_{i-1},
-      alpha_i = -c_i z_i - z_{i-1} + sum_{k<i} (d alpha_{i-1}/d x_k) x_{k+1},
-    where d alpha_{i-1}/d x_k = A[i-2, k-1] and x_{k+1} = e_{k+1} (k+1 >= 2), so the sum is
-    alpha_{i-1}'s coefficients shifted one place up. n = 2: A = [[-c1, 0], [-1 - c1 c2, -c1 - c2]]."""
-    c = [float(v) for v in c]
-    n = len(c)
-    if n == 0 or any(not (v > 0) or not math.isfinite(v) for v in c):
-        raise ValueError(f"controller.c: expected n >= 1 positive finite gains, got {c}")
-    A, T = np.zeros((n, n)), np.zeros((n, n))
-    for i in range(n):
-        e = np.zeros(n)
-        e[i] = 1.0
-        if i == 0:
-            z = e
-            alpha = -c[0] * z
-        else:
-            z = e - A[i - 1]
-            shifted = np.zeros(n)
-            shifted[1:i + 1] = A[i - 1][:i]
-            alpha = -c[i] * z - T[i - 1] + shifted
-        T[i], A[i] = z, alpha
-    return A, T
-
-
-def errors(X, c, setpoint):
-    """z for each row of X (samples x n): z = T (x - x_s e_1)."""
-    _, T = backstepping_gains(c)
-    E = np.array(X, dtype=float, copy=True)
-    if E.size:
-        E[:, 0] -= setpoint
-    return E @ T.T
 
 
 def fmt(v):

@@ -115,14 +115,7 @@ void SerialPort::open(const std::string& path, unsigned baud, bool exclusive) {
     }
     throw SerialError(SerialError::Kind::Open, err("open failed", e));
   }
-  try {
-    if (exclusive) lock_exclusive(fd, path);
-    configure(fd, path, baud);
-  } catch (...) {
-    ::close(fd);
-    throw;
-  }
-  fd_ = fd;
+  take(fd, path, baud, exclusive);
 }
 
 void SerialPort::adopt(int fd, const std::string& path, unsigned baud) {
@@ -134,7 +127,12 @@ void SerialPort::adopt(int fd, const std::string& path, unsigned baud) {
                                                    " is not open");
   ::fcntl(fd, F_SETFD, FD_CLOEXEC);
   ::fcntl(fd, F_SETFL, ::fcntl(fd, F_GETFL) | O_NONBLOCK);
+  take(fd, path, baud, false);
+}
+
+void SerialPort::take(int fd, const std::string& path, unsigned baud, bool lock) {
   try {
+    if (lock) lock_exclusive(fd, path);
     configure(fd, path, baud);
   } catch (...) {
     ::close(fd);

@@ -78,6 +78,8 @@ class SerialPort {
   void flush() noexcept;
 
  private:
+  // Locks (if asked) and configures the line, then owns fd; closes it and rethrows on failure.
+  void take(int fd, const std::string& path, unsigned baud, bool lock);
   void configure(int fd, const std::string& path, unsigned baud);
   std::string err(const std::string& what, int errnum) const;
   void mark_hangup() noexcept;

@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import unittest
 import time
 
 ROOT = os.environ.get("NCS_ROOT") or os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -131,6 +132,16 @@ def start_launcher(scenario_path, out, sets=(), extra=(), new_session=False):
     return p
 
 
+def stop_process(p, sig=signal.SIGTERM, grace=5.0):
+    """Sends sig to a subprocess, waits up to grace seconds, then kills it."""
+    p.send_signal(sig)
+    try:
+        p.wait(grace)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        p.wait()
+
+
 def finish_launcher(p, timeout=240.0, track_shm=True):
     """Waits for a launcher started with start_launcher, watching the /dev/shm files its
     processes map while it runs; returns a Result."""
@@ -139,12 +150,7 @@ def finish_launcher(p, timeout=240.0, track_shm=True):
         if track_shm:
             p.ncs_shm |= shm_mapped_by(run_processes(p.ncs_out))
         if time.time() > deadline:
-            p.send_signal(signal.SIGINT)
-            try:
-                p.wait(30)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+            stop_process(p, signal.SIGINT, 30)
             break
         time.sleep(0.1)
     so, se, sop, sep = p.ncs_files
@@ -375,3 +381,21 @@ def kobuki_commands(path):
     except OSError:
         pass
     return rows
+
+
+class RunTestCase(unittest.TestCase):
+    """A test class that runs the emulator: for the whole class it holds the host lock (shared,
+    or EXCLUSIVE for real-time runs that need the machine to themselves) and a scratch folder
+    named SCRATCH (removed afterwards unless NCS_KEEP_OUTPUT=1)."""
+    SCRATCH = "run"
+    EXCLUSIVE = False
+
+    @classmethod
+    def setUpClass(cls):
+        cls.host = HostLock(exclusive=cls.EXCLUSIVE).acquire()
+        cls.scratch = Scratch(cls.SCRATCH)
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.scratch.cleanup()
+        cls.host.release()

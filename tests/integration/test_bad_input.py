@@ -54,16 +54,9 @@ def inject(out, after_k, timeout=120):
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
-class BadInput(unittest.TestCase):
-    @classmethod
-    def setUpClass(cls):
-        cls.host = t.HostLock(exclusive=True).acquire()  # a real-time run: nothing else next to it
-        cls.scratch = t.Scratch("bad-input")
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.scratch.cleanup()
-        cls.host.release()
+class BadInput(t.RunTestCase):
+    SCRATCH = "bad-input"
+    EXCLUSIVE = True  # a real-time run: nothing else next to it
 
     def run_injected(self, scenario_file, name, sets, after_k):
         out = self.scratch.sub(name)

@@ -38,6 +38,9 @@ import threading
 import time
 import unittest
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import ncs_testlib as t  # noqa: E402
+
 ROOT = os.environ.get("NCS_ROOT", os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
 BUILD = os.environ.get("NCS_BUILD_DIR", os.path.join(ROOT, "build"))
 os.environ["NCS_BUILD_DIR"] = BUILD  # the launcher (and its module, loaded below) honour it
@@ -196,12 +199,7 @@ class BridgeTestBase(unittest.TestCase):
             p.log.close()
         for s in self.sims:
             if s.poll() is None:
-                s.send_signal(signal.SIGTERM)
-                try:
-                    s.wait(5)
-                except subprocess.TimeoutExpired:
-                    s.kill()
-                    s.wait()
+                t.stop_process(s, signal.SIGTERM, 5)
         left = processes_with(self.dir)
         for pid, _ in left:
             try:
@@ -307,11 +305,11 @@ class TestBridgeLoop(BridgeTestBase):
         loop = summary["loops"][0]
         state = read_csv(os.path.join(out, LOOP, "state.csv"))
         self.assertGreater(len(state), 0.8 * 12.0 / 0.02, "too few state samples")
-        t = [float(r["t"]) for r in state]
+        ts = [float(r["t"]) for r in state]
         x1 = [float(r["x1"]) for r in state]
         v = [float(r["x2"]) for r in state]
         send = [int(r["send_ns"]) for r in state]
-        tail = [x for tt, x in zip(t, x1) if tt >= t[-1] - 1.0]
+        tail = [x for tt, x in zip(ts, x1) if tt >= ts[-1] - 1.0]
         print(f"\nHIL run: final x1 = {loop['final_x1']:.4f} m (|e| = {loop['final_error']:.4f}), "
               f"overshoot {loop['overshoot']:.3f}, last second x1 in [{min(tail):.4f}, {max(tail):.4f}], "
               f"peak v {max(v):.3f} m/s", file=sys.stderr)
@@ -334,7 +332,7 @@ class TestBridgeLoop(BridgeTestBase):
         # position); bridge.max_accel = 3 m/s^2 is above what v does, so the command is clamp(v).
         vmax = 0.7
         self.assertLessEqual(max(abs(c[1]) for c in cmds), 1000 * vmax, "bridge.max_speed not enforced")
-        dvdt = [(v[i + 1] - v[i]) / (t[i + 1] - t[i]) for i in range(len(v) - 1) if t[i + 1] > t[i]]
+        dvdt = [(v[i + 1] - v[i]) / (ts[i + 1] - ts[i]) for i in range(len(v) - 1) if ts[i + 1] > ts[i]]
         self.assertLess(max(abs(a) for a in dvdt), 3.0)
         with open(self.bridge_log(out)) as f:
             blog = f.read()

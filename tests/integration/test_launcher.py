@@ -48,8 +48,9 @@ loops:
 """
 
 
-class BadScenarios(unittest.TestCase):
+class BadScenarios(t.RunTestCase):
     """Each case: (file text, --set list, regexes the error must match)."""
+    SCRATCH = "launcher-bad"
 
     CASES = {
         "unknown_key": (GOOD.replace("gamma: 0.1", "gamma: 0.1, gain: 2"), [],
@@ -63,15 +64,6 @@ class BadScenarios(unittest.TestCase):
                          [r"loops\[0\]\.downlink\.quantizer", r"delta", r"0 < delta < 1"]),
     }
 
-    @classmethod
-    def setUpClass(cls):
-        cls.host = t.HostLock(exclusive=False).acquire()
-        cls.scratch = t.Scratch("launcher-bad")
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.scratch.cleanup()
-        cls.host.release()
 
     def check_refused(self, name):
         text, sets, patterns = self.CASES[name]
@@ -122,16 +114,8 @@ class BadScenarios(unittest.TestCase):
         self.assertEqual(len(t.load(r.out, "qbot", "state")), 101)
 
 
-class Overrides(unittest.TestCase):
-    @classmethod
-    def setUpClass(cls):
-        cls.host = t.HostLock(exclusive=False).acquire()
-        cls.scratch = t.Scratch("launcher-set")
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.scratch.cleanup()
-        cls.host.release()
+class Overrides(t.RunTestCase):
+    SCRATCH = "launcher-set"
 
     def test_set_reaches_every_process(self):
         scenario = t.scenario("section5.yaml")
@@ -166,16 +150,8 @@ class Overrides(unittest.TestCase):
         self.assertLess(abs(t.loop_summary(r.summary(), "qbot")["final_x1"] - 0.5), 0.1)
 
 
-class StopAndCleanUp(unittest.TestCase):
-    @classmethod
-    def setUpClass(cls):
-        cls.host = t.HostLock(exclusive=False).acquire()
-        cls.scratch = t.Scratch("launcher-stop")
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.scratch.cleanup()
-        cls.host.release()
+class StopAndCleanUp(t.RunTestCase):
+    SCRATCH = "launcher-stop"
 
     def wait_running(self, p, out, t_sim=0.5, timeout=60):
         deadline = time.time() + timeout

@@ -22,16 +22,8 @@ DURATION = "clock.duration=5"
 CASE1 = ["loops.*.uplink.quantizer.kind=none", "loops.*.downlink.quantizer.kind=none"]
 
 
-class LockstepEqualsReference(unittest.TestCase):
-    @classmethod
-    def setUpClass(cls):
-        cls.host = t.HostLock(exclusive=False).acquire()
-        cls.scratch = t.Scratch("lockstep")
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.scratch.cleanup()
-        cls.host.release()
+class LockstepEqualsReference(t.RunTestCase):
+    SCRATCH = "lockstep"
 
     def run_both(self, name, scenario_file, sets):
         sets = [DURATION] + list(sets)

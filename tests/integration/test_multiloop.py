@@ -30,19 +30,15 @@ OTHER = ["loops.fast0.controller.setpoint=0.25", "loops.fast1.controller.setpoin
 FINAL_ERROR = 0.03
 
 
-class MultiLoop(unittest.TestCase):
+class MultiLoop(t.RunTestCase):
+    SCRATCH = "multiloop"
+
     @classmethod
     def setUpClass(cls):
-        cls.host = t.HostLock(exclusive=False).acquire()
-        cls.scratch = t.Scratch("multiloop")
+        super().setUpClass()
         cls.sim = cls.scratch.sub("sim")
         r = t.run_sim(SCENARIO, cls.sim, BASE)
         assert r.returncode == 0, r.describe()
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.scratch.cleanup()
-        cls.host.release()
 
     def check_equal(self, run_dir, ref_dir, what):
         c = t.compare_runs(run_dir, ref_dir)

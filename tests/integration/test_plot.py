@@ -12,6 +12,7 @@ Environment: NCS_BUILD_DIR (build folder with bin/ncs-sim), NCS_ROOT (repository
 import csv
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -201,16 +202,16 @@ class PlotTest(unittest.TestCase):
         self.assert_figure(os.path.join(out, "figures", "four_states"))
 
     def test_z_columns_of_the_records_are_plotted_as_they_are(self):
-        """A state.csv with z1..zn columns (z of the true state, written in C++): ||z|| is theirs,
+        """The z1..zn columns of state.csv (z of the true state, written in C++): ||z|| is theirs,
         not recomputed from x and controller.c."""
         d = os.path.join(self.tmp, "zcols")
         shutil.copytree(self.case1, d)
         path = os.path.join(d, self.sum1["loops"][0]["name"], "state.csv")
         with open(path, newline="") as f:
             rows = list(csv.reader(f))
-        rows[0] += ["z1", "z2"]
+        z1, z2 = rows[0].index("z1"), rows[0].index("z2")
         for i, r in enumerate(rows[1:]):
-            r += [repr(3.0 * i), repr(4.0 * i)]  # ||z|| = 5 i, nothing like the state's
+            r[z1], r[z2] = repr(3.0 * i), repr(4.0 * i)  # ||z|| = 5 i, nothing like the state's
         with open(path, "w", newline="") as f:
             csv.writer(f, lineterminator="\n").writerows(rows)
         z = plot.Run(d).loops[0].z_norm()
@@ -218,43 +219,21 @@ class PlotTest(unittest.TestCase):
         p = plot_cmd(d)
         self.assertEqual(p.returncode, 0, p.stderr)
 
-    def test_gains_equal_finite_differences_of_the_definition(self):
-        rng = np.random.default_rng(7)
-        for n in range(1, 6):
-            c = list(rng.uniform(0.3, 2.0, n))
-            xs = 0.7
-            A, T = plot.backstepping_gains(c)
-
-            def alpha(i, x):  # (10)-(11) by definition, d alpha_{i-1}/d x_k by central differences
-                z1 = x[0] - xs
-                if i == 1:
-                    return -c[0] * z1
-                zi = x[i - 1] - alpha(i - 1, x)
-                zim1 = z1 if i == 2 else x[i - 2] - alpha(i - 2, x)
-                s = 0.0
-                for k in range(i - 1):
-                    e = np.zeros(n)
-                    e[k] = 0.5
-                    s += (alpha(i - 1, x + e) - alpha(i - 1, x - e)) / 1.0 * x[k + 1]
-                return -c[i - 1] * zi - zim1 + s
-
-            for _ in range(3):
-                x = rng.uniform(-2, 2, n)
-                e = x.copy()
-                e[0] -= xs
-                for i in range(1, n + 1):
-                    self.assertAlmostEqual(float(A[i - 1] @ e), alpha(i, x), delta=1e-9, msg=f"alpha_{i}, n={n}")
-                    for k in range(n):  # d alpha_i / d x_k by central differences of the definition
-                        h = np.zeros(n)
-                        h[k] = 0.5
-                        fd = alpha(i, x + h) - alpha(i, x - h)
-                        self.assertAlmostEqual(A[i - 1, k], fd, delta=1e-9, msg=f"d alpha_{i}/d x_{k + 1}, n={n}")
-                z = plot.errors(x[None, :], c, xs)[0]
-                self.assertAlmostEqual(z[0], x[0] - xs)
-                for i in range(2, n + 1):
-                    self.assertAlmostEqual(z[i - 1], x[i - 1] - alpha(i - 1, x), delta=1e-9)
-        A, _ = plot.backstepping_gains([1.5, 0.9])  # Remark 1, i = 2
-        np.testing.assert_allclose(A, [[-1.5, 0.0], [-1 - 1.5 * 0.9, -1.5 - 0.9]])
+    def test_records_without_z_columns_plot_without_the_z_figure(self):
+        """A state.csv written before the z columns existed: no ||z|| (said on stderr), the rest plots."""
+        d = os.path.join(self.tmp, "nozcols")
+        shutil.copytree(self.case1, d)
+        path = os.path.join(d, self.sum1["loops"][0]["name"], "state.csv")
+        with open(path, newline="") as f:
+            rows = list(csv.reader(f))
+        keep = [i for i, name in enumerate(rows[0]) if not re.fullmatch(r"z\d+", name)]
+        self.assertLess(len(keep), len(rows[0]), "ncs-sim wrote no z columns")
+        with open(path, "w", newline="") as f:
+            csv.writer(f, lineterminator="\n").writerows([[r[i] for i in keep] for r in rows])
+        self.assertIsNone(plot.Run(d).loops[0].z_norm())
+        p = plot_cmd(d)
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertIn("no z1..z2 columns", p.stderr)
 
     # ------------------------------------------------------------------ errors and partial runs
     def test_missing_folder_is_named(self):

@@ -26,16 +26,9 @@ FINAL_ERROR = 0.03
 OVERSHOOT = 0.05
 
 
-class RealtimeRun(unittest.TestCase):
-    @classmethod
-    def setUpClass(cls):
-        cls.host = t.HostLock(exclusive=True).acquire()
-        cls.scratch = t.Scratch("realtime")
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.scratch.cleanup()
-        cls.host.release()
+class RealtimeRun(t.RunTestCase):
+    SCRATCH = "realtime"
+    EXCLUSIVE = True
 
     def test_case1_realtime_100hz(self):
         out = self.scratch.sub("rt")

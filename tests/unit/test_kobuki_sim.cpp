@@ -69,11 +69,20 @@ SimConfig quiet_config() {
 
 }  // namespace
 
-TEST(KobukiSim, StreamsFeedbackEvery20msWithUnknownSubPayloads) {
-  BaseSimulator sim(SimConfig{});
-  sim.start();
+// A simulated base on its pseudo-terminal, started, and a KobukiBase that opened it.
+struct SimAndBase {
+  explicit SimAndBase(const SimConfig& c) : sim(c) {
+    sim.start();
+    base.open(sim.slave_path(), 3000ms);
+  }
+  BaseSimulator sim;
   KobukiBase base;
-  base.open(sim.slave_path(), 3000ms);
+};
+
+TEST(KobukiSim, StreamsFeedbackEvery20msWithUnknownSubPayloads) {
+  SimAndBase sb(SimConfig{});
+  BaseSimulator& sim = sb.sim;
+  KobukiBase& base = sb.base;
   const auto s = collect(base, 60);
   ASSERT_GE(s.size(), 60u);
   std::size_t exact = 0;
@@ -95,10 +104,9 @@ TEST(KobukiSim, StreamsFeedbackEvery20msWithUnknownSubPayloads) {
 }
 
 TEST(KobukiSim, EncodersAdvanceAtCommandedSpeedAfterTheLag) {
-  BaseSimulator sim(SimConfig{});
-  sim.start();
-  KobukiBase base;
-  base.open(sim.slave_path(), 3000ms);
+  SimAndBase sb(SimConfig{});
+  BaseSimulator& sim = sb.sim;
+  KobukiBase& base = sb.base;
   const std::uint16_t t0 = base.latest()->timestamp_ms;
   base.command(0.2);
   // Acceleration limit (0.5 m/s^2 -> 0.4 s) plus motor lag: give it 1 s of sim time.
@@ -126,10 +134,9 @@ TEST(KobukiSim, EncodersAdvanceAtCommandedSpeedAfterTheLag) {
 }
 
 TEST(KobukiSim, SpinCommandTurnsInPlace) {
-  BaseSimulator sim(SimConfig{});
-  sim.start();
-  KobukiBase base;
-  base.open(sim.slave_path(), 3000ms);
+  SimAndBase sb(SimConfig{});
+  BaseSimulator& sim = sb.sim;
+  KobukiBase& base = sb.base;
   const std::uint16_t t0 = base.latest()->timestamp_ms;
   const auto end = Clock::now() + 10s;
   while (Clock::now() < end) {
@@ -143,10 +150,9 @@ TEST(KobukiSim, SpinCommandTurnsInPlace) {
 }
 
 TEST(KobukiSim, GarbageAndCorruptChecksumsAreCountedByTheParser) {
-  BaseSimulator sim(quiet_config());
-  sim.start();
-  KobukiBase base;
-  base.open(sim.slave_path(), 3000ms);
+  SimAndBase sb(quiet_config());
+  BaseSimulator& sim = sb.sim;
+  KobukiBase& base = sb.base;
   collect(base, 5);
   const auto c0 = base.counters();
   ASSERT_EQ(sim.control("garbage 100"), "ok");
@@ -170,10 +176,9 @@ TEST(KobukiSim, GarbageAndCorruptChecksumsAreCountedByTheParser) {
 }
 
 TEST(KobukiSim, DroppedPacketsShowAsTimestampGap) {
-  BaseSimulator sim(quiet_config());
-  sim.start();
-  KobukiBase base;
-  base.open(sim.slave_path(), 3000ms);
+  SimAndBase sb(quiet_config());
+  BaseSimulator& sim = sb.sim;
+  KobukiBase& base = sb.base;
   ASSERT_EQ(sim.control("drop 5"), "ok");
   std::vector<CoreSensors> s{*base.latest()};  // the packet open() saw, before the drops
   const auto more = collect(base, 20);
@@ -188,10 +193,9 @@ TEST(KobukiSim, DroppedPacketsShowAsTimestampGap) {
 }
 
 TEST(KobukiSim, BumperWheelDropAndCliffAreReportedThenClear) {
-  BaseSimulator sim(SimConfig{});
-  sim.start();
-  KobukiBase base;
-  base.open(sim.slave_path(), 3000ms);
+  SimAndBase sb(SimConfig{});
+  BaseSimulator& sim = sb.sim;
+  KobukiBase& base = sb.base;
   EXPECT_FALSE(base.latest()->hazard());
   struct Case {
     const char* line;
@@ -242,10 +246,9 @@ TEST(KobukiSim, SilentStopsFeedbackAndOpenRefusesWithoutFeedback) {
 }
 
 TEST(KobukiSim, DisconnectIsSeenAsHangUpAndReconnectWorks) {
-  BaseSimulator sim(SimConfig{});
-  sim.start();
-  KobukiBase base;
-  base.open(sim.slave_path(), 3000ms);
+  SimAndBase sb(SimConfig{});
+  BaseSimulator& sim = sb.sim;
+  KobukiBase& base = sb.base;
   collect(base, 3, 3000ms, 0.1);
   const double x_before = base.odometry().x();
   const std::string first_path = sim.slave_path();
@@ -346,10 +349,9 @@ TEST(KobukiSim, InitialEncoderNearWrapAroundOdometryStaysContinuous) {
   SimConfig cfg;
   cfg.drive.initial_left = 65400;
   cfg.drive.initial_right = 65400;
-  BaseSimulator sim(cfg);
-  sim.start();
-  KobukiBase base;
-  base.open(sim.slave_path(), 3000ms);
+  SimAndBase sb(cfg);
+  BaseSimulator& sim = sb.sim;
+  KobukiBase& base = sb.base;
   EXPECT_EQ(base.latest()->left_encoder, 65400);
   const std::uint16_t t0 = base.latest()->timestamp_ms;
   double last_x = 0.0;
@@ -406,10 +408,9 @@ TEST(KobukiSim, SlowReaderNeverSeesTruncatedFrames) {
 TEST(KobukiSim, CommandTimeoutStopsTheWheels) {
   SimConfig cfg;
   cfg.cmd_timeout = 0.2;
-  BaseSimulator sim(cfg);
-  sim.start();
-  KobukiBase base;
-  base.open(sim.slave_path(), 3000ms);
+  SimAndBase sb(cfg);
+  BaseSimulator& sim = sb.sim;
+  KobukiBase& base = sb.base;
   base.command(0.3);  // once, then silence from the host
   const std::uint16_t t0 = base.latest()->timestamp_ms;
   CoreSensors a{}, b{};

@@ -68,6 +68,21 @@ double rate(const std::vector<bool>& drops) {
 }
 
 // --------------------------------------------------------------------------------------------------------------
+// Loss models: Bernoulli with loss probability p; Gilbert-Elliott with its two transition probabilities.
+NetworkConfig bernoulli(double p) {
+  NetworkConfig net;
+  net.loss = LossModel::Bernoulli;
+  net.loss_probability = p;
+  return net;
+}
+NetworkConfig gilbert_elliott(double p_good_to_bad, double p_bad_to_good) {
+  NetworkConfig net;
+  net.loss = LossModel::GilbertElliott;
+  net.p_good_to_bad = p_good_to_bad;
+  net.p_bad_to_good = p_bad_to_good;
+  return net;
+}
+
 TEST(ChannelLockstep, IdentityPassThroughWithKindNone) {
   LockstepLink link(QuantizerConfig{}, NetworkConfig{}, 3, kT, Eigen::VectorXd::Zero(3));
   const auto ys = random_signal(3, 2000, 1);
@@ -162,9 +177,7 @@ TEST(ChannelLockstep, JitterReordersAndOlderArrivalsAreDiscarded) {
 
 // --------------------------------------------------------------------------------------------------------------
 TEST(ChannelLoss, BernoulliRateWithinToleranceAndSeedDeterminesTheSequence) {
-  NetworkConfig net;
-  net.loss = LossModel::Bernoulli;
-  net.loss_probability = 0.2;
+  NetworkConfig net = bernoulli(0.2);
   net.seed = 42;
   const std::size_t n = 100000;
   const auto a = drop_pattern(net, n);
@@ -180,9 +193,7 @@ TEST(ChannelLoss, BernoulliRateWithinToleranceAndSeedDeterminesTheSequence) {
 }
 
 TEST(ChannelLoss, ReceiverHoldsTheLastValueWhenAPacketIsDropped) {
-  NetworkConfig net;
-  net.loss = LossModel::Bernoulli;
-  net.loss_probability = 0.3;
+  NetworkConfig net = bernoulli(0.3);
   LockstepLink link(QuantizerConfig{}, net, 2, kT, Eigen::Vector2d(1.0, 2.0));
   const auto ys = random_signal(2, 5000, 5);
   Eigen::VectorXd last = Eigen::Vector2d(1.0, 2.0);
@@ -204,10 +215,7 @@ TEST(ChannelLoss, ReceiverHoldsTheLastValueWhenAPacketIsDropped) {
 }
 
 TEST(ChannelLoss, GilbertElliottMatchesStationaryRateAndIsBursty) {
-  NetworkConfig net;
-  net.loss = LossModel::GilbertElliott;
-  net.p_good_to_bad = 0.05;
-  net.p_bad_to_good = 0.25;
+  NetworkConfig net = gilbert_elliott(0.05, 0.25);
   net.loss_good = 0.01;
   net.loss_bad = 0.8;
   net.seed = 7;
@@ -275,10 +283,7 @@ TEST(ChannelSendOnChange, WithLossTheReceiverHoldsTheLastDeliveredTransmission) 
 
 // The loss stream is drawn once per sample, so suppressing samples does not change the fate of the others.
 TEST(ChannelSendOnChange, DoesNotChangeTheLossPatternOfTransmittedSamples) {
-  NetworkConfig net;
-  net.loss = LossModel::GilbertElliott;
-  net.p_good_to_bad = 0.1;
-  net.p_bad_to_good = 0.3;
+  NetworkConfig net = gilbert_elliott(0.1, 0.3);
   net.jitter = 0.02;
   ChannelEncoder periodic(log_cfg(), net, 1);
   net.send_on_change = true;
@@ -332,10 +337,7 @@ TEST(ChannelCounters, AddUp) {
 }
 
 TEST(ChannelEncoder, SameSeedSamePacketsAndResetReplays) {
-  NetworkConfig net;
-  net.loss = LossModel::GilbertElliott;
-  net.p_good_to_bad = 0.2;
-  net.p_bad_to_good = 0.4;
+  NetworkConfig net = gilbert_elliott(0.2, 0.4);
   net.jitter = 0.01;
   net.seed = 99;
   ChannelEncoder a(log_cfg(), net, 3), b(log_cfg(), net, 3);

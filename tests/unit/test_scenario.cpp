@@ -46,6 +46,11 @@ std::string error_of(const std::string& file, const std::vector<std::string>& se
   return "";
 }
 
+// The message names every one of these.
+void expect_contains(const std::string& message, std::initializer_list<const char*> parts) {
+  for (const char* part : parts) EXPECT_THAT(message, HasSubstr(part));
+}
+
 std::string with(const std::string& from, const std::string& to) {
   std::string s = kSection5;
   const auto i = s.find(from);
@@ -72,15 +77,10 @@ TEST(Scenario, DefaultsAndValues) {
 TEST(Scenario, ErrorsNameFileLinePathAndExpectation) {
   const auto f1 = write("bad_delta.yaml", with("delta: 0.06, y_min: 0.04", "delta: 1.5, y_min: 0.04"));
   const auto e1 = error_of(f1);
-  EXPECT_THAT(e1, HasSubstr("bad_delta.yaml:6"));
-  EXPECT_THAT(e1, HasSubstr("loops[0].uplink.quantizer"));
-  EXPECT_THAT(e1, HasSubstr("delta"));
-  EXPECT_THAT(e1, HasSubstr("1.5"));
+  expect_contains(e1, {"bad_delta.yaml:6", "loops[0].uplink.quantizer", "delta", "1.5"});
 
   const auto e2 = error_of(write("typo.yaml", with("setpoint: 1.0", "setpont: 1.0")));
-  EXPECT_THAT(e2, HasSubstr("loops[0].controller.setpont"));
-  EXPECT_THAT(e2, HasSubstr("unknown key"));
-  EXPECT_THAT(e2, HasSubstr("setpoint"));  // lists the accepted keys
+  expect_contains(e2, {"loops[0].controller.setpont", "unknown key", "setpoint"});  // lists the accepted keys
 
   const auto e3 = error_of(write("type.yaml", with("period: 0.01", "period: fast")));
   EXPECT_THAT(e3, HasSubstr("clock.period"));
@@ -93,9 +93,7 @@ TEST(Scenario, ErrorsNameFileLinePathAndExpectation) {
   const auto e5 = error_of(write("expr.yaml", with("plant: {model: qbot, theta: [0.1], x0: [0.0, 0.0]}",
                                                    "plant: {model: nth-order, order: 2, psi: 'x1 + x3', phi: ['-x2^2'], "
                                                    "theta: [0.1], x0: [0.0, 0.0]}")));
-  EXPECT_THAT(e5, HasSubstr("loops[0].plant"));
-  EXPECT_THAT(e5, HasSubstr("x1 + x3"));
-  EXPECT_THAT(e5, HasSubstr("position"));
+  expect_contains(e5, {"loops[0].plant", "x1 + x3", "position"});
 
   const auto e6 = error_of(write("depth.yaml", with("period: 0.01", "period: 0.01, realtime_priority: 120")));
   EXPECT_THAT(e6, HasSubstr("clock.realtime_priority"));

@@ -441,6 +441,25 @@ TEST(Lipschitz, KnownConstants) {
 // ---------------------------------------------------------------------------------------------------------------
 // Closed loop: Plant + Quantizer + BacksteppingController sampled at 1 ms with ZOH.
 
+// The robot of Section V from rest (theta = 0.1), and its controller (gamma = 0.1, x_s = 1).
+ncs::PlantConfig robot() {
+  ncs::PlantConfig p;
+  p.model = "qbot";
+  p.order = 2;
+  p.theta = vec({0.1});
+  p.x0 = vec({0.0, 0.0});
+  return p;
+}
+ncs::ControllerConfig robot_controller(const Eigen::VectorXd& gains, double L_theta) {
+  ncs::ControllerConfig c;
+  c.c = gains;
+  c.gamma = Eigen::MatrixXd::Constant(1, 1, 0.1);
+  c.L_theta = L_theta;
+  c.theta_hat0 = vec({0.0});
+  c.setpoint = 1.0;
+  return c;
+}
+
 struct LoopResult {
   double max_z_after{0.0};  // max ||z(t)|| for t >= transient
   double max_abs_x2{0.0};   // over the whole run
@@ -523,18 +542,7 @@ TEST(Theorem1ClosedLoop, RobotWithFineQuantizersStaysWithinTheBound) {
   std::cout << res.table();
   ASSERT_TRUE(res.condition_holds);
 
-  ncs::PlantConfig p;
-  p.model = "qbot";
-  p.order = 2;
-  p.theta = vec({0.1});
-  p.x0 = vec({0.0, 0.0});
-  ncs::ControllerConfig c;
-  c.c = in.c;
-  c.gamma = Eigen::MatrixXd::Constant(1, 1, 0.1);
-  c.L_theta = in.L_theta;
-  c.theta_hat0 = vec({0.0});
-  c.setpoint = 1.0;
-  const LoopResult r = run_loop(p, c, log_quantizer(in.delta1, in.Delta1), log_quantizer(in.delta2, in.Delta2), 30.0, 15.0);
+  const LoopResult r = run_loop(robot(), robot_controller(in.c, in.L_theta), log_quantizer(in.delta1, in.Delta1), log_quantizer(in.delta2, in.Delta2), 30.0, 15.0);
   std::cout << "robot: max |x2| = " << r.max_abs_x2 << ", max ||z|| after 15 s = " << r.max_z_after
             << ", bound = " << res.bound << "\n";
   ASSERT_LE(r.max_abs_x2, 1.0);  // the Lipschitz region the bound was computed for
@@ -544,18 +552,7 @@ TEST(Theorem1ClosedLoop, RobotWithFineQuantizersStaysWithinTheBound) {
 TEST(Theorem1ClosedLoop, SectionVRunLeavesThePrintedReadingRegion) {
   // The Section V loop itself (where (49) fails): bounded and regulated in simulation, but its velocity exceeds
   // the |x2| <= 0.265 on which even the printed sums would make (49) hold, so the theorem does not cover it.
-  ncs::PlantConfig p;
-  p.model = "qbot";
-  p.order = 2;
-  p.theta = vec({0.1});
-  p.x0 = vec({0.0, 0.0});
-  ncs::ControllerConfig c;
-  c.c = vec({1.5, 0.9});
-  c.gamma = Eigen::MatrixXd::Constant(1, 1, 0.1);
-  c.L_theta = 0.2;
-  c.theta_hat0 = vec({0.0});
-  c.setpoint = 1.0;
-  const LoopResult r = run_loop(p, c, log_quantizer(0.06, 0.04), log_quantizer(0.06, 0.08), 30.0, 15.0);
+  const LoopResult r = run_loop(robot(), robot_controller(vec({1.5, 0.9}), 0.2), log_quantizer(0.06, 0.04), log_quantizer(0.06, 0.08), 30.0, 15.0);
   std::cout << "Section V loop: max |x2| = " << r.max_abs_x2 << ", max ||z|| after 15 s = " << r.max_z_after << "\n";
   EXPECT_GT(r.max_abs_x2, 0.265);
   // It does stay bounded near the set point (the theorem is only sufficient). With y_min = 0.04 and rho = 0.887

@@ -46,6 +46,13 @@ def f(x, spec=".1f"):
     return format(x, spec)
 
 
+def table(o, title, header):
+    """A section heading and a Markdown table's header row (the separator row from its columns)."""
+    o.append(f"## {title}\n")
+    o.append(header)
+    o.append("|" + "---|" * (header.count("|") - 1))
+
+
 def pct(s):
     """The percentile cells of a latency summary: p50 | p90 | p99 | p99.9 | max."""
     return " | ".join(f(s[q]) for q in ("p50", "p90", "p99", "p999", "max"))
@@ -62,9 +69,7 @@ def markdown(R):
              f"private network namespace: {'yes' if M['network_namespace'] else 'no'}; wall time {f(R.get('wall_seconds'), '.0f')} s.\n")
     raw = R.get("results", {}).get("raw") or {}
     if raw:
-        o.append("## Raw floor (ncs-bench-pingpong)\n")
-        o.append("| case | processes | transport | QoS | figure | p50 | p90 | p99 | p99.9 | max | rate |")
-        o.append("|---|---|---|---|---|---|---|---|---|---|---|")
+        table(o, "Raw floor (ncs-bench-pingpong)", "| case | processes | transport | QoS | figure | p50 | p90 | p99 | p99.9 | max | rate |")
         for k, r in raw.items():
             if not r:
                 o.append(f"| {k} | failed | | | | | | | | | |")
@@ -82,9 +87,7 @@ def markdown(R):
         o.append("")
     ls = R.get("results", {}).get("lockstep") or {}
     if ls:
-        o.append("## Lockstep throughput (Section V)\n")
-        o.append("| run | steps/s | per hop [us] | max RSS [MB] | CPU total [%] |")
-        o.append("|---|---|---|---|---|")
+        table(o, "Lockstep throughput (Section V)", "| run | steps/s | per hop [us] | max RSS [MB] | CPU total [%] |")
         for k in ("shm", "udp"):
             r = ls.get(k)
             if r:
@@ -115,9 +118,7 @@ def markdown(R):
                      f"{f(oo.get('observer_ratio'), '.3f')}; recorder peak RSS {f(oo['recorder_peak_rss_mb'])} MB.\n")
     rt = R.get("results", {}).get("realtime") or {}
     if rt:
-        o.append("## Real time (Section V, sensor-to-actuator latency, 4 hops)\n")
-        o.append("| run | duration [s] | samples | p50 | p90 | p99 | p99.9 | max [us] | per-hop p50 / p99 [us] | deadline misses | actuator timeouts |")
-        o.append("|---|---|---|---|---|---|---|---|---|---|---|")
+        table(o, "Real time (Section V, sensor-to-actuator latency, 4 hops)", "| run | duration [s] | samples | p50 | p90 | p99 | p99.9 | max [us] | per-hop p50 / p99 [us] | deadline misses | actuator timeouts |")
         def rt_row(label, r, duration="", count="", timeouts=""):
             s, h = r["latency_us"], r["per_hop_us"]
             o.append(f"| {label} | {duration} | {count} | {pct(s)} | {f(h['p50'])} / {f(h['p99'])} | "
@@ -134,9 +135,7 @@ def markdown(R):
         o.append("")
     sc = R.get("results", {}).get("scaling") or {}
     if sc:
-        o.append("## Scaling (N copies of the loop)\n")
-        o.append("| loops | layout | processes | lockstep steps/s per loop (p50, min) | total steps/s | RT 100 Hz p50 / p99 / max [us] | per-loop p99 max [us] | misses | max RSS (private) [MB] | CPU total [%] | start-up / shutdown [s] |")
-        o.append("|---|---|---|---|---|---|---|---|---|---|---|")
+        table(o, "Scaling (N copies of the loop)", "| loops | layout | processes | lockstep steps/s per loop (p50, min) | total steps/s | RT 100 Hz p50 / p99 / max [us] | per-loop p99 max [us] | misses | max RSS (private) [MB] | CPU total [%] | start-up / shutdown [s] |")
         keys = list(dict.fromkeys(list(sc.get("lockstep", {}).keys()) + list(sc.get("realtime", {}).keys())))
         for k in keys:
             a, b = sc.get("lockstep", {}).get(k), sc.get("realtime", {}).get(k)
@@ -185,9 +184,7 @@ def markdown(R):
         o.append("")
     T = R.get("results", {}).get("targets") or {}
     if T:
-        o.append("## Targets\n")
-        o.append("| target | measured | ratio | goal | met |")
-        o.append("|---|---|---|---|---|")
+        table(o, "Targets", "| target | measured | ratio | goal | met |")
         t = T.get("lockstep_per_hop", {})
         o.append(f"| per-hop overhead, lockstep | {f(t.get('emulator_us'))} us vs raw ring {f(t.get('raw_ring_us'))} us | {f(t.get('ratio'), '.2f')}x | <= 1.25x | {f(t.get('met'))} |")
         for k, label in (("realtime_1khz_per_hop", "1 kHz"), ("realtime_100hz_per_hop", "100 Hz")):
