@@ -41,6 +41,16 @@ add_subdirectory(recorder)
 add_subdirectory(sim)
 add_subdirectory(tools)
 add_subdirectory(tests)
+# External units written by users (docs/EXTERNAL.md): a controller in C with Cyclone DDS (built when
+# Debian's cyclonedds-dev and cyclonedds-tools are installed; the tests that run it fail without)
+# and one in C++ with Fast DDS.
+find_package(CycloneDDS QUIET)
+if(CycloneDDS_FOUND)
+  add_subdirectory(examples/cyclone_controller)
+else()
+  message(WARNING "CycloneDDS not found (Debian cyclonedds-dev cyclonedds-tools, tools/deps.sh): "
+                  "examples/cyclone_controller is not built and its tests will fail")
+endif()
 
 install(DIRECTORY idl/ DESTINATION ${CMAKE_INSTALL_DATADIR}/ncs/idl FILES_MATCHING PATTERN "*.idl")
 install(DIRECTORY scenarios/ DESTINATION ${CMAKE_INSTALL_DATADIR}/ncs/scenarios)

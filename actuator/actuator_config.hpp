@@ -13,6 +13,7 @@ struct ActuatorConfig {
   double u_max{std::numeric_limits<double>::infinity()};
   double timeout{0.0};     // realtime: command timeout [s] (0: 5 periods)
   double safe_input{0.0};  // applied after a timeout
+  bool external{false};    // served by the user's own program (docs/EXTERNAL.md)
 
   template <typename Archive>
   void Serialize(Archive* a) {
@@ -28,6 +29,7 @@ struct ActuatorConfig {
       return expect(v >= 0 && v <= kConfigMaxTimeout, "expected 0 <= timeout <= 3600 s (0: 5 periods), got " + config_number(v));
     }));
     a->Visit(NCS_NVP(safe_input).doc("input applied after a timeout"));
+    a->Visit(NCS_NVP(external).doc("true: your own program serves this unit over the topics (docs/EXTERNAL.md); the launcher does not start it"));
   }
 };
 

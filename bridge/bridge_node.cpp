@@ -111,7 +111,7 @@ class BridgeNode : public Node {
     auto& p = *ctx.participant;
     out_ = p.writer<msg::PlantState>(dds::topic_name(loop.name, "state"), dds::TopicClass::Sample);
     beat_ = p.writer<msg::Heartbeat>(dds::topic_name(loop.name, "heartbeat"), dds::TopicClass::Status);
-    roles_ = loop_peer_roles(ctx.scenario);
+    roles_ = loop_peer_roles(ctx.scenario, &loop);
     in_ = p.reader<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample,
                                       [this](const msg::AppliedInput& u) { on_input(u); });
     peers_ = p.reader<msg::Heartbeat>(dds::topic_name(loop.name, "heartbeat"), dds::TopicClass::Status,

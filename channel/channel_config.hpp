@@ -99,11 +99,13 @@ void validate(const NetworkConfig&);  // throws std::invalid_argument naming the
 struct ChannelConfig {
   QuantizerConfig quantizer;
   NetworkConfig network;
+  bool external{false};    // served by the user's own program (docs/EXTERNAL.md)
 
   template <typename Archive>
   void Serialize(Archive* a) {
     a->Visit(NCS_NVP(quantizer).doc("the quantizer of every component"));
     a->Visit(NCS_NVP(network).doc("delay, jitter, loss and send-on-change"));
+    a->Visit(NCS_NVP(external).doc("true: your own program serves this unit over the topics (docs/EXTERNAL.md); the launcher does not start it"));
   }
 };
 

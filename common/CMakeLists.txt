@@ -20,6 +20,7 @@ set_target_properties(ncs_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 # ncs_dds: participants, QoS, transports, generated IDL types.
 set(NCS_DDS_SOURCES
+  ${CMAKE_SOURCE_DIR}/common/dds_contract.cpp
   ${CMAKE_SOURCE_DIR}/common/dds_participant.cpp
   ${CMAKE_SOURCE_DIR}/common/dds_process.cpp
   ${CMAKE_SOURCE_DIR}/common/dds_record_tap.cpp)

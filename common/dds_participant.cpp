@@ -15,6 +15,10 @@ using eprosima::fastrtps::rtps::IPLocator;
 using eprosima::fastrtps::rtps::Locator_t;
 
 std::string topic_name(const std::string& loop, const std::string& signal) { return "ncs/" + loop + "/" + signal; }
+std::string wire_topic(const Scenario& s, const std::string& topic) { return s.dds.ros2_names ? "rt/" + topic : topic; }
+std::string type_name(const Scenario& s, const std::string& short_type) {
+  return s.dds.ros2_names ? "ncs::msg::dds_::" + short_type + "_" : "ncs::msg::" + short_type;
+}
 
 std::int64_t monotonic_ns() {
   timespec ts{};
@@ -104,10 +108,16 @@ Participant::Participant(const Scenario& scenario, int domain, const std::string
     : scenario_(scenario) {
   if (domain < 0 || domain > 232) throw Error("DDS domain must be 0..232, got " + std::to_string(domain));
   auto* factory = fdds::DomainParticipantFactory::get_instance();
+  const DdsConfig& c = scenario.dds;
+  // dds.profiles_file: the user's Fast DDS XML profiles; its default participant profile (and
+  // with it its transports and discovery) is used as it is, instead of dds.transport.
+  if (!c.profiles_file.empty() &&
+      factory->load_XML_profiles_file(c.profiles_file) != ReturnCode_t::RETCODE_OK)
+    throw Error("dds.profiles_file: cannot load Fast DDS XML profiles from '" + c.profiles_file +
+                "' (expected a readable Fast DDS 2.9 <profiles> file)");
   fdds::DomainParticipantQos q = factory->get_default_participant_qos();
   q.name(name);
-  const DdsConfig& c = scenario.dds;
-  switch (c.transport) {
+  if (c.profiles_file.empty()) switch (c.transport) {
     case Transport::Loopback: loopback_transport(q, c); break;
     case Transport::Udp:  // Fast DDS defaults: multicast discovery on every interface
       if (!c.shared_memory) {  // UDP only: what crosses between hosts even when they share /dev/shm
@@ -204,9 +214,9 @@ void Participant::forget(Pollable* r) {
 fdds::Topic* Participant::topic(const std::string& name, const std::string& type_name) {
   std::lock_guard<std::mutex> lock(mutex_);
   for (auto* t : topics_)
-    if (t->get_name() == name) return t;
-  fdds::Topic* t = participant_->create_topic(name, type_name, fdds::TOPIC_QOS_DEFAULT);
-  if (!t) throw Error("cannot create DDS topic " + name + " of type " + type_name);
+    if (t->get_name() == wire_topic(scenario_, name)) return t;
+  fdds::Topic* t = participant_->create_topic(wire_topic(scenario_, name), type_name, fdds::TOPIC_QOS_DEFAULT);
+  if (!t) throw Error("cannot create DDS topic " + wire_topic(scenario_, name) + " of type " + type_name);
   topics_.push_back(t);
   return t;
 }
@@ -236,11 +246,19 @@ void common_qos(Qos& q, TopicClass cls, const Scenario& s) {
 }
 }  // namespace
 
-fdds::DataWriterQos Participant::writer_qos(TopicClass cls) const {
+fdds::DataWriterQos Participant::writer_qos(TopicClass cls) const { return dds::writer_qos(scenario_, cls); }
+fdds::DataReaderQos Participant::reader_qos(TopicClass cls, ReaderRole role) const {
+  return dds::reader_qos(scenario_, cls, role);
+}
+
+fdds::DataWriterQos writer_qos(const Scenario& scenario_, TopicClass cls) {
   fdds::DataWriterQos q = fdds::DATAWRITER_QOS_DEFAULT;
   common_qos(q, cls, scenario_);
   q.reliability().max_blocking_time = eprosima::fastrtps::Duration_t(scenario_.clock.step_timeout);
   q.publish_mode().kind = fdds::SYNCHRONOUS_PUBLISH_MODE;
+  // Plain CDR (XCDR1) for the @final types of idl/ncs.idl, stated explicitly: what another vendor's
+  // writers must offer too, our readers accept XCDR1 only (the default; docs/EXTERNAL.md).
+  q.representation().m_value = {fdds::XCDR_DATA_REPRESENTATION};
   // Lockstep keeps every sample until each reader acknowledged it, and readers acknowledge
   // when the writer asks (heartbeat): ask often enough that the 256-sample history never fills
   // (the default 3 s is 3600 steps at this rate; small samples carry no piggybacked heartbeat).
@@ -256,7 +274,7 @@ fdds::DataWriterQos Participant::writer_qos(TopicClass cls) const {
   return q;
 }
 
-fdds::DataReaderQos Participant::reader_qos(TopicClass cls, ReaderRole role) const {
+fdds::DataReaderQos reader_qos(const Scenario& scenario_, TopicClass cls, ReaderRole role) {
   fdds::DataReaderQos q = fdds::DATAREADER_QOS_DEFAULT;
   common_qos(q, cls, scenario_);
   // Real time: the control path acts on the latest sample; a backlog would only add latency.

@@ -46,6 +46,17 @@ enum class TopicClass { Sample, Status };
 // recorder every sample (KEEP_LAST(dds.history_depth)). Lockstep readers are KEEP_ALL either way.
 enum class ReaderRole { Control, Record };
 
+// The QoS of every endpoint of a class (what Participant::writer/reader create; the contract an
+// external unit must meet, docs/EXTERNAL.md).
+fdds::DataWriterQos writer_qos(const Scenario& s, TopicClass cls);
+fdds::DataReaderQos reader_qos(const Scenario& s, TopicClass cls, ReaderRole role = ReaderRole::Control);
+
+// The names on the wire: "ncs/<loop>/<signal>" and "ncs::msg::<Type>", or with dds.ros2_names the
+// ROS 2 forms "rt/ncs/<loop>/<signal>" and "ncs::msg::dds_::<Type>_" (what rmw maps a ROS 2 topic
+// /ncs/<loop>/<signal> of message ncs/msg/<Type> to).
+std::string wire_topic(const Scenario& s, const std::string& topic);
+std::string type_name(const Scenario& s, const std::string& short_type);
+
 // Topic names: one set per loop, no keys (keys rule data-sharing out).
 std::string topic_name(const std::string& loop, const std::string& signal);  // "ncs/<loop>/<signal>"
 
@@ -313,6 +324,10 @@ class Reader : public fdds::DataReaderListener, public Pollable {
 template <typename PubSub>
 std::string Participant::register_type() {
   fdds::TypeSupport type(new PubSub());
+  if (scenario_.dds.ros2_names) {  // "ncs::msg::PlantState" -> "ncs::msg::dds_::PlantState_"
+    const std::string n = type.get_type_name();
+    type->setName(type_name(scenario_, n.substr(n.rfind(':') + 1)).c_str());
+  }
   const std::string name = type.get_type_name();
   std::lock_guard<std::mutex> lock(mutex_);
   if (!participant_->find_type(name)) type.register_type(participant_);

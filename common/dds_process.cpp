@@ -66,8 +66,10 @@ constexpr std::int64_t kPollNs = 5000000LL;    // reader poll (safety net) perio
 
 }  // namespace
 
-std::vector<std::string> loop_peer_roles(const Scenario& s) {
-  std::vector<std::string> roles{"sensor", "uplink", "controller", "downlink", "actuator"};
+std::vector<std::string> loop_peer_roles(const Scenario& s, const LoopConfig* loop) {
+  std::vector<std::string> roles;
+  for (const char* r : {"sensor", "uplink", "controller", "downlink", "actuator"})
+    if (!loop || !unit_external(*loop, r)) roles.emplace_back(r);  // external: readiness from matched endpoints
   if (s.recording.enabled) roles.push_back("recorder");
   return roles;
 }
@@ -222,6 +224,7 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
     std::vector<std::unique_ptr<HeartbeatLink>> beats;
     for (const auto& name : ctx.loops) {
       const LoopConfig& loop = find_loop(ctx.scenario, name);
+      if (unit_external(loop, ctx.role)) continue;  // served by the user's own program (docs/EXTERNAL.md)
       auto node = factory(ctx, loop);
       if (!node) continue;  // the role does not apply to this loop
       node->set_waker([&ctx] { ctx.wake(); });

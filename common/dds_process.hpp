@@ -125,7 +125,9 @@ class HeartbeatLink {
   std::vector<std::pair<std::string, short>> seen_;
 };
 
-// The roles that must be READY before a loop's plant publishes its first state.
-std::vector<std::string> loop_peer_roles(const Scenario& s);
+// The roles that must be READY before a loop's plant publishes its first state. With a loop, its
+// external units (docs/EXTERNAL.md) are left out: they publish no heartbeat, their peers are READY
+// only once their endpoints matched the external unit's.
+std::vector<std::string> loop_peer_roles(const Scenario& s, const LoopConfig* loop = nullptr);
 
 }  // namespace ncs

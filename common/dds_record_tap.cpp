@@ -40,7 +40,7 @@ InputRecord record_of(const msg::AppliedInput& m, std::int64_t recv_ns) {
 }
 TelemetryRecord record_of(const msg::Telemetry& m, std::int64_t recv_ns) {
   return TelemetryRecord{stamp_of(m.header(), recv_ns), from_seq(m.theta_hat()), from_seq(m.z()), m.alpha_n(), m.v(),
-                         m.V(), m.step_ns()};
+                         m.Vq(), m.step_ns()};
 }
 
 LocalRecords::LocalRecords(const Scenario& scenario, std::string out_dir)

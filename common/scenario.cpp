@@ -1,5 +1,7 @@
 #include "common/scenario.hpp"
 
+#include <filesystem>
+
 #include <cmath>
 #include <optional>
 #include <type_traits>
@@ -649,6 +651,21 @@ ModelFunctions controller_model(const LoopConfig& loop) {
   return make_model(psi, phi, p.order);
 }
 
+std::vector<std::string> external_roles(const LoopConfig& l) {
+  std::vector<std::string> out;
+  if (l.sensor.external) out.emplace_back("sensor");
+  if (l.uplink.external) out.emplace_back("uplink");
+  if (l.controller.external) out.emplace_back("controller");
+  if (l.downlink.external) out.emplace_back("downlink");
+  if (l.actuator.external) out.emplace_back("actuator");
+  return out;
+}
+
+bool unit_external(const LoopConfig& l, const std::string& role) {
+  const auto ext = external_roles(l);
+  return std::find(ext.begin(), ext.end(), role) != ext.end();
+}
+
 const LoopConfig& find_loop(const Scenario& s, const std::string& name) {
   for (const auto& l : s.loops)
     if (l.name == name) return l;
@@ -686,10 +703,19 @@ Scenario load_unchecked(const std::string& path, const std::vector<std::string>&
 
   Scenario s;
   s.source = path;
+  bool collect_auto = false;
   Reader r(root, "", path);
   s.name = r.require<std::string>("name");
   s.description = r.get<std::string>("description", "");
   s.dds = decode<DdsConfig>(r.sub("dds"));
+  if (!s.dds.profiles_file.empty()) {  // relative to the scenario's folder; must exist now
+    std::filesystem::path pf(s.dds.profiles_file);
+    if (pf.is_relative()) pf = std::filesystem::absolute(std::filesystem::path(path).parent_path() / pf);
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(pf, ec))
+      r.sub("dds").fail_key("profiles_file", "expected a Fast DDS XML profiles file, '" + pf.string() + "' does not exist");
+    s.dds.profiles_file = pf.lexically_normal().string();
+  }
   s.clock = decode<ClockConfig>(r.sub("clock"));
   {
     Reader q = r.sub("recording");
@@ -697,6 +723,7 @@ Scenario load_unchecked(const std::string& path, const std::vector<std::string>&
     c = decode<RecordingConfig>(q);
     // Cross-field: what -1 and auto mean depends on the clock.
     if (c.transient == -1.0) c.transient = 0.5 * s.clock.duration;
+    collect_auto = c.collect == "auto";
     if (c.collect == "auto") c.collect = s.clock.mode == ClockMode::Lockstep ? "local" : "observer";
     if (c.collect == "local" && s.clock.mode != ClockMode::Lockstep)
       q.fail_key("collect", "local is for lockstep runs (in real time a unit writing files would be on the control "
@@ -711,6 +738,17 @@ Scenario load_unchecked(const std::string& path, const std::vector<std::string>&
       s.loops.push_back(decode_loop(Reader(loops[i], "loops[" + std::to_string(i) + "]", path)));
       if (!names.insert(s.loops.back().name).second)
         Reader(loops[i], "loops[" + std::to_string(i) + "].name", path).fail("duplicate loop name '" + s.loops.back().name + "'");
+    }
+  }
+  // An external unit writes no local records: its topics are recorded by ncs-record (observer).
+  for (const auto& l : s.loops) {
+    const auto ext = external_roles(l);
+    if (ext.empty() || !s.recording.enabled || s.recording.collect != "local") continue;
+    if (collect_auto) {
+      s.recording.collect = "observer";
+    } else {
+      r.sub("recording").fail_key("collect", "local cannot record the topics of an external unit (loops." + l.name + "." +
+                                                 ext[0] + ".external: true writes no files): use auto or observer");
     }
   }
   {

@@ -59,6 +59,8 @@ struct DdsConfig {
   // several loops, listener otherwise; see common/dds_participant.cpp).
   std::string dispatch{"auto"};
   std::string layout{"per-loop"};        // "per-loop": one process per role per loop; "per-role": one process per role serving all loops
+  std::string profiles_file;             // a Fast DDS XML profiles file: its default participant profile replaces dds.transport
+  bool ros2_names{false};                // ROS 2 conventions: topics "rt/ncs/<loop>/<signal>", types "ncs::msg::dds_::<T>_"
 
   template <typename Archive>
   void Serialize(Archive* a) {
@@ -96,6 +98,12 @@ struct DdsConfig {
     a->Visit(NCS_NVP(layout).doc("per-loop or per-role (one process per role serving all loops)").check([](const std::string& v) {
       return expect(v == "per-loop" || v == "per-role", "expected per-loop or per-role");
     }));
+    a->Visit(NCS_NVP(profiles_file)
+                 .doc("Fast DDS XML profiles file (\"\": none); its default participant profile sets the transport instead of dds.transport")
+                 .check([](const std::string& v) {
+                   return expect(v.empty() || v.find('\n') == std::string::npos, "expected a file path");
+                 }));
+    a->Visit(NCS_NVP(ros2_names).doc("ROS 2 names: topics rt/ncs/<loop>/<signal>, types ncs::msg::dds_::<Type>_"));
     a->Visit(NCS_NVP(dispatch).doc("auto, listener or worker: which thread runs the sample callbacks").check([](const std::string& v) {
       return expect(v == "auto" || v == "listener" || v == "worker", "expected auto, listener or worker, got '" + v + "'");
     }));
@@ -225,6 +233,10 @@ std::string to_yaml(const Scenario& s);
 
 // The model the controller of a loop uses (plant's functions unless overridden).
 ModelFunctions controller_model(const LoopConfig& loop);
+// The roles of a loop served by the user's own programs (loops.<loop>.<role>.external: true,
+// docs/EXTERNAL.md), in chain order: the launcher starts no process for them.
+std::vector<std::string> external_roles(const LoopConfig& loop);
+bool unit_external(const LoopConfig& loop, const std::string& role);
 // The loop with the given name; throws ScenarioError listing the names if absent.
 const LoopConfig& find_loop(const Scenario& s, const std::string& name);
 

@@ -18,6 +18,7 @@ struct ControllerConfig {
   Eigen::VectorXd theta_hat0;  // r, must satisfy ||theta_hat0|| <= L_theta
   double setpoint{0.0};        // x_s: z_1 = x_1 - x_s
   bool projection{true};       // false: plain integrator theta' = tau (no ball, no radial map)
+  bool external{false};        // served by the user's own program (docs/EXTERNAL.md)
 
   template <typename Archive>
   void Serialize(Archive* a) {
@@ -27,6 +28,7 @@ struct ControllerConfig {
     a->Visit(NCS_NVP(theta_hat0).doc("initial estimate (r values), ||theta_hat0|| <= L_theta"));
     a->Visit(NCS_NVP(setpoint).doc("x_s: z_1 = x_1 - x_s"));
     a->Visit(NCS_NVP(projection).doc("false: plain integrator theta' = tau (no ball, no radial map)"));
+    a->Visit(NCS_NVP(external).doc("true: your own program serves this unit over the topics (docs/EXTERNAL.md); the launcher does not start it"));
   }
 };
 

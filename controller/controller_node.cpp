@@ -65,7 +65,7 @@ class ControllerNode : public Node {
       dds::to_seq(o.z, tel_msg_.z());
       tel_msg_.alpha_n(o.alpha_n);
       tel_msg_.v(o.v);
-      tel_msg_.V(o.V);
+      tel_msg_.Vq(o.V);
       tel_msg_.step_ns(static_cast<double>(dds::monotonic_ns() - t_start));
       tel_->publish(tel_msg_);
       k_ = q.header().k();

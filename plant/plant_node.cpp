@@ -32,7 +32,7 @@ class PlantNode : public Node {
                                       [this](const msg::AppliedInput& u) { on_input(u); });
     peers_ = p.reader<msg::Heartbeat>(dds::topic_name(loop.name, "heartbeat"), dds::TopicClass::Status,
                                       [this](const msg::Heartbeat& h) { on_heartbeat(h); });
-    roles_ = loop_peer_roles(ctx.scenario);
+    roles_ = loop_peer_roles(ctx.scenario, &loop);
     // Lockstep with a recorder: state k is published only once the recorder acknowledged k - W
     // (every topic recorded up to it), so a slow recorder slows the run instead of losing rows.
     // (Local recording, recording.collect: local: the units write the files, nothing to wait for.)

@@ -96,7 +96,10 @@ class RecorderNode : public Node {
         c_down_(sample_rules(ctx.scenario, loop, "downlink_stats")),
         c_beat_(sample_rules(ctx.scenario, loop, "heartbeat")) {
     meta_.name = loop.name;
-    roles_ = loop_peer_roles(ctx.scenario);
+    roles_ = loop_peer_roles(ctx.scenario, &loop);
+    // An external channel (docs/EXTERNAL.md) need not publish statistics: no final report to wait for.
+    final_up_ = unit_external(loop, "uplink");
+    final_down_ = unit_external(loop, "downlink");
     roles_.push_back(loop.plant_process);
     if (!local_) {  // local recording: the units write the signal files (common/dds_record_tap.hpp)
       const auto dir = std::filesystem::path(collector.out_dir()) / loop.name;
@@ -207,7 +210,7 @@ class RecorderNode : public Node {
                .length(m.z().size(), n_, "z")
                .finite(m.alpha_n(), "alpha_n")
                .finite(m.v(), "v")
-               .finite(m.V(), "V")
+               .finite(m.Vq(), "Vq")
                .finite(m.step_ns(), "step_ns")
                .accept())
         return;

@@ -1,11 +1,13 @@
 // ncs-check: validates a scenario (with overrides) and every variant it lists, writes the fully
 // resolved copy and prints what the launcher needs to start the run, as JSON. Exit 2 on any error.
+#include <algorithm>
 #include <fstream>
 #include <iostream>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include "common/dds_contract.hpp"
 #include "common/dds_process.hpp"
 #include "common/scenario.hpp"
 #include "common/scenario_fields.hpp"
@@ -69,18 +71,32 @@ int main(int argc, char** argv) {
     j["roles"] = nlohmann::ordered_json::array();
     for (const auto& role : ncs::loop_peer_roles(s)) {
       if (role == "recorder") continue;
+      // A role external in every loop has no process at all; otherwise the launcher leaves out the
+      // loops where it is external (per-loop layout) or the process skips them (per-role).
+      if (std::all_of(s.loops.begin(), s.loops.end(), [&](const auto& l) { return ncs::unit_external(l, role); })) continue;
       const bool channel = role == "uplink" || role == "downlink";
       j["roles"].push_back({{"role", role},
                             {"exe", channel ? std::string("ncs-channel") : "ncs-" + role},
                             {"args", channel ? std::vector<std::string>{"--role", role} : std::vector<std::string>{}}});
     }
     j["loops"] = nlohmann::ordered_json::array();
-    for (const auto& l : s.loops)
+    for (const auto& l : s.loops) {
+      // External units (docs/EXTERNAL.md): not started; what they must publish and subscribe.
+      nlohmann::ordered_json ext = nlohmann::ordered_json::array();
+      for (const auto& role : ncs::external_roles(l)) {
+        nlohmann::ordered_json eps = nlohmann::ordered_json::array();
+        for (const auto& e : ncs::dds::external_contract(s, l, role))
+          eps.push_back({{"direction", e.direction}, {"topic", e.topic}, {"type", e.type}, {"qos", e.qos},
+                         {"required", e.required}});
+        ext.push_back({{"role", role}, {"endpoints", eps}});
+      }
       j["loops"].push_back({{"name", l.name},
                             {"plant_process", l.plant_process},
                             {"bridge_device", l.bridge.device},
                             {"setpoint", l.controller.setpoint},
-                            {"bridge_watchdog", l.bridge.watchdog}});
+                            {"bridge_watchdog", l.bridge.watchdog},
+                            {"external", ext}});
+    }
     // Invalid UTF-8 in a string (e.g. a description cut in the middle of a character) is replaced, not fatal.
     std::cout << j.dump(-1, ' ', false, nlohmann::ordered_json::error_handler_t::replace) << "\n";
   } catch (const std::exception& e) {

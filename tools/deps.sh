@@ -3,8 +3,9 @@
 # As root: installs what is missing. Otherwise: prints the apt-get command and exits 1.
 set -euo pipefail
 PACKAGES=(
-  cmake make g++ pkg-config
+  cmake make g++ gcc pkg-config
   libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools
+  cyclonedds-dev cyclonedds-tools
   libeigen3-dev libyaml-cpp-dev libspdlog-dev libgtest-dev libgmock-dev
   libmuparser-dev libboost-dev libcli11-dev nlohmann-json3-dev
   python3 python3-matplotlib python3-numpy python3-yaml

@@ -200,7 +200,7 @@ int inject_main(int argc, char** argv) {
           dds::to_seq(values(n, kd), m.z());
           m.alpha_n(0.1);
           m.v(kd.nan ? kNaN : 0.1);
-          m.V(0.1);
+          m.Vq(0.1);
           w_tel->publish(m);
           count("telemetry", kd.name);
           sleep_ms(gap_ms);

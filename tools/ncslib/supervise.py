@@ -188,6 +188,29 @@ class Interrupted(Exception):
     pass
 
 
+def print_external_contract(loops, domain, startup_timeout):
+    """Prints what each external unit (loops.<loop>.<role>.external: true) must publish and
+    subscribe; returns [(loop, role, endpoints)]."""
+    externals = [(l["name"], e["role"], e["endpoints"]) for l in loops for e in l.get("external", [])]
+    for loop, role, eps in externals:
+        log(f"external unit: {role} of loop {loop} (not started; start yours now: DDS domain {domain}, "
+            f"matched within clock.startup_timeout = {startup_timeout:g} s). docs/EXTERNAL.md:")
+        for e in eps:
+            opt = "" if e["required"] else " (optional)"
+            sys.stderr.write(f"    {e['direction']:<9} {e['topic']}  type {e['type']}{opt}\n"
+                             f"              QoS: {e['qos']}\n")
+    return externals
+
+
+def external_missing(externals, startup_timeout):
+    parts = []
+    for loop, role, eps in externals:
+        req = [f"{e['direction']} {e['topic']}" for e in eps if e["required"]]
+        parts.append(f"{role} of loop {loop} ({', '.join(req)})")
+    return (f"external unit never appeared within clock.startup_timeout = {startup_timeout:g} s: "
+            + "; ".join(parts) + "; the loop did not start")
+
+
 def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, label=None):
     """One run: returns (exit code, summary dict or None)."""
     os.makedirs(out, exist_ok=True)
@@ -259,7 +282,10 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
                                   logdir, "plant", alive))
         else:
             for l in loops:
+                external = {e["role"] for e in l.get("external", [])}
                 for role, exe, extra in roles:
+                    if role in external:
+                        continue  # the user's own program (docs/EXTERNAL.md)
                     procs.append(Proc(f"{role}/{l['name']}", [binary(exe)] + common + ["--loop", l["name"]] + extra,
                                       logdir, "middle", alive))
         for l in loops:
@@ -275,6 +301,7 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
                 procs.append(Proc(f"plant/{l['name']}", [binary("ncs-plant")] + common + ["--loop", l["name"]], logdir,
                                   "plant", alive))
 
+        externals = print_external_contract(loops, domain, info["startup_timeout"])
         t_start = time.monotonic()
         limit = timeout or max(120.0, 30.0 * info["duration"] + 60.0)
         # A process of the run that stops answering (SIGSTOP, a deadlock) is named and the run
@@ -296,6 +323,11 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
             if failed:
                 p = failed[0]
                 how = exit_text(alive.child_failed[p.p.pid]) if p.poll() is None else p.describe_exit()
+                if externals and "did not match within clock.startup_timeout" in p.tail(20):
+                    # A peer of an external unit gave up waiting for it: name the unit and its topics.
+                    msg = external_missing(externals, info["startup_timeout"])
+                    log(msg)
+                    why.append(msg)
                 log(f"{p.name} failed ({how}); stopping the run. Last lines of {p.log_path}:")
                 why.append(f"{p.name} failed ({how})" + "".join(
                     f": {l}" for l in p.tail(3).strip().splitlines() if l.strip() and not l.startswith("$ "))[:300])

@@ -1,0 +1,197 @@
+"""External units (docs/EXTERNAL.md): a unit of the loop is the user's own program, of another
+DDS vendor or not, meeting the topic contract only.
+
+- A Cyclone DDS C reader (examples/cyclone_controller/state_reader.c) reads a live run's states:
+  the rows it prints are the plant's (state.csv) for the same k.
+- The Cyclone DDS C controller (examples/cyclone_controller/controller.c, the Section V law in C)
+  replaces ncs-controller (loops.qbot.controller.external: true) in a lockstep Case II run: the run
+  equals ncs-sim to 1e-9; in real time at 100 Hz the loop converges.
+- The Fast DDS C++ example controller (examples/fastdds_controller) does the same in lockstep.
+- An external unit that never appears: the launcher names the unit and the topics it waited
+  for and exits non-zero before the loop starts, leaving no process behind.
+- dds.ros2_names: the Cyclone reader finds the states under the ROS 2 names (rt/ncs/<loop>/state,
+  ncs::msg::dds_::PlantState_), and not under the plain ones.
+The examples are built by CMake when their dependency is installed (tools/deps.sh installs
+cyclonedds-dev and cyclonedds-tools); a missing example binary fails these tests.
+"""
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+import unittest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import ncs_testlib as t  # noqa: E402
+
+TOL = 1e-9
+CYCLONE_CONTROLLER = os.path.join(t.BIN, "ncs-example-cyclone-controller")
+CYCLONE_READER = os.path.join(t.BIN, "ncs-example-cyclone-reader")
+FASTDDS_CONTROLLER = os.path.join(t.BIN, "ncs-example-fastdds-controller")
+EXTERNAL_CONTROLLER = "loops.qbot.controller.external=true"
+SECTION5 = t.scenario("section5.yaml")
+REALTIME = t.scenario("section5_realtime.yaml")
+
+
+def require(path):
+    if not os.access(path, os.X_OK):
+        raise AssertionError(f"{path} was not built: install cyclonedds-dev and cyclonedds-tools (tools/deps.sh) "
+                             f"and re-run cmake")
+
+
+def wait_domain(p, timeout=30.0):
+    """The domain the launcher chose, from its start line ('..., domain N, output DIR')."""
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        with open(p.ncs_files[3]) as f:
+            m = re.search(r"\bdomain (\d+)\b", f.read())
+        if m:
+            return int(m.group(1))
+        if p.poll() is not None:
+            break
+        time.sleep(0.05)
+    raise AssertionError("the launcher printed no domain")
+
+
+def stop(proc):
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        out, err = proc.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+    return proc.returncode, out, err
+
+
+class ExternalUnits(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.host = t.HostLock(exclusive=False).acquire()
+        cls.scratch = t.Scratch("external")
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.scratch.cleanup()
+        cls.host.release()
+
+    def run_with_external(self, name, scenario, sets, controller_cmd):
+        """Starts the launcher with the controller external, then the external controller on the
+        launcher's domain; returns (launcher result, controller (rc, stdout, stderr))."""
+        out = self.scratch.sub(name)
+        p = t.start_launcher(scenario, out, sets + [EXTERNAL_CONTROLLER])
+        domain = wait_domain(p)
+        ext = subprocess.Popen(controller_cmd + ["--domain", str(domain), "--loop", "qbot"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            r = t.finish_launcher(p, timeout=180)
+        finally:
+            ext_result = stop(ext)
+        return r, ext_result
+
+    def check_equals_sim(self, name, controller_cmd):
+        sets = ["clock.duration=5"]
+        r, ext = self.run_with_external(name, SECTION5, sets, controller_cmd)
+        self.assertEqual(r.returncode, 0, "launcher failed:\n" + r.describe() + "\n--- external ---\n" + ext[2])
+        # The contract was printed: topics, types and QoS of the external controller.
+        self.assertIn("external unit: controller of loop qbot", r.stderr)
+        self.assertRegex(r.stderr, r"subscribe\s+ncs/qbot/measurement_q\s+type ncs::msg::QuantizedSignal")
+        self.assertRegex(r.stderr, r"publish\s+ncs/qbot/command\s+type ncs::msg::Command")
+        # No ncs-controller was started.
+        self.assertFalse(os.path.exists(os.path.join(r.out, "logs", "controller_qbot.log")))
+        sim = self.scratch.sub(name + "-sim")
+        s = t.run_sim(SECTION5, sim, sets)
+        self.assertEqual(s.returncode, 0, s.describe())
+        c = t.compare_runs(r.out, sim)
+        print(f"\n  {name}: lockstep Case II with the external controller vs ncs-sim: {c}", file=sys.stderr)
+        self.assertFalse(c.problems, f"{name}: records differ in structure: {c}")
+        self.assertLessEqual(c.max_diff, TOL, f"{name}: differs from ncs-sim: {c}")
+        self.assertEqual(len(t.load(r.out, "qbot", "command")), 501)
+        return c
+
+    def test_cyclone_controller_lockstep_equals_sim(self):
+        require(CYCLONE_CONTROLLER)
+        self.check_equals_sim("cyclone-lockstep", [CYCLONE_CONTROLLER])
+
+    def test_fastdds_controller_lockstep_equals_sim(self):
+        require(FASTDDS_CONTROLLER)
+        self.check_equals_sim("fastdds-lockstep", [FASTDDS_CONTROLLER])
+
+    def test_cyclone_controller_realtime_converges(self):
+        require(CYCLONE_CONTROLLER)
+        host = t.HostLock(exclusive=True)  # a 100 Hz loop: no lockstep run beside it
+        self.host.release()
+        host.acquire()
+        try:
+            r, ext = self.run_with_external("cyclone-rt", REALTIME, ["clock.duration=6"],
+                                            [CYCLONE_CONTROLLER, "--realtime", "--period", "0.01"])
+        finally:
+            host.release()
+            self.host.acquire()
+        self.assertEqual(r.returncode, 0, "launcher failed:\n" + r.describe() + "\n--- external ---\n" + ext[2])
+        loop = t.loop_summary(r.summary(), "qbot")
+        print(f"\n  cyclone-rt: final error {loop['final_error']:.4f}, overshoot {loop['overshoot']:.4f}, "
+              f"deadline misses {loop['deadline_misses']}", file=sys.stderr)
+        self.assertLess(loop["final_error"], 0.03)
+        self.assertLess(loop["overshoot"], 0.05)
+        self.assertGreater(len(t.load(r.out, "qbot", "command")), 500)
+
+    def test_missing_external_unit(self):
+        out = self.scratch.sub("missing")
+        t0 = time.time()
+        r = t.run_launcher(SECTION5, out, ["clock.duration=2", "clock.startup_timeout=3", EXTERNAL_CONTROLLER],
+                           timeout=90)
+        self.assertNotEqual(r.returncode, 0, r.describe())
+        self.assertIn("external unit never appeared", r.stderr, r.describe())
+        self.assertIn("controller of loop qbot", r.stderr)
+        self.assertIn("subscribe ncs/qbot/measurement_q", r.stderr)
+        self.assertIn("publish ncs/qbot/command", r.stderr)
+        self.assertLess(time.time() - t0, 40)
+        # Before the loop started: the plant published nothing.
+        state = os.path.join(out, "qbot", "state.csv")
+        self.assertTrue(not os.path.exists(state) or len(t.load(out, "qbot", "state")) == 0)
+        self.assertEqual(t.run_processes(out), [], "processes of the run are left")
+
+    def read_states(self, name, sets, reader_args):
+        out = self.scratch.sub(name)
+        p = t.start_launcher(SECTION5, out, ["clock.duration=5"] + sets)
+        domain = wait_domain(p)
+        rd = subprocess.run([CYCLONE_READER, "--domain", str(domain), "--loop", "qbot", "--count", "20",
+                             "--timeout", "25"] + reader_args, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, timeout=60)
+        r = t.finish_launcher(p, timeout=180)
+        return r, rd
+
+    def test_cyclone_reader_reads_live_states(self):
+        require(CYCLONE_READER)
+        # Slower steps (the recorder observes, the plant waits for it) keep the run alive long
+        # enough for the reader to match and read 20 states.
+        r, rd = self.read_states("reader", ["clock.duration=20", "recording.collect=observer"], [])
+        self.assertEqual(r.returncode, 0, r.describe())
+        self.assertEqual(rd.returncode, 0, rd.stderr)
+        rows = [list(map(float, l.split(","))) for l in rd.stdout.splitlines() if l.strip()]
+        self.assertEqual(len(rows), 20, rd.stdout)
+        state = t.load(r.out, "qbot", "state")
+        by_k = {int(row[0]): row for row in state.rows}
+        ix = [state.header.index(c) for c in ("t", "x1", "x2")]
+        for row in rows:
+            ref = by_k[int(row[0])]
+            self.assertEqual(row[1:], [ref[i] for i in ix], f"k = {int(row[0])}")
+
+    def test_ros2_names_seen_by_foreign_reader(self):
+        require(CYCLONE_READER)
+        r, rd = self.read_states("ros2", ["clock.duration=20", "recording.collect=observer", "dds.ros2_names=true"],
+                                 ["--ros2-names"])
+        self.assertEqual(r.returncode, 0, r.describe())
+        self.assertEqual(rd.returncode, 0, rd.stderr)
+        self.assertIn("rt/ncs/qbot/state", rd.stderr)
+        self.assertEqual(len(rd.stdout.splitlines()), 20)
+        # The plain names are gone: a reader of ncs/qbot/state hears nothing.
+        r2, rd2 = self.read_states("ros2-plain", ["clock.duration=3", "dds.ros2_names=true"], ["--timeout", "4"])
+        self.assertEqual(r2.returncode, 0, r2.describe())
+        self.assertNotEqual(rd2.returncode, 0, "a reader of the plain name got states: " + rd2.stdout[:200])
+
+
+if __name__ == "__main__":
+    unittest.main(verbosity=2)
