@@ -51,6 +51,7 @@ else()
   message(WARNING "CycloneDDS not found (Debian cyclonedds-dev cyclonedds-tools, tools/deps.sh): "
                   "examples/cyclone_controller is not built and its tests will fail")
 endif()
+add_subdirectory(examples/fastdds_controller)
 
 install(DIRECTORY idl/ DESTINATION ${CMAKE_INSTALL_DATADIR}/ncs/idl FILES_MATCHING PATTERN "*.idl")
 install(DIRECTORY scenarios/ DESTINATION ${CMAKE_INSTALL_DATADIR}/ncs/scenarios)

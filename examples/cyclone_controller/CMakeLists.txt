@@ -15,6 +15,7 @@ find_package(CycloneDDS REQUIRED)
 idlc_generate(TARGET ncs_cyclone_types FILES ${NCS_IDL_FILE} WARNINGS no-implicit-extensibility)
 
 add_executable(ncs-example-cyclone-controller controller.c)
+target_include_directories(ncs-example-cyclone-controller PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/../law)
 target_link_libraries(ncs-example-cyclone-controller PRIVATE ncs_cyclone_types CycloneDDS::ddsc m)
 add_executable(ncs-example-cyclone-reader state_reader.c)
 target_link_libraries(ncs-example-cyclone-reader PRIVATE ncs_cyclone_types CycloneDDS::ddsc)

@@ -19,7 +19,6 @@
  * Stops on SIGINT / SIGTERM (exit 0), or after --count samples.
  */
 #include <math.h>
-#include <float.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -28,8 +27,7 @@
 
 #include "dds/dds.h"
 #include "ncs.h"
-
-#define MAXN 32
+#include "section5_law.h"
 
 static const char *LOOPBACK_CONFIG =
     "<CycloneDDS><Domain id=\"any\">"
@@ -46,87 +44,6 @@ static long long monotonic_ns(void) {
   struct timespec ts;
   clock_gettime(CLOCK_MONOTONIC, &ts);
   return (long long)ts.tv_sec * 1000000000LL + ts.tv_nsec;
-}
-
-/* The law's constants and its one state, the estimate theta_hat (r = 1). */
-struct law {
-  int n;
-  double c[MAXN];
-  double A[MAXN][MAXN]; /* backstepping_gains(c): d alpha_i / d x_k (controller/gains.cpp) */
-  double gamma, L, setpoint;
-  int abs_damping;
-  double theta_hat;
-};
-
-static void gains(struct law *w) {
-  double z[MAXN] = {0}, z_prev[MAXN], a[MAXN];
-  int n = w->n;
-  memset(w->A, 0, sizeof w->A);
-  z[0] = 1.0;
-  for (int k = 0; k < n; ++k) w->A[0][k] = -w->c[0] * z[k];
-  for (int i = 1; i < n; ++i) {
-    memcpy(z_prev, z, sizeof z);
-    for (int k = 0; k < n; ++k) z[k] = -w->A[i - 1][k];
-    z[i] += 1.0;
-    for (int k = 0; k < n; ++k) a[k] = -w->c[i] * z[k] - z_prev[k];
-    for (int k = 0; k < i; ++k) a[k + 1] += w->A[i - 1][k];
-    for (int k = 0; k < n; ++k) w->A[i][k] = a[k];
-  }
-}
-
-struct step_out {
-  double v, alpha_n, V, z[MAXN], theta_used;
-};
-
-/* One step of (19)-(25) on x^q with step length dt; moves theta_hat on. */
-static void law_step(struct law *w, const double *xq, double dt, struct step_out *o) {
-  const int n = w->n;
-  double alpha;
-  o->z[0] = xq[0] - w->setpoint;                  /* (19) */
-  alpha = -w->c[0] * o->z[0];                     /* (21) */
-  for (int i = 1; i < n; ++i) {
-    double sum = 0.0;
-    o->z[i] = xq[i] - alpha;                      /* (20) */
-    for (int k = 0; k < i; ++k) sum += w->A[i - 1][k] * xq[k + 1];
-    alpha = -w->c[i] * o->z[i] - o->z[i - 1] + sum; /* (22) */
-  }
-  o->alpha_n = alpha;
-  {
-    double s = 0.0;
-    for (int i = 0; i < n; ++i) s += o->z[i] * o->z[i];
-    o->V = 0.5 * s;
-  }
-  {
-    const double x2 = xq[1];
-    const double psi = 0.0;
-    const double phi = w->abs_damping ? -(x2 * fabs(x2)) : -(x2 * x2);
-    const double th = w->theta_hat;
-    double tau, p, next;
-    o->theta_used = th;
-    o->v = o->alpha_n - psi - th * phi;           /* (24) */
-    tau = w->gamma * phi;
-    tau *= o->z[n - 1];                           /* (25) tau = Gamma phi z_n */
-    {                                             /* (25) projection onto the ball ||theta|| <= L */
-      const double P = th * th - w->L * w->L;
-      const double gtau = th * tau;
-      if (P < 0.0 || gtau <= 0.0) {
-        p = tau;
-      } else {
-        const double Gg = w->gamma * th;
-        const double gGg = th * Gg;
-        p = tau - Gg * (gtau / gGg);
-      }
-    }
-    next = th + dt * p;                           /* explicit Euler step */
-    {                                             /* radial map back into the ball */
-      const double nrm = sqrt(next * next);
-      if (nrm > w->L) {
-        next *= w->L / nrm;
-        while (sqrt(next * next) > w->L) next *= (1.0 - DBL_EPSILON);
-      }
-    }
-    w->theta_hat = next;
-  }
 }
 
 static int parse_list(const char *s, double *out, int max) {
@@ -149,7 +66,8 @@ static void usage(const char *argv0) {
 }
 
 int main(int argc, char **argv) {
-  struct law w = {0};
+  struct ncs_law w;
+  memset(&w, 0, sizeof w);
   int domain = -1, realtime = 0, ros2 = 0;
   const char *loop = NULL;
   double period = 0.01, deadline = -1.0, lease = 2.0;
@@ -187,7 +105,7 @@ int main(int argc, char **argv) {
     return 2;
   }
   if (deadline < 0) deadline = realtime ? 3.0 * period : 0.0; /* the emulator's readers: dds.deadline_factor x T */
-  gains(&w);
+  ncs_law_gains(&w);
   signal(SIGINT, on_signal);
   signal(SIGTERM, on_signal);
 
@@ -283,7 +201,7 @@ int main(int argc, char **argv) {
           have_prev = 1;
           prev_t = q->header.t;
           struct step_out o;
-          law_step(&w, q->value._buffer, dt, &o);
+          ncs_law_step(&w, q->value._buffer, dt, &o);
           if (!isfinite(o.v) || !isfinite(w.theta_hat)) {
             fprintf(stderr, "cyclone controller: non-finite control at k = %llu\n", k);
             code = 1;
