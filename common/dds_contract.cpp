@@ -24,7 +24,10 @@ std::string describe(const Qos& q, bool writer) {
   else
     os << ", KEEP_LAST " << q.history().depth;
   os << ", " << (q.durability().kind == fdds::TRANSIENT_LOCAL_DURABILITY_QOS ? "TRANSIENT_LOCAL" : "VOLATILE");
-  os << ", deadline " << seconds(q.deadline().period);
+  if (q.deadline().period == eprosima::fastrtps::c_TimeInfinite)
+    os << ", no deadline";
+  else
+    os << ", deadline " << seconds(q.deadline().period);
   os << ", liveliness AUTOMATIC lease " << seconds(q.liveliness().lease_duration);
   os << ", data representation XCDR1";
   (void)writer;

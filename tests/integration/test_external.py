@@ -192,6 +192,37 @@ class ExternalUnits(unittest.TestCase):
         self.assertEqual(r2.returncode, 0, r2.describe())
         self.assertNotEqual(rd2.returncode, 0, "a reader of the plain name got states: " + rd2.stdout[:200])
 
+    def test_profiles_file_is_honoured(self):
+        # The shipped loopback profile as the run's participant profile: the run works.
+        profile = os.path.join(t.ROOT, "common", "profiles", "ncs_loopback.xml")
+        out = self.scratch.sub("profile-ok")
+        r = t.run_launcher(SECTION5, out, ["clock.duration=1", f"dds.profiles_file={profile}"], timeout=120)
+        self.assertEqual(r.returncode, 0, r.describe())
+        self.assertEqual(len(t.load(out, "qbot", "state")), 101)
+        # A profile whose participants cannot discover each other (a discovery protocol of NONE):
+        # used as it is, so the run cannot start; proof that the file, not dds.transport, decides.
+        bad = self.scratch.sub("no_discovery.xml")
+        with open(bad, "w") as f:
+            f.write('<?xml version="1.0" encoding="UTF-8" ?>\n'
+                    '<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">\n'
+                    '  <transport_descriptors><transport_descriptor><transport_id>udp_lo</transport_id>'
+                    '<type>UDPv4</type><interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>'
+                    '</transport_descriptor></transport_descriptors>\n'
+                    '  <participant profile_name="isolated" is_default_profile="true"><rtps>'
+                    '<useBuiltinTransports>false</useBuiltinTransports>'
+                    '<userTransports><transport_id>udp_lo</transport_id></userTransports>'
+                    '<builtin><discovery_config><discoveryProtocol>NONE</discoveryProtocol></discovery_config>'
+                    '</builtin></rtps></participant>\n</profiles>\n')
+        r = t.run_launcher(SECTION5, self.scratch.sub("profile-isolated"),
+                           ["clock.duration=1", "clock.startup_timeout=3", f"dds.profiles_file={bad}"], timeout=90)
+        self.assertNotEqual(r.returncode, 0, r.describe())
+        self.assertIn("did not match", r.stderr)
+        # A missing file is refused before anything starts, naming the field.
+        r = t.run_launcher(SECTION5, self.scratch.sub("profile-missing"), ["dds.profiles_file=/nonexistent/p.xml"])
+        self.assertEqual(r.returncode, 2, r.describe())
+        self.assertIn("profiles_file", r.stderr)
+        self.assertIn("does not exist", r.stderr)
+
 
 if __name__ == "__main__":
     unittest.main(verbosity=2)
