@@ -26,11 +26,12 @@ std::string describe(const Qos& q, bool writer) {
   os << ", " << (q.durability().kind == fdds::TRANSIENT_LOCAL_DURABILITY_QOS ? "TRANSIENT_LOCAL" : "VOLATILE");
   if (q.deadline().period == eprosima::fastrtps::c_TimeInfinite)
     os << ", no deadline";
+  else if (writer)  // offered <= requested; the readers' request is rounded to the nanosecond
+    os << ", deadline shorter than the readers' " << q.deadline().period.to_ns() << " ns (e.g. 2 T)";
   else
-    os << ", deadline " << seconds(q.deadline().period);
-  os << ", liveliness AUTOMATIC lease " << seconds(q.liveliness().lease_duration);
+    os << ", deadline " << seconds(q.deadline().period) << " or longer (or none)";
+  os << ", liveliness AUTOMATIC lease " << seconds(q.liveliness().lease_duration) << (writer ? " or shorter" : " or longer");
   os << ", data representation XCDR1";
-  (void)writer;
   return os.str();
 }
 

@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <ctime>
+#include <fstream>
+#include <regex>
+#include <sstream>
 
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/rtps/attributes/ServerAttributes.h>
@@ -87,6 +90,29 @@ void loopback_transport(fdds::DomainParticipantQos& q, const DdsConfig& c) {
   b.avoid_builtin_multicast = true;
 }
 
+// The participant profile of a Fast DDS XML file to use: the one with is_default_profile="true",
+// else the only one. Throws naming the file otherwise.
+std::string default_participant_profile(const std::string& file) {
+  std::ifstream in(file);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const std::string text = ss.str();
+  const std::regex participant(R"re(<participant\b([^>]*)>)re");
+  const std::regex name_attr(R"re(profile_name\s*=\s*"([^"]*)")re");
+  const std::regex default_attr(R"re(is_default_profile\s*=\s*"true")re");
+  std::vector<std::string> names;
+  for (std::sregex_iterator it(text.begin(), text.end(), participant), end; it != end; ++it) {
+    const std::string attrs = (*it)[1];
+    std::smatch m;
+    if (!std::regex_search(attrs, m, name_attr)) continue;
+    if (std::regex_search(attrs, default_attr)) return m[1];
+    names.push_back(m[1]);
+  }
+  if (names.size() == 1) return names[0];
+  throw Error("dds.profiles_file: '" + file + "': expected one <participant profile_name=...> or one with "
+              "is_default_profile=\"true\", found " + std::to_string(names.size()) + " without a default");
+}
+
 // discovery-server: clients of `fastdds discovery -i 0 -l IP -p PORT`.
 void discovery_server_transport(fdds::DomainParticipantQos& q, const DdsConfig& c) {
   const auto colon = c.discovery_server.rfind(':');
@@ -111,11 +137,17 @@ Participant::Participant(const Scenario& scenario, int domain, const std::string
   const DdsConfig& c = scenario.dds;
   // dds.profiles_file: the user's Fast DDS XML profiles; its default participant profile (and
   // with it its transports and discovery) is used as it is, instead of dds.transport.
-  if (!c.profiles_file.empty() &&
-      factory->load_XML_profiles_file(c.profiles_file) != ReturnCode_t::RETCODE_OK)
-    throw Error("dds.profiles_file: cannot load Fast DDS XML profiles from '" + c.profiles_file +
-                "' (expected a readable Fast DDS 2.9 <profiles> file)");
   fdds::DomainParticipantQos q = factory->get_default_participant_qos();
+  if (!c.profiles_file.empty()) {
+    if (factory->load_XML_profiles_file(c.profiles_file) != ReturnCode_t::RETCODE_OK)
+      throw Error("dds.profiles_file: cannot load Fast DDS XML profiles from '" + c.profiles_file +
+                  "' (expected a readable Fast DDS 2.9 <profiles> file)");
+    // Fast DDS 2.9 keeps the default participant QoS it read at start-up: take the file's
+    // profile by its name instead.
+    const std::string profile = default_participant_profile(c.profiles_file);
+    if (factory->get_participant_qos_from_profile(profile, q) != ReturnCode_t::RETCODE_OK)
+      throw Error("dds.profiles_file: '" + c.profiles_file + "' has no usable participant profile '" + profile + "'");
+  }
   q.name(name);
   if (c.profiles_file.empty()) switch (c.transport) {
     case Transport::Loopback: loopback_transport(q, c); break;

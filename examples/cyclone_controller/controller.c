@@ -104,7 +104,9 @@ int main(int argc, char **argv) {
     usage(argv[0]);
     return 2;
   }
-  if (deadline < 0) deadline = realtime ? 3.0 * period : 0.0; /* the emulator's readers: dds.deadline_factor x T */
+  /* The emulator's readers request dds.deadline_factor x T (3 T), which Fast DDS rounds down to
+   * the nanosecond (29999999 ns at T = 10 ms): offering exactly 3 T would not match. 2 T does. */
+  if (deadline < 0) deadline = realtime ? 2.0 * period : 0.0;
   ncs_law_gains(&w);
   signal(SIGINT, on_signal);
   signal(SIGTERM, on_signal);

@@ -48,12 +48,14 @@ int main(int argc, char **argv) {
   dds_topic_descriptor_t desc = ncs_msg_PlantState_desc;
   if (ros2) desc.m_typename = "ncs::msg::dds_::PlantState_";
   dds_entity_t tp = dds_create_topic(pp, &desc, name, NULL, NULL);
-  /* Matches the emulator's writers: RELIABLE (any reliability matches), no deadline requested,
-   * infinite liveliness lease, XCDR1. */
+  /* Matches the emulator's writers (no deadline requested, infinite liveliness lease, XCDR1) and
+   * is BEST_EFFORT: an observer must not take part in the lockstep flow control. A RELIABLE
+   * reader of a lockstep run is waited for by the KEEP_ALL writers: one that stops taking (or
+   * leaves without the writer noticing) stalls the loop once 256 samples are unacknowledged. */
   dds_qos_t *q = dds_create_qos();
   dds_data_representation_id_t xcdr1 = DDS_DATA_REPRESENTATION_XCDR1;
-  dds_qset_reliability(q, DDS_RELIABILITY_RELIABLE, DDS_SECS(1));
-  dds_qset_history(q, DDS_HISTORY_KEEP_ALL, 0);
+  dds_qset_reliability(q, DDS_RELIABILITY_BEST_EFFORT, 0);
+  dds_qset_history(q, DDS_HISTORY_KEEP_LAST, 64);
   dds_qset_data_representation(q, 1, &xcdr1);
   dds_entity_t rd = dds_create_reader(pp, tp, q, NULL);
   dds_delete_qos(q);

@@ -106,7 +106,9 @@ int main(int argc, char** argv) {
     else return usage(argv[0]);
   }
   if (domain < 0 || domain > 232 || loop.empty() || loop.size() > 31 || !(period > 0)) return usage(argv[0]);
-  if (deadline < 0) deadline = realtime ? 3.0 * period : 0.0;  // the emulator's readers: dds.deadline_factor x T
+  // The emulator's readers request dds.deadline_factor x T (3 T), rounded down to the nanosecond
+  // (29999999 ns at T = 10 ms): offering exactly 3 T may not match. 2 T does.
+  if (deadline < 0) deadline = realtime ? 2.0 * period : 0.0;
   ncs_law_gains(&w);
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
