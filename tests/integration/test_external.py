@@ -199,24 +199,25 @@ class ExternalUnits(unittest.TestCase):
         r = t.run_launcher(SECTION5, out, ["clock.duration=1", f"dds.profiles_file={profile}"], timeout=120)
         self.assertEqual(r.returncode, 0, r.describe())
         self.assertEqual(len(t.load(out, "qbot", "state")), 101)
-        # A profile whose participants cannot discover each other (a discovery protocol of NONE):
-        # used as it is, so the run cannot start; proof that the file, not dds.transport, decides.
-        bad = self.scratch.sub("no_discovery.xml")
-        with open(bad, "w") as f:
+        # A profile of shared memory only: the run still works (Fast DDS to Fast DDS), but a
+        # foreign reader, which only speaks UDP, no longer hears the states: the file, not
+        # dds.transport (loopback: UDP on 127.0.0.1 too), made the participants.
+        shm_only = self.scratch.sub("shm_only.xml")
+        with open(shm_only, "w") as f:
             f.write('<?xml version="1.0" encoding="UTF-8" ?>\n'
                     '<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">\n'
-                    '  <transport_descriptors><transport_descriptor><transport_id>udp_lo</transport_id>'
-                    '<type>UDPv4</type><interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>'
-                    '</transport_descriptor></transport_descriptors>\n'
-                    '  <participant profile_name="isolated" is_default_profile="true"><rtps>'
+                    '  <transport_descriptors><transport_descriptor><transport_id>shm_only</transport_id>'
+                    '<type>SHM</type></transport_descriptor></transport_descriptors>\n'
+                    '  <participant profile_name="shm_only" is_default_profile="true"><rtps>'
                     '<useBuiltinTransports>false</useBuiltinTransports>'
-                    '<userTransports><transport_id>udp_lo</transport_id></userTransports>'
-                    '<builtin><discovery_config><discoveryProtocol>NONE</discoveryProtocol></discovery_config>'
-                    '</builtin></rtps></participant>\n</profiles>\n')
-        r = t.run_launcher(SECTION5, self.scratch.sub("profile-isolated"),
-                           ["clock.duration=1", "clock.startup_timeout=3", f"dds.profiles_file={bad}"], timeout=90)
-        self.assertNotEqual(r.returncode, 0, r.describe())
-        self.assertIn("did not match", r.stderr)
+                    '<userTransports><transport_id>shm_only</transport_id></userTransports>'
+                    '</rtps></participant>\n</profiles>\n')
+        require(CYCLONE_READER)
+        r, rd = self.read_states("profile-shm", ["clock.duration=10", "recording.collect=observer",
+                                                 f"dds.profiles_file={shm_only}"], ["--timeout", "6"])
+        self.assertEqual(r.returncode, 0, r.describe())
+        self.assertEqual(len(t.load(r.out, "qbot", "state")), 1001)
+        self.assertNotEqual(rd.returncode, 0, "a UDP reader heard a shared-memory-only run: " + rd.stdout[:200])
         # A missing file is refused before anything starts, naming the field.
         r = t.run_launcher(SECTION5, self.scratch.sub("profile-missing"), ["dds.profiles_file=/nonexistent/p.xml"])
         self.assertEqual(r.returncode, 2, r.describe())
