@@ -703,7 +703,6 @@ Scenario load_unchecked(const std::string& path, const std::vector<std::string>&
 
   Scenario s;
   s.source = path;
-  bool collect_auto = false;
   Reader r(root, "", path);
   s.name = r.require<std::string>("name");
   s.description = r.get<std::string>("description", "");
@@ -723,7 +722,6 @@ Scenario load_unchecked(const std::string& path, const std::vector<std::string>&
     c = decode<RecordingConfig>(q);
     // Cross-field: what -1 and auto mean depends on the clock.
     if (c.transient == -1.0) c.transient = 0.5 * s.clock.duration;
-    collect_auto = c.collect == "auto";
     if (c.collect == "auto") c.collect = s.clock.mode == ClockMode::Lockstep ? "local" : "observer";
     if (c.collect == "local" && s.clock.mode != ClockMode::Lockstep)
       q.fail_key("collect", "local is for lockstep runs (in real time a unit writing files would be on the control "
@@ -738,17 +736,6 @@ Scenario load_unchecked(const std::string& path, const std::vector<std::string>&
       s.loops.push_back(decode_loop(Reader(loops[i], "loops[" + std::to_string(i) + "]", path)));
       if (!names.insert(s.loops.back().name).second)
         Reader(loops[i], "loops[" + std::to_string(i) + "].name", path).fail("duplicate loop name '" + s.loops.back().name + "'");
-    }
-  }
-  // An external unit writes no local records: its topics are recorded by ncs-record (observer).
-  for (const auto& l : s.loops) {
-    const auto ext = external_roles(l);
-    if (ext.empty() || !s.recording.enabled || s.recording.collect != "local") continue;
-    if (collect_auto) {
-      s.recording.collect = "observer";
-    } else {
-      r.sub("recording").fail_key("collect", "local cannot record the topics of an external unit (loops." + l.name + "." +
-                                                 ext[0] + ".external: true writes no files): use auto or observer");
     }
   }
   {

@@ -205,6 +205,11 @@ class PlantNode : public Node {
     std::string s;
     for (const auto& r : roles_)
       if (!ready_roles_.count(r)) s += (s.empty() ? "" : ", ") + r;
+    // External units publish no heartbeat (docs/EXTERNAL.md): they are the suspects then.
+    std::string ext;
+    for (const auto& r : external_roles(loop_)) ext += (ext.empty() ? "" : ", ") + r;
+    if (!ext.empty())
+      return s.empty() ? "the emulator's units are alive; the external unit " + ext + " stopped answering" : s;
     return s.empty() ? "all peers alive; the chain lost a sample" : s;
   }
 

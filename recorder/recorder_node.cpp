@@ -101,18 +101,30 @@ class RecorderNode : public Node {
     final_up_ = unit_external(loop, "uplink");
     final_down_ = unit_external(loop, "downlink");
     roles_.push_back(loop.plant_process);
-    if (!local_) {  // local recording: the units write the signal files (common/dds_record_tap.hpp)
+    // Which topics this recorder observes: every one, or with local recording (the units write
+    // the signal files, common/dds_record_tap.hpp) only those of the loop's external units
+    // (docs/EXTERNAL.md), which write no files: recording.collect per topic.
+    for (auto& o : observe_) o = !local_;
+    if (local_) {
+      const std::pair<const char*, std::vector<Topic>> published[] = {
+          {"sensor", {kMeas}}, {"uplink", {kMq}}, {"controller", {kCmd, kTel}}, {"downlink", {kCq}}, {"actuator", {kIn}}};
+      for (const auto& [role, topics] : published)
+        if (unit_external(loop, role))
+          for (auto i : topics) observe_[i] = true;
+    }
+    observes_any_ = std::find(std::begin(observe_), std::end(observe_), true) != std::end(observe_);
+    if (observes_any_) {
       const auto dir = std::filesystem::path(collector.out_dir()) / loop.name;
       std::filesystem::create_directories(dir);
       const auto f = [&](const char* sig) { return (dir / (std::string(sig) + ".csv")).string(); };
       const auto n = static_cast<Eigen::Index>(n_), r = static_cast<Eigen::Index>(r_);
-      sinks_[kState] = std::make_unique<CsvStream>(f("state"), state_header(n));
-      sinks_[kMeas] = std::make_unique<CsvStream>(f("measurement"), measurement_header(n));
-      sinks_[kMq] = std::make_unique<CsvStream>(f("measurement_q"), signal_header(n, "x"));
-      sinks_[kCmd] = std::make_unique<CsvStream>(f("command"), command_header());
-      sinks_[kCq] = std::make_unique<CsvStream>(f("command_q"), signal_header(1, "v"));
-      sinks_[kIn] = std::make_unique<CsvStream>(f("input"), input_header());
-      sinks_[kTel] = std::make_unique<CsvStream>(f("telemetry"), telemetry_header(r, n));
+      if (observe_[kState]) sinks_[kState] = std::make_unique<CsvStream>(f("state"), state_header(n));
+      if (observe_[kMeas]) sinks_[kMeas] = std::make_unique<CsvStream>(f("measurement"), measurement_header(n));
+      if (observe_[kMq]) sinks_[kMq] = std::make_unique<CsvStream>(f("measurement_q"), signal_header(n, "x"));
+      if (observe_[kCmd]) sinks_[kCmd] = std::make_unique<CsvStream>(f("command"), command_header());
+      if (observe_[kCq]) sinks_[kCq] = std::make_unique<CsvStream>(f("command_q"), signal_header(1, "v"));
+      if (observe_[kIn]) sinks_[kIn] = std::make_unique<CsvStream>(f("input"), input_header());
+      if (observe_[kTel]) sinks_[kTel] = std::make_unique<CsvStream>(f("telemetry"), telemetry_header(r, n));
     }
     {
       const ClockConfig& c = ctx.scenario.clock;
@@ -127,7 +139,7 @@ class RecorderNode : public Node {
     // Status QoS (KEEP_LAST 1, default heartbeats) a write could wait for the previous one to be
     // acknowledged.
     if (lockstep_ && !local_) ack_ = p.writer<msg::RecordAck>(t("record_ack"), TopicClass::Sample);
-    if (!local_) sample_readers(loop);
+    if (observes_any_) sample_readers(loop);
     status_readers(loop);
   }
 
@@ -138,7 +150,7 @@ class RecorderNode : public Node {
     using dds::TopicClass;
     // Every sample is checked (common/sample_check.hpp) before it is recorded: lockstep k = one
     // past the last recorded of the topic, real time newer than it and within the run.
-    state_ = p.reader_rx<msg::PlantState>(t("state"), TopicClass::Sample, [this](const msg::PlantState& m, const dds::Received& rx) {
+    if (observe_[kState]) state_ = p.reader_rx<msg::PlantState>(t("state"), TopicClass::Sample, [this](const msg::PlantState& m, const dds::Received& rx) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!c_state_.begin(m.header().loop().c_str(), m.header().k())
                .finite(m.header().t(), "t")
@@ -159,7 +171,7 @@ class RecorderNode : public Node {
         if (plant_done_ns_ == 0) plant_done_ns_ = dds::monotonic_ns();
       }
     }, dds::ReaderRole::Record);
-    meas_ = p.reader_rx<msg::Measurement>(t("measurement"), TopicClass::Sample, [this](const msg::Measurement& m, const dds::Received& rx) {
+    if (observe_[kMeas]) meas_ = p.reader_rx<msg::Measurement>(t("measurement"), TopicClass::Sample, [this](const msg::Measurement& m, const dds::Received& rx) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!c_meas_.begin(m.header().loop().c_str(), m.header().k())
                .finite(m.header().t(), "t")
@@ -170,26 +182,26 @@ class RecorderNode : public Node {
       sinks_[kMeas]->append(received(m, rx));
       recorded(kMeas);
     }, dds::ReaderRole::Record);
-    mq_ = p.reader_rx<msg::QuantizedSignal>(t("measurement_q"), TopicClass::Sample, [this](const msg::QuantizedSignal& m, const dds::Received& rx) {
+    if (observe_[kMq]) mq_ = p.reader_rx<msg::QuantizedSignal>(t("measurement_q"), TopicClass::Sample, [this](const msg::QuantizedSignal& m, const dds::Received& rx) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!valid_signal(c_mq_, m, n_)) return;
       sinks_[kMq]->append(received(m, rx));
       recorded(kMq);
     }, dds::ReaderRole::Record);
-    cmd_ = p.reader_rx<msg::Command>(t("command"), TopicClass::Sample, [this](const msg::Command& m, const dds::Received& rx) {
+    if (observe_[kCmd]) cmd_ = p.reader_rx<msg::Command>(t("command"), TopicClass::Sample, [this](const msg::Command& m, const dds::Received& rx) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!c_cmd_.begin(m.header().loop().c_str(), m.header().k()).finite(m.header().t(), "t").finite(m.v(), "v").accept())
         return;
       sinks_[kCmd]->append(received(m, rx));
       recorded(kCmd);
     }, dds::ReaderRole::Record);
-    cq_ = p.reader_rx<msg::QuantizedSignal>(t("command_q"), TopicClass::Sample, [this](const msg::QuantizedSignal& m, const dds::Received& rx) {
+    if (observe_[kCq]) cq_ = p.reader_rx<msg::QuantizedSignal>(t("command_q"), TopicClass::Sample, [this](const msg::QuantizedSignal& m, const dds::Received& rx) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!valid_signal(c_cq_, m, 1)) return;
       sinks_[kCq]->append(received(m, rx));
       recorded(kCq);
     }, dds::ReaderRole::Record);
-    in_ = p.reader_rx<msg::AppliedInput>(t("input"), TopicClass::Sample, [this](const msg::AppliedInput& m, const dds::Received& rx) {
+    if (observe_[kIn]) in_ = p.reader_rx<msg::AppliedInput>(t("input"), TopicClass::Sample, [this](const msg::AppliedInput& m, const dds::Received& rx) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!c_in_.begin(m.header().loop().c_str(), m.header().k())
                .finite(m.header().t(), "t")
@@ -200,7 +212,7 @@ class RecorderNode : public Node {
       sinks_[kIn]->append(received(m, rx));
       recorded(kIn);
     }, dds::ReaderRole::Record);
-    tel_ = p.reader_rx<msg::Telemetry>(t("telemetry"), TopicClass::Sample, [this](const msg::Telemetry& m, const dds::Received& rx) {
+    if (observe_[kTel]) tel_ = p.reader_rx<msg::Telemetry>(t("telemetry"), TopicClass::Sample, [this](const msg::Telemetry& m, const dds::Received& rx) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!c_tel_.begin(m.header().loop().c_str(), m.header().k())
                .finite(m.header().t(), "t")
@@ -253,10 +265,12 @@ class RecorderNode : public Node {
   }
 
  public:
+  // Every observed topic's reader matched its writer (none observed: local recording).
   bool ready() const override {
-    if (local_) return true;
-    return dds::reader_ready(state_) && dds::reader_ready(meas_) && dds::reader_ready(mq_) && dds::reader_ready(cmd_) &&
-           dds::reader_ready(cq_) && dds::reader_ready(in_) && dds::reader_ready(tel_);
+    return (!observe_[kState] || dds::reader_ready(state_)) && (!observe_[kMeas] || dds::reader_ready(meas_)) &&
+           (!observe_[kMq] || dds::reader_ready(mq_)) && (!observe_[kCmd] || dds::reader_ready(cmd_)) &&
+           (!observe_[kCq] || dds::reader_ready(cq_)) && (!observe_[kIn] || dds::reader_ready(in_)) &&
+           (!observe_[kTel] || dds::reader_ready(tel_));
   }
   // Done once the plant finished, both channels sent their final report and every unit of
   // the loop said DONE (or FAILED), or 5 s after the plant finished.
@@ -267,6 +281,10 @@ class RecorderNode : public Node {
     // The heartbeats travel apart from the samples: DONE may arrive while the last samples are
     // still on their way, so the last state must be in as well.
     bool all_done = final_up_ && final_down_ && (local_ || got_last_state_);
+    // Local recording with external units: their topics come through this recorder, on a path
+    // of their own; wait for the last row of each (lockstep: k = 0..N).
+    if (local_ && lockstep_)
+      for (int i = 0; i < kTopics; ++i) all_done = all_done && (!observe_[i] || rows_[i] > last_state_k_);
     for (const auto& [role, p] : meta_.processes) all_done = all_done && p.state >= msg::STATE_DONE;
     // Local recording: every unit writes its files before it reports DONE, so all must have.
     if (local_)
@@ -339,10 +357,11 @@ class RecorderNode : public Node {
     LoopMeta m = meta_;
     m.recorder_rejected.clear();
     for (auto* c : const_cast<RecorderNode*>(this)->checks()) add_counts(*c, m.recorder_rejected);
-    if (local_) return m;  // nothing observed, nothing lost
-    const std::uint64_t lost[kTopics] = {state_->status.lost(), meas_->status.lost(), mq_->status.lost(), cmd_->status.lost(),
-                                         cq_->status.lost(),    in_->status.lost(),   tel_->status.lost()};
-    for (int i = 0; i < kTopics; ++i) m.lost_middleware[kSignals[i]] = lost[i];
+    if (!observes_any_) return m;  // nothing observed, nothing lost
+    const auto lost = [](const auto& r) { return r ? r->status.lost() : 0; };
+    const std::uint64_t losts[kTopics] = {lost(state_), lost(meas_), lost(mq_), lost(cmd_), lost(cq_), lost(in_), lost(tel_)};
+    for (int i = 0; i < kTopics; ++i)
+      if (observe_[i]) m.lost_middleware[kSignals[i]] = losts[i];
     return m;
   }
   // Under mutex_: one more row of topic i. Lockstep rows are 0, 1, ... per topic (the checks
@@ -370,6 +389,8 @@ class RecorderNode : public Node {
   ProcessContext& ctx_;
   bool lockstep_;
   bool local_;                      // recording.collect: local (the units write the signal files)
+  bool observe_[kTopics]{};         // topics this recorder subscribes to and writes
+  bool observes_any_{false};
   std::vector<std::string> roles_;  // every role of the loop
   RunCollector& collector_;
   std::size_t n_, r_;  // plant order, parameter dimension

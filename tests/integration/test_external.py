@@ -108,6 +108,10 @@ class ExternalUnits(unittest.TestCase):
         self.assertFalse(c.problems, f"{name}: records differ in structure: {c}")
         self.assertLessEqual(c.max_diff, TOL, f"{name}: differs from ncs-sim: {c}")
         self.assertEqual(len(t.load(r.out, "qbot", "command")), 501)
+        # Collect per topic: the units wrote their own files (local), the recorder the external
+        # controller's (command, telemetry).
+        with open(os.path.join(r.out, "scenario.resolved.yaml")) as f:
+            self.assertIn("collect: local", f.read())
         return c
 
     def test_cyclone_controller_lockstep_equals_sim(self):
@@ -136,6 +140,18 @@ class ExternalUnits(unittest.TestCase):
         self.assertLess(loop["final_error"], 0.03)
         self.assertLess(loop["overshoot"], 0.05)
         self.assertGreater(len(t.load(r.out, "qbot", "command")), 500)
+
+    def test_lost_external_unit(self):
+        # The Cyclone controller leaves after 100 samples: the plant's step timeout stops the run,
+        # naming the external unit.
+        require(CYCLONE_CONTROLLER)
+        r, ext = self.run_with_external("lost", SECTION5, ["clock.duration=20", "clock.step_timeout=2"],
+                                        [CYCLONE_CONTROLLER, "--count", "100"])
+        self.assertNotEqual(r.returncode, 0, r.describe())
+        self.assertIn("no input for sample k = 100", r.stderr, r.describe())
+        self.assertIn("the external unit controller stopped answering", r.stderr, r.describe())
+        self.assertEqual(ext[0], 0, ext[2])
+        self.assertEqual(t.run_processes(r.out), [], "processes of the run are left")
 
     def test_missing_external_unit(self):
         out = self.scratch.sub("missing")
