@@ -269,9 +269,14 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
       }
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }
-    beat_all(msg::STATE_READY);
-    for (auto& n : nodes) n->start();
-    dds::arm_deadlines();
+    // Stopped while waiting (a peer failed, the launcher stops the run): not ready, nothing starts
+    // (a plant would otherwise publish its first state on the way out).
+    if (ready) {
+      spdlog::info("ready: every endpoint matched after {:.2f} s", static_cast<double>(dds::monotonic_ns() - t0) * 1e-9);
+      beat_all(msg::STATE_READY);
+      for (auto& n : nodes) n->start();
+      dds::arm_deadlines();
+    }
 
     // The main thread sleeps until the earliest timer of its nodes, the next heartbeat or the
     // next reader poll, or until a middleware thread wakes it; it never spins.
