@@ -324,3 +324,35 @@ TEST(Scenario, FieldReferenceCoversEveryKey) {
     }
   }
 }
+
+// External units (docs/EXTERNAL.md): per unit of the chain, resolved and round-tripped; with
+// local recording the launcher still records (the recorder takes the external topics).
+TEST(Scenario, ExternalUnits) {
+  const auto file = write("ext.yaml", kSection5);
+  const auto none = load_scenario(file);
+  EXPECT_TRUE(ncs::external_roles(none.loops[0]).empty());
+  const auto s = load_scenario(file, {"loops.qbot.controller.external=true", "loops.qbot.uplink.external=true"});
+  EXPECT_EQ(ncs::external_roles(s.loops[0]), (std::vector<std::string>{"uplink", "controller"}));
+  EXPECT_TRUE(ncs::unit_external(s.loops[0], "controller"));
+  EXPECT_FALSE(ncs::unit_external(s.loops[0], "downlink"));
+  EXPECT_FALSE(ncs::unit_external(s.loops[0], "plant"));
+  EXPECT_EQ(s.recording.collect, "local");
+  const auto again = load_scenario(write("ext-resolved.yaml", ncs::to_yaml(s)));
+  EXPECT_EQ(ncs::external_roles(again.loops[0]), ncs::external_roles(s.loops[0]));
+  EXPECT_THAT(error_of(file, {"loops.qbot.controller.external=maybe"}), HasSubstr("loops[0].controller.external"));
+  // The plant is the loop's clock: it cannot be external.
+  EXPECT_THAT(error_of(file, {"loops.qbot.plant.external=true"}), HasSubstr("external"));
+}
+
+TEST(Scenario, ProfilesFileAndRos2Names) {
+  const auto file = write("prof.yaml", kSection5);
+  const auto profile = write("my_profiles.xml", "<profiles/>");
+  // Relative to the scenario's folder, stored absolute (the resolved copy lives elsewhere).
+  const auto s = load_scenario(file, {"dds.profiles_file=my_profiles.xml", "dds.ros2_names=true"});
+  EXPECT_EQ(s.dds.profiles_file, std::filesystem::path(profile).lexically_normal().string());
+  EXPECT_TRUE(s.dds.ros2_names);
+  const std::string err = error_of(file, {"dds.profiles_file=missing.xml"});
+  EXPECT_THAT(err, HasSubstr("dds.profiles_file"));
+  EXPECT_THAT(err, HasSubstr("does not exist"));
+  EXPECT_THAT(err, HasSubstr(file));
+}
