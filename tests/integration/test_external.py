@@ -6,7 +6,7 @@ DDS vendor or not, meeting the topic contract only.
 - The Cyclone DDS C controller (examples/cyclone_controller/controller.c, the Section V law in C)
   replaces ncs-controller (loops.qbot.controller.external: true) in a lockstep Case II run: the run
   equals ncs-sim to 1e-9; in real time at 100 Hz the loop converges.
-- The Fast DDS C++ example controller (examples/fastdds_controller) does the same in lockstep.
+- The Fast DDS C++ example controller (examples/fastdds_controller) does the same (lockstep, real time).
 - An external unit that never appears: the launcher names the unit and the topics it waited
   for and exits non-zero before the loop starts, leaving no process behind.
 - dds.ros2_names: the Cyclone reader finds the states under the ROS 2 names (rt/ncs/<loop>/state,
@@ -124,18 +124,24 @@ class ExternalUnits(unittest.TestCase):
 
     def test_cyclone_controller_realtime_converges(self):
         require(CYCLONE_CONTROLLER)
+        self.check_realtime("cyclone-rt", CYCLONE_CONTROLLER)
+
+    def test_fastdds_controller_realtime_converges(self):
+        require(FASTDDS_CONTROLLER)
+        self.check_realtime("fastdds-rt", FASTDDS_CONTROLLER)
+
+    def check_realtime(self, name, exe):
         host = t.HostLock(exclusive=True)  # a 100 Hz loop: no lockstep run beside it
         self.host.release()
         host.acquire()
         try:
-            r, ext = self.run_with_external("cyclone-rt", REALTIME, ["clock.duration=6"],
-                                            [CYCLONE_CONTROLLER, "--realtime", "--period", "0.01"])
+            r, ext = self.run_with_external(name, REALTIME, ["clock.duration=6"], [exe, "--realtime", "--period", "0.01"])
         finally:
             host.release()
             self.host.acquire()
         self.assertEqual(r.returncode, 0, "launcher failed:\n" + r.describe() + "\n--- external ---\n" + ext[2])
         loop = t.loop_summary(r.summary(), "qbot")
-        print(f"\n  cyclone-rt: final error {loop['final_error']:.4f}, overshoot {loop['overshoot']:.4f}, "
+        print(f"\n  {name}: final error {loop['final_error']:.4f}, overshoot {loop['overshoot']:.4f}, "
               f"deadline misses {loop['deadline_misses']}", file=sys.stderr)
         self.assertLess(loop["final_error"], 0.03)
         self.assertLess(loop["overshoot"], 0.05)
