@@ -6,7 +6,7 @@
 //
 //   ncs-example-fastdds-controller --domain N --loop qbot [--realtime --period 0.01]
 //       [--profiles FILE] [--c 1.5,0.9] [--gamma 0.1] [--L-theta 0.2] [--theta-hat0 0]
-//       [--setpoint 1] [--damping v2] [--deadline S] [--lease 2] [--count K]
+//       [--setpoint 1] [--damping v2] [--deadline S] [--lease 2] [--count K] [--ros2-names]
 //
 // Transport: the participant comes from the default profile of a Fast DDS XML profiles file:
 // --profiles FILE, else $FASTRTPS_DEFAULT_PROFILES_FILE, else the emulator's loopback profile
@@ -61,7 +61,7 @@ int usage(const char* argv0) {
   std::cerr << "usage: " << argv0
             << " --domain N --loop NAME [--realtime] [--period T] [--profiles FILE] [--c c1,c2,...]\n"
                "          [--gamma G] [--L-theta L] [--theta-hat0 TH] [--setpoint XS] [--damping v2|v-abs-v]\n"
-               "          [--deadline S] [--lease S] [--count K]\n";
+               "          [--deadline S] [--lease S] [--count K] [--ros2-names]\n";
   return 2;
 }
 }  // namespace
@@ -76,13 +76,14 @@ int main(int argc, char** argv) {
   w.L = 0.2;
   w.setpoint = 1.0;
   int domain = -1;
-  bool realtime = false;
+  bool realtime = false, ros2 = false;
   std::string loop, profiles;
   double period = 0.01, deadline = -1.0, lease = 2.0;
   long long count = -1;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--realtime") { realtime = true; continue; }
+    if (a == "--ros2-names") { ros2 = true; continue; }
     if (i + 1 >= argc) return usage(argv[0]);
     const std::string v = argv[++i];
     if (a == "--domain") domain = std::atoi(v.c_str());
@@ -126,12 +127,18 @@ int main(int argc, char** argv) {
   if (!pp) return 1;
   TypeSupport t_q(new ncs::msg::QuantizedSignalPubSubType()), t_c(new ncs::msg::CommandPubSubType()),
       t_t(new ncs::msg::TelemetryPubSubType());
+  if (ros2) {  // dds.ros2_names: the ROS 2 type names (docs/EXTERNAL.md)
+    t_q->setName("ncs::msg::dds_::QuantizedSignal_");
+    t_c->setName("ncs::msg::dds_::Command_");
+    t_t->setName("ncs::msg::dds_::Telemetry_");
+  }
+  const std::string pre = ros2 ? "rt/" : "";
   t_q.register_type(pp);
   t_c.register_type(pp);
   t_t.register_type(pp);
-  Topic* tp_in = pp->create_topic("ncs/" + loop + "/measurement_q", t_q.get_type_name(), TOPIC_QOS_DEFAULT);
-  Topic* tp_cmd = pp->create_topic("ncs/" + loop + "/command", t_c.get_type_name(), TOPIC_QOS_DEFAULT);
-  Topic* tp_tel = pp->create_topic("ncs/" + loop + "/telemetry", t_t.get_type_name(), TOPIC_QOS_DEFAULT);
+  Topic* tp_in = pp->create_topic(pre + "ncs/" + loop + "/measurement_q", t_q.get_type_name(), TOPIC_QOS_DEFAULT);
+  Topic* tp_cmd = pp->create_topic(pre + "ncs/" + loop + "/command", t_c.get_type_name(), TOPIC_QOS_DEFAULT);
+  Topic* tp_tel = pp->create_topic(pre + "ncs/" + loop + "/telemetry", t_t.get_type_name(), TOPIC_QOS_DEFAULT);
   Publisher* pub = pp->create_publisher(PUBLISHER_QOS_DEFAULT);
   Subscriber* sub = pp->create_subscriber(SUBSCRIBER_QOS_DEFAULT);
 

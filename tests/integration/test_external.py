@@ -214,6 +214,17 @@ class ExternalUnits(unittest.TestCase):
         self.assertEqual(r2.returncode, 0, r2.describe())
         self.assertNotEqual(rd2.returncode, 0, "a reader of the plain name got states: " + rd2.stdout[:200])
 
+    def test_ros2_names_external_controllers(self):
+        # Both example controllers close the loop under the ROS 2 names (topics and types).
+        for name, exe in (("ros2-cyclone", CYCLONE_CONTROLLER), ("ros2-fastdds", FASTDDS_CONTROLLER)):
+            require(exe)
+            r, ext = self.run_with_external(name, SECTION5, ["clock.duration=1", "dds.ros2_names=true"],
+                                            [exe, "--ros2-names"])
+            self.assertEqual(r.returncode, 0, r.describe() + "\n--- external ---\n" + ext[2])
+            self.assertIn("subscribe rt/ncs/qbot/measurement_q", " ".join(r.stderr.split()))
+            self.assertIn("type ncs::msg::dds_::QuantizedSignal_", r.stderr)
+            self.assertEqual(len(t.load(r.out, "qbot", "command")), 101)
+
     def test_profiles_file_is_honoured(self):
         # The shipped loopback profile as the run's participant profile: the run works.
         profile = os.path.join(t.ROOT, "common", "profiles", "ncs_loopback.xml")
