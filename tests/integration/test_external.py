@@ -118,6 +118,28 @@ class ExternalUnits(unittest.TestCase):
         require(CYCLONE_CONTROLLER)
         self.check_equals_sim("cyclone-lockstep", [CYCLONE_CONTROLLER])
 
+    def test_cyclone_controller_one_loop_of_four_per_role(self):
+        # layout per-role, 4 loops: ncs-controller serves three, the Cyclone controller the fourth;
+        # every loop still equals ncs-sim.
+        require(CYCLONE_CONTROLLER)
+        scen, sets = t.scenario("multiloop.yaml"), ["clock.duration=2", "dds.layout=per-role"]
+        out = self.scratch.sub("per-role")
+        p = t.start_launcher(scen, out, sets + ["loops.fast0.controller.external=true"])
+        ext = subprocess.Popen([CYCLONE_CONTROLLER, "--domain", str(wait_domain(p)), "--loop", "fast0"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            r = t.finish_launcher(p, timeout=180)
+        finally:
+            _, _, err = stop(ext)
+        self.assertEqual(r.returncode, 0, r.describe() + "\n--- external ---\n" + err)
+        self.assertIn("201 samples handled", err)
+        sim = self.scratch.sub("per-role-sim")
+        self.assertEqual(t.run_sim(scen, sim, sets).returncode, 0)
+        c = t.compare_runs(r.out, sim)
+        self.assertFalse(c.problems, str(c))
+        self.assertLessEqual(c.max_diff, TOL, str(c))
+        self.assertEqual(t.loops_of(r.out), ["back0", "back1", "fast0", "fast1"])
+
     def test_fastdds_controller_lockstep_equals_sim(self):
         require(FASTDDS_CONTROLLER)
         self.check_equals_sim("fastdds-lockstep", [FASTDDS_CONTROLLER])
