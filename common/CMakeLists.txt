@@ -17,6 +17,7 @@ ncs_library(ncs_core SOURCES ${NCS_CORE_SOURCES}
 
 # ncs_dds: participants, QoS, transports, generated IDL types.
 set(NCS_DDS_SOURCES
+  ${CMAKE_SOURCE_DIR}/common/dds_contract.cpp
   ${CMAKE_SOURCE_DIR}/common/dds_participant.cpp
   ${CMAKE_SOURCE_DIR}/common/dds_process.cpp
   ${CMAKE_SOURCE_DIR}/common/dds_record_tap.cpp)

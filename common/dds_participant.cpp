@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <ctime>
+#include <fstream>
+#include <regex>
+#include <sstream>
 
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/rtps/attributes/ServerAttributes.h>
@@ -15,6 +18,10 @@ using eprosima::fastrtps::rtps::IPLocator;
 using eprosima::fastrtps::rtps::Locator_t;
 
 std::string topic_name(const std::string& loop, const std::string& signal) { return "ncs/" + loop + "/" + signal; }
+std::string wire_topic(const Scenario& s, const std::string& topic) { return s.dds.ros2_names ? "rt/" + topic : topic; }
+std::string type_name(const Scenario& s, const std::string& short_type) {
+  return s.dds.ros2_names ? "ncs::msg::dds_::" + short_type + "_" : "ncs::msg::" + short_type;
+}
 
 std::int64_t monotonic_ns() {
   timespec ts{};
@@ -83,6 +90,29 @@ void loopback_transport(fdds::DomainParticipantQos& q, const DdsConfig& c) {
   b.avoid_builtin_multicast = true;
 }
 
+// The participant profile of a Fast DDS XML file to use: the one with is_default_profile="true",
+// else the only one. Throws naming the file otherwise.
+std::string default_participant_profile(const std::string& file) {
+  std::ifstream in(file);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const std::string text = ss.str();
+  const std::regex participant(R"re(<participant\b([^>]*)>)re");
+  const std::regex name_attr(R"re(profile_name\s*=\s*"([^"]*)")re");
+  const std::regex default_attr(R"re(is_default_profile\s*=\s*"true")re");
+  std::vector<std::string> names;
+  for (std::sregex_iterator it(text.begin(), text.end(), participant), end; it != end; ++it) {
+    const std::string attrs = (*it)[1];
+    std::smatch m;
+    if (!std::regex_search(attrs, m, name_attr)) continue;
+    if (std::regex_search(attrs, default_attr)) return m[1];
+    names.push_back(m[1]);
+  }
+  if (names.size() == 1) return names[0];
+  throw Error("dds.profiles_file: '" + file + "': expected one <participant profile_name=...> or one with "
+              "is_default_profile=\"true\", found " + std::to_string(names.size()) + " without a default");
+}
+
 // discovery-server: clients of `fastdds discovery -i 0 -l IP -p PORT`.
 void discovery_server_transport(fdds::DomainParticipantQos& q, const DdsConfig& c) {
   const auto colon = c.discovery_server.rfind(':');
@@ -104,10 +134,22 @@ Participant::Participant(const Scenario& scenario, int domain, const std::string
     : scenario_(scenario) {
   if (domain < 0 || domain > 232) throw Error("DDS domain must be 0..232, got " + std::to_string(domain));
   auto* factory = fdds::DomainParticipantFactory::get_instance();
-  fdds::DomainParticipantQos q = factory->get_default_participant_qos();
-  q.name(name);
   const DdsConfig& c = scenario.dds;
-  switch (c.transport) {
+  // dds.profiles_file: the user's Fast DDS XML profiles; its default participant profile (and
+  // with it its transports and discovery) is used as it is, instead of dds.transport.
+  fdds::DomainParticipantQos q = factory->get_default_participant_qos();
+  if (!c.profiles_file.empty()) {
+    if (factory->load_XML_profiles_file(c.profiles_file) != ReturnCode_t::RETCODE_OK)
+      throw Error("dds.profiles_file: cannot load Fast DDS XML profiles from '" + c.profiles_file +
+                  "' (expected a readable Fast DDS 2.9 <profiles> file)");
+    // Fast DDS 2.9 keeps the default participant QoS it read at start-up: take the file's
+    // profile by its name instead.
+    const std::string profile = default_participant_profile(c.profiles_file);
+    if (factory->get_participant_qos_from_profile(profile, q) != ReturnCode_t::RETCODE_OK)
+      throw Error("dds.profiles_file: '" + c.profiles_file + "' has no usable participant profile '" + profile + "'");
+  }
+  q.name(name);
+  if (c.profiles_file.empty()) switch (c.transport) {
     case Transport::Loopback: loopback_transport(q, c); break;
     case Transport::Udp:  // Fast DDS defaults: multicast discovery on every interface
       if (!c.shared_memory) {  // UDP only: what crosses between hosts even when they share /dev/shm
@@ -204,9 +246,9 @@ void Participant::forget(Pollable* r) {
 fdds::Topic* Participant::topic(const std::string& name, const std::string& type_name) {
   std::lock_guard<std::mutex> lock(mutex_);
   for (auto* t : topics_)
-    if (t->get_name() == name) return t;
-  fdds::Topic* t = participant_->create_topic(name, type_name, fdds::TOPIC_QOS_DEFAULT);
-  if (!t) throw Error("cannot create DDS topic " + name + " of type " + type_name);
+    if (t->get_name() == wire_topic(scenario_, name)) return t;
+  fdds::Topic* t = participant_->create_topic(wire_topic(scenario_, name), type_name, fdds::TOPIC_QOS_DEFAULT);
+  if (!t) throw Error("cannot create DDS topic " + wire_topic(scenario_, name) + " of type " + type_name);
   topics_.push_back(t);
   return t;
 }
@@ -250,11 +292,19 @@ void common_qos(Qos& q, TopicClass cls, const Scenario& s) {
 }
 }  // namespace
 
-fdds::DataWriterQos Participant::writer_qos(TopicClass cls) const {
+fdds::DataWriterQos Participant::writer_qos(TopicClass cls) const { return dds::writer_qos(scenario_, cls); }
+fdds::DataReaderQos Participant::reader_qos(TopicClass cls, ReaderRole role) const {
+  return dds::reader_qos(scenario_, cls, role);
+}
+
+fdds::DataWriterQos writer_qos(const Scenario& scenario_, TopicClass cls) {
   fdds::DataWriterQos q = fdds::DATAWRITER_QOS_DEFAULT;
   common_qos(q, cls, scenario_);
   q.reliability().max_blocking_time = eprosima::fastrtps::Duration_t(scenario_.clock.step_timeout);
   q.publish_mode().kind = fdds::SYNCHRONOUS_PUBLISH_MODE;
+  // Plain CDR (XCDR1) for the @final types of idl/ncs.idl, stated explicitly: what another vendor's
+  // writers must offer too, our readers accept XCDR1 only (the default; docs/EXTERNAL.md).
+  q.representation().m_value = {fdds::XCDR_DATA_REPRESENTATION};
   // Lockstep keeps every sample until each reader acknowledged it, and readers acknowledge
   // when the writer asks (heartbeat): ask often enough that the 256-sample history never fills
   // (the default 3 s is 3600 steps at this rate; small samples carry no piggybacked heartbeat).
@@ -263,7 +313,7 @@ fdds::DataWriterQos Participant::writer_qos(TopicClass cls) const {
   return q;
 }
 
-fdds::DataReaderQos Participant::reader_qos(TopicClass cls, ReaderRole role) const {
+fdds::DataReaderQos reader_qos(const Scenario& scenario_, TopicClass cls, ReaderRole role) {
   fdds::DataReaderQos q = fdds::DATAREADER_QOS_DEFAULT;
   common_qos(q, cls, scenario_);
   // Real time: the control path acts on the latest sample; a backlog would only add latency.

@@ -66,8 +66,10 @@ constexpr std::int64_t kPollNs = 5000000LL;    // reader poll (safety net) perio
 
 }  // namespace
 
-std::vector<std::string> loop_peer_roles(const Scenario& s) {
-  std::vector<std::string> roles{"sensor", "uplink", "controller", "downlink", "actuator"};
+std::vector<std::string> loop_peer_roles(const Scenario& s, const LoopConfig* loop) {
+  std::vector<std::string> roles;
+  for (const char* r : {"sensor", "uplink", "controller", "downlink", "actuator"})
+    if (!loop || !unit_external(*loop, r)) roles.emplace_back(r);  // external: readiness from matched endpoints
   if (s.recording.enabled) roles.push_back("recorder");
   return roles;
 }
@@ -211,6 +213,7 @@ class NodeSet {
       : ctx_(ctx), records_(std::move(records)) {
     for (const auto& name : ctx.loops) {
       const LoopConfig& loop = find_loop(ctx.scenario, name);
+      if (unit_external(loop, ctx.role)) continue;  // served by the user's own program (docs/EXTERNAL.md)
       auto node = factory(ctx, loop);
       if (!node) continue;  // the role does not apply to this loop
       node->set_waker([&ctx] { ctx.wake(); });
@@ -236,6 +239,10 @@ class NodeSet {
       if (dds::monotonic_ns() - last_alive_ >= kAliveNs) alive();
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }
+    // Stopped while waiting (a peer failed, the launcher stops the run): not ready, nothing starts
+    // (a plant would otherwise publish its first state on the way out).
+    if (ctx_.stop) return;
+    spdlog::info("ready: every endpoint matched after {:.2f} s", static_cast<double>(dds::monotonic_ns() - t0) * 1e-9);
     beat_all(msg::STATE_READY);
     for (auto& n : nodes_) n->start();
     dds::arm_deadlines();

@@ -59,7 +59,7 @@ inline SampleCheck& check_sample(SampleCheck& c, const msg::Telemetry& m, std::s
       .length(m.z().size(), n, "z")
       .finite(m.alpha_n(), "alpha_n")
       .finite(m.v(), "v")
-      .finite(m.V(), "V")
+      .finite(m.Vq(), "Vq")
       .finite(m.step_ns(), "step_ns");
 }
 

@@ -1,5 +1,7 @@
 #include "common/scenario.hpp"
 
+#include <filesystem>
+
 #include <cmath>
 #include <optional>
 #include <type_traits>
@@ -646,6 +648,21 @@ ModelFunctions controller_model(const LoopConfig& loop) {
   return make_model(psi, phi, p.order);
 }
 
+std::vector<std::string> external_roles(const LoopConfig& l) {
+  std::vector<std::string> out;
+  if (l.sensor.external) out.emplace_back("sensor");
+  if (l.uplink.external) out.emplace_back("uplink");
+  if (l.controller.external) out.emplace_back("controller");
+  if (l.downlink.external) out.emplace_back("downlink");
+  if (l.actuator.external) out.emplace_back("actuator");
+  return out;
+}
+
+bool unit_external(const LoopConfig& l, const std::string& role) {
+  const auto ext = external_roles(l);
+  return std::find(ext.begin(), ext.end(), role) != ext.end();
+}
+
 const LoopConfig& find_loop(const Scenario& s, const std::string& name) {
   for (const auto& l : s.loops)
     if (l.name == name) return l;
@@ -687,6 +704,14 @@ Scenario load_unchecked(const std::string& path, const std::vector<std::string>&
   s.name = r.require<std::string>("name");
   s.description = r.get<std::string>("description", "");
   s.dds = decode<DdsConfig>(r.sub("dds"));
+  if (!s.dds.profiles_file.empty()) {  // relative to the scenario's folder; must exist now
+    std::filesystem::path pf(s.dds.profiles_file);
+    if (pf.is_relative()) pf = std::filesystem::absolute(std::filesystem::path(path).parent_path() / pf);
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(pf, ec))
+      r.sub("dds").fail_key("profiles_file", "expected a Fast DDS XML profiles file, '" + pf.string() + "' does not exist");
+    s.dds.profiles_file = pf.lexically_normal().string();
+  }
   s.clock = decode<ClockConfig>(r.sub("clock"));
   {
     Reader q = r.sub("recording");

@@ -97,20 +97,35 @@ class RecorderNode : public Node {
         c_down_(sample_rules(ctx.scenario, loop, "downlink_stats")),
         c_beat_(sample_rules(ctx.scenario, loop, "heartbeat")) {
     meta_.name = loop.name;
-    roles_ = loop_peer_roles(ctx.scenario);
+    roles_ = loop_peer_roles(ctx.scenario, &loop);
+    // An external channel (docs/EXTERNAL.md) need not publish statistics: no final report to wait for.
+    final_up_ = unit_external(loop, "uplink");
+    final_down_ = unit_external(loop, "downlink");
     roles_.push_back(loop.plant_process);
-    if (!local_) {  // local recording: the units write the signal files (common/dds_record_tap.hpp)
+    // Which topics this recorder observes: every one, or with local recording (the units write
+    // the signal files, common/dds_record_tap.hpp) only those of the loop's external units
+    // (docs/EXTERNAL.md), which write no files: recording.collect per topic.
+    for (auto& o : observe_) o = !local_;
+    if (local_) {
+      const std::pair<const char*, std::vector<Topic>> published[] = {
+          {"sensor", {kMeas}}, {"uplink", {kMq}}, {"controller", {kCmd, kTel}}, {"downlink", {kCq}}, {"actuator", {kIn}}};
+      for (const auto& [role, topics] : published)
+        if (unit_external(loop, role))
+          for (auto i : topics) observe_[i] = true;
+    }
+    observes_any_ = std::find(std::begin(observe_), std::end(observe_), true) != std::end(observe_);
+    if (observes_any_) {
       const auto dir = std::filesystem::path(collector.out_dir()) / loop.name;
       std::filesystem::create_directories(dir);
       const auto f = [&](const char* sig) { return (dir / (std::string(sig) + ".csv")).string(); };
       const auto n = static_cast<Eigen::Index>(n_), r = static_cast<Eigen::Index>(r_);
-      sinks_[kState] = std::make_unique<CsvStream>(f("state"), state_header(n));
-      sinks_[kMeas] = std::make_unique<CsvStream>(f("measurement"), measurement_header(n));
-      sinks_[kMq] = std::make_unique<CsvStream>(f("measurement_q"), signal_header(n, "x"));
-      sinks_[kCmd] = std::make_unique<CsvStream>(f("command"), command_header());
-      sinks_[kCq] = std::make_unique<CsvStream>(f("command_q"), signal_header(1, "v"));
-      sinks_[kIn] = std::make_unique<CsvStream>(f("input"), input_header());
-      sinks_[kTel] = std::make_unique<CsvStream>(f("telemetry"), telemetry_header(r, n));
+      if (observe_[kState]) sinks_[kState] = std::make_unique<CsvStream>(f("state"), state_header(n));
+      if (observe_[kMeas]) sinks_[kMeas] = std::make_unique<CsvStream>(f("measurement"), measurement_header(n));
+      if (observe_[kMq]) sinks_[kMq] = std::make_unique<CsvStream>(f("measurement_q"), signal_header(n, "x"));
+      if (observe_[kCmd]) sinks_[kCmd] = std::make_unique<CsvStream>(f("command"), command_header());
+      if (observe_[kCq]) sinks_[kCq] = std::make_unique<CsvStream>(f("command_q"), signal_header(1, "v"));
+      if (observe_[kIn]) sinks_[kIn] = std::make_unique<CsvStream>(f("input"), input_header());
+      if (observe_[kTel]) sinks_[kTel] = std::make_unique<CsvStream>(f("telemetry"), telemetry_header(r, n));
     }
     {
       const ClockConfig& c = ctx.scenario.clock;
@@ -125,7 +140,7 @@ class RecorderNode : public Node {
     // Status QoS (KEEP_LAST 1, default heartbeats) a write could wait for the previous one to be
     // acknowledged.
     if (lockstep_ && !local_) ack_ = p.writer<msg::RecordAck>(t("record_ack"), TopicClass::Sample);
-    if (!local_) sample_readers(loop);
+    if (observes_any_) sample_readers(loop);
     status_readers(loop);
   }
 
@@ -146,6 +161,7 @@ class RecorderNode : public Node {
   // A reader of topic i that records every sample the check accepts, with its reception time.
   template <typename M, typename Check>
   std::unique_ptr<dds::Reader<M>> record(const LoopConfig& loop, int i, Check check) {
+    if (!observe_[i]) return nullptr;  // written by the unit that publishes it (local recording)
     return ctx_.participant->reader_rx<M>(dds::topic_name(loop.name, kSignals[i]), dds::TopicClass::Sample,
                                           [this, i, check](const M& m, const dds::Received& rx) {
                                             std::lock_guard<std::mutex> lock(mutex_);
@@ -207,10 +223,12 @@ class RecorderNode : public Node {
   }
 
  public:
+  // Every observed topic's reader matched its writer (none observed: local recording).
   bool ready() const override {
-    if (local_) return true;
-    return dds::reader_ready(state_) && dds::reader_ready(meas_) && dds::reader_ready(mq_) && dds::reader_ready(cmd_) &&
-           dds::reader_ready(cq_) && dds::reader_ready(in_) && dds::reader_ready(tel_);
+    return (!observe_[kState] || dds::reader_ready(state_)) && (!observe_[kMeas] || dds::reader_ready(meas_)) &&
+           (!observe_[kMq] || dds::reader_ready(mq_)) && (!observe_[kCmd] || dds::reader_ready(cmd_)) &&
+           (!observe_[kCq] || dds::reader_ready(cq_)) && (!observe_[kIn] || dds::reader_ready(in_)) &&
+           (!observe_[kTel] || dds::reader_ready(tel_));
   }
   // Done once the plant finished, both channels sent their final report and every unit of
   // the loop said DONE (or FAILED), or 5 s after the plant finished.
@@ -221,6 +239,10 @@ class RecorderNode : public Node {
     // The heartbeats travel apart from the samples: DONE may arrive while the last samples are
     // still on their way, so the last state must be in as well.
     bool all_done = final_up_ && final_down_ && (local_ || got_last_state_);
+    // Local recording with external units: their topics come through this recorder, on a path
+    // of their own; wait for the last row of each (lockstep: k = 0..N).
+    if (local_ && lockstep_)
+      for (int i = 0; i < kTopics; ++i) all_done = all_done && (!observe_[i] || rows_[i] > last_state_k_);
     for (const auto& [role, p] : meta_.processes) all_done = all_done && p.state >= msg::STATE_DONE;
     // Local recording: every unit writes its files before it reports DONE, so all must have.
     if (local_)
@@ -283,10 +305,11 @@ class RecorderNode : public Node {
     LoopMeta m = meta_;
     m.recorder_rejected.clear();
     for (auto* c : const_cast<RecorderNode*>(this)->checks()) add_counts(*c, m.recorder_rejected);
-    if (local_) return m;  // nothing observed, nothing lost
-    const std::uint64_t lost[kTopics] = {state_->status.lost(), meas_->status.lost(), mq_->status.lost(), cmd_->status.lost(),
-                                         cq_->status.lost(),    in_->status.lost(),   tel_->status.lost()};
-    for (int i = 0; i < kTopics; ++i) m.lost_middleware[kSignals[i]] = lost[i];
+    if (!observes_any_) return m;  // nothing observed, nothing lost
+    const auto lost = [](const auto& r) { return r ? r->status.lost() : 0; };
+    const std::uint64_t losts[kTopics] = {lost(state_), lost(meas_), lost(mq_), lost(cmd_), lost(cq_), lost(in_), lost(tel_)};
+    for (int i = 0; i < kTopics; ++i)
+      if (observe_[i]) m.lost_middleware[kSignals[i]] = losts[i];
     return m;
   }
   // Under mutex_: one more row of topic i. Lockstep rows are 0, 1, ... per topic (the checks
@@ -314,6 +337,8 @@ class RecorderNode : public Node {
   ProcessContext& ctx_;
   bool lockstep_;
   bool local_;                      // recording.collect: local (the units write the signal files)
+  bool observe_[kTopics]{};         // topics this recorder subscribes to and writes
+  bool observes_any_{false};
   std::vector<std::string> roles_;  // every role of the loop
   RunCollector& collector_;
   std::size_t n_, r_;  // plant order, parameter dimension

@@ -214,7 +214,7 @@ class Injector {
     dds::to_seq(values(n_, kd), m.z());
     m.alpha_n(0.1);
     m.v(kd.nan ? kNaN : 0.1);
-    m.V(0.1);
+    m.Vq(0.1);
     send(w_tel_, m, "telemetry", kd.name);
     if (kd.shorter) return;
     msg::Command c;
