@@ -22,7 +22,8 @@ set_target_properties(ncs_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 set(NCS_DDS_SOURCES
   ${CMAKE_SOURCE_DIR}/common/dds_participant.cpp
   ${CMAKE_SOURCE_DIR}/common/dds_process.cpp
-  ${CMAKE_SOURCE_DIR}/common/dds_record_tap.cpp)
+  ${CMAKE_SOURCE_DIR}/common/dds_record_tap.cpp
+  ${CMAKE_SOURCE_DIR}/common/dds_security.cpp)
 add_library(ncs_dds STATIC ${NCS_DDS_SOURCES})
 target_compile_options(ncs_dds PRIVATE ${NCS_WARNINGS})
 target_link_libraries(ncs_dds PUBLIC ncs_core ncs_idl fastrtps fastcdr)

@@ -1,5 +1,7 @@
 #include "common/dds_participant.hpp"
 
+#include "common/dds_security.hpp"
+
 #include <algorithm>
 #include <ctime>
 
@@ -100,7 +102,7 @@ void discovery_server_transport(fdds::DomainParticipantQos& q, const DdsConfig& 
 }  // namespace
 
 Participant::Participant(const Scenario& scenario, int domain, const std::string& name, int loops_served,
-                         bool publishes_samples)
+                         bool publishes_samples, const std::string& identity)
     : scenario_(scenario) {
   if (domain < 0 || domain > 232) throw Error("DDS domain must be 0..232, got " + std::to_string(domain));
   auto* factory = fdds::DomainParticipantFactory::get_instance();
@@ -128,7 +130,23 @@ Participant::Participant(const Scenario& scenario, int domain, const std::string
   q.wire_protocol().builtin.discovery_config.leaseDuration = eprosima::fastrtps::c_TimeInfinite;
   q.wire_protocol().builtin.discovery_config.leaseDuration_announcementperiod =
       eprosima::fastrtps::Duration_t(c.liveliness_lease / 2);
+  const SecurityConfig& sec = c.security;
+  const bool secure = sec.enabled.value_or(false);
+  data_sharing_ = c.data_sharing;
+  if (secure) {
+    apply_security(q, sec, identity);
+    // Data-sharing hands the reader the writer's plain sample in a shared-memory pool, past the
+    // payload protection: off whenever payloads are signed or encrypted (docs/SECURITY.md).
+    if (sec.protection != "none") data_sharing_ = false;
+  }
   participant_ = factory->create_participant(static_cast<fdds::DomainId_t>(domain), q);
+  if (!participant_ && secure) {
+    const IdentityFiles f = identity_files(sec, identity);
+    throw Error("cannot create the secured DDS participant '" + name + "' (identity '" + identity +
+                "'): Fast DDS refused its credentials: " + f.identity_certificate + ", " + f.private_key + ", " +
+                f.permissions + " against " + f.identity_ca + ", " + f.permissions_ca + " and " + f.governance +
+                " (expired, tampered or signed by another CA? `tools/ncs keys SCENARIO --check` names the file)");
+  }
   if (!participant_) throw Error("cannot create DDS participant '" + name + "' on domain " + std::to_string(domain));
   // auto: a lockstep process serving several loops (per-role layout) publishes from a worker;
   // from the listener threads such processes stalled until max_blocking_time and failed the run
@@ -247,7 +265,7 @@ fdds::DataWriterQos Participant::writer_qos(TopicClass cls) const {
   if (cls == TopicClass::Sample && scenario_.clock.mode == ClockMode::Lockstep)
     q.reliable_writer_qos().times.heartbeatPeriod = eprosima::fastrtps::Duration_t(0.02);
   q.data_sharing().automatic();
-  if (!scenario_.dds.data_sharing || cls == TopicClass::Status) q.data_sharing().off();
+  if (!data_sharing_ || cls == TopicClass::Status) q.data_sharing().off();
   // Preallocated payloads: no allocation per sample for bounded types.
   q.endpoint().history_memory_policy = eprosima::fastrtps::rtps::PREALLOCATED_WITH_REALLOC_MEMORY_MODE;
   // Offered deadline equal to the requested one (a reader may not ask for more than is offered).
@@ -265,7 +283,7 @@ fdds::DataReaderQos Participant::reader_qos(TopicClass cls, ReaderRole role) con
     if (!scenario_.dds.reliable_control) q.reliability().kind = fdds::BEST_EFFORT_RELIABILITY_QOS;
   }
   q.data_sharing().automatic();
-  if (!scenario_.dds.data_sharing || cls == TopicClass::Status) q.data_sharing().off();
+  if (!data_sharing_ || cls == TopicClass::Status) q.data_sharing().off();
   q.endpoint().history_memory_policy = eprosima::fastrtps::rtps::PREALLOCATED_WITH_REALLOC_MEMORY_MODE;
   if (cls == TopicClass::Sample && scenario_.clock.mode == ClockMode::Realtime)
     q.deadline().period = eprosima::fastrtps::Duration_t(scenario_.dds.deadline_factor * scenario_.clock.period);

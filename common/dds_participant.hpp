@@ -126,8 +126,10 @@ class Participant {
  public:
   // domain: the run's domain id; name shows up in discovery (e.g. "ncs-sensor/loop0").
   // loops_served: how many loops the process serves (dds.dispatch: auto decides on it).
+  // identity: the process's identity in the keystore (dds.security, common/dds_security.hpp);
+  // required when dds.security.enabled.
   Participant(const Scenario& scenario, int domain, const std::string& name, int loops_served = 1,
-              bool publishes_samples = true);
+              bool publishes_samples = true, const std::string& identity = {});
   ~Participant();
   Participant(const Participant&) = delete;
   Participant& operator=(const Participant&) = delete;
@@ -163,6 +165,7 @@ class Participant {
   std::string register_type();
 
   const Scenario& scenario_;
+  bool data_sharing_{true};  // dds.data_sharing, off when payloads are protected (dds.security)
   fdds::DomainParticipant* participant_{nullptr};
   fdds::Publisher* publisher_{nullptr};
   fdds::Subscriber* subscriber_{nullptr};

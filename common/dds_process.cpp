@@ -1,5 +1,7 @@
 #include "common/dds_process.hpp"
 
+#include "common/dds_security.hpp"
+
 #include <unistd.h>
 
 #include <sched.h>
@@ -208,7 +210,7 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
     alive_record('A');
     ctx.participant = std::make_unique<dds::Participant>(
         ctx.scenario, ctx.domain, "ncs-" + ctx.role + "/" + (ctx.loops.size() == 1 ? ctx.loops[0] : std::string("*")),
-        static_cast<int>(ctx.loops.size()), !traits.observer);
+        static_cast<int>(ctx.loops.size()), !traits.observer, dds::identity_name(ctx.role, ctx.loops));
     // Lockstep local recording: this process writes the rows of the samples it publishes.
     std::shared_ptr<dds::LocalRecords> records;
     if (records_locally(ctx.scenario) && !traits.observer && !ctx.out_dir.empty()) {

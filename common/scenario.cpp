@@ -1,6 +1,8 @@
 #include "common/scenario.hpp"
 
 #include <cmath>
+#include <cstdlib>
+#include <unistd.h>
 #include <optional>
 #include <type_traits>
 #include <fstream>
@@ -662,6 +664,37 @@ const LoopConfig& find_loop(const Scenario& s, const std::string& name) {
 namespace ncs {
 
 namespace {
+// A bridge device that is a pseudo-terminal (ncs-kobuki-sim's link) drives no real base.
+bool is_pseudo_terminal(const std::string& device) {
+  char buf[4096];
+  const char* real = realpath(device.c_str(), buf);
+  return real && (std::string(real).rfind("/dev/pts/", 0) == 0 || std::string(real) == "/dev/ptmx");
+}
+
+// dds.security: an unset `enabled` follows the reach of the run (docs/SECURITY.md); a relative
+// keystore is made absolute (processes read the resolved copy from elsewhere).
+void resolve_security(Scenario& s, const YAML::Node& root, const std::string& path) {
+  SecurityConfig& sec = s.dds.security;
+  if (!sec.enabled) {
+    if (s.dds.transport != Transport::Loopback) sec.default_reason = "transport " + to_string(s.dds.transport);
+    for (const auto& l : s.loops)
+      if (l.plant_process == "bridge" && l.bridge.device != "sim" && !is_pseudo_terminal(l.bridge.device) &&
+          sec.default_reason.empty())
+        sec.default_reason = "loop '" + l.name + "' drives the real device " + l.bridge.device;
+    sec.enabled = !sec.default_reason.empty();
+  }
+  if (!sec.keystore.empty() && sec.keystore[0] != '/') {
+    const char* base = std::getenv("NCS_KEYSTORE_BASE");
+    std::string dir = base && *base ? std::string(base) : std::string();
+    if (dir.empty()) {
+      char buf[4096];
+      if (getcwd(buf, sizeof buf)) dir = buf;
+    }
+    if (dir.empty()) Reader(root["dds"], "dds.security.keystore", path).fail("cannot resolve the relative keystore path");
+    sec.keystore = dir + "/" + sec.keystore;
+  }
+}
+
 Scenario load_unchecked(const std::string& path, const std::vector<std::string>& overrides) {
   YAML::Node root;
   {
@@ -734,6 +767,7 @@ Scenario load_unchecked(const std::string& path, const std::vector<std::string>&
     }
   }
   r.finish();
+  resolve_security(s, root, path);
   for (std::size_t i = 0; i < s.loops.size(); ++i)
     if (s.loops[i].plant_process == "bridge" && s.clock.mode != ClockMode::Realtime)
       Reader(root["clock"], "clock.mode", path)

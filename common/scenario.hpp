@@ -18,6 +18,7 @@
 #include "channel/channel_config.hpp"
 #include "common/config_archive.hpp"
 #include "common/expr.hpp"
+#include "common/security_config.hpp"
 #include "controller/controller_config.hpp"
 #include "plant/plant_config.hpp"
 #include "sensor/sensor_config.hpp"
@@ -59,6 +60,7 @@ struct DdsConfig {
   // several loops, listener otherwise; see common/dds_participant.cpp).
   std::string dispatch{"auto"};
   std::string layout{"per-loop"};        // "per-loop": one process per role per loop; "per-role": one process per role serving all loops
+  SecurityConfig security;               // DDS Security (common/security_config.hpp, docs/SECURITY.md)
 
   template <typename Archive>
   void Serialize(Archive* a) {
@@ -99,6 +101,7 @@ struct DdsConfig {
     a->Visit(NCS_NVP(dispatch).doc("auto, listener or worker: which thread runs the sample callbacks").check([](const std::string& v) {
       return expect(v == "auto" || v == "listener" || v == "worker", "expected auto, listener or worker, got '" + v + "'");
     }));
+    a->Visit(NCS_NVP(security).doc("DDS Security: authentication, access control, encryption (docs/SECURITY.md)"));
   }
 };
 

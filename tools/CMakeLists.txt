@@ -11,3 +11,6 @@ install(FILES plot.py DESTINATION ${CMAKE_INSTALL_DATADIR}/ncs/tools OPTIONAL)
 add_subdirectory(bench)
 # ncs-inject: publishes bad samples on a running loop's topics (tests/integration/test_bad_input.py).
 ncs_process(inject SOURCES inject_main.cpp)
+# ncs-intruder: an attacker without or with stolen credentials (tests/integration/test_security.py).
+ncs_process(intruder SOURCES intruder_main.cpp LIBS nlohmann_json::nlohmann_json)
+add_subdirectory(cyclone)

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "common/dds_process.hpp"
+#include "common/dds_security.hpp"
 #include "common/scenario.hpp"
 #include "common/scenario_fields.hpp"
 
@@ -61,6 +62,16 @@ int main(int argc, char** argv) {
     j["discovery_server"] = s.dds.discovery_server;
     j["layout"] = s.dds.layout;
     j["recording"] = s.recording.enabled;
+    j["security"] = {{"enabled", s.dds.security.enabled.value_or(false)},
+                     {"keystore", s.dds.security.keystore},
+                     {"protection", s.dds.security.protection},
+                     {"by_default", s.dds.security.default_reason}};
+    // Every process of the run with its identity and the topics it publishes and subscribes
+    // (common/dds_security.cpp, defined once): `tools/ncs keys` grants exactly these.
+    j["identities"] = nlohmann::ordered_json::array();
+    for (const auto& id : ncs::dds::run_identities(s))
+      j["identities"].push_back({{"name", id.name}, {"role", id.role}, {"loops", id.loops},
+                                 {"publish", id.publish}, {"subscribe", id.subscribe}});
     j["variants"] = nlohmann::ordered_json::array();
     for (const auto& v : s.variants) j["variants"].push_back({{"name", v.name}, {"set", v.sets}});
     // The middle processes of a loop: the roles its plant waits for (loop_peer_roles, defined once),

@@ -65,7 +65,9 @@ def live_discovery_servers():
 
 
 class Transports(unittest.TestCase):
-    SETS = ["clock.duration=2"]
+    # Unsecured on purpose (these tests are about the transports; a run reachable from the network
+    # refuses to start unprotected unless told so explicitly; secured runs: test_security.py).
+    SETS = ["clock.duration=2", "dds.security.enabled=false"]
 
     @classmethod
     def setUpClass(cls):
@@ -109,7 +111,7 @@ class Transports(unittest.TestCase):
         with tempfile.TemporaryDirectory() as tmp:
             # 4 s = 400 lockstep steps: more than the 256-sample history, which once filled
             # without data-sharing before the first acknowledgment ("DDS write failed").
-            sets = ["clock.duration=4", "dds.transport=udp", "dds.shared_memory=false", "dds.data_sharing=false",
+            sets = ["clock.duration=4", "dds.transport=udp", "dds.security.enabled=false", "dds.shared_memory=false", "dds.data_sharing=false",
                     f"recording.collect={collect}"]
             resolved = os.path.join(tmp, "resolved.yaml")
             subprocess.run([os.path.join(BIN, "ncs-check"), SCENARIO, "--resolved", resolved] +

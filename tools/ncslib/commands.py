@@ -6,6 +6,7 @@
   ncs sim SCENARIO               in-process reference run (ncs-sim)
   ncs bounds SCENARIO            Theorem 1 calculator (ncs-bounds)
   ncs summarize OUT              rebuild OUT/summary.json and the figures from the run's files
+  ncs keys SCENARIO [--keystore DIR] [--force] [--check]   DDS Security keystore of a scenario
   ncs test                       build and run the whole test suite
   ncs build                      install missing packages (root) and build when stale
 
@@ -114,6 +115,32 @@ def cmd_main(a):
     return code
 
 
+def cmd_keys(a):
+    """Creates (or extends, or with --force renews) the DDS Security keystore of a scenario; --check verifies it."""
+    import tempfile
+    from .keys import KeystoreError, check_keystore, create_keystore
+    bootstrap()
+    sets = list(a.set or [])
+    if a.keystore:
+        sets.append(f"dds.security.keystore={os.path.abspath(a.keystore)}")
+    with tempfile.TemporaryDirectory(prefix="ncs-keys-") as tmp:
+        info = plan(a.scenario, sets, os.path.join(tmp, "resolved.yaml"))
+    ks, ids = info["security"]["keystore"], info["identities"]
+    try:
+        if a.check:
+            check_keystore(ks, ids, info["security"]["protection"])
+            print(f"ncs: {ks}: {len(ids)} identities of {info['name']} verified")
+            return 0
+        made = create_keystore(ks, ids, force=a.force)
+        check_keystore(ks, ids, info["security"]["protection"])
+    except KeystoreError as e:
+        log(f"keys: {e}")
+        return 2
+    print(f"ncs: keystore {ks}: {len(ids)} identities ({', '.join(i['name'] for i in ids)}); "
+          f"{len(made)} file(s) created or renewed")
+    return 0
+
+
 def cmd_test(a):
     bootstrap()
     ctest = ["ctest", "--test-dir", build_dir(), "--output-on-failure", "-j", "2"] + (a.ctest_args or [])
@@ -170,6 +197,13 @@ def main():
     su.add_argument("--quiet", action="store_true")
     su.add_argument("--no-plot", action="store_true")
     su.set_defaults(f=cmd_summarize)
+    k = sub.add_parser("keys", help="create or extend the DDS Security keystore of a scenario (docs/SECURITY.md)")
+    k.add_argument("scenario")
+    k.add_argument("--keystore", help="keystore folder (default: dds.security.keystore, keys/ beside out/)")
+    k.add_argument("--set", action="append", metavar="PATH=VALUE")
+    k.add_argument("--force", action="store_true", help="renew the CAs and every identity")
+    k.add_argument("--check", action="store_true", help="only verify the keystore for the scenario")
+    k.set_defaults(f=cmd_keys)
     cs = sub.add_parser("clean-shm", help="remove Fast DDS shared-memory files of dead processes")
     cs.set_defaults(f=lambda a: print(f"removed {clean_shm(0.0)} file(s)") or 0)
     for name, exe in (("sim", "ncs-sim"), ("bounds", "ncs-bounds"), ("check", "ncs-check")):

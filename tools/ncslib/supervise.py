@@ -10,6 +10,7 @@ import sys
 import time
 
 from .domains import DomainLock
+from .keys import require_keystore, secure_server_profile
 from .paths import PYTHON, binary, data_path, log
 from .plan import plan
 from .report import print_summary, show_progress, summarize, warn_incomplete_records
@@ -193,6 +194,7 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
     os.makedirs(out, exist_ok=True)
     resolved = os.path.join(out, "scenario.resolved.yaml")
     info = plan(scenario, sets, resolved)   # validation: nothing starts on a bad scenario
+    require_keystore(info)                  # secured run: every identity loads, or nothing starts
     lock = DomainLock(info["domain"])
     domain = lock.domain
     logdir = os.path.join(out, "logs")
@@ -243,6 +245,8 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
             # script whose child survived the wrapper's SIGTERM (a leftover server per run).
             server = shutil.which("fast-discovery-server")
             cmd = [server] if server else [shutil.which("fastdds") or "fastdds", "discovery"]
+            if info["security"]["enabled"]:  # the server authenticates too (identity discovery-server)
+                cmd += ["-x", secure_server_profile(info["security"], os.path.join(logdir, "discovery-server-security.xml"))]
             sims.append(Proc("discovery-server", cmd + ["-i", "0", "-l", ip, "-p", port], logdir, "sim"))
             time.sleep(0.5)
         if info["recording"]:

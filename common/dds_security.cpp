@@ -1,0 +1,117 @@
+#include "common/dds_security.hpp"
+
+#include <fstream>
+
+#include "common/dds_participant.hpp"
+
+namespace ncs::dds {
+
+std::string identity_name(const std::string& role, const std::vector<std::string>& loops) {
+  return role + "." + (loops.size() == 1 ? loops[0] : std::string("all"));
+}
+
+void role_topics(const Scenario& s, const std::string& role, const std::string& loop, std::vector<std::string>& pub,
+                 std::vector<std::string>& sub) {
+  (void)s;
+  const auto t = [&](const char* signal) { return topic_name(loop, signal); };
+  // One grant per role whatever the clock mode and the recording (one keystore serves every run of
+  // the scenario): the plant may read the recorder's acknowledgments (used in lockstep with
+  // recording.collect: observer) and the recorder may read every signal (not read with local
+  // recording). Nothing beyond docs/TOPICS.md's publisher/subscriber columns.
+  // Every process publishes and reads its loop's heartbeats (common/dds_process.cpp, HeartbeatLink).
+  pub.push_back(t("heartbeat"));
+  sub.push_back(t("heartbeat"));
+  if (role == "plant" || role == "bridge") {
+    pub.push_back(t("state"));
+    sub.push_back(t("input"));
+    sub.push_back(t("record_ack"));
+  } else if (role == "sensor") {
+    pub.push_back(t("measurement"));
+    sub.push_back(t("state"));
+  } else if (role == "uplink") {
+    pub.push_back(t("measurement_q"));
+    pub.push_back(t("uplink_stats"));
+    sub.push_back(t("measurement"));
+  } else if (role == "controller") {
+    pub.push_back(t("command"));
+    pub.push_back(t("telemetry"));
+    sub.push_back(t("measurement_q"));
+  } else if (role == "downlink") {
+    pub.push_back(t("command_q"));
+    pub.push_back(t("downlink_stats"));
+    sub.push_back(t("command"));
+  } else if (role == "actuator") {
+    pub.push_back(t("input"));
+    sub.push_back(t("command_q"));
+  } else if (role == "recorder") {
+    sub.push_back(t("uplink_stats"));
+    sub.push_back(t("downlink_stats"));
+    for (const char* signal : {"state", "measurement", "measurement_q", "command", "telemetry", "command_q", "input"})
+      sub.push_back(t(signal));
+    pub.push_back(t("record_ack"));
+  } else {
+    throw Error("no topics are defined for role '" + role + "' (common/dds_security.cpp)");
+  }
+}
+
+std::vector<Identity> run_identities(const Scenario& s) {
+  std::vector<Identity> out;
+  const auto add = [&](const std::string& role, const std::vector<std::string>& loops) {
+    if (loops.empty()) return;
+    Identity id{identity_name(role, loops), role, loops, {}, {}};
+    for (const auto& l : loops) role_topics(s, role, l, id.publish, id.subscribe);
+    out.push_back(std::move(id));
+  };
+  std::vector<std::string> all, sim;
+  for (const auto& l : s.loops) {
+    all.push_back(l.name);
+    if (l.plant_process == "plant") sim.push_back(l.name);
+  }
+  const std::vector<std::string> middle{"sensor", "uplink", "controller", "downlink", "actuator"};
+  if (s.recording.enabled) add("recorder", all);
+  if (s.dds.layout == "per-role") {
+    for (const auto& role : middle) add(role, all);
+    add("plant", sim);
+  } else {
+    for (const auto& l : s.loops) {
+      for (const auto& role : middle) add(role, {l.name});
+      if (l.plant_process == "plant") add("plant", {l.name});
+    }
+  }
+  for (const auto& l : s.loops)
+    if (l.plant_process == "bridge") add("bridge", {l.name});
+  if (s.dds.transport == Transport::DiscoveryServer) out.push_back({"discovery-server", "discovery-server", {}, {}, {}});
+  return out;
+}
+
+IdentityFiles identity_files(const SecurityConfig& c, const std::string& identity) {
+  const std::string k = c.keystore + "/";
+  const std::string e = k + "enclaves/" + identity + "/";
+  return {k + "public/identity_ca.cert.pem", e + "cert.pem", e + "key.pem", k + "public/permissions_ca.cert.pem",
+          k + "governance/governance_" + c.protection + ".p7s", e + "permissions.p7s"};
+}
+
+void apply_security(eprosima::fastdds::dds::DomainParticipantQos& q, const SecurityConfig& c, const std::string& identity) {
+  if (identity.empty()) throw Error("dds.security.enabled: this participant has no identity (a program outside the run?)");
+  const IdentityFiles f = identity_files(c, identity);
+  for (const std::string* p : {&f.identity_ca, &f.identity_certificate, &f.private_key, &f.permissions_ca, &f.governance, &f.permissions}) {
+    std::ifstream in(*p);
+    if (!in)
+      throw Error("DDS Security: identity '" + identity + "': cannot read " + *p +
+                  " (create the keystore with `tools/ncs keys SCENARIO --keystore " + c.keystore +
+                  "`, or set dds.security.enabled: false)");
+  }
+  auto& props = q.properties().properties();
+  const auto set = [&](const std::string& name, const std::string& value) { props.emplace_back(name, value); };
+  set("dds.sec.auth.plugin", "builtin.PKI-DH");
+  set("dds.sec.auth.builtin.PKI-DH.identity_ca", "file:" + f.identity_ca);
+  set("dds.sec.auth.builtin.PKI-DH.identity_certificate", "file:" + f.identity_certificate);
+  set("dds.sec.auth.builtin.PKI-DH.private_key", "file:" + f.private_key);
+  set("dds.sec.access.plugin", "builtin.Access-Permissions");
+  set("dds.sec.access.builtin.Access-Permissions.permissions_ca", "file:" + f.permissions_ca);
+  set("dds.sec.access.builtin.Access-Permissions.governance", "file:" + f.governance);
+  set("dds.sec.access.builtin.Access-Permissions.permissions", "file:" + f.permissions);
+  set("dds.sec.crypto.plugin", "builtin.AES-GCM-GMAC");
+}
+
+}  // namespace ncs::dds

@@ -1,0 +1,286 @@
+#!/usr/bin/python3
+"""DDS Security (docs/SECURITY.md): runs with `dds.security.enabled: true` over a keystore made by
+`tools/ncs keys`, attacked while they run.
+
+- keystore: the tool makes one identity per process with exactly its role's topics, private keys
+  0600; a second run changes nothing, --force renews.
+- lockstep, secured, with an uncredentialed Fast DDS participant and a Cyclone DDS participant on
+  the domain the whole time: equals ncs-sim bit for bit; the intruders received no sample.
+- real time, secured, with the same two intruders and one holding the sensor's valid credentials:
+  the loop converges; nothing forged reached the plant or the records (no input u = 4, nothing
+  rejected); the intruders without credentials received nothing; the sensor identity could read
+  `state` (its permissions) but was refused `input` and `command`, and said so.
+- control: the same intruders against an unsecured run do receive samples (so the tests above
+  can fail).
+- refused at start, before anything runs, each with a message naming the file: a tampered
+  permissions file, a certificate of another CA, an expired certificate; a udp run without keys.
+  The same files given straight to a unit (no launcher check) are refused by Fast DDS itself.
+"""
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+import unittest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import ncs_testlib as t  # noqa: E402
+
+LOOP = "qbot"
+FORGED_U = 4.0
+SECURE = "dds.security.enabled=true"
+
+
+def keys(scenario_file, keystore, *extra):
+    cmd = [t.PYTHON, t.LAUNCHER, "keys", t.scenario(scenario_file), "--keystore", keystore] + list(extra)
+    return subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=t.env(), timeout=300)
+
+
+def plant_argv(out):
+    t.wait_for_processes(out, ["ncs-plant", "ncs-sensor"], timeout=60)
+    return next(a for _, a in t.run_processes(out) if os.path.basename(a[0]) == "ncs-plant")
+
+
+def start_intruders(out, seconds, identities=(None,), cyclone=True):
+    """Fast DDS intruders (None: no credentials; else the named identity) and the Cyclone DDS one
+    on the run's domain; returns [(name, Popen)]."""
+    argv = plant_argv(out)
+    resolved, domain = argv[argv.index("--scenario") + 1], argv[argv.index("--domain") + 1]
+    procs = []
+    for ident in identities:
+        cmd = [os.path.join(t.BIN, "ncs-intruder"), "--scenario", resolved, "--domain", domain, "--loop", LOOP,
+               "--seconds", str(seconds), "--u", str(FORGED_U)]
+        if ident:
+            cmd += ["--identity", ident]
+        procs.append((f"fastdds-{ident or 'none'}", subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                                                    text=True, env=t.env())))
+    if cyclone:
+        exe = os.path.join(t.BIN, "ncs-cyclone-intruder")
+        if not os.access(exe, os.X_OK):
+            raise AssertionError(f"{exe} is missing: install cyclonedds-dev (tools/deps.sh) and rebuild")
+        procs.append(("cyclone", subprocess.Popen([exe, domain, LOOP, str(seconds), "100000"], stdout=subprocess.PIPE,
+                                                  stderr=subprocess.PIPE, text=True, env=t.env())))
+    return procs
+
+
+def collect(procs):
+    res = {}
+    for name, p in procs:
+        so, se = p.communicate(timeout=120)
+        if p.returncode != 0:
+            raise AssertionError(f"intruder {name} exit {p.returncode}:\n{se}\n{so}")
+        res[name] = json.loads(so.strip().splitlines()[-1])
+        res[name]["stderr"] = se
+    return res
+
+
+def received(r):
+    return sum(r.get("received", {}).values())
+
+
+class Security(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.host = t.HostLock(exclusive=True).acquire()  # real-time runs: nothing else next to them
+        cls.scratch = t.Scratch("security")
+        cls.ks = os.path.join(cls.scratch.sub("keystore"))
+        shutil.rmtree(cls.ks, ignore_errors=True)
+        k = keys("section5.yaml", cls.ks)
+        if k.returncode != 0:
+            raise AssertionError(f"tools/ncs keys failed:\n{k.stderr}\n{k.stdout}")
+        cls.keys_output = k.stdout
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.scratch.cleanup()
+        cls.host.release()
+
+    def sets(self, *more, keystore=None):
+        return [SECURE, f"dds.security.keystore={keystore or self.ks}"] + list(more)
+
+    # ------------------------------------------------------------ keystore
+    def test_keystore_least_privilege_idempotent(self):
+        sensor = os.path.join(self.ks, "enclaves", f"sensor.{LOOP}")
+        with open(os.path.join(sensor, "permissions.xml")) as f:
+            perms = f.read()
+        topics = lambda kind: perms.split(f"<{kind}>")[1].split(f"</{kind}>")[0].split("<topic>")[1:]  # noqa: E731
+        self.assertEqual(sorted(x.split("<")[0] for x in topics("publish")), [f"ncs/{LOOP}/heartbeat", f"ncs/{LOOP}/measurement"])
+        self.assertEqual(sorted(x.split("<")[0] for x in topics("subscribe")), [f"ncs/{LOOP}/heartbeat", f"ncs/{LOOP}/state"])
+        self.assertIn("<default>DENY</default>", perms)
+        self.assertIn(f"CN=sensor.{LOOP}", perms)
+        for d in os.listdir(os.path.join(self.ks, "enclaves")):
+            self.assertEqual(os.stat(os.path.join(self.ks, "enclaves", d, "key.pem")).st_mode & 0o777, 0o600, d)
+        for f in os.listdir(os.path.join(self.ks, "private")):
+            self.assertEqual(os.stat(os.path.join(self.ks, "private", f)).st_mode & 0o777, 0o600, f)
+        names = sorted(os.listdir(os.path.join(self.ks, "enclaves")))
+        self.assertEqual(names, sorted(f"{r}.{LOOP}" for r in ("plant", "sensor", "uplink", "controller", "downlink",
+                                                               "actuator", "recorder")))
+        cert = os.path.join(sensor, "cert.pem")
+        before = open(cert).read()
+        again = keys("section5.yaml", self.ks)
+        self.assertEqual(again.returncode, 0, again.stderr)
+        self.assertIn("0 file(s) created or renewed", again.stdout)
+        self.assertEqual(open(cert).read(), before)
+        check = keys("section5.yaml", self.ks, "--check")
+        self.assertEqual(check.returncode, 0, check.stderr)
+        # --force renews (on a copy: the other tests use this keystore).
+        copy = self.scratch.sub("keystore-force")
+        shutil.copytree(self.ks, copy)
+        forced = keys("section5.yaml", copy, "--force")
+        self.assertEqual(forced.returncode, 0, forced.stderr)
+        self.assertNotEqual(open(os.path.join(copy, "enclaves", f"sensor.{LOOP}", "cert.pem")).read(), before)
+
+    # ------------------------------------------------------------ secured runs under attack
+    def test_lockstep_secured_equals_sim_under_attack(self):
+        sets = ["clock.duration=60"]  # 6000 steps: long enough for the intruders to join mid-run
+        out, sim = self.scratch.sub("ls-secure"), self.scratch.sub("ls-sim")
+        p = t.start_launcher(t.scenario("section5.yaml"), out, self.sets(*sets))
+        try:
+            intruders = start_intruders(out, seconds=3)
+            got = collect(intruders)
+        finally:
+            r = t.finish_launcher(p, timeout=300)
+        self.assertEqual(r.returncode, 0, r.describe())
+        s = t.run_sim(t.scenario("section5.yaml"), sim, sets)
+        self.assertEqual(s.returncode, 0, s.describe())
+        c = t.compare_runs(out, sim)
+        print(f"\n  lockstep secured under attack: {c} (launcher {r.seconds:.1f} s); intruders "
+              + ", ".join(f"{n}: received {received(v)}, published {sum(v['published'].values())}" for n, v in got.items()),
+              file=sys.stderr)
+        self.assertFalse(c.problems, str(c))
+        self.assertEqual(c.max_diff, 0.0, f"secured lockstep run differs from ncs-sim: {c}")
+        for name, v in got.items():
+            self.assertEqual(received(v), 0, f"{name} received samples of a secured run: {v}")
+            self.assertGreater(sum(v["published"].values()), 0, f"{name} did not even try: {v}")
+        loop = t.loop_summary(r.summary(), LOOP)
+        self.assertFalse(loop.get("rejected"), f"a forged sample reached a unit: {loop.get('rejected')}")
+
+    def test_realtime_secured_converges_under_attack(self):
+        out = self.scratch.sub("rt-secure")
+        p = t.start_launcher(t.scenario("section5_realtime.yaml"), out, self.sets("clock.duration=6"))
+        try:
+            intruders = start_intruders(out, seconds=3, identities=(None, f"sensor.{LOOP}"))
+            got = collect(intruders)
+        finally:
+            r = t.finish_launcher(p, timeout=120)
+        self.assertEqual(r.returncode, 0, r.describe())
+        loop = t.loop_summary(r.summary(), LOOP)
+        print(f"\n  realtime secured under attack: final error {loop['final_error']:.4f}, latency {loop.get('latency_us')}; "
+              + ", ".join(f"{n}: received {received(v)}, refused {sorted(v['refused'])}" for n, v in got.items()),
+              file=sys.stderr)
+        self.assertLess(loop["final_error"], 0.03)
+        self.assertFalse(loop.get("rejected"), f"a forged sample reached a unit: {loop.get('rejected')}")
+        inputs = t.load(out, LOOP, "input")
+        self.assertGreater(len(inputs), 100)
+        self.assertNotIn(FORGED_U, inputs.col("u"), "a forged input was applied")
+        for name in ("fastdds-none", "cyclone"):
+            self.assertEqual(received(got[name]), 0, f"{name} received samples of a secured run: {got[name]}")
+            self.assertGreater(sum(got[name]["published"].values()), 0, f"{name} did not even try")
+        # The sensor's own credentials: authenticated (it reads state, as the sensor may) but
+        # refused input and command, and the refusal is logged.
+        spy = got[f"fastdds-sensor.{LOOP}"]
+        self.assertGreater(spy["received"][f"ncs/{LOOP}/state"], 0, f"sensor identity did not authenticate: {spy}")
+        for topic in ("input", "command"):
+            self.assertIn(f"ncs/{LOOP}/{topic}", spy["refused"], spy)
+            self.assertIn(f"refused: cannot create DDS writer on topic ncs/{LOOP}/{topic}", spy["stderr"])
+        self.assertEqual(spy["published"], {}, spy)
+        for topic in ("measurement_q", "command", "command_q", "input", "telemetry"):  # not the sensor's to read
+            self.assertIn(f"ncs/{LOOP}/{topic}", spy["refused"], spy)
+
+    def test_control_unsecured_run_is_open(self):
+        """Without security the same intruders do read the loop (so the tests above can fail)."""
+        out = self.scratch.sub("rt-open")
+        p = t.start_launcher(t.scenario("section5_realtime.yaml"), out, ["clock.duration=5"])
+        try:
+            got = collect(start_intruders(out, seconds=2))
+        finally:
+            r = t.finish_launcher(p, timeout=120)
+        print("\n  unsecured control: " + ", ".join(f"{n}: received {received(v)}, matched {v['matched']}"
+                                                 for n, v in got.items()), file=sys.stderr)
+        self.assertEqual(r.returncode, 0, r.describe())
+        self.assertGreater(received(got["fastdds-none"]), 0, got["fastdds-none"])
+        self.assertGreater(got["cyclone"]["received"]["state"], 0, got["cyclone"])
+        self.assertGreater(got["cyclone"]["matched"]["input"], 0, got["cyclone"])
+
+    # ------------------------------------------------------------ refused at start
+    def bad_copy(self, name):
+        ks = self.scratch.sub(name)
+        shutil.rmtree(ks, ignore_errors=True)
+        shutil.copytree(self.ks, ks)
+        return ks
+
+    def assert_refused(self, ks, must_name, words):
+        out = self.scratch.sub("refused-" + os.path.basename(ks))
+        r = t.run_launcher(t.scenario("section5.yaml"), out, self.sets("clock.duration=1", keystore=ks), timeout=60)
+        self.assertEqual(r.returncode, 2, r.describe())
+        self.assertIn(must_name, r.stderr)
+        for w in words:
+            self.assertIn(w, r.stderr)
+        self.assertFalse(t.run_processes(out), "a process of the refused run is running")
+        self.assertFalse(os.path.exists(os.path.join(out, "logs", "plant_qbot.log")), "a unit was started")
+        # Straight to a unit, without the launcher's check: Fast DDS itself refuses the files.
+        resolved = os.path.join(out, "scenario.resolved.yaml")
+        u = subprocess.run([os.path.join(t.BIN, "ncs-sensor"), "--scenario", resolved, "--domain", "7", "--loop", LOOP],
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=t.env(), timeout=60)
+        self.assertNotEqual(u.returncode, 0, u.stdout)
+        self.assertIn("Fast DDS refused its credentials", u.stdout)
+        return r
+
+    def test_tampered_permissions_refused(self):
+        ks = self.bad_copy("ks-tampered")
+        f = os.path.join(ks, "enclaves", f"sensor.{LOOP}", "permissions.p7s")
+        with open(f) as fh:
+            text = fh.read()
+        with open(f, "w") as fh:  # the sensor grants itself the plant's input
+            fh.write(text.replace(f"<topic>ncs/{LOOP}/measurement</topic>", f"<topic>ncs/{LOOP}/input</topic>", 1))
+        r = self.assert_refused(ks, f, ["tampered"])
+        print(f"\n  tampered: {r.stderr.strip().splitlines()[-1]}", file=sys.stderr)
+
+    def test_certificate_of_another_ca_refused(self):
+        ks = self.bad_copy("ks-other-ca")
+        other = self.scratch.sub("ks-foreign")
+        shutil.rmtree(other, ignore_errors=True)
+        k = keys("section5.yaml", other)
+        self.assertEqual(k.returncode, 0, k.stderr)
+        for f in ("cert.pem", "key.pem"):
+            shutil.copy2(os.path.join(other, "enclaves", f"sensor.{LOOP}", f), os.path.join(ks, "enclaves", f"sensor.{LOOP}", f))
+        cert = os.path.join(ks, "enclaves", f"sensor.{LOOP}", "cert.pem")
+        r = self.assert_refused(ks, cert, ["not signed by the identity CA"])
+        print(f"\n  other CA: {r.stderr.strip().splitlines()[-1]}", file=sys.stderr)
+
+    def test_expired_certificate_refused(self):
+        ks = self.bad_copy("ks-expired")
+        d = os.path.join(ks, "enclaves", f"sensor.{LOOP}")
+        work = self.scratch.sub("ca-work")
+        os.makedirs(work, exist_ok=True)
+        open(os.path.join(work, "index.txt"), "w").close()
+        with open(os.path.join(work, "ca.cnf"), "w") as f:
+            f.write(f"[ca]\ndefault_ca = c\n[c]\ndatabase = {work}/index.txt\nnew_certs_dir = {work}\nserial = {work}/serial\n"
+                    "default_md = sha256\npolicy = p\nunique_subject = no\n[p]\ncommonName = supplied\norganizationName = optional\n")
+        with open(os.path.join(work, "serial"), "w") as f:
+            f.write("1000\n")
+        csr = os.path.join(work, "sensor.csr")
+        subprocess.run(["openssl", "req", "-new", "-key", os.path.join(d, "key.pem"), "-subj", f"/O=ncs/CN=sensor.{LOOP}",
+                        "-out", csr], check=True, capture_output=True)
+        subprocess.run(["openssl", "ca", "-batch", "-config", os.path.join(work, "ca.cnf"), "-cert",
+                        os.path.join(ks, "public", "identity_ca.cert.pem"), "-keyfile",
+                        os.path.join(ks, "private", "identity_ca.key.pem"), "-in", csr, "-out", os.path.join(d, "cert.pem"),
+                        "-startdate", "20200101000000Z", "-enddate", "20210101000000Z", "-notext", "-preserveDN"],
+                       check=True, capture_output=True)
+        r = self.assert_refused(ks, os.path.join(d, "cert.pem"), ["has expired"])
+        print(f"\n  expired: {r.stderr.strip().splitlines()[-1]}", file=sys.stderr)
+
+    def test_network_run_without_keys_refused(self):
+        out = self.scratch.sub("udp-nokeys")
+        missing = self.scratch.sub("no-such-keystore")
+        r = t.run_launcher(t.scenario("section5.yaml"), out,
+                           ["clock.duration=1", "dds.transport=udp", f"dds.security.keystore={missing}"], timeout=60)
+        self.assertEqual(r.returncode, 2, r.describe())
+        self.assertIn("reachable from the network (transport udp)", r.stderr)
+        self.assertIn("dds.security.enabled: false", r.stderr)
+        self.assertFalse(os.path.exists(os.path.join(out, "logs", "plant_qbot.log")), "a unit was started")
+
+
+if __name__ == "__main__":
+    unittest.main(verbosity=2)
