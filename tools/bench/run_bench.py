@@ -16,6 +16,9 @@ Sections (--only raw,lockstep,realtime,scaling,order):
   scaling   1, 4, 16, 64 loops (replicate: N; dds.layout per-role at 16 and 64): lockstep
             steps/s per loop and real-time p99 at 100 Hz
   order     plant order n = 2, 4, 8: the controller's step time (telemetry step_ns)
+  security  (only with --only security) DDS Security on against off, alternating rounds in one
+            run: lockstep steps/s (Section V) and real-time 100 Hz latency p50/p99; the ratios
+            are those of the medians (docs/SECURITY.md, docs/BENCHMARKS.md "Security")
 Every emulator run is sampled from /proc (peak RSS = VmHWM, CPU = utime + stime) per process.
 
 Results: <out>/bench.json, <out>/bench.md (default out: results/<timestamp>/ in the repository).
@@ -39,7 +42,7 @@ import time
 sys.dont_write_bytecode = True  # no __pycache__ in the source tree
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # benchlib, when loaded as a module
 from benchlib.cleanup import cleanup_shm, leftover_processes, port_domain  # noqa: E402
-from benchlib.common import MODES, PYTHON, ROOT, SECTIONS, TARGETS, log  # noqa: E402
+from benchlib.common import MODES, OPTIONAL_SECTIONS, PYTHON, ROOT, SECTIONS, TARGETS, log  # noqa: E402
 from benchlib.report import machine_info, markdown  # noqa: E402
 from benchlib.runner import Bench  # noqa: E402
 from benchlib.stats import percentile, ratio, stats  # noqa: E402,F401  (run_bench.stats: the tests)
@@ -70,7 +73,7 @@ def main():
     g.add_argument("--full", action="store_const", dest="mode", const="full", help="the durations of the targets")
     ap.add_argument("--out", help="output folder (default results/<timestamp>)")
     ap.add_argument("--build", default=os.environ.get("NCS_BUILD_DIR", os.path.join(ROOT, "build")), help="build folder (NCS_BUILD_DIR)")
-    ap.add_argument("--only", help="comma-separated sections: " + ",".join(SECTIONS))
+    ap.add_argument("--only", help="comma-separated sections: " + ",".join(SECTIONS + OPTIONAL_SECTIONS))
     ap.add_argument("--keep-csv", action="store_true", help="keep the per-signal CSV files of the emulator runs")
     args = ap.parse_args()
     args.mode = args.mode or "quick"
@@ -89,8 +92,8 @@ def main():
     os.makedirs(out, exist_ok=True)
     sections = args.only.split(",") if args.only else SECTIONS
     for s in sections:
-        if s not in SECTIONS:
-            raise SystemExit(f"run_bench: --only: unknown section '{s}' (expected {', '.join(SECTIONS)})")
+        if s not in SECTIONS + OPTIONAL_SECTIONS:
+            raise SystemExit(f"run_bench: --only: unknown section '{s}' (expected {', '.join(SECTIONS + OPTIONAL_SECTIONS)})")
     shm_before = set(os.listdir("/dev/shm")) if os.path.isdir("/dev/shm") else set()
     b = Bench(args, out)
     stopping["b"] = b

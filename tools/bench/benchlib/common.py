@@ -19,6 +19,8 @@ MODES = {
                  scaling=[1, 4, 16, 64], scaling_realtime=[1, 4, 16, 64], udp_emulator=True, per_role_1=True),
 }
 SECTIONS = ["raw", "lockstep", "realtime", "scaling", "order"]
+# Run only when named in --only (not part of the default set nor of --smoke).
+OPTIONAL_SECTIONS = ["security"]
 RING_HOPS = 6     # plant -> sensor -> uplink -> controller -> downlink -> actuator -> plant
 CHAIN_HOPS = 4    # sensor -> uplink -> controller -> downlink -> actuator
 

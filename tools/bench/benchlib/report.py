@@ -75,6 +75,21 @@ def markdown(R):
             o.append(f"| {k} | {procs} | {r['transport']['label']} | {r['qos']} | {fig} | {f(s['p50'])} | {f(s['p90'])} | "
                      f"{f(s['p99'])} | {f(s['p999'])} | {f(s['max'])} | {rate} |")
         o.append("")
+    sec = R.get("results", {}).get("security") or {}
+    if sec:
+        o.append(f"## DDS Security on (encrypt) against off (medians of {sec['rounds']} alternating rounds)\n")
+        o.append("| run | off | on | on / off |")
+        o.append("|---|---|---|---|")
+        ls_ = sec.get("lockstep") or {}
+        if ls_:
+            o.append(f"| lockstep Section V, steps/s | {f(ls_['off_steps_per_s'])} | {f(ls_['on_steps_per_s'])} | "
+                     f"{f(ls_['ratio_on_over_off'], '.3f')} |")
+        rt = sec.get("realtime_100hz") or {}
+        if rt:
+            for q in ("p50", "p99"):
+                o.append(f"| real time 100 Hz, sensor-to-actuator {q} [us] | {f(rt['off_us'][q])} | {f(rt['on_us'][q])} | "
+                         f"{f(rt[q + '_ratio'], '.3f')} |")
+        o.append("")
     ls = R.get("results", {}).get("lockstep") or {}
     if ls:
         o.append("## Lockstep throughput (Section V)\n")

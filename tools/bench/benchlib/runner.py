@@ -357,6 +357,57 @@ class Bench:
             self.drop_csv(run)
         self.results["realtime"] = res
 
+    def section_security(self):
+        """DDS Security on (encrypt) against off: the same runs alternating, medians of the rounds."""
+        from ncslib.keys import check_keystore, create_keystore
+        ks = os.path.join(self.out, "keys")
+        rounds = {"smoke": 1, "quick": 3, "full": 5}.get(self.args.mode, 3)
+        res = {"rounds": rounds}
+        cases = [("lockstep", os.path.join(ROOT, "scenarios", "section5.yaml"), [f"clock.duration={self.m['lockstep_s']}"]),
+                 ("realtime_100hz", os.path.join(ROOT, "scenarios", "section5_realtime.yaml"),
+                  ["clock.period=0.01", f"clock.duration={self.m['realtime_s']}"])]
+        import tempfile
+        with tempfile.TemporaryDirectory(prefix="bench-keys-") as tmp:
+            for _, scen, sets in cases:
+                info = self.ncs.plan(scen, sets + [f"dds.security.keystore={ks}"], os.path.join(tmp, "r.yaml"))
+                create_keystore(ks, info["identities"])
+                check_keystore(ks, info["identities"], "encrypt")
+        secure = ["dds.security.enabled=true", f"dds.security.keystore={ks}"]
+        for case, scen, sets in cases:
+            got = {"on": [], "off": []}
+            for i in range(rounds):
+                order = (("off", []), ("on", secure)) if i % 2 == 0 else (("on", secure), ("off", []))
+                for key, extra in order:
+                    run = self.emulate(f"security_{case}_{key}_{i}", scen, sets + extra, no_summary=(case == "lockstep"))
+                    if not run:
+                        continue
+                    if case == "lockstep":
+                        rate = self.plant_rate(run["dir"])
+                        if rate:
+                            got[key].append(rate)
+                    else:
+                        (_, d), = self.loop_dirs(run)
+                        st = stats(self.latencies(d))
+                        got[key].append({"p50": st["p50"], "p99": st["p99"],
+                                         "deadline_misses": run["summary"]["loops"][0]["deadline_misses"]})
+                    if run.get("summary"):
+                        self.drop_csv(run)
+            if case == "lockstep":
+                med = {k: (statistics.median(v) if v else None) for k, v in got.items()}
+                res[case] = {"on_steps_per_s": med["on"], "off_steps_per_s": med["off"],
+                             "ratio_on_over_off": ratio(med["on"], med["off"]), "all": got}
+                log(f"security lockstep: on {f(med['on'])} steps/s, off {f(med['off'])} steps/s, ratio "
+                    f"{f(ratio(med['on'], med['off']), '.3f')} (medians of {rounds})")
+            else:
+                med = {k: {q: (statistics.median([x[q] for x in v]) if v else None) for q in ("p50", "p99")}
+                       for k, v in got.items()}
+                res[case] = {"on_us": med["on"], "off_us": med["off"],
+                             "p50_ratio": ratio(med["on"]["p50"], med["off"]["p50"]),
+                             "p99_ratio": ratio(med["on"]["p99"], med["off"]["p99"]), "all": got}
+                log(f"security realtime 100 Hz: p50 on {f(med['on']['p50'])} us / off {f(med['off']['p50'])} us, "
+                    f"p99 on {f(med['on']['p99'])} us / off {f(med['off']['p99'])} us (medians of {rounds})")
+        self.results["security"] = res
+
     def scaling_scenario(self, n):
         with open(os.path.join(ROOT, "scenarios", "bench_scaling.yaml")) as f:
             text = f.read()
