@@ -104,13 +104,13 @@ void apply_security(eprosima::fastdds::dds::DomainParticipantQos& q, const Secur
   auto& props = q.properties().properties();
   const auto set = [&](const std::string& name, const std::string& value) { props.emplace_back(name, value); };
   set("dds.sec.auth.plugin", "builtin.PKI-DH");
-  set("dds.sec.auth.builtin.PKI-DH.identity_ca", "file:" + f.identity_ca);
-  set("dds.sec.auth.builtin.PKI-DH.identity_certificate", "file:" + f.identity_certificate);
-  set("dds.sec.auth.builtin.PKI-DH.private_key", "file:" + f.private_key);
+  set("dds.sec.auth.builtin.PKI-DH.identity_ca", "file://" + f.identity_ca);
+  set("dds.sec.auth.builtin.PKI-DH.identity_certificate", "file://" + f.identity_certificate);
+  set("dds.sec.auth.builtin.PKI-DH.private_key", "file://" + f.private_key);
   set("dds.sec.access.plugin", "builtin.Access-Permissions");
-  set("dds.sec.access.builtin.Access-Permissions.permissions_ca", "file:" + f.permissions_ca);
-  set("dds.sec.access.builtin.Access-Permissions.governance", "file:" + f.governance);
-  set("dds.sec.access.builtin.Access-Permissions.permissions", "file:" + f.permissions);
+  set("dds.sec.access.builtin.Access-Permissions.permissions_ca", "file://" + f.permissions_ca);
+  set("dds.sec.access.builtin.Access-Permissions.governance", "file://" + f.governance);
+  set("dds.sec.access.builtin.Access-Permissions.permissions", "file://" + f.permissions);
   set("dds.sec.crypto.plugin", "builtin.AES-GCM-GMAC");
 }
 

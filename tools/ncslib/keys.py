@@ -317,13 +317,13 @@ def secure_server_profile(sec, path):
     p, d = _paths(ks), enclave(ks, "discovery-server")
     props = [
         ("dds.sec.auth.plugin", "builtin.PKI-DH"),
-        ("dds.sec.auth.builtin.PKI-DH.identity_ca", "file:" + p["identity_ca_cert"]),
-        ("dds.sec.auth.builtin.PKI-DH.identity_certificate", "file:" + os.path.join(d, "cert.pem")),
-        ("dds.sec.auth.builtin.PKI-DH.private_key", "file:" + os.path.join(d, "key.pem")),
+        ("dds.sec.auth.builtin.PKI-DH.identity_ca", "file://" + p["identity_ca_cert"]),
+        ("dds.sec.auth.builtin.PKI-DH.identity_certificate", "file://" + os.path.join(d, "cert.pem")),
+        ("dds.sec.auth.builtin.PKI-DH.private_key", "file://" + os.path.join(d, "key.pem")),
         ("dds.sec.access.plugin", "builtin.Access-Permissions"),
-        ("dds.sec.access.builtin.Access-Permissions.permissions_ca", "file:" + p["permissions_ca_cert"]),
-        ("dds.sec.access.builtin.Access-Permissions.governance", "file:" + governance_file(ks, sec["protection"])),
-        ("dds.sec.access.builtin.Access-Permissions.permissions", "file:" + os.path.join(d, "permissions.p7s")),
+        ("dds.sec.access.builtin.Access-Permissions.permissions_ca", "file://" + p["permissions_ca_cert"]),
+        ("dds.sec.access.builtin.Access-Permissions.governance", "file://" + governance_file(ks, sec["protection"])),
+        ("dds.sec.access.builtin.Access-Permissions.permissions", "file://" + os.path.join(d, "permissions.p7s")),
         ("dds.sec.crypto.plugin", "builtin.AES-GCM-GMAC"),
     ]
     body = "".join(f"\n          <property><name>{n}</name><value>{v}</value></property>" for n, v in props)
