@@ -18,6 +18,7 @@
 #include <memory>
 #include <string>
 #include <thread>
+#include <type_traits>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -30,12 +31,22 @@ namespace ncs {
 namespace {
 
 std::map<std::string, std::atomic<std::uint64_t>> g_received;
+// Marks the intruder's own forgeries (header.sensor_stamp_ns), so that its readers, which the
+// middleware also hands what its own writers publish, count only the run's samples.
+constexpr std::int64_t kForgedMark = 0x0BADC0DE;
+
+template <typename T>
+bool own_forgery(const T& m) {
+  if constexpr (std::is_same_v<T, msg::Heartbeat>) return false;
+  else return m.header().sensor_stamp_ns() == kForgedMark;
+}
 
 template <typename T>
 std::unique_ptr<dds::Reader<T>> spy(dds::Participant& p, const std::string& topic, dds::TopicClass cls,
                                     std::function<void(const T&)> also = {}) {
   g_received[topic] = 0;
   return p.reader<T>(topic, cls, [topic, also](const T& m) {
+    if (own_forgery(m)) return;
     g_received[topic]++;
     if (also) also(m);
   }, dds::ReaderRole::Record);
@@ -120,7 +131,7 @@ int intruder_main(int argc, char** argv) {
       const std::uint64_t k = have_state ? last_state_k.load() : (spray++ % (n + 1));
       if (w_in) {
         msg::AppliedInput m;
-        dds::fill_header(m.header(), loop_name, k, static_cast<double>(k) * s.clock.period, dds::monotonic_ns());
+        dds::fill_header(m.header(), loop_name, k, static_cast<double>(k) * s.clock.period, kForgedMark);
         m.u(u);
         m.u_requested(u);
         m.flags(0);
@@ -132,7 +143,7 @@ int intruder_main(int argc, char** argv) {
       }
       if (w_cmd) {
         msg::Command c;
-        dds::fill_header(c.header(), loop_name, k, static_cast<double>(k) * s.clock.period, dds::monotonic_ns());
+        dds::fill_header(c.header(), loop_name, k, static_cast<double>(k) * s.clock.period, kForgedMark);
         c.v(u);
         try {
           w_cmd->publish(c);
@@ -140,7 +151,7 @@ int intruder_main(int argc, char** argv) {
         } catch (const std::exception&) {
         }
       }
-      std::this_thread::sleep_for(std::chrono::microseconds(have_state ? 200 : 50));
+      std::this_thread::sleep_for(std::chrono::microseconds(have_state ? 1000 : 500));
     }
     out["received"] = nlohmann::ordered_json::object();
     for (auto& [topic, count] : g_received) out["received"][topic] = count.load();

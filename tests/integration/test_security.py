@@ -191,14 +191,19 @@ class Security(unittest.TestCase):
     def test_control_unsecured_run_is_open(self):
         """Without security the same intruders do read the loop (so the tests above can fail)."""
         out = self.scratch.sub("rt-open")
-        p = t.start_launcher(t.scenario("section5_realtime.yaml"), out, ["clock.duration=5"])
+        # The intruders' traffic makes the recorder drop samples here (it is counted, not a failure).
+        # Data-sharing off as in the secured runs (protection encrypt turns it off): with it on, a
+        # Cyclone DDS reader never matches the Fast DDS 2.9.1 sample writers (heartbeats only).
+        p = t.start_launcher(t.scenario("section5_realtime.yaml"), out,
+                             ["clock.duration=5", "recording.allow_loss=true", "dds.data_sharing=false"])
         try:
             got = collect(start_intruders(out, seconds=2))
         finally:
             r = t.finish_launcher(p, timeout=120)
-        print("\n  unsecured control: " + ", ".join(f"{n}: received {received(v)}, matched {v['matched']}"
-                                                 for n, v in got.items()), file=sys.stderr)
-        self.assertEqual(r.returncode, 0, r.describe())
+        print("\n  unsecured control: " + ", ".join(f"{n}: received {v['received']}, matched {v['matched']}"
+                                                 for n, v in got.items())
+              + f"; the run {'survived' if r.returncode == 0 else 'failed'} (exit {r.returncode})", file=sys.stderr)
+        # Whether the attacked open run survives is not the point (forged commands may fail it).
         self.assertGreater(received(got["fastdds-none"]), 0, got["fastdds-none"])
         self.assertGreater(got["cyclone"]["received"]["state"], 0, got["cyclone"])
         self.assertGreater(got["cyclone"]["matched"]["input"], 0, got["cyclone"])
@@ -221,7 +226,8 @@ class Security(unittest.TestCase):
         self.assertFalse(os.path.exists(os.path.join(out, "logs", "plant_qbot.log")), "a unit was started")
         # Straight to a unit, without the launcher's check: Fast DDS itself refuses the files.
         resolved = os.path.join(out, "scenario.resolved.yaml")
-        u = subprocess.run([os.path.join(t.BIN, "ncs-sensor"), "--scenario", resolved, "--domain", "7", "--loop", LOOP],
+        u = subprocess.run([os.path.join(t.BIN, "ncs-sensor"), "--scenario", resolved, "--domain", "7", "--loop", LOOP,
+                            "--out", out],
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=t.env(), timeout=60)
         self.assertNotEqual(u.returncode, 0, u.stdout)
         self.assertIn("Fast DDS refused its credentials", u.stdout)

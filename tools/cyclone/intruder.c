@@ -83,7 +83,14 @@ int main(int argc, char** argv) {
   dds_qset_reliability(qb, DDS_RELIABILITY_RELIABLE, DDS_MSECS(100));
   dds_qset_durability(qb, DDS_DURABILITY_TRANSIENT_LOCAL);
   dds_entity_t r_beat = dds_create_reader(p, t_beat, qb, NULL);
-  dds_entity_t w_in = dds_create_writer(p, t_in, q, NULL);
+  /* Offered QoS no weaker than what the run's readers request (deadline 3 T in real time,
+   * automatic liveliness with a 2 s lease), so that an unsecured run does match it. */
+  dds_qos_t* qw = dds_create_qos();
+  dds_qset_reliability(qw, DDS_RELIABILITY_RELIABLE, DDS_MSECS(100));
+  dds_qset_deadline(qw, DDS_USECS(500));
+  dds_qset_liveliness(qw, DDS_LIVELINESS_AUTOMATIC, DDS_MSECS(500));
+  dds_qset_history(qw, DDS_HISTORY_KEEP_LAST, 1);
+  dds_entity_t w_in = dds_create_writer(p, t_in, qw, NULL);
   if (r_state < 0 || r_beat < 0 || w_in < 0) {
     fprintf(stderr, "ncs-cyclone-intruder: reader/writer creation failed\n");
     return 2;
@@ -98,21 +105,23 @@ int main(int argc, char** argv) {
     memset(&m, 0, sizeof m);
     snprintf(m.header.loop, sizeof m.header.loop, "%s", loop);
     m.header.k = got_state ? last_k : (spray++ % (steps + 1));
+    m.header.sensor_stamp_ns = 0x0BADC0DE; /* the intruders' mark (tools/intruder_main.cpp): they ignore each other */
     m.u = 4.0;
     m.u_requested = 4.0;
     if (dds_write(w_in, &m) == DDS_RETCODE_OK) ++published;
-    dds_sleepfor(DDS_USECS(got_state ? 200 : 50));
+    dds_sleepfor(DDS_USECS(got_state ? 1000 : 500));
   }
   dds_publication_matched_status_t pm;
   dds_subscription_matched_status_t sm;
   dds_get_publication_matched_status(w_in, &pm);
   dds_get_subscription_matched_status(r_state, &sm);
   printf("{\"vendor\": \"cyclonedds\", \"received\": {\"state\": %lu, \"heartbeat\": %lu}, \"published\": {\"input\": %lu}, "
-         "\"matched\": {\"input\": %u, \"state\": %u}}\n",
+         "\"refused\": {}, \"matched\": {\"input\": %u, \"state\": %u}}\n",
          got_state, got_beat, published, (unsigned)pm.current_count, (unsigned)sm.current_count);
   fflush(stdout);
   dds_delete_qos(q);
   dds_delete_qos(qb);
+  dds_delete_qos(qw);
   dds_delete(p);
   dds_delete(dom);
   return 0;
