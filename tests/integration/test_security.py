@@ -208,6 +208,43 @@ class Security(unittest.TestCase):
         self.assertGreater(got["cyclone"]["received"]["state"], 0, got["cyclone"])
         self.assertGreater(got["cyclone"]["matched"]["input"], 0, got["cyclone"])
 
+    # ------------------------------------------------------------ what lies in /dev/shm
+    def plaintext_in_shm(self, out, sets, seconds=2.0):
+        """Runs a real-time run and, while it runs, counts in the /dev/shm files its processes
+        map the bytes of a sample header as CDR serialises it (the loop name with its length:
+        05 00 00 00 'qbot' 00; topic and participant names carry other lengths)."""
+        pattern = len(LOOP + "\0").to_bytes(4, "little") + LOOP.encode() + b"\0"
+        p = t.start_launcher(t.scenario("section5_realtime.yaml"), out, ["clock.duration=5"] + sets)
+        hits, files = 0, set()
+        try:
+            plant_argv(out)
+            deadline = time.time() + 1.0 + seconds
+            while time.time() < deadline:
+                for name in t.shm_mapped_by(t.run_processes(out)):
+                    try:
+                        with open(os.path.join("/dev/shm", name), "rb") as f:
+                            data = f.read()
+                    except OSError:
+                        continue
+                    files.add(name)
+                    hits += data.count(pattern)
+                time.sleep(0.2)
+        finally:
+            r = t.finish_launcher(p, timeout=120)
+        self.assertEqual(r.returncode, 0, r.describe())
+        return hits, files
+
+    def test_shared_memory_carries_ciphertext(self):
+        """The payload is encrypted before any transport: the shared-memory segments of a secured
+        run hold no sample in clear; those of an open one (data-sharing off, the same transport) do."""
+        secured, files = self.plaintext_in_shm(self.scratch.sub("shm-secure"), self.sets())
+        open_hits, open_files = self.plaintext_in_shm(self.scratch.sub("shm-open"), ["dds.data_sharing=false"])
+        print(f"\n  /dev/shm: sample headers in clear: secured {secured} (in {len(files)} files), "
+              f"open {open_hits} (in {len(open_files)} files)", file=sys.stderr)
+        self.assertTrue(files, "the secured run mapped no shared-memory file")
+        self.assertGreater(open_hits, 0, "the open run's samples were not found in its segments: the check is blind")
+        self.assertEqual(secured, 0, "a secured run left samples in clear in shared memory")
+
     # ------------------------------------------------------------ refused at start
     def bad_copy(self, name):
         ks = self.scratch.sub(name)

@@ -139,8 +139,8 @@ def _topics(kind, topics):
 
 def permissions_xml(ident, subject, valid_from, valid_to):
     """Exactly the topics of the identity's role (and loops); everything else denied."""
-    allow = ""
-    if ident["publish"] or ident["subscribe"]:
+    # Always a rule for the domains (joining them needs one), its topics only if the role has any.
+    if True:
         allow = f"""
       <allow_rule>
         <domains><id_range><min>{DOMAINS[0]}</min><max>{DOMAINS[1]}</max></id_range></domains>{_topics("publish", ident["publish"])}{_topics("subscribe", ident["subscribe"])}
@@ -311,8 +311,11 @@ def require_keystore(info):
         raise SystemExit(2)
 
 
-def secure_server_profile(sec, path):
-    """A Fast DDS XML profile that loads the identity 'discovery-server' (for fast-discovery-server -x)."""
+def secure_server_profile(sec, path, address="127.0.0.1:11811"):
+    """A Fast DDS XML profile for fast-discovery-server -x: server id 0 listening on `address`,
+    loading the identity 'discovery-server' (with -x the XML's participant replaces the tool's own
+    settings, so the server role, prefix and locator are in it too)."""
+    ip, port = address.rsplit(":", 1)
     ks = sec["keystore"]
     p, d = _paths(ks), enclave(ks, "discovery-server")
     props = [
@@ -333,6 +336,13 @@ def secure_server_profile(sec, path):
   <profiles>
     <participant profile_name="ncs_secure_discovery_server" is_default_profile="true">
       <rtps>
+        <prefix>44.53.00.5f.45.50.52.4f.53.49.4d.41</prefix>
+        <builtin>
+          <discovery_config><discoveryProtocol>SERVER</discoveryProtocol></discovery_config>
+          <metatrafficUnicastLocatorList>
+            <locator><udpv4><address>{ip}</address><port>{port}</port></udpv4></locator>
+          </metatrafficUnicastLocatorList>
+        </builtin>
         <propertiesPolicy>
           <properties>{body}
           </properties>
