@@ -4,7 +4,6 @@
 
 #include <algorithm>
 #include <ctime>
-#include <sstream>
 
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/rtps/attributes/ServerAttributes.h>
@@ -94,10 +93,6 @@ void discovery_server_transport(fdds::DomainParticipantQos& q, const DdsConfig& 
   const auto port = static_cast<std::uint32_t>(std::stoul(c.discovery_server.substr(colon + 1)));
   eprosima::fastdds::rtps::RemoteServerAttributes server;
   eprosima::fastdds::rtps::get_server_client_default_guidPrefix(0, server.guidPrefix);
-  if (!c.discovery_server_prefix.empty()) {  // a secured server: its prefix comes from its certificate
-    std::istringstream in(c.discovery_server_prefix);
-    in >> server.guidPrefix;
-  }
   server.metatrafficUnicastLocatorList.push_back(udp_locator(ip, port));
   auto& d = q.wire_protocol().builtin.discovery_config;
   d.discoveryProtocol = eprosima::fastrtps::rtps::DiscoveryProtocol_t::CLIENT;

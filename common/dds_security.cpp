@@ -80,7 +80,6 @@ std::vector<Identity> run_identities(const Scenario& s) {
   }
   for (const auto& l : s.loops)
     if (l.plant_process == "bridge") add("bridge", {l.name});
-  if (s.dds.transport == Transport::DiscoveryServer) out.push_back({"discovery-server", "discovery-server", {}, {}, {}});
   return out;
 }
 

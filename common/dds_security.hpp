@@ -15,8 +15,8 @@ namespace ncs::dds {
 
 // One process of a run as the keystore knows it.
 struct Identity {
-  std::string name;                 // "sensor.loop0", "recorder.all", "discovery-server"
-  std::string role;                 // plant, bridge, sensor, uplink, controller, downlink, actuator, recorder, discovery-server
+  std::string name;                 // "sensor.loop0", "recorder.all"
+  std::string role;                 // plant, bridge, sensor, uplink, controller, downlink, actuator, recorder
   std::vector<std::string> loops;   // the loops it serves
   std::vector<std::string> publish;    // topic names (docs/TOPICS.md)
   std::vector<std::string> subscribe;

@@ -683,6 +683,13 @@ void resolve_security(Scenario& s, const YAML::Node& root, const std::string& pa
         sec.default_reason = "loop '" + l.name + "' drives the real device " + l.bridge.device;
     sec.enabled = !sec.default_reason.empty();
   }
+  if (*sec.enabled && s.dds.transport == Transport::DiscoveryServer)
+    Reader(root["dds"], "dds.security.enabled", path)
+        .fail(std::string(sec.default_reason.empty() ? "" : "the discovery-server transport is reachable from the network, so "
+                                                           "security is on by default; but ") +
+              "Fast DDS 2.9.1 cannot secure discovery through a server (a secured client's endpoints are refused by "
+              "the security manager, docs/SECURITY.md): use transport udp with security, or write "
+              "dds.security.enabled: false to run it unprotected");
   if (!sec.keystore.empty() && sec.keystore[0] != '/') {
     const char* base = std::getenv("NCS_KEYSTORE_BASE");
     std::string dir = base && *base ? std::string(base) : std::string();

@@ -4,7 +4,6 @@
 #pragma once
 
 #include <algorithm>
-#include <cctype>
 #include <cstdint>
 #include <limits>
 #include <optional>
@@ -48,9 +47,6 @@ struct DdsConfig {
   int domain{-1};                        // -1: the launcher chooses a free one
   Transport transport{Transport::Loopback};
   std::string discovery_server{"127.0.0.1:11811"};  // discovery-server: address:port of `fastdds discovery`
-  // discovery-server: the server's GUID prefix ("" : that of server id 0). A secured server's
-  // prefix is derived from its certificate (DDS Security), so the launcher passes the one it reports.
-  std::string discovery_server_prefix;
   int participant_range{64};             // loopback: initial peers per host (participant ids probed)
   bool shared_memory{true};              // loopback/udp: add the shared-memory transport
   bool data_sharing{true};               // data-sharing delivery for bounded types on one host
@@ -80,12 +76,6 @@ struct DdsConfig {
       const bool ok = colon != std::string::npos && colon != 0 && !port.empty() && port.size() <= 5 &&
                       port.find_first_not_of("0123456789") == std::string::npos && std::stoi(port) >= 1 && std::stoi(port) <= 65535;
       return expect(ok, "expected HOST:PORT with a port 1..65535, got '" + v + "'");
-    }));
-    a->Visit(NCS_NVP(discovery_server_prefix).doc("discovery-server: the server's GUID prefix, 12 dotted hex bytes (empty: server id 0's)").check([](const std::string& v) {
-      bool ok = v.empty() || v.size() == 35;
-      for (std::size_t i = 0; ok && i < v.size(); ++i)
-        ok = (i % 3 == 2) ? v[i] == '.' : std::isxdigit(static_cast<unsigned char>(v[i])) != 0;
-      return expect(ok, "expected 12 dotted hex bytes (44.53.00.5f.45.50.52.4f.53.49.4d.41) or empty, got '" + v + "'");
     }));
     a->Visit(NCS_NVP(participant_range).doc("loopback: initial peers per host (participant ids probed)").check([](const int& v) {
       return expect(v >= 2 && v <= 512, "expected 2..512");

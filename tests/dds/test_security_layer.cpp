@@ -53,7 +53,12 @@ TEST(SecurityConfig, DefaultFollowsReach) {
   const auto udp = load({"dds.transport=udp"});
   EXPECT_TRUE(*udp.dds.security.enabled);
   EXPECT_EQ(udp.dds.security.default_reason, "transport udp");
-  EXPECT_TRUE(*load({"dds.transport=discovery-server"}).dds.security.enabled);
+  // discovery-server: on by default, which Fast DDS 2.9.1 cannot do: refused unless written false.
+  const std::string ds = error_of({"dds.transport=discovery-server"});
+  EXPECT_CONTAINS(ds, "dds.security.enabled");
+  EXPECT_CONTAINS(ds, "cannot secure discovery through a server");
+  EXPECT_CONTAINS(ds, "dds.security.enabled: false");
+  EXPECT_FALSE(*load({"dds.transport=discovery-server", "dds.security.enabled=false"}).dds.security.enabled);
   EXPECT_FALSE(*load({"dds.transport=udp", "dds.security.enabled=false"}).dds.security.enabled);  // explicit
   EXPECT_TRUE(*load({"dds.security.enabled=true"}).dds.security.enabled);
   // A bridge on a real device is reachable from the robot's side; the simulated base is not.
@@ -92,11 +97,10 @@ TEST(SecurityLayer, IdentitiesGrantTheirRoleOnly) {
     EXPECT_EQ(pub.count("ncs/qbot/command") == 1, id.role == "controller") << id.name;
     EXPECT_EQ(pub.count("ncs/qbot/state") == 1, id.role == "plant") << id.name;
   }
-  const auto per_role = ncs::dds::run_identities(load({"dds.layout=per-role", "dds.transport=discovery-server"}));
+  const auto per_role = ncs::dds::run_identities(load({"dds.layout=per-role"}));
   names.clear();
   for (const auto& id : per_role) names.insert(id.name);
   EXPECT_TRUE(names.count("sensor.qbot"));  // one loop: the per-role process serves it alone
-  EXPECT_TRUE(names.count("discovery-server"));
   EXPECT_EQ(ncs::dds::identity_name("sensor", {"a", "b"}), "sensor.all");
 }
 

@@ -208,27 +208,6 @@ class Security(unittest.TestCase):
         self.assertGreater(got["cyclone"]["received"]["state"], 0, got["cyclone"])
         self.assertGreater(got["cyclone"]["matched"]["input"], 0, got["cyclone"])
 
-    def test_discovery_server_secured_equals_sim(self):
-        """transport discovery-server: secured by default; the keystore extended with the server's
-        identity; the run (its own server secured too) equals ncs-sim."""
-        ks = self.scratch.sub("ks-ds")
-        shutil.rmtree(ks, ignore_errors=True)
-        shutil.copytree(self.ks, ks)
-        k = keys("section5.yaml", ks, "--set", "dds.transport=discovery-server")
-        self.assertEqual(k.returncode, 0, k.stderr)
-        self.assertTrue(os.path.isfile(os.path.join(ks, "enclaves", "discovery-server", "cert.pem")))
-        self.assertIn("8 identities", k.stdout)
-        sets = ["clock.duration=2", "dds.transport=discovery-server"]
-        out, sim = self.scratch.sub("ds-secure"), self.scratch.sub("ds-sim")
-        r = t.run_launcher(t.scenario("section5.yaml"), out, sets + [f"dds.security.keystore={ks}"], timeout=120)
-        self.assertEqual(r.returncode, 0, r.describe())
-        with open(os.path.join(out, "scenario.resolved.yaml")) as f:
-            self.assertIn("enabled: true", f.read())
-        s = t.run_sim(t.scenario("section5.yaml"), sim, sets + ["dds.security.enabled=false"])
-        self.assertEqual(s.returncode, 0, s.describe())
-        c = t.compare_runs(out, sim)
-        self.assertEqual(c.max_diff, 0.0, str(c))
-
     # ------------------------------------------------------------ what lies in /dev/shm
     def plaintext_in_shm(self, out, sets, seconds=2.0):
         """Runs a real-time run and, while it runs, counts in the /dev/shm files its processes
@@ -334,6 +313,16 @@ class Security(unittest.TestCase):
                        check=True, capture_output=True)
         r = self.assert_refused(ks, os.path.join(d, "cert.pem"), ["has expired"])
         print(f"\n  expired: {r.stderr.strip().splitlines()[-1]}", file=sys.stderr)
+
+    def test_discovery_server_needs_explicit_off(self):
+        """discovery-server is reachable from the network (security on by default), and Fast DDS
+        2.9.1 cannot secure discovery through a server: refused, saying so, unless written off."""
+        out = self.scratch.sub("ds-refused")
+        r = t.run_launcher(t.scenario("section5.yaml"), out, ["clock.duration=1", "dds.transport=discovery-server"], timeout=60)
+        self.assertEqual(r.returncode, 2, r.describe())
+        self.assertIn("dds.security.enabled", r.stderr)
+        self.assertIn("cannot secure discovery through a server", r.stderr)
+        self.assertFalse(os.path.exists(os.path.join(out, "logs")), "something was started")
 
     def test_network_run_without_keys_refused(self):
         out = self.scratch.sub("udp-nokeys")

@@ -140,8 +140,7 @@ def _topics(kind, topics):
 def permissions_xml(ident, subject, valid_from, valid_to):
     """Exactly the topics of the identity's role (and loops); everything else denied."""
     # Always a rule for the domains (joining them needs one), its topics only if the role has any.
-    if True:
-        allow = f"""
+    allow = f"""
       <allow_rule>
         <domains><id_range><min>{DOMAINS[0]}</min><max>{DOMAINS[1]}</max></id_range></domains>{_topics("publish", ident["publish"])}{_topics("subscribe", ident["subscribe"])}
       </allow_rule>"""
@@ -310,46 +309,3 @@ def require_keystore(info):
         log(f"DDS Security: {e}{hint}")
         raise SystemExit(2)
 
-
-def secure_server_profile(sec, path, address="127.0.0.1:11811"):
-    """A Fast DDS XML profile for fast-discovery-server -x: server id 0 listening on `address`,
-    loading the identity 'discovery-server' (with -x the XML's participant replaces the tool's own
-    settings, so the server role, prefix and locator are in it too)."""
-    ip, port = address.rsplit(":", 1)
-    ks = sec["keystore"]
-    p, d = _paths(ks), enclave(ks, "discovery-server")
-    props = [
-        ("dds.sec.auth.plugin", "builtin.PKI-DH"),
-        ("dds.sec.auth.builtin.PKI-DH.identity_ca", "file://" + p["identity_ca_cert"]),
-        ("dds.sec.auth.builtin.PKI-DH.identity_certificate", "file://" + os.path.join(d, "cert.pem")),
-        ("dds.sec.auth.builtin.PKI-DH.private_key", "file://" + os.path.join(d, "key.pem")),
-        ("dds.sec.access.plugin", "builtin.Access-Permissions"),
-        ("dds.sec.access.builtin.Access-Permissions.permissions_ca", "file://" + p["permissions_ca_cert"]),
-        ("dds.sec.access.builtin.Access-Permissions.governance", "file://" + governance_file(ks, sec["protection"])),
-        ("dds.sec.access.builtin.Access-Permissions.permissions", "file://" + os.path.join(d, "permissions.p7s")),
-        ("dds.sec.crypto.plugin", "builtin.AES-GCM-GMAC"),
-    ]
-    body = "".join(f"\n          <property><name>{n}</name><value>{v}</value></property>" for n, v in props)
-    with open(path, "w") as f:
-        f.write(f"""<?xml version="1.0" encoding="UTF-8"?>
-<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <profiles>
-    <participant profile_name="ncs_secure_discovery_server" is_default_profile="true">
-      <rtps>
-        <prefix>44.53.00.5f.45.50.52.4f.53.49.4d.41</prefix>
-        <builtin>
-          <discovery_config><discoveryProtocol>SERVER</discoveryProtocol></discovery_config>
-          <metatrafficUnicastLocatorList>
-            <locator><udpv4><address>{ip}</address><port>{port}</port></udpv4></locator>
-          </metatrafficUnicastLocatorList>
-        </builtin>
-        <propertiesPolicy>
-          <properties>{body}
-          </properties>
-        </propertiesPolicy>
-      </rtps>
-    </participant>
-  </profiles>
-</dds>
-""")
-    return path

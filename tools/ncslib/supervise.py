@@ -3,7 +3,6 @@ detection, stopping them (terminate), and the run loop itself (run_scenario)."""
 import ctypes
 import json
 import os
-import re
 import shutil
 import signal
 import subprocess
@@ -11,7 +10,7 @@ import sys
 import time
 
 from .domains import DomainLock
-from .keys import require_keystore, secure_server_profile
+from .keys import require_keystore
 from .paths import PYTHON, binary, data_path, log
 from .plan import plan
 from .report import print_summary, show_progress, summarize, warn_incomplete_records
@@ -246,24 +245,8 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
             # script whose child survived the wrapper's SIGTERM (a leftover server per run).
             server = shutil.which("fast-discovery-server")
             cmd = [server] if server else [shutil.which("fastdds") or "fastdds", "discovery"]
-            if info["security"]["enabled"]:  # the server authenticates too (identity discovery-server)
-                cmd += ["-x", secure_server_profile(info["security"], os.path.join(logdir, "discovery-server-security.xml"),
-                                                    info["discovery_server"])]
             sims.append(Proc("discovery-server", cmd + ["-i", "0", "-l", ip, "-p", port], logdir, "sim"))
             time.sleep(0.5)
-            if info["security"]["enabled"]:
-                # DDS Security derives the server's GUID prefix from its certificate: the clients
-                # are told the one it reports ("Server GUID prefix: ..").
-                prefix = None
-                for _ in range(100):
-                    with open(sims[-1].log_path, errors="replace") as fl:
-                        m = re.search(r"Server GUID prefix:\s*([0-9a-f.]{35})", fl.read())
-                    if m or sims[-1].poll() is not None:
-                        prefix = m.group(1) if m else None
-                        break
-                    time.sleep(0.05)
-                if prefix:
-                    common += ["--set", f"dds.discovery_server_prefix={prefix}"]
         if info["recording"]:
             procs.append(Proc("recorder", [binary("ncs-record")] + common + ["--all-loops"], logdir, "recorder",
                               alive))
