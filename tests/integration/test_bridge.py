@@ -557,7 +557,9 @@ class TestBridgeSignal(BridgeTestBase):
 class TestBridgeRefusals(BridgeTestBase):
     def run_bridge(self, sets, timeout=60):
         resolved = os.path.join(self.dir, "scenario.resolved.yaml")
-        info = launcher.plan(SCENARIO, TRANSPORT + list(sets), resolved)
+        # Unsecured on purpose: a device path that is not a pseudo-terminal counts as a real base,
+        # for which DDS Security is on by default (docs/SECURITY.md); these tests are about the line.
+        info = launcher.plan(SCENARIO, TRANSPORT + ["dds.security.enabled=false"] + list(sets), resolved)
         lock = launcher.DomainLock(info["domain"])
         try:
             p = subprocess.run([exe("ncs-bridge"), "--scenario", resolved, "--domain", str(lock.domain), "--loop", LOOP],
