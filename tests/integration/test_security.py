@@ -64,6 +64,22 @@ def start_intruders(out, seconds, identities=(None,), cyclone=True):
     return procs
 
 
+def wait_rows(out, signal_name="state", rows=20, timeout=60):
+    """Waits until the run recorded `rows` rows of a signal (the loop is running, past start-up,
+    which with security includes every pair's handshake)."""
+    path = os.path.join(out, LOOP, signal_name + ".csv")
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        try:
+            with open(path) as f:
+                if sum(1 for _ in f) > rows:
+                    return
+        except OSError:
+            pass
+        time.sleep(0.1)
+    raise AssertionError(f"{path}: fewer than {rows} rows within {timeout} s")
+
+
 def collect(procs):
     res = {}
     for name, p in procs:
@@ -158,21 +174,22 @@ class Security(unittest.TestCase):
 
     def test_realtime_secured_converges_under_attack(self):
         out = self.scratch.sub("rt-secure")
-        p = t.start_launcher(t.scenario("section5_realtime.yaml"), out, self.sets("clock.duration=6"))
+        p = t.start_launcher(t.scenario("section5_realtime.yaml"), out, self.sets("clock.duration=10"))
         try:
-            intruders = start_intruders(out, seconds=3, identities=(None, f"sensor.{LOOP}"))
+            wait_rows(out)  # running: the sensor's stolen identity has states to read
+            intruders = start_intruders(out, seconds=4, identities=(None, f"sensor.{LOOP}"))
             got = collect(intruders)
         finally:
             r = t.finish_launcher(p, timeout=120)
         self.assertEqual(r.returncode, 0, r.describe())
         loop = t.loop_summary(r.summary(), LOOP)
-        print(f"\n  realtime secured under attack: final error {loop['final_error']:.4f}, latency {loop.get('latency_us')}; "
+        print(f"\n  realtime secured under attack (launcher {r.seconds:.1f} s): final error {loop['final_error']:.4f}, latency {loop.get('latency_us')}; "
               + ", ".join(f"{n}: received {received(v)}, refused {sorted(v['refused'])}" for n, v in got.items()),
               file=sys.stderr)
         self.assertLess(loop["final_error"], 0.03)
         self.assertFalse(loop.get("rejected"), f"a forged sample reached a unit: {loop.get('rejected')}")
         inputs = t.load(out, LOOP, "input")
-        self.assertGreater(len(inputs), 100)
+        self.assertGreater(len(inputs), 300)
         self.assertNotIn(FORGED_U, inputs.col("u"), "a forged input was applied")
         for name in ("fastdds-none", "cyclone"):
             self.assertEqual(received(got[name]), 0, f"{name} received samples of a secured run: {got[name]}")
