@@ -174,7 +174,10 @@ class Security(unittest.TestCase):
 
     def test_realtime_secured_converges_under_attack(self):
         out = self.scratch.sub("rt-secure")
-        p = t.start_launcher(t.scenario("section5_realtime.yaml"), out, self.sets("clock.duration=10"))
+        # allow_loss: on a loaded 2-core host the niced recorder, now decrypting every sample,
+        # may fall behind its KEEP_LAST history (counted and reported; not what is tested here).
+        p = t.start_launcher(t.scenario("section5_realtime.yaml"), out,
+                             self.sets("clock.duration=10", "recording.allow_loss=true"))
         try:
             wait_rows(out)  # running: the sensor's stolen identity has states to read
             intruders = start_intruders(out, seconds=4, identities=(None, f"sensor.{LOOP}"))
