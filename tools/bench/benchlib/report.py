@@ -78,17 +78,19 @@ def markdown(R):
     sec = R.get("results", {}).get("security") or {}
     if sec:
         o.append(f"## DDS Security on (encrypt) against off (medians of {sec['rounds']} alternating rounds)\n")
-        o.append("| run | off | on | on / off |")
-        o.append("|---|---|---|---|")
+        o.append("| run | off | off, no data-sharing | on | on / off | on / off without data-sharing |")
+        o.append("|---|---|---|---|---|---|")
         ls_ = sec.get("lockstep") or {}
         if ls_:
-            o.append(f"| lockstep Section V, steps/s | {f(ls_['off_steps_per_s'])} | {f(ls_['on_steps_per_s'])} | "
-                     f"{f(ls_['ratio_on_over_off'], '.3f')} |")
+            o.append(f"| lockstep Section V, steps/s | {f(ls_['off_steps_per_s'])} | {f(ls_.get('off_no_datasharing_steps_per_s'))} | "
+                     f"{f(ls_['on_steps_per_s'])} | {f(ls_['ratio_on_over_off'], '.3f')} | "
+                     f"{f(ls_.get('ratio_on_over_off_no_datasharing'), '.3f')} |")
         rt = sec.get("realtime_100hz") or {}
         if rt:
             for q in ("p50", "p99"):
-                o.append(f"| real time 100 Hz, sensor-to-actuator {q} [us] | {f(rt['off_us'][q])} | {f(rt['on_us'][q])} | "
-                         f"{f(rt[q + '_ratio'], '.3f')} |")
+                nods = (rt.get("off_no_datasharing_us") or {}).get(q)
+                o.append(f"| real time 100 Hz, sensor-to-actuator {q} [us] | {f(rt['off_us'][q])} | {f(nods)} | "
+                         f"{f(rt['on_us'][q])} | {f(rt[q + '_ratio'], '.3f')} | {f(rt.get(q + '_ratio_no_datasharing'), '.3f')} |")
         o.append("")
     ls = R.get("results", {}).get("lockstep") or {}
     if ls:

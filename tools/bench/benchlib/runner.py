@@ -373,10 +373,13 @@ class Bench:
                 create_keystore(ks, info["identities"])
                 check_keystore(ks, info["identities"], "encrypt")
         secure = ["dds.security.enabled=true", f"dds.security.keystore={ks}"]
+        # off_nods: security off, data-sharing off as security turns it off: separates the cost of
+        # the cipher from that of losing data-sharing.
+        variants = [("off", []), ("on", secure), ("off_nods", ["dds.data_sharing=false"])]
         for case, scen, sets in cases:
-            got = {"on": [], "off": []}
+            got = {k: [] for k, _ in variants}
             for i in range(rounds):
-                order = (("off", []), ("on", secure)) if i % 2 == 0 else (("on", secure), ("off", []))
+                order = variants if i % 2 == 0 else list(reversed(variants))
                 for key, extra in order:
                     run = self.emulate(f"security_{case}_{key}_{i}", scen, sets + extra, no_summary=(case == "lockstep"))
                     if not run:
@@ -395,15 +398,20 @@ class Bench:
             if case == "lockstep":
                 med = {k: (statistics.median(v) if v else None) for k, v in got.items()}
                 res[case] = {"on_steps_per_s": med["on"], "off_steps_per_s": med["off"],
-                             "ratio_on_over_off": ratio(med["on"], med["off"]), "all": got}
+                             "off_no_datasharing_steps_per_s": med["off_nods"],
+                             "ratio_on_over_off": ratio(med["on"], med["off"]),
+                             "ratio_on_over_off_no_datasharing": ratio(med["on"], med["off_nods"]), "all": got}
                 log(f"security lockstep: on {f(med['on'])} steps/s, off {f(med['off'])} steps/s, ratio "
-                    f"{f(ratio(med['on'], med['off']), '.3f')} (medians of {rounds})")
+                    f"{f(ratio(med['on'], med['off']), '.3f')}; off without data-sharing {f(med['off_nods'])} "
+                    f"(medians of {rounds})")
             else:
                 med = {k: {q: (statistics.median([x[q] for x in v]) if v else None) for q in ("p50", "p99")}
                        for k, v in got.items()}
-                res[case] = {"on_us": med["on"], "off_us": med["off"],
+                res[case] = {"on_us": med["on"], "off_us": med["off"], "off_no_datasharing_us": med["off_nods"],
                              "p50_ratio": ratio(med["on"]["p50"], med["off"]["p50"]),
-                             "p99_ratio": ratio(med["on"]["p99"], med["off"]["p99"]), "all": got}
+                             "p99_ratio": ratio(med["on"]["p99"], med["off"]["p99"]),
+                             "p50_ratio_no_datasharing": ratio(med["on"]["p50"], med["off_nods"]["p50"]),
+                             "p99_ratio_no_datasharing": ratio(med["on"]["p99"], med["off_nods"]["p99"]), "all": got}
                 log(f"security realtime 100 Hz: p50 on {f(med['on']['p50'])} us / off {f(med['off']['p50'])} us, "
                     f"p99 on {f(med['on']['p99'])} us / off {f(med['off']['p99'])} us (medians of {rounds})")
         self.results["security"] = res
