@@ -134,8 +134,8 @@ def cmd_keys(a):
         made = create_keystore(ks, ids, force=a.force)
         check_keystore(ks, ids, info["security"]["protection"])
     except KeystoreError as e:
-        log(f"keys: {e}" + ("" if a.check or a.force else "
-  (files that exist are kept: --force renews the CAs and every identity)"))
+        hint = "" if a.check or a.force else "\n  (files that exist are kept: --force renews the CAs and every identity)"
+        log(f"keys: {e}{hint}")
         return 2
     print(f"ncs: keystore {ks}: {len(ids)} identities ({', '.join(i['name'] for i in ids)}); "
           f"{len(made)} file(s) created or renewed")
