@@ -1,5 +1,7 @@
 #include "common/dds_participant.hpp"
 
+#include "common/dds_security.hpp"
+
 #include <algorithm>
 #include <ctime>
 #include <fstream>
@@ -130,7 +132,7 @@ void discovery_server_transport(fdds::DomainParticipantQos& q, const DdsConfig& 
 }  // namespace
 
 Participant::Participant(const Scenario& scenario, int domain, const std::string& name, int loops_served,
-                         bool publishes_samples)
+                         bool publishes_samples, const std::string& identity)
     : scenario_(scenario) {
   if (domain < 0 || domain > 232) throw Error("DDS domain must be 0..232, got " + std::to_string(domain));
   auto* factory = fdds::DomainParticipantFactory::get_instance();
@@ -170,7 +172,23 @@ Participant::Participant(const Scenario& scenario, int domain, const std::string
   q.wire_protocol().builtin.discovery_config.leaseDuration = eprosima::fastrtps::c_TimeInfinite;
   q.wire_protocol().builtin.discovery_config.leaseDuration_announcementperiod =
       eprosima::fastrtps::Duration_t(c.liveliness_lease / 2);
+  const SecurityConfig& sec = c.security;
+  const bool secure = sec.enabled.value_or(false);
+  data_sharing_ = c.data_sharing;
+  if (secure) {
+    apply_security(q, sec, identity);
+    // Data-sharing hands the reader the writer's plain sample in a shared-memory pool, past the
+    // payload protection: off whenever payloads are signed or encrypted (docs/SECURITY.md).
+    if (sec.protection != "none") data_sharing_ = false;
+  }
   participant_ = factory->create_participant(static_cast<fdds::DomainId_t>(domain), q);
+  if (!participant_ && secure) {
+    const IdentityFiles f = identity_files(sec, identity);
+    throw Error("cannot create the secured DDS participant '" + name + "' (identity '" + identity +
+                "'): Fast DDS refused its credentials: " + f.identity_certificate + ", " + f.private_key + ", " +
+                f.permissions + " against " + f.identity_ca + ", " + f.permissions_ca + " and " + f.governance +
+                " (expired, tampered or signed by another CA? `tools/ncs keys SCENARIO --check` names the file)");
+  }
   if (!participant_) throw Error("cannot create DDS participant '" + name + "' on domain " + std::to_string(domain));
   // auto: a lockstep process serving several loops (per-role layout) publishes from a worker;
   // from the listener threads such processes stalled until max_blocking_time and failed the run
@@ -259,17 +277,17 @@ namespace {
 // in real time, the deadline of Sample topics (offered = requested: a reader may not ask for more
 // than is offered).
 template <typename Qos>
-void endpoint_qos(Qos& q, TopicClass cls, const Scenario& s) {
+void endpoint_qos(Qos& q, TopicClass cls, const Scenario& s, bool data_sharing) {
   q.data_sharing().automatic();
-  if (!s.dds.data_sharing || cls == TopicClass::Status) q.data_sharing().off();
+  if (!data_sharing || cls == TopicClass::Status) q.data_sharing().off();
   q.endpoint().history_memory_policy = eprosima::fastrtps::rtps::PREALLOCATED_WITH_REALLOC_MEMORY_MODE;
   if (cls == TopicClass::Sample && s.clock.mode == ClockMode::Realtime)
     q.deadline().period = eprosima::fastrtps::Duration_t(s.dds.deadline_factor * s.clock.period);
 }
 
 template <typename Qos>
-void common_qos(Qos& q, TopicClass cls, const Scenario& s) {
-  endpoint_qos(q, cls, s);
+void common_qos(Qos& q, TopicClass cls, const Scenario& s, bool data_sharing) {
+  endpoint_qos(q, cls, s, data_sharing && s.dds.data_sharing);
   q.reliability().kind = fdds::RELIABLE_RELIABILITY_QOS;
   q.liveliness().kind = fdds::AUTOMATIC_LIVELINESS_QOS;
   q.liveliness().lease_duration = eprosima::fastrtps::Duration_t(s.dds.liveliness_lease);
@@ -292,14 +310,14 @@ void common_qos(Qos& q, TopicClass cls, const Scenario& s) {
 }
 }  // namespace
 
-fdds::DataWriterQos Participant::writer_qos(TopicClass cls) const { return dds::writer_qos(scenario_, cls); }
+fdds::DataWriterQos Participant::writer_qos(TopicClass cls) const { return dds::writer_qos(scenario_, cls, data_sharing_); }
 fdds::DataReaderQos Participant::reader_qos(TopicClass cls, ReaderRole role) const {
-  return dds::reader_qos(scenario_, cls, role);
+  return dds::reader_qos(scenario_, cls, role, data_sharing_);
 }
 
-fdds::DataWriterQos writer_qos(const Scenario& scenario_, TopicClass cls) {
+fdds::DataWriterQos writer_qos(const Scenario& scenario_, TopicClass cls, bool data_sharing) {
   fdds::DataWriterQos q = fdds::DATAWRITER_QOS_DEFAULT;
-  common_qos(q, cls, scenario_);
+  common_qos(q, cls, scenario_, data_sharing);
   q.reliability().max_blocking_time = eprosima::fastrtps::Duration_t(scenario_.clock.step_timeout);
   q.publish_mode().kind = fdds::SYNCHRONOUS_PUBLISH_MODE;
   // Plain CDR (XCDR1) for the @final types of idl/ncs.idl, stated explicitly: what another vendor's
@@ -313,9 +331,9 @@ fdds::DataWriterQos writer_qos(const Scenario& scenario_, TopicClass cls) {
   return q;
 }
 
-fdds::DataReaderQos reader_qos(const Scenario& scenario_, TopicClass cls, ReaderRole role) {
+fdds::DataReaderQos reader_qos(const Scenario& scenario_, TopicClass cls, ReaderRole role, bool data_sharing) {
   fdds::DataReaderQos q = fdds::DATAREADER_QOS_DEFAULT;
-  common_qos(q, cls, scenario_);
+  common_qos(q, cls, scenario_, data_sharing);
   // Real time: the control path acts on the latest sample; a backlog would only add latency.
   if (cls == TopicClass::Sample && scenario_.clock.mode == ClockMode::Realtime && role == ReaderRole::Control) {
     q.history().depth = scenario_.dds.reader_depth;

@@ -48,8 +48,9 @@ enum class ReaderRole { Control, Record };
 
 // The QoS of every endpoint of a class (what Participant::writer/reader create; the contract an
 // external unit must meet, docs/EXTERNAL.md).
-fdds::DataWriterQos writer_qos(const Scenario& s, TopicClass cls);
-fdds::DataReaderQos reader_qos(const Scenario& s, TopicClass cls, ReaderRole role = ReaderRole::Control);
+fdds::DataWriterQos writer_qos(const Scenario& s, TopicClass cls, bool data_sharing = true);
+fdds::DataReaderQos reader_qos(const Scenario& s, TopicClass cls, ReaderRole role = ReaderRole::Control,
+                                bool data_sharing = true);
 
 // The names on the wire: "ncs/<loop>/<signal>" and "ncs::msg::<Type>", or with dds.ros2_names the
 // ROS 2 forms "rt/ncs/<loop>/<signal>" and "ncs::msg::dds_::<Type>_" (what rmw maps a ROS 2 topic
@@ -137,8 +138,10 @@ class Participant {
  public:
   // domain: the run's domain id; name shows up in discovery (e.g. "ncs-sensor/loop0").
   // loops_served: how many loops the process serves (dds.dispatch: auto decides on it).
+  // identity: the process's identity in the keystore (dds.security, common/dds_security.hpp);
+  // required when dds.security.enabled.
   Participant(const Scenario& scenario, int domain, const std::string& name, int loops_served = 1,
-              bool publishes_samples = true);
+              bool publishes_samples = true, const std::string& identity = {});
   ~Participant();
   Participant(const Participant&) = delete;
   Participant& operator=(const Participant&) = delete;
@@ -174,6 +177,7 @@ class Participant {
   std::string register_type();
 
   const Scenario& scenario_;
+  bool data_sharing_{true};  // dds.data_sharing, off when payloads are protected (dds.security)
   fdds::DomainParticipant* participant_{nullptr};
   fdds::Publisher* publisher_{nullptr};
   fdds::Subscriber* subscriber_{nullptr};

@@ -10,6 +10,7 @@ import sys
 import time
 
 from .domains import DomainLock
+from .keys import require_keystore
 from .paths import PYTHON, binary, data_path, log
 from .plan import plan
 from .report import print_summary, show_progress, summarize, warn_incomplete_records
@@ -216,6 +217,7 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
     os.makedirs(out, exist_ok=True)
     resolved = os.path.join(out, "scenario.resolved.yaml")
     info = plan(scenario, sets, resolved)   # validation: nothing starts on a bad scenario
+    require_keystore(info)                  # secured run: every identity loads, or nothing starts
     lock = DomainLock(info["domain"])
     domain = lock.domain
     logdir = os.path.join(out, "logs")
