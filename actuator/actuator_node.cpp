@@ -21,9 +21,9 @@ class ActuatorNode : public Node {
               ctx.scenario.clock.mode == ClockMode::Realtime),
         check_(sample_rules(ctx.scenario, loop, "command_q")) {
     auto& p = *ctx.participant;
-    out_ = p.writer<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample);
-    in_ = p.reader<msg::QuantizedSignal>(dds::topic_name(loop.name, "command_q"), dds::TopicClass::Sample,
-                                         [this](const msg::QuantizedSignal& q) { on_command(q); });
+    out_ = own(p.writer<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample));
+    in_ = own(p.reader<msg::QuantizedSignal>(dds::topic_name(loop.name, "command_q"), dds::TopicClass::Sample,
+                                         [this](const msg::QuantizedSignal& q) { on_command(q); }));
   }
   bool ready() const override {
     return dds::reader_ready(in_) && dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1));
@@ -71,20 +71,18 @@ class ActuatorNode : public Node {
   }
 
   ProcessContext& ctx_;
+  // Endpoints, owned by the Node base (own(): closed by the runtime before the node is destroyed).
+  dds::Writer<msg::AppliedInput>* out_{nullptr};
+  dds::Reader<msg::QuantizedSignal>* in_{nullptr};
   const LoopConfig& loop_;
   mutable std::mutex mutex_;  // unit_, msg_
   ActuatorUnit unit_;
   SampleCheck check_;  // the command_q reader's callback only
   msg::AppliedInput msg_;
-  // Endpoints last: destroyed first, so no callback runs on destroyed members.
-  std::unique_ptr<dds::Writer<msg::AppliedInput>> out_;
-  std::unique_ptr<dds::Reader<msg::QuantizedSignal>> in_;
 };
 
 }  // namespace
 
-std::unique_ptr<Node> make_actuator_node(ProcessContext& ctx, const LoopConfig& loop) {
-  return std::make_unique<ActuatorNode>(ctx, loop);
-}
+std::unique_ptr<Node> make_actuator_node(ProcessContext& ctx, const LoopConfig& loop) { return std::make_unique<ActuatorNode>(ctx, loop); }
 
 }  // namespace ncs

@@ -112,29 +112,28 @@ class BridgeNode : public Node {
                  cfg_.watchdog, cfg_.max_speed, cfg_.max_accel, cfg_.position_source);
 
     auto& p = *ctx.participant;
-    out_ = p.writer<msg::PlantState>(dds::topic_name(loop.name, "state"), dds::TopicClass::Sample);
-    beat_ = p.writer<msg::Heartbeat>(dds::topic_name(loop.name, "heartbeat"), dds::TopicClass::Status);
-    roles_ = loop_peer_roles(ctx.scenario, &loop);
-    in_ = p.reader<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample,
-                                      [this](const msg::AppliedInput& u) { on_input(u); });
-    peers_ = p.reader<msg::Heartbeat>(dds::topic_name(loop.name, "heartbeat"), dds::TopicClass::Status,
-                                      [this](const msg::Heartbeat& h) { on_heartbeat(h); });
+    out_ = own(p.writer<msg::PlantState>(dds::topic_name(loop.name, "state"), dds::TopicClass::Sample));
+    beat_ = own(p.writer<msg::Heartbeat>(dds::topic_name(loop.name, "heartbeat"), dds::TopicClass::Status));
+    peers_ready_.expect(loop_peer_roles(ctx.scenario, &loop));
+    in_ = own(p.reader<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample,
+                                      [this](const msg::AppliedInput& u) { on_input(u); }));
+    peers_ = own(p.reader<msg::Heartbeat>(dds::topic_name(loop.name, "heartbeat"), dds::TopicClass::Status,
+                                      [this](const msg::Heartbeat& h) { on_heartbeat(h); }));
     serial_ = std::thread([this] { serial_loop(); });
   }
 
   ~BridgeNode() override {
     stop_serial();
     base_.stop();  // again (the KobukiBase destructor does it too)
-    publish_final_heartbeat();
   }
+  // The runtime closes the endpoints after the process's final heartbeat: one more, with the counters.
+  void before_close() override { publish_final_heartbeat(); }
 
   bool ready() const override {
     if (halted_) return true;  // let the process start and report the failure through the normal path
     if (!dds::reader_ready(in_) || !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1))) return false;
     std::lock_guard<std::mutex> lock(mutex_);
-    for (const auto& r : roles_)
-      if (!ready_roles_.count(r)) return false;
-    return true;
+    return peers_ready_.all_ready();
   }
 
   void start() override {
@@ -237,7 +236,7 @@ class BridgeNode : public Node {
     if (role == ctx_.role) return;  // our own (process or final) heartbeats
     std::lock_guard<std::mutex> lock(mutex_);
     if (!beat_check_.begin(h.loop().c_str()).accept()) return;  // another loop's: counted, ignored
-    if (h.state() >= msg::STATE_READY && h.state() != msg::STATE_FAILED) ready_roles_.insert(role);
+    peers_ready_.heard(role, h.state());
     if (h.state() == msg::STATE_FAILED) fail_and_halt(role + " of loop " + loop_.name + " failed: " + h.detail().to_string());
   }
 
@@ -434,8 +433,8 @@ class BridgeNode : public Node {
     }
   }
 
-  // The process's last heartbeat carries no detail; this one, published after it (the node is destroyed
-  // after the process's final beat), repeats its state with the serial counters.
+  // The process's last heartbeat carries no detail; this one, published after it (before_close: the
+  // endpoints close after the process's final beat), repeats its state with the serial counters.
   void publish_final_heartbeat() noexcept {
     try {
       if (!beat_ || !finished_) return;  // only after the process's own final heartbeat
@@ -460,6 +459,11 @@ class BridgeNode : public Node {
   }
 
   ProcessContext& ctx_;
+  // Endpoints, owned by the Node base (own(): closed by the runtime before the node is destroyed).
+  dds::Writer<msg::PlantState>* out_{nullptr};
+  dds::Writer<msg::Heartbeat>* beat_{nullptr};
+  dds::Reader<msg::AppliedInput>* in_{nullptr};
+  dds::Reader<msg::Heartbeat>* peers_{nullptr};
   const LoopConfig& loop_;
   const BridgeConfig cfg_;
   double x_offset_{0.0};
@@ -467,8 +471,7 @@ class BridgeNode : public Node {
 
   mutable std::mutex mutex_;  // main and DDS threads only (never the serial thread): up to t0_ns_
   Plant plant_;               // virtual velocity dynamics (x_1 of it is the virtual position, for diagnostics)
-  std::set<std::string> ready_roles_;
-  std::vector<std::string> roles_;
+  dds::PeerRoles peers_ready_;  // under mutex_
   msg::PlantState state_;
   double u_{0.0};
   std::uint64_t fresh_inputs_{0};
@@ -501,11 +504,6 @@ class BridgeNode : public Node {
   kb::KobukiBase base_;  // serial thread only (constructor, finish() and destructor after the join)
   std::thread serial_;
 
-  // DDS entities last, so they are destroyed first (no callback into destroyed members).
-  std::unique_ptr<dds::Writer<msg::PlantState>> out_;
-  std::unique_ptr<dds::Writer<msg::Heartbeat>> beat_;
-  std::unique_ptr<dds::Reader<msg::AppliedInput>> in_;
-  std::unique_ptr<dds::Reader<msg::Heartbeat>> peers_;
 };
 
 }  // namespace

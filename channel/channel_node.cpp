@@ -33,23 +33,23 @@ class ChannelNode : public Node {
     else
       rt_ = std::make_unique<RealtimeLink<msg::SampleHeader>>(cfg_.quantizer, cfg_.network, dim);
     auto& p = *ctx.participant;
-    out_ = p.writer<msg::QuantizedSignal>(dds::topic_name(loop.name, uplink ? "measurement_q" : "command_q"),
-                                          dds::TopicClass::Sample);
-    stats_ = p.writer<msg::ChannelStats>(dds::topic_name(loop.name, uplink ? "uplink_stats" : "downlink_stats"),
-                                         dds::TopicClass::Status);
+    out_ = own(p.writer<msg::QuantizedSignal>(dds::topic_name(loop.name, uplink ? "measurement_q" : "command_q"),
+                                          dds::TopicClass::Sample));
+    stats_ = own(p.writer<msg::ChannelStats>(dds::topic_name(loop.name, uplink ? "uplink_stats" : "downlink_stats"),
+                                         dds::TopicClass::Status));
     if (uplink)
-      in_m_ = p.reader<msg::Measurement>(dds::topic_name(loop.name, "measurement"), dds::TopicClass::Sample,
+      in_m_ = own(p.reader<msg::Measurement>(dds::topic_name(loop.name, "measurement"), dds::TopicClass::Sample,
                                          [this](const msg::Measurement& m) {
                                            if (!check_sample(check_, m, static_cast<std::size_t>(loop_.plant.order)).accept())
                                              return;
                                            on_input(m.header(), dds::from_seq(m.y()));
-                                         });
+                                         }));
     else
-      in_c_ = p.reader<msg::Command>(dds::topic_name(loop.name, "command"), dds::TopicClass::Sample,
+      in_c_ = own(p.reader<msg::Command>(dds::topic_name(loop.name, "command"), dds::TopicClass::Sample,
                                      [this](const msg::Command& c) {
                                        if (!check_sample(check_, c).accept()) return;
                                        on_input(c.header(), Eigen::VectorXd::Constant(1, c.v()));
-                                     });
+                                     }));
   }
 
   bool ready() const override {
@@ -150,6 +150,11 @@ class ChannelNode : public Node {
   }
 
   ProcessContext& ctx_;
+  // Endpoints, owned by the Node base (own(): closed by the runtime before the node is destroyed).
+  dds::Writer<msg::QuantizedSignal>* out_{nullptr};
+  dds::Writer<msg::ChannelStats>* stats_{nullptr};
+  dds::Reader<msg::Measurement>* in_m_{nullptr};
+  dds::Reader<msg::Command>* in_c_{nullptr};
   const LoopConfig& loop_;
   bool uplink_;
   ChannelConfig cfg_;
@@ -161,11 +166,6 @@ class ChannelNode : public Node {
   msg::QuantizedSignal out_msg_;
   std::int64_t last_stats_ns_{0};
   std::atomic<std::uint64_t> k_{0};
-  // Endpoints last: destroyed first, so no callback runs on destroyed members.
-  std::unique_ptr<dds::Writer<msg::QuantizedSignal>> out_;
-  std::unique_ptr<dds::Writer<msg::ChannelStats>> stats_;
-  std::unique_ptr<dds::Reader<msg::Measurement>> in_m_;
-  std::unique_ptr<dds::Reader<msg::Command>> in_c_;
 };
 
 }  // namespace

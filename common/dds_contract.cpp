@@ -1,5 +1,6 @@
 #include "common/dds_contract.hpp"
 
+#include <map>
 #include <sstream>
 
 #include "common/dds_participant.hpp"
@@ -37,42 +38,60 @@ std::string describe(const Qos& q, bool writer) {
 
 }  // namespace
 
+const std::vector<RoleEndpoint>& role_endpoints(const std::string& role) {
+  static const std::vector<RoleEndpoint> clock = {{"state", "PlantState", true, true, true},
+                                                  {"input", "AppliedInput", false, true, true},
+                                                  {"record_ack", "RecordAck", false, true, false}};
+  static const std::map<std::string, std::vector<RoleEndpoint>> table = {
+      {"sensor", {{"state", "PlantState", false, true, true}, {"measurement", "Measurement", true, true, true}}},
+      {"uplink",
+       {{"measurement", "Measurement", false, true, true},
+        {"measurement_q", "QuantizedSignal", true, true, true},
+        {"uplink_stats", "ChannelStats", true, false, false}}},
+      {"controller",
+       {{"measurement_q", "QuantizedSignal", false, true, true},
+        {"command", "Command", true, true, true},
+        {"telemetry", "Telemetry", true, true, true}}},
+      {"downlink",
+       {{"command", "Command", false, true, true},
+        {"command_q", "QuantizedSignal", true, true, true},
+        {"downlink_stats", "ChannelStats", true, false, false}}},
+      {"actuator", {{"command_q", "QuantizedSignal", false, true, true}, {"input", "AppliedInput", true, true, true}}},
+      {"plant", clock},
+      {"bridge", clock},
+      {"recorder",
+       {{"uplink_stats", "ChannelStats", false, false, true},
+        {"downlink_stats", "ChannelStats", false, false, true},
+        {"state", "PlantState", false, true, true},
+        {"measurement", "Measurement", false, true, true},
+        {"measurement_q", "QuantizedSignal", false, true, true},
+        {"command", "Command", false, true, true},
+        {"telemetry", "Telemetry", false, true, true},
+        {"command_q", "QuantizedSignal", false, true, true},
+        {"input", "AppliedInput", false, true, true},
+        {"record_ack", "RecordAck", true, true, false}}}};
+  const auto it = table.find(role);
+  if (it == table.end()) throw Error("no topics are defined for role '" + role + "' (common/dds_contract.cpp)");
+  return it->second;
+}
+
 std::vector<EndpointContract> external_contract(const Scenario& s, const LoopConfig& loop, const std::string& role) {
   // What the unit reads and writes (docs/TOPICS.md). Its writers must offer at least what our
   // readers request (reliability, deadline no longer, liveliness lease no longer, XCDR1): the
   // QoS of our writers of the same topic is exactly that. Its readers must request no more than
   // our writers offer: the QoS of our control-path readers.
-  struct Io {
-    const char* signal;
-    const char* type;
-    bool publish;
-    TopicClass cls;
-    bool required;
-  };
-  std::vector<Io> io;
-  if (role == "sensor") io = {{"state", "PlantState", false, TopicClass::Sample, true},
-                             {"measurement", "Measurement", true, TopicClass::Sample, true}};
-  else if (role == "uplink") io = {{"measurement", "Measurement", false, TopicClass::Sample, true},
-                                  {"measurement_q", "QuantizedSignal", true, TopicClass::Sample, true},
-                                  {"uplink_stats", "ChannelStats", true, TopicClass::Status, false}};
-  else if (role == "controller") io = {{"measurement_q", "QuantizedSignal", false, TopicClass::Sample, true},
-                                      {"command", "Command", true, TopicClass::Sample, true},
-                                      {"telemetry", "Telemetry", true, TopicClass::Sample, true}};
-  else if (role == "downlink") io = {{"command", "Command", false, TopicClass::Sample, true},
-                                    {"command_q", "QuantizedSignal", true, TopicClass::Sample, true},
-                                    {"downlink_stats", "ChannelStats", true, TopicClass::Status, false}};
-  else if (role == "actuator") io = {{"command_q", "QuantizedSignal", false, TopicClass::Sample, true},
-                                    {"input", "AppliedInput", true, TopicClass::Sample, true}};
-  else
-    throw Error("external_contract: no contract for role '" + role + "'");
-  io.push_back({"heartbeat", "Heartbeat", true, TopicClass::Status, false});
+  std::vector<RoleEndpoint> io = role_endpoints(role);
+  if (role == "plant" || role == "bridge" || role == "recorder")
+    throw Error("external_contract: no contract for role '" + role + "' (the loop's clock and the recorder cannot be external)");
+  io.push_back({"heartbeat", "Heartbeat", true, false, false});
   std::vector<EndpointContract> out;
   for (const auto& e : io) {
     EndpointContract c;
     c.direction = e.publish ? "publish" : "subscribe";
     c.topic = wire_topic(s, topic_name(loop.name, e.signal));
     c.type = type_name(s, e.type);
-    c.qos = e.publish ? describe(writer_qos(s, e.cls), true) : describe(reader_qos(s, e.cls, ReaderRole::Control), false);
+    const TopicClass cls = e.sample ? TopicClass::Sample : TopicClass::Status;
+    c.qos = e.publish ? describe(writer_qos(s, cls), true) : describe(reader_qos(s, cls, ReaderRole::Control), false);
     c.required = e.required;
     out.push_back(c);
   }

@@ -10,6 +10,19 @@
 
 namespace ncs::dds {
 
+// One endpoint a role's process creates in its loop (docs/TOPICS.md), defined here once: the
+// external-unit contract below, DDS Security's permissions (common/dds_security.cpp) and
+// `ncs-check` read this table. Every role also publishes and reads the loop's heartbeats.
+struct RoleEndpoint {
+  const char* signal;  // ncs/<loop>/<signal>
+  const char* type;    // idl/ncs.idl
+  bool publish;        // the role writes it (else reads it)
+  bool sample;         // Sample class (else Status)
+  bool required;       // an external unit must have it (false: statistics, the recorder's acknowledgments)
+};
+// sensor, uplink, controller, downlink, actuator, plant, bridge, recorder; throws Error for another.
+const std::vector<RoleEndpoint>& role_endpoints(const std::string& role);
+
 struct EndpointContract {
   std::string direction;  // "publish" or "subscribe" (what the external unit does)
   std::string topic;      // DDS topic name

@@ -1,6 +1,10 @@
 // Helpers shared by the loop nodes: header filling, expected match counts.
 #pragma once
 
+#include <set>
+#include <string>
+#include <vector>
+
 #include "common/dds_participant.hpp"
 #include "common/dds_process.hpp"
 
@@ -12,6 +16,28 @@ namespace ncs::dds {
 inline int expected_readers(const Scenario& s, int downstream) {
   return downstream + (s.recording.enabled && !records_locally(s) ? 1 : 0);
 }
+
+// The loop's peers heard READY (or later, but not FAILED) on the loop's heartbeats: what the
+// loop's clock (plant, bridge) waits for before its first state. Callers hold their own lock.
+class PeerRoles {
+ public:
+  void expect(std::vector<std::string> roles) { roles_ = std::move(roles); }
+  void heard(const std::string& role, short state) {
+    if (state >= msg::STATE_READY && state != msg::STATE_FAILED) ready_.insert(role);
+  }
+  bool all_ready() const { return missing().empty(); }
+  // The roles not heard READY yet, comma-separated ("" when none).
+  std::string missing() const {
+    std::string s;
+    for (const auto& r : roles_)
+      if (!ready_.count(r)) s += (s.empty() ? "" : ", ") + r;
+    return s;
+  }
+
+ private:
+  std::vector<std::string> roles_;
+  std::set<std::string> ready_;
+};
 
 inline void fill_header(msg::SampleHeader& h, const std::string& loop, std::uint64_t k, double t, std::int64_t sensor_ns) {
   h.loop(loop);

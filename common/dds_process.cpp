@@ -308,9 +308,9 @@ class NodeSet {
     if (failure.empty()) beat_all(msg::STATE_DONE);
     // Let reliable peers receive the final reports before the participant goes away.
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    beats_.clear();
-    nodes_.clear();
+    close();
   }
+  ~NodeSet() { close(); }
 
  private:
   bool all_ready() const {
@@ -336,6 +336,12 @@ class NodeSet {
   }
   void flush_records() {
     if (records_) records_->flush();
+  }
+  // Every node's endpoints first (no callback into a node being destroyed), then the nodes.
+  void close() {
+    for (auto& n : nodes_) n->close_endpoints();
+    beats_.clear();
+    nodes_.clear();
   }
   void sleep_until(std::int64_t next) {
     std::unique_lock<std::mutex> lock(ctx_.wake_mutex);

@@ -54,12 +54,31 @@ class Node {
     if (waker_) waker_();
   }
 
+  // Takes a reader or writer the node created: the runtime closes every endpoint of a node
+  // (close_endpoints) before the node is destroyed, so no middleware callback can run on a
+  // destroyed member whatever the order the members are declared in. nullptr stays nullptr.
+  template <typename E>
+  E* own(std::unique_ptr<E> e) {
+    E* raw = e.get();
+    if (e) endpoints_.emplace_back(std::move(e));
+    return raw;
+  }
+  // Called by close_endpoints before the endpoints go (e.g. a last report on an own writer).
+  virtual void before_close() {}
+
  public:
+  // Deletes the node's endpoints, the newest first (the runtime calls it before destroying the node).
+  void close_endpoints() {
+    if (endpoints_.empty()) return;
+    before_close();
+    while (!endpoints_.empty()) endpoints_.pop_back();
+  }
   // Set by the process runtime: wakes its main thread (see ProcessContext::wake).
   void set_waker(std::function<void()> w) { waker_ = std::move(w); }
 
  private:
   std::function<void()> waker_;
+  std::vector<std::shared_ptr<void>> endpoints_;  // see own()
   mutable std::mutex failure_mutex_;
   std::string failure_;
 };

@@ -1,5 +1,7 @@
 #include "common/dds_security.hpp"
 
+#include "common/dds_contract.hpp"
+
 #include <fstream>
 
 #include "common/dds_participant.hpp"
@@ -12,8 +14,8 @@ std::string identity_name(const std::string& role, const std::vector<std::string
 
 void role_topics(const Scenario& s, const std::string& role, const std::string& loop, std::vector<std::string>& pub,
                  std::vector<std::string>& sub) {
-  (void)s;
-  const auto t = [&](const char* signal) { return topic_name(loop, signal); };
+  // The names on the wire (with dds.ros2_names the rt/ prefix): what the permissions must match.
+  const auto t = [&](const char* signal) { return wire_topic(s, topic_name(loop, signal)); };
   // One grant per role whatever the clock mode and the recording (one keystore serves every run of
   // the scenario): the plant may read the recorder's acknowledgments (used in lockstep with
   // recording.collect: observer) and the recorder may read every signal (not read with local
@@ -21,37 +23,7 @@ void role_topics(const Scenario& s, const std::string& role, const std::string& 
   // Every process publishes and reads its loop's heartbeats (common/dds_process.cpp, HeartbeatLink).
   pub.push_back(t("heartbeat"));
   sub.push_back(t("heartbeat"));
-  if (role == "plant" || role == "bridge") {
-    pub.push_back(t("state"));
-    sub.push_back(t("input"));
-    sub.push_back(t("record_ack"));
-  } else if (role == "sensor") {
-    pub.push_back(t("measurement"));
-    sub.push_back(t("state"));
-  } else if (role == "uplink") {
-    pub.push_back(t("measurement_q"));
-    pub.push_back(t("uplink_stats"));
-    sub.push_back(t("measurement"));
-  } else if (role == "controller") {
-    pub.push_back(t("command"));
-    pub.push_back(t("telemetry"));
-    sub.push_back(t("measurement_q"));
-  } else if (role == "downlink") {
-    pub.push_back(t("command_q"));
-    pub.push_back(t("downlink_stats"));
-    sub.push_back(t("command"));
-  } else if (role == "actuator") {
-    pub.push_back(t("input"));
-    sub.push_back(t("command_q"));
-  } else if (role == "recorder") {
-    sub.push_back(t("uplink_stats"));
-    sub.push_back(t("downlink_stats"));
-    for (const char* signal : {"state", "measurement", "measurement_q", "command", "telemetry", "command_q", "input"})
-      sub.push_back(t(signal));
-    pub.push_back(t("record_ack"));
-  } else {
-    throw Error("no topics are defined for role '" + role + "' (common/dds_security.cpp)");
-  }
+  for (const RoleEndpoint& e : role_endpoints(role)) (e.publish ? pub : sub).push_back(t(e.signal));
 }
 
 std::vector<Identity> run_identities(const Scenario& s) {

@@ -18,10 +18,10 @@ class ControllerNode : public Node {
               ctx.scenario.clock.mode == ClockMode::Realtime),
         check_(sample_rules(ctx.scenario, loop, "measurement_q")) {
     auto& p = *ctx.participant;
-    cmd_ = p.writer<msg::Command>(dds::topic_name(loop.name, "command"), dds::TopicClass::Sample);
-    tel_ = p.writer<msg::Telemetry>(dds::topic_name(loop.name, "telemetry"), dds::TopicClass::Sample);
-    in_ = p.reader<msg::QuantizedSignal>(dds::topic_name(loop.name, "measurement_q"), dds::TopicClass::Sample,
-                                         [this](const msg::QuantizedSignal& q) { on_sample(q); });
+    cmd_ = own(p.writer<msg::Command>(dds::topic_name(loop.name, "command"), dds::TopicClass::Sample));
+    tel_ = own(p.writer<msg::Telemetry>(dds::topic_name(loop.name, "telemetry"), dds::TopicClass::Sample));
+    in_ = own(p.reader<msg::QuantizedSignal>(dds::topic_name(loop.name, "measurement_q"), dds::TopicClass::Sample,
+                                         [this](const msg::QuantizedSignal& q) { on_sample(q); }));
   }
   bool ready() const override {
     return dds::reader_ready(in_) && dds::writer_ready(cmd_, dds::expected_readers(ctx_.scenario, 1)) &&
@@ -68,6 +68,10 @@ class ControllerNode : public Node {
   }
 
   ProcessContext& ctx_;
+  // Endpoints, owned by the Node base (own(): closed by the runtime before the node is destroyed).
+  dds::Writer<msg::Command>* cmd_{nullptr};
+  dds::Writer<msg::Telemetry>* tel_{nullptr};
+  dds::Reader<msg::QuantizedSignal>* in_{nullptr};
   const LoopConfig& loop_;
   ControllerUnit unit_;  // the measurement_q reader's callback only
   SampleCheck check_;    // the same
@@ -75,16 +79,10 @@ class ControllerNode : public Node {
   msg::Command cmd_msg_;
   msg::Telemetry tel_msg_;
   std::atomic<std::uint64_t> k_{0};
-  // Endpoints last: destroyed first, so no callback runs on destroyed members.
-  std::unique_ptr<dds::Writer<msg::Command>> cmd_;
-  std::unique_ptr<dds::Writer<msg::Telemetry>> tel_;
-  std::unique_ptr<dds::Reader<msg::QuantizedSignal>> in_;
 };
 
 }  // namespace
 
-std::unique_ptr<Node> make_controller_node(ProcessContext& ctx, const LoopConfig& loop) {
-  return std::make_unique<ControllerNode>(ctx, loop);
-}
+std::unique_ptr<Node> make_controller_node(ProcessContext& ctx, const LoopConfig& loop) { return std::make_unique<ControllerNode>(ctx, loop); }
 
 }  // namespace ncs

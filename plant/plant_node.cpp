@@ -27,27 +27,25 @@ class PlantNode : public Node {
     auto& p = *ctx.participant;
     const ClockConfig& c = ctx.scenario.clock;
     steps_ = static_cast<std::uint64_t>(std::llround(c.duration / c.period));
-    out_ = p.writer<msg::PlantState>(dds::topic_name(loop.name, "state"), dds::TopicClass::Sample);
-    in_ = p.reader<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample,
-                                      [this](const msg::AppliedInput& u) { on_input(u); });
-    peers_ = p.reader<msg::Heartbeat>(dds::topic_name(loop.name, "heartbeat"), dds::TopicClass::Status,
-                                      [this](const msg::Heartbeat& h) { on_heartbeat(h); });
-    roles_ = loop_peer_roles(ctx.scenario, &loop);
+    out_ = own(p.writer<msg::PlantState>(dds::topic_name(loop.name, "state"), dds::TopicClass::Sample));
+    in_ = own(p.reader<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample,
+                                      [this](const msg::AppliedInput& u) { on_input(u); }));
+    peers_ = own(p.reader<msg::Heartbeat>(dds::topic_name(loop.name, "heartbeat"), dds::TopicClass::Status,
+                                      [this](const msg::Heartbeat& h) { on_heartbeat(h); }));
+    peers_ready_.expect(loop_peer_roles(ctx.scenario, &loop));
     // Lockstep with a recorder: state k is published only once the recorder acknowledged k - W
     // (every topic recorded up to it), so a slow recorder slows the run instead of losing rows.
     // (Local recording, recording.collect: local: the units write the files, nothing to wait for.)
     if (c.mode == ClockMode::Lockstep && ctx.scenario.recording.enabled && !records_locally(ctx.scenario))
-      ack_ = p.reader<msg::RecordAck>(dds::topic_name(loop.name, "record_ack"), dds::TopicClass::Sample,
-                                      [this](const msg::RecordAck& a) { on_ack(a); });
+      ack_ = own(p.reader<msg::RecordAck>(dds::topic_name(loop.name, "record_ack"), dds::TopicClass::Sample,
+                                      [this](const msg::RecordAck& a) { on_ack(a); }));
   }
 
   bool ready() const override {
     if (!dds::reader_ready(in_) || !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1))) return false;
     if (ack_ && !dds::reader_ready(ack_)) return false;
     std::lock_guard<std::mutex> lock(mutex_);
-    for (const auto& r : roles_)
-      if (!ready_roles_.count(r)) return false;
-    return true;
+    return peers_ready_.all_ready();
   }
 
   void start() override {
@@ -102,7 +100,7 @@ class PlantNode : public Node {
     // Another loop's heartbeat (its FAILED would stop this loop) is counted and dropped.
     if (!beat_check_.begin(h.loop().c_str()).accept()) return;
     const std::string role = h.role().to_string();
-    if (h.state() >= msg::STATE_READY && h.state() != msg::STATE_FAILED) ready_roles_.insert(role);
+    peers_ready_.heard(role, h.state());
     if (h.state() == msg::STATE_FAILED)
       fail(role + " of loop " + loop_.name + " failed: " + h.detail().to_string());
   }
@@ -199,9 +197,7 @@ class PlantNode : public Node {
   }
 
   std::string stale_roles() const {
-    std::string s;
-    for (const auto& r : roles_)
-      if (!ready_roles_.count(r)) s += (s.empty() ? "" : ", ") + r;
+    const std::string s = peers_ready_.missing();
     // External units publish no heartbeat (docs/EXTERNAL.md): they are the suspects then.
     std::string ext;
     for (const auto& r : external_roles(loop_)) ext += (ext.empty() ? "" : ", ") + r;
@@ -211,13 +207,17 @@ class PlantNode : public Node {
   }
 
   ProcessContext& ctx_;
+  // Endpoints, owned by the Node base (own(): closed by the runtime before the node is destroyed).
+  dds::Writer<msg::PlantState>* out_{nullptr};
+  dds::Reader<msg::AppliedInput>* in_{nullptr};
+  dds::Reader<msg::Heartbeat>* peers_{nullptr};
+  dds::Reader<msg::RecordAck>* ack_{nullptr};
   const LoopConfig& loop_;
   PlantUnit unit_;
   std::uint64_t steps_{0};
   SampleCheck input_check_, beat_check_;  // used under mutex_
-  std::vector<std::string> roles_;
   mutable std::mutex mutex_;
-  std::set<std::string> ready_roles_;
+  dds::PeerRoles peers_ready_;  // under mutex_
   msg::PlantState state_;
   std::atomic<std::uint64_t> k_{0};
   bool done_{false};
@@ -225,11 +225,6 @@ class PlantNode : public Node {
   std::uint64_t acked_rows_{0};   // the recorder has every topic up to k = acked_rows_ - 1
   std::int64_t t0_ns_{0};
   std::int64_t last_progress_ns_{0};
-  // Endpoints last: destroyed first, so no listener runs on destroyed members.
-  std::unique_ptr<dds::Writer<msg::PlantState>> out_;
-  std::unique_ptr<dds::Reader<msg::AppliedInput>> in_;
-  std::unique_ptr<dds::Reader<msg::Heartbeat>> peers_;
-  std::unique_ptr<dds::Reader<msg::RecordAck>> ack_;
 };
 
 }  // namespace

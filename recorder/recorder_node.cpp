@@ -139,7 +139,7 @@ class RecorderNode : public Node {
     // Sample QoS (lockstep: reliable KEEP_ALL, 20 ms writer heartbeats), as the chain: with the
     // Status QoS (KEEP_LAST 1, default heartbeats) a write could wait for the previous one to be
     // acknowledged.
-    if (lockstep_ && !local_) ack_ = p.writer<msg::RecordAck>(t("record_ack"), TopicClass::Sample);
+    if (lockstep_ && !local_) ack_ = own(p.writer<msg::RecordAck>(t("record_ack"), TopicClass::Sample));
     if (observes_any_) sample_readers(loop);
     status_readers(loop);
   }
@@ -149,13 +149,13 @@ class RecorderNode : public Node {
   // past the last recorded of the topic, real time newer than it and within the run.
   void sample_readers(const LoopConfig& loop) {
     const std::size_t n = n_, r = r_;
-    state_ = record<msg::PlantState>(loop, kState, [this, n](const auto& m) { return check_sample(c_state_, m, n).accept(); });
-    meas_ = record<msg::Measurement>(loop, kMeas, [this, n](const auto& m) { return check_sample(c_meas_, m, n).accept(); });
-    mq_ = record<msg::QuantizedSignal>(loop, kMq, [this, n](const auto& m) { return check_sample(c_mq_, m, n).accept(); });
-    cmd_ = record<msg::Command>(loop, kCmd, [this](const auto& m) { return check_sample(c_cmd_, m).accept(); });
-    cq_ = record<msg::QuantizedSignal>(loop, kCq, [this](const auto& m) { return check_sample(c_cq_, m, 1).accept(); });
-    in_ = record<msg::AppliedInput>(loop, kIn, [this](const auto& m) { return check_sample(c_in_, m).accept(); });
-    tel_ = record<msg::Telemetry>(loop, kTel, [this, n, r](const auto& m) { return check_sample(c_tel_, m, n, r).accept(); });
+    state_ = own(record<msg::PlantState>(loop, kState, [this, n](const auto& m) { return check_sample(c_state_, m, n).accept(); }));
+    meas_ = own(record<msg::Measurement>(loop, kMeas, [this, n](const auto& m) { return check_sample(c_meas_, m, n).accept(); }));
+    mq_ = own(record<msg::QuantizedSignal>(loop, kMq, [this, n](const auto& m) { return check_sample(c_mq_, m, n).accept(); }));
+    cmd_ = own(record<msg::Command>(loop, kCmd, [this](const auto& m) { return check_sample(c_cmd_, m).accept(); }));
+    cq_ = own(record<msg::QuantizedSignal>(loop, kCq, [this](const auto& m) { return check_sample(c_cq_, m, 1).accept(); }));
+    in_ = own(record<msg::AppliedInput>(loop, kIn, [this](const auto& m) { return check_sample(c_in_, m).accept(); }));
+    tel_ = own(record<msg::Telemetry>(loop, kTel, [this, n, r](const auto& m) { return check_sample(c_tel_, m, n, r).accept(); }));
   }
 
   // A reader of topic i that records every sample the check accepts, with its reception time.
@@ -195,7 +195,7 @@ class RecorderNode : public Node {
     using dds::TopicClass;
     for (const char* dir : {"uplink", "downlink"}) {
       const bool up = std::string(dir) == "uplink";
-      stats_.push_back(p.reader<msg::ChannelStats>(t(up ? "uplink_stats" : "downlink_stats"), TopicClass::Status,
+      stats_.push_back(own(p.reader<msg::ChannelStats>(t(up ? "uplink_stats" : "downlink_stats"), TopicClass::Status,
                                                    [this, up](const msg::ChannelStats& m) {
                                                      std::lock_guard<std::mutex> lock(mutex_);
                                                      if (!(up ? c_up_ : c_down_)
@@ -206,9 +206,9 @@ class RecorderNode : public Node {
                                                        return;
                                                      (up ? meta_.uplink : meta_.downlink) = counters(m);
                                                      if (m.final_report()) (up ? final_up_ : final_down_) = true;
-                                                   }));
+                                                   })));
     }
-    beats_ = p.reader<msg::Heartbeat>(t("heartbeat"), TopicClass::Status, [this](const msg::Heartbeat& h) {
+    beats_ = own(p.reader<msg::Heartbeat>(t("heartbeat"), TopicClass::Status, [this](const msg::Heartbeat& h) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!c_beat_.begin(h.loop().c_str()).accept()) return;
       const std::string role = h.role().to_string();
@@ -219,7 +219,7 @@ class RecorderNode : public Node {
         plant_done_ns_ = dds::monotonic_ns();
       if (local_ && (role == "plant" || role == "bridge"))
         last_t_ = static_cast<double>(h.k()) * ctx_.scenario.clock.period;
-    });
+    }));
   }
 
  public:
@@ -335,6 +335,17 @@ class RecorderNode : public Node {
   }
 
   ProcessContext& ctx_;
+  // Endpoints, owned by the Node base (own(): closed by the runtime before the node is destroyed).
+  dds::Writer<msg::RecordAck>* ack_{nullptr};
+  dds::Reader<msg::PlantState>* state_{nullptr};
+  dds::Reader<msg::Measurement>* meas_{nullptr};
+  dds::Reader<msg::QuantizedSignal>* mq_{nullptr};
+  dds::Reader<msg::QuantizedSignal>* cq_{nullptr};
+  dds::Reader<msg::Command>* cmd_{nullptr};
+  dds::Reader<msg::AppliedInput>* in_{nullptr};
+  dds::Reader<msg::Telemetry>* tel_{nullptr};
+  dds::Reader<msg::Heartbeat>* beats_{nullptr};
+  std::vector<dds::Reader<msg::ChannelStats>*> stats_;
   bool lockstep_;
   bool local_;                      // recording.collect: local (the units write the signal files)
   bool observe_[kTopics]{};         // topics this recorder subscribes to and writes
@@ -353,19 +364,10 @@ class RecorderNode : public Node {
   msg::RecordAck ack_msg_;
   std::int64_t next_flush_ns_{0};
   std::unique_ptr<CsvStream> sinks_[kTopics];
-  std::unique_ptr<dds::Writer<msg::RecordAck>> ack_;
   bool final_up_{false}, final_down_{false};
   std::int64_t plant_done_ns_{0};
   bool got_last_state_{false};
   std::uint64_t last_state_k_{0};
-  std::unique_ptr<dds::Reader<msg::PlantState>> state_;
-  std::unique_ptr<dds::Reader<msg::Measurement>> meas_;
-  std::unique_ptr<dds::Reader<msg::QuantizedSignal>> mq_, cq_;
-  std::unique_ptr<dds::Reader<msg::Command>> cmd_;
-  std::unique_ptr<dds::Reader<msg::AppliedInput>> in_;
-  std::unique_ptr<dds::Reader<msg::Telemetry>> tel_;
-  std::vector<std::unique_ptr<dds::Reader<msg::ChannelStats>>> stats_;
-  std::unique_ptr<dds::Reader<msg::Heartbeat>> beats_;
 };
 
 }  // namespace

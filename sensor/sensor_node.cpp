@@ -22,9 +22,9 @@ class SensorNode : public Node {
               static_cast<std::uint64_t>(std::llround(ctx.scenario.clock.duration / ctx.scenario.clock.period))),
         check_(sample_rules(ctx.scenario, loop, "state")) {
     auto& p = *ctx.participant;
-    out_ = p.writer<msg::Measurement>(dds::topic_name(loop.name, "measurement"), dds::TopicClass::Sample);
-    in_ = p.reader<msg::PlantState>(dds::topic_name(loop.name, "state"), dds::TopicClass::Sample,
-                                    [this](const msg::PlantState& s) { on_state(s); });
+    out_ = own(p.writer<msg::Measurement>(dds::topic_name(loop.name, "measurement"), dds::TopicClass::Sample));
+    in_ = own(p.reader<msg::PlantState>(dds::topic_name(loop.name, "state"), dds::TopicClass::Sample,
+                                    [this](const msg::PlantState& s) { on_state(s); }));
   }
   bool ready() const override {
     return dds::reader_ready(in_) && dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1));
@@ -79,6 +79,9 @@ class SensorNode : public Node {
   }
 
   ProcessContext& ctx_;
+  // Endpoints, owned by the Node base (own(): closed by the runtime before the node is destroyed).
+  dds::Writer<msg::Measurement>* out_{nullptr};
+  dds::Reader<msg::PlantState>* in_{nullptr};
   const LoopConfig& loop_;
   bool realtime_;
   mutable std::mutex mutex_;  // real time: unit_, latest_, m_
@@ -88,15 +91,10 @@ class SensorNode : public Node {
   msg::Measurement m_;
   std::atomic<bool> started_{false};
   std::atomic<std::uint64_t> k_{0};
-  // Endpoints last: destroyed first, so no callback runs on destroyed members.
-  std::unique_ptr<dds::Writer<msg::Measurement>> out_;
-  std::unique_ptr<dds::Reader<msg::PlantState>> in_;
 };
 
 }  // namespace
 
-std::unique_ptr<Node> make_sensor_node(ProcessContext& ctx, const LoopConfig& loop) {
-  return std::make_unique<SensorNode>(ctx, loop);
-}
+std::unique_ptr<Node> make_sensor_node(ProcessContext& ctx, const LoopConfig& loop) { return std::make_unique<SensorNode>(ctx, loop); }
 
 }  // namespace ncs

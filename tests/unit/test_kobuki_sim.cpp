@@ -81,8 +81,7 @@ struct SimAndBase {
 
 TEST(KobukiSim, StreamsFeedbackEvery20msWithUnknownSubPayloads) {
   SimAndBase sb(SimConfig{});
-  BaseSimulator& sim = sb.sim;
-  KobukiBase& base = sb.base;
+  auto& [sim, base] = sb;
   const auto s = collect(base, 60);
   ASSERT_GE(s.size(), 60u);
   std::size_t exact = 0;
@@ -105,8 +104,7 @@ TEST(KobukiSim, StreamsFeedbackEvery20msWithUnknownSubPayloads) {
 
 TEST(KobukiSim, EncodersAdvanceAtCommandedSpeedAfterTheLag) {
   SimAndBase sb(SimConfig{});
-  BaseSimulator& sim = sb.sim;
-  KobukiBase& base = sb.base;
+  auto& [sim, base] = sb;
   const std::uint16_t t0 = base.latest()->timestamp_ms;
   base.command(0.2);
   // Acceleration limit (0.5 m/s^2 -> 0.4 s) plus motor lag: give it 1 s of sim time.
@@ -135,8 +133,7 @@ TEST(KobukiSim, EncodersAdvanceAtCommandedSpeedAfterTheLag) {
 
 TEST(KobukiSim, SpinCommandTurnsInPlace) {
   SimAndBase sb(SimConfig{});
-  BaseSimulator& sim = sb.sim;
-  KobukiBase& base = sb.base;
+  auto& [sim, base] = sb;
   const std::uint16_t t0 = base.latest()->timestamp_ms;
   const auto end = Clock::now() + 10s;
   while (Clock::now() < end) {
@@ -151,8 +148,7 @@ TEST(KobukiSim, SpinCommandTurnsInPlace) {
 
 TEST(KobukiSim, GarbageAndCorruptChecksumsAreCountedByTheParser) {
   SimAndBase sb(quiet_config());
-  BaseSimulator& sim = sb.sim;
-  KobukiBase& base = sb.base;
+  auto& [sim, base] = sb;
   collect(base, 5);
   const auto c0 = base.counters();
   ASSERT_EQ(sim.control("garbage 100"), "ok");
@@ -177,8 +173,7 @@ TEST(KobukiSim, GarbageAndCorruptChecksumsAreCountedByTheParser) {
 
 TEST(KobukiSim, DroppedPacketsShowAsTimestampGap) {
   SimAndBase sb(quiet_config());
-  BaseSimulator& sim = sb.sim;
-  KobukiBase& base = sb.base;
+  auto& [sim, base] = sb;
   ASSERT_EQ(sim.control("drop 5"), "ok");
   std::vector<CoreSensors> s{*base.latest()};  // the packet open() saw, before the drops
   const auto more = collect(base, 20);
@@ -194,8 +189,7 @@ TEST(KobukiSim, DroppedPacketsShowAsTimestampGap) {
 
 TEST(KobukiSim, BumperWheelDropAndCliffAreReportedThenClear) {
   SimAndBase sb(SimConfig{});
-  BaseSimulator& sim = sb.sim;
-  KobukiBase& base = sb.base;
+  auto& [sim, base] = sb;
   EXPECT_FALSE(base.latest()->hazard());
   struct Case {
     const char* line;
@@ -247,8 +241,7 @@ TEST(KobukiSim, SilentStopsFeedbackAndOpenRefusesWithoutFeedback) {
 
 TEST(KobukiSim, DisconnectIsSeenAsHangUpAndReconnectWorks) {
   SimAndBase sb(SimConfig{});
-  BaseSimulator& sim = sb.sim;
-  KobukiBase& base = sb.base;
+  auto& [sim, base] = sb;
   collect(base, 3, 3000ms, 0.1);
   const double x_before = base.odometry().x();
   const std::string first_path = sim.slave_path();
@@ -350,8 +343,7 @@ TEST(KobukiSim, InitialEncoderNearWrapAroundOdometryStaysContinuous) {
   cfg.drive.initial_left = 65400;
   cfg.drive.initial_right = 65400;
   SimAndBase sb(cfg);
-  BaseSimulator& sim = sb.sim;
-  KobukiBase& base = sb.base;
+  auto& [sim, base] = sb;
   EXPECT_EQ(base.latest()->left_encoder, 65400);
   const std::uint16_t t0 = base.latest()->timestamp_ms;
   double last_x = 0.0;
@@ -409,8 +401,7 @@ TEST(KobukiSim, CommandTimeoutStopsTheWheels) {
   SimConfig cfg;
   cfg.cmd_timeout = 0.2;
   SimAndBase sb(cfg);
-  BaseSimulator& sim = sb.sim;
-  KobukiBase& base = sb.base;
+  auto& [sim, base] = sb;
   base.command(0.3);  // once, then silence from the host
   const std::uint16_t t0 = base.latest()->timestamp_ms;
   CoreSensors a{}, b{};
