@@ -71,11 +71,11 @@ class ActuatorNode : public Node {
   }
 
   ProcessContext& ctx_;
+  const LoopConfig& loop_;
+  mutable std::mutex mutex_;  // unit_, msg_
   // Endpoints, owned by the Node base (own(): closed by the runtime before the node is destroyed).
   dds::Writer<msg::AppliedInput>* out_{nullptr};
   dds::Reader<msg::QuantizedSignal>* in_{nullptr};
-  const LoopConfig& loop_;
-  mutable std::mutex mutex_;  // unit_, msg_
   ActuatorUnit unit_;
   SampleCheck check_;  // the command_q reader's callback only
   msg::AppliedInput msg_;

@@ -459,13 +459,13 @@ class BridgeNode : public Node {
   }
 
   ProcessContext& ctx_;
+  const LoopConfig& loop_;
+  const BridgeConfig cfg_;
   // Endpoints, owned by the Node base (own(): closed by the runtime before the node is destroyed).
   dds::Writer<msg::PlantState>* out_{nullptr};
   dds::Writer<msg::Heartbeat>* beat_{nullptr};
   dds::Reader<msg::AppliedInput>* in_{nullptr};
   dds::Reader<msg::Heartbeat>* peers_{nullptr};
-  const LoopConfig& loop_;
-  const BridgeConfig cfg_;
   double x_offset_{0.0};
   double publish_period_{0.01};
 

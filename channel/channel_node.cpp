@@ -150,13 +150,13 @@ class ChannelNode : public Node {
   }
 
   ProcessContext& ctx_;
+  const LoopConfig& loop_;
+  bool uplink_;
   // Endpoints, owned by the Node base (own(): closed by the runtime before the node is destroyed).
   dds::Writer<msg::QuantizedSignal>* out_{nullptr};
   dds::Writer<msg::ChannelStats>* stats_{nullptr};
   dds::Reader<msg::Measurement>* in_m_{nullptr};
   dds::Reader<msg::Command>* in_c_{nullptr};
-  const LoopConfig& loop_;
-  bool uplink_;
   ChannelConfig cfg_;
   SampleCheck check_;  // the input reader's callback only: lockstep k = last + 1, real time newer than the last
   std::unique_ptr<LockstepLink> link_;                    // lockstep

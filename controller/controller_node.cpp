@@ -68,13 +68,13 @@ class ControllerNode : public Node {
   }
 
   ProcessContext& ctx_;
+  const LoopConfig& loop_;
+  ControllerUnit unit_;  // the measurement_q reader's callback only
   // Endpoints, owned by the Node base (own(): closed by the runtime before the node is destroyed).
   dds::Writer<msg::Command>* cmd_{nullptr};
   dds::Writer<msg::Telemetry>* tel_{nullptr};
   dds::Reader<msg::QuantizedSignal>* in_{nullptr};
-  const LoopConfig& loop_;
-  ControllerUnit unit_;  // the measurement_q reader's callback only
-  SampleCheck check_;    // the same
+  SampleCheck check_;    // the measurement_q reader's callback only
   bool stopped_{false};
   msg::Command cmd_msg_;
   msg::Telemetry tel_msg_;

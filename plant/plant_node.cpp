@@ -207,14 +207,14 @@ class PlantNode : public Node {
   }
 
   ProcessContext& ctx_;
+  const LoopConfig& loop_;
+  PlantUnit unit_;
+  std::uint64_t steps_{0};
   // Endpoints, owned by the Node base (own(): closed by the runtime before the node is destroyed).
   dds::Writer<msg::PlantState>* out_{nullptr};
   dds::Reader<msg::AppliedInput>* in_{nullptr};
   dds::Reader<msg::Heartbeat>* peers_{nullptr};
   dds::Reader<msg::RecordAck>* ack_{nullptr};
-  const LoopConfig& loop_;
-  PlantUnit unit_;
-  std::uint64_t steps_{0};
   SampleCheck input_check_, beat_check_;  // used under mutex_
   mutable std::mutex mutex_;
   dds::PeerRoles peers_ready_;  // under mutex_

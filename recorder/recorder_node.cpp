@@ -335,6 +335,9 @@ class RecorderNode : public Node {
   }
 
   ProcessContext& ctx_;
+  bool lockstep_;
+  bool local_;                      // recording.collect: local (the units write the signal files)
+  bool observe_[kTopics]{};         // topics this recorder subscribes to and writes
   // Endpoints, owned by the Node base (own(): closed by the runtime before the node is destroyed).
   dds::Writer<msg::RecordAck>* ack_{nullptr};
   dds::Reader<msg::PlantState>* state_{nullptr};
@@ -346,9 +349,6 @@ class RecorderNode : public Node {
   dds::Reader<msg::Telemetry>* tel_{nullptr};
   dds::Reader<msg::Heartbeat>* beats_{nullptr};
   std::vector<dds::Reader<msg::ChannelStats>*> stats_;
-  bool lockstep_;
-  bool local_;                      // recording.collect: local (the units write the signal files)
-  bool observe_[kTopics]{};         // topics this recorder subscribes to and writes
   bool observes_any_{false};
   std::vector<std::string> roles_;  // every role of the loop
   RunCollector& collector_;

@@ -79,11 +79,11 @@ class SensorNode : public Node {
   }
 
   ProcessContext& ctx_;
+  const LoopConfig& loop_;
+  bool realtime_;
   // Endpoints, owned by the Node base (own(): closed by the runtime before the node is destroyed).
   dds::Writer<msg::Measurement>* out_{nullptr};
   dds::Reader<msg::PlantState>* in_{nullptr};
-  const LoopConfig& loop_;
-  bool realtime_;
   mutable std::mutex mutex_;  // real time: unit_, latest_, m_
   SensorUnit unit_;
   SampleCheck check_;  // used by the state reader's callback only

@@ -10,7 +10,7 @@ PACKAGES=(
   libmuparser-dev libboost-dev libcli11-dev nlohmann-json3-dev
   python3 python3-matplotlib python3-numpy python3-yaml
   iproute2 util-linux procps
-  openssl cyclonedds-dev cyclonedds-tools
+  openssl
 )
 missing=()
 for p in "${PACKAGES[@]}"; do

@@ -27,15 +27,9 @@
 
 #include "dds/dds.h"
 #include "ncs.h"
+#include "loopback.h"
 #include "section5_law.h"
 
-static const char *LOOPBACK_CONFIG =
-    "<CycloneDDS><Domain id=\"any\">"
-    "<General><Interfaces><NetworkInterface address=\"127.0.0.1\"/></Interfaces>"
-    "<AllowMulticast>false</AllowMulticast></General>"
-    "<Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>119</MaxAutoParticipantIndex>"
-    "<Peers><Peer address=\"127.0.0.1\"/></Peers></Discovery>"
-    "</Domain></CycloneDDS>";
 
 static volatile sig_atomic_t stop = 0;
 static void on_signal(int s) { (void)s; stop = 1; }

@@ -11,14 +11,8 @@
 
 #include "dds/dds.h"
 #include "ncs.h"
+#include "loopback.h"
 
-static const char *LOOPBACK_CONFIG =
-    "<CycloneDDS><Domain id=\"any\">"
-    "<General><Interfaces><NetworkInterface address=\"127.0.0.1\"/></Interfaces>"
-    "<AllowMulticast>false</AllowMulticast></General>"
-    "<Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>119</MaxAutoParticipantIndex>"
-    "<Peers><Peer address=\"127.0.0.1\"/></Peers></Discovery>"
-    "</Domain></CycloneDDS>";
 
 int main(int argc, char **argv) {
   int domain = -1, ros2 = 0;

@@ -10,6 +10,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include "tests/file_test_util.hpp"
 #include "common/dds_participant.hpp"
 #include "common/dds_security.hpp"
 #include "common/scenario.hpp"
@@ -19,13 +20,7 @@ namespace {
 
 #define EXPECT_CONTAINS(text, part) EXPECT_NE(std::string(text).find(part), std::string::npos) << (text)
 
-std::string write(const std::string& name, const std::string& text) {
-  const auto dir = std::filesystem::temp_directory_path() / ("ncs-test-security-" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
-  const auto p = dir / name;
-  std::ofstream(p) << text;
-  return p.string();
-}
+std::string write(const std::string& name, const std::string& text) { return ncs::testing::write_test_file("security", name, text); }
 
 const char* kScenario = R"(name: sec
 clock: {mode: lockstep, period: 0.01, duration: 1.0}

@@ -10,6 +10,7 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include "tests/file_test_util.hpp"
 #include "common/scenario.hpp"
 #include "common/scenario_fields.hpp"
 
@@ -20,11 +21,7 @@ using ::testing::HasSubstr;
 namespace {
 
 std::string write(const std::string& name, const std::string& text) {
-  const auto dir = std::filesystem::temp_directory_path() / ("ncs-test-scenario-" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
-  const auto p = dir / name;
-  std::ofstream(p) << text;
-  return p.string();
+  return ncs::testing::write_test_file("scenario", name, text);
 }
 
 const char* kSection5 = R"(name: s5

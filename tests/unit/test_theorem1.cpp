@@ -20,14 +20,14 @@
 
 namespace {
 
+constexpr double kTol = 1e-12;  // hand-computed constants
+
 using ncs::Theorem1Input;
 using ncs::Theorem1Result;
 using ::testing::HasSubstr;
 using ::testing::StartsWith;
 
 using ncs::testing::vec;
-
-constexpr double kTol = 1e-12;
 
 // ---------------------------------------------------------------------------------------------------------------
 // Hand-checked constants.
