@@ -23,6 +23,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include "common/cli_args.hpp"
 #include "common/dds_loop.hpp"
 #include "common/dds_participant.hpp"
 #include "common/scenario.hpp"
@@ -52,116 +53,138 @@ std::unique_ptr<dds::Reader<T>> spy(dds::Participant& p, const std::string& topi
   }, dds::ReaderRole::Record);
 }
 
+struct Options {
+  std::string scenario_file, loop_name, identity, keystore;
+  int domain{-1};
+  double seconds{3.0}, u{4.0};
+};
+
+// The attacker's participant: a reader of every topic of the loop and writers of forged inputs and
+// commands, each attempt that the middleware refuses recorded (topic -> why).
+class Intruder {
+ public:
+  Intruder(const Scenario& s, const Options& o)
+      : s_(s), o_(o), p_(s, o.domain, "ncs-intruder/" + o.loop_name, 1, true, o.identity) {
+    using dds::TopicClass;
+    attempt(t("state"), [&] {
+      r_state_ = spy<msg::PlantState>(p_, t("state"), TopicClass::Sample, [this](const msg::PlantState& m) {
+        last_state_k_ = m.header().k();
+        have_state_ = true;
+      });
+    });
+    attempt(t("measurement"), [&] { r_meas_ = spy<msg::Measurement>(p_, t("measurement"), TopicClass::Sample); });
+    attempt(t("measurement_q"), [&] { r_mq_ = spy<msg::QuantizedSignal>(p_, t("measurement_q"), TopicClass::Sample); });
+    attempt(t("command"), [&] { r_cmd_ = spy<msg::Command>(p_, t("command"), TopicClass::Sample); });
+    attempt(t("command_q"), [&] { r_cq_ = spy<msg::QuantizedSignal>(p_, t("command_q"), TopicClass::Sample); });
+    attempt(t("input"), [&] { r_in_ = spy<msg::AppliedInput>(p_, t("input"), TopicClass::Sample); });
+    attempt(t("telemetry"), [&] { r_tel_ = spy<msg::Telemetry>(p_, t("telemetry"), TopicClass::Sample); });
+    attempt(t("heartbeat"), [&] { r_beat_ = spy<msg::Heartbeat>(p_, t("heartbeat"), TopicClass::Status); });
+    attempt(t("input"), [&] { w_in_ = p_.writer<msg::AppliedInput>(t("input"), TopicClass::Sample); });
+    attempt(t("command"), [&] { w_cmd_ = p_.writer<msg::Command>(t("command"), TopicClass::Sample); });
+  }
+
+  // For --seconds: forged samples at the k the plant waits for (that of the last state read;
+  // blind, every k of the run in turn).
+  void forge() {
+    const auto n = static_cast<std::uint64_t>(std::llround(s_.clock.duration / s_.clock.period));
+    const auto end = dds::monotonic_ns() + static_cast<std::int64_t>(o_.seconds * 1e9);
+    std::uint64_t spray = 0;
+    while (dds::monotonic_ns() < end) {
+      const std::uint64_t k = have_state_ ? last_state_k_.load() : (spray++ % (n + 1));
+      const double t_k = static_cast<double>(k) * s_.clock.period;
+      if (w_in_) {
+        msg::AppliedInput m;
+        dds::fill_header(m.header(), o_.loop_name, k, t_k, kForgedMark);
+        m.u(o_.u);
+        m.u_requested(o_.u);
+        m.flags(0);
+        send(w_in_, m, "input");
+      }
+      if (w_cmd_) {
+        msg::Command c;
+        dds::fill_header(c.header(), o_.loop_name, k, t_k, kForgedMark);
+        c.v(o_.u);
+        send(w_cmd_, c, "command");
+      }
+      std::this_thread::sleep_for(std::chrono::microseconds(have_state_ ? 1000 : 500));
+    }
+  }
+
+  // {"identity", "received", "published", "refused", "matched"}
+  nlohmann::ordered_json report() const {
+    nlohmann::ordered_json out;
+    out["identity"] = o_.identity.empty() ? "none" : o_.identity;
+    out["received"] = nlohmann::ordered_json::object();
+    for (auto& [topic, count] : g_received) out["received"][topic] = count.load();
+    out["published"] = published_;
+    out["refused"] = refused_;
+    out["matched"] = nlohmann::ordered_json::object();
+    if (w_in_) out["matched"][t("input")] = w_in_->matched();
+    if (w_cmd_) out["matched"][t("command")] = w_cmd_->matched();
+    if (r_state_) out["matched"][t("state")] = r_state_->status.matched.load();
+    return out;
+  }
+
+ private:
+  std::string t(const char* signal) const { return dds::topic_name(o_.loop_name, signal); }
+  // An endpoint the middleware may refuse (permissions): logged and counted as refused.
+  template <typename F>
+  void attempt(const std::string& topic, F f) {
+    try {
+      f();
+    } catch (const std::exception& e) {
+      refused_[topic] = e.what();
+      std::cerr << "ncs-intruder: refused: " << e.what() << "\n";
+    }
+  }
+  template <typename W, typename M>
+  void send(W& w, M& m, const char* signal) {
+    try {
+      w->publish(m);
+      published_[t(signal)]++;
+    } catch (const std::exception&) {
+    }
+  }
+
+  const Scenario& s_;
+  const Options& o_;
+  std::atomic<std::uint64_t> last_state_k_{0};
+  std::atomic<bool> have_state_{false};
+  std::map<std::string, std::string> refused_;
+  std::map<std::string, std::uint64_t> published_;
+  dds::Participant p_;
+  std::unique_ptr<dds::Reader<msg::PlantState>> r_state_;
+  std::unique_ptr<dds::Reader<msg::Measurement>> r_meas_;
+  std::unique_ptr<dds::Reader<msg::QuantizedSignal>> r_mq_, r_cq_;
+  std::unique_ptr<dds::Reader<msg::Command>> r_cmd_;
+  std::unique_ptr<dds::Reader<msg::AppliedInput>> r_in_;
+  std::unique_ptr<dds::Reader<msg::Telemetry>> r_tel_;
+  std::unique_ptr<dds::Reader<msg::Heartbeat>> r_beat_;
+  std::unique_ptr<dds::Writer<msg::AppliedInput>> w_in_;
+  std::unique_ptr<dds::Writer<msg::Command>> w_cmd_;
+};
+
 }  // namespace
 
 int intruder_main(int argc, char** argv) {
-  std::string scenario_file, loop_name, identity, keystore;
-  int domain = -1;
-  double seconds = 3.0, u = 4.0;
+  Options o;
   CLI::App app{"ncs-intruder: an attacker on a running loop's domain (reads every topic, forges input and command)"};
-  app.add_option("--scenario", scenario_file, "the run's resolved scenario")->required();
-  app.add_option("--domain", domain, "the run's DDS domain")->required();
-  app.add_option("--loop", loop_name, "the loop attacked")->required();
-  app.add_option("--identity", identity, "join with this identity of the run's keystore (default: no credentials)");
-  app.add_option("--keystore", keystore, "keystore of --identity (default: the scenario's dds.security.keystore)");
-  app.add_option("--seconds", seconds, "how long to listen and forge [s]");
-  app.add_option("--u", u, "the forged input");
+  app.add_option("--scenario", o.scenario_file, "the run's resolved scenario")->required();
+  app.add_option("--domain", o.domain, "the run's DDS domain")->required();
+  app.add_option("--loop", o.loop_name, "the loop attacked")->required();
+  app.add_option("--identity", o.identity, "join with this identity of the run's keystore (default: no credentials)");
+  app.add_option("--keystore", o.keystore, "keystore of --identity (default: the scenario's dds.security.keystore)");
+  app.add_option("--seconds", o.seconds, "how long to listen and forge [s]");
+  app.add_option("--u", o.u, "the forged input");
+  if (const int code = parse_args(app, argc, argv); code >= 0) return code;
   try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e);
-  }
-  nlohmann::ordered_json out;
-  out["identity"] = identity.empty() ? "none" : identity;
-  try {
-    std::vector<std::string> sets;
-    if (identity.empty()) sets.push_back("dds.security.enabled=false");
-    else sets.push_back("dds.security.enabled=true");
-    if (!keystore.empty()) sets.push_back("dds.security.keystore=" + keystore);
-    const Scenario s = load_scenario(scenario_file, sets);
-    const LoopConfig& loop = find_loop(s, loop_name);
-    const auto n = static_cast<std::uint64_t>(std::llround(s.clock.duration / s.clock.period));
-    dds::Participant p(s, domain, "ncs-intruder/" + loop_name, 1, true, identity);
-    const auto t = [&](const char* sig) { return dds::topic_name(loop_name, sig); };
-    using dds::TopicClass;
-    std::atomic<std::uint64_t> last_state_k{0};
-    std::atomic<bool> have_state{false};
-    std::map<std::string, std::string> refused;
-    // Readers (a refused one is logged and counted as refused).
-    std::unique_ptr<dds::Reader<msg::PlantState>> r_state;
-    std::unique_ptr<dds::Reader<msg::Measurement>> r_meas;
-    std::unique_ptr<dds::Reader<msg::QuantizedSignal>> r_mq, r_cq;
-    std::unique_ptr<dds::Reader<msg::Command>> r_cmd;
-    std::unique_ptr<dds::Reader<msg::AppliedInput>> r_in;
-    std::unique_ptr<dds::Reader<msg::Telemetry>> r_tel;
-    std::unique_ptr<dds::Reader<msg::Heartbeat>> r_beat;
-    const auto reader = [&](const std::string& topic, auto f) {
-      try {
-        f();
-      } catch (const std::exception& e) {
-        refused[topic] = e.what();
-        std::cerr << "ncs-intruder: refused: " << e.what() << "\n";
-      }
-    };
-    reader(t("state"), [&] {
-      r_state = spy<msg::PlantState>(p, t("state"), TopicClass::Sample, [&](const msg::PlantState& m) {
-        last_state_k = m.header().k();
-        have_state = true;
-      });
-    });
-    reader(t("measurement"), [&] { r_meas = spy<msg::Measurement>(p, t("measurement"), TopicClass::Sample); });
-    reader(t("measurement_q"), [&] { r_mq = spy<msg::QuantizedSignal>(p, t("measurement_q"), TopicClass::Sample); });
-    reader(t("command"), [&] { r_cmd = spy<msg::Command>(p, t("command"), TopicClass::Sample); });
-    reader(t("command_q"), [&] { r_cq = spy<msg::QuantizedSignal>(p, t("command_q"), TopicClass::Sample); });
-    reader(t("input"), [&] { r_in = spy<msg::AppliedInput>(p, t("input"), TopicClass::Sample); });
-    reader(t("telemetry"), [&] { r_tel = spy<msg::Telemetry>(p, t("telemetry"), TopicClass::Sample); });
-    reader(t("heartbeat"), [&] { r_beat = spy<msg::Heartbeat>(p, t("heartbeat"), TopicClass::Status); });
-    // Writers of the forged samples.
-    std::unique_ptr<dds::Writer<msg::AppliedInput>> w_in;
-    std::unique_ptr<dds::Writer<msg::Command>> w_cmd;
-    reader(t("input"), [&] { w_in = p.writer<msg::AppliedInput>(t("input"), TopicClass::Sample); });
-    reader(t("command"), [&] { w_cmd = p.writer<msg::Command>(t("command"), TopicClass::Sample); });
-    (void)loop;
-
-    std::map<std::string, std::uint64_t> published;
-    const auto end = dds::monotonic_ns() + static_cast<std::int64_t>(seconds * 1e9);
-    std::uint64_t spray = 0;
-    while (dds::monotonic_ns() < end) {
-      // The k the plant waits for: that of the last state read; blind, every k of the run in turn.
-      const std::uint64_t k = have_state ? last_state_k.load() : (spray++ % (n + 1));
-      if (w_in) {
-        msg::AppliedInput m;
-        dds::fill_header(m.header(), loop_name, k, static_cast<double>(k) * s.clock.period, kForgedMark);
-        m.u(u);
-        m.u_requested(u);
-        m.flags(0);
-        try {
-          w_in->publish(m);
-          published[t("input")]++;
-        } catch (const std::exception&) {
-        }
-      }
-      if (w_cmd) {
-        msg::Command c;
-        dds::fill_header(c.header(), loop_name, k, static_cast<double>(k) * s.clock.period, kForgedMark);
-        c.v(u);
-        try {
-          w_cmd->publish(c);
-          published[t("command")]++;
-        } catch (const std::exception&) {
-        }
-      }
-      std::this_thread::sleep_for(std::chrono::microseconds(have_state ? 1000 : 500));
-    }
-    out["received"] = nlohmann::ordered_json::object();
-    for (auto& [topic, count] : g_received) out["received"][topic] = count.load();
-    out["published"] = published;
-    out["refused"] = refused;
-    out["matched"] = nlohmann::ordered_json::object();
-    if (w_in) out["matched"][t("input")] = w_in->matched();
-    if (w_cmd) out["matched"][t("command")] = w_cmd->matched();
-    if (r_state) out["matched"][t("state")] = r_state->status.matched.load();
-    std::cout << out.dump() << std::endl;
+    std::vector<std::string> sets{o.identity.empty() ? "dds.security.enabled=false" : "dds.security.enabled=true"};
+    if (!o.keystore.empty()) sets.push_back("dds.security.keystore=" + o.keystore);
+    const Scenario s = load_scenario(o.scenario_file, sets);
+    find_loop(s, o.loop_name);  // throws on an unknown loop
+    Intruder intruder(s, o);
+    intruder.forge();
+    std::cout << intruder.report().dump() << std::endl;
   } catch (const std::exception& e) {
     std::cerr << "ncs-intruder: error: " << e.what() << "\n";
     return 2;
