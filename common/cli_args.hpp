@@ -12,9 +12,8 @@ namespace ncs {
 struct ScenarioArgs {
   std::string file;
   std::vector<std::string> sets;
-  void add_to(CLI::App& app, bool required = true) {
-    auto* o = app.add_option("scenario", file, "scenario YAML");
-    if (required) o->required();
+  void add_to(CLI::App& app) {
+    app.add_option("scenario", file, "scenario YAML")->required();
     app.add_option("--set", sets, "override PATH=VALUE (repeatable)");
   }
 };

@@ -451,7 +451,7 @@ struct LoopScan {
 
 LoopScan scan_loop_files(const Scenario& s, const LoopConfig& loop, const std::filesystem::path& d) {
   LoopScan sc;
-  const BacksteppingController law(loop.controller, controller_model(loop));
+  const TrueErrors true_errors(loop);  // the same z as the z1..zn columns
   const double xs = loop.controller.setpoint;
   for (const char* sig : kSignals) {
     CsvReader f((d / (std::string(sig) + ".csv")).string());
@@ -470,7 +470,7 @@ LoopScan scan_loop_files(const Scenario& s, const LoopConfig& loop, const std::f
         sc.worst = std::max(sc.worst, (xs >= sc.x10) ? x(0) - xs : xs - x(0));
         sc.final_t = f.num(c_t);
         sc.final_x1 = x(0);
-        if (sc.final_t >= s.recording.transient) sc.max_z_after = std::max(sc.max_z_after, law.errors(x).norm());
+        if (sc.final_t >= s.recording.transient) sc.max_z_after = std::max(sc.max_z_after, true_errors(x).norm());
       } else if (name == "telemetry") {
         if (c_theta >= 0) sc.final_theta = f.num(c_theta);
       } else if (name == "input") {
