@@ -98,6 +98,14 @@ class FaultMatrix(unittest.TestCase):
                 if p.poll() is not None:
                     self.fail(f"the launcher ended before the loop ran:\n{t.finish_launcher(p).describe()}")
                 time.sleep(0.05)
+            # With the bridge, the loop runs once the base has been commanded to move (on a loaded
+            # machine the first non-zero speed can come later than progress.json).
+            cmd_log = os.path.join(out, "qbot_kobuki_commands.csv")
+            while mode == "bridge" and time.time() < deadline and \
+                    not any(s != 0 for _, s in commands(cmd_log)):
+                if p.poll() is not None:
+                    self.fail(f"the launcher ended before the base moved:\n{t.finish_launcher(p).describe()}")
+                time.sleep(0.05)
             at = 0.3 + self.rng.random() * 1.2
             t_end = time.time() + at
             while time.time() < t_end:
