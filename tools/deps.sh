@@ -11,6 +11,7 @@ PACKAGES=(
   python3 python3-matplotlib python3-numpy python3-yaml
   iproute2 util-linux procps
   openssl
+  python3-distributed chromium libjs-dygraphs libjs-chart.js fonts-dejavu-core linux-perf
 )
 missing=()
 for p in "${PACKAGES[@]}"; do
