@@ -198,15 +198,57 @@ Participant::Participant(const Scenario& scenario, int domain, const std::string
   if (c.dispatch == "worker" ||
       (c.dispatch == "auto" && scenario.clock.mode == ClockMode::Lockstep && loops_served > 1 && publishes_samples))
     dispatcher_ = std::make_unique<Dispatcher>();
+  else if (c.dispatch == "waitset")
+    waitset_ = std::make_unique<WaitSetLoop>();
   publisher_ = participant_->create_publisher(fdds::PUBLISHER_QOS_DEFAULT);
   subscriber_ = participant_->create_subscriber(fdds::SUBSCRIBER_QOS_DEFAULT);
   if (!publisher_ || !subscriber_) throw Error("cannot create DDS publisher/subscriber for '" + name + "'");
 }
 
 Participant::~Participant() {
+  waitset_.reset();  // before the readers it may still hold go
   if (!participant_) return;
   participant_->delete_contained_entities();
   fdds::DomainParticipantFactory::get_instance()->delete_participant(participant_);
+}
+
+WaitSetLoop::WaitSetLoop() {
+  ws_.attach_condition(wake_);
+  thread_ = std::thread([this] { run(); });
+}
+
+WaitSetLoop::~WaitSetLoop() {
+  stop_ = true;
+  wake_.set_trigger_value(true);
+  thread_.join();
+}
+
+void WaitSetLoop::attach(fdds::DataReader* r, Pollable* p) {
+  fdds::StatusCondition& c = r->get_statuscondition();
+  c.set_enabled_statuses(fdds::StatusMask::data_available());
+  std::lock_guard<std::mutex> lock(mutex_);
+  readers_[&c] = p;
+  ws_.attach_condition(c);
+}
+
+void WaitSetLoop::detach(fdds::DataReader* r) {
+  std::lock_guard<std::mutex> lock(mutex_);  // not while run() takes
+  fdds::StatusCondition& c = r->get_statuscondition();
+  ws_.detach_condition(c);
+  readers_.erase(&c);
+}
+
+void WaitSetLoop::run() {
+  fdds::ConditionSeq active;
+  while (!stop_) {
+    // A timeout too: a reader attached while waiting is seen within it (and a missed trigger).
+    ws_.wait(active, eprosima::fastrtps::Duration_t(0, 50000000));
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (fdds::Condition* c : active) {
+      auto it = readers_.find(c);
+      if (it != readers_.end()) it->second->poll();
+    }
+  }
 }
 
 Dispatcher::Dispatcher() : thread_([this] { run(); }) {}
@@ -272,6 +314,14 @@ fdds::Topic* Participant::topic(const std::string& name, const std::string& type
 }
 
 namespace {
+eprosima::fastrtps::rtps::MemoryManagementPolicy_t history_memory_policy(const std::string& m) {
+  using namespace eprosima::fastrtps::rtps;
+  if (m == "preallocated") return PREALLOCATED_MEMORY_MODE;
+  if (m == "dynamic") return DYNAMIC_RESERVE_MEMORY_MODE;
+  if (m == "dynamic-reusable") return DYNAMIC_REUSABLE_MEMORY_MODE;
+  return PREALLOCATED_WITH_REALLOC_MEMORY_MODE;
+}
+
 // What readers and writers share beyond the class's history and durability: data sharing
 // (never for Status), preallocated payloads (no allocation per sample for bounded types) and,
 // in real time, the deadline of Sample topics (offered = requested: a reader may not ask for more
@@ -280,7 +330,9 @@ template <typename Qos>
 void endpoint_qos(Qos& q, TopicClass cls, const Scenario& s, bool data_sharing) {
   q.data_sharing().automatic();
   if (!data_sharing || cls == TopicClass::Status) q.data_sharing().off();
-  q.endpoint().history_memory_policy = eprosima::fastrtps::rtps::PREALLOCATED_WITH_REALLOC_MEMORY_MODE;
+  q.endpoint().history_memory_policy = history_memory_policy(s.dds.history_memory);
+  if (cls == TopicClass::Sample && (s.dds.history_memory == "dynamic" || s.dds.history_memory == "dynamic-reusable"))
+    q.data_sharing().off();  // data-sharing needs a preallocated pool
   if (cls == TopicClass::Sample && s.clock.mode == ClockMode::Realtime)
     q.deadline().period = eprosima::fastrtps::Duration_t(s.dds.deadline_factor * s.clock.period);
 }
@@ -310,6 +362,11 @@ void common_qos(Qos& q, TopicClass cls, const Scenario& s, bool data_sharing) {
 }
 }  // namespace
 
+bool lockstep_best_effort(const Scenario& s) {
+  if (s.dds.lockstep_control == "auto") return s.dds.transport == Transport::Loopback && s.dds.profiles_file.empty();
+  return s.dds.lockstep_control == "best-effort";
+}
+
 fdds::DataWriterQos Participant::writer_qos(TopicClass cls) const { return dds::writer_qos(scenario_, cls, data_sharing_); }
 fdds::DataReaderQos Participant::reader_qos(TopicClass cls, ReaderRole role) const {
   return dds::reader_qos(scenario_, cls, role, data_sharing_);
@@ -319,7 +376,8 @@ fdds::DataWriterQos writer_qos(const Scenario& scenario_, TopicClass cls, bool d
   fdds::DataWriterQos q = fdds::DATAWRITER_QOS_DEFAULT;
   common_qos(q, cls, scenario_, data_sharing);
   q.reliability().max_blocking_time = eprosima::fastrtps::Duration_t(scenario_.clock.step_timeout);
-  q.publish_mode().kind = fdds::SYNCHRONOUS_PUBLISH_MODE;
+  q.publish_mode().kind = scenario_.dds.publish_mode == "async" && cls == TopicClass::Sample ? fdds::ASYNCHRONOUS_PUBLISH_MODE
+                                                                                             : fdds::SYNCHRONOUS_PUBLISH_MODE;
   // Plain CDR (XCDR1) for the @final types of idl/ncs.idl, stated explicitly: what another vendor's
   // writers must offer too, our readers accept XCDR1 only (the default; docs/EXTERNAL.md).
   q.representation().m_value = {fdds::XCDR_DATA_REPRESENTATION};
@@ -339,6 +397,12 @@ fdds::DataReaderQos reader_qos(const Scenario& scenario_, TopicClass cls, Reader
     q.history().depth = scenario_.dds.reader_depth;
     if (!scenario_.dds.reliable_control) q.reliability().kind = fdds::BEST_EFFORT_RELIABILITY_QOS;
   }
+  // Lockstep: the loop is strictly sequential (one sample per topic and step, the next one only
+  // after the whole ring has answered), so a control reader cannot be overrun; best-effort saves
+  // the acknowledgment traffic. A lost sample stops the loop at clock.step_timeout.
+  if (cls == TopicClass::Sample && scenario_.clock.mode == ClockMode::Lockstep && role == ReaderRole::Control &&
+      lockstep_best_effort(scenario_))
+    q.reliability().kind = fdds::BEST_EFFORT_RELIABILITY_QOS;
   return q;
 }
 

@@ -26,6 +26,9 @@
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
+#include <fastdds/dds/core/condition/GuardCondition.hpp>
+#include <fastdds/dds/core/condition/StatusCondition.hpp>
+#include <fastdds/dds/core/condition/WaitSet.hpp>
 
 #include "common/dds_record_tap.hpp"
 #include "common/scenario.hpp"
@@ -51,6 +54,9 @@ enum class ReaderRole { Control, Record };
 fdds::DataWriterQos writer_qos(const Scenario& s, TopicClass cls, bool data_sharing = true);
 fdds::DataReaderQos reader_qos(const Scenario& s, TopicClass cls, ReaderRole role = ReaderRole::Control,
                                 bool data_sharing = true);
+
+// Lockstep control-path readers are best-effort (dds.lockstep_control; auto: on the loopback transport).
+bool lockstep_best_effort(const Scenario& s);
 
 // The names on the wire: "ncs/<loop>/<signal>" and "ncs::msg::<Type>", or with dds.ros2_names the
 // ROS 2 forms "rt/ncs/<loop>/<signal>" and "ncs::msg::dds_::<Type>_" (what rmw maps a ROS 2 topic
@@ -133,6 +139,26 @@ class Pollable {
   virtual void poll() = 0;
 };
 
+// dds.dispatch: waitset: one thread of the process waits on a DDS WaitSet holding every reader's
+// data-available condition and takes what is waiting (no callback on the middleware's threads).
+class WaitSetLoop {
+ public:
+  WaitSetLoop();
+  ~WaitSetLoop();
+  void attach(fdds::DataReader* r, Pollable* p);
+  // Detaches the reader; returns once a take in progress on it has finished.
+  void detach(fdds::DataReader* r);
+
+ private:
+  void run();
+  fdds::WaitSet ws_;
+  fdds::GuardCondition wake_;
+  std::mutex mutex_;
+  std::map<fdds::Condition*, Pollable*> readers_;
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+};
+
 
 class Participant {
  public:
@@ -186,6 +212,7 @@ class Participant {
   std::mutex readers_mutex_;
   std::vector<Pollable*> readers_;
   std::unique_ptr<Dispatcher> dispatcher_;
+  std::unique_ptr<WaitSetLoop> waitset_;
   std::shared_ptr<LocalRecords> local_records_;
   void forget(Pollable* r);
 
@@ -266,6 +293,7 @@ class Reader : public fdds::DataReaderListener, public Pollable {
   ~Reader() override {
     p_.forget(this);
     if (auto* d = p_.dispatcher()) d->forget(this);
+    if (r_ && p_.waitset_) p_.waitset_->detach(r_);
     if (r_) {
       r_->set_listener(nullptr);
       std::lock_guard<std::mutex> lock(p_.mutex_);
@@ -358,8 +386,11 @@ std::unique_ptr<Reader<T>> Participant::reader_rx(const std::string& topic_name,
   fdds::Topic* t = topic(topic_name, type);
   auto r = std::make_unique<Reader<T>>(*this, std::move(on_sample));
   std::lock_guard<std::mutex> lock(mutex_);
-  r->r_ = subscriber_->create_datareader(t, reader_qos(cls, role), r.get());
+  // With a WaitSet the listener keeps every status but data-available (the WaitSet's thread takes).
+  const fdds::StatusMask mask = waitset_ ? fdds::StatusMask::all() >> fdds::StatusMask::data_available() : fdds::StatusMask::all();
+  r->r_ = subscriber_->create_datareader(t, reader_qos(cls, role), r.get(), mask);
   if (!r->r_) throw Error("cannot create DDS reader on topic " + topic_name);
+  if (waitset_) waitset_->attach(r->r_, r.get());
   std::lock_guard<std::mutex> rl(readers_mutex_);
   readers_.push_back(r.get());
   return r;

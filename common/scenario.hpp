@@ -56,9 +56,19 @@ struct DdsConfig {
   double liveliness_lease{2.0};          // [s] automatic liveliness lease of every writer
   double deadline_factor{3.0};           // realtime: reader deadline = factor * period
   // How samples reach the nodes: "listener" (on the middleware's receive threads), "worker" (one
-  // thread of the process runs every callback), "auto" (worker for a lockstep process serving
-  // several loops, listener otherwise; see common/dds_participant.cpp).
+  // thread of the process runs every callback), "waitset" (one thread of the process waits on a
+  // DDS WaitSet of every reader and takes), "auto" (worker for a lockstep process serving several
+  // loops, listener otherwise; see common/dds_participant.cpp).
   std::string dispatch{"auto"};
+  // Lockstep control-path readers: "best-effort" (a strictly sequential loop cannot overrun a
+  // history: a sample lost would stop the loop at step_timeout, never pass silently), "reliable",
+  // or "auto": best-effort on the loopback transport, reliable across hosts (udp, discovery-server).
+  // Writers stay reliable either way (the recorder and external readers may ask for reliability).
+  std::string lockstep_control{"auto"};
+  // History memory of every sample endpoint: "preallocated-realloc" (default), "preallocated",
+  // "dynamic" or "dynamic-reusable" (the dynamic ones rule data-sharing out).
+  std::string history_memory{"preallocated-realloc"};
+  std::string publish_mode{"sync"};      // "sync": write() delivers in the caller's thread; "async": a publisher thread does
   std::string layout{"per-loop"};        // "per-loop": one process per role per loop; "per-role": one process per role serving all loops
   std::string profiles_file;             // a Fast DDS XML profiles file: its default participant profile replaces dds.transport
   bool ros2_names{false};                // ROS 2 conventions: topics "rt/ncs/<loop>/<signal>", types "ncs::msg::dds_::<T>_"
@@ -106,8 +116,24 @@ struct DdsConfig {
                    return expect(v.empty() || v.find('\n') == std::string::npos, "expected a file path");
                  }));
     a->Visit(NCS_NVP(ros2_names).doc("ROS 2 names: topics rt/ncs/<loop>/<signal>, types ncs::msg::dds_::<Type>_"));
-    a->Visit(NCS_NVP(dispatch).doc("auto, listener or worker: which thread runs the sample callbacks").check([](const std::string& v) {
-      return expect(v == "auto" || v == "listener" || v == "worker", "expected auto, listener or worker, got '" + v + "'");
+    a->Visit(NCS_NVP(dispatch).doc("auto, listener, worker or waitset: which thread runs the sample callbacks").check([](const std::string& v) {
+      return expect(v == "auto" || v == "listener" || v == "worker" || v == "waitset",
+                    "expected auto, listener, worker or waitset, got '" + v + "'");
+    }));
+    a->Visit(NCS_NVP(lockstep_control)
+                 .doc("lockstep control-path readers: auto (best-effort on loopback, reliable across hosts), best-effort or reliable")
+                 .check([](const std::string& v) {
+                   return expect(v == "auto" || v == "best-effort" || v == "reliable",
+                                 "expected auto, best-effort or reliable, got '" + v + "'");
+                 }));
+    a->Visit(NCS_NVP(history_memory)
+                 .doc("history memory of sample endpoints: preallocated-realloc, preallocated, dynamic or dynamic-reusable")
+                 .check([](const std::string& v) {
+                   return expect(v == "preallocated-realloc" || v == "preallocated" || v == "dynamic" || v == "dynamic-reusable",
+                                 "expected preallocated-realloc, preallocated, dynamic or dynamic-reusable, got '" + v + "'");
+                 }));
+    a->Visit(NCS_NVP(publish_mode).doc("sync (write delivers in the caller's thread) or async (a publisher thread)").check([](const std::string& v) {
+      return expect(v == "sync" || v == "async", "expected sync or async, got '" + v + "'");
     }));
     a->Visit(NCS_NVP(security).doc("DDS Security: authentication, access control, encryption (docs/SECURITY.md)"));
   }

@@ -64,7 +64,23 @@ TEST(DdsLayer, QosClassesFollowTheClockMode) {
   EXPECT_EQ(pr.reader_qos(TopicClass::Sample, ReaderRole::Record).history().depth, 64);
   EXPECT_EQ(pr.reader_qos(TopicClass::Sample, ReaderRole::Record).reliability().kind, fdds::RELIABLE_RELIABILITY_QOS);
   EXPECT_EQ(pl.reader_qos(TopicClass::Sample).history().kind, fdds::KEEP_ALL_HISTORY_QOS);
-  EXPECT_EQ(pl.reader_qos(TopicClass::Sample).reliability().kind, fdds::RELIABLE_RELIABILITY_QOS);
+  // Lockstep control readers: best-effort on the loopback transport (a sequential ring cannot be
+  // overrun), reliable across hosts or when asked; the recorder's readers always reliable.
+  EXPECT_EQ(pl.reader_qos(TopicClass::Sample).reliability().kind, fdds::BEST_EFFORT_RELIABILITY_QOS);
+  EXPECT_EQ(pl.reader_qos(TopicClass::Sample, ReaderRole::Record).reliability().kind, fdds::RELIABLE_RELIABILITY_QOS);
+  EXPECT_EQ(pl.reader_qos(TopicClass::Status).reliability().kind, fdds::RELIABLE_RELIABILITY_QOS);
+  auto udp = lock;
+  udp.dds.transport = ncs::Transport::Udp;
+  EXPECT_FALSE(ncs::dds::lockstep_best_effort(udp));
+  auto asked = lock;
+  asked.dds.lockstep_control = "reliable";
+  EXPECT_FALSE(ncs::dds::lockstep_best_effort(asked));
+  asked.dds.lockstep_control = "best-effort";
+  udp.dds.lockstep_control = "best-effort";
+  EXPECT_TRUE(ncs::dds::lockstep_best_effort(udp));
+  EXPECT_EQ(ncs::dds::reader_qos(asked, TopicClass::Sample).reliability().kind, fdds::BEST_EFFORT_RELIABILITY_QOS);
+  asked.dds.lockstep_control = "reliable";
+  EXPECT_EQ(ncs::dds::reader_qos(asked, TopicClass::Sample).reliability().kind, fdds::RELIABLE_RELIABILITY_QOS);
 }
 
 TEST(DdsLayer, TypedRoundTripCarriesTheHeader) {

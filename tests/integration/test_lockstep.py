@@ -6,7 +6,9 @@ Covered: Section V Case I (no quantization), Case II (scenarios/section5.yaml, l
 quantizers), the third-order plant with r = 2 (scenarios/third_order.yaml), the lossy and
 delayed channel (scenarios/section5_lossy.yaml: proves the channel model - loss draws, delay
 in whole periods, hold-last-value - is the same in both) and the latched hysteresis
-quantizers with send-on-change (scenarios/section5_hysteresis.yaml).
+quantizers with send-on-change (scenarios/section5_hysteresis.yaml), and Case II under the
+middleware configurations of the benchmark's study (reliable readers, a WaitSet thread, a worker
+thread with a fixed preallocated history).
 5 s of simulated time at T = 10 ms each (501 samples per signal).
 """
 import math
@@ -64,6 +66,14 @@ class LockstepEqualsReference(t.RunTestCase):
         self.assertEqual(s.returncode, 0, s.describe())
         c = t.compare_runs(dds_dir, off)
         self.assertGreater(c.max_diff, TOL, f"a perturbed reference went unnoticed: {c}")
+
+    def test_middleware_configurations(self):
+        # The lockstep default reads best-effort (dds.lockstep_control: auto on loopback); the
+        # other configurations of the benchmark's study give the same records.
+        for name, sets in (("reliable", ["dds.lockstep_control=reliable"]),
+                           ("waitset", ["dds.dispatch=waitset"]),
+                           ("worker", ["dds.dispatch=worker", "dds.history_memory=preallocated"])):
+            self.run_both("cfg-" + name, "section5.yaml", sets)
 
     def test_third_order(self):
         dds_dir, _, r = self.run_both("third", "third_order.yaml", [])

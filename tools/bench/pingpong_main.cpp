@@ -5,6 +5,8 @@
 //   --mode pingpong  two processes, PlantState on two topics; one-hop latency = RTT / 2 per sample
 //   --mode ring      K processes in a ring (default 6, the emulator's six lockstep hops), each
 //                    forwarding on arrival; closed-loop steps/s and per-hop time
+//   --mode pipe-ring the OS floor of the ring: K processes passing a token over pipes (no DDS),
+//                    steps/s and per-hop time as for --mode ring
 //   --mode chain     hops+1 processes (default 4 hops: sensor -> uplink -> controller ->
 //                    downlink -> actuator) with the source publishing at a fixed rate (1 kHz);
 //                    source-to-sink latency, as the emulator's sensor-to-actuator latency
@@ -28,6 +30,7 @@
 #include <sys/resource.h>
 
 #include <algorithm>
+#include <array>
 #include <cerrno>
 #include <cmath>
 #include <atomic>
@@ -73,6 +76,7 @@ struct Options {
   int priority{0};          // SCHED_FIFO priority of the stages (0: normal scheduling)
   std::vector<std::string> sets;
   std::string types{"emulator"};  // emulator: each hop carries the emulator's type of that hop; plantstate: all PlantState
+  std::string affinity{"none"};  // none | spread (stage i on CPU i mod n) | one (every stage on CPU 0)
   int observer{0};          // 1: one more process reading every hop topic, as ncs-record does
   int domain{-1};
   std::string json;
@@ -152,6 +156,7 @@ void say(const std::string& line) {  // one line to the coordinator
 ncs::Scenario stage_scenario(const Options& o) {
   ncs::Scenario s;
   if (!o.scenario.empty()) s = ncs::load_scenario(o.scenario, o.sets);
+  else if (!o.sets.empty()) throw std::invalid_argument("--set needs --scenario (the scenario the overrides apply to)");
   s.dds.transport = ncs::Transport::Loopback;
   s.dds.shared_memory = o.shm != 0;
   s.dds.data_sharing = o.data_sharing != 0;
@@ -212,6 +217,13 @@ class Stage {
     }
   }
 
+  // What the middleware says this stage's reader missed (lost-sample reports, sequence gaps).
+  std::uint64_t lost() const {
+    if constexpr (!std::is_void_v<In>)
+      if (in_) return in_->status.lost();
+    return 0;
+  }
+
   std::uint64_t deadline_misses() const {
     if constexpr (!std::is_void_v<In>)
       if (in_) return misses_snapshot_ >= 0 ? static_cast<std::uint64_t>(misses_snapshot_) : in_->status.deadline_misses.load();
@@ -222,7 +234,7 @@ class Stage {
     std::lock_guard<std::mutex> lock(mutex_);
     std::ostringstream o;
     o << "{\"index\": " << o_.index << ", \"pid\": " << getpid() << ", \"received\": " << received_
-      << ", \"sent\": " << sent_ << ", \"deadline_misses\": " << deadline_misses()
+      << ", \"sent\": " << sent_ << ", \"lost\": " << lost() << ", \"deadline_misses\": " << deadline_misses()
       << ", \"hop_us\": " << stats_json(to_us(hop_ns_));
     if (head_) {
       const double secs = static_cast<double>(t_last_ - t_first_) * 1e-9;
@@ -495,18 +507,121 @@ int run_observer(const Options& o, ncs::dds::Participant& p, int hops, HopType h
   return 0;
 }
 
+// --affinity: spread puts process i on CPU i mod n, one puts every process on CPU 0.
+void set_affinity(const Options& o, int index) {
+  if (o.affinity == "none") return;
+  const long n = sysconf(_SC_NPROCESSORS_ONLN);
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  CPU_SET(o.affinity == "one" ? 0 : static_cast<int>(index % std::max(1L, n)), &set);
+  if (sched_setaffinity(0, sizeof set, &set) != 0)
+    std::fprintf(stderr, "ncs-bench-pingpong: --affinity %s: sched_setaffinity failed: %s\n", o.affinity.c_str(), std::strerror(errno));
+}
+
+bool set_fifo(int priority) {
+  if (priority <= 0) return true;
+  sched_param sp{};
+  sp.sched_priority = priority;
+  if (sched_setscheduler(0, SCHED_FIFO, &sp) == 0) return true;
+  std::fprintf(stderr, "ncs-bench-pingpong: --priority %d: SCHED_FIFO refused: %s\n", priority, std::strerror(errno));
+  return false;
+}
+
+// --mode pipe-ring: the OS floor. K forked processes in a ring of pipes pass a 16-byte token
+// (k, the head's send time); the head times each trip. Nothing but read() and write().
+struct Token {
+  std::int64_t k, t0;
+};
+bool read_token(int fd, Token& t) {
+  auto* p = reinterpret_cast<char*>(&t);
+  std::size_t got = 0;
+  while (got < sizeof t) {
+    const ssize_t n = ::read(fd, p + got, sizeof t - got);
+    if (n <= 0) return false;
+    got += static_cast<std::size_t>(n);
+  }
+  return true;
+}
+bool write_token(int fd, const Token& t) { return ::write(fd, &t, sizeof t) == static_cast<ssize_t>(sizeof t); }
+
+int run_pipe_ring(const Options& o) {
+  const int K = o.hops;
+  std::vector<std::array<int, 2>> pipes(static_cast<std::size_t>(K));
+  for (auto& p : pipes)
+    if (pipe(p.data()) != 0) throw std::runtime_error("pipe failed");
+  // Process i reads pipe i and writes pipe (i+1) mod K; process 0 is this one (the head).
+  std::vector<pid_t> kids;
+  for (int i = 1; i < K; ++i) {
+    const pid_t pid = fork();
+    if (pid < 0) throw std::runtime_error("fork failed");
+    if (pid == 0) {
+      prctl(PR_SET_PDEATHSIG, SIGKILL);
+      set_affinity(o, i);
+      if (!set_fifo(o.priority)) _exit(1);
+      const int in = pipes[static_cast<std::size_t>(i)][0], out = pipes[static_cast<std::size_t>((i + 1) % K)][1];
+      Token t{};
+      while (read_token(in, t) && t.k >= 0 && write_token(out, t)) {
+      }
+      if (t.k < 0) write_token(out, t);  // pass the end on
+      _exit(0);
+    }
+    kids.push_back(pid);
+  }
+  set_affinity(o, 0);
+  const bool fifo_ok = set_fifo(o.priority);
+  const int in = pipes[0][0], out = pipes[1 % K][1];
+  const long total = o.samples + o.warmup;
+  std::vector<std::int64_t> step;
+  step.reserve(static_cast<std::size_t>(o.samples));
+  std::int64_t t_first = 0, t_last = 0;
+  bool ok = fifo_ok;
+  for (long k = 0; ok && k < total; ++k) {
+    Token t{k, monotonic_ns()};
+    Token back{};
+    ok = write_token(out, t) && read_token(in, back) && back.k == k;
+    const std::int64_t now = monotonic_ns();
+    if (k >= o.warmup) {
+      if (t_first == 0) t_first = t.t0;
+      t_last = now;
+      step.push_back(now - t.t0);
+    }
+  }
+  write_token(out, Token{-1, 0});
+  Token end{};
+  read_token(in, end);
+  for (pid_t k : kids) {
+    int st = 0;
+    waitpid(k, &st, 0);
+  }
+  if (!ok) {
+    std::cerr << "ncs-bench-pingpong: pipe-ring: the token was lost\n";
+    return 1;
+  }
+  const double secs = static_cast<double>(t_last - t_first) * 1e-9;
+  const double rate = secs > 0 ? static_cast<double>(step.size()) / secs : std::nan("");
+  std::ostringstream j;
+  j << "{\n  \"mode\": \"pipe-ring\", \"processes\": " << K << ", \"hops\": " << K << ", \"affinity\": \"" << o.affinity
+    << "\", \"priority\": " << o.priority << ",\n  \"samples\": " << step.size() << ", \"sent\": " << total
+    << ", \"received\": " << total << ",\n  \"steps_per_s\": " << num(rate) << ",\n  \"step_us\": " << stats_json(to_us(step))
+    << ",\n  \"per_hop_us\": " << stats_json(to_us(step, static_cast<double>(K))) << "\n}\n";
+  if (!o.json.empty()) {
+    std::ofstream f(o.json);
+    f << j.str();
+  }
+  if (!o.quiet)
+    std::printf("ncs-bench-pingpong pipe-ring: %d processes over pipes (affinity %s)\n  closed loop: %.0f steps/s, %.1f us per hop (mean)\n",
+                K, o.affinity.c_str(), rate, 1e6 / rate / K);
+  return 0;
+}
+
 int run_stage(const Options& o) {
   const ncs::Scenario s = stage_scenario(o);
+  set_affinity(o, o.index);
   // Scheduling as the emulator's processes (common/dds_process.cpp), before any DDS thread.
   if (o.observer && o.index == o.nproc) {
     if (s.clock.mode == ncs::ClockMode::Realtime) setpriority(PRIO_PROCESS, 0, s.recording.nice);
-  } else if (o.priority > 0) {
-    sched_param sp{};
-    sp.sched_priority = o.priority;
-    if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0) {
-      std::fprintf(stderr, "ncs-bench-pingpong: --priority %d: SCHED_FIFO refused: %s\n", o.priority, std::strerror(errno));
-      return 1;
-    }
+  } else if (!set_fifo(o.priority)) {
+    return 1;
   }
   ncs::dds::Participant p(s, o.domain, "ncs-bench/" + o.mode + "/" + std::to_string(o.index));
   const int K = o.nproc, i = o.index;
@@ -658,7 +773,8 @@ std::vector<std::string> stage_args(const Options& o, int index) {
                                 "--rate", num(o.rate), "--duration", num(o.duration), "--shm", std::to_string(o.shm),
                                 "--data-sharing", std::to_string(o.data_sharing), "--qos", o.qos,
                                 "--period", num(o.period), "--types", o.types, "--tag", o.tag,
-                                "--observer", std::to_string(o.observer), "--priority", std::to_string(o.priority)};
+                                "--observer", std::to_string(o.observer), "--priority", std::to_string(o.priority),
+                                "--affinity", o.affinity};
   if (!o.scenario.empty()) {
     a.push_back("--scenario");
     a.push_back(o.scenario);
@@ -715,9 +831,15 @@ std::string json_object(const std::string& j, const std::string& key) {
 }
 
 int run_coordinator(Options o) {
-  if (o.mode != "pingpong" && o.mode != "ring" && o.mode != "chain")
-    throw std::invalid_argument("--mode: expected pingpong, ring or chain, got '" + o.mode + "'");
-  if (o.hops < 0) o.hops = o.mode == "pingpong" ? 2 : (o.mode == "ring" ? 6 : 4);
+  if (o.mode != "pingpong" && o.mode != "ring" && o.mode != "chain" && o.mode != "pipe-ring")
+    throw std::invalid_argument("--mode: expected pingpong, ring, pipe-ring or chain, got '" + o.mode + "'");
+  if (o.affinity != "none" && o.affinity != "spread" && o.affinity != "one")
+    throw std::invalid_argument("--affinity: expected none, spread or one, got '" + o.affinity + "'");
+  if (o.hops < 0) o.hops = o.mode == "pingpong" ? 2 : (o.mode == "chain" ? 4 : 6);
+  if (o.mode == "pipe-ring") {
+    if (o.hops < 2) throw std::invalid_argument("--hops: a ring needs at least 2 processes");
+    return run_pipe_ring(o);
+  }
   if (o.mode == "pingpong") o.hops = 2;
   if (o.hops < 2 && o.mode != "chain") throw std::invalid_argument("--hops: a ring needs at least 2 processes");
   if (o.hops < 1) throw std::invalid_argument("--hops: expected >= 1");
@@ -822,6 +944,9 @@ int run_coordinator(Options o) {
   j << "{\n  \"mode\": \"" << o.mode << "\", \"domain\": " << o.domain << ", \"processes\": " << o.nproc << ", \"hops\": " << (o.mode == "chain" ? o.hops : o.nproc)
     << ", \"observer\": " << o.observer << ", \"qos\": \"" << o.qos << "\", \"types\": \"" << o.types << "\",\n  \"transport\": {\"kind\": \"loopback\", \"shared_memory\": "
     << (shm ? "true" : "false") << ", \"data_sharing\": " << (ds ? "true" : "false") << ", \"label\": \"" << transport << "\"},\n"
+    << "  \"affinity\": \"" << o.affinity << "\", \"priority\": " << o.priority << ", \"sets\": [";
+  for (std::size_t i = 0; i < o.sets.size(); ++i) j << (i ? ", " : "") << "\"" << o.sets[i] << "\"";
+  j << "],\n"
     << "  \"warmup\": " << o.warmup << ", \"match_seconds\": " << num(match_s) << ", \"run_seconds\": " << num(run_s);
   std::uint64_t misses = 0;
   for (const auto& r : results) misses += static_cast<std::uint64_t>(json_number(r, "deadline_misses"));
@@ -830,6 +955,16 @@ int run_coordinator(Options o) {
       << ",\n  \"rtt_us\": " << json_object(results[0], "step_us")
       << ",\n  \"round_trips_per_s\": " << num(json_number(results[0], "steps_per_s"));
   } else if (o.mode == "ring") {
+    // Losslessness by counting: every stage received what its upstream sent (a strictly
+    // sequential ring stops at the first lost sample), and the middleware reports no loss.
+    double sent = 0, received = 0, lost = 0;
+    for (int i = 0; i < o.nproc; ++i) {
+      sent += json_number(results[static_cast<std::size_t>(i)], "sent");
+      received += json_number(results[static_cast<std::size_t>(i)], "received");
+      lost += json_number(results[static_cast<std::size_t>(i)], "lost");
+    }
+    j << ",\n  \"sent\": " << num(sent) << ", \"received\": " << num(received) << ", \"lost\": " << num(lost)
+      << ", \"lossless\": " << (sent == received && lost == 0 ? "true" : "false");
     j << ",\n  \"samples\": " << o.samples << ",\n  \"steps_per_s\": " << num(json_number(results[0], "steps_per_s"))
       << ",\n  \"step_us\": " << json_object(results[0], "step_us")
       << ",\n  \"per_hop_us\": " << json_object(results[0], "per_hop_us");
@@ -895,7 +1030,7 @@ int run_coordinator(Options o) {
 int main(int argc, char** argv) {
   Options o;
   CLI::App app{"ncs-bench-pingpong: raw DDS floor of the emulator (ping-pong, ring, fixed-rate chain)"};
-  app.add_option("--mode", o.mode, "pingpong, ring or chain");
+  app.add_option("--mode", o.mode, "pingpong, ring, pipe-ring (the OS floor) or chain");
   app.add_option("--hops", o.hops, "ring: processes (default 6); chain: hops (default 4)");
   app.add_option("--samples", o.samples, "measured samples (pingpong, ring)");
   app.add_option("--warmup", o.warmup, "samples discarded first");
@@ -911,6 +1046,7 @@ int main(int argc, char** argv) {
   app.add_option("--observer", o.observer, "1: one more process reading every hop topic (as ncs-record, listener); "
                  "2: the same, taking batches every 20 ms without listener");
   app.add_option("--priority", o.priority, "SCHED_FIFO priority of the stages (as clock.realtime_priority; 0: off)");
+  app.add_option("--affinity", o.affinity, "CPU affinity of the processes: none, spread (process i on CPU i mod n) or one (all on CPU 0)");
   app.add_option("--domain", o.domain, "DDS domain (default: a free one, as the launcher picks)");
   app.add_option("--json", o.json, "write the figures as JSON here");
   app.add_flag("--quiet", o.quiet, "print nothing");

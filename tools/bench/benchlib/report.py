@@ -85,6 +85,19 @@ def markdown(R):
             o.append(f"| {k} | {procs} | {r['transport']['label']} | {r['qos']} | {fig} | {pct(s)}"
                      f" | {rate} |")
         o.append("")
+    st = R.get("results", {}).get("study") or {}
+    if st:
+        table(o, f"Raw configuration study: the six-process ring, steps/s as medians of {st['rounds']} interleaved round(s)",
+              "| configuration | what | steps/s | of the OS floor | per hop p50 [us] | per hop p99 [us] | sent / received / lost | lossless |")
+        for k, c in st["configs"].items():
+            counts = "" if c["floor"] else f"{c.get('sent', 0):.0f} / {c.get('received', 0):.0f} / {c.get('lost', 0):.0f}"
+            lossless = "" if c["floor"] else f(c.get("lossless"))
+            o.append(f"| {k} | {c['what']} | {f(c['steps_per_s'], '.0f')} | {f(c['of_os_floor'], '.3f')} | "
+                     f"{f(c['per_hop_p50_us'])} | {f(c['per_hop_p99_us'])} | {counts} | {lossless} |")
+        b = st.get("best_lossless") or {}
+        o.append(f"\nBest lossless configuration: **{b.get('config')}**, {f(b.get('steps_per_s'), '.0f')} steps/s = "
+                 f"{f(b.get('of_os_floor'), '.3f')} of the OS floor ({f(b.get('of_best_os_floor'), '.3f')} of the better floor); "
+                 f"the emulator's lockstep default reaches {f(st.get('default_of_best'), '.3f')} of it.\n")
     sec = R.get("results", {}).get("security") or {}
     if sec:
         o.append(f"## DDS Security on (encrypt) against off (medians of {sec['rounds']} alternating rounds)\n")
@@ -212,6 +225,12 @@ def markdown(R):
         o.append(f"| lockstep throughput | {f(t.get('emulator_steps_per_s'), '.0f')} vs raw ring {f(t.get('raw_ring_steps_per_s'), '.0f')} steps/s "
                  f"(ring + observer {f(t.get('raw_ring_observer_steps_per_s'), '.0f')}: {f(t.get('ratio_to_ring_observer'), '.2f')}x; "
                  f"ncs-sim {f(t.get('ncs_sim_steps_per_s'), '.0f')}) | {f(t.get('ratio'), '.2f')}x | >= 0.8x | {f(t.get('met'))} |")
+        t = T.get("raw_best_of_os_floor", {})
+        o.append(f"| best lossless raw ring / OS floor | {t.get('best_config')}: {f(t.get('best_steps_per_s'), '.0f')} vs pipes "
+                 f"{f(t.get('os_floor_steps_per_s'), '.0f')} steps/s | {f(t.get('ratio'), '.3f')}x | >= 0.35x | {f(t.get('met'))} |")
+        t = T.get("lockstep_vs_best_raw", {})
+        o.append(f"| lockstep, recording on / best lossless raw | {f(t.get('emulator_steps_per_s'), '.0f')} vs ring {f(t.get('raw_ring_steps_per_s'), '.0f')} "
+                 f"steps/s (default / best {f(t.get('default_of_best'), '.3f')}) | {f(t.get('ratio'), '.2f')}x | >= 0.9x | {f(t.get('met'))} |")
         t = T.get("realtime_1khz_p99", {})
         o.append(f"| 1 kHz p99, {f(t.get('duration_s'), '.0f')} s | {f(t.get('emulator_p99_us'))} us vs raw chain {f(t.get('raw_chain_p99_us'))} us, "
                  f"{t.get('deadline_misses')} deadline misses | {f(t.get('ratio'), '.2f')}x | <= 1.25x, 0 misses over 60 s | {f(t.get('met'))} |")

@@ -12,9 +12,10 @@ from .common import CHAIN_HOPS, MODES, RING_HOPS, ROOT, TARGETS, log
 from .procs import ProcSampler, resource_summary
 from .report import f
 from .stats import percentile, ratio, stats
+from .study import StudyMixin
 
 
-class Bench:
+class Bench(StudyMixin):
     def __init__(self, args, out):
         self.args, self.out = args, out
         self.m = MODES[args.mode]
@@ -537,6 +538,20 @@ class Bench:
                                     "target_min": TARGETS["lockstep_throughput_min_ratio"],
                                     "ncs_sim_steps_per_s": g(R, "lockstep", "ncs_sim", "steps_per_s"),
                                     "ratio_to_ncs_sim": ratio(ls.get("steps_per_s"), g(R, "lockstep", "ncs_sim", "steps_per_s"))}
+        st = R.get("study") or {}
+        best = st.get("best_lossless") or {}
+        t["raw_best_of_os_floor"] = {"best_config": best.get("config"), "best_steps_per_s": best.get("steps_per_s"),
+                                     "os_floor_steps_per_s": st.get("os_floor_steps_per_s"), "ratio": best.get("of_os_floor"),
+                                     "target_min": TARGETS["raw_best_of_os_floor_min"]}
+        # The emulator (recording on) against the best lossless raw ring: the ring right around the
+        # emulator run is the default configuration; when the study found another one better, the
+        # ratio is scaled by default/best of the study (same rounds).
+        scale = st.get("default_of_best") or 1.0
+        t["lockstep_vs_best_raw"] = {"emulator_steps_per_s": ls.get("steps_per_s"), "raw_ring_steps_per_s": ring.get("steps_per_s"),
+                                     "default_of_best": st.get("default_of_best"), "best_config": best.get("config"),
+                                     "ratio": ratio(ls.get("steps_per_s"), ring.get("steps_per_s")) and
+                                     ratio(ls.get("steps_per_s"), ring.get("steps_per_s")) * scale,
+                                     "target_min": TARGETS["lockstep_vs_best_raw_min"]}
         t["realtime_1khz_p99"] = {"emulator_p99_us": g(rt1k, "latency_us", "p99"), "raw_chain_p99_us": g(chain1k, "latency_us", "p99"),
                                   "ratio": ratio(g(rt1k, "latency_us", "p99"), g(chain1k, "latency_us", "p99")),
                                   "target_max": TARGETS["realtime_1khz_p99_max_ratio"],
