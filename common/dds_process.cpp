@@ -182,8 +182,10 @@ void load_and_check(ProcessContext& ctx, const std::string& default_role, const 
                         "recording.collect: observer, or recording.enabled: false");
 }
 
-// Scheduling in real time, before any middleware thread exists (threads inherit it): the
-// recorder yields the CPU to the loop, whose processes may run SCHED_FIFO. (Not in lockstep,
+// Scheduling, before any middleware thread exists (threads inherit it): the loop's processes
+// may run SCHED_FIFO (clock.realtime_priority, real time and lockstep: the benchmark's study
+// finds it the fastest lossless lockstep configuration); in real time the recorder yields the
+// CPU to the loop. (The recorder is not niced in lockstep,
 // where the plant waits for the recorder's acknowledgments: a niced recorder among many busy
 // units (4 loops, 24 processes) was starved of CPU for more than the launcher's 1 s hang
 // limit and killed as hung; it would lose nothing, but slow the whole run down.)
@@ -195,7 +197,7 @@ bool set_scheduling(const ProcessContext& ctx, const ProcessTraits& traits) {
   if (traits.observer && s.clock.mode == ClockMode::Realtime) {
     if (setpriority(PRIO_PROCESS, 0, s.recording.nice) != 0)
       spdlog::warn("recording.nice = {}: setpriority failed: {}", s.recording.nice, std::strerror(errno));
-  } else if (s.clock.mode == ClockMode::Realtime && s.clock.realtime_priority > 0) {
+  } else if (s.clock.realtime_priority > 0 && !traits.observer) {
     sched_param sp{};
     sp.sched_priority = s.clock.realtime_priority;
     if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0) {

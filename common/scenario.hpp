@@ -147,7 +147,7 @@ struct ClockConfig {
   double startup_timeout{20.0};          // every process: wait for its peers to match [s]
   double realtime_step{1e-3};            // realtime plant: internal integration step [s]
   double state_rate_factor{1.0};         // realtime plant: publish state this many times per period
-  int realtime_priority{0};              // realtime: SCHED_FIFO priority (1..99) of the loop's processes; 0: normal scheduling
+  int realtime_priority{0};              // SCHED_FIFO priority (1..99) of the loop's processes (real time and lockstep); 0: normal scheduling
 
   template <typename Archive>
   void Serialize(Archive* a) {
@@ -175,7 +175,7 @@ struct ClockConfig {
     a->Visit(NCS_NVP(state_rate_factor).doc("realtime plant: publish state this many times per period").check([](const double& v) {
       return expect(v >= 1 && v <= 1000, "expected 1 <= state_rate_factor <= 1000, got " + config_number(v));
     }));
-    a->Visit(NCS_NVP(realtime_priority).doc("realtime: SCHED_FIFO priority 1..99 of the loop's processes (0: normal)").check([](const int& v) {
+    a->Visit(NCS_NVP(realtime_priority).doc("SCHED_FIFO priority 1..99 of the loop's processes, real time and lockstep (0: normal)").check([](const int& v) {
       return expect(v >= 0 && v <= 99, "expected 0 (off) or a SCHED_FIFO priority 1..99");
     }));
   }

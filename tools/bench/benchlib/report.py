@@ -229,8 +229,8 @@ def markdown(R):
         o.append(f"| best lossless raw ring / OS floor | {t.get('best_config')}: {f(t.get('best_steps_per_s'), '.0f')} vs pipes "
                  f"{f(t.get('os_floor_steps_per_s'), '.0f')} steps/s | {f(t.get('ratio'), '.3f')}x | >= 0.35x | {f(t.get('met'))} |")
         t = T.get("lockstep_vs_best_raw", {})
-        o.append(f"| lockstep, recording on / best lossless raw | {f(t.get('emulator_steps_per_s'), '.0f')} vs ring {f(t.get('raw_ring_steps_per_s'), '.0f')} "
-                 f"steps/s (default / best {f(t.get('default_of_best'), '.3f')}) | {f(t.get('ratio'), '.2f')}x | >= 0.9x | {f(t.get('met'))} |")
+        o.append(f"| lockstep, recording on / best lossless raw ({t.get('how')}) | {f(t.get('emulator_steps_per_s'), '.0f')} vs ring {f(t.get('raw_ring_steps_per_s'), '.0f')} "
+                 f"steps/s (default scheduling: {f(t.get('default_ratio'), '.2f')}x the default ring) | {f(t.get('ratio'), '.2f')}x | >= 0.9x | {f(t.get('met'))} |")
         t = T.get("realtime_1khz_p99", {})
         o.append(f"| 1 kHz p99, {f(t.get('duration_s'), '.0f')} s | {f(t.get('emulator_p99_us'))} us vs raw chain {f(t.get('raw_chain_p99_us'))} us, "
                  f"{t.get('deadline_misses')} deadline misses | {f(t.get('ratio'), '.2f')}x | <= 1.25x, 0 misses over 60 s | {f(t.get('met'))} |")

@@ -106,10 +106,13 @@ class Bench(StudyMixin):
             res["chain4_1000hz_udp"] = self.pingpong("chain4_1000hz_udp", "chain", [
                 "--hops", CHAIN_HOPS, "--rate", 1000, "--duration", m["chain_s"], "--warmup", int(1000 * m["chain_warmup_s"])] + udp)
         self.results["raw"] = res
-        # The lockstep QoS without data-sharing: expected to stop after 256 samples (history full).
+        # The lockstep QoS with reliable readers and no data-sharing: expected to stop after 256
+        # samples (a KEEP_ALL history written from the listener fills before the first acknowledgment).
         if self.args.mode != "smoke":
-            self.results.setdefault("probes", {})["raw_lockstep_qos_udp"] = self.pingpong(
-                "probe_lockstep_qos_udp", "pingpong", ["--samples", 400, "--warmup", 0] + udp, probe=True)
+            self.results.setdefault("probes", {})["raw_lockstep_qos_udp_reliable"] = self.pingpong(
+                "probe_lockstep_qos_udp", "pingpong", ["--samples", 400, "--warmup", 0, "--scenario",
+                                                       os.path.join(ROOT, "scenarios", "section5.yaml"),
+                                                       "--set", "dds.lockstep_control=reliable"] + udp, probe=True)
 
     # ---- emulator runs
     @staticmethod
@@ -286,6 +289,17 @@ class Bench(StudyMixin):
                           "latency_us": L["latency_us"], "resources": run["resources"], "processes": run["procs"],
                           "final_error": L["final_error"], "recorder_wall_seconds": run["summary"]["wall_seconds"]}
             self.drop_csv(run)
+        # The study's fastest lossless ring runs SCHED_FIFO: the emulator with the same scheduling
+        # (clock.realtime_priority: 10, recording on), bracketed by that ring.
+        fring = ring + ["--priority", 10]
+        fbefore = self.pingpong("bracket_ring6_fifo_before", "ring", fring)
+        frun = self.emulate("lockstep_section5_fifo", scen, sets + ["clock.realtime_priority=10"], no_summary=True)
+        fafter = self.pingpong("bracket_ring6_fifo_after", "ring", fring)
+        res["fifo"] = {"steps_per_s": self.plant_rate(frun["dir"]) if frun else None,
+                       "baseline_ring6": bracket(fbefore, fafter, "steps_per_s")}
+        res["fifo"]["ratio"] = ratio(res["fifo"]["steps_per_s"], (res["fifo"]["baseline_ring6"] or {}).get("steps_per_s"))
+        if frun:
+            self.drop_csv(frun)
         # Recording on against off: pairs of runs alternating on/off (the machine is shared and
         # run-to-run noise is ~10 %: the ratio is that of the medians), the plant's own steps/s
         # from its log. "on" is the default (recording.collect: local, the units write the
@@ -319,12 +333,17 @@ class Bench(StudyMixin):
         res["ncs_sim"] = self.sim(scen, sets)
         res["compute_us"] = self.compute("section5", scen, sets)
         self.results["lockstep"] = res
-        # Lockstep without data-sharing (dds.data_sharing: false, or peers on another host): expected
-        # to stop after 256 samples per writer (KEEP_ALL history, written from the listener).
+        # Lockstep without data-sharing (dds.data_sharing: false): with reliable readers it stopped
+        # after 256 samples per writer (KEEP_ALL history written from the listener, the probe); with
+        # the best-effort control readers of the default it runs.
         if self.m["udp_emulator"]:
-            run = self.emulate("probe_lockstep_no_datasharing", scen, ["clock.duration=5.0", "dds.data_sharing=false"],
-                               probe=True)
-            self.results.setdefault("probes", {})["emulator_lockstep_no_datasharing"] = run
+            run = self.emulate("lockstep_no_datasharing", scen, sets + ["dds.data_sharing=false"], no_summary=True)
+            res["no_datasharing"] = {"steps_per_s": self.plant_rate(run["dir"]) if run else None}
+            if run:
+                self.drop_csv(run)
+            run = self.emulate("probe_lockstep_no_datasharing", scen, ["clock.duration=5.0", "dds.data_sharing=false",
+                                                                        "dds.lockstep_control=reliable"], probe=True)
+            self.results.setdefault("probes", {})["emulator_lockstep_no_datasharing_reliable"] = run
 
     def section_realtime(self):
         scen = os.path.join(ROOT, "scenarios", "section5_realtime.yaml")
@@ -546,12 +565,18 @@ class Bench(StudyMixin):
         # The emulator (recording on) against the best lossless raw ring: the ring right around the
         # emulator run is the default configuration; when the study found another one better, the
         # ratio is scaled by default/best of the study (same rounds).
-        scale = st.get("default_of_best") or 1.0
-        t["lockstep_vs_best_raw"] = {"emulator_steps_per_s": ls.get("steps_per_s"), "raw_ring_steps_per_s": ring.get("steps_per_s"),
+        # With SCHED_FIFO the best: the emulator with the same scheduling against that ring.
+        fifo = g(R, "lockstep", "fifo") or {}
+        if best.get("config") == "sched_fifo" and fifo.get("ratio"):
+            emu, base, r, how = fifo.get("steps_per_s"), g(fifo, "baseline_ring6", "steps_per_s"), fifo["ratio"], "both SCHED_FIFO 10"
+        else:
+            scale = st.get("default_of_best") or 1.0
+            emu, base, how = ls.get("steps_per_s"), ring.get("steps_per_s"), "default scheduling"
+            r = ratio(emu, base) and ratio(emu, base) * scale
+        t["lockstep_vs_best_raw"] = {"emulator_steps_per_s": emu, "raw_ring_steps_per_s": base, "how": how,
                                      "default_of_best": st.get("default_of_best"), "best_config": best.get("config"),
-                                     "ratio": ratio(ls.get("steps_per_s"), ring.get("steps_per_s")) and
-                                     ratio(ls.get("steps_per_s"), ring.get("steps_per_s")) * scale,
-                                     "target_min": TARGETS["lockstep_vs_best_raw_min"]}
+                                     "default_ratio": ratio(ls.get("steps_per_s"), ring.get("steps_per_s")),
+                                     "ratio": r, "target_min": TARGETS["lockstep_vs_best_raw_min"]}
         t["realtime_1khz_p99"] = {"emulator_p99_us": g(rt1k, "latency_us", "p99"), "raw_chain_p99_us": g(chain1k, "latency_us", "p99"),
                                   "ratio": ratio(g(rt1k, "latency_us", "p99"), g(chain1k, "latency_us", "p99")),
                                   "target_max": TARGETS["realtime_1khz_p99_max_ratio"],
