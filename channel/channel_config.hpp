@@ -27,12 +27,12 @@ struct QuantizerConfig {
                               //   uniform: |code| <= max_level; not allowed for none / uniform-hysteresis
   double max_magnitude{0.0};  // finite range as a magnitude: |output| <= max_magnitude (0 = unbounded);
                               //   if both limits are given the stricter one applies
-  // Addition. Hysteresis only. false (default): the direction-dependent table of docs/paper/quantizers.md taken
-  // literally, with sgn(y') = sgn(y_k - y_{k-1}). true: a latched ("true") hysteresis: the previous output is kept
-  // while |y| stays inside that output's band (the union of the two half-intervals where the table may output it),
-  // and the table is applied only when y leaves the band. Same alphabet, same sector bound, no chattering on noisy
-  // inputs.
-  bool latch{false};
+  // Hysteresis only. true (default): the latched ("true") hysteresis: the previous output is kept while |y| stays
+  // inside that output's band (the union of the two half-intervals where the table may output it), and the table
+  // is applied only when y leaves the band, so the switching thresholds depend on the direction of the crossing.
+  // false: the direction-dependent table of docs/paper/quantizers.md taken literally, with sgn(y') = sgn(y_k - y_{k-1})
+  // (switches at every change of direction). Same alphabet, same sector bound. false is refused for other kinds.
+  bool latch{true};
 
   // Also for the kinds that do not use them, a negative or out-of-range value is refused (it is a mistake).
   template <typename Archive>
@@ -51,7 +51,7 @@ struct QuantizerConfig {
     }));
     a->Visit(NCS_NVP(max_level).doc("finite range as a level count (0: unbounded)"));
     a->Visit(NCS_NVP(max_magnitude).doc("finite range as a magnitude |output| <= max_magnitude (0: unbounded)"));
-    a->Visit(NCS_NVP(latch).doc("hysteresis: keep the output while |y| stays in its band"));
+    a->Visit(NCS_NVP(latch).doc("hysteresis: true (default) keeps the output while |y| stays in its band; false: the literal direction table"));
   }
 };
 

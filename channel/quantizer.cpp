@@ -80,8 +80,9 @@ void validate(const QuantizerConfig& c) {
     fail("max_magnitude", "0 (unbounded) or >= y_min (" + num(c.y_min) + ")", num(c.max_magnitude));
   if (c.kind == QuantizerKind::Uniform && c.max_magnitude != 0.0 && c.max_magnitude < c.step * (1.0 - kMagnitudeSlack))
     fail("max_magnitude", "0 (unbounded) or >= step (" + num(c.step) + ")", num(c.max_magnitude));
-  if (c.latch && c.kind != QuantizerKind::Hysteresis)
-    fail("latch", "false unless kind is hysteresis", "true with kind " + kind);
+  if (!c.latch && c.kind != QuantizerKind::Hysteresis)
+    fail("latch", "true (the default) unless kind is hysteresis (false selects the literal hysteresis table)",
+         "false with kind " + kind);
 }
 
 Quantizer::Quantizer(const QuantizerConfig& cfg) : cfg_(cfg) {

@@ -365,6 +365,169 @@ std::string Theorem1Result::json() const {
 }
 
 // ---------------------------------------------------------------------------------------------------------------
+// Certified design: (49) solved for delta1 = delta2 or for a common gain scale (theorem1.hpp).
+
+namespace {
+
+Theorem1Input with_delta(Theorem1Input in, double delta) {
+  in.delta1 = in.delta2 = delta;
+  return in;
+}
+Theorem1Input with_scale(Theorem1Input in, double scale) {
+  in.c = in.c * scale;
+  return in;
+}
+
+// Bisection between a certified point `good` (margin > 0) and a failing one `bad`, to a relative width of ~1e-15.
+template <class Margin>
+double bisect(Margin margin, double good, double bad, int& evals) {
+  for (int it = 0; it < 200; ++it) {
+    const double mid = 0.5 * (good + bad);
+    if (mid == good || mid == bad || std::abs(bad - good) <= 1e-15 * std::max(std::abs(good), std::abs(bad))) break;
+    ++evals;
+    (margin(mid) > 0.0 ? good : bad) = mid;
+  }
+  return good;
+}
+
+}  // namespace
+
+double theorem1_margin_at_delta(const Theorem1Input& base, double delta) {
+  return theorem1(with_delta(base, delta)).margin;
+}
+double theorem1_margin_at_scale(const Theorem1Input& base, double scale) {
+  return theorem1(with_scale(base, scale)).margin;
+}
+
+Theorem1Solution theorem1_solve_delta(const Theorem1Input& base) {
+  theorem1_constants(base);  // validates the other inputs (throws naming the field)
+  Theorem1Solution sol;
+  sol.parameter = "delta";
+  auto margin = [&](double d) {
+    ++sol.evaluations;
+    return theorem1_margin_at_delta(base, d);
+  };
+  const int steps = 1000;
+  double good = 0.0, bad = -1.0;
+  sol.best_value = 0.0;
+  sol.best_margin = margin(0.0);
+  if (!(sol.best_margin > 0.0)) {
+    sol.note = "the margin is c_min <= 0 at delta = 0: no delta is certified";
+    sol.result = theorem1(with_delta(base, 0.0));
+    return sol;
+  }
+  for (int k = 1; k < steps; ++k) {
+    const double d = static_cast<double>(k) / steps;
+    if (margin(d) > 0.0) {
+      good = d;
+    } else {
+      bad = d;
+      break;
+    }
+  }
+  sol.found = true;
+  if (bad < 0.0) {
+    sol.value = sol.upper = good;
+    sol.note = "(49) holds on the whole scan 0 < delta <= 0.999";
+  } else {
+    sol.value = sol.upper = bisect(margin, good, bad, sol.evaluations);
+    sol.note = "largest delta1 = delta2 of the certified interval [0, delta*): scan in steps of 1e-3, then bisection";
+  }
+  sol.result = theorem1(with_delta(base, sol.value));
+  sol.margin = sol.result.margin;
+  for (double f : {0.25, 0.5, 0.75, 0.9}) {
+    const Theorem1Result r = theorem1(with_delta(base, f * sol.value));
+    sol.ladder.push_back({f * sol.value, r.margin, r.bound});
+  }
+  return sol;
+}
+
+Theorem1Solution theorem1_solve_gain_scale(const Theorem1Input& base) {
+  theorem1_constants(base);
+  Theorem1Solution sol;
+  sol.parameter = "c";
+  auto margin = [&](double s) {
+    ++sol.evaluations;
+    return theorem1_margin_at_scale(base, s);
+  };
+  const int per_decade = 100, lo_exp = -3, hi_exp = 3;
+  auto grid = [&](int k) { return std::pow(10.0, lo_exp + static_cast<double>(k) / per_decade); };
+  const int last = (hi_exp - lo_exp) * per_decade;
+  int first_ok = -1, end_ok = -1;
+  sol.best_margin = -std::numeric_limits<double>::infinity();
+  for (int k = 0; k <= last; ++k) {
+    const double s = grid(k), m = margin(s);
+    if (m > sol.best_margin) {
+      sol.best_margin = m;
+      sol.best_value = s;
+    }
+    if (m > 0.0) {
+      if (first_ok < 0) first_ok = k;
+      end_ok = k;
+    } else if (first_ok >= 0) {
+      break;
+    }
+  }
+  if (first_ok < 0) {
+    sol.note = "no common gain scale s in [1e-3, 1e3] satisfies (49); best margin " + fmt(sol.best_margin) +
+               " at s = " + fmt(sol.best_value);
+    sol.result = theorem1(with_scale(base, sol.best_value));
+    sol.margin = sol.result.margin;
+    return sol;
+  }
+  sol.found = true;
+  sol.value = first_ok == 0 ? grid(0) : bisect(margin, grid(first_ok), grid(first_ok - 1), sol.evaluations);
+  sol.upper = end_ok == last ? std::numeric_limits<double>::infinity()
+                             : bisect(margin, grid(end_ok), grid(end_ok + 1), sol.evaluations);
+  sol.note = std::string("smallest common gain scale s (c -> s c) with (49): log scan of [1e-3, 1e3], then bisection") +
+             (first_ok == 0 ? " (certified already at the scan's lower end 1e-3)" : "") +
+             "; certified for s in [" + fmt(sol.value) + ", " + fmt(sol.upper) + "]";
+  sol.result = theorem1(with_scale(base, sol.value));
+  sol.margin = sol.result.margin;
+  for (double f : {1.1, 1.25, 1.5, 2.0}) {
+    if (!(f * sol.value < sol.upper)) continue;
+    const Theorem1Result r = theorem1(with_scale(base, f * sol.value));
+    sol.ladder.push_back({f * sol.value, r.margin, r.bound});
+  }
+  return sol;
+}
+
+std::string Theorem1Solution::table() const {
+  std::ostringstream os;
+  const bool is_delta = parameter == "delta";
+  os << "Certified design: solve (49) for " << (is_delta ? "delta1 = delta2 = delta" : "a common gain scale s (c -> s c)")
+     << "\n  " << note << "\n";
+  if (found) {
+    os << "  " << (is_delta ? "delta* = " : "s* = ") << fmt(value);
+    if (!is_delta) os << " (c = " << text_vec(result.in.c) << "), certified up to s = " << fmt(upper);
+    os << "; margin there " << fmt(margin) << " (>= 0), bound sqrt(M/eps) = " << fmt(result.bound)
+       << " (grows without limit at the boundary, where eps -> 0)\n";
+  } else {
+    os << "  not certified: best margin " << fmt(best_margin) << " at " << (is_delta ? "delta = " : "s = ")
+       << fmt(best_value) << "\n";
+  }
+  for (const auto& p : ladder)
+    os << "    " << (is_delta ? "delta = " : "s = ") << fmt(p[0]) << ": margin " << fmt(p[1]) << ", bound " << fmt(p[2])
+       << "\n";
+  os << "  " << evaluations << " evaluations of Theorem 1\n";
+  return os.str();
+}
+
+std::string Theorem1Solution::json() const {
+  std::ostringstream os;
+  os << "{\"parameter\": " << json_str(parameter) << ", \"found\": " << (found ? "true" : "false")
+     << ", \"value\": " << json_num(value) << ", \"upper\": " << json_num(upper) << ", \"margin\": " << json_num(margin)
+     << ", \"best_value\": " << json_num(best_value) << ", \"best_margin\": " << json_num(best_margin)
+     << ", \"evaluations\": " << evaluations << ", \"note\": " << json_str(note) << ", \"ladder\": [";
+  for (std::size_t i = 0; i < ladder.size(); ++i)
+    os << (i ? ", " : "") << "{\"value\": " << json_num(ladder[i][0]) << ", \"margin\": " << json_num(ladder[i][1])
+       << ", \"bound\": " << json_num(ladder[i][2]) << "}";
+  os << "],\n\"result\": " << result.json()
+     << "}";
+  return os.str();
+}
+
+// ---------------------------------------------------------------------------------------------------------------
 // Lipschitz estimation.
 
 namespace {

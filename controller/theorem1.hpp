@@ -20,6 +20,7 @@
 #include <functional>
 #include <limits>
 #include <string>
+#include <vector>
 
 namespace ncs {
 
@@ -99,6 +100,40 @@ Theorem1Result theorem1(const Theorem1Input&);
 // stationarity condition M0 S^2 + 2 p S - p margin = 0 (p = sum(a)^2/4) has the root used here.
 // Exposed for tests: evaluates sqrt(M/eps) for an arbitrary choice (inf if the choice violates (49)).
 double theorem1_bound_for(const Theorem1Result& res, double epsilon, const std::array<double, 5>& r);
+
+// Certified design (beyond the paper): solve condition (49) for one design parameter, the others fixed.
+//  * delta: delta1 = delta2 = delta (both quantizers' sector constant; Delta1, Delta2 unchanged). The margin
+//    c - delta2 beta1 - delta1 beta2 is c_min > 0 at delta = 0; the answer is the end delta* of the interval
+//    [0, delta*) on which it stays > 0 (every smaller delta is certified): a scan of (0, 1) in steps of 1e-3
+//    brackets the first sign change, bisection narrows it to ~1e-15. value = the last certified point (margin > 0,
+//    so `result` has a finite, though for value -> delta* unboundedly large, bound).
+//  * gain scale: c -> s c for a common s > 0. The margin is not monotone in s (c_min grows like s, beta1 and
+//    beta2 up to like s^n through the derivatives of the alphas), so the certified set of s is scanned on a
+//    logarithmic grid over [1e-3, 1e3] (100 points per decade); the answer is the smallest s of the first certified
+//    run of grid points, refined by bisection against its failing neighbour; upper = the end of that run (refined
+//    the same way; inf if it reaches 1e3). If no grid point is certified, found = false and best_* give the
+//    largest margin seen (and where).
+struct Theorem1Solution {
+  std::string parameter;          // "delta" or "c" (common gain scale)
+  bool found{false};              // a certified value exists (within the scanned range)
+  double value{0};                // delta* (sup of the certified [0, delta*)) or s* (inf of the certified s)
+  double upper{0};                // gain scale: end of the certified interval of s (inf: beyond 1e3); delta: = value
+  double margin{0};               // the margin of (49) at value (> 0 when found)
+  double best_value{0}, best_margin{0};  // largest margin on the scan grid and where (useful when not found)
+  int evaluations{0};             // calls of theorem1()
+  Theorem1Result result;          // theorem1() at value (or at best_value when not found)
+  // Design points inside the certified set, as {parameter, margin, bound}: delta = 0.25, 0.5, 0.75, 0.9 x delta*;
+  // gain scale = 1.1, 1.25, 1.5, 2 x s* (those below `upper`). Remark 7: the bound shrinks away from the boundary.
+  std::vector<std::array<double, 3>> ladder;
+  std::string note;               // how the answer was obtained / why there is none
+  std::string table() const;
+  std::string json() const;       // {"parameter", "found", "value", "upper", "margin", ..., "result": {...}}
+};
+Theorem1Solution theorem1_solve_delta(const Theorem1Input& base);
+Theorem1Solution theorem1_solve_gain_scale(const Theorem1Input& base);
+// The margin of (49) as a function of the parameter (for the solvers and their tests).
+double theorem1_margin_at_delta(const Theorem1Input& base, double delta);
+double theorem1_margin_at_scale(const Theorem1Input& base, double scale);
 
 // Lipschitz constant of f on a box (sampling pairs + gradient norms by finite differences), seeded.
 // The estimate is the largest of: ||f(x)-f(y)|| / ||x-y|| over random pairs, and the spectral norm of the

@@ -1,7 +1,7 @@
 # Section V (Case II set-up) with hysteresis quantizers instead of static logarithmic ones:
 # same delta = 0.06 and y_min (0.04 on the states, 0.08 on the input), so the same sector
 # bound and the same Theorem 1 numbers. The channels use send-on-change, so only output
-# changes are transmitted. With `latch: true` (channel/quantizer.hpp) the quantizer keeps its
+# changes are transmitted. With `latch: true` (the default, docs/paper/quantizers.md) the quantizer keeps its
 # output while the input stays inside that output's band; the literal direction-dependent
 # table (latch: false) flips between the two outputs of a band whenever the sign of
 # y_k - y_{k-1} changes and transmits far more (ncs-sim, 20 s: uplink 161 vs 197,

@@ -7,6 +7,7 @@
 #include <functional>
 #include <iomanip>
 #include <limits>
+#include <map>
 #include <random>
 #include <string>
 #include <vector>
@@ -23,7 +24,7 @@ constexpr double kYminState = 0.04;
 constexpr double kYminInput = 0.08;
 
 QuantizerConfig make(QuantizerKind kind, double delta = kDelta, double y_min = kYminState, double step = 0.0,
-                     long max_level = 0, double max_magnitude = 0.0, bool latch = false) {
+                     long max_level = 0, double max_magnitude = 0.0, bool latch = true) {
   QuantizerConfig c;
   c.kind = kind;
   c.delta = delta;
@@ -192,7 +193,8 @@ TEST(QuantizerValidate, MessagesNameTheField) {
   none.max_level = 3;
   EXPECT_THAT(message(none), HasSubstr("max_level:"));
   EXPECT_THAT(message(make(QuantizerKind::UniformHysteresis, 0, 0, 0.1, 5)), HasSubstr("max_level:"));
-  EXPECT_THAT(message(make(QuantizerKind::Logarithmic, 0.1, 0.1, 0, 0, 0, true)), HasSubstr("latch:"));
+  EXPECT_THAT(message(make(QuantizerKind::Logarithmic, 0.1, 0.1, 0, 0, 0, false)), HasSubstr("latch:"));
+  EXPECT_THAT(message(make(QuantizerKind::Uniform, 0, 0, 0.1, 0, 0, false)), HasSubstr("latch:"));
   EXPECT_EQ(message(log_cfg()), "(no exception)");
   EXPECT_EQ(message(uni_cfg(0.0, 0, 0.0)).rfind("step", 0), 0U);
   // Irrelevant fields are ignored (a uniform quantizer does not need delta).
@@ -478,7 +480,74 @@ TEST(QuantizerHysteresis, LiteralTableChangesTwiceAsOftenAndChattersWithNoise) {
   EXPECT_GT(h, 18 * s / 10) << "static " << s << ", literal " << h;
   EXPECT_LE(h, 2 * s + 8);
   EXPECT_LE(l, h);  // the latched one does not jump at the turning points
+  // On a clean monotone stretch the latched one, too, passes every value of its alphabet, which (6) forces to be
+  // twice as dense as the static one (docs/paper/quantizers.md: y_i satisfies (6) exactly on its static band, so a
+  // loop needs the values y_i (1 + delta) in between). Fewer changes than static needs a noisy input (next test).
+  EXPECT_GT(l, 18 * s / 10) << "static " << s << ", latched " << l;
   EXPECT_GT(count_changes(hyst_cfg(false), 1e-4), 10 * count_changes(log_cfg(), 1e-4));
+}
+
+// The default reading is the latched one; `latch: false` selects the literal table.
+TEST(QuantizerHysteresis, LatchedIsTheDefault) {
+  QuantizerConfig c;
+  c.kind = QuantizerKind::Hysteresis;
+  c.delta = kDelta;
+  c.y_min = kYminState;
+  EXPECT_TRUE(c.latch);
+  EXPECT_EQ(count_changes(c, 1e-3), count_changes(hyst_cfg(true), 1e-3));
+  EXPECT_NE(count_changes(c, 1e-3), count_changes(hyst_cfg(false), 1e-3));
+}
+
+// A true hysteresis loop: sweeping |y| slowly up and then down, the latched quantizer changes its output only when
+// y leaves the band of the current output, and the thresholds depend on the direction: going up it leaves a_j at
+// G_{j+1}, going down at G_{j-1}. So every up-switch point differs from every down-switch point between the same two
+// outputs (the loop has width), and the output on the way down is the larger one of the band.
+TEST(QuantizerHysteresis, LatchedSwitchesOnlyWhenLeavingTheBandWithDirectionDependentThresholds) {
+  const double d = kDelta;
+  Quantizer q(hyst_cfg(true));
+  const double top = q.level_value(6);
+  const int N = 200000;
+  std::map<std::pair<double, double>, double> up, down;  // (from, to) -> input at the switch
+  double prev = q(0.0).value;
+  auto step = [&](double y, std::map<std::pair<double, double>, double>& where) {
+    const QuantizedValue v = q(y);
+    if (v.value != prev) {
+      where[{prev, v.value}] = y;
+      prev = v.value;
+    }
+    EXPECT_TRUE(in_sector(q, y, v)) << y;
+  };
+  for (int k = 0; k <= N; ++k) step(top * k / N, up);
+  for (int k = N; k >= 0; --k) step(top * k / N, down);
+  ASSERT_GE(up.size(), 8u);
+  ASSERT_GE(down.size(), 8u);
+  // Up: from y_i the output moves on when |y| passes y_i/(1-d) (the top of its band), from y_i(1+d) when |y| passes
+  // y_{i+1} = y_i(1+d)/(1-d). Down: from y_i(1+d) it moves on when |y| falls below y_i, from y_i below y_i/(1+d).
+  for (long i = 1; i <= 4; ++i) {
+    const double yi = q.level_value(i), yi1 = q.level_value(i + 1);
+    const auto u1 = up.find({yi, yi * (1 + d)});
+    ASSERT_NE(u1, up.end()) << "up from y_" << i;
+    EXPECT_NEAR(u1->second, yi / (1 - d), 2 * top / N) << i;
+    const auto u2 = up.find({yi * (1 + d), yi1});
+    ASSERT_NE(u2, up.end()) << "up from y_" << i << "(1+d)";
+    EXPECT_NEAR(u2->second, yi1, 2 * top / N) << i;
+    const auto d1 = down.find({yi1, yi * (1 + d)});
+    ASSERT_NE(d1, down.end()) << "down from y_" << i + 1;
+    EXPECT_NEAR(d1->second, yi1 / (1 + d), 2 * top / N) << i;
+    const auto d2 = down.find({yi * (1 + d), yi});
+    ASSERT_NE(d2, down.end()) << "down from y_" << i << "(1+d)";
+    EXPECT_NEAR(d2->second, yi, 2 * top / N) << i;
+    // The loop has width: switching up between y_i and y_i(1+d) happens at y_i/(1-d), switching back down at y_i.
+    EXPECT_GT(u1->second - d2->second, 0.9 * (yi / (1 - d) - yi)) << i;
+  }
+  // No change without leaving the band: a ripple of 1% around any level keeps the output.
+  for (long i = 2; i <= 5; ++i) {
+    const double yi = q.level_value(i);
+    q.reset();
+    q(0.99 * yi);
+    const double hold = q(yi).value;
+    for (int k = 0; k < 100; ++k) EXPECT_EQ(q(yi * (1.0 + 0.01 * std::sin(0.7 * k))).value, hold) << i << " " << k;
+  }
 }
 
 TEST(QuantizerUniformHysteresis, UpdatesOnlyWhenTheErrorReachesD) {

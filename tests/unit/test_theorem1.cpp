@@ -562,3 +562,74 @@ TEST(Theorem1ClosedLoop, SectionVRunLeavesThePrintedReadingRegion) {
 }
 
 }  // namespace
+
+// ---------------------------------------------------------------------------------------------------------------
+// Certified design: (49) solved for delta1 = delta2 = delta, and for a common gain scale.
+
+TEST(Theorem1Solve, SectionVLargestCertifiedDelta) {
+  const Theorem1Input in = section_v(2.0, "L_phi = 2 on |x2| <= 1");
+  const ncs::Theorem1Solution sol = ncs::theorem1_solve_delta(in);
+  std::cout << sol.table();
+  ASSERT_TRUE(sol.found);
+  EXPECT_GT(sol.value, 0.0);
+  EXPECT_LT(sol.value, 0.06);  // the printed delta = 0.06 is not certified (margin -0.443)
+  EXPECT_GE(ncs::theorem1_margin_at_delta(in, sol.value), 0.0);
+  EXPECT_LT(ncs::theorem1_margin_at_delta(in, 1.01 * sol.value), 0.0);
+  EXPECT_LT(ncs::theorem1_margin_at_delta(in, 1.0001 * sol.value), 0.0);  // the bisection is tight
+  // Every smaller delta is certified, and (Remark 7) the bound grows towards the boundary.
+  double prev_bound = 0.0;
+  for (int k = 1; k <= 20; ++k) {
+    const double d = sol.value * k / 21.0;
+    Theorem1Input at = in;
+    at.delta1 = at.delta2 = d;
+    const Theorem1Result r = ncs::theorem1(at);
+    EXPECT_TRUE(r.condition_holds) << d;
+    EXPECT_GT(r.bound, prev_bound) << d;
+    prev_bound = r.bound;
+  }
+  ASSERT_EQ(sol.ladder.size(), 4u);
+  EXPECT_NEAR(sol.ladder[1][0], 0.5 * sol.value, 1e-15);
+  EXPECT_GT(sol.ladder[1][1], 0.0);
+  EXPECT_TRUE(std::isfinite(sol.ladder[1][2]));
+  EXPECT_THAT(sol.json(), HasSubstr("\"parameter\": \"delta\""));
+}
+
+TEST(Theorem1Solve, DeltaAgainstAClosedForm) {
+  // n = 1, L_psi = L_phi = 0: beta1 = L_v (1 + delta Delta2_z) = c (1 + delta), beta2 = Delta2_alpha1 = c; the margin
+  // c - delta c (1 + delta) - delta c vanishes at delta^2 + 2 delta - 1 = 0: delta* = sqrt(2) - 1.
+  const Theorem1Input in = input(vec({2.0}), {0.1, 0.02}, {0.1, 0.04}, 0.0, 0.0, 0.3);
+  const ncs::Theorem1Solution sol = ncs::theorem1_solve_delta(in);
+  ASSERT_TRUE(sol.found);
+  EXPECT_NEAR(sol.value, std::sqrt(2.0) - 1.0, 1e-12);
+  EXPECT_GE(sol.margin, 0.0);
+}
+
+TEST(Theorem1Solve, GainScale) {
+  // n = 1 with the same closed form: the margin is s c (1 - 2 delta - delta^2) - delta L (L = L_psi + L_theta L_phi
+  // terms, constant in s), so with L > 0 the smallest certified scale is where it crosses 0, and every larger one
+  // is certified.
+  const Theorem1Input in = input(vec({2.0}), {0.1, 0.02}, {0.1, 0.04}, 0.5, 0.0, 0.3);
+  const ncs::Theorem1Solution sol = ncs::theorem1_solve_gain_scale(in);
+  std::cout << sol.table();
+  ASSERT_TRUE(sol.found);
+  EXPECT_GT(ncs::theorem1_margin_at_scale(in, sol.value), 0.0);
+  EXPECT_LT(ncs::theorem1_margin_at_scale(in, 0.99 * sol.value), 0.0);
+  EXPECT_GT(ncs::theorem1_margin_at_scale(in, 10.0 * sol.value), 0.0);
+  // Section V (n = 2): the alphas' derivatives grow like s^2, so a larger scale does not rescue delta = 0.06.
+  const ncs::Theorem1Solution v = ncs::theorem1_solve_gain_scale(section_v(2.0, "L_phi = 2"));
+  std::cout << v.table();
+  if (v.found) {
+    EXPECT_GT(ncs::theorem1_margin_at_scale(section_v(2.0, ""), v.value), 0.0);
+    EXPECT_LE(v.value, v.upper);
+  } else {
+    EXPECT_LT(v.best_margin, 0.0);
+    EXPECT_THAT(v.note, HasSubstr("no common gain scale"));
+  }
+}
+
+TEST(Theorem1Solve, RefusesBadInput) {
+  Theorem1Input in = input(vec({2.0}), {0.1, 0.02}, {0.1, 0.04}, 0.5, 0.0, 0.3);
+  in.L_psi = -1.0;
+  EXPECT_THROW(ncs::theorem1_solve_delta(in), std::invalid_argument);
+  EXPECT_THROW(ncs::theorem1_solve_gain_scale(in), std::invalid_argument);
+}

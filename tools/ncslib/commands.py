@@ -4,7 +4,8 @@
   ncs run SCENARIO [--set P=V]   validate, start every process of every loop, supervise, collect
   ncs compare SCENARIO --variant NAME:P=V[,P=V] ...   run variants and overlay them
   ncs sim SCENARIO               in-process reference run (ncs-sim)
-  ncs bounds SCENARIO            Theorem 1 calculator (ncs-bounds)
+  ncs bounds SCENARIO            Theorem 1 calculator (ncs-bounds; --solve delta|c: certified design)
+  ncs sweep SCENARIO --grid P=v1,v2 ...   a grid of overrides on ncs-sim or the emulator, local or Dask
   ncs summarize OUT              rebuild OUT/summary.json and the figures from the run's files
   ncs keys SCENARIO [--keystore DIR] [--force] [--check]   DDS Security keystore of a scenario
   ncs test                       build and run the whole test suite
@@ -205,6 +206,8 @@ def main():
     k.add_argument("--force", action="store_true", help="renew the CAs and every identity")
     k.add_argument("--check", action="store_true", help="only verify the keystore for the scenario")
     k.set_defaults(f=cmd_keys)
+    from .sweep import register as register_sweep
+    register_sweep(sub)
     cs = sub.add_parser("clean-shm", help="remove Fast DDS shared-memory files of dead processes")
     cs.set_defaults(f=lambda a: print(f"removed {clean_shm(0.0)} file(s)") or 0)
     for name, exe in (("sim", "ncs-sim"), ("bounds", "ncs-bounds"), ("check", "ncs-check")):
