@@ -77,8 +77,11 @@ class Sweep(t.RunTestCase):
         for r in rows:
             self.assertEqual(r["status"], "ok", r)
             self.assertEqual(r["samples"], "401")
-            for c in ("final_error", "ultimate_band", "max_z_after_transient", "bits_per_sample_up"):
-                self.assertTrue(0.0 <= float(r[c]) < 10.0, (c, r))
+            for c in ("final_error", "ultimate_band", "max_z_after_transient"):
+                self.assertTrue(0.0 <= float(r[c]) < 1.0, (c, r))
+            # Quantized symbols: far fewer bits than the raw doubles (64 per component: 2 up, 1 down).
+            self.assertTrue(0.0 < float(r["bits_per_sample_up"]) < 0.5 * 128, r)
+            self.assertTrue(0.0 < float(r["bits_per_sample_down"]) < 0.5 * 64, r)
             self.assertLessEqual(int(r["transmissions_up"]), 401)
         log = [r for r in rows if r[KIND] == "logarithmic"]
         # A coarser logarithmic quantizer sends fewer bits per sample and leaves less margin in (49).
