@@ -94,8 +94,7 @@ def heat_map(fig, rows, x, y, groups, metric, title):
         for r in rows:
             if group_key(r, groups) == k and num(r[metric]) is not None:
                 grid[ys.index(num(r[y]))][xs.index(num(r[x]))] = num(r[metric])
-        im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis",
-                       extent=None)
+        im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
         ax.set_xticks(range(len(xs)))
         ax.set_xticklabels([f"{v:.3g}" for v in xs], rotation=60, fontsize=7)
         ax.set_yticks(range(len(ys)))
@@ -142,28 +141,33 @@ def metric_figures(out, rows, paths, failed, title):
 
 
 def tradeoff_figure(out, rows, paths, failed, title):
+    """Scatter of bits per sample against the ultimate band: a marker shape per group (the non-numeric swept
+    parameters), the colour the first numeric swept parameter."""
     numeric, other = axes_of(paths, rows)
     along = numeric[0] if numeric else None
     groups = other + numeric[1:]
-    fig, ax = plt.subplots(figsize=(7, 5))
-    for k in sorted({group_key(r, groups) for r in rows}):
+    fig, ax = plt.subplots(figsize=(7.5, 5))
+    markers = "osD^vP*X"
+    sc = None
+    vals = [num(r[along]) for r in rows] if along else []
+    lo, hi = (min(vals), max(vals)) if vals else (0.0, 1.0)
+    for n, k in enumerate(sorted({group_key(r, groups) for r in rows})):
         pts = []
         for r in rows:
-            if group_key(r, groups) != k:
+            if group_key(r, groups) != k or num(r["ultimate_band"]) is None:
                 continue
             b = (num(r["bits_per_sample_up"]) or 0.0) + (num(r["bits_per_sample_down"]) or 0.0)
-            u = num(r["ultimate_band"])
-            if u is not None:
-                pts.append((num(r[along]) if along else 0.0, b, u, r[along] if along else ""))
-        pts.sort()
+            pts.append((b, num(r["ultimate_band"]), num(r[along]) if along else 0.0))
         if not pts:
             continue
-        ax.plot([p[1] for p in pts], [p[2] for p in pts], "o-", ms=4, label=group_label(k, groups))
-        for p in (pts[0], pts[-1]) if along else ():
-            ax.annotate(f"{short(along)}={p[3]}", (p[1], p[2]), fontsize=7, xytext=(3, 3), textcoords="offset points")
+        sc = ax.scatter([p[0] for p in pts], [p[1] for p in pts], c=[p[2] for p in pts], cmap="viridis", vmin=lo,
+                        vmax=hi, marker=markers[n % len(markers)], s=36, edgecolors="k", linewidths=0.4,
+                        label=group_label(k, groups))
+    if sc is not None and along:
+        fig.colorbar(sc, ax=ax, label=short(along))
     ax.set_xlabel("bits per sample (uplink + downlink, transmitted)")
     ax.set_ylabel("ultimate band max |x1 - x_s| (last quarter)")
-    ax.set_title(f"{title}: communication against control performance")
+    ax.set_title(f"{title}: communication against control performance", fontsize=10)
     ax.grid(True, alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7)
