@@ -7,6 +7,7 @@
   column but wall_seconds (the time a point took, which differs from run to run);
 - a point with a bad override is a failed row naming the field, and the other points still run;
 - --resume redoes only the points results.csv lacks;
+- the emulator engine (real processes, 2 runs at a time) gives the same rows as the sim engine;
 - ncs-bounds --solve delta: the margin of (49) is >= 0 at the returned delta and < 0 at 1.01 x it.
 4 s of simulated time per point.
 """
@@ -133,6 +134,19 @@ class Sweep(t.RunTestCase):
         self.assertEqual(without_timing(local), without_timing(dask))
         # wall_seconds is present in both (and differs, as a time does).
         self.assertTrue(all(float(r["wall_seconds"]) > 0 for r in dask))
+
+    def test_5_emulator_engine_gives_the_same_rows_as_sim(self):
+        # Real processes over DDS, two runs at a time on their own domains: lockstep equals ncs-sim, so the rows do.
+        grid = [f"{DELTA}=0.02,0.06"]
+        emu, sim = self.scratch.sub("emulator"), self.scratch.sub("sim2")
+        p = sweep(emu, grid=grid, extra=["--engine", "emulator", "--jobs", "2", "--no-plot"])
+        self.assertEqual(p.returncode, 0, describe(p))
+        q = sweep(sim, grid=grid, extra=["--no-plot"])
+        self.assertEqual(q.returncode, 0, describe(q))
+        _, a = rows_of(emu)
+        _, b = rows_of(sim)
+        self.assertEqual(len(a), 2)
+        self.assertEqual(without_timing(a), without_timing(b))
 
     def test_3_bad_override_is_a_failed_row_and_the_sweep_goes_on(self):
         out = self.scratch.sub("bad")

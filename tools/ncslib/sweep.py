@@ -258,6 +258,8 @@ def _dask_engine(tasks, scheduler=None, local_workers=0):
     cluster = None
     if scheduler is None:
         import logging
+        import warnings
+        warnings.filterwarnings("ignore", message="Port .* is already in use")
         logging.getLogger("distributed").setLevel(logging.ERROR)
         # processes, one thread each, on the loopback interface only, no dashboard
         cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -329,13 +331,8 @@ class Progress:
         sys.stderr.flush()
 
 
-def sweep(scenario, out, grids=(), points_file=None, sets=(), engine="sim", jobs=1, scheduler=None, dask_local=0,
-          resume=False, loop=None, keep_runs=False, timeout=None, plot=True):
-    """Runs the sweep; returns (results.csv path, rows by index)."""
-    if not os.path.isfile(scenario):
-        raise SweepError(f"{scenario}: no such scenario file")
-    if engine not in ("sim", "emulator"):
-        raise SweepError(f"--engine {engine}: expected sim or emulator")
+def points_of(grids, points_file):
+    """(the swept paths, the points) from --grid specs or a --points file."""
     if points_file and grids:
         raise SweepError("--points and --grid: give one of them")
     if points_file:
@@ -351,14 +348,12 @@ def sweep(scenario, out, grids=(), points_file=None, sets=(), engine="sim", jobs
     for p in paths:
         if p in METRICS or p == "index":
             raise SweepError(f"override path '{p}' collides with a results.csv column")
-    os.makedirs(out, exist_ok=True)
-    with open(scenario) as f:
-        text = f.read()
-    sha = hashlib.sha256(text.encode()).hexdigest()
-    spec = {"scenario": os.path.abspath(scenario), "scenario_sha256": sha, "sets": list(sets), "paths": paths,
-            "points": points, "loop": loop}
+    return paths, points
+
+
+def finished_points(out, spec, cols, resume):
+    """The rows results.csv already has (with --resume, after checking that it is the same sweep)."""
     spec_path, res_path = os.path.join(out, "sweep.json"), os.path.join(out, "results.csv")
-    cols = columns_of(paths)
     done = {}
     if resume:
         if os.path.exists(spec_path):
@@ -374,38 +369,57 @@ def sweep(scenario, out, grids=(), points_file=None, sets=(), engine="sim", jobs
         os.remove(res_path)
     with open(spec_path, "w") as f:
         json.dump(spec, f, indent=1)
+    return done
+
+
+def stream_rows(res_path, cols, gen, rows, prog):
+    """Appends each row to results.csv as it arrives (an interrupted sweep keeps them)."""
+    new_file = not os.path.exists(res_path)
+    with open(res_path, "a", newline="") as stream:
+        w = csv.DictWriter(stream, fieldnames=cols, lineterminator="\n")
+        if new_file:
+            w.writeheader()
+        for row in gen:
+            rows[int(row["index"])] = row
+            w.writerow({c: row.get(c, "") for c in cols})
+            stream.flush()
+            prog.step(row)
+
+
+def sweep(scenario, out, grids=(), points_file=None, sets=(), engine="sim", jobs=1, scheduler=None, dask_local=0,
+          resume=False, loop=None, keep_runs=False, timeout=None, plot=True):
+    """Runs the sweep; returns (results.csv path, rows by index)."""
+    if not os.path.isfile(scenario):
+        raise SweepError(f"{scenario}: no such scenario file")
+    if engine not in ("sim", "emulator"):
+        raise SweepError(f"--engine {engine}: expected sim or emulator")
+    if jobs < 1:
+        raise SweepError(f"--jobs {jobs}: expected >= 1")
+    if dask_local < 0:
+        raise SweepError(f"--dask-local {dask_local}: expected a number of workers >= 1")
+    paths, points = points_of(grids, points_file)
+    os.makedirs(out, exist_ok=True)
+    with open(scenario) as f:
+        text = f.read()
+    sha = hashlib.sha256(text.encode()).hexdigest()
+    spec = {"scenario": os.path.abspath(scenario), "scenario_sha256": sha, "sets": list(sets), "paths": paths,
+            "points": points, "loop": loop}
+    res_path, cols = os.path.join(out, "results.csv"), columns_of(paths)
+    done = finished_points(out, spec, cols, resume)
     token = sha[:8] + hex(int(time.time() * 1000))[-6:]
     runs = os.path.join(os.path.abspath(out), "runs")
     tasks = [{"index": i, "point": p, "scenario": os.path.abspath(scenario), "scenario_text": text,
               "scenario_sha": sha, "sets": list(sets), "engine": engine, "loop": loop, "timeout": timeout,
               "keep": os.path.join(runs, f"{i:05d}") if keep_runs else None, "token": token}
              for i, p in enumerate(points) if i not in done]
-    cores = os.cpu_count() or 1
-    if jobs < 1:
-        raise SweepError(f"--jobs {jobs}: expected >= 1")
-    jobs = min(jobs, cores)
+    jobs = min(jobs, os.cpu_count() or 1)
     where = (f"Dask scheduler {scheduler}" if scheduler else f"local Dask cluster of {dask_local} workers"
              if dask_local else f"{jobs} local job(s)")
     log(f"sweep: {len(points)} point(s) ({len(done)} already in {res_path}), engine {engine}, {where}")
-    prog = Progress(len(points), len(done))
     rows = dict(done)
-    # Rows stream into results.csv as they finish (an interrupted sweep keeps them); sorted when it ends.
-    new_file = not os.path.exists(res_path)
-    stream = open(res_path, "a", newline="")
-    w = csv.DictWriter(stream, fieldnames=cols, lineterminator="\n")
-    if new_file:
-        w.writeheader()
-    try:
-        if tasks:
-            gen = (_dask_engine(tasks, scheduler, dask_local) if (scheduler or dask_local)
-                   else _local_engine(tasks, jobs))
-            for row in gen:
-                rows[int(row["index"])] = row
-                w.writerow({c: row.get(c, "") for c in cols})
-                stream.flush()
-                prog.step(row)
-    finally:
-        stream.close()
+    if tasks:
+        gen = _dask_engine(tasks, scheduler, dask_local) if (scheduler or dask_local) else _local_engine(tasks, jobs)
+        stream_rows(res_path, cols, gen, rows, Progress(len(points), len(done)))
     write_results(res_path, cols, rows)
     failed = sum(1 for r in rows.values() if r["status"] != "ok")
     log(f"sweep: {res_path}: {len(rows)} row(s), {failed} failed")
