@@ -6,6 +6,7 @@
 #include <cmath>
 #include <functional>
 #include <iomanip>
+#include <iostream>
 #include <limits>
 #include <map>
 #include <random>
@@ -477,6 +478,7 @@ TEST(QuantizerHysteresis, LiteralTableChangesTwiceAsOftenAndChattersWithNoise) {
   const int s = count_changes(log_cfg(), 0.0);
   const int h = count_changes(hyst_cfg(false), 0.0);
   const int l = count_changes(hyst_cfg(true), 0.0);
+  std::cout << "clean slow sinusoid, output changes: static " << s << ", literal table " << h << ", latched " << l << "\n";
   EXPECT_GT(h, 18 * s / 10) << "static " << s << ", literal " << h;
   EXPECT_LE(h, 2 * s + 8);
   EXPECT_LE(l, h);  // the latched one does not jump at the turning points
