@@ -2,7 +2,8 @@
 # (delta = 0.06 on both quantizers) condition (49) fails: margin -0.443. `ncs-bounds
 # scenarios/section5.yaml --solve delta` gives the largest certified delta1 = delta2, delta* = 0.0413
 # (gains, y_min and Lipschitz constants as printed; L_phi = 2 from |x2| <= 1). This file takes
-# delta = 0.02, about half of delta*: margin 0.46, ultimate bound ||z|| <= 1.27 after the transient.
+# delta = 0.02, about half of delta*: margin 0.478, ultimate bound ||z|| <= 1.214 after the transient
+# (measured over DDS: max ||z|| = 0.111 after 10 s).
 # Everything else is Section V Case II (section5.yaml).
 name: section5-certified
 description: Section V with logarithmic quantizers delta = 0.02, certified by Theorem 1

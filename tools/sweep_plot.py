@@ -8,7 +8,8 @@ Reads DIR/sweep.json and DIR/results.csv and writes into DIR/figures/ (PNG):
                      parameter (one line per value of the other swept parameters), or a heat map when
                      two numeric parameters are swept (one panel per value of the others, up to 6)
   tradeoff.png       communication (bits per sample, uplink + downlink) against control performance
-                     (ultimate band, max |x1 - x_s| over the last quarter), one curve per group
+                     (ultimate band, max |x1 - x_s| over the last quarter): a marker shape per value of
+                     the non-numeric swept parameters, the colour the first numeric one
   bound.png          where condition (49) holds: the Theorem 1 bound against the measured max ||z||
 Only rows with status ok are drawn; the number of failed points is written on each figure.
 """
