@@ -8,7 +8,8 @@
 - a point with a bad override is a failed row naming the field, and the other points still run;
 - --resume redoes only the points results.csv lacks;
 - the emulator engine (real processes, 2 runs at a time) gives the same rows as the sim engine;
-- ncs-bounds --solve delta: the margin of (49) is >= 0 at the returned delta and < 0 at 1.01 x it.
+- ncs-bounds --solve delta: the margin of (49) is >= 0 at the returned delta and < 0 at 1.01 x it;
+  scenarios/section5_certified.yaml satisfies (49) and its run stays within the bound.
 4 s of simulated time per point.
 """
 import csv
@@ -227,6 +228,33 @@ class SolveDelta(unittest.TestCase):
             r = self.bounds("--solve", "gamma")
             self.assertNotEqual(r.returncode, 0)
             self.assertIn("--solve", r.stderr)
+
+
+    def test_certified_scenario_stays_within_its_bound(self):
+        # scenarios/section5_certified.yaml: (49) holds, and the full 20 s run keeps max ||z|| after the transient
+        # within the bound, with |x2| inside the region where L_phi was estimated.
+        with _scratch("certified") as out:
+            s = t.run_sim(t.scenario("section5_certified.yaml"), out)
+            self.assertEqual(s.returncode, 0, s.describe())
+            L = s.summary()["loops"][0]
+            th = L["theorem1"]
+            print(f"\n  certified: max ||z|| {L['max_z_after_transient']:.4f}, bound {th['bound']:.4f}, "
+                  f"margin {th['margin']:.4f}", file=sys.stderr)
+            self.assertTrue(th["condition_49_holds"])
+            self.assertTrue(th["held"])
+            self.assertLess(L["max_z_after_transient"], th["bound"])
+            self.assertLessEqual(max(abs(v) for v in t.load(out, "qbot", "state").col("x2")), 1.0)
+
+
+class _scratch:
+    def __init__(self, name):
+        self.s = t.Scratch(name)
+
+    def __enter__(self):
+        return self.s.path
+
+    def __exit__(self, *exc):
+        self.s.cleanup()
 
 
 if __name__ == "__main__":
