@@ -28,6 +28,27 @@ SCENARIOS = os.path.join(ROOT, "scenarios")
 sys.path.insert(0, os.path.join(ROOT, "tools"))
 from ncslib.shm import shm_files_of  # noqa: E402  (the launcher's own /proc scanner)
 
+class PortOrphans:
+    """The Fast DDS port files (/dev/shm/fastrtps_port*) a test class's own helper participants
+    (intruders, example units started by the test, not by the launcher) leave when they exit
+    after the run's launcher has cleaned its domain: snapshot at the start, remove() at the end
+    takes away those created meanwhile that no live process holds, and says so."""
+
+    def __init__(self):
+        self.before = set(os.listdir("/dev/shm"))
+
+    def remove(self, who):
+        from ncslib.shm import _remove, used_shm_files
+        used = used_shm_files()
+        new = [f for f in set(os.listdir("/dev/shm")) - self.before
+               if (f[4:] if f.startswith("sem.") else f).startswith("fastrtps_port") and f not in used]
+        if new:
+            _remove(new)
+            print(f"\n  {who}: removed {len(new)} port file(s) its helper participants left: {', '.join(sorted(new))}",
+                  file=sys.stderr)
+        return new
+
+
 # Files every loop of a run records (common/records.cpp, write_csv).
 SIGNALS = ("state", "measurement", "measurement_q", "command", "command_q", "input", "telemetry")
 

@@ -70,10 +70,12 @@ class ExternalUnits(unittest.TestCase):
     def setUpClass(cls):
         cls.host = t.HostLock(exclusive=False).acquire()
         cls.scratch = t.Scratch("external")
+        cls.ports = t.PortOrphans()
 
     @classmethod
     def tearDownClass(cls):
         cls.scratch.cleanup()
+        cls.ports.remove("external tests")
         cls.host.release()
 
     def run_with_external(self, name, scenario, sets, controller_cmd):

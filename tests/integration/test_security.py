@@ -99,6 +99,7 @@ class Security(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.host = t.HostLock(exclusive=True).acquire()  # real-time runs: nothing else next to them
+        cls.ports = t.PortOrphans()
         cls.scratch = t.Scratch("security")
         cls.ks = os.path.join(cls.scratch.sub("keystore"))
         shutil.rmtree(cls.ks, ignore_errors=True)
@@ -110,6 +111,7 @@ class Security(unittest.TestCase):
     @classmethod
     def tearDownClass(cls):
         cls.scratch.cleanup()
+        cls.ports.remove("security tests")
         cls.host.release()
 
     def sets(self, *more, keystore=None):
