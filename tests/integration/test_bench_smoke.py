@@ -122,6 +122,26 @@ class BenchSmoke(unittest.TestCase):
             for r in c["resources"]:
                 self.assertGreater(r["vm_hwm_kb"], 0)
 
+    def test_study(self):
+        st = self.R["results"]["study"]
+        c = st["configs"]
+        # Every configuration of the study ran, counted its samples and was lossless (a strictly
+        # sequential ring stops at the first loss); the OS floor is a ring of pipes.
+        for name in ("os_floor", "os_floor_spread", "datasharing_best_effort", "datasharing_reliable", "shm_best_effort",
+                     "udp_best_effort", "waitset", "two_threads", "async_publish", "preallocated", "dynamic_payloads",
+                     "affinity_spread", "affinity_one") + (("sched_fifo",) if os.geteuid() == 0 else ()):
+            self.assertIn(name, c)
+            self.assertGreater(c[name]["steps_per_s"] or 0, 0, name)
+            self.assertLessEqual(c[name]["per_hop_p50_us"], c[name]["per_hop_p99_us"], name)
+            if not c[name]["floor"]:
+                self.assertTrue(c[name]["lossless"], f"{name}: {c[name]}")
+                self.assertEqual(c[name]["sent"], c[name]["received"], name)
+                self.assertGreater(c[name]["sent"], 0, name)
+        self.assertEqual(c["os_floor"]["of_os_floor"], 1.0)
+        self.assertIn(st["best_lossless"]["config"], c)
+        self.assertGreater(st["best_lossless"]["of_os_floor"], 0)
+        self.assertIn("## Raw configuration study", self.md)
+
     def test_lockstep(self):
         ls = self.R["results"]["lockstep"]
         self.assertGreater(ls["shm"]["steps_per_s"], 0)
@@ -132,6 +152,8 @@ class BenchSmoke(unittest.TestCase):
         self.assertTrue({"plant", "sensor", "uplink", "controller", "downlink", "actuator", "recorder"} <= roles, roles)
         self.assertGreater(ls["ncs_sim"]["steps_per_s"], 0)
         self.check_stats(ls["compute_us"]["sample_total"], "compute per sample")
+        if os.geteuid() == 0:  # SCHED_FIFO needs root
+            self.assertGreater(ls["fifo"]["steps_per_s"] or 0, 0, "the SCHED_FIFO lockstep run")
 
     def test_realtime(self):
         rt = self.R["results"]["realtime"]
@@ -187,6 +209,7 @@ class BenchSmoke(unittest.TestCase):
     def test_targets_and_report(self):
         t = self.R["results"]["targets"]
         for k in ("lockstep_per_hop", "realtime_1khz_per_hop", "lockstep_throughput", "realtime_1khz_p99",
+                  "raw_best_of_os_floor", "lockstep_vs_best_raw",
                   "scaling_p99_16_over_1", "scaling_64_loops", "rss_per_process"):
             self.assertIn(k, t)
             self.assertIn("met", t[k])

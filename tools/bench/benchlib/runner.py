@@ -292,9 +292,11 @@ class Bench(StudyMixin):
         # The study's fastest lossless ring runs SCHED_FIFO: the emulator with the same scheduling
         # (clock.realtime_priority: 10, recording on), bracketed by that ring.
         fring = ring + ["--priority", 10]
-        fbefore = self.pingpong("bracket_ring6_fifo_before", "ring", fring)
-        frun = self.emulate("lockstep_section5_fifo", scen, sets + ["clock.realtime_priority=10"], no_summary=True)
-        fafter = self.pingpong("bracket_ring6_fifo_after", "ring", fring)
+        fbefore = frun = fafter = None
+        if os.geteuid() == 0:  # SCHED_FIFO needs root (or CAP_SYS_NICE)
+            fbefore = self.pingpong("bracket_ring6_fifo_before", "ring", fring)
+            frun = self.emulate("lockstep_section5_fifo", scen, sets + ["clock.realtime_priority=10"], no_summary=True)
+            fafter = self.pingpong("bracket_ring6_fifo_after", "ring", fring)
         res["fifo"] = {"steps_per_s": self.plant_rate(frun["dir"]) if frun else None,
                        "baseline_ring6": bracket(fbefore, fafter, "steps_per_s")}
         res["fifo"]["ratio"] = ratio(res["fifo"]["steps_per_s"], (res["fifo"]["baseline_ring6"] or {}).get("steps_per_s"))

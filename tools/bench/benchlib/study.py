@@ -42,14 +42,16 @@ class StudyMixin:
         m = self.m
         ring = ["--hops", RING_HOPS, "--samples", m["ring_samples"], "--warmup", m["ring_warmup"]]
         rounds = 1 if self.args.mode == "smoke" else 2
-        got = {name: [] for name, _, _ in FLOORS + CONFIGS}
+        # SCHED_FIFO needs root (or CAP_SYS_NICE): left out otherwise, and the report says so.
+        configs = [c for c in CONFIGS if c[0] != "sched_fifo" or os.geteuid() == 0]
+        got = {name: [] for name, _, _ in FLOORS + configs}
         for r in range(rounds):
             for name, _, extra in FLOORS:
                 got[name].append(self.pingpong(f"study_{name}_{r}", "pipe-ring", ring + extra))
-            for name, _, extra in CONFIGS:
+            for name, _, extra in configs:
                 got[name].append(self.pingpong(f"study_{name}_{r}", "ring", ring + ["--scenario", SCENARIO] + extra))
-        res = {"rounds": rounds, "configs": {}}
-        for name, what, extra in FLOORS + CONFIGS:
+        res = {"rounds": rounds, "configs": {}, "left_out": [c[0] for c in CONFIGS if c not in configs]}
+        for name, what, extra in FLOORS + configs:
             runs = [x for x in got[name] if x]
             rates = [x["steps_per_s"] for x in runs if x.get("steps_per_s")]
             c = {"what": what, "args": [str(a) for a in extra], "runs": len(runs),
