@@ -194,7 +194,17 @@ bool set_scheduling(const ProcessContext& ctx, const ProcessTraits& traits) {
   // Timers fire within a microsecond of their due time instead of the default 50 us slack.
   prctl(PR_SET_TIMERSLACK, 1000UL, 0, 0, 0);
   const Scenario& s = ctx.scenario;
-  if (traits.observer && s.clock.mode == ClockMode::Realtime) {
+  if (traits.observer && s.clock.mode == ClockMode::Realtime && s.clock.realtime_priority >= 2) {
+    // Below the loop, above everything else: the loop preempts it, other work on the machine
+    // cannot starve it (at nice 10 beside a SCHED_FIFO loop it lost half the samples of 60 s at 1 kHz).
+    sched_param sp{};
+    sp.sched_priority = s.clock.realtime_priority - 1;
+    if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0) {
+      spdlog::error("clock.realtime_priority = {}: SCHED_FIFO {} for the recorder refused ({})", s.clock.realtime_priority,
+                    sp.sched_priority, std::strerror(errno));
+      return false;
+    }
+  } else if (traits.observer && s.clock.mode == ClockMode::Realtime) {
     if (setpriority(PRIO_PROCESS, 0, s.recording.nice) != 0)
       spdlog::warn("recording.nice = {}: setpriority failed: {}", s.recording.nice, std::strerror(errno));
   } else if (s.clock.realtime_priority > 0 && !traits.observer) {

@@ -94,8 +94,9 @@ class Bench(StudyMixin):
         res["ring6_udp"] = self.pingpong("ring6_udp", "ring", ring + udp + ["--qos", "realtime"])
         # The same ring with one more process reading every hop, as ncs-record does in the emulator.
         res["ring6_shm_observer"] = self.pingpong("ring6_shm_observer", "ring", ring + ["--observer", 1])
-        # ... and with that reader taking batches every 20 ms instead of a listener per sample.
-        res["ring6_shm_observer_polled"] = self.pingpong("ring6_shm_observer_polled", "ring", ring + ["--observer", 2])
+        # (The same with the observer taking batches every 20 ms, --observer 2, is no longer run: with
+        # the best-effort ring readers the ring outruns a reliable reader that acknowledges every
+        # 20 ms, its 256-sample writer history fills and the write fails: "DDS write failed".)
         for hz in (1000, 100):
             res[f"chain4_{hz}hz"] = self.pingpong(f"chain4_{hz}hz", "chain", [
                 "--hops", CHAIN_HOPS, "--rate", hz, "--duration", m["chain_s"], "--warmup", max(1, int(hz * m["chain_warmup_s"]))])
