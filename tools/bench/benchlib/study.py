@@ -49,7 +49,10 @@ class StudyMixin:
             for name, _, extra in FLOORS:
                 got[name].append(self.pingpong(f"study_{name}_{r}", "pipe-ring", ring + extra))
             for name, _, extra in configs:
-                got[name].append(self.pingpong(f"study_{name}_{r}", "ring", ring + ["--scenario", SCENARIO] + extra))
+                # Asynchronous publishing is 10 to 30 times slower: a tenth of the samples.
+                n = ring if name != "async_publish" else ["--hops", RING_HOPS, "--samples", max(500, m["ring_samples"] // 10),
+                                                          "--warmup", max(100, m["ring_warmup"] // 10)]
+                got[name].append(self.pingpong(f"study_{name}_{r}", "ring", n + ["--scenario", SCENARIO] + extra))
         res = {"rounds": rounds, "configs": {}, "left_out": [c[0] for c in CONFIGS if c not in configs]}
         for name, what, extra in FLOORS + configs:
             runs = [x for x in got[name] if x]
