@@ -1,0 +1,119 @@
+// A shared network medium without DDS: a discrete-event model of one rate-limited medium that
+// several channels (a loop's uplink and downlink, several loops) contend for. A frame's time on
+// the medium is (payload + overhead_bits) / bit_rate; the MAC decides who goes next:
+//   fifo      one queue, first offered first served (a switched link);
+//   priority  at every instant the medium falls idle the waiting frame of the lowest priority value
+//             wins (CAN arbitration; equal values: the lower channel index), a started frame is not
+//             pre-empted;
+//   tdma      a cycle of fixed slots, each owned by one channel: a channel's frame starts at the
+//             beginning of its next slot (one frame per slot; a frame longer than the slot is dropped);
+//   csma      1-persistent carrier sense: a channel with a frame starts at once when the medium is
+//             idle, waits for the end of a transmission it senses; starts closer than `propagation`
+//             collide: the medium is busy until the last colliding start + propagation, each
+//             colliding frame backs off r * backoff_slot, r uniform in [0, 2^min(attempts,10) - 1]
+//             (seeded stream, drawn in channel order), and is dropped after max_attempts collisions.
+// Each channel's frames keep their order. `queue` bounds the frames waiting (all channels
+// together): a frame offered to a full queue is dropped.
+//
+// Time only moves forward: offer() takes frames in non-decreasing offer time, advance(h) decides
+// every start before h (csma: before h - propagation, so a start is decided only when every frame
+// that could collide with it has been offered). A decision never depends on a frame offered later,
+// so evaluating lazily to horizons gives the same schedule as any other order of the same calls:
+// ncs-sim and ncs-medium (one process per medium, over DDS) drive the same class and get the same
+// schedule (docs/NETWORKS.md).
+#pragma once
+
+#include <cstdint>
+#include <deque>
+#include <limits>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "channel/medium_config.hpp"
+
+namespace ncs {
+
+struct MediumFrame {           // what a channel offers
+  int channel{0};              // index of the channel on this medium
+  std::uint64_t k{0};          // the sample
+  double offer{0.0};           // when it is offered [s]
+  unsigned payload_bits{0};    // the quantizer's symbol bits of the sample
+  int priority{0};             // priority mac: the lower value wins
+};
+
+enum class FrameFate { Delivered, QueueFull, SlotTooShort, Collisions };
+std::string to_string(FrameFate f);
+
+struct FrameOutcome {
+  int channel{0};
+  std::uint64_t k{0};
+  double offer{0.0}, start{0.0}, finish{0.0};  // start/finish of the successful transmission (= offer when dropped)
+  unsigned payload_bits{0}, frame_bits{0};
+  FrameFate fate{FrameFate::Delivered};
+  int collisions{0};
+  bool delivered() const { return fate == FrameFate::Delivered; }
+  double queue_delay() const { return start - offer; }    // waiting (queue, arbitration, slots, backoff)
+  double medium_delay() const { return finish - offer; }  // what the medium adds to the channel's delay
+};
+
+struct MediumStats {
+  std::uint64_t frames{0};      // offered
+  std::uint64_t delivered{0};
+  std::uint64_t drops{0};       // queue full, too long for the slot, too many collisions
+  std::uint64_t collisions{0};  // collision events (csma)
+  double offered_time{0.0};     // sum of the frame times of every offered frame [s]
+  double busy_time{0.0};        // frame times of the delivered frames plus time lost in collisions [s]
+};
+
+class Medium {
+ public:
+  // channels: the names of the attached channels by index ("LOOP.uplink"), used by tdma's schedule
+  // (empty schedule: each channel owns one slot, in index order). Throws std::invalid_argument
+  // naming the field for a schedule entry that is no attached channel or a channel without a slot.
+  Medium(const MediumConfig& cfg, std::vector<std::string> channels);
+
+  // Offers a frame (decides every start before its offer time first). Offer times must not
+  // decrease; payload_bits > 0. Throws std::invalid_argument otherwise.
+  void offer(const MediumFrame& f);
+  // Decides every start before horizon and returns the outcomes that became known since the last
+  // call (dropped frames and transmissions, in the order they were decided).
+  std::vector<FrameOutcome> advance(double horizon);
+
+  double frame_time(unsigned payload_bits) const;  // (payload + overhead_bits) / bit_rate
+  const MediumStats& stats() const { return stats_; }
+  std::size_t waiting() const;                     // frames offered, not yet started
+  const MediumConfig& config() const { return cfg_; }
+  const std::vector<std::string>& channels() const { return channels_; }
+
+ private:
+  struct Waiting {
+    MediumFrame f;
+    std::uint64_t seq{0};  // offer order (fifo)
+    double ready{0.0};     // csma: when it next tries
+    int collisions{0};
+  };
+  void run(double horizon);
+  bool step_queue(double horizon);     // fifo, priority
+  bool step_tdma(double horizon);
+  bool step_csma(double horizon);
+  void start(int channel, double t);  // the channel's head starts at t
+  void drop(const Waiting& w, FrameFate why);
+  double next_slot_start(int channel, double t) const;
+
+  MediumConfig cfg_;
+  std::vector<std::string> channels_;
+  std::vector<std::deque<Waiting>> queues_;  // per channel, in offer order
+  std::uint64_t seq_{0};
+  double busy_until_{0.0};
+  double decided_{-std::numeric_limits<double>::infinity()};  // starts before this are decided
+  double last_offer_{-std::numeric_limits<double>::infinity()};
+  std::vector<int> slot_owner_;                // tdma: owner of each slot of the cycle
+  std::vector<std::vector<long>> owned_slots_; // tdma: slot positions of each channel
+  double backoff_slot_{0.0};
+  std::mt19937_64 rng_;
+  std::vector<FrameOutcome> out_;
+  MediumStats stats_;
+};
+
+}  // namespace ncs

@@ -1,0 +1,283 @@
+// The shared medium (channel/medium.hpp) against hand-computed schedules: fifo order and delays,
+// priority arbitration order without pre-emption, tdma slot times, csma collisions and backoff with
+// a fixed seed, queue-full drops, utilization = sum of frame times, lazy evaluation = eager.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <string>
+#include <vector>
+
+#include "channel/medium.hpp"
+
+namespace ncs {
+namespace {
+
+using ::testing::HasSubstr;
+
+// 1000 bit/s and 10 header bits: a frame of p payload bits takes (p + 10) ms.
+MediumConfig cfg(MacKind mac) {
+  MediumConfig c;
+  c.mac = mac;
+  c.bit_rate = 1000.0;
+  c.overhead_bits = 10;
+  c.queue = 16;
+  return c;
+}
+
+MediumFrame frame(int channel, std::uint64_t k, double offer, unsigned bits, int priority = 0) {
+  return MediumFrame{channel, k, offer, bits, priority};
+}
+
+const std::vector<std::string> kTwo = {"a.uplink", "a.downlink"};
+const std::vector<std::string> kThree = {"a.uplink", "b.uplink", "c.uplink"};
+
+void expect_frame(const FrameOutcome& o, int channel, std::uint64_t k, double start, double finish) {
+  EXPECT_EQ(o.channel, channel);
+  EXPECT_EQ(o.k, k);
+  EXPECT_TRUE(o.delivered()) << to_string(o.fate);
+  EXPECT_NEAR(o.start, start, 1e-12) << "channel " << channel << " k " << k;
+  EXPECT_NEAR(o.finish, finish, 1e-12) << "channel " << channel << " k " << k;
+}
+
+TEST(Medium, FifoServesInOfferOrderWithQueueingDelays) {
+  Medium m(cfg(MacKind::Fifo), kTwo);
+  EXPECT_DOUBLE_EQ(m.frame_time(10), 0.020);
+  m.offer(frame(0, 0, 0.000, 10));  // 20 ms
+  m.offer(frame(1, 0, 0.000, 30));  // 40 ms
+  m.offer(frame(0, 1, 0.010, 10));  // 20 ms, waits for both
+  const auto out = m.advance(1.0);
+  ASSERT_EQ(out.size(), 3u);
+  expect_frame(out[0], 0, 0, 0.000, 0.020);
+  expect_frame(out[1], 1, 0, 0.020, 0.060);
+  expect_frame(out[2], 0, 1, 0.060, 0.080);
+  EXPECT_NEAR(out[1].queue_delay(), 0.020, 1e-12);
+  EXPECT_NEAR(out[2].queue_delay(), 0.050, 1e-12);
+  EXPECT_NEAR(out[2].medium_delay(), 0.070, 1e-12);
+  EXPECT_EQ(m.stats().frames, 3u);
+  EXPECT_EQ(m.stats().drops, 0u);
+}
+
+TEST(Medium, PriorityLowerValueWinsAndAStartedFrameIsNotPreempted) {
+  Medium m(cfg(MacKind::Priority), kThree);
+  m.offer(frame(0, 0, 0.0, 10, 2));
+  m.offer(frame(1, 0, 0.0, 10, 1));
+  m.offer(frame(2, 0, 0.0, 10, 3));
+  // An urgent frame offered while c's frame is on the medium waits for it, then beats a.
+  m.offer(frame(0, 1, 0.045, 10, 2));
+  m.offer(frame(1, 1, 0.050, 10, 1));
+  const auto out = m.advance(1.0);
+  ASSERT_EQ(out.size(), 5u);
+  expect_frame(out[0], 1, 0, 0.00, 0.02);  // arbitration at 0: b (1) < a (2) < c (3)
+  expect_frame(out[1], 0, 0, 0.02, 0.04);
+  expect_frame(out[2], 2, 0, 0.04, 0.06);  // a's k=1 at 0.045 and b's k=1 at 0.05 wait for c
+  expect_frame(out[3], 1, 1, 0.06, 0.08);  // arbitration at 0.06: b first although a came first
+  expect_frame(out[4], 0, 1, 0.08, 0.10);
+}
+
+TEST(Medium, TdmaStartsEachFrameAtTheBeginningOfItsOwnSlot) {
+  MediumConfig c = cfg(MacKind::Tdma);
+  c.slot = 0.030;
+  c.schedule = {"a.downlink", "a.uplink"};  // slot 0 downlink, slot 1 uplink, cycle 60 ms
+  Medium m(c, kTwo);
+  m.offer(frame(0, 0, 0.000, 10));  // uplink: its slot starts at 30 ms
+  m.offer(frame(0, 1, 0.010, 10));  // uplink again: the next uplink slot, 90 ms
+  m.offer(frame(1, 0, 0.065, 5));   // downlink: slot 0 of the next cycle, 120 ms
+  m.offer(frame(1, 1, 0.070, 25));  // 35 ms > 30 ms slot: dropped
+  const auto out = m.advance(1.0);
+  ASSERT_EQ(out.size(), 4u);  // in the order decided: the 30 ms start before the offer at 70 ms
+  expect_frame(out[0], 0, 0, 0.030, 0.050);
+  EXPECT_EQ(out[1].fate, FrameFate::SlotTooShort);
+  EXPECT_EQ(out[1].k, 1u);
+  expect_frame(out[2], 0, 1, 0.090, 0.110);
+  expect_frame(out[3], 1, 0, 0.120, 0.135);
+  EXPECT_EQ(m.stats().drops, 1u);
+}
+
+TEST(Medium, TdmaDefaultScheduleGivesEachAttachedChannelOneSlot) {
+  MediumConfig c = cfg(MacKind::Tdma);
+  c.slot = 0.025;
+  Medium m(c, kThree);  // slots a, b, c: 0, 25, 50 ms
+  m.offer(frame(2, 0, 0.0, 5));
+  m.offer(frame(1, 0, 0.0, 5));
+  m.offer(frame(0, 0, 0.0, 5));
+  const auto out = m.advance(1.0);
+  ASSERT_EQ(out.size(), 3u);
+  expect_frame(out[0], 0, 0, 0.000, 0.015);
+  expect_frame(out[1], 1, 0, 0.025, 0.040);
+  expect_frame(out[2], 2, 0, 0.050, 0.065);
+}
+
+TEST(Medium, TdmaScheduleNamingNoAttachedChannelIsRefused) {
+  MediumConfig c = cfg(MacKind::Tdma);
+  c.slot = 0.01;
+  c.schedule = {"a.uplink", "z.uplink"};
+  try {
+    Medium m(c, kTwo);
+    FAIL() << "no error";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_THAT(e.what(), HasSubstr("schedule: 'z.uplink'"));
+  }
+  c.schedule = {"a.uplink"};
+  EXPECT_THROW(Medium(c, kTwo), std::invalid_argument);  // a.downlink owns no slot
+}
+
+// Seed 7: the first two draws of mt19937_64 are odd then even (r = 1, r = 0 in a window of 2).
+TEST(Medium, CsmaTwoSimultaneousStartsCollideThenBackOff) {
+  MediumConfig c = cfg(MacKind::Csma);
+  c.propagation = 0.001;
+  c.backoff_slot = 0.005;
+  c.seed = 7;
+  Medium m(c, kTwo);
+  m.offer(frame(0, 0, 0.0, 10));
+  m.offer(frame(1, 0, 0.0, 10));
+  const auto out = m.advance(1.0);
+  // Collision at 0, medium busy until 1 ms; a backs off 1 slot (6 ms), b 0 slots (1 ms): b goes at
+  // 1 ms; a senses it at 6 ms and goes when it ends (21 ms).
+  ASSERT_EQ(out.size(), 2u);
+  expect_frame(out[0], 1, 0, 0.001, 0.021);
+  expect_frame(out[1], 0, 0, 0.021, 0.041);
+  EXPECT_EQ(out[0].collisions, 1);
+  EXPECT_EQ(out[1].collisions, 1);
+  EXPECT_EQ(m.stats().collisions, 1u);
+  EXPECT_NEAR(m.stats().busy_time, 0.001 + 0.020 + 0.020, 1e-12);
+}
+
+// Seed 1: draws mod 2 = 0, 0; mod 4 = 2, 2; mod 8 = 0, 1.
+TEST(Medium, CsmaDeferredStationsCollideAtTheEndOfATransmission) {
+  MediumConfig c = cfg(MacKind::Csma);
+  c.propagation = 0.001;
+  c.backoff_slot = 0.005;
+  c.seed = 1;
+  Medium m(c, kThree);
+  m.offer(frame(0, 0, 0.000, 10));  // alone: 0..20 ms
+  m.offer(frame(1, 0, 0.005, 10));  // senses a: defers to 20 ms
+  m.offer(frame(2, 0, 0.010, 10));  // likewise
+  const auto out = m.advance(1.0);
+  // 20 ms: b and c collide (busy to 21 ms), r = 0, 0 -> collide again at 21 ms (busy to 22 ms),
+  // r = 2, 2 -> both at 32 ms, collide (busy to 33 ms), r = 0, 1 -> b at 33 ms, c at 38 ms defers to 53 ms.
+  ASSERT_EQ(out.size(), 3u);
+  expect_frame(out[0], 0, 0, 0.000, 0.020);
+  expect_frame(out[1], 1, 0, 0.033, 0.053);
+  expect_frame(out[2], 2, 0, 0.053, 0.073);
+  EXPECT_EQ(out[1].collisions, 3);
+  EXPECT_EQ(out[2].collisions, 3);
+  EXPECT_EQ(m.stats().collisions, 3u);
+}
+
+TEST(Medium, CsmaDropsAFrameAfterMaxAttemptsCollisions) {
+  MediumConfig c = cfg(MacKind::Csma);
+  c.propagation = 0.001;
+  c.backoff_slot = 0.005;
+  c.seed = 1;
+  c.max_attempts = 2;
+  Medium m(c, kThree);
+  m.offer(frame(0, 0, 0.000, 10));
+  m.offer(frame(1, 0, 0.005, 10));
+  m.offer(frame(2, 0, 0.010, 10));
+  const auto out = m.advance(1.0);
+  ASSERT_EQ(out.size(), 3u);
+  expect_frame(out[0], 0, 0, 0.000, 0.020);
+  EXPECT_EQ(out[1].fate, FrameFate::Collisions);
+  EXPECT_EQ(out[2].fate, FrameFate::Collisions);
+  EXPECT_EQ(m.stats().collisions, 2u);
+  EXPECT_EQ(m.stats().drops, 2u);
+}
+
+TEST(Medium, CsmaStartsFartherApartThanThePropagationDoNotCollide) {
+  MediumConfig c = cfg(MacKind::Csma);
+  c.propagation = 0.001;
+  Medium m(c, kTwo);
+  m.offer(frame(0, 0, 0.0000, 10));
+  m.offer(frame(1, 0, 0.0015, 10));  // 1.5 ms later: senses the first, defers
+  auto out = m.advance(0.09);
+  EXPECT_EQ(m.stats().collisions, 0u);
+  ASSERT_EQ(out.size(), 2u);
+  expect_frame(out[0], 0, 0, 0.000, 0.020);
+  expect_frame(out[1], 1, 0, 0.020, 0.040);
+  m.offer(frame(0, 1, 0.1000, 10));
+  m.offer(frame(1, 1, 0.1005, 10));  // within 1 ms: collides
+  out = m.advance(1.0);
+  EXPECT_GE(m.stats().collisions, 1u);
+  ASSERT_EQ(out.size(), 2u);
+  EXPECT_GE(out[0].collisions, 1);
+  EXPECT_GE(out[1].collisions, 1);
+}
+
+TEST(Medium, AFullQueueDropsAndCounts) {
+  MediumConfig c = cfg(MacKind::Fifo);
+  c.queue = 2;
+  Medium m(c, kTwo);
+  m.offer(frame(0, 0, 0.0, 10));
+  m.offer(frame(1, 0, 0.0, 10));
+  m.offer(frame(0, 1, 0.0, 10));   // two are waiting: dropped
+  m.offer(frame(1, 1, 0.025, 10)); // the first started at 0, one waits: accepted
+  const auto out = m.advance(1.0);
+  ASSERT_EQ(out.size(), 4u);
+  EXPECT_EQ(out[0].fate, FrameFate::QueueFull);
+  EXPECT_EQ(out[0].channel, 0);
+  EXPECT_EQ(out[0].k, 1u);
+  expect_frame(out[3], 1, 1, 0.040, 0.060);
+  EXPECT_EQ(m.stats().drops, 1u);
+  EXPECT_EQ(m.stats().delivered, 3u);
+}
+
+TEST(Medium, UtilizationIsTheSumOfFrameTimesOverTheRun) {
+  for (const MacKind mac : {MacKind::Fifo, MacKind::Priority}) {
+    MediumConfig c = cfg(mac);
+    c.queue = 1000;
+    Medium m(c, kTwo);
+    double sum = 0;
+    const double T = 0.05;
+    for (std::uint64_t k = 0; k < 100; ++k) {  // offered load 30 + 40 ms per 50 ms: 1.4
+      m.offer(frame(0, k, static_cast<double>(k) * T, 20, 1));
+      m.offer(frame(1, k, static_cast<double>(k) * T, 30, 2));
+      sum += m.frame_time(20) + m.frame_time(30);
+    }
+    m.advance(1e9);
+    EXPECT_NEAR(m.stats().offered_time, sum, 1e-9);
+    EXPECT_NEAR(m.stats().offered_time / (100 * T), 1.4, 1e-9);
+    EXPECT_NEAR(m.stats().busy_time, sum, 1e-9);  // nothing dropped: every offered frame went
+    EXPECT_EQ(m.stats().drops, 0u);
+  }
+}
+
+TEST(Medium, AdvancingInSmallStepsGivesTheSameScheduleAsAtOnce) {
+  for (const MacKind mac : {MacKind::Fifo, MacKind::Priority, MacKind::Tdma, MacKind::Csma}) {
+    MediumConfig c = cfg(mac);
+    c.slot = 0.03;
+    c.propagation = 0.0005;
+    c.queue = 4;
+    std::vector<FrameOutcome> lazy, eager;
+    Medium a(c, kThree), b(c, kThree);
+    for (std::uint64_t k = 0; k < 60; ++k) {
+      const double t = static_cast<double>(k) * 0.02;
+      for (int ch = 0; ch < 3; ++ch) {
+        const MediumFrame f = frame(ch, k, t, 3 + static_cast<unsigned>((k * 7 + ch * 3) % 11), ch);
+        a.offer(f);
+        b.offer(f);
+      }
+      for (const auto& o : a.advance(t + 0.01)) lazy.push_back(o);
+    }
+    for (const auto& o : a.advance(1e9)) lazy.push_back(o);
+    eager = b.advance(1e9);
+    ASSERT_EQ(lazy.size(), eager.size()) << to_string(mac);
+    for (std::size_t i = 0; i < lazy.size(); ++i) {
+      EXPECT_EQ(lazy[i].channel, eager[i].channel);
+      EXPECT_EQ(lazy[i].k, eager[i].k);
+      EXPECT_EQ(lazy[i].fate, eager[i].fate);
+      EXPECT_EQ(lazy[i].start, eager[i].start);
+    }
+  }
+}
+
+TEST(Medium, OffersGoingBackInTimeAreRefused) {
+  Medium m(cfg(MacKind::Fifo), kTwo);
+  m.offer(frame(0, 0, 0.5, 10));
+  EXPECT_THROW(m.offer(frame(1, 0, 0.4, 10)), std::invalid_argument);
+  EXPECT_THROW(m.offer(frame(1, 0, 0.6, 0)), std::invalid_argument);
+  m.advance(0.9);
+  EXPECT_THROW(m.offer(frame(1, 0, 0.8, 10)), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace ncs
