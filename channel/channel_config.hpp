@@ -71,7 +71,13 @@ struct NetworkConfig {
   // Gilbert-Elliott: two-state Markov chain advanced once per sample (starts Good); P(drop) = loss_good / loss_bad.
   double p_good_to_bad{0.0}, p_bad_to_good{1.0}, loss_good{0.0}, loss_bad{1.0};
   bool send_on_change{false};  // transmit only when some component's symbol (sign, level) or value changed
+  // Send-on-change refresh [s]: an unchanged value is re-sent at least this often (0: never), so a lost
+  // packet cannot leave the receiver holding a stale value for the rest of the run.
+  double send_on_change_refresh{1.0};
   std::uint64_t seed{1};
+  // A shared medium of the scenario's `networks:` (docs/NETWORKS.md); "" : the channel's own ideal link.
+  std::string medium;
+  long priority{0};  // on a priority medium the lower value wins
 
   template <typename Archive>
   void Serialize(Archive* a) {
@@ -90,7 +96,14 @@ struct NetworkConfig {
     a->Visit(NCS_NVP(loss_good).doc("gilbert-elliott: P(drop) in the good state"));
     a->Visit(NCS_NVP(loss_bad).doc("gilbert-elliott: P(drop) in the bad state"));
     a->Visit(NCS_NVP(send_on_change).doc("transmit only when a component's symbol or value changed"));
+    a->Visit(NCS_NVP(send_on_change_refresh).doc("send-on-change: re-send an unchanged value at least every this many s (0: never)").check([](const double& v) {
+      return expect(v >= 0 && v <= kConfigMaxTimeout, "expected 0 (never) <= send_on_change_refresh <= 3600 s, got " + config_number(v));
+    }));
     a->Visit(NCS_NVP(seed).doc("seed of the loss and jitter streams"));
+    a->Visit(NCS_NVP(medium).doc("name of a shared medium under `networks:` (\"\": an own ideal link)"));
+    a->Visit(NCS_NVP(priority).doc("priority medium: arbitration priority, the lower value wins").check([](const long& v) {
+      return expect(v >= 0 && v <= 1000000, "expected 0..1000000, got " + std::to_string(v));
+    }));
   }
 };
 

@@ -26,12 +26,15 @@ class ChannelNode : public Node {
   ChannelNode(ProcessContext& ctx, const LoopConfig& loop, bool uplink)
       : ctx_(ctx), loop_(loop), uplink_(uplink), cfg_(uplink ? loop.uplink : loop.downlink),
         check_(sample_rules(ctx.scenario, loop, uplink ? "measurement" : "command")) {
+    if (!cfg_.network.medium.empty())  // docs/NETWORKS.md: shared media run in ncs-sim (no ncs-medium process yet)
+      throw ScenarioError("loops." + loop.name + "." + (uplink ? "uplink" : "downlink") + ".network.medium: '" +
+                          cfg_.network.medium + "' is a shared medium, which only the reference run (ncs-sim) models so far");
     const int dim = uplink ? loop.plant.order : 1;
     const double T = ctx.scenario.clock.period;
     if (ctx.scenario.clock.mode == ClockMode::Lockstep)
       link_ = std::make_unique<LockstepLink>(cfg_.quantizer, cfg_.network, dim, T, initial_value(dim));
     else
-      rt_ = std::make_unique<RealtimeLink<msg::SampleHeader>>(cfg_.quantizer, cfg_.network, dim);
+      rt_ = std::make_unique<RealtimeLink<msg::SampleHeader>>(cfg_.quantizer, cfg_.network, dim, T);
     auto& p = *ctx.participant;
     out_ = own(p.writer<msg::QuantizedSignal>(dds::topic_name(loop.name, uplink ? "measurement_q" : "command_q"),
                                           dds::TopicClass::Sample));

@@ -14,7 +14,8 @@ constexpr std::pair<MacKind, const char*> kMacNames[] = {
 constexpr std::pair<FrameFate, const char*> kFateNames[] = {{FrameFate::Delivered, "delivered"},
                                                             {FrameFate::QueueFull, "queue_full"},
                                                             {FrameFate::SlotTooShort, "slot_too_short"},
-                                                            {FrameFate::Collisions, "collisions"}};
+                                                            {FrameFate::Collisions, "collisions"},
+                                                            {FrameFate::Waiting, "waiting"}};
 }  // namespace
 
 MacKind parse_mac_kind(const std::string& s) {
@@ -59,6 +60,23 @@ std::size_t Medium::waiting() const {
   std::size_t n = 0;
   for (const auto& q : queues_) n += q.size();
   return n;
+}
+
+std::vector<FrameOutcome> Medium::still_waiting() const {
+  std::vector<FrameOutcome> out;
+  for (const auto& q : queues_)
+    for (const auto& w : q) {
+      FrameOutcome o;
+      o.channel = w.f.channel;
+      o.k = w.f.k;
+      o.offer = o.start = o.finish = w.f.offer;
+      o.payload_bits = w.f.payload_bits;
+      o.frame_bits = w.f.payload_bits + static_cast<unsigned>(cfg_.overhead_bits);
+      o.fate = FrameFate::Waiting;
+      o.collisions = w.collisions;
+      out.push_back(o);
+    }
+  return out;
 }
 
 void Medium::offer(const MediumFrame& f) {

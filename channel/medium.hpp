@@ -42,7 +42,7 @@ struct MediumFrame {           // what a channel offers
   int priority{0};             // priority mac: the lower value wins
 };
 
-enum class FrameFate { Delivered, QueueFull, SlotTooShort, Collisions };
+enum class FrameFate { Delivered, QueueFull, SlotTooShort, Collisions, Waiting };  // Waiting: at the end of the run
 std::string to_string(FrameFate f);
 
 struct FrameOutcome {
@@ -83,6 +83,7 @@ class Medium {
   double frame_time(unsigned payload_bits) const;  // (payload + overhead_bits) / bit_rate
   const MediumStats& stats() const { return stats_; }
   std::size_t waiting() const;                     // frames offered, not yet started
+  std::vector<FrameOutcome> still_waiting() const; // those frames (fate Waiting, start = finish = offer), in channel order
   const MediumConfig& config() const { return cfg_; }
   const std::vector<std::string>& channels() const { return channels_; }
 

@@ -2,6 +2,7 @@
 #include "common/enum_names.hpp"
 #include "common/field_text.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
@@ -46,6 +47,8 @@ std::string to_string(LossModel m) { return enum_name(kLossNames, m, "unknown");
 void validate(const NetworkConfig& n) {
   if (!(n.delay >= 0.0 && std::isfinite(n.delay))) fail("delay", "a finite delay >= 0 [s]", num(n.delay));
   if (!(n.jitter >= 0.0 && std::isfinite(n.jitter))) fail("jitter", "a finite jitter >= 0 [s]", num(n.jitter));
+  if (!(n.send_on_change_refresh >= 0.0 && std::isfinite(n.send_on_change_refresh)))
+    fail("send_on_change_refresh", "a finite refresh >= 0 [s] (0: never)", num(n.send_on_change_refresh));
   if (to_string(n.loss) == "unknown") throw std::invalid_argument("loss: expected a valid LossModel");
   check_probability("loss_probability", n.loss_probability);
   check_probability("p_good_to_bad", n.p_good_to_bad);
@@ -55,8 +58,11 @@ void validate(const NetworkConfig& n) {
 }
 
 // ---------------------------------------------------------------------------------------------------------------
-ChannelEncoder::ChannelEncoder(const QuantizerConfig& q, const NetworkConfig& net, int dim) : net_(net), dim_(dim) {
+ChannelEncoder::ChannelEncoder(const QuantizerConfig& q, const NetworkConfig& net, int dim, double period)
+    : net_(net), dim_(dim) {
   validate(net_);
+  if (net_.send_on_change && net_.send_on_change_refresh > 0 && period > 0)
+    refresh_steps_ = static_cast<std::uint64_t>(std::max(1LL, std::llround(net_.send_on_change_refresh / period)));
   if (dim < 1) fail("dim", "at least 1 component", std::to_string(dim));
   q_.reserve(static_cast<std::size_t>(dim));
   for (int i = 0; i < dim; ++i) q_.emplace_back(q);  // validates q
@@ -69,6 +75,7 @@ void ChannelEncoder::reset() {
   jitter_rng_.seed(splitmix64(net_.seed));
   bad_ = false;
   have_last_ = false;
+  last_tx_k_.reset();
   last_sign_.assign(static_cast<std::size_t>(dim_), 0);
   last_level_.assign(static_cast<std::size_t>(dim_), 0);
   last_value_ = Eigen::VectorXd::Zero(dim_);
@@ -110,7 +117,10 @@ Packet ChannelEncoder::encode(std::uint64_t k, const Eigen::VectorXd& y) {
   last_sign_ = p.sign;
   last_level_ = p.level;
   last_value_ = p.value;
-  p.transmitted = !net_.send_on_change || changed;
+  // Refresh: an unchanged value goes again once refresh_steps_ samples passed without a transmission.
+  const bool refresh_due = refresh_steps_ > 0 && last_tx_k_ && k - *last_tx_k_ >= refresh_steps_;
+  p.transmitted = !net_.send_on_change || changed || refresh_due;
+  if (p.transmitted) last_tx_k_ = k;
 
   // Loss: the loss stream is drawn once per sample (twice for Gilbert-Elliott), transmitted or not.
   bool lost = false;
@@ -148,7 +158,7 @@ bool ChannelEncoder::channel_bad() const { return bad_; }
 // ---------------------------------------------------------------------------------------------------------------
 LockstepLink::LockstepLink(const QuantizerConfig& q, const NetworkConfig& net, int dim, double period,
                            Eigen::VectorXd initial)
-    : enc_(q, net, dim), period_(period) {
+    : enc_(q, net, dim, period), period_(period) {
   if (!(period > 0.0 && std::isfinite(period))) fail("period", "a finite period > 0 [s]", num(period));
   if (initial.size() != dim)
     fail("initial", std::to_string(dim) + " component(s)", std::to_string(initial.size()) + " component(s)");
@@ -160,14 +170,35 @@ LockstepLink::LockstepLink(const QuantizerConfig& q, const NetworkConfig& net, i
 }
 
 Delivery LockstepLink::step(std::uint64_t k, const Eigen::VectorXd& y) {
+  const Packet& p = offer(k, y);
+  if (p.transmitted) outcome(k, true, 0.0);
+  return deliver(k);
+}
+
+const Packet& LockstepLink::offer(std::uint64_t k, const Eigen::VectorXd& y) {
   if (last_step_ && k <= *last_step_)
     throw std::invalid_argument("step: expected k > " + std::to_string(*last_step_) + ", got " + std::to_string(k));
   last_step_ = k;
-  const Packet p = enc_.encode(k, y);
-  if (p.transmitted && !p.dropped) {
-    const auto d = static_cast<std::uint64_t>(std::llround(p.delay / period_));  // whole periods
-    pending_.emplace(k + d, p);
+  current_ = enc_.encode(k, y);
+  if (current_.transmitted) on_medium_[k] = current_;
+  return current_;
+}
+
+void LockstepLink::outcome(std::uint64_t source_k, bool delivered, double medium_delay) {
+  const auto it = on_medium_.find(source_k);
+  if (it == on_medium_.end())
+    throw std::invalid_argument("outcome: no transmitted packet of sample " + std::to_string(source_k) + " waits for the medium");
+  if (delivered && !it->second.dropped) {
+    const auto d = static_cast<std::uint64_t>(std::llround((it->second.delay + medium_delay) / period_));  // whole periods
+    pending_.emplace(source_k + d, std::move(it->second));
   }
+  on_medium_.erase(it);
+}
+
+Delivery LockstepLink::deliver(std::uint64_t k) {
+  if (!last_step_ || k != *last_step_)
+    throw std::invalid_argument("deliver: expected the step of the last offer, got " + std::to_string(k));
+  const Packet& p = current_;
   // Of everything arriving by step k keep the newest sample, if it is newer than what is held.
   const Packet* best = nullptr;
   const auto end = pending_.upper_bound(k);

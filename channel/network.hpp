@@ -38,7 +38,8 @@ struct ChannelCounters {
 // send-on-change or jitter does not change the loss pattern of the other samples.
 class ChannelEncoder {
  public:
-  ChannelEncoder(const QuantizerConfig& q, const NetworkConfig& net, int dim);
+  // period > 0: the sample period, which turns network.send_on_change_refresh into samples (0: no refresh).
+  ChannelEncoder(const QuantizerConfig& q, const NetworkConfig& net, int dim, double period = 0.0);
   // Throws std::invalid_argument on dimension mismatch.
   Packet encode(std::uint64_t k, const Eigen::VectorXd& y);
   // samples, transmissions, bits_sent, raw_bits (= 64*dim per sample), drops, saturations
@@ -61,6 +62,8 @@ class ChannelEncoder {
   std::mt19937_64 loss_rng_, jitter_rng_;
   bool bad_{false};
   bool have_last_{false};
+  std::uint64_t refresh_steps_{0};  // send-on-change: re-send after this many samples without a transmission (0: never)
+  std::optional<std::uint64_t> last_tx_k_;
   std::vector<int> last_sign_;
   std::vector<long> last_level_;
   Eigen::VectorXd last_value_;
@@ -92,6 +95,16 @@ class LockstepLink {
   LockstepLink(const QuantizerConfig& q, const NetworkConfig& net, int dim, double period, Eigen::VectorXd initial);
   // Encode sample k, deliver what arrives at step k. k must increase from call to call.
   Delivery step(std::uint64_t k, const Eigen::VectorXd& y);
+
+  // The same step in three parts for a channel on a shared medium (channel/medium.hpp, docs/NETWORKS.md):
+  // offer() encodes sample k (a transmitted packet, lost or not, then waits for the medium: its
+  // bits are the frame's payload); outcome() tells what the medium did with the packet of sample
+  // source_k (delivered: it left the medium medium_delay after it was offered; it arrives at step
+  // source_k + round((delay + jitter + medium_delay) / T) unless the loss model drops it); deliver()
+  // returns what the receiver holds at step k. step() is offer, outcome(k, true, 0), deliver.
+  const Packet& offer(std::uint64_t k, const Eigen::VectorXd& y);
+  void outcome(std::uint64_t source_k, bool delivered, double medium_delay);
+  Delivery deliver(std::uint64_t k);
   const ChannelCounters& counters() const;  // encoder counters plus holds and discarded
 
   // Additions.
@@ -103,6 +116,8 @@ class LockstepLink {
   ChannelEncoder enc_;
   double period_;
   std::multimap<std::uint64_t, Packet> pending_;  // by arrival step
+  std::map<std::uint64_t, Packet> on_medium_;     // transmitted packets waiting for the medium's outcome, by k
+  Packet current_;                                 // the packet of the last offered sample
   std::optional<std::uint64_t> last_step_;
   std::optional<std::uint64_t> held_source_;
   Delivery held_;

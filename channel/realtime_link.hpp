@@ -25,7 +25,9 @@ class RealtimeLink {
     Packet packet;
   };
 
-  RealtimeLink(const QuantizerConfig& q, const NetworkConfig& net, int dim) : encoder_(q, net, dim) {}
+  // period: the sample period (send-on-change refresh in samples; 0: no refresh).
+  RealtimeLink(const QuantizerConfig& q, const NetworkConfig& net, int dim, double period = 0.0)
+      : encoder_(q, net, dim, period) {}
 
   // Sample k arrives at now_ns. Returns the deliveries due at once (a packet without delay when
   // nothing is queued); otherwise the packet waits in the queue. first_due: set true when the

@@ -158,8 +158,31 @@ void write_file_atomic(const std::string& path, const std::string& text) {
     throw std::runtime_error("cannot rename " + tmp + " to " + path + ": " + std::strerror(errno));
 }
 
+std::string medium_header() { return "k,channel,offer,start,finish,payload_bits,frame_bits,fate,collisions\n"; }
+
+void append_frame_row(std::string& o, const std::string& channel, const FrameOutcome& f) {
+  integer(o, f.k);
+  o += ',';
+  o += channel;
+  cell(o, f.offer);
+  cell(o, f.start);
+  cell(o, f.finish);
+  cell(o, f.payload_bits);
+  cell(o, f.frame_bits);
+  o += ',';
+  o += to_string(f.fate);
+  cell(o, f.collisions);
+  o += '\n';
+}
+
 void write_csv(const RunRecord& run, const std::string& dir) {
   namespace fs = std::filesystem;
+  for (const auto& m : run.media) {
+    fs::create_directories(fs::path(dir) / "media");
+    std::string rows = medium_header();
+    for (const auto& f : m.frames) append_frame_row(rows, m.channels.at(static_cast<std::size_t>(f.channel)), f);
+    write_file_atomic((fs::path(dir) / "media" / (m.name + ".csv")).string(), rows);
+  }
   for (const auto& l : run.loops) {
     const fs::path d = fs::path(dir) / l.name;
     fs::create_directories(d);
@@ -342,6 +365,9 @@ class CsvReader {
   double num(int i) const { return i < 0 ? std::nan("") : std::strtod(line_.c_str() + fields_[i].first, nullptr); }
   std::int64_t integer(int i) const { return i < 0 ? 0 : std::strtoll(line_.c_str() + fields_[i].first, nullptr, 10); }
   std::uint64_t k() const { return std::strtoull(line_.c_str() + fields_[0].first, nullptr, 10); }
+  std::string text(int i) const {
+    return i < 0 ? std::string() : line_.substr(fields_[i].first, fields_[i].second - fields_[i].first);
+  }
   std::size_t bad() const { return bad_; }
 
  private:
@@ -566,6 +592,78 @@ nlohmann::json loop_json(const Scenario& s, const LoopConfig& loop, const LoopSc
 
 }  // namespace
 
+namespace {
+// A medium's figures from its frame file: utilization = offered frame time / run time (above 1: more
+// offered than the medium can carry), carried = delivered frame time / run time, drops by cause,
+// queueing delay (start - offer) percentiles of the delivered frames, and the same per channel.
+struct MediumTally {
+  std::uint64_t frames = 0, delivered = 0, waiting = 0, collisions = 0, payload_bits = 0;
+  std::map<std::string, std::uint64_t> drops;
+  double offered_time = 0, carried_time = 0;
+  std::vector<double> delays;
+  nlohmann::json json(double run_time) const {
+    std::uint64_t dropped = 0;
+    for (const auto& [why, n] : drops) dropped += n;
+    const auto pct = [&](double p) { return delays.empty() ? std::nan("") : percentile(delays, p); };
+    nlohmann::json j = {{"frames", frames},
+                        {"delivered", delivered},
+                        {"drops", dropped},
+                        {"drops_by_cause", drops},
+                        {"waiting_at_end", waiting},
+                        {"collisions", collisions},
+                        {"payload_bits", payload_bits},
+                        {"utilization", offered_time / run_time},
+                        {"carried", carried_time / run_time},
+                        {"queue_delay_p50", pct(50)},
+                        {"queue_delay_p99", pct(99)},
+                        {"queue_delay_max", pct(100)}};
+    if (j["drops_by_cause"].is_null()) j["drops_by_cause"] = nlohmann::json::object();
+    return j;
+  }
+};
+
+nlohmann::json media_json(const Scenario& s, const std::filesystem::path& dir) {
+  nlohmann::json out = nlohmann::json::array();
+  const double run_time = static_cast<double>(lockstep_steps(s) + 1) * s.clock.period;
+  for (const auto& m : s.networks) {
+    CsvReader f((dir / "media" / (m.name + ".csv")).string());
+    MediumTally all;
+    std::map<std::string, MediumTally> per;
+    const int c_ch = f.col("channel"), c_off = f.col("offer"), c_start = f.col("start"), c_pay = f.col("payload_bits"),
+              c_bits = f.col("frame_bits"), c_fate = f.col("fate"), c_col = f.col("collisions");
+    while (f.next()) {
+      const std::string ch = f.text(c_ch), fate = f.text(c_fate);
+      const double tx = static_cast<double>(f.integer(c_bits)) / m.config.bit_rate;
+      for (MediumTally* t : {&all, &per[ch]}) {
+        t->frames++;
+        t->payload_bits += static_cast<std::uint64_t>(f.integer(c_pay));
+        t->offered_time += tx;
+        t->collisions += static_cast<std::uint64_t>(f.integer(c_col));
+        if (fate == "delivered") {
+          t->delivered++;
+          t->carried_time += tx;
+          t->delays.push_back(f.num(c_start) - f.num(c_off));
+        } else if (fate == "waiting") {
+          t->waiting++;
+        } else {
+          t->drops[fate]++;
+        }
+      }
+    }
+    nlohmann::json j = {{"name", m.name}, {"mac", to_string(m.config.mac)}, {"bit_rate", m.config.bit_rate},
+                        {"overhead_bits", m.config.overhead_bits}, {"queue", m.config.queue}};
+    j.update(all.json(run_time));
+    nlohmann::json pc = nlohmann::json::object();
+    for (const auto& c : medium_channels(s, m.name)) pc[c.name] = per[c.name].json(run_time);
+    j["per_channel"] = pc;
+    j["run_time"] = run_time;
+    j["records"] = f.ok();
+    out.push_back(j);
+  }
+  return out;
+}
+}  // namespace
+
 nlohmann::json summarize_records(const Scenario& s, const std::string& dir, const RunMeta& meta) {
   namespace fs = std::filesystem;
   nlohmann::json out = {{"scenario", s.name},
@@ -594,6 +692,7 @@ nlohmann::json summarize_records(const Scenario& s, const std::string& dir, cons
     loops.push_back(L);
   }
   out["loops"] = loops;
+  if (!s.networks.empty()) out["media"] = media_json(s, dir);
   out["records_lost"] = lost_total;
   if (status == "ok" && meta.mode == "lockstep" && !incomplete.empty()) {
     status = "failed";

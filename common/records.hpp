@@ -13,6 +13,7 @@
 #include <Eigen/Dense>
 #include <nlohmann/json.hpp>
 
+#include "channel/medium.hpp"
 #include "channel/network.hpp"
 #include "common/scenario.hpp"
 #include "controller/theorem1.hpp"
@@ -91,9 +92,18 @@ struct LoopRecord {
   std::map<std::string, std::uint64_t> recorder_rejected;
 };
 
+// The frames of one shared medium (docs/NETWORKS.md): every decided frame in decision order, then
+// the frames still waiting at the end of the run. Written as <out>/media/<name>.csv.
+struct MediumRecord {
+  std::string name;
+  std::vector<std::string> channels;  // by index, "LOOP.uplink"
+  std::vector<FrameOutcome> frames;
+};
+
 struct RunRecord {
   std::string mode;              // "lockstep", "realtime" or "sim"
   std::vector<LoopRecord> loops;
+  std::vector<MediumRecord> media;
   double wall_seconds{0};
 };
 
@@ -118,6 +128,10 @@ void append_row(std::string& o, const SignalRecord& r);
 void append_row(std::string& o, const CommandRecord& r);
 void append_row(std::string& o, const InputRecord& r);
 void append_row(std::string& o, const TelemetryRecord& r);
+
+// The frame file of a medium: header and one row per frame (channel by name).
+std::string medium_header();
+void append_frame_row(std::string& o, const std::string& channel, const FrameOutcome& f);
 
 // One CSV file written as rows arrive: append() (any thread, cheap: a string append under a
 // mutex) queues whole rows, flush() writes what is queued with write(2) (whole rows only, so

@@ -2,6 +2,7 @@
 
 #include <filesystem>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <unistd.h>
@@ -716,6 +717,45 @@ void resolve_security(Scenario& s, const YAML::Node& root, const std::string& pa
   }
 }
 
+// networks: NAME -> medium; every channel's network.medium names one of them; a tdma schedule
+// names attached channels (docs/NETWORKS.md).
+void decode_networks(Scenario& s, Reader& r, const YAML::Node& root, const std::string& path) {
+  r.touch("networks");
+  const YAML::Node nets = root["networks"];
+  if (nets && !nets.IsNull() && !nets.IsMap())
+    Reader(nets, "networks", path).fail("expected a mapping NAME: {bit_rate, overhead_bits, queue, mac, ...}");
+  for (auto it = nets.begin(); nets && nets.IsMap() && it != nets.end(); ++it) {
+    const std::string name = it->first.as<std::string>();
+    if (!valid_scenario_name(name))
+      Reader(it->first, "networks", path).fail("expected medium names of 1-31 characters from [A-Za-z0-9_-], got '" + name + "'");
+    s.networks.push_back({name, decode<MediumConfig>(Reader(it->second, "networks." + name, path))});
+  }
+  std::string names;
+  for (const auto& m : s.networks) names += (names.empty() ? "" : ", ") + m.name;
+  for (std::size_t i = 0; i < s.loops.size(); ++i)
+    for (const bool up : {true, false}) {
+      const NetworkConfig& n = (up ? s.loops[i].uplink : s.loops[i].downlink).network;
+      if (n.medium.empty() || find_medium(s, n.medium)) continue;
+      Reader(root["loops"][i], "loops[" + std::to_string(i) + "]." + (up ? "uplink" : "downlink") + ".network", path)
+          .fail_key("medium", "expected the name of a medium under 'networks:' (" + (names.empty() ? "none defined" : names) +
+                                  "), got '" + n.medium + "'");
+    }
+  for (const auto& m : s.networks) {
+    std::vector<std::string> channels;
+    for (const auto& c : medium_channels(s, m.name)) channels.push_back(c.name);
+    for (const auto& e : m.config.schedule)
+      if (std::find(channels.begin(), channels.end(), e) == channels.end())
+        Reader(nets[m.name], "networks." + m.name, path)
+            .fail_key("schedule", "expected channels attached to this medium (LOOP.uplink or LOOP.downlink: " +
+                                      (channels.empty() ? std::string("none attached") : channels.front() + ", ...") + "), got '" + e + "'");
+    if (m.config.mac == MacKind::Tdma && !m.config.schedule.empty())
+      for (const auto& c : channels)
+        if (std::find(m.config.schedule.begin(), m.config.schedule.end(), c) == m.config.schedule.end())
+          Reader(nets[m.name], "networks." + m.name, path)
+              .fail_key("schedule", "expected a slot for every attached channel, '" + c + "' has none");
+  }
+}
+
 Scenario load_unchecked(const std::string& path, const std::vector<std::string>& overrides) {
   YAML::Node root;
   {
@@ -795,6 +835,7 @@ Scenario load_unchecked(const std::string& path, const std::vector<std::string>&
       s.variants.push_back(var);
     }
   }
+  decode_networks(s, r, root, path);
   r.finish();
   resolve_security(s, root, path);
   for (std::size_t i = 0; i < s.loops.size(); ++i)
@@ -804,6 +845,22 @@ Scenario load_unchecked(const std::string& path, const std::vector<std::string>&
   return s;
 }
 }  // namespace
+
+const NamedMedium* find_medium(const Scenario& s, const std::string& name) {
+  for (const auto& m : s.networks)
+    if (m.name == name) return &m;
+  return nullptr;
+}
+
+std::vector<MediumChannel> medium_channels(const Scenario& s, const std::string& medium) {
+  std::vector<MediumChannel> out;
+  for (std::size_t i = 0; i < s.loops.size(); ++i)
+    for (const bool up : {true, false}) {
+      const NetworkConfig& n = (up ? s.loops[i].uplink : s.loops[i].downlink).network;
+      if (n.medium == medium) out.push_back({s.loops[i].name + (up ? ".uplink" : ".downlink"), i, up, n.priority});
+    }
+  return out;
+}
 
 Scenario load_scenario(const std::string& path, const std::vector<std::string>& overrides) {
   try {
@@ -924,6 +981,7 @@ std::vector<ScenarioField> scenario_fields() {
   DocArchive::list("loops[].downlink.", ChannelConfig(), out);
   DocArchive::list("loops[].actuator.", ActuatorConfig(), out);
   DocArchive::list("loops[].bridge.", BridgeConfig(), out);
+  DocArchive::list("networks.NAME.", MediumConfig(), out);
   return out;
 }
 
@@ -951,6 +1009,7 @@ std::string to_yaml(const Scenario& s) {
     n["bridge"] = YamlWriteArchive::write(l.bridge);
     root["loops"].push_back(n);
   }
+  for (const auto& m : s.networks) root["networks"][m.name] = YamlWriteArchive::write(m.config);
   for (const auto& v : s.variants) {
     YAML::Node n;
     n["name"] = v.name;

@@ -16,6 +16,7 @@
 #include "actuator/actuator_config.hpp"
 #include "bridge/bridge_config.hpp"
 #include "channel/channel_config.hpp"
+#include "channel/medium_config.hpp"
 #include "common/config_archive.hpp"
 #include "common/expr.hpp"
 #include "common/security_config.hpp"
@@ -214,6 +215,11 @@ struct Variant {
   std::vector<std::string> sets;         // PATH=VALUE overrides
 };
 
+struct NamedMedium {
+  std::string name;
+  MediumConfig config;
+};
+
 struct Scenario {
   std::string name;
   std::string description;
@@ -223,7 +229,19 @@ struct Scenario {
   RecordingConfig recording;
   std::vector<LoopConfig> loops;
   std::vector<Variant> variants;
+  std::vector<NamedMedium> networks;     // shared media (docs/NETWORKS.md), in file order
 };
+
+// The channels attached to a medium, in index order: loop order, uplink before downlink, named
+// "LOOP.uplink" / "LOOP.downlink" (the names of a tdma schedule).
+struct MediumChannel {
+  std::string name;
+  std::size_t loop{0};
+  bool uplink{true};
+  long priority{0};
+};
+std::vector<MediumChannel> medium_channels(const Scenario& s, const std::string& medium);
+const NamedMedium* find_medium(const Scenario& s, const std::string& name);  // nullptr if absent
 
 // True when the units write the signal files themselves (recording.collect resolved to local).
 inline bool records_locally(const Scenario& s) { return s.recording.enabled && s.recording.collect == "local"; }

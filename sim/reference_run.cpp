@@ -1,9 +1,12 @@
 #include "sim/reference_run.hpp"
 
 #include <cmath>
+#include <array>
+#include <memory>
 #include <stdexcept>
 
 #include "actuator/actuator_unit.hpp"
+#include "channel/medium.hpp"
 #include "controller/controller_unit.hpp"
 #include "plant/plant_unit.hpp"
 #include "sensor/sensor_unit.hpp"
@@ -13,54 +16,171 @@ namespace {
 SignalRecord signal(const Stamp& st, const Delivery& d) {
   return SignalRecord{st, d.value, d.sign, d.level, flags_of(d), d.source_k, d.bits};
 }
+
+// Where a channel offers its frames: a medium of the run and its index there (-1: its own ideal link).
+struct Port {
+  int medium{-1};
+  int channel{-1};
+  long priority{0};
+};
+
+// The media of a run and the lockstep timing of docs/NETWORKS.md: the uplink frames of step k are
+// offered at kT, the downlink frames at kT + T/2; before a phase delivers, every medium decides
+// every start before the end of that phase's half period.
+class Media {
+ public:
+  explicit Media(const Scenario& s) {
+    for (const auto& m : s.networks) {
+      std::vector<std::string> names;
+      for (const auto& c : medium_channels(s, m.name)) names.push_back(c.name);
+      media_.push_back(std::make_unique<Medium>(m.config, names));
+      MediumRecord r;
+      r.name = m.name;
+      r.channels = names;
+      records_.push_back(r);
+    }
+    for (std::size_t i = 0; i < s.loops.size(); ++i) ports_.push_back({port(s, i, true), port(s, i, false)});
+  }
+  const Port& port_of(std::size_t loop, bool uplink) const { return ports_[loop][uplink ? 0 : 1]; }
+  // Offers the packet of sample k (if transmitted) or hands it straight to its own link.
+  void offer(std::size_t loop, bool uplink, LockstepLink& link, const Packet& p, double t) {
+    if (!p.transmitted) return;
+    const Port& pt = port_of(loop, uplink);
+    if (pt.medium < 0) return link.outcome(p.k, true, 0.0);
+    media_[static_cast<std::size_t>(pt.medium)]->offer(
+        {pt.channel, p.k, t, p.bits, static_cast<int>(pt.priority)});
+  }
+  // Decides every medium up to horizon and tells each channel what became of its frames.
+  template <typename LinkOf>
+  void advance(double horizon, LinkOf link_of) {
+    for (std::size_t m = 0; m < media_.size(); ++m)
+      for (const FrameOutcome& o : media_[m]->advance(horizon)) {
+        const MediumChannel& c = channels_[m][static_cast<std::size_t>(o.channel)];
+        link_of(c.loop, c.uplink).outcome(o.k, o.delivered(), o.medium_delay());
+        records_[m].frames.push_back(o);
+      }
+  }
+  std::vector<MediumRecord> finish() {
+    for (std::size_t m = 0; m < media_.size(); ++m)
+      for (const auto& o : media_[m]->still_waiting()) records_[m].frames.push_back(o);
+    return records_;
+  }
+
+ private:
+  Port port(const Scenario& s, std::size_t loop, bool uplink) {
+    const std::string& name = (uplink ? s.loops[loop].uplink : s.loops[loop].downlink).network.medium;
+    if (name.empty()) return {};
+    for (std::size_t m = 0; m < s.networks.size(); ++m) {
+      if (s.networks[m].name != name) continue;
+      if (channels_.size() <= m) channels_.resize(s.networks.size());
+      if (channels_[m].empty()) channels_[m] = medium_channels(s, name);
+      for (std::size_t c = 0; c < channels_[m].size(); ++c)
+        if (channels_[m][c].loop == loop && channels_[m][c].uplink == uplink)
+          return {static_cast<int>(m), static_cast<int>(c), channels_[m][c].priority};
+    }
+    throw std::logic_error("medium '" + name + "' not found");
+  }
+  std::vector<std::unique_ptr<Medium>> media_;
+  std::vector<std::vector<MediumChannel>> channels_;
+  std::vector<std::array<Port, 2>> ports_;
+  std::vector<MediumRecord> records_;
+};
+
+// One loop of Fig. 1 in the three phases of a lockstep step: sense (state k, measurement, the
+// uplink's offer), control (uplink delivery, controller, the downlink's offer), actuate (downlink
+// delivery, actuator, one plant period). The unit classes are those of the processes.
+class LoopRun {
+ public:
+  LoopRun(const Scenario& s, const LoopConfig& loop)
+      : loop_(loop), T_(s.clock.period), N_(static_cast<std::uint64_t>(std::llround(s.clock.duration / T_))),
+        n_(loop.plant.order), unit_(loop.plant, s.clock), sensor_(loop.sensor, T_, N_),
+        up_(loop.uplink.quantizer, loop.uplink.network, n_, T_,
+            loop.plant.x0.size() == n_ ? loop.plant.x0 : Eigen::VectorXd::Zero(n_)),
+        down_(loop.downlink.quantizer, loop.downlink.network, 1, T_, Eigen::VectorXd::Zero(1)),
+        controller_(loop.controller, controller_model(loop), T_, false), actuator_(loop.actuator, T_, N_, false),
+        true_errors_(loop) {
+    rec_.name = loop.name;
+  }
+  LockstepLink& link(bool uplink) { return uplink ? up_ : down_; }
+
+  const Packet& sense(std::uint64_t k) {
+    const Plant& plant = unit_.plant();
+    st_ = Stamp{k, static_cast<double>(k) * T_, 0, 0, 0};
+    rec_.state.push_back({st_, plant.x(), plant.pose(), u_prev_, true_errors_(plant.x())});
+    const Eigen::VectorXd y = sensor_.measure(plant.x());
+    rec_.measurement.push_back({st_, y});
+    return up_.offer(k, y);
+  }
+  const Packet& control(std::uint64_t k) {
+    const Delivery xq = up_.deliver(k);
+    rec_.measurement_q.push_back(signal(st_, xq));
+    const ControllerOutput c = controller_.step(k, st_.t, xq.value);
+    if (!c.failure.empty()) throw std::runtime_error("loop " + loop_.name + ": controller: " + c.failure);
+    rec_.command.push_back({st_, c.v});
+    rec_.telemetry.push_back({st_, c.theta_hat, c.z, c.alpha_n, c.v, c.V, 0.0});
+    return down_.offer(k, Eigen::VectorXd::Constant(1, c.v));
+  }
+  void actuate(std::uint64_t k) {
+    const Delivery uq = down_.deliver(k);
+    rec_.command_q.push_back(signal(st_, uq));
+    const AppliedOutput o = actuator_.command(k, st_.t, uq.value(0), (flags_of(uq) & kFlagHeld) != 0, 0);
+    rec_.input.push_back({st_, o.u, o.u_requested, o.flags});
+    if (k < N_) {
+      unit_.step(o.u);
+      u_prev_ = o.u;
+    }
+  }
+  LoopRecord finish() {
+    rec_.uplink = up_.counters();
+    rec_.downlink = down_.counters();
+    return std::move(rec_);
+  }
+
+ private:
+  const LoopConfig& loop_;
+  double T_;
+  std::uint64_t N_;
+  int n_;
+  PlantUnit unit_;
+  SensorUnit sensor_;
+  LockstepLink up_, down_;
+  ControllerUnit controller_;
+  ActuatorUnit actuator_;
+  TrueErrors true_errors_;
+  LoopRecord rec_;
+  Stamp st_{};
+  double u_prev_{0.0};
+};
 }  // namespace
 
 LoopRecord reference_loop(const Scenario& s, const LoopConfig& loop) {
-  const double T = s.clock.period;
-  const auto N = static_cast<std::uint64_t>(std::llround(s.clock.duration / T));
-  const int n = loop.plant.order;
-  PlantUnit unit(loop.plant, s.clock);
-  const Plant& plant = unit.plant();
-  SensorUnit sensor(loop.sensor, T, N);
-  LockstepLink up(loop.uplink.quantizer, loop.uplink.network, n, T,
-                  loop.plant.x0.size() == n ? loop.plant.x0 : Eigen::VectorXd::Zero(n));
-  LockstepLink down(loop.downlink.quantizer, loop.downlink.network, 1, T, Eigen::VectorXd::Zero(1));
-  ControllerUnit controller(loop.controller, controller_model(loop), T, false);
-  ActuatorUnit actuator(loop.actuator, T, N, false);
-
-  const TrueErrors true_errors(loop);
-  LoopRecord rec;
-  rec.name = loop.name;
-  double u_prev = 0.0;
-  for (std::uint64_t k = 0; k <= N; ++k) {
-    const Stamp st{k, static_cast<double>(k) * T, 0, 0, 0};
-    rec.state.push_back({st, plant.x(), plant.pose(), u_prev, true_errors(plant.x())});
-    const Eigen::VectorXd y = sensor.measure(plant.x());
-    rec.measurement.push_back({st, y});
-    const Delivery xq = up.step(k, y);
-    rec.measurement_q.push_back(signal(st, xq));
-    const ControllerOutput c = controller.step(k, st.t, xq.value);
-    if (!c.failure.empty()) throw std::runtime_error("loop " + loop.name + ": controller: " + c.failure);
-    rec.command.push_back({st, c.v});
-    rec.telemetry.push_back({st, c.theta_hat, c.z, c.alpha_n, c.v, c.V, 0.0});
-    const Delivery uq = down.step(k, Eigen::VectorXd::Constant(1, c.v));
-    rec.command_q.push_back(signal(st, uq));
-    const AppliedOutput o = actuator.command(k, st.t, uq.value(0), (flags_of(uq) & kFlagHeld) != 0, 0);
-    rec.input.push_back({st, o.u, o.u_requested, o.flags});
-    if (k < N) {
-      unit.step(o.u);
-      u_prev = o.u;
-    }
-  }
-  rec.uplink = up.counters();
-  rec.downlink = down.counters();
-  return rec;
+  Scenario one = s;
+  one.loops = {loop};
+  for (auto* ch : {&one.loops[0].uplink, &one.loops[0].downlink}) ch->network.medium.clear();  // alone: own links
+  one.networks.clear();
+  return std::move(reference_run(one).loops.front());
 }
 
 RunRecord reference_run(const Scenario& s) {
+  const double T = s.clock.period;
+  const auto N = static_cast<std::uint64_t>(std::llround(s.clock.duration / T));
+  std::vector<std::unique_ptr<LoopRun>> loops;
+  for (const auto& loop : s.loops) loops.push_back(std::make_unique<LoopRun>(s, loop));
+  Media media(s);
+  const auto link_of = [&](std::size_t loop, bool uplink) -> LockstepLink& { return loops[loop]->link(uplink); };
+  for (std::uint64_t k = 0; k <= N; ++k) {
+    const double t = static_cast<double>(k) * T;
+    for (std::size_t i = 0; i < loops.size(); ++i) media.offer(i, true, loops[i]->link(true), loops[i]->sense(k), t);
+    media.advance(t + 0.5 * T, link_of);
+    for (std::size_t i = 0; i < loops.size(); ++i)
+      media.offer(i, false, loops[i]->link(false), loops[i]->control(k), t + 0.5 * T);
+    media.advance(static_cast<double>(k + 1) * T, link_of);
+    for (auto& l : loops) l->actuate(k);
+  }
   RunRecord run;
   run.mode = "sim";
-  for (const auto& loop : s.loops) run.loops.push_back(reference_loop(s, loop));
+  for (auto& l : loops) run.loops.push_back(l->finish());
+  run.media = media.finish();
   return run;
 }
 

@@ -108,6 +108,12 @@ Json plan_json(const ncs::Scenario& s) {
   for (const auto& v : s.variants) j["variants"].push_back({{"name", v.name}, {"set", v.sets}});
   j["roles"] = roles_json(s);
   j["loops"] = loops_json(s);
+  j["networks"] = Json::array();  // shared media (docs/NETWORKS.md) and the channels attached to each
+  for (const auto& m : s.networks) {
+    Json ch = Json::array();
+    for (const auto& c : ncs::medium_channels(s, m.name)) ch.push_back(c.name);
+    j["networks"].push_back({{"name", m.name}, {"mac", ncs::to_string(m.config.mac)}, {"channels", ch}});
+  }
   return j;
 }
 

@@ -408,6 +408,7 @@ def plot_run(run):
             plot_latency(ax, [loop])
             ax.set_title(f"sensor-to-actuator latency (input.send_ns - sensor_ns) - {title}")
             finish(fig, [ax], f"{base}_latency", written)
+    plot_media_run(run, out, written)
     return written
 
 
@@ -540,6 +541,159 @@ def plot_latency(ax, loops):
     ax.set_ylabel("samples")
 
 
+
+# --------------------------------------------------------------------------- shared media
+
+
+def read_media(run_dir):
+    """{medium: {"channel": [...], "k": [...], "offer": [...], "start": [...], "fate": [...]}} from
+    <run>/media/<name>.csv (docs/NETWORKS.md); {} when the run had no shared medium."""
+    out = {}
+    d = os.path.join(run_dir, "media")
+    if not os.path.isdir(d):
+        return out
+    for fn in sorted(os.listdir(d)):
+        if not fn.endswith(".csv"):
+            continue
+        with open(os.path.join(d, fn), newline="") as f:
+            text = f.read()
+        text = text[:text.rfind("\n") + 1]
+        rows = list(csv.reader(text.splitlines()))
+        if not rows:
+            continue
+        head = rows[0]
+        cols = {h: [] for h in head}
+        for r in rows[1:]:
+            if len(r) != len(head):
+                continue
+            for h, v in zip(head, r):
+                cols[h].append(v)
+        for h in ("offer", "start", "finish"):
+            cols[h] = [float(v) for v in cols.get(h, [])]
+        out[fn[:-4]] = cols
+    return out
+
+
+def media_entry(run, name):
+    for m in run.summary.get("media") or []:
+        if m.get("name") == name:
+            return m
+    return {}
+
+
+def plot_media_delay(ax, run, name, cols, j):
+    """Queueing delay (start - offer) of each delivered frame against its offer time, in ms."""
+    t = [o for o, fate in zip(cols["offer"], cols["fate"]) if fate == "delivered"]
+    d = [1e3 * (s - o) for o, s, fate in zip(cols["offer"], cols["start"], cols["fate"]) if fate == "delivered"]
+    m = media_entry(run, name)
+    util, drops = m.get("utilization"), m.get("drops")
+    label = f"{run.name}: utilization {fmt(util)}, drops {fmt(drops)}"
+    st = style(j)
+    ax.plot(t, d, linestyle="none", marker=".", markersize=2, color=st.get("color"), label=label)
+
+
+def plot_media_compare(runs, out, written):
+    media = {r.name: read_media(r.dir) for r in runs}
+    names = []
+    for r in runs:
+        for n in media[r.name]:
+            if n not in names:
+                names.append(n)
+    for name in names:
+        with_medium = [r for r in runs if name in media[r.name]]
+        fig, ax = plt.subplots(figsize=(8, 4.5))
+        for j, r in enumerate(with_medium):
+            plot_media_delay(ax, r, name, media[r.name][name], j)
+        ax.set_xlabel("offer time t [s]")
+        ax.set_ylabel("queueing delay [ms]")
+        ax.set_title(f"Queueing delay on medium '{name}' (start - offer, delivered frames)", fontsize=10)
+        finish(fig, [ax], os.path.join(out, f"fig_media_delay_{name}"), written)
+        # x(t) of every loop on the medium, one panel per run
+        k = len(with_medium)
+        fig, axes = plt.subplots(k, 1, figsize=(8, 3.0 * k + 0.6), sharex=True, squeeze=False)
+        axes = axes[:, 0]
+        for j, (ax, r) in enumerate(zip(axes, with_medium)):
+            loops = [l.split(".")[0] for l in dict.fromkeys(media[r.name][name]["channel"])]
+            drew = False
+            for i, loop in enumerate(r.loops):
+                if loop.name not in loops and loops:
+                    continue
+                x = loop.x(0)
+                if len(x):
+                    ax.plot(loop.t(), x, linewidth=1.0, label=loop.name, color=plt.cm.viridis(i / max(1, len(r.loops) - 1)))
+                    drew = True
+            if not drew:
+                no_data(ax)
+            for sp in sorted({l.setpoint for l in r.loops}):
+                ax.axhline(sp, color="k", linestyle=":", linewidth=1.0)
+            m = media_entry(r, name)
+            ax.set_title(f"({chr(ord('a') + j)}) {r.name}: utilization {fmt(m.get('utilization'))}, "
+                         f"drops {fmt(m.get('drops'))}, queueing delay p99 {fmt(1e3 * m['queue_delay_p99']) if isinstance(m.get('queue_delay_p99'), (int, float)) else 'n/a'} ms",
+                         fontsize=9)
+            ax.set_ylabel(r.loops[0].label(0) if r.loops else "x")
+            if len(r.loops) <= 12:
+                ax.legend(fontsize=6, ncol=6, loc="lower right")
+        axes[-1].set_xlabel("t [s]")
+        fig.suptitle(f"x(t) of every loop on medium '{name}'", fontsize=11)
+        finish(fig, list(axes), os.path.join(out, f"fig_media_x_{name}"), written)
+
+
+def media_markdown(runs):
+    rows = []
+    for r in runs:
+        for m in r.summary.get("media") or []:
+            rows.append("| " + " | ".join([r.name, m.get("name", ""), m.get("mac", ""), fmt(m.get("utilization")),
+                                           fmt(m.get("carried")), fmt(m.get("frames")), fmt(m.get("drops")),
+                                           fmt(m.get("queue_delay_p50")), fmt(m.get("queue_delay_p99")),
+                                           fmt(m.get("queue_delay_max"))]) + " |")
+    if not rows:
+        return []
+    return ["", "## Shared media", "",
+            "Utilization: offered frame time over the run time (above 1: more than the medium carries); carried: "
+            "the frame time of delivered frames; queueing delay in s (start - offer of delivered frames).", "",
+            "| run | medium | mac | utilization | carried | frames | drops | queue delay p50 | p99 | max |",
+            "|---|---|---|---:|---:|---:|---:|---:|---:|---:|"] + rows
+
+
+def plot_sweep(path, out):
+    """fig_sweep_final_error: per variant the worst and the mean final error over the loops against the
+    number of loops sharing the medium, and the medium's utilization on a second panel."""
+    with open(path) as f:
+        rows = json.load(f)
+    os.makedirs(out, exist_ok=True)
+    written = []
+    variants = list(dict.fromkeys(r["variant"] for r in rows))
+    fig, (ax, au) = plt.subplots(2, 1, figsize=(8, 7), sharex=True, gridspec_kw={"height_ratios": [3, 2]})
+    for j, v in enumerate(variants):
+        rs = sorted((r for r in rows if r["variant"] == v), key=lambda r: r["loops"])
+        n = [r["loops"] for r in rs]
+        st = style(j)
+        ax.semilogy(n, [max(r["final_error_max"], 1e-12) for r in rs], marker="o", color=st["color"], label=f"{v}: worst loop")
+        ax.semilogy(n, [max(r["final_error_mean"], 1e-12) for r in rs], marker=".", linestyle=":", color=st["color"],
+                    label=f"{v}: mean over loops")
+        au.plot(n, [r["utilization"] if r["utilization"] is not None else float("nan") for r in rs], marker="o",
+                color=st["color"], label=v)
+    au.axhline(1.0, color="k", linestyle=":", linewidth=1.0, label="capacity")
+    ax.set_ylabel("final error |x1(T) - x_s|")
+    ax.set_title("Final error against the number of loops sharing the medium", fontsize=10)
+    au.set_xlabel("loops on the medium")
+    au.set_ylabel("utilization (offered)")
+    ax.legend(fontsize=7)
+    au.legend(fontsize=7)
+    finish(fig, [ax, au], os.path.join(out, "fig_sweep_final_error"), written)
+    return written
+
+
+def plot_media_run(run, out, written):
+    for name, cols in read_media(run.dir).items():
+        fig, ax = plt.subplots(figsize=(8, 4.5))
+        plot_media_delay(ax, run, name, cols, 0)
+        ax.set_xlabel("offer time t [s]")
+        ax.set_ylabel("queueing delay [ms]")
+        ax.set_title(f"Queueing delay on medium '{name}'", fontsize=10)
+        finish(fig, [ax], os.path.join(out, f"media_{name}_delay"), written)
+
+
 # --------------------------------------------------------------------------- compare
 
 
@@ -620,6 +774,7 @@ def plot_compare(runs, out):
             ax.set_title(f"Sensor-to-actuator latency: {names}{ltag}", fontsize=10)
             finish(fig, [ax], os.path.join(out, f"fig_latency{sfx}"), written)
 
+    plot_media_compare(runs, out, written)
     md = os.path.join(out, "compare.md")
     with open(md, "w") as f:
         f.write(compare_markdown(runs, out, written))
@@ -653,6 +808,7 @@ def compare_markdown(runs, out, written):
             lines.append("| " + " | ".join([r.name, "-"] + ["n/a"] * (len(TABLE_COLUMNS) - 2)) + " |")
         for s in entries:
             lines.append("| " + " | ".join(table_row(r, s)) + " |")
+    lines += media_markdown(runs)
     lines += ["", "## Runs", ""]
     for r in runs:
         lines.append(f"- **{r.name}**: `{os.path.abspath(r.dir)}` (scenario {r.scenario_name or '?'}, mode {r.mode or '?'}, "
@@ -680,10 +836,16 @@ def main(argv=None):
     ap = argparse.ArgumentParser(prog=PROG, description="Figures of NCS emulator runs (paper Section V, Figs. 3-5).")
     ap.add_argument("--compare", action="store_true", help="overlay several runs: NAME=DIR ...")
     ap.add_argument("--out", help="output folder of --compare")
-    ap.add_argument("runs", nargs="+", metavar="DIR | NAME=DIR")
+    ap.add_argument("--sweep", metavar="SWEEP_JSON", help="final error against the number of loops (ncs media-sweep)")
+    ap.add_argument("runs", nargs="*", metavar="DIR | NAME=DIR")
     a = ap.parse_args(argv)
     try:
-        if a.compare:
+        if a.sweep:
+            written = plot_sweep(a.sweep, a.out or os.path.dirname(a.sweep))
+            print(f"{PROG}: {len(written)} files in {a.out or os.path.dirname(a.sweep)}")
+        elif not a.runs:
+            ap.error("a run folder expected")
+        elif a.compare:
             if not a.out:
                 ap.error("--compare needs --out OUT")
             pairs = [parse_pair(s) for s in a.runs]

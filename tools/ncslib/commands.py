@@ -5,6 +5,7 @@
   ncs compare SCENARIO --variant NAME:P=V[,P=V] ...   run variants and overlay them
   ncs sim SCENARIO               in-process reference run (ncs-sim)
   ncs bounds SCENARIO            Theorem 1 calculator (ncs-bounds)
+  ncs media-sweep SCENARIO       final error against the number of loops on a shared medium
   ncs summarize OUT              rebuild OUT/summary.json and the figures from the run's files
   ncs keys SCENARIO [--keystore DIR] [--force] [--check]   DDS Security keystore of a scenario
   ncs test                       build and run the whole test suite
@@ -27,6 +28,7 @@ from .plan import plan
 from .report import summarize
 from .shm import clean_shm
 from .supervise import run_scenario
+from . import media
 
 
 def cmd_summarize(a):
@@ -205,6 +207,7 @@ def main():
     k.add_argument("--force", action="store_true", help="renew the CAs and every identity")
     k.add_argument("--check", action="store_true", help="only verify the keystore for the scenario")
     k.set_defaults(f=cmd_keys)
+    media.register(sub)
     cs = sub.add_parser("clean-shm", help="remove Fast DDS shared-memory files of dead processes")
     cs.set_defaults(f=lambda a: print(f"removed {clean_shm(0.0)} file(s)") or 0)
     for name, exe in (("sim", "ncs-sim"), ("bounds", "ncs-bounds"), ("check", "ncs-check")):

@@ -217,6 +217,12 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
     os.makedirs(out, exist_ok=True)
     resolved = os.path.join(out, "scenario.resolved.yaml")
     info = plan(scenario, sets, resolved)   # validation: nothing starts on a bad scenario
+    attached = [m for m in info.get("networks", []) if m["channels"]]
+    if attached:  # docs/NETWORKS.md: the medium runs in ncs-sim; there is no ncs-medium process yet
+        sys.stderr.write(f"ncs: {scenario}: networks.{attached[0]['name']}: channels attached to a shared medium "
+                         f"({', '.join(attached[0]['channels'])}) run only in the reference run for now: use "
+                         f"`tools/ncs sim` or `tools/ncs compare --sim` (docs/NETWORKS.md)\n")
+        return 2, None
     require_keystore(info)                  # secured run: every identity loads, or nothing starts
     lock = DomainLock(info["domain"])
     domain = lock.domain
