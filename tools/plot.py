@@ -601,13 +601,17 @@ def plot_media_compare(runs, out, written):
                 names.append(n)
     for name in names:
         with_medium = [r for r in runs if name in media[r.name]]
-        fig, ax = plt.subplots(figsize=(8, 4.5))
-        for j, r in enumerate(with_medium):
+        # queueing delay, one panel per run (their scales differ by orders of magnitude)
+        k = len(with_medium)
+        fig, axes = plt.subplots(k, 1, figsize=(8, 2.6 * k + 0.6), sharex=True, squeeze=False)
+        axes = axes[:, 0]
+        for j, (ax, r) in enumerate(zip(axes, with_medium)):
             plot_media_delay(ax, r, name, media[r.name][name], j)
-        ax.set_xlabel("offer time t [s]")
-        ax.set_ylabel("queueing delay [ms]")
-        ax.set_title(f"Queueing delay on medium '{name}' (start - offer, delivered frames)", fontsize=10)
-        finish(fig, [ax], os.path.join(out, f"fig_media_delay_{name}"), written)
+            ax.set_ylabel("queueing delay [ms]")
+            ax.set_title(f"({chr(ord('a') + j)}) {r.name}", fontsize=9)
+        axes[-1].set_xlabel("offer time t [s]")
+        fig.suptitle(f"Queueing delay on medium '{name}' (start - offer of each delivered frame)", fontsize=11)
+        finish(fig, list(axes), os.path.join(out, f"fig_media_delay_{name}"), written)
         # x(t) of every loop on the medium, one panel per run
         k = len(with_medium)
         fig, axes = plt.subplots(k, 1, figsize=(8, 3.0 * k + 0.6), sharex=True, squeeze=False)
