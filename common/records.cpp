@@ -731,6 +731,12 @@ std::string summary_table(const nlohmann::json& sum) {
       << pct(L["uplink"]) << std::setw(10) << pct(L["downlink"]) << std::setw(9) << L["deadline_misses"].get<std::uint64_t>()
       << std::setw(11) << d(L["latency_us"]["p99"]) << "\n";
   }
+  if (sum.contains("media"))
+    for (const auto& m : sum["media"])
+      o << "medium " << m["name"].get<std::string>() << " (" << m["mac"].get<std::string>() << "): utilization "
+        << std::setprecision(3) << d(m["utilization"]) << ", " << m["frames"].get<std::uint64_t>() << " frames, "
+        << m["drops"].get<std::uint64_t>() << " dropped, queueing delay p50 " << 1e3 * d(m["queue_delay_p50"]) << " ms, p99 "
+        << 1e3 * d(m["queue_delay_p99"]) << " ms, max " << 1e3 * d(m["queue_delay_max"]) << " ms\n";
   return o.str();
 }
 

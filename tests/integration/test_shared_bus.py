@@ -139,7 +139,7 @@ class SharedBus(t.RunTestCase):
         d = self.scratch.sub("bad")
         r = t.run_sim(BUS, d, ["loops.0.uplink.network.medium=nope"])
         self.assertEqual(r.returncode, 2, r.describe())
-        self.assertIn("loops[0].uplink.network: medium", r.stderr)
+        self.assertIn("loops[0].uplink.network.medium", r.stderr)
         self.assertIn("expected the name of a medium under 'networks:' (bus)", r.stderr)
         r = t.run_sim(BUS, d, ["networks.bus.mac=token-ring"])
         self.assertEqual(r.returncode, 2, r.describe())

@@ -300,6 +300,66 @@ TEST(ChannelSendOnChange, DoesNotChangeTheLossPatternOfTransmittedSamples) {
 }
 
 // --------------------------------------------------------------------------------------------------------------
+// send_on_change_refresh: a constant value goes again every refresh seconds, so a lost first packet
+// does not leave the receiver on its initial value for the rest of the run.
+TEST(ChannelSendOnChange, RefreshResendsAConstantValueAndRecoversFromALoss) {
+  NetworkConfig net;
+  net.send_on_change = true;
+  net.send_on_change_refresh = 1.0;  // 100 samples at 10 ms
+  LockstepLink link(log_cfg(), net, 1, kT, Eigen::VectorXd::Zero(1));
+  std::vector<std::uint64_t> sent;
+  for (std::uint64_t k = 0; k < 1000; ++k)
+    if (link.step(k, Eigen::VectorXd::Constant(1, 0.5)).transmitted) sent.push_back(k);
+  EXPECT_EQ(sent, (std::vector<std::uint64_t>{0, 100, 200, 300, 400, 500, 600, 700, 800, 900}));
+  net.send_on_change_refresh = 0.0;  // never: one transmission
+  LockstepLink never(log_cfg(), net, 1, kT, Eigen::VectorXd::Zero(1));
+  for (std::uint64_t k = 0; k < 1000; ++k) never.step(k, Eigen::VectorXd::Constant(1, 0.5));
+  EXPECT_EQ(never.counters().transmissions, 1u);
+
+  // A seed whose first packet is lost (Bernoulli 0.5).
+  net.loss = LossModel::Bernoulli;
+  net.loss_probability = 0.5;
+  for (net.seed = 1; ChannelEncoder(log_cfg(), net, 1).encode(0, Eigen::VectorXd::Constant(1, 0.5)).dropped == false; ++net.seed) {
+  }
+  for (const double refresh : {0.0, 1.0}) {
+    net.send_on_change_refresh = refresh;
+    LockstepLink l(log_cfg(), net, 1, kT, Eigen::VectorXd::Zero(1));
+    Delivery d;
+    for (std::uint64_t k = 0; k < 2000; ++k) d = l.step(k, Eigen::VectorXd::Constant(1, 0.5));
+    if (refresh == 0.0) {
+      EXPECT_TRUE(d.initial) << "without refresh the receiver keeps its initial value";
+    } else {
+      EXPECT_FALSE(d.initial);
+      EXPECT_NEAR(d.value[0], 0.5, 0.06 * 0.5);
+    }
+  }
+}
+
+// On a shared medium the packet arrives round((delay + medium delay) / T) steps after its sample,
+// and a packet the medium dropped never arrives.
+TEST(ChannelLockstep, MediumDelayAddsWholePeriodsAndAMediumDropIsAHold) {
+  NetworkConfig net;
+  net.delay = 0.002;
+  LockstepLink link(QuantizerConfig{}, net, 1, kT, Eigen::VectorXd::Zero(1));
+  ASSERT_TRUE(link.offer(0, Eigen::VectorXd::Constant(1, 1.0)).transmitted);
+  link.outcome(0, true, 0.0135);  // 2 ms + 13.5 ms = 1.55 periods: step 2
+  EXPECT_TRUE(link.deliver(0).held);
+  link.offer(1, Eigen::VectorXd::Constant(1, 2.0));
+  link.outcome(1, false, 0.0);  // dropped by the medium
+  EXPECT_TRUE(link.deliver(1).held);
+  link.offer(2, Eigen::VectorXd::Constant(1, 3.0));
+  const Delivery d2 = link.deliver(2);  // sample 2 still on the medium
+  EXPECT_TRUE(d2.fresh);
+  EXPECT_EQ(d2.source_k, 0u);
+  EXPECT_EQ(d2.value[0], 1.0);
+  link.outcome(2, true, 0.001);
+  link.offer(3, Eigen::VectorXd::Constant(1, 4.0));
+  const Delivery d3 = link.deliver(3);  // sample 2 arrived at step 2 + 0 but is delivered now (its outcome came late)
+  EXPECT_EQ(d3.source_k, 2u);
+  EXPECT_THROW(link.outcome(7, true, 0.0), std::invalid_argument);
+  EXPECT_THROW(link.deliver(2), std::invalid_argument);
+}
+
 TEST(ChannelCounters, AddUp) {
   NetworkConfig net;
   net.delay = 0.02;

@@ -351,3 +351,38 @@ TEST(Scenario, ProfilesFileAndRos2Names) {
   EXPECT_THAT(err, HasSubstr("does not exist"));
   EXPECT_THAT(err, HasSubstr(file));
 }
+
+TEST(Scenario, NetworksAttachChannelsAndRoundTrip) {
+  const std::string net = std::string(kSection5) +
+                          "networks:\n  bus: {mac: tdma, bit_rate: 125000, overhead_bits: 47, queue: 8, slot: 0.001}\n";
+  const std::string text = [&] {
+    std::string t = net;
+    const auto i = t.find("uplink: {quantizer: {kind: logarithmic, delta: 0.06, y_min: 0.04}}");
+    return t.replace(i, 66, "uplink: {quantizer: {kind: logarithmic, delta: 0.06, y_min: 0.04}, network: {medium: bus, priority: 3}}");
+  }();
+  const auto s = load_scenario(write("net.yaml", text));
+  ASSERT_EQ(s.networks.size(), 1u);
+  EXPECT_EQ(s.networks[0].config.mac, ncs::MacKind::Tdma);
+  EXPECT_EQ(s.networks[0].config.queue, 8);
+  const auto ch = ncs::medium_channels(s, "bus");
+  ASSERT_EQ(ch.size(), 1u);
+  EXPECT_EQ(ch[0].name, "qbot.uplink");
+  EXPECT_EQ(ch[0].priority, 3);
+  const auto again = load_scenario(write("net-again.yaml", ncs::to_yaml(s)));
+  ASSERT_EQ(again.networks.size(), 1u);
+  EXPECT_EQ(again.networks[0].config.slot, 0.001);
+  EXPECT_EQ(again.loops[0].uplink.network.medium, "bus");
+  // Without networks the resolved file has none.
+  EXPECT_EQ(ncs::to_yaml(load_scenario(write("nonet.yaml", kSection5))).find("networks"), std::string::npos);
+
+  expect_contains(error_of(write("net-bad.yaml", text), {"loops.0.uplink.network.medium=nope"}),
+                  {"loops[0].uplink.network.medium", "expected the name of a medium under 'networks:' (bus)", "'nope'"});
+  expect_contains(error_of(write("net-bad.yaml", text), {"networks.bus.schedule=[qbot.downlink]"}),
+                  {"networks.bus.schedule", "'qbot.downlink'"});
+  expect_contains(error_of(write("net-bad.yaml", text), {"networks.bus.slot=0"}), {"networks.bus.slot", "for mac tdma"});
+  expect_contains(error_of(write("net-bad.yaml", text), {"networks.bus.mac=ring"}),
+                  {"networks.bus", "expected one of fifo, priority, tdma, csma"});
+  expect_contains(error_of(write("net-bad.yaml", text), {"networks.bus.bit_rate=0"}), {"networks.bus.bit_rate"});
+  expect_contains(error_of(write("net-bad.yaml", text), {"networks.bus.mac=csma", "networks.bus.propagation=0.001"}),
+                  {"networks.bus.propagation", "shortest frame"});
+}
