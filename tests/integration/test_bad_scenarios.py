@@ -50,6 +50,8 @@ ALLOWED = [
      ("0",), "a probability of 0"),
     ("*", LOOP + r"\.actuator\.timeout", ("0",), "0 means 5 periods"),
     ("*", LOOP + r"\.actuator\.safe_input", ("0", "-1"), "any finite input (clamped to u_min..u_max)"),
+    ("*", r"networks\.[A-Za-z0-9_-]+\.overhead_bits", ("0",), "a medium without frame headers"),
+    ("*", LOOP + r"\.(up|down)link\.network\.priority", ("0",), "priority 0: the most urgent"),
 ]
 
 
