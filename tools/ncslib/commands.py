@@ -6,6 +6,7 @@
   ncs sim SCENARIO               in-process reference run (ncs-sim)
   ncs bounds SCENARIO            Theorem 1 calculator (ncs-bounds; --solve delta|c: certified design)
   ncs sweep SCENARIO --grid P=v1,v2 ...   a grid of overrides on ncs-sim or the emulator, local or Dask
+  ncs media-sweep SCENARIO       final error against the number of loops on a shared medium
   ncs summarize OUT              rebuild OUT/summary.json and the figures from the run's files
   ncs keys SCENARIO [--keystore DIR] [--force] [--check]   DDS Security keystore of a scenario
   ncs test                       build and run the whole test suite
@@ -28,6 +29,7 @@ from .plan import plan
 from .report import summarize
 from .shm import clean_shm
 from .supervise import run_scenario
+from . import media
 
 
 def cmd_summarize(a):
@@ -208,6 +210,7 @@ def main():
     k.set_defaults(f=cmd_keys)
     from .sweep import register as register_sweep
     register_sweep(sub)
+    media.register(sub)
     cs = sub.add_parser("clean-shm", help="remove Fast DDS shared-memory files of dead processes")
     cs.set_defaults(f=lambda a: print(f"removed {clean_shm(0.0)} file(s)") or 0)
     for name, exe in (("sim", "ncs-sim"), ("bounds", "ncs-bounds"), ("check", "ncs-check")):
