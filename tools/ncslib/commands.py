@@ -5,6 +5,7 @@
   ncs compare SCENARIO --variant NAME:P=V[,P=V] ...   run variants and overlay them
   ncs sim SCENARIO               in-process reference run (ncs-sim)
   ncs bounds SCENARIO            Theorem 1 calculator (ncs-bounds)
+  ncs run SCENARIO --live [PORT] watch it in the browser (127.0.0.1:8765); ncs view OUT: a finished run
   ncs summarize OUT              rebuild OUT/summary.json and the figures from the run's files
   ncs keys SCENARIO [--keystore DIR] [--force] [--check]   DDS Security keystore of a scenario
   ncs test                       build and run the whole test suite
@@ -23,6 +24,7 @@ import sys
 
 from .bootstrap import bootstrap
 from .paths import OUT_BASE, PYTHON, binary, build_dir, data_path, log
+from .live import add_run_options, add_view_command, live_from_args
 from .plan import plan
 from .report import summarize
 from .shm import clean_shm
@@ -50,7 +52,8 @@ def cmd_summarize(a):
 def cmd_run(a):
     bootstrap()
     out = a.out or os.path.join(OUT_BASE, os.path.splitext(os.path.basename(a.scenario))[0])
-    code, _ = run_scenario(a.scenario, a.set or [], out, quiet=a.quiet, timeout=a.timeout, plot=not a.no_plot)
+    code, _ = run_scenario(a.scenario, a.set or [], out, quiet=a.quiet, timeout=a.timeout, plot=not a.no_plot,
+                           live=live_from_args(a, out))
     return code
 
 
@@ -172,6 +175,7 @@ def main():
     r.add_argument("--timeout", type=float)
     r.add_argument("--quiet", action="store_true")
     r.add_argument("--no-plot", action="store_true")
+    add_run_options(r)
     r.set_defaults(f=cmd_run)
     c = sub.add_parser("compare", help="run variants of a scenario and overlay them")
     c.add_argument("scenario")
@@ -198,6 +202,7 @@ def main():
     su.add_argument("--quiet", action="store_true")
     su.add_argument("--no-plot", action="store_true")
     su.set_defaults(f=cmd_summarize)
+    add_view_command(sub)
     k = sub.add_parser("keys", help="create or extend the DDS Security keystore of a scenario (docs/SECURITY.md)")
     k.add_argument("scenario")
     k.add_argument("--keystore", help="keystore folder (default: dds.security.keystore, keys/ beside out/)")

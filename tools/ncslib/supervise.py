@@ -212,12 +212,24 @@ def external_missing(externals, startup_timeout):
             + "; ".join(parts) + "; the loop did not start")
 
 
-def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, label=None):
-    """One run: returns (exit code, summary dict or None)."""
+def start_live(live):
+    """The live view (ncs run --live: tools/ncslib/live.py) before any process starts, or None."""
+    if live is None:
+        return None
+    from .live import LiveError
+    try:
+        return live()
+    except LiveError as e:
+        raise SystemExit(f"ncs: {e}")
+
+
+def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, label=None, live=None):
+    """One run: returns (exit code, summary dict or None). live: a factory of the live view."""
     os.makedirs(out, exist_ok=True)
     resolved = os.path.join(out, "scenario.resolved.yaml")
     info = plan(scenario, sets, resolved)   # validation: nothing starts on a bad scenario
     require_keystore(info)                  # secured run: every identity loads, or nothing starts
+    live = start_live(live)                 # its port taken, or nothing starts
     lock = DomainLock(info["domain"])
     domain = lock.domain
     logdir = os.path.join(out, "logs")
@@ -313,8 +325,11 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
         # Loading a scenario of many loops and building their endpoints takes a while on 2 cores.
         first_alive_within = float(info.get("startup_timeout", 20.0)) + 15.0 + 1.0 * len(info["loops"])
         last_shown, last_shm = 0.0, 0.0
+        loop_names = [l["name"] for l in loops]
         while True:
             alive.read()
+            if live:
+                live.update(procs, alive, loop_names)
             if time.monotonic() - last_shm > (0.2 if len(procs) <= 16 else 1.0):  # the run's own shm files
                 last_shm = time.monotonic()
                 owned_shm |= shm_files_of([p.p.pid for p in procs if p.poll() is None] + list(alive.owner))
@@ -402,6 +417,8 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
                     f": {l}" for l in rec[0].tail(2).strip().splitlines() if l.strip() and not l.startswith("$ "))[:300])
                 code = 1
         terminate(procs + sims)
+        if live:
+            live.update(procs, alive, loop_names)
     except Interrupted:
         log("interrupted: stopping every process of the run")
         terminate(procs + sims)
@@ -439,6 +456,8 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
     elif info["recording"]:
         log("no summary.json was written")
         code = code or 1
+    if live:
+        live.end(code, summary, why)
     if code == 0 and plot and summary:
         subprocess.run([PYTHON, data_path("tools", "plot.py"), out])
     return code, summary
