@@ -9,6 +9,8 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
+#include <memory>
 #include <set>
 #include <stdexcept>
 #include <thread>
@@ -18,6 +20,7 @@
 #include "bridge/base_safety.hpp"
 #include "bridge/kobuki/kobuki_base.hpp"
 #include "common/dds_loop.hpp"
+#include "common/records.hpp"
 #include "common/sample_fields.hpp"
 #include "plant/plant_model.hpp"
 
@@ -111,6 +114,12 @@ class BridgeNode : public Node {
                  loop_.name, cfg_.device, base_.latest() ? fmt_double(base_.latest()->battery_volts(), 1) : "?",
                  cfg_.watchdog, cfg_.max_speed, cfg_.max_accel, cfg_.position_source);
 
+    if (!ctx.out_dir.empty()) {  // <out>/<loop>/base.csv: what the base did (docs/LIVE.md)
+      const auto dir = std::filesystem::path(ctx.out_dir) / loop.name;
+      std::filesystem::create_directories(dir);
+      base_csv_ = std::make_unique<CsvStream>((dir / "base.csv").string(), "t,mono_ns,speed_cmd,speed_meas,battery\n");
+    }
+
     auto& p = *ctx.participant;
     out_ = own(p.writer<msg::PlantState>(dds::topic_name(loop.name, "state"), dds::TopicClass::Sample));
     beat_ = own(p.writer<msg::Heartbeat>(dds::topic_name(loop.name, "heartbeat"), dds::TopicClass::Status));
@@ -148,6 +157,10 @@ class BridgeNode : public Node {
   }
 
   void tick(std::int64_t now) override {
+    if (base_csv_ && now - last_base_flush_ns_ > 100000000LL) {  // the base's rows, every 100 ms
+      last_base_flush_ns_ = now;
+      base_csv_->flush();
+    }
     std::lock_guard<std::mutex> lock(mutex_);
     if (!started_ || done_) return;
     const ClockConfig& c = ctx_.scenario.clock;
@@ -196,6 +209,7 @@ class BridgeNode : public Node {
                    limiter_.accel_limited(), stopped ? "sent" : "NOT sent (line lost)");
     }
     spdlog::info("loop {}: serial counters: {}", loop_.name, counters_text(k));
+    if (base_csv_) base_csv_->flush();
     if (out_) out_->flush(1.0);
   }
 
@@ -285,6 +299,27 @@ class BridgeNode : public Node {
     return Eigen::Vector3d(x_offset_ + c * dx + s * dy, -s * dx + c * dy, std::remainder(raw(2) - pose0_(2), 2.0 * kPi));
   }
 
+  // One row of base.csv per feedback packet once the run started (serial thread; a string append,
+  // the main thread writes): commanded speed, measured speed (odometry displacement along the
+  // heading over the firmware's clock since the previous packet), battery.
+  void record_base(std::int64_t now, double cmd) {
+    const auto& fb = base_.latest();
+    if (!base_csv_ || !fb || !started_) return;
+    const auto& o = base_.odometry();
+    double speed = std::nan("");
+    const auto dt_ms = static_cast<std::uint16_t>(fb->timestamp_ms - last_fb_ms_);
+    if (have_last_fb_ && dt_ms > 0)
+      speed = ((o.x() - last_fb_x_) * std::cos(o.heading()) + (o.y() - last_fb_y_) * std::sin(o.heading())) / (dt_ms * 1e-3);
+    have_last_fb_ = true;
+    last_fb_ms_ = fb->timestamp_ms;
+    last_fb_x_ = o.x();
+    last_fb_y_ = o.y();
+    char row[160];
+    std::snprintf(row, sizeof row, "%.17g,%lld,%.17g,%.17g,%.1f\n", static_cast<double>(now - t0_ns_) * 1e-9,
+                  static_cast<long long>(now), cmd, speed, fb->battery_volts());
+    base_csv_->append_rows(row);
+  }
+
   // One byte to ncs-bridge-guard every 20 ms from the serial thread: the guard takes a silence
   // as a hung bridge (kills it and stops the base itself). False when the guard is gone.
   bool beat_guard(std::int64_t now) {
@@ -361,7 +396,9 @@ class BridgeNode : public Node {
     }
     if (r.packets > 0) {
       if (feedback_.packet()) spdlog::info("loop {}: feedback from the base again", loop_.name);
-      base_.command(command_for_packet(now), 0.0);  // one command per feedback packet, as kobuki_core does
+      const double cmd = command_for_packet(now);
+      base_.command(cmd, 0.0);  // one command per feedback packet, as kobuki_core does
+      record_base(now, cmd);
       return true;
     }
     const bool was_tripped = watchdog_.tripped();
@@ -502,6 +539,11 @@ class BridgeNode : public Node {
   std::atomic<bool> finished_{false};
 
   kb::KobukiBase base_;  // serial thread only (constructor, finish() and destructor after the join)
+  std::unique_ptr<CsvStream> base_csv_;  // appended by the serial thread, written by the main thread
+  std::int64_t last_base_flush_ns_{0};   // main thread
+  bool have_last_fb_{false};             // serial thread: the previous packet, for the measured speed
+  std::uint16_t last_fb_ms_{0};
+  double last_fb_x_{0.0}, last_fb_y_{0.0};
   std::thread serial_;
 
 };

@@ -1,7 +1,9 @@
 // ncs live view (docs/LIVE.md): polls /api/data about 20 times a second, appends the new points
 // of every series (the server sends only points after `since`) and redraws the charts.
 "use strict";
-const POLL_MS = 50;
+const POLL_MS = 50;      // data: 20 polls a second (status line, k, unit states)
+const REDRAW_MS = 250;   // charts: at most 4 redraws a second (the browser's CPU is the loop's CPU too)
+let lastDraw = 0;
 const CHARTS = [
   ["x", "x(t) and the set point x_s"],
   ["u", "controller output v and u = Q2(v) (delivered, applied)"],
@@ -105,11 +107,15 @@ function update(d) {
     const t = l.t !== null && l.t !== undefined ? l.t : l.t_progress;
     lp.status.textContent = "loop " + l.name + "   k = " + (l.k === null ? "-" : l.k)
       + "   t = " + (t === null || t === undefined ? "-" : t.toFixed(2) + " s") + "   " + status;
-    lp.units.replaceChildren();
-    for (const [role, u] of Object.entries(l.units)) {
-      const e = el("span", "unit " + u.state, unitText(role, u));
-      e.title = u.detail || "";
-      lp.units.append(e);
+    const key = JSON.stringify(l.units);
+    if (key !== lp.unitsKey) {  // rebuilt only when a state changed
+      lp.unitsKey = key;
+      lp.units.replaceChildren();
+      for (const [role, u] of Object.entries(l.units)) {
+        const e = el("span", "unit " + u.state, unitText(role, u));
+        e.title = u.detail || "";
+        lp.units.append(e);
+      }
     }
     let tmax = -Infinity;
     for (const [name, s] of Object.entries(l.series)) {
@@ -127,7 +133,11 @@ function update(d) {
     if (tmax !== lp.tmax && document.getElementById("follow").checked)
       for (const c of Object.values(lp.charts)) c.dirty = true;
     lp.tmax = tmax;
-    draw(lp, tmax);
+  }
+  const now = Date.now();
+  if (now - lastDraw >= REDRAW_MS || d.status !== "running") {
+    lastDraw = now;
+    for (const lp of Object.values(loops)) draw(lp, lp.tmax);
   }
   if (since === 0 && ended) document.getElementById("follow").checked = false;  // a finished run: all of it
   since = d.seq;

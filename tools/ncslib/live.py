@@ -266,6 +266,8 @@ class RunView:
         self.status, self.reason = ("running" if launcher else "unknown"), ""
         self.progress = {}
         self.problems = {}
+        self.requests = 0       # polls answered (docs/LIVE.md: the overhead benchmark checks the viewer's rate)
+        self.first_request_ns = self.last_request_ns = 0
         self.last_refresh = 0.0
         self.ended_at = None
 
@@ -346,6 +348,9 @@ class RunView:
 
     def data(self, since):
         with self.lock:
+            self.requests += 1
+            self.last_request_ns = time.monotonic_ns()  # CLOCK_MONOTONIC, as the records' *_ns stamps
+            self.first_request_ns = self.first_request_ns or self.last_request_ns
             self.refresh()
             loops = []
             for l in self.loops:
@@ -360,6 +365,7 @@ class RunView:
                     "status": self.status, "reason": self.reason, "launcher": self.launcher,
                     "final": bool(self.progress.get("final")), "seq": self.seq, "loops": loops,
                     "problems": self.problems,
+                    "polls": {"count": self.requests, "first_ns": self.first_request_ns, "last_ns": self.last_request_ns},
                     "server_time": time.time()}
 
 
@@ -486,10 +492,15 @@ class LiveRun:
     """The launcher's side of `ncs run --live`: started once the scenario is resolved (before
     any process), told the processes' states every 0.1 s, and the end of the run."""
 
-    def __init__(self, out, port, bind, keep):
+    def __init__(self, out, port, bind, keep, wait=0.0):
         self.keep = keep
         self.view = RunView(out, launcher=True)
         self.server = LiveServer(self.view, port, bind).start()
+        if wait > 0:  # --live-wait: the units start once a page polls (so it sees the run from k = 0)
+            log(f"live view: waiting up to {wait:g} s for a browser on {self.server.url}")
+            deadline = time.monotonic() + wait
+            while self.view.requests == 0 and time.monotonic() < deadline:
+                time.sleep(0.05)
 
     def update(self, procs, alive, loops):
         self.view.set_units(launcher_units(procs, alive, loops))
@@ -514,16 +525,21 @@ class LiveRun:
         elif self.keep > 0:
             time.sleep(self.keep)  # a page polling 20 times a second gets the end state
         self.server.stop()
+        v = self.view
+        log(f"live view: {v.requests} polls answered (CLOCK_MONOTONIC first {v.first_request_ns} ns, "
+            f"last {v.last_request_ns} ns)")
 
 
 def cmd_view(a):
     """`ncs view OUT`: the live page for a run folder (finished, or being written by a run)."""
     if not os.path.exists(os.path.join(a.out, "scenario.resolved.yaml")):
-        raise SystemExit(f"ncs: view: {a.out}: no scenario.resolved.yaml (not a run folder)")
+        log(f"view: {a.out}: no scenario.resolved.yaml (not a run folder)")
+        raise SystemExit(2)
     try:
         server = LiveServer(RunView(a.out, launcher=False), a.port, a.bind).start()
     except LiveError as e:
-        raise SystemExit(f"ncs: {e}")
+        log(str(e))
+        raise SystemExit(2)
     log(f"serving {a.out}; Ctrl-C to stop")
     import signal
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
@@ -547,6 +563,8 @@ def add_run_options(r):
                    help="address the live view listens on (default 127.0.0.1, this host only)")
     r.add_argument("--live-keep", type=float, default=2.0, metavar="SECONDS",
                    help="keep serving the page this long after the run ended (default 2; -1: until Ctrl-C)")
+    r.add_argument("--live-wait", type=float, default=0.0, metavar="SECONDS",
+                   help="start the run's processes only once a browser polls the page (at most SECONDS)")
 
 
 def add_view_command(sub):
@@ -562,12 +580,14 @@ def live_from_args(a, out):
     """The LiveRun of `ncs run` options, or None; a clear error and exit 2 on a bad option."""
     if getattr(a, "live", None) is None:
         if getattr(a, "live_bind", "127.0.0.1") != "127.0.0.1":
-            raise SystemExit("ncs: --live-bind needs --live [PORT]")
+            log("--live-bind needs --live [PORT]")
+            raise SystemExit(2)
         return None
     try:
         check_bind(a.live_bind)
         if not 0 <= a.live <= 65535:
             raise LiveError(f"--live {a.live}: expected a TCP port 0..65535 (0: any free port)")
     except LiveError as e:
-        raise SystemExit(f"ncs: {e}")
-    return lambda: LiveRun(out, a.live, a.live_bind, a.live_keep)
+        log(str(e))
+        raise SystemExit(2)
+    return lambda: LiveRun(out, a.live, a.live_bind, a.live_keep, a.live_wait)

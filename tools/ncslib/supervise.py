@@ -220,7 +220,8 @@ def start_live(live):
     try:
         return live()
     except LiveError as e:
-        raise SystemExit(f"ncs: {e}")
+        log(str(e))
+        raise SystemExit(2)
 
 
 def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, label=None, live=None):
