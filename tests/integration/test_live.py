@@ -25,32 +25,43 @@ import ncs_testlib as t  # noqa: E402
 SCENARIO = t.scenario("section5_realtime.yaml")
 BRIDGE = t.scenario("section5_bridge.yaml")
 SHOTS = os.path.join(os.environ.get("NCS_TEST_OUTPUT") or os.path.join(t.BUILD, "test-output"), "test_live")
-# A private address of the dummy interface (this test's network namespace only, never routed).
+# A private address of a dummy (or veth) interface (this test's network namespace only, never routed).
 OTHER_ADDR = "10.213.47.1"
 URL_RE = re.compile(r"live view: (http://127\.0\.0\.1:(\d+)/)")
 K_RE = re.compile(r"loop (\w+)\s+k = (\d+)")
 
 
 def chromium(args, timeout=120):
-    """Headless chromium with a throw-away profile; returns its stdout."""
-    home = tempfile.mkdtemp(prefix="ncs-chromium-")
-    try:
+    """Headless chromium with a throw-away profile, in its own session (killed whole on a
+    timeout, helpers included); returns its stdout. One retry after a timeout: a 2-core host
+    shared with builds can starve it."""
+    for attempt in (1, 2):
+        home = tempfile.mkdtemp(prefix="ncs-chromium-")
         cmd = [shutil.which("chromium") or "chromium", "--headless", "--disable-gpu", "--no-first-run",
                f"--user-data-dir={home}/profile", "--hide-scrollbars", "--window-size=1400,1150"]
         if os.geteuid() == 0:
             cmd.append("--no-sandbox")
-        p = subprocess.run(cmd + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=timeout,
-                           env=dict(os.environ, HOME=home))
+        p = subprocess.Popen(cmd + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             env=dict(os.environ, HOME=home), start_new_session=True)
+        try:
+            out, err = p.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.communicate()
+            sys.stderr.write(f"[chromium timed out after {timeout} s (attempt {attempt})]\n")
+            continue
+        finally:
+            shutil.rmtree(home, ignore_errors=True)
         if p.returncode != 0:
-            raise AssertionError(f"chromium failed ({p.returncode}): {p.stderr[-2000:]}")
-        return p.stdout
-    finally:
-        shutil.rmtree(home, ignore_errors=True)
+            raise AssertionError(f"chromium failed ({p.returncode}): {err[-2000:]}")
+        return out
+    raise AssertionError(f"chromium did not finish within {timeout} s, twice: {' '.join(args)}")
 
 
 def dump_dom(url):
-    # The page fetches its data after the load event: 2 s of virtual time lets a few polls land.
-    return chromium(["--virtual-time-budget=2000", "--dump-dom", url])
+    # The page fetches its data after the load event. Virtual time stands still while a fetch is
+    # pending, so the budget is a number of polls (50 ms each), each a real round trip: 10.
+    return chromium(["--virtual-time-budget=500", "--dump-dom", url])
 
 
 def screenshot(url, name):
@@ -58,7 +69,7 @@ def screenshot(url, name):
     path = os.path.join(SHOTS, name)
     if os.path.exists(path):
         os.remove(path)
-    chromium(["--virtual-time-budget=3000", f"--screenshot={path}", url])
+    chromium(["--virtual-time-budget=1000", f"--screenshot={path}", url])
     return path
 
 
@@ -130,6 +141,8 @@ def stop_view(p):
     except subprocess.TimeoutExpired:
         p.kill()
         p.wait()
+    p.stdout.close()
+    p.stderr.close()
 
 
 class LiveView(t.RunTestCase):
@@ -138,8 +151,8 @@ class LiveView(t.RunTestCase):
 
     def test_realtime_run_live_and_view(self):
         out = self.scratch.sub("rt")
-        # 40 s of wall time: each chromium load takes several seconds on a loaded 2-core host.
-        p = t.start_launcher(SCENARIO, out, sets=["clock.duration=40"], extra=["--live", "0", "--live-keep", "20"])
+        # 60 s of wall time: each chromium load takes several seconds on a loaded 2-core host.
+        p = t.start_launcher(SCENARIO, out, sets=["clock.duration=60"], extra=["--live", "0", "--live-keep", "20"])
         view = None
         try:
             url, port = wait_url(p)
@@ -162,9 +175,6 @@ class LiveView(t.RunTestCase):
                           "deadline misses"):
                 self.assertIn(chart, dom2.replace("&amp;", "&"))
             self.assertIn("<canvas", dom2)  # dygraphs drew
-            shot = screenshot(url, "live_realtime.png")
-            self.assertGreater(png_colours(shot), 50, f"{shot}: the page looks blank")
-            print(f"  screenshot {shot}", file=sys.stderr)
             # `ncs view` of the same folder while the run writes it: k grows there too.
             view, vurl = start_view(out)
             v1 = loop_k(dump_dom(vurl))
@@ -172,13 +182,16 @@ class LiveView(t.RunTestCase):
             self.assertGreater(v2, v1, "k did not increase between two loads of `ncs view` during the run")
             stop_view(view)
             view = None
+            shot = screenshot(url, "live_realtime.png")
+            self.assertGreater(png_colours(shot), 50, f"{shot}: the page looks blank")
+            print(f"  screenshot {shot}", file=sys.stderr)
             # The end: the page shows the end state (the launcher keeps serving for --live-keep s).
             end = wait_for(lambda: (lambda d: d if d["status"] != "running" else None)(get_json(url)), 90,
                            "the run to end on the live page")
             self.assertEqual(end["status"], "ok", end.get("reason"))
             dom = dump_dom(url)
             self.assertIn("run: ok", dom)
-            self.assertGreaterEqual(loop_k(dom), 3990)  # 40 s at 100 Hz: k = 4000 at the end
+            self.assertGreaterEqual(loop_k(dom), 5990)  # 60 s at 100 Hz: k = 6000 at the end
             self.assertRegex(dom, r"controller: done")
         finally:
             if view:
@@ -270,7 +283,10 @@ class LiveView(t.RunTestCase):
     def assert_loopback_only(self, port):
         if not os.environ.get("NCS_LIVE_NETNS"):
             self.fail("this test needs its own network namespace (as root it re-executes itself in one)")
-        subprocess.run(["ip", "link", "add", "ncslive0", "type", "dummy"], check=True)
+        # A dummy interface, or a veth pair where the kernel has no dummy module.
+        if subprocess.run(["ip", "link", "add", "ncslive0", "type", "dummy"], stderr=subprocess.DEVNULL).returncode != 0:
+            subprocess.run(["ip", "link", "add", "ncslive0", "type", "veth", "peer", "name", "ncslive1"], check=True)
+            subprocess.run(["ip", "link", "set", "ncslive1", "up"], check=True)
         try:
             subprocess.run(["ip", "addr", "add", OTHER_ADDR + "/24", "dev", "ncslive0"], check=True)
             subprocess.run(["ip", "link", "set", "ncslive0", "up"], check=True)

@@ -122,7 +122,7 @@ function update(d) {
       if (!s.labels || (s.points.length === 0 && !lp.charts[name])) continue;
       if ((name === "base_speed" || name === "battery") && !l.bridge) continue;
       const c = ensureChart(lp, name, s.labels);
-      for (const p of s.points) c.rows.push(p.map(v => (v === null ? NaN : v)));
+      for (const p of s.points) c.rows.push(p);  // null: no value here (connectSeparatedPoints bridges it)
       if (s.points.length) {
         c.dirty = true;
         if (c.merged) c.rows.sort((a, b) => a[0] - b[0]);  // rows of several files (e.g. v and u)

@@ -466,23 +466,26 @@ class LiveServer:
         self.httpd.server_close()
 
 
-def launcher_units(procs, alive, loops):
+def launcher_units(procs, alive, loops, seen, stopping=False):
     """loop -> role -> {state, detail} from the launcher's processes: starting (no sign of life
-    yet), running (alive records), done (exit 0), failed (its exit, e.g. killed by SIGKILL)."""
+    yet), running (alive records), done (exit 0), failed (its exit, e.g. killed by SIGKILL) or,
+    once the launcher is stopping the run, stopped (by the launcher). `seen` keeps each process's
+    end as first observed (the cause of a failure stays "failed")."""
     from .supervise import exit_text
     units = {l: {} for l in loops}
     for p in procs:
         role, _, loop = p.name.partition("/")
         rc = p.poll()
-        if rc is None:
+        if p.name in seen:
+            st, detail = seen[p.name]
+        elif rc is None:
             st = "running" if p.p.pid in alive.last else "starting"
             detail = ""
-        elif rc == 0:
-            st, detail = "done", ""
         else:
-            st, detail = ("stopped" if rc in (-15, 143, -10, 138, -12, 140) else "failed"), exit_text(rc)
-        targets = [loop] if loop else list(loops)
-        for t in targets:
+            st = "done" if rc == 0 else ("stopped" if stopping else "failed")
+            detail = "" if rc == 0 else exit_text(rc) + (" (stopped by the launcher)" if stopping else "")
+            seen[p.name] = (st, detail)
+        for t in ([loop] if loop else list(loops)):
             if t in units:
                 units[t][role] = {"state": st, "detail": detail}
     return units
@@ -494,6 +497,7 @@ class LiveRun:
 
     def __init__(self, out, port, bind, keep, wait=0.0):
         self.keep = keep
+        self.seen = {}
         self.view = RunView(out, launcher=True)
         self.server = LiveServer(self.view, port, bind).start()
         if wait > 0:  # --live-wait: the units start once a page polls (so it sees the run from k = 0)
@@ -502,8 +506,8 @@ class LiveRun:
             while self.view.requests == 0 and time.monotonic() < deadline:
                 time.sleep(0.05)
 
-    def update(self, procs, alive, loops):
-        self.view.set_units(launcher_units(procs, alive, loops))
+    def update(self, procs, alive, loops, stopping=False):
+        self.view.set_units(launcher_units(procs, alive, loops, self.seen, stopping))
 
     def end(self, code, summary, why):
         if summary and summary.get("status") and summary.get("status") != "ok":

@@ -392,6 +392,8 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
                 last_shown = time.monotonic()
                 show_progress(out, info["duration"])
             time.sleep(0.1)
+        if live:
+            live.update(procs, alive, loop_names)  # the cause of a failure, before the others stop
         if code != 0:  # a failed run: everything stops at once, without waiting for dead peers
             guards = [p for p in procs if p.name.startswith("bridge/")]  # they stop the base: never cut short
             for g in guards:
@@ -419,7 +421,7 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
                 code = 1
         terminate(procs + sims)
         if live:
-            live.update(procs, alive, loop_names)
+            live.update(procs, alive, loop_names, stopping=code != 0)
     except Interrupted:
         log("interrupted: stopping every process of the run")
         terminate(procs + sims)
