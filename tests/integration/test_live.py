@@ -37,8 +37,12 @@ def chromium(args, timeout=120):
     shared with builds can starve it."""
     for attempt in (1, 2):
         home = tempfile.mkdtemp(prefix="ncs-chromium-")
+        # Single process and no background services: a load takes a few seconds less on 2 cores.
         cmd = [shutil.which("chromium") or "chromium", "--headless", "--disable-gpu", "--no-first-run",
-               f"--user-data-dir={home}/profile", "--hide-scrollbars", "--window-size=1400,1150"]
+               f"--user-data-dir={home}/profile", "--hide-scrollbars", "--window-size=1400,1150", "--single-process",
+               "--disable-extensions", "--disable-background-networking", "--disable-component-update",
+               "--disable-sync", "--no-default-browser-check", "--disable-default-apps", "--mute-audio",
+               "--disable-features=Translate,MediaRouter,OptimizationHints,AutofillServerCommunication"]
         if os.geteuid() == 0:
             cmd.append("--no-sandbox")
         p = subprocess.Popen(cmd + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -151,8 +155,8 @@ class LiveView(t.RunTestCase):
 
     def test_realtime_run_live_and_view(self):
         out = self.scratch.sub("rt")
-        # 60 s of wall time: each chromium load takes several seconds on a loaded 2-core host.
-        p = t.start_launcher(SCENARIO, out, sets=["clock.duration=60"], extra=["--live", "0", "--live-keep", "20"])
+        # 120 s of wall time: a chromium load takes 5 to 30 s on a loaded 2-core host.
+        p = t.start_launcher(SCENARIO, out, sets=["clock.duration=120"], extra=["--live", "0", "--live-keep", "300"])
         view = None
         try:
             url, port = wait_url(p)
@@ -160,14 +164,23 @@ class LiveView(t.RunTestCase):
             # this host is refused.
             self.assert_loopback_only(port)
             wait_for(lambda: (get_json(url)["loops"][0]["k"] or 0) > 10, 60, "the loop to start (k > 10)")
+            # `ncs view` of the same folder while the run writes it: k grows there too. Loads in
+            # the order view, live, live, view: each pair is two loads a few seconds apart.
+            view, vurl = start_view(out)
+            v1 = loop_k(dump_dom(vurl))
             dom1 = dump_dom(url)
             k1 = loop_k(dom1)
             dom2 = dump_dom(url)
             k2 = loop_k(dom2)
-            print(f"\n  live page: k = {k1}, then k = {k2}", file=sys.stderr)
+            v2 = loop_k(dump_dom(vurl))
+            stop_view(view)
+            view = None
+            print(f"\n  live page: k = {k1}, then k = {k2}; ncs view: k = {v1}, then k = {v2}", file=sys.stderr)
+            self.assertLess(v2, 12000, "the run ended before the last load (chromium too slow on this host?)")
             self.assertIn('id="loop-qbot"', dom2)
             self.assertIn("section5-realtime", dom2)
             self.assertGreater(k2, k1, "k did not increase between two loads of the live page")
+            self.assertGreater(v2, v1, "k did not increase between two loads of `ncs view` during the run")
             self.assertIn("run: running", dom2)
             for role in ("plant", "sensor", "uplink", "controller", "downlink", "actuator"):
                 self.assertRegex(dom2, rf"{role}: (ready|running)", f"unit {role} not shown running")
@@ -175,24 +188,18 @@ class LiveView(t.RunTestCase):
                           "deadline misses"):
                 self.assertIn(chart, dom2.replace("&amp;", "&"))
             self.assertIn("<canvas", dom2)  # dygraphs drew
-            # `ncs view` of the same folder while the run writes it: k grows there too.
-            view, vurl = start_view(out)
-            v1 = loop_k(dump_dom(vurl))
-            v2 = loop_k(dump_dom(vurl))
-            self.assertGreater(v2, v1, "k did not increase between two loads of `ncs view` during the run")
-            stop_view(view)
-            view = None
             shot = screenshot(url, "live_realtime.png")
             self.assertGreater(png_colours(shot), 50, f"{shot}: the page looks blank")
             print(f"  screenshot {shot}", file=sys.stderr)
             # The end: the page shows the end state (the launcher keeps serving for --live-keep s).
-            end = wait_for(lambda: (lambda d: d if d["status"] != "running" else None)(get_json(url)), 90,
+            end = wait_for(lambda: (lambda d: d if d["status"] != "running" else None)(get_json(url)), 240,
                            "the run to end on the live page")
             self.assertEqual(end["status"], "ok", end.get("reason"))
             dom = dump_dom(url)
             self.assertIn("run: ok", dom)
-            self.assertGreaterEqual(loop_k(dom), 5990)  # 60 s at 100 Hz: k = 6000 at the end
+            self.assertGreaterEqual(loop_k(dom), 11990)  # 120 s at 100 Hz: k = 12000 at the end
             self.assertRegex(dom, r"controller: done")
+            p.send_signal(signal.SIGINT)  # Ctrl-C while it keeps serving: it stops, the run's exit code stands
         finally:
             if view:
                 stop_view(view)
@@ -216,7 +223,7 @@ class LiveView(t.RunTestCase):
     def test_failed_run_shows_reason(self):
         """The controller killed with SIGKILL mid-run: the page says failed, names it and why."""
         out = self.scratch.sub("failed")
-        p = t.start_launcher(SCENARIO, out, sets=["clock.duration=30"], extra=["--live", "0", "--live-keep", "20"])
+        p = t.start_launcher(SCENARIO, out, sets=["clock.duration=30"], extra=["--live", "0", "--live-keep", "300"])
         try:
             url, _ = wait_url(p)
             wait_for(lambda: (get_json(url)["loops"][0]["k"] or 0) > 100, 60, "k > 100")
@@ -231,6 +238,7 @@ class LiveView(t.RunTestCase):
             self.assertIn("controller/qbot failed (killed by signal SIGKILL)", dom)
             self.assertRegex(dom, r"controller: failed")
             screenshot(url, "live_failed.png")
+            p.send_signal(signal.SIGINT)
         finally:
             r = t.finish_launcher(p, timeout=120)
         self.assertEqual(r.returncode, 1, r.describe())

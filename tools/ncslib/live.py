@@ -527,7 +527,10 @@ class LiveRun:
             except KeyboardInterrupt:
                 pass
         elif self.keep > 0:
-            time.sleep(self.keep)  # a page polling 20 times a second gets the end state
+            try:
+                time.sleep(self.keep)  # a page polling 20 times a second gets the end state
+            except KeyboardInterrupt:  # Ctrl-C: stop serving now (the run's exit code stands)
+                pass
         self.server.stop()
         v = self.view
         log(f"live view: {v.requests} polls answered (CLOCK_MONOTONIC first {v.first_request_ns} ns, "
