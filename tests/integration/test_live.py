@@ -37,9 +37,10 @@ def chromium(args, timeout=120):
     shared with builds can starve it."""
     for attempt in (1, 2):
         home = tempfile.mkdtemp(prefix="ncs-chromium-")
-        # Single process and no background services: a load takes a few seconds less on 2 cores.
+        # No background services: a load takes a few seconds less on 2 cores. (Not
+        # --single-process: faster still, but it hung now and then.)
         cmd = [shutil.which("chromium") or "chromium", "--headless", "--disable-gpu", "--no-first-run",
-               f"--user-data-dir={home}/profile", "--hide-scrollbars", "--window-size=1400,1150", "--single-process",
+               f"--user-data-dir={home}/profile", "--hide-scrollbars", "--window-size=1400,1150",
                "--disable-extensions", "--disable-background-networking", "--disable-component-update",
                "--disable-sync", "--no-default-browser-check", "--disable-default-apps", "--mute-audio",
                "--disable-features=Translate,MediaRouter,OptimizationHints,AutofillServerCommunication"]
@@ -246,7 +247,7 @@ class LiveView(t.RunTestCase):
     def test_bridge_run_shows_base(self):
         """With the bridge (simulated Kobuki base): the base's speed and battery on the page."""
         out = self.scratch.sub("bridge")
-        p = t.start_launcher(BRIDGE, out, sets=["clock.duration=25"], extra=["--live", "0", "--live-keep", "0"])
+        p = t.start_launcher(BRIDGE, out, sets=["clock.duration=60"], extra=["--live", "0", "--live-keep", "300"])
         try:
             url, _ = wait_url(p)
             d = wait_for(lambda: (lambda d: d if len(d["loops"][0]["series"]["base_speed"]["points"]) > 50 else None)(
@@ -262,6 +263,10 @@ class LiveView(t.RunTestCase):
             self.assertIn("bridge: running", dom)
             screenshot(url, "live_bridge.png")
             del pts
+            end = wait_for(lambda: (lambda d: d if d["status"] != "running" else None)(get_json(url)), 120,
+                           "the end of the bridge run")
+            self.assertEqual(end["status"], "ok", end.get("reason"))
+            p.send_signal(signal.SIGINT)
         finally:
             r = t.finish_launcher(p, timeout=120)
         self.assertEqual(r.returncode, 0, r.describe())
