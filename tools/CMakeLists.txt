@@ -8,6 +8,7 @@ ncs_process(check SOURCES check_main.cpp LIBS nlohmann_json::nlohmann_json)
 install(PROGRAMS ncs DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY ncslib/ DESTINATION ${CMAKE_INSTALL_DATADIR}/ncs/tools/ncslib FILES_MATCHING PATTERN "*.py")
 install(FILES plot.py DESTINATION ${CMAKE_INSTALL_DATADIR}/ncs/tools OPTIONAL)
+install(DIRECTORY live/ DESTINATION ${CMAKE_INSTALL_DATADIR}/ncs/tools/live)  # the live view page (docs/LIVE.md)
 add_subdirectory(bench)
 # ncs-inject: publishes bad samples on a running loop's topics (tests/integration/test_bad_input.py).
 ncs_process(inject SOURCES inject_main.cpp)
