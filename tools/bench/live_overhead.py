@@ -12,6 +12,7 @@ Each figure is the median over the rounds; the result is the ratio with / withou
 Runs inside a private network namespace (re-executes itself in one as root).
 
   tools/bench/live_overhead.py [--rounds 3] [--lockstep-s 300] [--realtime-s 20] [--out DIR]
+                               [--only lockstep|realtime] [--viewer-nice N]
 """
 import argparse
 import csv
@@ -44,14 +45,14 @@ def log(msg):
 class Viewer:
     """A headless chromium holding the page open (it polls and redraws until killed)."""
 
-    def __init__(self, url):
+    def __init__(self, url, nice=0):
         self.home = tempfile.mkdtemp(prefix="ncs-bench-chromium-")
         cmd = [shutil.which("chromium") or "chromium", "--headless", "--disable-gpu", "--no-first-run",
                f"--user-data-dir={self.home}/profile", "--window-size=1400,1150", url]
         if os.geteuid() == 0:
             cmd.insert(1, "--no-sandbox")
         self.p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
-                                  env=dict(os.environ, HOME=self.home))
+                                  env=dict(os.environ, HOME=self.home), preexec_fn=(lambda: os.nice(nice)) if nice else None)
 
     def stop(self):
         try:
@@ -64,6 +65,9 @@ class Viewer:
                 pass
             self.p.wait()
         shutil.rmtree(self.home, ignore_errors=True)
+
+
+VIEWER_NICE = 0  # --viewer-nice
 
 
 def run(scenario, sets, out, viewer):
@@ -86,7 +90,7 @@ def run(scenario, sets, out, viewer):
                     with open(err_path) as f:
                         m = URL_RE.search(f.read())
                     if m:
-                        v = Viewer(m.group(1))
+                        v = Viewer(m.group(1), VIEWER_NICE)
                     time.sleep(0.05)
             p.wait(900)
         finally:
@@ -149,7 +153,10 @@ def main():
     ap.add_argument("--realtime-s", type=float, default=20.0, help="wall seconds of the real-time run")
     ap.add_argument("--out", default=os.path.join(ROOT, "out", "bench-live"))
     ap.add_argument("--only", choices=("lockstep", "realtime"), help="one of the two parts")
+    ap.add_argument("--viewer-nice", type=int, default=0, help="run the browser at this nice value (default 0, as a user's)")
     a = ap.parse_args()
+    global VIEWER_NICE
+    VIEWER_NICE = a.viewer_nice
     if a.rounds < 1 or a.lockstep_s <= 0 or a.realtime_s <= 0:
         ap.error("--rounds, --lockstep-s and --realtime-s must be positive")
     os.makedirs(a.out, exist_ok=True)
@@ -187,7 +194,7 @@ def main():
         "realtime_deadline_misses_off": med(R["off"], "deadline_misses"),
         "realtime_deadline_misses_on": med(R["on"], "deadline_misses"),
         "viewer_poll_rate_hz": med(R["on"], "poll_rate_hz"), "rounds": a.rounds,
-        "lockstep_s": a.lockstep_s, "realtime_s": a.realtime_s,
+        "lockstep_s": a.lockstep_s, "realtime_s": a.realtime_s, "viewer_nice": a.viewer_nice,
     }
     with open(os.path.join(a.out, "live_overhead.json"), "w") as f:
         json.dump(res, f, indent=1)
@@ -199,7 +206,8 @@ def main():
           f"{r['realtime_p99_us_on']:.0f} | {r['realtime_p99_ratio_on_off']:.3f} |\n"
           f"| real-time deadline misses (median) | {r['realtime_deadline_misses_off']:g} | "
           f"{r['realtime_deadline_misses_on']:g} | |\n"
-          f"\nviewer polls: {r['viewer_poll_rate_hz']:.1f} per second; details in {a.out}/live_overhead.json")
+          f"\nviewer (nice {a.viewer_nice}) polls: {r['viewer_poll_rate_hz']:.1f} per second; "
+          f"details in {a.out}/live_overhead.json")
     return 0
 
 
