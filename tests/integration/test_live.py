@@ -245,24 +245,22 @@ class LiveView(t.RunTestCase):
         self.assertEqual(r.returncode, 1, r.describe())
 
     def test_bridge_run_shows_base(self):
-        """With the bridge (simulated Kobuki base): the base's speed and battery on the page."""
+        """With the bridge (simulated Kobuki base): the base's speed and battery, live (the JSON the
+        page polls) and on the page (chromium on `ncs view` of the run). No browser runs next to
+        the bridge: on a loaded 2-core host a starting chromium starves the bridge's serial thread
+        past its guard's 150 ms hang timeout, with or without the live view (docs/LIVE.md)."""
         out = self.scratch.sub("bridge")
-        p = t.start_launcher(BRIDGE, out, sets=["clock.duration=60"], extra=["--live", "0", "--live-keep", "300"])
+        p = t.start_launcher(BRIDGE, out, sets=["clock.duration=20"], extra=["--live", "0", "--live-keep", "300"])
         try:
             url, _ = wait_url(p)
             d = wait_for(lambda: (lambda d: d if len(d["loops"][0]["series"]["base_speed"]["points"]) > 50 else None)(
                 get_json(url)), 60, "the base's rows")
-            pts = d["loops"][0]["series"]["base_speed"]["points"]
+            self.assertTrue(d["loops"][0]["bridge"])
+            self.assertEqual(d["loops"][0]["units"]["bridge"]["state"], "running")
             bat = d["loops"][0]["series"]["battery"]["points"]
             self.assertTrue(bat and all(abs(b[1] - 16.5) < 0.05 for b in bat), bat[:5])  # ncs-kobuki-sim: 16.5 V
             wait_for(lambda: max(abs(q[2] or 0) for q in get_json(url)["loops"][0]["series"]["base_speed"]["points"])
                      > 0.1, 30, "the base to move (measured speed > 0.1 m/s)")
-            dom = dump_dom(url)
-            self.assertIn("base speed (bridge)", dom)
-            self.assertIn("base battery", dom)
-            self.assertIn("bridge: running", dom)
-            screenshot(url, "live_bridge.png")
-            del pts
             end = wait_for(lambda: (lambda d: d if d["status"] != "running" else None)(get_json(url)), 120,
                            "the end of the bridge run")
             self.assertEqual(end["status"], "ok", end.get("reason"))
@@ -270,6 +268,19 @@ class LiveView(t.RunTestCase):
         finally:
             r = t.finish_launcher(p, timeout=120)
         self.assertEqual(r.returncode, 0, r.describe())
+        base = t.load(out, "qbot", "base")
+        self.assertGreater(len(base), 0.9 * 20 * 50)  # one row per feedback packet (50 Hz) for 20 s
+        # The measured speed follows the commanded one (the simulator's wheels, max 0.5 m/s^2).
+        self.assertGreater(max(v for v in base.col("speed_meas") if v == v), 0.3)  # the first row has none (NaN)
+        view, vurl = start_view(out)
+        try:
+            dom = dump_dom(vurl)
+            self.assertIn("base speed (bridge)", dom)
+            self.assertIn("base battery", dom)
+            self.assertIn("run: ok", dom)
+            screenshot(vurl, "view_bridge.png")
+        finally:
+            stop_view(view)
 
     def test_bad_options(self):
         for extra, msg in ((["--live", "70000"], "expected a TCP port 0..65535"),
