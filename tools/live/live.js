@@ -102,6 +102,7 @@ function update(d) {
   document.getElementById("run-reason").textContent = (d.reason ? "reason: " + d.reason : "")
     + (probs ? (d.reason ? "\n" : "") + "unreadable rows: " + probs : "");
   ended = d.status !== "running" && d.status !== "unknown";
+  if (since === 0 && ended) document.getElementById("follow").checked = false;  // a finished run: all of it
   for (const l of d.loops) {
     const lp = loops[l.name] || makeLoop(l);
     const t = l.t !== null && l.t !== undefined ? l.t : l.t_progress;
@@ -139,7 +140,6 @@ function update(d) {
     lastDraw = now;
     for (const lp of Object.values(loops)) draw(lp, lp.tmax);
   }
-  if (since === 0 && ended) document.getElementById("follow").checked = false;  // a finished run: all of it
   since = d.seq;
 }
 
