@@ -7,6 +7,7 @@
   supervise  the processes of a run, their alive records, hang detection, the run loop
   shm        shared-memory files: tracking and cleanup
   report     progress, the summary table, missing-record warnings, ncs-summarize
+  live       the live view: HTTP server of the page in tools/live (ncs run --live, ncs view)
   commands   the ncs subcommands and main()
 
 The names below are the launcher's API for scripts (tests, tools/bench/run_bench.py).
