@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -159,7 +160,7 @@ class BridgeNode : public Node {
   void tick(std::int64_t now) override {
     if (base_csv_ && now - last_base_flush_ns_ > 100000000LL) {  // the base's rows, every 100 ms
       last_base_flush_ns_ = now;
-      base_csv_->flush();
+      write_base_rows();
     }
     std::lock_guard<std::mutex> lock(mutex_);
     if (!started_ || done_) return;
@@ -209,7 +210,7 @@ class BridgeNode : public Node {
                    limiter_.accel_limited(), stopped ? "sent" : "NOT sent (line lost)");
     }
     spdlog::info("loop {}: serial counters: {}", loop_.name, counters_text(k));
-    if (base_csv_) base_csv_->flush();
+    if (base_csv_) write_base_rows();  // after stop_serial(): the ring's last rows
     if (out_) out_->flush(1.0);
   }
 
@@ -299,9 +300,10 @@ class BridgeNode : public Node {
     return Eigen::Vector3d(x_offset_ + c * dx + s * dy, -s * dx + c * dy, std::remainder(raw(2) - pose0_(2), 2.0 * kPi));
   }
 
-  // One row of base.csv per feedback packet once the run started (serial thread; a string append,
-  // the main thread writes): commanded speed, measured speed (odometry displacement along the
-  // heading over the firmware's clock since the previous packet), battery.
+  // One row of base.csv per feedback packet once the run started: commanded speed, measured
+  // speed (odometry displacement along the heading over the firmware's clock since the previous
+  // packet), battery. The serial thread only fills a slot of a single-producer ring (no lock, no
+  // allocation, no I/O: it never waits for the main thread); the main thread formats and writes.
   void record_base(std::int64_t now, double cmd) {
     const auto& fb = base_.latest();
     if (!base_csv_ || !fb || !started_) return;
@@ -314,10 +316,30 @@ class BridgeNode : public Node {
     last_fb_ms_ = fb->timestamp_ms;
     last_fb_x_ = o.x();
     last_fb_y_ = o.y();
+    const std::uint64_t head = base_head_.load(std::memory_order_relaxed);
+    if (head - base_tail_.load(std::memory_order_acquire) >= base_ring_.size()) {
+      base_dropped_.fetch_add(1, std::memory_order_relaxed);  // the main thread is 10 s late: drop, never wait
+      return;
+    }
+    base_ring_[head % base_ring_.size()] = BaseRow{now - t0_ns_, now, cmd, speed, fb->battery_volts()};
+    base_head_.store(head + 1, std::memory_order_release);
+  }
+  // Main thread: the ring's rows to base.csv.
+  void write_base_rows() {
+    const std::uint64_t head = base_head_.load(std::memory_order_acquire);
+    std::uint64_t tail = base_tail_.load(std::memory_order_relaxed);
+    std::string rows;
     char row[160];
-    std::snprintf(row, sizeof row, "%.17g,%lld,%.17g,%.17g,%.1f\n", static_cast<double>(now - t0_ns_) * 1e-9,
-                  static_cast<long long>(now), cmd, speed, fb->battery_volts());
-    base_csv_->append_rows(row);
+    for (; tail != head; ++tail) {
+      const BaseRow& r = base_ring_[tail % base_ring_.size()];
+      std::snprintf(row, sizeof row, "%.17g,%lld,%.17g,%.17g,%.1f\n", static_cast<double>(r.t_ns) * 1e-9,
+                    static_cast<long long>(r.mono_ns), r.cmd, r.speed, r.battery);
+      rows += row;
+    }
+    base_tail_.store(tail, std::memory_order_release);
+    base_csv_->append_rows(rows);
+    base_csv_->flush();
+    if (const std::uint64_t d = base_dropped_.exchange(0)) spdlog::warn("loop {}: base.csv: {} rows dropped", loop_.name, d);
   }
 
   // One byte to ncs-bridge-guard every 20 ms from the serial thread: the guard takes a silence
@@ -539,8 +561,14 @@ class BridgeNode : public Node {
   std::atomic<bool> finished_{false};
 
   kb::KobukiBase base_;  // serial thread only (constructor, finish() and destructor after the join)
-  std::unique_ptr<CsvStream> base_csv_;  // appended by the serial thread, written by the main thread
+  std::unique_ptr<CsvStream> base_csv_;  // main thread (constructor, tick, finish)
   std::int64_t last_base_flush_ns_{0};   // main thread
+  struct BaseRow {
+    std::int64_t t_ns, mono_ns;
+    double cmd, speed, battery;
+  };
+  std::array<BaseRow, 512> base_ring_{};  // serial thread writes slot head, main thread reads up to head
+  std::atomic<std::uint64_t> base_head_{0}, base_tail_{0}, base_dropped_{0};
   bool have_last_fb_{false};             // serial thread: the previous packet, for the measured speed
   std::uint16_t last_fb_ms_{0};
   double last_fb_x_{0.0}, last_fb_y_{0.0};
