@@ -4,11 +4,14 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
+#include <memory>
 #include <set>
 #include <stdexcept>
 #include <thread>
@@ -18,6 +21,7 @@
 #include "bridge/base_safety.hpp"
 #include "bridge/kobuki/kobuki_base.hpp"
 #include "common/dds_loop.hpp"
+#include "common/records.hpp"
 #include "common/sample_fields.hpp"
 #include "plant/plant_model.hpp"
 
@@ -111,6 +115,12 @@ class BridgeNode : public Node {
                  loop_.name, cfg_.device, base_.latest() ? fmt_double(base_.latest()->battery_volts(), 1) : "?",
                  cfg_.watchdog, cfg_.max_speed, cfg_.max_accel, cfg_.position_source);
 
+    if (!ctx.out_dir.empty()) {  // <out>/<loop>/base.csv: what the base did (docs/LIVE.md)
+      const auto dir = std::filesystem::path(ctx.out_dir) / loop.name;
+      std::filesystem::create_directories(dir);
+      base_csv_ = std::make_unique<CsvStream>((dir / "base.csv").string(), "t,mono_ns,speed_cmd,speed_meas,battery\n");
+    }
+
     auto& p = *ctx.participant;
     out_ = own(p.writer<msg::PlantState>(dds::topic_name(loop.name, "state"), dds::TopicClass::Sample));
     beat_ = own(p.writer<msg::Heartbeat>(dds::topic_name(loop.name, "heartbeat"), dds::TopicClass::Status));
@@ -148,6 +158,10 @@ class BridgeNode : public Node {
   }
 
   void tick(std::int64_t now) override {
+    if (base_csv_ && now - last_base_flush_ns_ > 100000000LL) {  // the base's rows, every 100 ms
+      last_base_flush_ns_ = now;
+      write_base_rows();
+    }
     std::lock_guard<std::mutex> lock(mutex_);
     if (!started_ || done_) return;
     const ClockConfig& c = ctx_.scenario.clock;
@@ -196,6 +210,7 @@ class BridgeNode : public Node {
                    limiter_.accel_limited(), stopped ? "sent" : "NOT sent (line lost)");
     }
     spdlog::info("loop {}: serial counters: {}", loop_.name, counters_text(k));
+    if (base_csv_) write_base_rows();  // after stop_serial(): the ring's last rows
     if (out_) out_->flush(1.0);
   }
 
@@ -285,6 +300,48 @@ class BridgeNode : public Node {
     return Eigen::Vector3d(x_offset_ + c * dx + s * dy, -s * dx + c * dy, std::remainder(raw(2) - pose0_(2), 2.0 * kPi));
   }
 
+  // One row of base.csv per feedback packet once the run started: commanded speed, measured
+  // speed (odometry displacement along the heading over the firmware's clock since the previous
+  // packet), battery. The serial thread only fills a slot of a single-producer ring (no lock, no
+  // allocation, no I/O: it never waits for the main thread); the main thread formats and writes.
+  void record_base(std::int64_t now, double cmd) {
+    const auto& fb = base_.latest();
+    if (!base_csv_ || !fb || !started_) return;
+    const auto& o = base_.odometry();
+    double speed = std::nan("");
+    const auto dt_ms = static_cast<std::uint16_t>(fb->timestamp_ms - last_fb_ms_);
+    if (have_last_fb_ && dt_ms > 0)
+      speed = ((o.x() - last_fb_x_) * std::cos(o.heading()) + (o.y() - last_fb_y_) * std::sin(o.heading())) / (dt_ms * 1e-3);
+    have_last_fb_ = true;
+    last_fb_ms_ = fb->timestamp_ms;
+    last_fb_x_ = o.x();
+    last_fb_y_ = o.y();
+    const std::uint64_t head = base_head_.load(std::memory_order_relaxed);
+    if (head - base_tail_.load(std::memory_order_acquire) >= base_ring_.size()) {
+      base_dropped_.fetch_add(1, std::memory_order_relaxed);  // the main thread is 10 s late: drop, never wait
+      return;
+    }
+    base_ring_[head % base_ring_.size()] = BaseRow{now - t0_ns_, now, cmd, speed, fb->battery_volts()};
+    base_head_.store(head + 1, std::memory_order_release);
+  }
+  // Main thread: the ring's rows to base.csv.
+  void write_base_rows() {
+    const std::uint64_t head = base_head_.load(std::memory_order_acquire);
+    std::uint64_t tail = base_tail_.load(std::memory_order_relaxed);
+    std::string rows;
+    char row[160];
+    for (; tail != head; ++tail) {
+      const BaseRow& r = base_ring_[tail % base_ring_.size()];
+      std::snprintf(row, sizeof row, "%.17g,%lld,%.17g,%.17g,%.1f\n", static_cast<double>(r.t_ns) * 1e-9,
+                    static_cast<long long>(r.mono_ns), r.cmd, r.speed, r.battery);
+      rows += row;
+    }
+    base_tail_.store(tail, std::memory_order_release);
+    base_csv_->append_rows(rows);
+    base_csv_->flush();
+    if (const std::uint64_t d = base_dropped_.exchange(0)) spdlog::warn("loop {}: base.csv: {} rows dropped", loop_.name, d);
+  }
+
   // One byte to ncs-bridge-guard every 20 ms from the serial thread: the guard takes a silence
   // as a hung bridge (kills it and stops the base itself). False when the guard is gone.
   bool beat_guard(std::int64_t now) {
@@ -361,7 +418,9 @@ class BridgeNode : public Node {
     }
     if (r.packets > 0) {
       if (feedback_.packet()) spdlog::info("loop {}: feedback from the base again", loop_.name);
-      base_.command(command_for_packet(now), 0.0);  // one command per feedback packet, as kobuki_core does
+      const double cmd = command_for_packet(now);
+      base_.command(cmd, 0.0);  // one command per feedback packet, as kobuki_core does
+      record_base(now, cmd);
       return true;
     }
     const bool was_tripped = watchdog_.tripped();
@@ -502,6 +561,17 @@ class BridgeNode : public Node {
   std::atomic<bool> finished_{false};
 
   kb::KobukiBase base_;  // serial thread only (constructor, finish() and destructor after the join)
+  std::unique_ptr<CsvStream> base_csv_;  // main thread (constructor, tick, finish)
+  std::int64_t last_base_flush_ns_{0};   // main thread
+  struct BaseRow {
+    std::int64_t t_ns, mono_ns;
+    double cmd, speed, battery;
+  };
+  std::array<BaseRow, 512> base_ring_{};  // serial thread writes slot head, main thread reads up to head
+  std::atomic<std::uint64_t> base_head_{0}, base_tail_{0}, base_dropped_{0};
+  bool have_last_fb_{false};             // serial thread: the previous packet, for the measured speed
+  std::uint16_t last_fb_ms_{0};
+  double last_fb_x_{0.0}, last_fb_y_{0.0};
   std::thread serial_;
 
 };

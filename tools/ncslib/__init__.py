@@ -8,6 +8,7 @@
   shm        shared-memory files: tracking and cleanup
   report     progress, the summary table, missing-record warnings, ncs-summarize
   sweep      ncs sweep: a scenario over a grid of overrides, on ncs-sim or the emulator, local or Dask
+  live       the live view: HTTP server of the page in tools/live (ncs run --live, ncs view)
   commands   the ncs subcommands and main()
 
 The names below are the launcher's API for scripts (tests, tools/bench/run_bench.py).
