@@ -185,7 +185,8 @@ void load_and_check(ProcessContext& ctx, const std::string& default_role, const 
 // Scheduling, before any middleware thread exists (threads inherit it): the loop's processes
 // may run SCHED_FIFO (clock.realtime_priority, real time and lockstep: the benchmark's study
 // finds it the fastest lossless lockstep configuration); in real time the recorder yields the
-// CPU to the loop. (The recorder is not niced in lockstep,
+// CPU to the loop (at SCHED_FIFO N-1 instead it still lost 30 % of 30 s at 1 kHz on 2 cores: it
+// needs ~420 CPU us per sample, the loop ~1100; the loss is CPU, not priority). (Not niced in lockstep,
 // where the plant waits for the recorder's acknowledgments: a niced recorder among many busy
 // units (4 loops, 24 processes) was starved of CPU for more than the launcher's 1 s hang
 // limit and killed as hung; it would lose nothing, but slow the whole run down.)
@@ -194,17 +195,7 @@ bool set_scheduling(const ProcessContext& ctx, const ProcessTraits& traits) {
   // Timers fire within a microsecond of their due time instead of the default 50 us slack.
   prctl(PR_SET_TIMERSLACK, 1000UL, 0, 0, 0);
   const Scenario& s = ctx.scenario;
-  if (traits.observer && s.clock.mode == ClockMode::Realtime && s.clock.realtime_priority >= 2) {
-    // Below the loop, above everything else: the loop preempts it, other work on the machine
-    // cannot starve it (at nice 10 beside a SCHED_FIFO loop it lost half the samples of 60 s at 1 kHz).
-    sched_param sp{};
-    sp.sched_priority = s.clock.realtime_priority - 1;
-    if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0) {
-      spdlog::error("clock.realtime_priority = {}: SCHED_FIFO {} for the recorder refused ({})", s.clock.realtime_priority,
-                    sp.sched_priority, std::strerror(errno));
-      return false;
-    }
-  } else if (traits.observer && s.clock.mode == ClockMode::Realtime) {
+  if (traits.observer && s.clock.mode == ClockMode::Realtime) {
     if (setpriority(PRIO_PROCESS, 0, s.recording.nice) != 0)
       spdlog::warn("recording.nice = {}: setpriority failed: {}", s.recording.nice, std::strerror(errno));
   } else if (s.clock.realtime_priority > 0 && !traits.observer) {
