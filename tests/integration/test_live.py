@@ -33,9 +33,9 @@ K_RE = re.compile(r"loop (\w+)\s+k = (\d+)")
 
 def chromium(args, timeout=120):
     """Headless chromium with a throw-away profile, in its own session (killed whole on a
-    timeout, helpers included); returns its stdout. One retry after a timeout: a 2-core host
+    timeout, helpers included); returns its stdout. Two retries after a timeout: a 2-core host
     shared with builds can starve it."""
-    for attempt in (1, 2):
+    for attempt in (1, 2, 3):
         home = tempfile.mkdtemp(prefix="ncs-chromium-")
         # No background services: a load takes a few seconds less on 2 cores. (Not
         # --single-process: faster still, but it hung now and then.)
@@ -60,7 +60,7 @@ def chromium(args, timeout=120):
         if p.returncode != 0:
             raise AssertionError(f"chromium failed ({p.returncode}): {err[-2000:]}")
         return out
-    raise AssertionError(f"chromium did not finish within {timeout} s, twice: {' '.join(args)}")
+    raise AssertionError(f"chromium did not finish within {timeout} s, three times: {' '.join(args)}")
 
 
 def dump_dom(url):
@@ -74,7 +74,9 @@ def screenshot(url, name):
     path = os.path.join(SHOTS, name)
     if os.path.exists(path):
         os.remove(path)
-    chromium(["--virtual-time-budget=1000", f"--screenshot={path}", url])
+    # The same budget as dump_dom: with 1000 (20 polls) chromium hung twice in a row on a fresh
+    # CI-like machine while 500 never did.
+    chromium(["--virtual-time-budget=500", f"--screenshot={path}", url])
     return path
 
 
