@@ -65,18 +65,20 @@ std::size_t Medium::waiting() const {
 std::vector<FrameOutcome> Medium::still_waiting() const {
   std::vector<FrameOutcome> out;
   for (const auto& q : queues_)
-    for (const auto& w : q) {
-      FrameOutcome o;
-      o.channel = w.f.channel;
-      o.k = w.f.k;
-      o.offer = o.start = o.finish = w.f.offer;
-      o.payload_bits = w.f.payload_bits;
-      o.frame_bits = w.f.payload_bits + static_cast<unsigned>(cfg_.overhead_bits);
-      o.fate = FrameFate::Waiting;
-      o.collisions = w.collisions;
-      out.push_back(o);
-    }
+    for (const auto& w : q) out.push_back(unsent(w, FrameFate::Waiting));
   return out;
+}
+
+FrameOutcome Medium::unsent(const Waiting& w, FrameFate fate) const {
+  FrameOutcome o;
+  o.channel = w.f.channel;
+  o.k = w.f.k;
+  o.offer = o.start = o.finish = w.f.offer;
+  o.payload_bits = w.f.payload_bits;
+  o.frame_bits = w.f.payload_bits + static_cast<unsigned>(cfg_.overhead_bits);
+  o.fate = fate;
+  o.collisions = w.collisions;
+  return o;
 }
 
 void Medium::offer(const MediumFrame& f) {
@@ -127,16 +129,8 @@ void Medium::run(double horizon) {
 }
 
 void Medium::drop(const Waiting& w, FrameFate why) {
-  FrameOutcome o;
-  o.channel = w.f.channel;
-  o.k = w.f.k;
-  o.offer = o.start = o.finish = w.f.offer;
-  o.payload_bits = w.f.payload_bits;
-  o.frame_bits = w.f.payload_bits + static_cast<unsigned>(cfg_.overhead_bits);
-  o.fate = why;
-  o.collisions = w.collisions;
   ++stats_.drops;
-  out_.push_back(o);
+  out_.push_back(unsent(w, why));
 }
 
 void Medium::start(int channel, double t) {

@@ -100,6 +100,8 @@ class Medium {
   bool step_csma(double horizon);
   void start(int channel, double t);  // the channel's head starts at t
   void drop(const Waiting& w, FrameFate why);
+  // The outcome of a frame that never started (dropped or still waiting): start = finish = offer.
+  FrameOutcome unsent(const Waiting& w, FrameFate fate) const;
   double next_slot_start(int channel, double t) const;
 
   MediumConfig cfg_;
