@@ -21,14 +21,17 @@ void fill_signal(msg::QuantizedSignal& out, const Eigen::VectorXd& value, const 
 // in whole periods. Real time (RealtimeLink, realtime_link.hpp): packets are published when
 // they arrive (after delay + jitter); nothing is published for a dropped or suppressed packet,
 // and the receiver holds its last value.
+// On a shared medium (network.medium, docs/NETWORKS.md) a transmitted packet is first offered to
+// the medium's process (ncs-medium) on <direction>_offer and goes on only once the medium reported
+// its frame on <direction>_medium: lockstep, the step's report completes the step (the medium has
+// decided everything up to the end of this channel's half period) and the delivery is published
+// then; real time, the packet leaves the medium when its report comes and then takes the
+// channel's own delay.
 class ChannelNode : public Node {
  public:
   ChannelNode(ProcessContext& ctx, const LoopConfig& loop, bool uplink)
       : ctx_(ctx), loop_(loop), uplink_(uplink), cfg_(uplink ? loop.uplink : loop.downlink),
         check_(sample_rules(ctx.scenario, loop, uplink ? "measurement" : "command")) {
-    if (!cfg_.network.medium.empty())  // docs/NETWORKS.md: shared media run in ncs-sim (no ncs-medium process yet)
-      throw ScenarioError("loops." + loop.name + "." + (uplink ? "uplink" : "downlink") + ".network.medium: '" +
-                          cfg_.network.medium + "' is a shared medium, which only the reference run (ncs-sim) models so far");
     const int dim = uplink ? loop.plant.order : 1;
     const double T = ctx.scenario.clock.period;
     if (ctx.scenario.clock.mode == ClockMode::Lockstep)
@@ -53,10 +56,17 @@ class ChannelNode : public Node {
                                        if (!check_sample(check_, c).accept()) return;
                                        on_input(c.header(), Eigen::VectorXd::Constant(1, c.v()));
                                      }));
+    if (!cfg_.network.medium.empty()) {
+      const std::string dir = uplink ? "uplink" : "downlink";
+      offer_ = own(p.writer<msg::MediumOffer>(dds::topic_name(loop.name, dir + "_offer"), dds::TopicClass::Sample));
+      medium_in_ = own(p.reader<msg::MediumOutcome>(dds::topic_name(loop.name, dir + "_medium"), dds::TopicClass::Sample,
+                                                    [this](const msg::MediumOutcome& o) { on_outcome(o); }));
+    }
   }
 
   bool ready() const override {
     const bool in = uplink_ ? dds::reader_ready(in_m_) : dds::reader_ready(in_c_);
+    if (offer_ && !(dds::reader_ready(medium_in_) && dds::writer_ready(offer_, 1))) return false;
     return in && dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1));
   }
 
@@ -98,6 +108,7 @@ class ChannelNode : public Node {
     try {
       std::lock_guard<std::mutex> lock(mutex_);
       k_ = h.k();
+      if (offer_) return offer_to_medium(h, y);
       if (link_) {
         const Delivery d = link_->step(h.k(), y);
         out_msg_.header() = h;
@@ -113,6 +124,53 @@ class ChannelNode : public Node {
       if (first) ctx_.wake();  // due before whatever the main thread sleeps for
     } catch (const std::exception& e) {
       fail(std::string(uplink_ ? "uplink" : "downlink") + ": " + e.what());
+    }
+  }
+
+  // Shared medium (under mutex_): the packet waits for the medium's report (on_outcome).
+  void offer_to_medium(const msg::SampleHeader& h, const Eigen::VectorXd& y) {
+    offer_msg_.header() = h;
+    if (link_) {
+      const Packet& pk = link_->offer(h.k(), y);
+      offer_msg_.transmitted(pk.transmitted);
+      offer_msg_.bits(pk.bits);
+      waiting_ = h;
+      waiting_step_ = true;
+    } else {
+      const Packet* pk = rt_->offer(h.k(), y, h);
+      if (!pk) return;  // real time: only a frame is offered
+      offer_msg_.transmitted(true);
+      offer_msg_.bits(pk->bits);
+    }
+    offer_->publish(offer_msg_);
+  }
+
+  void on_outcome(const msg::MediumOutcome& o) {
+    try {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (o.header().loop().to_string() != loop_.name)
+        throw std::runtime_error("medium report for loop '" + o.header().loop().to_string() + "' on this loop's topic");
+      if (link_) {
+        if (!waiting_step_ || o.header().k() != waiting_.k())
+          throw std::runtime_error("medium report of step " + std::to_string(o.header().k()) + (waiting_step_ ?
+                                   ", expected step " + std::to_string(waiting_.k()) : ", before this channel offered its sample"));
+        for (const auto& f : o.frames()) link_->outcome(f.k(), f.fate() == msg::FRAME_DELIVERED, f.finish() - f.offer());
+        waiting_step_ = false;
+        const Delivery d = link_->deliver(waiting_.k());
+        out_msg_.header() = waiting_;
+        fill_signal(out_msg_, d.value, d.sign, d.level);
+        out_msg_.flags(flags_of(d));
+        out_msg_.source_k(d.source_k);
+        out_msg_.bits(d.bits);
+        out_->publish(out_msg_);
+        return;
+      }
+      bool first = false;
+      for (const auto& f : o.frames())
+        for (const auto& d : rt_->outcome(f.k(), f.fate() == msg::FRAME_DELIVERED, dds::monotonic_ns(), &first)) deliver(d);
+      if (first) ctx_.wake();
+    } catch (const std::exception& e) {
+      fail(std::string(uplink_ ? "uplink" : "downlink") + ": medium " + cfg_.network.medium + ": " + e.what());
     }
   }
 
@@ -160,6 +218,8 @@ class ChannelNode : public Node {
   dds::Writer<msg::ChannelStats>* stats_{nullptr};
   dds::Reader<msg::Measurement>* in_m_{nullptr};
   dds::Reader<msg::Command>* in_c_{nullptr};
+  dds::Writer<msg::MediumOffer>* offer_{nullptr};        // shared medium only
+  dds::Reader<msg::MediumOutcome>* medium_in_{nullptr};
   ChannelConfig cfg_;
   SampleCheck check_;  // the input reader's callback only: lockstep k = last + 1, real time newer than the last
   std::unique_ptr<LockstepLink> link_;                    // lockstep
@@ -167,6 +227,9 @@ class ChannelNode : public Node {
   static constexpr std::int64_t kStatsPeriodNs = 1000000000LL;
   mutable std::mutex mutex_;  // the links, out_msg_
   msg::QuantizedSignal out_msg_;
+  msg::MediumOffer offer_msg_;
+  msg::SampleHeader waiting_;   // lockstep on a medium: the input sample waiting for the medium's report
+  bool waiting_step_{false};
   std::int64_t last_stats_ns_{0};
   std::atomic<std::uint64_t> k_{0};
 };

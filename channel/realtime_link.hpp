@@ -11,6 +11,7 @@
 #include <deque>
 #include <iterator>
 #include <limits>
+#include <map>
 #include <vector>
 
 #include "channel/network.hpp"
@@ -37,17 +38,33 @@ class RealtimeLink {
     std::vector<Delivery> out;
     Packet pk = encoder_.encode(k, y);
     if (!pk.transmitted || pk.dropped) return out;
-    Pending p{now_ns + static_cast<std::int64_t>(pk.delay * 1e9), Delivery{tag, std::move(pk)}};
-    if (p.due_ns <= now_ns && queue_.empty()) {
-      if (accept(p.d.packet)) out.push_back(std::move(p.d));
-      return out;
-    }
-    auto it = queue_.end();
-    while (it != queue_.begin() && std::prev(it)->due_ns > p.due_ns) --it;
-    if (first_due) *first_due = it == queue_.begin();
-    queue_.insert(it, std::move(p));
+    schedule(Delivery{tag, std::move(pk)}, now_ns, first_due, out);
     return out;
   }
+
+  // A channel on a shared medium (docs/NETWORKS.md), in two parts. offer(): sample k arrives and is
+  // encoded; a transmitted packet (lost by the loss model or not: it occupies the medium either
+  // way) waits for the medium and offer() returns it (nullptr: nothing to send). outcome(): the
+  // medium reports at now_ns what became of the frame of sample k; a delivered frame not lost by the
+  // loss model is then delivered after the channel's own delay + jitter, like send().
+  const Packet* offer(std::uint64_t k, const Eigen::VectorXd& y, const Tag& tag) {
+    Packet pk = encoder_.encode(k, y);
+    if (!pk.transmitted) return nullptr;
+    // A report the best-effort control path lost leaves a packet behind: forget it after 1024 samples.
+    if (k > kMediumMemory) on_medium_.erase(on_medium_.begin(), on_medium_.lower_bound(k - kMediumMemory));
+    const auto it = on_medium_.insert_or_assign(k, Delivery{tag, std::move(pk)}).first;
+    return &it->second.packet;
+  }
+  std::vector<Delivery> outcome(std::uint64_t k, bool delivered, std::int64_t now_ns, bool* first_due = nullptr) {
+    std::vector<Delivery> out;
+    const auto it = on_medium_.find(k);
+    if (it == on_medium_.end()) return out;  // not ours (a report repeated by a reliable resend)
+    Delivery d = std::move(it->second);
+    on_medium_.erase(it);
+    if (delivered && !d.packet.dropped) schedule(std::move(d), now_ns, first_due, out);
+    return out;
+  }
+  std::size_t on_medium() const { return on_medium_.size(); }
 
   // The queued packets due at now_ns, in arrival order, late ones discarded.
   std::vector<Delivery> poll(std::int64_t now_ns) {
@@ -79,6 +96,18 @@ class RealtimeLink {
     std::int64_t due_ns;
     Delivery d;
   };
+  // Delivers d after its delay: at once when it is due and nothing is queued, else in arrival order.
+  void schedule(Delivery d, std::int64_t now_ns, bool* first_due, std::vector<Delivery>& out) {
+    Pending p{now_ns + static_cast<std::int64_t>(d.packet.delay * 1e9), std::move(d)};
+    if (p.due_ns <= now_ns && queue_.empty()) {
+      if (accept(p.d.packet)) out.push_back(std::move(p.d));
+      return;
+    }
+    auto it = queue_.end();
+    while (it != queue_.begin() && std::prev(it)->due_ns > p.due_ns) --it;
+    if (first_due) *first_due = it == queue_.begin();
+    queue_.insert(it, std::move(p));
+  }
   bool accept(const Packet& p) {
     if (delivered_any_ && p.k <= last_delivered_k_) {
       late_discards_++;
@@ -92,6 +121,8 @@ class RealtimeLink {
 
   ChannelEncoder encoder_;
   std::deque<Pending> queue_;
+  std::map<std::uint64_t, Delivery> on_medium_;  // transmitted packets waiting for the medium, by k
+  static constexpr std::uint64_t kMediumMemory = 1024;
   bool delivered_any_{false};
   std::uint64_t last_delivered_k_{0};
   std::uint64_t delivered_{0};

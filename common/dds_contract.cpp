@@ -47,7 +47,9 @@ const std::vector<RoleEndpoint>& role_endpoints(const std::string& role) {
       {"uplink",
        {{"measurement", "Measurement", false, true, true},
         {"measurement_q", "QuantizedSignal", true, true, true},
-        {"uplink_stats", "ChannelStats", true, false, false}}},
+        {"uplink_stats", "ChannelStats", true, false, false},
+        {"uplink_offer", "MediumOffer", true, true, false, true},
+        {"uplink_medium", "MediumOutcome", false, true, false, true}}},
       {"controller",
        {{"measurement_q", "QuantizedSignal", false, true, true},
         {"command", "Command", true, true, true},
@@ -55,8 +57,15 @@ const std::vector<RoleEndpoint>& role_endpoints(const std::string& role) {
       {"downlink",
        {{"command", "Command", false, true, true},
         {"command_q", "QuantizedSignal", true, true, true},
-        {"downlink_stats", "ChannelStats", true, false, false}}},
+        {"downlink_stats", "ChannelStats", true, false, false},
+        {"downlink_offer", "MediumOffer", true, true, false, true},
+        {"downlink_medium", "MediumOutcome", false, true, false, true}}},
       {"actuator", {{"command_q", "QuantizedSignal", false, true, true}, {"input", "AppliedInput", true, true, true}}},
+      {"medium",
+       {{"uplink_offer", "MediumOffer", false, true, true, true},
+        {"uplink_medium", "MediumOutcome", true, true, true, true},
+        {"downlink_offer", "MediumOffer", false, true, true, true},
+        {"downlink_medium", "MediumOutcome", true, true, true, true}}},
       {"plant", clock},
       {"bridge", clock},
       {"recorder",
@@ -81,11 +90,12 @@ std::vector<EndpointContract> external_contract(const Scenario& s, const LoopCon
   // QoS of our writers of the same topic is exactly that. Its readers must request no more than
   // our writers offer: the QoS of our control-path readers.
   std::vector<RoleEndpoint> io = role_endpoints(role);
-  if (role == "plant" || role == "bridge" || role == "recorder")
-    throw Error("external_contract: no contract for role '" + role + "' (the loop's clock and the recorder cannot be external)");
+  if (role == "plant" || role == "bridge" || role == "recorder" || role == "medium")
+    throw Error("external_contract: no contract for role '" + role + "' (the loop's clock, the recorder and a shared medium cannot be external)");
   io.push_back({"heartbeat", "Heartbeat", true, false, false});
   std::vector<EndpointContract> out;
   for (const auto& e : io) {
+    if (e.medium) continue;  // an external channel cannot be attached to a shared medium (scenario check)
     EndpointContract c;
     c.direction = e.publish ? "publish" : "subscribe";
     c.topic = wire_topic(s, topic_name(loop.name, e.signal));

@@ -19,8 +19,10 @@ struct RoleEndpoint {
   bool publish;        // the role writes it (else reads it)
   bool sample;         // Sample class (else Status)
   bool required;       // an external unit must have it (false: statistics, the recorder's acknowledgments)
+  bool medium{false};  // only with a shared medium (network.medium): the channel's frames and their fate
 };
-// sensor, uplink, controller, downlink, actuator, plant, bridge, recorder; throws Error for another.
+// sensor, uplink, controller, downlink, actuator, plant, bridge, recorder, medium (ncs-medium: the
+// endpoints of both channels of each loop it serves); throws Error for another.
 const std::vector<RoleEndpoint>& role_endpoints(const std::string& role);
 
 struct EndpointContract {

@@ -238,6 +238,8 @@ NCS_PUBSUB(AppliedInput)
 NCS_PUBSUB(Telemetry)
 NCS_PUBSUB(ChannelStats)
 NCS_PUBSUB(Heartbeat)
+NCS_PUBSUB(MediumOffer)
+NCS_PUBSUB(MediumOutcome)
 #undef NCS_PUBSUB
 
 class WriterListener : public fdds::DataWriterListener {

@@ -73,6 +73,13 @@ std::vector<std::string> loop_peer_roles(const Scenario& s, const LoopConfig* lo
   for (const char* r : {"sensor", "uplink", "controller", "downlink", "actuator"})
     if (!loop || !unit_external(*loop, r)) roles.emplace_back(r);  // external: readiness from matched endpoints
   if (s.recording.enabled) roles.push_back("recorder");
+  if (loop)
+    for (const auto& m : s.networks)
+      for (const auto& c : medium_channels(s, m.name))
+        if (s.loops[c.loop].name == loop->name) {
+          roles.push_back("medium:" + m.name);
+          break;
+        }
   return roles;
 }
 
@@ -96,7 +103,7 @@ void HeartbeatLink::publish(short state, std::uint64_t k, std::uint64_t misses, 
                             const std::string& detail) {
   msg::Heartbeat h;
   h.loop(loop_);
-  h.role(ctx_.role);
+  h.role(ctx_.beat_role());
   h.pid(static_cast<int32_t>(getpid()));
   h.state(state);
   h.k(k);
@@ -151,12 +158,13 @@ int parse_command_line(ProcessContext& ctx, const std::string& default_role, int
   app.add_option("--loop", ctx.loops, "loop name to serve (repeatable)");
   app.add_flag("--all-loops", cl.all_loops, "serve every loop of the scenario");
   app.add_option("--role", ctx.role, "role (channel: uplink or downlink)");
+  app.add_option("--medium", ctx.medium, "ncs-medium: the shared medium to serve (a name under networks:)");
   app.add_option("--out", ctx.out_dir, "output folder (recorder)");
   app.add_option("--set", cl.overrides, "override PATH=VALUE (repeatable)");
   app.add_option("--log-level", cl.level, "trace, debug, info, warn, error");
   if (const int code = parse_args(app, argc, argv); code >= 0) return code;
   spdlog::set_level(spdlog::level::from_str(cl.level));
-  spdlog::set_pattern("[%H:%M:%S.%e] [ncs-" + ctx.role + "] [%l] %v");
+  spdlog::set_pattern("[%H:%M:%S.%e] [ncs-" + ctx.beat_role() + "] [%l] %v");
   return -1;
 }
 
@@ -171,6 +179,13 @@ void load_and_check(ProcessContext& ctx, const std::string& default_role, const 
   }
   ctx.domain = cl.domain >= 0 ? cl.domain : ctx.scenario.dds.domain;
   if (ctx.domain < 0) throw ScenarioError(cl.scenario_file + ": dds.domain is -1 (chosen by the launcher); pass --domain N");
+  if (!ctx.medium.empty()) {  // ncs-medium: the loops with a channel on it (docs/NETWORKS.md)
+    if (!find_medium(ctx.scenario, ctx.medium))
+      throw ScenarioError(cl.scenario_file + ": --medium " + ctx.medium + ": expected the name of a medium under 'networks:'");
+    if (medium_loops(ctx.scenario, ctx.medium).empty())
+      throw ScenarioError(cl.scenario_file + ": networks." + ctx.medium + ": no channel is attached to this medium (network.medium)");
+    if (cl.all_loops || ctx.loops.empty()) ctx.loops = medium_loops(ctx.scenario, ctx.medium);
+  }
   if (cl.all_loops || ctx.loops.empty()) {
     ctx.loops.clear();
     for (const auto& l : ctx.scenario.loops) ctx.loops.push_back(l.name);
@@ -385,8 +400,9 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
   try {
     alive_record('A');
     ctx.participant = std::make_unique<dds::Participant>(
-        ctx.scenario, ctx.domain, "ncs-" + ctx.role + "/" + (ctx.loops.size() == 1 ? ctx.loops[0] : std::string("*")),
-        static_cast<int>(ctx.loops.size()), !traits.observer, dds::identity_name(ctx.role, ctx.loops));
+        ctx.scenario, ctx.domain,
+        "ncs-" + ctx.role + "/" + (!ctx.medium.empty() ? ctx.medium : ctx.loops.size() == 1 ? ctx.loops[0] : std::string("*")),
+        static_cast<int>(ctx.loops.size()), !traits.observer, dds::identity_name(ctx.role, ctx.loops, ctx.medium));
     // Lockstep local recording: this process writes the rows of the samples it publishes.
     std::shared_ptr<dds::LocalRecords> records;
     if (records_locally(ctx.scenario) && !traits.observer && !ctx.out_dir.empty()) {

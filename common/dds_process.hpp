@@ -84,13 +84,16 @@ class Node {
 };
 
 struct ProcessContext {
-  std::string role;        // plant, sensor, uplink, controller, downlink, actuator, recorder, bridge
+  std::string role;        // plant, sensor, uplink, controller, downlink, actuator, recorder, bridge, medium
+  std::string medium;      // ncs-medium: the medium of `networks:` it serves (--medium NAME)
   Scenario scenario;
   int domain{0};
   std::string out_dir;     // recorder output folder
   std::vector<std::string> loops;  // loop names this process serves
   std::unique_ptr<dds::Participant> participant;
   std::atomic<bool> stop{false};
+  // The role in heartbeats and logs: the role, or "medium:NAME" for a medium's process.
+  std::string beat_role() const { return medium.empty() ? role : role + ":" + medium; }
 
   // Wakes the main thread now (a node finished, failed or has a new timer due sooner).
   void wake() {
@@ -115,7 +118,7 @@ struct ProcessTraits {
   std::vector<std::string> roles;  // one executable, several roles: --role must name one of these (the channels)
 };
 
-// Parses: --scenario FILE [--domain N] [--loop NAME]... [--all-loops] [--role R] [--out DIR] [--set P=V]...
+// Parses: --scenario FILE [--domain N] [--loop NAME]... [--all-loops] [--role R] [--medium M] [--out DIR] [--set P=V]...
 // and runs the process. `role` is the default role (with traits.roles, a placeholder that --role
 // must replace by one of them).
 int run_process(const std::string& role, int argc, char** argv, const NodeFactory& factory,
@@ -146,7 +149,8 @@ class HeartbeatLink {
 
 // The roles that must be READY before a loop's plant publishes its first state. With a loop, its
 // external units (docs/EXTERNAL.md) are left out: they publish no heartbeat, their peers are READY
-// only once their endpoints matched the external unit's.
+// only once their endpoints matched the external unit's; and the shared media its channels are
+// attached to are in ("medium:NAME", docs/NETWORKS.md).
 std::vector<std::string> loop_peer_roles(const Scenario& s, const LoopConfig* loop = nullptr);
 
 }  // namespace ncs

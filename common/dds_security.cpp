@@ -8,7 +8,8 @@
 
 namespace ncs::dds {
 
-std::string identity_name(const std::string& role, const std::vector<std::string>& loops) {
+std::string identity_name(const std::string& role, const std::vector<std::string>& loops, const std::string& instance) {
+  if (!instance.empty()) return role + "." + instance;
   return role + "." + (loops.size() == 1 ? loops[0] : std::string("all"));
 }
 
@@ -28,9 +29,9 @@ void role_topics(const Scenario& s, const std::string& role, const std::string& 
 
 std::vector<Identity> run_identities(const Scenario& s) {
   std::vector<Identity> out;
-  const auto add = [&](const std::string& role, const std::vector<std::string>& loops) {
+  const auto add = [&](const std::string& role, const std::vector<std::string>& loops, const std::string& instance = {}) {
     if (loops.empty()) return;
-    Identity id{identity_name(role, loops), role, loops, {}, {}};
+    Identity id{identity_name(role, loops, instance), role, loops, {}, {}};
     for (const auto& l : loops) role_topics(s, role, l, id.publish, id.subscribe);
     out.push_back(std::move(id));
   };
@@ -52,6 +53,7 @@ std::vector<Identity> run_identities(const Scenario& s) {
   }
   for (const auto& l : s.loops)
     if (l.plant_process == "bridge") add("bridge", {l.name});
+  for (const auto& m : s.networks) add("medium", medium_loops(s, m.name), m.name);  // one ncs-medium per medium in use
   return out;
 }
 

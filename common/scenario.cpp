@@ -726,15 +726,21 @@ void decode_networks(Scenario& s, Reader& r, const YAML::Node& root, const std::
     Reader(nets, "networks", path).fail("expected a mapping NAME: {bit_rate, overhead_bits, queue, mac, ...}");
   for (auto it = nets.begin(); nets && nets.IsMap() && it != nets.end(); ++it) {
     const std::string name = it->first.as<std::string>();
-    if (!valid_scenario_name(name))
-      Reader(it->first, "networks", path).fail("expected medium names of 1-31 characters from [A-Za-z0-9_-], got '" + name + "'");
+    // The medium process's heartbeat role is "medium:NAME" (31 characters on the wire).
+    if (!valid_scenario_name(name) || name.size() > 24)
+      Reader(it->first, "networks", path).fail("expected medium names of 1-24 characters from [A-Za-z0-9_-], got '" + name + "'");
     s.networks.push_back({name, decode<MediumConfig>(Reader(it->second, "networks." + name, path))});
   }
   std::string names;
   for (const auto& m : s.networks) names += (names.empty() ? "" : ", ") + m.name;
   for (std::size_t i = 0; i < s.loops.size(); ++i)
     for (const bool up : {true, false}) {
-      const NetworkConfig& n = (up ? s.loops[i].uplink : s.loops[i].downlink).network;
+      const ChannelConfig& ch = up ? s.loops[i].uplink : s.loops[i].downlink;
+      const NetworkConfig& n = ch.network;
+      if (!n.medium.empty() && ch.external)  // the medium talks to ncs-channel over its own topics
+        Reader(root["loops"][i], "loops[" + std::to_string(i) + "]." + (up ? "uplink" : "downlink") + ".network", path)
+            .fail_key("medium", "expected no shared medium on an external channel (ncs-medium exchanges frames with "
+                                "ncs-channel only; docs/NETWORKS.md), got '" + n.medium + "'");
       if (n.medium.empty() || find_medium(s, n.medium)) continue;
       Reader(root["loops"][i], "loops[" + std::to_string(i) + "]." + (up ? "uplink" : "downlink") + ".network", path)
           .fail_key("medium", "expected the name of a medium under 'networks:' (" + (names.empty() ? "none defined" : names) +
@@ -859,6 +865,15 @@ std::vector<MediumChannel> medium_channels(const Scenario& s, const std::string&
       const NetworkConfig& n = (up ? s.loops[i].uplink : s.loops[i].downlink).network;
       if (n.medium == medium) out.push_back({s.loops[i].name + (up ? ".uplink" : ".downlink"), i, up, n.priority});
     }
+  return out;
+}
+
+std::vector<std::string> medium_loops(const Scenario& s, const std::string& medium) {
+  std::vector<std::string> out;
+  for (const auto& c : medium_channels(s, medium)) {
+    const std::string& name = s.loops[c.loop].name;
+    if (out.empty() || out.back() != name) out.push_back(name);
+  }
   return out;
 }
 

@@ -268,6 +268,8 @@ struct MediumChannel {
 };
 std::vector<MediumChannel> medium_channels(const Scenario& s, const std::string& medium);
 const NamedMedium* find_medium(const Scenario& s, const std::string& name);  // nullptr if absent
+// The loops with a channel on the medium, in loop order (the loops its ncs-medium serves).
+std::vector<std::string> medium_loops(const Scenario& s, const std::string& medium);
 
 // True when the units write the signal files themselves (recording.collect resolved to local).
 inline bool records_locally(const Scenario& s) { return s.recording.enabled && s.recording.collect == "local"; }

@@ -7,7 +7,7 @@
 #   none (raw doubles): (128 + 47) + (64 + 47) = 286 bits, six loops ~137 %: the queue (16 frames)
 #   fills and frames drop.
 # `tools/ncs compare scenarios/shared_bus.yaml` runs the three quantizers; docs/NETWORKS.md has the
-# figures and the sweep over the number of loops (tools/ncslib/media_sweep.py).
+# figures and the sweep over the number of loops (tools/ncslib/media.py).
 name: shared_bus
 description: six Section V loops on one 125 kbit/s priority bus at 100 Hz (quantizers turn bits into time)
 dds:

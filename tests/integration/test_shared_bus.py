@@ -7,21 +7,37 @@
 - utilization in summary.json equals the sum of the frame times in media/<bus>.csv over the run time.
 - every MAC (fifo, priority, tdma, csma): the channel delivers each frame at the step its medium
   delay gives (k + round(medium_delay / T)), never earlier, and two runs give identical files.
-- a scenario naming a medium that does not exist is refused naming the field; `tools/ncs run`
-  refuses a shared medium over DDS with a clear message instead of ignoring it.
+- a scenario naming a medium that does not exist is refused naming the field.
+- over DDS the medium is its own process (ncs-medium): in lockstep, three loops on one bus record
+  exactly what ncs-sim records for every MAC (signals and the frame file); in real time it releases
+  frames on the wall clock, one at a time, and drops when its queue is full; killed, the run fails.
 """
 import csv
 import json
 import os
 import subprocess
 import sys
+import time
 import unittest
+
+import yaml
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import ncs_testlib as t  # noqa: E402
 
 BUS = t.scenario("shared_bus.yaml")
 RAW = ["loops.*.uplink.quantizer.kind=none", "loops.*.downlink.quantizer.kind=none"]
+
+
+def bus_with(loops, scratch):
+    """scenarios/shared_bus.yaml with `loops` copies of its loop instead of six."""
+    with open(BUS) as f:
+        doc = yaml.safe_load(f)
+    doc["loops"][0]["replicate"] = loops
+    path = os.path.join(scratch, f"shared_bus_{loops}.yaml")
+    with open(path, "w") as f:
+        yaml.safe_dump(doc, f, sort_keys=False)
+    return path
 
 
 def frames(run_dir, medium="bus"):
@@ -145,12 +161,93 @@ class SharedBus(t.RunTestCase):
         self.assertEqual(r.returncode, 2, r.describe())
         self.assertIn("mac: expected one of fifo, priority, tdma, csma", r.stderr)
 
-    def test_the_launcher_refuses_a_shared_medium_over_dds(self):
-        d = self.scratch.sub("dds")
-        r = t.run_launcher(BUS, d, ["clock.duration=1"])
-        self.assertEqual(r.returncode, 2, r.describe())
-        self.assertIn("networks.bus", r.stderr)
-        self.assertIn("ncs compare --sim", r.stderr)
+    def dds(self, name, sets=(), scenario=BUS):
+        d = self.scratch.sub(name)
+        r = t.run_launcher(scenario, d, list(sets))
+        self.assertEqual(r.returncode, 0, r.describe())
+        self.assertEqual(t.run_processes(d), [], "processes left behind")
+        return d, r.summary()
+
+    def test_lockstep_over_dds_equals_ncs_sim_for_every_mac(self):
+        """The medium as its own process (ncs-medium) between the channel processes of three loops:
+        for each MAC the lockstep run over DDS records exactly what ncs-sim computes, loop signals
+        and the medium's frame file byte for byte; raw doubles on a slow fifo bus add drops."""
+        base = ["clock.duration=1", "networks.bus.bit_rate=50000"]
+        three = bus_with(3, self.scratch.sub("scenarios"))
+        macs = {"priority": [], "fifo": [], "csma": ["networks.bus.mac=csma", "networks.bus.propagation=0.00005"],
+                "tdma": ["networks.bus.mac=tdma", "networks.bus.slot=0.0015"],
+                "fifo-raw": ["networks.bus.mac=fifo", "networks.bus.queue=2", "networks.bus.bit_rate=20000"] + RAW}
+        macs["fifo"] = ["networks.bus.mac=fifo"]
+        for mac, extra in macs.items():
+            with self.subTest(mac=mac):
+                sets = base + extra
+                ref, sref = self.sim(f"sim-{mac}", sets, three)
+                d, s = self.dds(f"dds-{mac}", sets, three)
+                c = t.compare_runs(d, ref)
+                print(f"\n  {mac} over DDS vs ncs-sim: {c}; utilization {s['media'][0]['utilization']:.3f}, drops "
+                      f"{s['media'][0]['drops']}, collisions {s['media'][0]['collisions']}", file=sys.stderr)
+                self.assertFalse(c.problems, f"{mac}: {c}")
+                self.assertEqual(c.max_diff, 0.0, f"{mac}: {c}")
+                with open(os.path.join(d, "media", "bus.csv")) as a, open(os.path.join(ref, "media", "bus.csv")) as b:
+                    self.assertEqual(a.read(), b.read(), f"{mac}: the medium's schedule differs from ncs-sim's")
+                self.assertEqual(s["media"], sref["media"], f"{mac}: summaries differ")
+                self.assertGreater(s["media"][0]["frames"], 300)
+                # the medium ran as its own process and reported like every unit
+                for loop in s["loops"]:
+                    self.assertIn("medium:bus", loop["processes"], loop["name"])
+                if mac == "csma":
+                    self.assertGreater(s["media"][0]["collisions"], 0)
+                if mac == "fifo-raw":
+                    self.assertGreater(s["media"][0]["drops_by_cause"].get("queue_full", 0), 0)
+
+    def test_realtime_medium_releases_frames_on_the_wall_clock(self):
+        """Real time: two raw-double loops on a 25 kbit/s fifo bus (offered ~1.14 of capacity at 100 Hz):
+        the medium transmits one frame at a time, each for exactly its frame time, the queue fills
+        and drops, and every delivered uplink frame reaches the controller no earlier than it left the
+        medium."""
+        sets = ["clock.mode=realtime", "clock.duration=3", "networks.bus.mac=fifo",
+                "networks.bus.bit_rate=25000", "networks.bus.queue=4"] + RAW
+        d, s = self.dds("realtime", sets, bus_with(2, self.scratch.sub("scenarios-rt")))
+        (m,) = s["media"]
+        print(f"\n  real time: utilization {m['utilization']:.3f}, carried {m['carried']:.3f}, drops {m['drops']}, "
+              f"queue delay p50 {m['queue_delay_p50'] * 1e3:.2f} ms p99 {m['queue_delay_p99'] * 1e3:.2f} ms", file=sys.stderr)
+        fr = frames(d)
+        sent = [f for f in fr if f["fate"] == "delivered"]
+        self.assertGreater(len(sent), 200)
+        self.assertGreater(m["utilization"], 1.0)
+        self.assertGreater(m["drops_by_cause"].get("queue_full", 0), 0)
+        self.assertLessEqual(m["carried"], 1.0 + 1e-9)
+        prev = -1.0
+        for f in sorted(sent, key=lambda f: float(f["start"])):
+            start, finish = float(f["start"]), float(f["finish"])
+            self.assertAlmostEqual(finish - start, int(f["frame_bits"]) / 25000.0, places=9)
+            self.assertGreaterEqual(start, prev - 1e-12, "two frames on the medium at once")
+            self.assertGreaterEqual(start, float(f["offer"]))
+            prev = finish
+        # What the controllers received came over the medium: fresh uplink deliveries are at most
+        # the delivered uplink frames of that loop, and the bus carried most of them.
+        for loop in s["loops"]:
+            n_up = sum(1 for f in sent if f["channel"] == f"{loop['name']}.uplink")
+            fresh = sum(1 for r in rows(d, loop["name"], "measurement_q") if int(r["flags"]) & 1)
+            self.assertGreater(n_up, 50, loop["name"])
+            self.assertLessEqual(fresh, n_up, loop["name"])
+
+    def test_killing_the_medium_fails_the_run_and_leaves_nothing(self):
+        """The medium is a unit like any other: killed mid-run, the run fails naming it, every process stops."""
+        d = self.scratch.sub("kill")
+        p = t.start_launcher(bus_with(2, self.scratch.sub("scenarios-kill")), d, ["clock.duration=30"])
+        try:
+            pid = t.wait_for_processes(d, ["ncs-medium"])["ncs-medium"]
+            deadline = time.time() + 60
+            while time.time() < deadline and not os.path.exists(os.path.join(d, "progress.json")):
+                time.sleep(0.05)
+            self.assertTrue(os.path.exists(os.path.join(d, "progress.json")), "the run never started")
+            time.sleep(0.5)
+            os.kill(pid, 9)
+        finally:
+            r = t.finish_launcher(p, 120)
+        self.assertNotEqual(r.returncode, 0, r.describe())
+        self.assertIn("medium/bus", r.stderr)
         self.assertEqual(t.run_processes(d), [])
 
 

@@ -215,6 +215,42 @@ TEST(RealtimeLink, DroppedPacketsAreNeverDelivered) {
   EXPECT_EQ(l.counters().holds, 10u);
 }
 
+// On a shared medium the packet waits for the medium's report, then takes the channel's own delay.
+TEST(RealtimeLink, OnAMediumThePacketWaitsForTheReportThenItsOwnDelay) {
+  NetworkConfig net;
+  net.delay = 0.002;
+  Link l(QuantizerConfig{}, net, 1);
+  const Packet* p = l.offer(0, one(0.5), 7);
+  ASSERT_NE(p, nullptr);
+  EXPECT_GT(p->bits, 0u);
+  EXPECT_EQ(l.on_medium(), 1u);
+  EXPECT_TRUE(l.poll(100 * kMs).empty());  // nothing goes before the medium reports
+  EXPECT_TRUE(l.outcome(3, true, 1 * kMs).empty());  // no frame of sample 3 waits: ignored
+  bool first = false;
+  EXPECT_TRUE(l.outcome(0, true, 4 * kMs, &first).empty());
+  EXPECT_TRUE(first);
+  EXPECT_EQ(l.next_due(), 6 * kMs);  // reported at 4 ms + 2 ms of the channel's delay
+  const auto d = l.poll(6 * kMs);
+  ASSERT_EQ(d.size(), 1u);
+  EXPECT_EQ(d[0].tag, 7);
+  EXPECT_EQ(l.on_medium(), 0u);
+  // A frame the medium dropped is never delivered.
+  ASSERT_NE(l.offer(1, one(0.25), 8), nullptr);
+  EXPECT_TRUE(l.outcome(1, false, 7 * kMs).empty());
+  EXPECT_TRUE(l.poll(1000 * kMs).empty());
+  EXPECT_EQ(l.counters().holds, 1u);
+}
+
+TEST(RealtimeLink, OnAMediumSendOnChangeOffersNothingForAnUnchangedSample) {
+  NetworkConfig net;
+  net.send_on_change = true;
+  net.send_on_change_refresh = 0.0;
+  Link l(QuantizerConfig{}, net, 1);
+  EXPECT_NE(l.offer(0, one(0.5), 0), nullptr);
+  EXPECT_EQ(l.offer(1, one(0.5), 0), nullptr);
+  EXPECT_EQ(l.on_medium(), 1u);
+}
+
 }  // namespace
 
 // The sensor's sampling timer (sensor_unit.hpp).

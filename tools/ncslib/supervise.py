@@ -229,12 +229,6 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
     os.makedirs(out, exist_ok=True)
     resolved = os.path.join(out, "scenario.resolved.yaml")
     info = plan(scenario, sets, resolved)   # validation: nothing starts on a bad scenario
-    attached = [m for m in info.get("networks", []) if m["channels"]]
-    if attached:  # docs/NETWORKS.md: the medium runs in ncs-sim; there is no ncs-medium process yet
-        sys.stderr.write(f"ncs: {scenario}: networks.{attached[0]['name']}: channels attached to a shared medium "
-                         f"({', '.join(attached[0]['channels'])}) run only in the reference run for now: use "
-                         f"`tools/ncs sim` or `tools/ncs compare --sim` (docs/NETWORKS.md)\n")
-        return 2, None
     require_keystore(info)                  # secured run: every identity loads, or nothing starts
     live = start_live(live)                 # its port taken, or nothing starts
     lock = DomainLock(info["domain"])
@@ -309,6 +303,11 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
                         continue  # the user's own program (docs/EXTERNAL.md)
                     procs.append(Proc(f"{role}/{l['name']}", [binary(exe)] + common + ["--loop", l["name"]] + extra,
                                       logdir, "middle", alive))
+        # One ncs-medium per shared medium in use, between the channels of every loop on it (docs/NETWORKS.md).
+        for m in info.get("networks", []):
+            if m["channels"]:
+                procs.append(Proc(f"medium/{m['name']}", [binary("ncs-medium")] + common + ["--medium", m["name"]],
+                                  logdir, "middle", alive))
         for l in loops:
             if l["plant_process"] == "bridge":
                 # ncs-bridge-guard holds the device for the whole run and stops the base whatever
