@@ -46,8 +46,8 @@ msg::FrameReport report_of(const FrameOutcome& o) {
 // each of the phase's channels gets one report: what was decided about its frames since its last
 // report. The phases run strictly in order, so the loops on one medium advance together.
 //
-// Real time: a frame is offered when its offer arrives (medium time: seconds since the process
-// started its run), the medium decides on the wall clock, and a frame's report is published when
+// Real time: a frame is offered when its offer arrives (medium time: the loops' sample time, its
+// origin set by the first offer: arrival minus its t_k), the medium decides on the wall clock, and a frame's report is published when
 // it leaves the medium (its finish), a dropped frame's at once.
 class MediumEngine {
  public:
@@ -72,11 +72,6 @@ class MediumEngine {
     writers_.at(channel) = w;
   }
 
-  void start(std::int64_t now) {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (t0_ == 0) t0_ = now;
-  }
-
   void on_offer(std::size_t c, const msg::MediumOffer& m) {
     std::lock_guard<std::mutex> lock(mutex_);
     if (!failure_.empty()) return;
@@ -86,6 +81,8 @@ class MediumEngine {
       if (lockstep_) return offer_lockstep(c, m);
       if (!m.transmitted()) return;
       const std::int64_t now = dds::monotonic_ns();
+      // Medium time is the loops' time: the first offer (sample time t_k) sets its origin.
+      if (t0_ == 0) t0_ = now - static_cast<std::int64_t>(std::llround(m.header().t() * 1e9));
       const double t = std::max(seconds(now), last_offer_);
       last_offer_ = t;
       medium_->offer({static_cast<int>(c), m.header().k(), t, m.bits(), static_cast<int>(channels_[c].priority)});
@@ -283,7 +280,6 @@ class MediumPort : public Node {
       if (!dds::writer_ready(w, 1)) return false;
     return true;
   }
-  void start() override { engine_->start(dds::monotonic_ns()); }
   void tick(std::int64_t now) override { engine_->tick(now); }
   std::int64_t next_tick(std::int64_t now) const override { return engine_->next_tick(now, Node::next_tick(now)); }
   std::string failure() const override {

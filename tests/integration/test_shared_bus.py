@@ -34,6 +34,7 @@ def bus_with(loops, scratch):
     with open(BUS) as f:
         doc = yaml.safe_load(f)
     doc["loops"][0]["replicate"] = loops
+    os.makedirs(scratch, exist_ok=True)
     path = os.path.join(scratch, f"shared_bus_{loops}.yaml")
     with open(path, "w") as f:
         yaml.safe_dump(doc, f, sort_keys=False)
@@ -160,6 +161,12 @@ class SharedBus(t.RunTestCase):
         r = t.run_sim(BUS, d, ["networks.bus.mac=token-ring"])
         self.assertEqual(r.returncode, 2, r.describe())
         self.assertIn("mac: expected one of fifo, priority, tdma, csma", r.stderr)
+        # an external channel (the user's own program) cannot take part in the medium's exchange
+        r = t.run_launcher(BUS, d, ["loops.0.uplink.external=true"])
+        self.assertEqual(r.returncode, 2, r.describe())
+        self.assertIn("uplink.network.medium", r.stderr)
+        self.assertIn("expected no shared medium on an external channel", r.stderr)
+        self.assertEqual(t.run_processes(d), [])
 
     def dds(self, name, sets=(), scenario=BUS):
         d = self.scratch.sub(name)
@@ -176,7 +183,8 @@ class SharedBus(t.RunTestCase):
         three = bus_with(3, self.scratch.sub("scenarios"))
         macs = {"priority": [], "fifo": [], "csma": ["networks.bus.mac=csma", "networks.bus.propagation=0.00005"],
                 "tdma": ["networks.bus.mac=tdma", "networks.bus.slot=0.0015"],
-                "fifo-raw": ["networks.bus.mac=fifo", "networks.bus.queue=2", "networks.bus.bit_rate=20000"] + RAW}
+                "fifo-raw": ["networks.bus.mac=fifo", "networks.bus.queue=2", "networks.bus.bit_rate=20000"] + RAW,
+                "priority-per-role": ["dds.layout=per-role"]}
         macs["fifo"] = ["networks.bus.mac=fifo"]
         for mac, extra in macs.items():
             with self.subTest(mac=mac):
@@ -201,7 +209,7 @@ class SharedBus(t.RunTestCase):
                     self.assertGreater(s["media"][0]["drops_by_cause"].get("queue_full", 0), 0)
 
     def test_realtime_medium_releases_frames_on_the_wall_clock(self):
-        """Real time: two raw-double loops on a 25 kbit/s fifo bus (offered ~1.14 of capacity at 100 Hz):
+        """Real time: two raw-double loops on a 25 kbit/s fifo bus (offered ~2.3 times its capacity at 100 Hz):
         the medium transmits one frame at a time, each for exactly its frame time, the queue fills
         and drops, and every delivered uplink frame reaches the controller no earlier than it left the
         medium."""
@@ -216,7 +224,10 @@ class SharedBus(t.RunTestCase):
         self.assertGreater(len(sent), 200)
         self.assertGreater(m["utilization"], 1.0)
         self.assertGreater(m["drops_by_cause"].get("queue_full", 0), 0)
-        self.assertLessEqual(m["carried"], 1.0 + 1e-9)
+        # medium time is the loops' time: the first frame is offered at about t = 0
+        first = min(float(f["offer"]) for f in fr)
+        self.assertGreaterEqual(first, 0.0)
+        self.assertLess(first, 0.05)
         prev = -1.0
         for f in sorted(sent, key=lambda f: float(f["start"])):
             start, finish = float(f["start"]), float(f["finish"])
@@ -224,6 +235,9 @@ class SharedBus(t.RunTestCase):
             self.assertGreaterEqual(start, prev - 1e-12, "two frames on the medium at once")
             self.assertGreaterEqual(start, float(f["offer"]))
             prev = finish
+        # one frame at a time: the time carried fits between the first start and the last finish
+        span = max(float(f["finish"]) for f in sent) - min(float(f["start"]) for f in sent)
+        self.assertLessEqual(m["carried"] * m["run_time"], span + 1e-9)
         # What the controllers received came over the medium: fresh uplink deliveries are at most
         # the delivered uplink frames of that loop, and the bus carried most of them.
         for loop in s["loops"]:
