@@ -47,8 +47,9 @@ msg::FrameReport report_of(const FrameOutcome& o) {
 // report. The phases run strictly in order, so the loops on one medium advance together.
 //
 // Real time: a frame is offered when its offer arrives (medium time: the loops' sample time, its
-// origin set by the first offer: arrival minus its t_k), the medium decides on the wall clock, and a frame's report is published when
-// it leaves the medium (its finish), a dropped frame's at once.
+// origin set by the first offer: arrival minus its t_k), the medium decides on the wall clock, and
+// a frame's report is published when it leaves the medium (its finish), a dropped frame's at once
+// (the reports due at one tick go out as one per channel: the control path keeps the latest sample).
 class MediumEngine {
  public:
   explicit MediumEngine(ProcessContext& ctx)
@@ -101,11 +102,14 @@ class MediumEngine {
     if (t0_ == 0 || !failure_.empty()) return;
     try {
       take(medium_->advance(seconds(now)), now);
+      // One report per channel and tick: the control path's readers keep only the latest sample.
+      std::map<std::size_t, std::vector<FrameOutcome>> due;
       while (!releases_.empty() && releases_.begin()->first <= now) {
-        const FrameOutcome o = releases_.begin()->second;
+        const FrameOutcome& o = releases_.begin()->second;
+        due[static_cast<std::size_t>(o.channel)].push_back(o);
         releases_.erase(releases_.begin());
-        publish(static_cast<std::size_t>(o.channel), o.k, {o});
       }
+      for (const auto& [c, frames] : due) publish(c, frames.back().k, frames);
     } catch (const std::exception& e) {
       failure_ = "medium " + named_.name + ": " + e.what();
     }
