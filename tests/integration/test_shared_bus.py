@@ -10,11 +10,13 @@
 - a scenario naming a medium that does not exist is refused naming the field.
 - over DDS the medium is its own process (ncs-medium): in lockstep, three loops on one bus record
   exactly what ncs-sim records for every MAC (signals and the frame file); in real time it releases
-  frames on the wall clock, one at a time, and drops when its queue is full; killed, the run fails.
+  frames on the wall clock, one at a time, and drops when its queue is full; killed, the run fails;
+  secured (DDS Security), it has its own identity with only its topics and still equals ncs-sim.
 """
 import csv
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -207,6 +209,29 @@ class SharedBus(t.RunTestCase):
                     self.assertGreater(s["media"][0]["collisions"], 0)
                 if mac == "fifo-raw":
                     self.assertGreater(s["media"][0]["drops_by_cause"].get("queue_full", 0), 0)
+
+    def test_secured_run_with_a_medium_equals_ncs_sim(self):
+        """DDS Security: `tools/ncs keys` gives the medium its own identity (medium.bus) granted only the
+        offer and report topics (and heartbeats) of its loops; the secured lockstep run equals ncs-sim."""
+        scen = bus_with(3, self.scratch.sub("scenarios-sec"))
+        ks = self.scratch.sub("keystore")
+        k = subprocess.run([t.PYTHON, t.LAUNCHER, "keys", scen, "--keystore", ks], stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True, env=t.env(), timeout=300)
+        self.assertEqual(k.returncode, 0, k.stderr)
+        self.assertIn("medium.bus", k.stdout)
+        with open(os.path.join(ks, "enclaves", "medium.bus", "permissions.xml")) as f:
+            perms = f.read()
+        topics = set(re.findall(r"<topic>([^<]*)</topic>", perms))
+        self.assertEqual(topics, {f"ncs/qbot{i}/{s}" for i in range(3) for s in
+                                  ("uplink_offer", "uplink_medium", "downlink_offer", "downlink_medium", "heartbeat")})
+        sets = ["clock.duration=1", "networks.bus.bit_rate=50000"]
+        ref, _ = self.sim("sim-sec", sets, scen)
+        d, _ = self.dds("dds-sec", sets + ["dds.security.enabled=true", f"dds.security.keystore={ks}"], scen)
+        c = t.compare_runs(d, ref)
+        self.assertFalse(c.problems, str(c))
+        self.assertEqual(c.max_diff, 0.0, str(c))
+        with open(os.path.join(d, "media", "bus.csv")) as a, open(os.path.join(ref, "media", "bus.csv")) as b:
+            self.assertEqual(a.read(), b.read())
 
     def test_realtime_medium_releases_frames_on_the_wall_clock(self):
         """Real time: two raw-double loops on a 25 kbit/s fifo bus (offered ~2.3 times its capacity at 100 Hz):
