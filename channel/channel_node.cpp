@@ -109,22 +109,23 @@ class ChannelNode : public Node {
       std::lock_guard<std::mutex> lock(mutex_);
       k_ = h.k();
       if (offer_) return offer_to_medium(h, y);
-      if (link_) {
-        const Delivery d = link_->step(h.k(), y);
-        out_msg_.header() = h;
-        fill_signal(out_msg_, d.value, d.sign, d.level);
-        out_msg_.flags(flags_of(d));
-        out_msg_.source_k(d.source_k);
-        out_msg_.bits(d.bits);
-        out_->publish(out_msg_);
-        return;
-      }
+      if (link_) return publish_lockstep(h, link_->step(h.k(), y));
       bool first = false;
       for (const auto& d : rt_->send(h.k(), y, h, dds::monotonic_ns(), &first)) deliver(d);
       if (first) ctx_.wake();  // due before whatever the main thread sleeps for
     } catch (const std::exception& e) {
       fail(std::string(uplink_ ? "uplink" : "downlink") + ": " + e.what());
     }
+  }
+
+  // Lockstep (under mutex_): what the receiver holds at step h.k.
+  void publish_lockstep(const msg::SampleHeader& h, const Delivery& d) {
+    out_msg_.header() = h;
+    fill_signal(out_msg_, d.value, d.sign, d.level);
+    out_msg_.flags(flags_of(d));
+    out_msg_.source_k(d.source_k);
+    out_msg_.bits(d.bits);
+    out_->publish(out_msg_);
   }
 
   // Shared medium (under mutex_): the packet waits for the medium's report (on_outcome).
@@ -156,14 +157,7 @@ class ChannelNode : public Node {
                                    ", expected step " + std::to_string(waiting_.k()) : ", before this channel offered its sample"));
         for (const auto& f : o.frames()) link_->outcome(f.k(), f.fate() == msg::FRAME_DELIVERED, f.finish() - f.offer());
         waiting_step_ = false;
-        const Delivery d = link_->deliver(waiting_.k());
-        out_msg_.header() = waiting_;
-        fill_signal(out_msg_, d.value, d.sign, d.level);
-        out_msg_.flags(flags_of(d));
-        out_msg_.source_k(d.source_k);
-        out_msg_.bits(d.bits);
-        out_->publish(out_msg_);
-        return;
+        return publish_lockstep(waiting_, link_->deliver(waiting_.k()));
       }
       bool first = false;
       for (const auto& f : o.frames())
