@@ -1,6 +1,7 @@
 """Fault matrix: every role of a loop is killed (SIGKILL), stopped (SIGSTOP) or terminated
 (SIGTERM) at a random time of a running loop, in lockstep and in real time, and with the QBot
-bridge (ncs-bridge-guard, the Kobuki base simulator on a pseudo-terminal):
+bridge (ncs-bridge-guard, the Kobuki base simulator on a pseudo-terminal); and with both channels
+on a shared medium, its process (ncs-medium), in lockstep and with the bridge:
 
   - the launcher exits non-zero, naming the role and the fault, within the bound: 3 s in real
     time, clock.step_timeout + 1 s in lockstep;
@@ -22,6 +23,7 @@ import unittest
 import ncs_testlib as t
 
 STEP_TIMEOUT = 5.0  # the scenarios' clock.step_timeout (the default)
+ON_BUS = ["networks.bus.mac=fifo", "loops.*.uplink.network.medium=bus", "loops.*.downlink.network.medium=bus"]
 MODES = {
     # mode: (scenario, overrides, roles)
     "lockstep": ("section5.yaml", ["clock.duration=200"],
@@ -30,10 +32,14 @@ MODES = {
                  ["plant", "sensor", "uplink", "controller", "downlink", "actuator", "recorder"]),
     "bridge": ("section5_bridge.yaml", ["clock.duration=30", "recording.transient=5"],
                ["bridge", "sensor", "uplink", "controller", "downlink", "actuator", "recorder"]),
+    # Both channels on a shared medium (docs/NETWORKS.md): its process is on the control path too.
+    "lockstep+medium": ("section5.yaml", ["clock.duration=200"] + ON_BUS, ["medium"]),
+    "bridge+medium": ("section5_bridge.yaml", ["clock.duration=30", "recording.transient=5"] + ON_BUS, ["medium"]),
 }
 FAULTS = {"SIGKILL": signal.SIGKILL, "SIGSTOP": signal.SIGSTOP, "SIGTERM": signal.SIGTERM}
 EXE = {"plant": "ncs-plant", "sensor": "ncs-sensor", "controller": "ncs-controller", "actuator": "ncs-actuator",
-       "recorder": "ncs-record", "bridge": "ncs-bridge", "uplink": "ncs-channel", "downlink": "ncs-channel"}
+       "recorder": "ncs-record", "bridge": "ncs-bridge", "uplink": "ncs-channel", "downlink": "ncs-channel",
+       "medium": "ncs-medium"}
 # What the launcher's message must say of each fault.
 FAULT_WORDS = {"SIGKILL": ("SIGKILL",), "SIGSTOP": ("SIGSTOP", "stopped answering", "hung"), "SIGTERM": ("SIGTERM",)}
 
@@ -101,7 +107,7 @@ class FaultMatrix(unittest.TestCase):
             # With the bridge, the loop runs once the base has been commanded to move (on a loaded
             # machine the first non-zero speed can come later than progress.json).
             cmd_log = os.path.join(out, "qbot_kobuki_commands.csv")
-            while mode == "bridge" and time.time() < deadline and \
+            while mode.startswith("bridge") and time.time() < deadline and \
                     not any(s != 0 for _, s in commands(cmd_log)):
                 if p.poll() is not None:
                     self.fail(f"the launcher ended before the base moved:\n{t.finish_launcher(p).describe()}")
@@ -126,9 +132,9 @@ class FaultMatrix(unittest.TestCase):
                 os.kill(pid, signal.SIGCONT) if pid else None
             except OSError:
                 pass
-        bound = STEP_TIMEOUT + 1.0 if mode == "lockstep" else 3.0
+        bound = STEP_TIMEOUT + 1.0 if mode.startswith("lockstep") else 3.0
         base = ""
-        if mode == "bridge":
+        if mode.startswith("bridge"):
             base = self.check_base(out, fault_mono, role, fault, took)
         RESULTS.append((mode, role, fault, f"{at:.2f}", f"{took:.2f}", f"{bound:.0f}", r.returncode, base or "-"))
         self.assertNotEqual(r.returncode, 0, r.describe())
@@ -165,7 +171,7 @@ class FaultMatrix(unittest.TestCase):
 
 
 def _add(mode, role, fault):
-    setattr(FaultMatrix, f"test_{mode}_{role}_{fault}", lambda self: self.run_case(mode, role, fault))
+    setattr(FaultMatrix, f"test_{mode.replace('+', '_')}_{role}_{fault}", lambda self: self.run_case(mode, role, fault))
 
 
 for _mode, (_s, _o, _roles) in MODES.items():
