@@ -14,7 +14,7 @@ foreach(t test_realtime test_live test_bridge test_bench_smoke test_fault_matrix
     set_tests_properties(integration.${t} PROPERTIES RUN_SERIAL TRUE)
   endif()
 endforeach()
-# The fault matrix (63 runs, ~6 min): a labelled slow group, run by `tools/ncs test` and CI like
+# The fault matrix (69 runs, ~3 min): a labelled slow group, run by `tools/ncs test` and CI like
 # everything else (`tools/ncs test -LE slow` leaves it out while iterating).
 if(TEST integration.test_fault_matrix)
   set_tests_properties(integration.test_fault_matrix PROPERTIES LABELS "integration;dds;slow" TIMEOUT 1500)
