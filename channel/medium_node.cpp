@@ -59,8 +59,12 @@ class MediumEngine {
     std::vector<std::string> names;
     for (const auto& c : channels_) names.push_back(c.name);
     medium_ = std::make_unique<Medium>(named_.config, names);
-    record_.name = named_.name;
-    record_.channels = names;
+    names_ = names;
+    if (!ctx.out_dir.empty()) {  // the frame file, streamed: a killed medium leaves its rows up to the last flush
+      namespace fs = std::filesystem;
+      fs::create_directories(fs::path(ctx.out_dir) / "media");
+      csv_ = std::make_unique<CsvStream>((fs::path(ctx.out_dir) / "media" / (named_.name + ".csv")).string(), medium_header());
+    }
     writers_.assign(channels_.size(), nullptr);
     pending_.resize(channels_.size());
     reports_.resize(channels_.size());
@@ -139,23 +143,32 @@ class MediumEngine {
            " collisions=" + std::to_string(st.collisions) + " waiting=" + std::to_string(medium_->waiting());
   }
 
-  // The frame file <out>/media/<name>.csv (what ncs-sim writes for the same run), once.
+  // The end of the frame file <out>/media/<name>.csv (what ncs-sim writes for the same run): the
+  // frames still waiting, once.
   void finish() {
     std::lock_guard<std::mutex> lock(mutex_);
-    if (written_) return;
+    if (written_ || !csv_) return;
     written_ = true;
-    if (ctx_.out_dir.empty()) return;
-    namespace fs = std::filesystem;
-    std::vector<FrameOutcome> frames = record_.frames;
-    for (const auto& o : medium_->still_waiting()) frames.push_back(o);
-    std::string rows = medium_header();
-    for (const auto& f : frames) append_frame_row(rows, record_.channels.at(static_cast<std::size_t>(f.channel)), f);
-    fs::create_directories(fs::path(ctx_.out_dir) / "media");
-    write_file_atomic((fs::path(ctx_.out_dir) / "media" / (named_.name + ".csv")).string(), rows);
+    for (const auto& o : medium_->still_waiting()) row(o);
+    csv_->flush();
+  }
+  // Rows reach the file every 100 ms (main thread).
+  void flush_if_due(std::int64_t now) {
+    if (!csv_ || now - last_flush_ < kFlushNs) return;
+    last_flush_ = now;
+    csv_->flush();
   }
 
  private:
   static constexpr std::int64_t kDecideNs = 200000LL;
+  static constexpr std::int64_t kFlushNs = 100000000LL;
+
+  void row(const FrameOutcome& o) {
+    if (!csv_) return;
+    std::string r;
+    append_frame_row(r, names_.at(static_cast<std::size_t>(o.channel)), o);
+    csv_->append_rows(r);
+  }
 
   struct Offered {
     bool transmitted{false};
@@ -193,7 +206,7 @@ class MediumEngine {
       pending_[c].erase(it);
     }
     for (const FrameOutcome& o : medium_->advance(horizon)) {
-      record_.frames.push_back(o);
+      row(o);
       reports_[static_cast<std::size_t>(o.channel)].push_back(o);
     }
     for (std::size_t c = 0; c < channels_.size(); ++c) {
@@ -214,7 +227,7 @@ class MediumEngine {
   // Real time: decided frames are reported when they leave the medium (dropped ones at once).
   void take(const std::vector<FrameOutcome>& decided, std::int64_t now) {
     for (const FrameOutcome& o : decided) {
-      record_.frames.push_back(o);
+      row(o);
       const std::int64_t due = o.delivered() ? t0_ + static_cast<std::int64_t>(o.finish * 1e9) : now;
       releases_.emplace(due, o);
     }
@@ -244,7 +257,9 @@ class MediumEngine {
   std::uint64_t last_step_;
   mutable std::mutex mutex_;
   std::unique_ptr<Medium> medium_;
-  MediumRecord record_;
+  std::vector<std::string> names_;  // the channels by index
+  std::unique_ptr<CsvStream> csv_;
+  std::int64_t last_flush_{0};
   std::vector<dds::Writer<msg::MediumOutcome>*> writers_;
   std::vector<std::map<std::uint64_t, Offered>> pending_;  // lockstep: offers by sample, per channel
   std::vector<std::vector<FrameOutcome>> reports_;          // lockstep: decided, not yet reported, per channel
@@ -284,7 +299,10 @@ class MediumPort : public Node {
       if (!dds::writer_ready(w, 1)) return false;
     return true;
   }
-  void tick(std::int64_t now) override { engine_->tick(now); }
+  void tick(std::int64_t now) override {
+    engine_->tick(now);
+    engine_->flush_if_due(now);
+  }
   std::int64_t next_tick(std::int64_t now) const override { return engine_->next_tick(now, Node::next_tick(now)); }
   std::string failure() const override {
     const std::string f = Node::failure();

@@ -272,22 +272,27 @@ class SharedBus(t.RunTestCase):
             self.assertLessEqual(fresh, n_up, loop["name"])
 
     def test_killing_the_medium_fails_the_run_and_leaves_nothing(self):
-        """The medium is a unit like any other: killed mid-run, the run fails naming it, every process stops."""
+        """The medium is a unit like any other: killed mid-run, the run fails naming it, every process
+        stops, and the frames it decided before are on file."""
         d = self.scratch.sub("kill")
         p = t.start_launcher(bus_with(2, self.scratch.sub("scenarios-kill")), d, ["clock.duration=30"])
         try:
             pid = t.wait_for_processes(d, ["ncs-medium"])["ncs-medium"]
-            deadline = time.time() + 60
-            while time.time() < deadline and not os.path.exists(os.path.join(d, "progress.json")):
-                time.sleep(0.05)
-            self.assertTrue(os.path.exists(os.path.join(d, "progress.json")), "the run never started")
-            time.sleep(0.5)
+            # the loops run once the medium's streamed frame file grows
+            deadline, path = time.time() + 60, os.path.join(d, "media", "bus.csv")
+            while time.time() < deadline and (not os.path.exists(path) or os.path.getsize(path) < 20000):
+                time.sleep(0.02)
+            self.assertLess(time.time(), deadline, "the medium never transmitted")
             os.kill(pid, 9)
         finally:
             r = t.finish_launcher(p, 120)
         self.assertNotEqual(r.returncode, 0, r.describe())
         self.assertIn("medium/bus", r.stderr)
         self.assertEqual(t.run_processes(d), [])
+        # its frame file is streamed: the frames up to the kill are there, as whole rows
+        fr = frames(d)
+        self.assertGreater(len(fr), 50)
+        self.assertTrue(all(len(f) == 9 and None not in f.values() for f in fr))
 
 
 if __name__ == "__main__":
