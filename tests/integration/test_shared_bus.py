@@ -271,6 +271,33 @@ class SharedBus(t.RunTestCase):
             self.assertGreater(n_up, 50, loop["name"])
             self.assertLessEqual(fresh, n_up, loop["name"])
 
+    def test_live_view_shows_each_loops_frames_on_the_medium(self):
+        """`ncs view` of a run on a shared medium: every loop gets the queueing delay of its uplink and
+        downlink frames and the count of its dropped frames, read from the medium's frame file."""
+        from test_live import get_json, start_view, stop_view
+        sets = ["clock.duration=1", "networks.bus.mac=fifo", "networks.bus.queue=2", "networks.bus.bit_rate=20000"] + RAW
+        d, s = self.dds("view", sets, bus_with(2, self.scratch.sub("scenarios-view")))
+        fr = frames(d)
+        p, url = start_view(d)
+        try:
+            data = get_json(url)
+        finally:
+            stop_view(p)
+        self.assertEqual(data["problems"], {})
+        for loop in data["loops"]:
+            name = loop["name"]
+            delay, drops = loop["series"]["medium_delay"], loop["series"]["medium_drops"]
+            self.assertEqual(delay["labels"], ["uplink queue delay [ms] (bus)", "downlink queue delay [ms] (bus)"])
+            mine = [f for f in fr if f["channel"].startswith(name + ".")]
+            worst = max((float(f["start"]) - float(f["offer"])) * 1e3 for f in mine if f["fate"] == "delivered")
+            shown = [v for pt in delay["points"] for v in pt[1:] if v is not None]
+            self.assertTrue(shown, name)
+            self.assertAlmostEqual(max(shown), worst, places=6, msg=name)  # block maxima keep the peak
+            dropped = sum(1 for f in mine if f["fate"] not in ("delivered", "waiting"))
+            self.assertEqual(dropped > 0, bool(drops["points"]), name)
+            if dropped:
+                self.assertEqual(drops["points"][-1][1], dropped, name)
+
     def test_killing_the_medium_fails_the_run_and_leaves_nothing(self):
         """The medium is a unit like any other: killed mid-run, the run fails naming it, every process
         stops, and the frames it decided before are on file."""

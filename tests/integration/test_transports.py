@@ -107,12 +107,21 @@ class Transports(unittest.TestCase):
             with self.subTest(collect=collect):
                 self.two_hosts(collect)
 
-    def two_hosts(self, collect):
+    def test_shared_medium_on_another_host(self):
+        """Both channels on a shared bus whose process (ncs-medium) runs on host A with the plant,
+        the channels on host B: every frame crosses the veth twice (offer, report), and the run
+        still equals ncs-sim, frame file included."""
+        self.two_hosts("local", medium=True)
+
+    def two_hosts(self, collect, medium=False):
         with tempfile.TemporaryDirectory() as tmp:
             # 4 s = 400 lockstep steps: more than the 256-sample history, which once filled
             # without data-sharing before the first acknowledgment ("DDS write failed").
             sets = ["clock.duration=4", "dds.transport=udp", "dds.security.enabled=false", "dds.shared_memory=false", "dds.data_sharing=false",
                     f"recording.collect={collect}"]
+            on_bus = ["networks.bus.mac=priority", "networks.bus.bit_rate=20000",
+                      "loops.*.uplink.network.medium=bus", "loops.*.downlink.network.medium=bus"] if medium else []
+            sets += on_bus
             resolved = os.path.join(tmp, "resolved.yaml")
             subprocess.run([os.path.join(BIN, "ncs-check"), SCENARIO, "--resolved", resolved] +
                            [x for s in sets for x in ("--set", s)], check=True, stdout=subprocess.DEVNULL)
@@ -151,6 +160,8 @@ class Transports(unittest.TestCase):
                 for exe, extra in (("ncs-sensor", []), ("ncs-channel", ["--role", "uplink"]), ("ncs-controller", []),
                                    ("ncs-channel", ["--role", "downlink"]), ("ncs-actuator", [])):
                     start(nsb, exe, extra + units_out)
+                if medium:
+                    start([], "ncs-medium", ["--medium", "bus", "--out", out])
                 start([], "ncs-plant", units_out)
                 plant, recorder = procs[-1], procs[0]
                 plant_rc = plant.wait(120)
@@ -162,7 +173,13 @@ class Transports(unittest.TestCase):
                 for p in procs[1:-1]:
                     self.assertEqual(p.wait(20), 0)
                 self.assertEqual(recorder.wait(30), 0)
-                self.assertLess(max_difference(out, reference(tmp, ["clock.duration=4"])), 1e-9)
+                ref = reference(tmp, ["clock.duration=4"] + on_bus)
+                self.assertLess(max_difference(out, ref), 1e-9)
+                if medium:
+                    with open(os.path.join(out, "media", "bus.csv")) as a, open(os.path.join(ref, "media", "bus.csv")) as b:
+                        got, want = a.read(), b.read()
+                    self.assertGreater(want.count("\n"), 700)
+                    self.assertEqual(got, want, "the medium's schedule across the veth differs from ncs-sim's")
             finally:
                 for p in procs:
                     if p.poll() is None:

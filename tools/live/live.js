@@ -12,6 +12,8 @@ const CHARTS = [
   ["latency", "sensor-to-actuator latency [us] (block maximum)"],
   ["bits", "bits per sample on each channel"],
   ["misses", "deadline misses (sum over the loop's units)"],
+  ["medium_delay", "shared medium: queueing delay of the loop's frames [ms] (block maximum)"],
+  ["medium_drops", "shared medium: the loop's frames dropped"],
   ["base_speed", "base speed (bridge)"],
   ["battery", "base battery [V] (bridge)"],
 ];
@@ -48,7 +50,7 @@ function ensureChart(lp, name, labels) {
   wrap.append(div);
   lp.chartsEl.append(wrap);
   const c = {div, rows: [], labels: ["t"].concat(labels), g: null, dirty: true,
-             merged: ["u", "bits"].includes(name)};
+             merged: ["u", "bits", "medium_delay"].includes(name)};
   lp.charts[name] = c;
   return c;
 }
@@ -70,8 +72,8 @@ function draw(lp, tmax) {
       c.g = new Dygraph(c.div, c.rows, {
         labels: c.labels, connectSeparatedPoints: true, legend: "always", labelsSeparateLines: false,
         xlabel: "t [s]", drawPoints: false, strokeWidth: 1.3, dateWindow: opts.dateWindow,
-        stepPlot: name === "bits" || name === "misses", animatedZooms: false,
-        includeZero: ["bits", "misses", "latency"].includes(name),
+        stepPlot: ["bits", "misses", "medium_drops"].includes(name), animatedZooms: false,
+        includeZero: ["bits", "misses", "latency", "medium_delay", "medium_drops"].includes(name),
         labelsDivWidth: 300, xValueParser: parseFloat,
         axes: {x: {valueFormatter: v => v.toFixed(3) + " s", axisLabelFormatter: v => +v.toFixed(3),
                    ticker: Dygraph.numericTicks}},

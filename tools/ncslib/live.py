@@ -2,7 +2,8 @@
 that serves one static page (tools/live/) and a JSON endpoint the page polls about 20 times a
 second. The data come from the run's own files, read incrementally (only the bytes added since
 the last read, at most every 50 ms whatever the number of viewers, nothing at all without one):
-the recorder's and the units' <loop>/<signal>.csv, progress.json (simulated time, heartbeat
+the recorder's and the units' <loop>/<signal>.csv, a shared medium's media/<name>.csv (queueing
+delay and drops of each loop's frames), progress.json (simulated time, heartbeat
 states, deadline misses), summary.json at the end; plus the launcher's own view of each process
 (starting, running, done, failed and why). Rows are decimated to at most MAX_POINTS per series
 for the whole run (a fixed stride from the run's length), so the page gets a few kB per poll.
@@ -54,8 +55,8 @@ class CsvTail:
     hands complete rows to `emit` once every `stride` rows (the last row of each block; with
     `peak`, the row of the block's largest peak(row)), and always keeps the latest row."""
 
-    def __init__(self, path, stride, emit, peak=None, newer_than=0.0):
-        self.path, self.stride, self.emit, self.peak = path, max(1, int(stride)), emit, peak
+    def __init__(self, path, stride, emit, peak=None, newer_than=0.0, parse=_floats):
+        self.path, self.stride, self.emit, self.peak, self.parse = path, max(1, int(stride)), emit, peak, parse
         self.newer_than, self.ino = newer_than, None  # a file of an earlier run in the same folder is skipped
         self.offset, self.rest, self.header, self.cols = 0, b"", None, {}
         self.count, self.block, self.latest = 0, None, None
@@ -98,7 +99,7 @@ class CsvTail:
             self.count += 1
             if self.peak is None and self.count % self.stride != 0 and line is not lines[-1]:
                 continue
-            row = _floats(line)
+            row = self.parse(line)
             if row is None or len(row) != n:
                 continue
             self.latest = row
@@ -237,6 +238,49 @@ class LoopData:
         return {sig: tl.count for sig, tl in self.tails}
 
 
+def _frame_row(line):
+    """A row of media/<name>.csv: k, channel, offer, start, finish, payload_bits, frame_bits, fate, collisions."""
+    f = line.split(",")
+    if len(f) != 9:
+        return None
+    try:
+        return [int(f[0]), f[1], float(f[2]), float(f[3]), float(f[4]), int(f[5]), int(f[6]), f[7], int(f[8])]
+    except ValueError:
+        return None
+
+
+class MediumFeed:
+    """The frames of one shared medium (docs/NETWORKS.md) for the loops attached to it: per loop the
+    queueing delay of its uplink and downlink frames (block maxima, at most MAX_POINTS per
+    channel) and the running count of its dropped frames."""
+
+    def __init__(self, channels, stride):
+        self.channels, self.stride = channels, max(1, int(stride))  # "LOOP.uplink" -> (LoopData, slot)
+        self.block, self.count, self.drops = {}, {}, {}
+
+    def __call__(self, r):
+        target = self.channels.get(r[1])
+        if target is None:
+            return
+        loop, slot = target
+        fate = r[7]
+        if fate == "delivered":
+            delay = (r[3] - r[2]) * 1e3
+            b = self.block.get(r[1])
+            if b is None or delay > b[1]:
+                self.block[r[1]] = b = (r[2], delay)
+            n = self.count[r[1]] = self.count.get(r[1], 0) + 1
+            if n % self.stride == 0:
+                p = [b[0], None, None]
+                p[1 + slot] = b[1]
+                loop.add("medium_delay", p)
+                self.block[r[1]] = None
+        elif fate != "waiting":
+            d = self.drops[loop.name] = self.drops.get(loop.name, 0) + 1
+            if d % self.stride == 1 or self.stride == 1:
+                loop.add("medium_drops", [r[2], d])
+
+
 class RunView:
     """Everything the page shows, for one run folder; thread safe. The launcher updates the
     process states (set_units) and the end (finish); reads happen on the page's requests."""
@@ -262,6 +306,24 @@ class RunView:
         for l in sc.get("loops", []):
             bridge = l.get("plant_process") == "bridge"
             self.loops.append(LoopData(self, l["name"], os.path.join(out, l["name"]), rows, bridge))
+        # Shared media: one tail of each frame file, feeding the loops on the medium.
+        self.media = []
+        by_name = {l.name: l for l in self.loops}
+        for mname in sc.get("networks") or {}:
+            channels = {}
+            for l in sc.get("loops", []):
+                for slot, d in enumerate(("uplink", "downlink")):
+                    if ((l.get(d) or {}).get("network") or {}).get("medium") == mname:
+                        loop = by_name[l["name"]]
+                        channels[f"{l['name']}.{d}"] = (loop, slot)
+                        if "medium_delay" not in loop.series:
+                            loop.new("medium_delay", [f"uplink queue delay [ms] ({mname})",
+                                                      f"downlink queue delay [ms] ({mname})"])
+                            loop.new("medium_drops", [f"frames dropped ({mname})"])
+            if channels:
+                feed = MediumFeed(channels, math.ceil(rows["sample"] / MAX_POINTS))
+                self.media.append((mname, CsvTail(os.path.join(out, "media", mname + ".csv"), 1, feed, None,
+                                                  self.started - 1.0, parse=_frame_row)))
         self.units = {}         # loop -> role -> {"state", "detail"} from the launcher
         self.status, self.reason = ("running" if launcher else "unknown"), ""
         self.progress = {}
@@ -300,6 +362,11 @@ class RunView:
         self.last_refresh = now
         for l in self.loops:
             l.poll()
+        for mname, tl in self.media:
+            try:
+                tl.poll()
+            except (ArithmeticError, LookupError, ValueError) as e:
+                self.problems[f"media/{mname}.csv"] = f"{type(e).__name__}: {e}"
         p = self._read_json("progress.json")
         if p:
             self.progress = p
