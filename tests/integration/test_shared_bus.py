@@ -210,6 +210,28 @@ class SharedBus(t.RunTestCase):
                 if mac == "fifo-raw":
                     self.assertGreater(s["media"][0]["drops_by_cause"].get("queue_full", 0), 0)
 
+    def test_two_media_two_processes_equal_ncs_sim(self):
+        """Uplinks on the priority bus, downlinks on a second, csma medium: two ncs-medium processes,
+        each loop waiting for both; the run equals ncs-sim, both frame files included."""
+        sets = ["clock.duration=1", "networks.bus.bit_rate=50000", "networks.down.mac=csma",
+                "networks.down.bit_rate=20000", "networks.down.propagation=0.00005",
+                "loops.*.downlink.network.medium=down"]
+        scen = bus_with(3, self.scratch.sub("scenarios-two"))
+        ref, sref = self.sim("sim-two", sets, scen)
+        d, s = self.dds("dds-two", sets, scen)
+        c = t.compare_runs(d, ref)
+        self.assertFalse(c.problems, str(c))
+        self.assertEqual(c.max_diff, 0.0, str(c))
+        self.assertEqual([m["name"] for m in s["media"]], ["bus", "down"])
+        for m in ("bus", "down"):
+            with open(os.path.join(d, "media", m + ".csv")) as a, open(os.path.join(ref, "media", m + ".csv")) as b:
+                self.assertEqual(a.read(), b.read(), m)
+        self.assertEqual({f["channel"].split(".")[1] for f in frames(d, "down")}, {"downlink"})
+        self.assertGreater(s["media"][1]["collisions"], 0)
+        for loop in s["loops"]:
+            self.assertIn("medium:bus", loop["processes"])
+            self.assertIn("medium:down", loop["processes"])
+
     def test_secured_run_with_a_medium_equals_ncs_sim(self):
         """DDS Security: `tools/ncs keys` gives the medium its own identity (medium.bus) granted only the
         offer and report topics (and heartbeats) of its loops; the secured lockstep run equals ncs-sim."""
