@@ -31,10 +31,12 @@ URL_RE = re.compile(r"live view: (http://127\.0\.0\.1:(\d+)/)")
 K_RE = re.compile(r"loop (\w+)\s+k = (\d+)")
 
 
-def chromium(args, timeout=120):
+def chromium(args, timeout=60):
     """Headless chromium with a throw-away profile, in its own session (killed whole on a
     timeout, helpers included); returns its stdout. Two retries after a timeout: a 2-core host
-    shared with builds can starve it."""
+    shared with builds can starve it. A load takes ~2 s on a quiet host and 5 to 30 s on a loaded
+    one; a load that hangs (it happens now and then, the whole suite's CPU beside it) never ends,
+    so 60 s per attempt (it was 120: a hang cost two minutes of the suite)."""
     for attempt in (1, 2, 3):
         home = tempfile.mkdtemp(prefix="ncs-chromium-")
         # No background services: a load takes a few seconds less on 2 cores. (Not
