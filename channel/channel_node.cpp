@@ -1,5 +1,7 @@
 #include "channel/channel_node.hpp"
 
+#include <optional>
+
 #include "channel/network.hpp"
 #include "channel/realtime_link.hpp"
 #include "common/dds_loop.hpp"
@@ -136,7 +138,6 @@ class ChannelNode : public Node {
       offer_msg_.transmitted(pk.transmitted);
       offer_msg_.bits(pk.bits);
       waiting_ = h;
-      waiting_step_ = true;
     } else {
       const Packet* pk = rt_->offer(h.k(), y, h);
       if (!pk) return;  // real time: only a frame is offered
@@ -152,12 +153,13 @@ class ChannelNode : public Node {
       if (o.header().loop().to_string() != loop_.name)
         throw std::runtime_error("medium report for loop '" + o.header().loop().to_string() + "' on this loop's topic");
       if (link_) {
-        if (!waiting_step_ || o.header().k() != waiting_.k())
-          throw std::runtime_error("medium report of step " + std::to_string(o.header().k()) + (waiting_step_ ?
-                                   ", expected step " + std::to_string(waiting_.k()) : ", before this channel offered its sample"));
+        if (!waiting_ || o.header().k() != waiting_->k())
+          throw std::runtime_error("medium report of step " + std::to_string(o.header().k()) + (waiting_ ?
+                                   ", expected step " + std::to_string(waiting_->k()) : ", before this channel offered its sample"));
         for (const auto& f : o.frames()) link_->outcome(f.k(), f.fate() == msg::FRAME_DELIVERED, f.finish() - f.offer());
-        waiting_step_ = false;
-        return publish_lockstep(waiting_, link_->deliver(waiting_.k()));
+        const msg::SampleHeader h = *waiting_;
+        waiting_.reset();
+        return publish_lockstep(h, link_->deliver(h.k()));
       }
       bool first = false;
       for (const auto& f : o.frames())
@@ -222,8 +224,7 @@ class ChannelNode : public Node {
   mutable std::mutex mutex_;  // the links, out_msg_
   msg::QuantizedSignal out_msg_;
   msg::MediumOffer offer_msg_;
-  msg::SampleHeader waiting_;   // lockstep on a medium: the input sample waiting for the medium's report
-  bool waiting_step_{false};
+  std::optional<msg::SampleHeader> waiting_;  // lockstep on a medium: the input sample waiting for the medium's report
   std::int64_t last_stats_ns_{0};
   std::atomic<std::uint64_t> k_{0};
 };

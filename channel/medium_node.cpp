@@ -1,5 +1,6 @@
 #include "channel/medium_node.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <map>
@@ -58,8 +59,7 @@ class MediumEngine {
         last_step_(static_cast<std::uint64_t>(std::llround(ctx.scenario.clock.duration / ctx.scenario.clock.period))) {
     std::vector<std::string> names;
     for (const auto& c : channels_) names.push_back(c.name);
-    medium_ = std::make_unique<Medium>(named_.config, names);
-    names_ = names;
+    medium_ = std::make_unique<Medium>(named_.config, std::move(names));
     if (!ctx.out_dir.empty()) {  // the frame file, streamed: a killed medium leaves its rows up to the last flush
       namespace fs = std::filesystem;
       fs::create_directories(fs::path(ctx.out_dir) / "media");
@@ -166,7 +166,7 @@ class MediumEngine {
   void row(const FrameOutcome& o) {
     if (!csv_) return;
     std::string r;
-    append_frame_row(r, names_.at(static_cast<std::size_t>(o.channel)), o);
+    append_frame_row(r, medium_->channels().at(static_cast<std::size_t>(o.channel)), o);
     csv_->append_rows(r);
   }
 
@@ -257,7 +257,6 @@ class MediumEngine {
   std::uint64_t last_step_;
   mutable std::mutex mutex_;
   std::unique_ptr<Medium> medium_;
-  std::vector<std::string> names_;  // the channels by index
   std::unique_ptr<CsvStream> csv_;
   std::int64_t last_flush_{0};
   std::vector<dds::Writer<msg::MediumOutcome>*> writers_;
@@ -329,10 +328,9 @@ NodeFactory medium_node_factory() {
   auto engine = std::make_shared<std::shared_ptr<MediumEngine>>();
   return [engine](ProcessContext& ctx, const LoopConfig& loop) -> std::unique_ptr<Node> {
     if (ctx.medium.empty()) throw ScenarioError("ncs-medium: --medium NAME is required (a medium under networks:)");
+    const auto loops = medium_loops(ctx.scenario, ctx.medium);
+    if (std::find(loops.begin(), loops.end(), loop.name) == loops.end()) return nullptr;  // no channel on this medium
     if (!*engine) *engine = std::make_shared<MediumEngine>(ctx);
-    bool attached = false;
-    for (const auto& c : (*engine)->channels()) attached = attached || ctx.scenario.loops[c.loop].name == loop.name;
-    if (!attached) return nullptr;  // the loop has no channel on this medium
     return std::make_unique<MediumPort>(ctx, loop, *engine);
   };
 }

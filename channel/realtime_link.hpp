@@ -58,7 +58,7 @@ class RealtimeLink {
   std::vector<Delivery> outcome(std::uint64_t k, bool delivered, std::int64_t now_ns, bool* first_due = nullptr) {
     std::vector<Delivery> out;
     const auto it = on_medium_.find(k);
-    if (it == on_medium_.end()) return out;  // not ours (a report repeated by a reliable resend)
+    if (it == on_medium_.end()) return out;  // already reported, or forgotten (older than kMediumMemory samples)
     Delivery d = std::move(it->second);
     on_medium_.erase(it);
     if (delivered && !d.packet.dropped) schedule(std::move(d), now_ns, first_due, out);

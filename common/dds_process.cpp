@@ -74,12 +74,10 @@ std::vector<std::string> loop_peer_roles(const Scenario& s, const LoopConfig* lo
     if (!loop || !unit_external(*loop, r)) roles.emplace_back(r);  // external: readiness from matched endpoints
   if (s.recording.enabled) roles.push_back("recorder");
   if (loop)
-    for (const auto& m : s.networks)
-      for (const auto& c : medium_channels(s, m.name))
-        if (s.loops[c.loop].name == loop->name) {
-          roles.push_back("medium:" + m.name);
-          break;
-        }
+    for (const auto& m : s.networks) {
+      const auto on = medium_loops(s, m.name);
+      if (std::find(on.begin(), on.end(), loop->name) != on.end()) roles.push_back("medium:" + m.name);
+    }
   return roles;
 }
 

@@ -183,11 +183,10 @@ class SharedBus(t.RunTestCase):
         and the medium's frame file byte for byte; raw doubles on a slow fifo bus add drops."""
         base = ["clock.duration=1", "networks.bus.bit_rate=50000"]
         three = bus_with(3, self.scratch.sub("scenarios"))
-        macs = {"priority": [], "fifo": [], "csma": ["networks.bus.mac=csma", "networks.bus.propagation=0.00005"],
+        macs = {"priority": [], "fifo": ["networks.bus.mac=fifo"], "csma": ["networks.bus.mac=csma", "networks.bus.propagation=0.00005"],
                 "tdma": ["networks.bus.mac=tdma", "networks.bus.slot=0.0015"],
                 "fifo-raw": ["networks.bus.mac=fifo", "networks.bus.queue=2", "networks.bus.bit_rate=20000"] + RAW,
                 "priority-per-role": ["dds.layout=per-role"]}
-        macs["fifo"] = ["networks.bus.mac=fifo"]
         for mac, extra in macs.items():
             with self.subTest(mac=mac):
                 sets = base + extra
@@ -256,7 +255,7 @@ class SharedBus(t.RunTestCase):
             self.assertEqual(a.read(), b.read())
 
     def test_realtime_medium_releases_frames_on_the_wall_clock(self):
-        """Real time: two raw-double loops on a 25 kbit/s fifo bus (offered ~2.3 times its capacity at 100 Hz):
+        """Real time: two raw-double loops on a 25 kbit/s fifo bus (nominally 2.3 times its capacity at 100 Hz):
         the medium transmits one frame at a time, each for exactly its frame time, the queue fills
         and drops, and every delivered uplink frame reaches the controller no earlier than it left the
         medium."""

@@ -277,7 +277,7 @@ class MediumFeed:
                 self.block[r[1]] = None
         elif fate != "waiting":
             d = self.drops[loop.name] = self.drops.get(loop.name, 0) + 1
-            if d % self.stride == 1 or self.stride == 1:
+            if (d - 1) % self.stride == 0:
                 loop.add("medium_drops", [r[2], d])
 
 
