@@ -12,6 +12,7 @@ PACKAGES=(
   iproute2 util-linux procps
   openssl
   python3-distributed chromium libjs-dygraphs libjs-chart.js fonts-dejavu-core linux-perf
+  rt-tests stress-ng clang-format
 )
 missing=()
 for p in "${PACKAGES[@]}"; do
