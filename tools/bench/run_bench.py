@@ -5,7 +5,7 @@
   tools/bench/run_bench.py                    medium durations (a few minutes)
   tools/bench/run_bench.py --full             the durations of the targets (60 s real-time runs, ...)
 
-Sections (--only raw,lockstep,realtime,scaling,order):
+Sections (--only raw,lockstep,realtime,scaling,order,fidelity):
   raw       ncs-bench-pingpong: ping-pong (data-sharing / shared memory / UDP only, lockstep and
             real-time QoS), the six-process ring (lockstep QoS), the four-hop chain at 1 kHz and
             100 Hz (real-time QoS): the floor the emulator is compared with
@@ -16,6 +16,11 @@ Sections (--only raw,lockstep,realtime,scaling,order):
   scaling   1, 4, 16, 64 loops (replicate: N; dds.layout per-role at 16 and 64): lockstep
             steps/s per loop and real-time p99 at 100 Hz
   order     plant order n = 2, 4, 8: the controller's step time (telemetry step_ns)
+  fidelity  cyclictest's floor (SCHED_FIFO 90 and SCHED_OTHER, idle and with stress-ng --cpu 2 hogs)
+            and, in the same run, Section V in real time with 2 + 2 ms channel delays at 100 Hz
+            and 1 kHz, unprivileged and privileged (SCHED_FIFO 50 + mlockall), one part of the
+            real-time setup changed at a time (memory locking, CPU pinning, delivery anchoring):
+            excess latency and lateness as ratios to that floor, misses, rows recorded
   security  (only with --only security) DDS Security on against off, alternating rounds in one
             run: lockstep steps/s (Section V) and real-time 100 Hz latency p50/p99; the ratios
             are those of the medians (docs/SECURITY.md, docs/BENCHMARKS.md "Security")
@@ -27,7 +32,7 @@ UDP-only variant needs as much as the others. Nothing is left behind: processes 
 shared-memory files of the run removed (tools/ncs clean-shm).
 
 This file is the entry; the parts are the package benchlib (tools/bench/benchlib): common (modes,
-targets, log), stats, procs (/proc sampling), runner (class Bench: the sections and the targets),
+targets, log), stats, procs (/proc sampling), runner (class Bench: the sections and the targets), study, fidelity (the section `fidelity`),
 cleanup (shared memory, leftover processes) and report (machine info, bench.md).
 """
 import argparse

@@ -18,7 +18,7 @@ MODES = {
                  lockstep_s=200.0, realtime_s=60.0, scaling_lockstep_s=30.0, scaling_realtime_s=30.0, order_s=30.0,
                  scaling=[1, 4, 16, 64], scaling_realtime=[1, 4, 16, 64], udp_emulator=True, per_role_1=True),
 }
-SECTIONS = ["raw", "study", "lockstep", "realtime", "scaling", "order"]
+SECTIONS = ["raw", "study", "lockstep", "realtime", "scaling", "order", "fidelity"]
 # Run only when named in --only (not part of the default set nor of --smoke).
 OPTIONAL_SECTIONS = ["security"]
 RING_HOPS = 6     # plant -> sensor -> uplink -> controller -> downlink -> actuator -> plant

@@ -4,6 +4,7 @@ import platform
 import subprocess
 
 from .common import RING_HOPS
+from .fidelity import fidelity_markdown
 
 
 # ---------------------------------------------------------------- machine info
@@ -195,6 +196,7 @@ def markdown(R):
             o.append(f"| {r['n']} | {s['count']} | {f(s['p50'], '.2f')} | {f(s['p99'], '.2f')} | {f(s['max'], '.2f')} | "
                      f"{f(cn, '.2f')} / {f(ca, '.2f')} | {f(ct, '.2f')} | {f(r['steps_per_s'], '.0f')} |")
         o.append("")
+    o += fidelity_markdown(R, f, pct)
     res = []
     for sec in ("lockstep", "realtime"):
         for k, v in (R.get("results", {}).get(sec) or {}).items():

@@ -12,10 +12,11 @@ from .common import CHAIN_HOPS, MODES, RING_HOPS, ROOT, TARGETS, log
 from .procs import ProcSampler, resource_summary
 from .report import f
 from .stats import percentile, ratio, stats
+from .fidelity import FidelityMixin
 from .study import StudyMixin
 
 
-class Bench(StudyMixin):
+class Bench(StudyMixin, FidelityMixin):
     def __init__(self, args, out):
         self.args, self.out = args, out
         self.m = MODES[args.mode]
