@@ -4,6 +4,7 @@
 
 #include "actuator/actuator_unit.hpp"
 #include "common/dds_loop.hpp"
+#include "common/lateness.hpp"
 #include "common/sample_fields.hpp"
 
 namespace ncs {
@@ -19,7 +20,8 @@ class ActuatorNode : public Node {
         unit_(loop.actuator, ctx.scenario.clock.period,
               static_cast<std::uint64_t>(std::llround(ctx.scenario.clock.duration / ctx.scenario.clock.period)),
               ctx.scenario.clock.mode == ClockMode::Realtime),
-        check_(sample_rules(ctx.scenario, loop, "command_q")) {
+        check_(sample_rules(ctx.scenario, loop, "command_q")),
+        late_(ctx.scenario.clock) {
     auto& p = *ctx.participant;
     out_ = own(p.writer<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample));
     in_ = own(p.reader<msg::QuantizedSignal>(dds::topic_name(loop.name, "command_q"), dds::TopicClass::Sample,
@@ -44,7 +46,10 @@ class ActuatorNode : public Node {
     std::lock_guard<std::mutex> lock(mutex_);
     return unit_.timeouts();
   }
-  std::uint64_t deadline_misses() const override { return in_->status.deadline_misses; }
+  // Real time: commands applied later than their intended delivery + clock.timing_tolerance.
+  std::uint64_t deadline_misses() const override {
+    return ctx_.scenario.clock.mode == ClockMode::Realtime ? late_.late() : in_->status.deadline_misses.load();
+  }
   std::string detail() const override { return rejection_detail({&check_}); }
   void finish() override { check_.report_pending(); }
 
@@ -54,7 +59,8 @@ class ActuatorNode : public Node {
     if (!check_sample(check_, q, 1).accept()) return;
     try {
       std::lock_guard<std::mutex> lock(mutex_);
-      msg_.header() = q.header();
+      late_.add(q.header().intended_ns(), dds::monotonic_ns());
+      msg_.header() = q.header();  // applied at once: intended when the downlink meant to deliver it
       publish(unit_.command(q.header().k(), q.header().t(), q.value().empty() ? 0.0 : q.value()[0],
                             (q.flags() & msg::FLAG_HELD) != 0, dds::monotonic_ns()));
     } catch (const std::exception& e) {
@@ -63,7 +69,10 @@ class ActuatorNode : public Node {
   }
   // Under mutex_. A command keeps the downlink's header; a timeout re-stamps the last one's k, t.
   void publish(const AppliedOutput& o) {
-    if (o.flags & kFlagTimeout) dds::fill_header(msg_.header(), loop_.name, o.k, o.t, 0);
+    if (o.flags & kFlagTimeout) {
+      dds::fill_header(msg_.header(), loop_.name, o.k, o.t, 0);
+      msg_.header().intended_ns(0);  // the safe input has no intended time (left out of the timing figures)
+    }
     msg_.u(o.u);
     msg_.u_requested(o.u_requested);
     msg_.flags(o.flags);
@@ -78,6 +87,7 @@ class ActuatorNode : public Node {
   dds::Reader<msg::QuantizedSignal>* in_{nullptr};
   ActuatorUnit unit_;
   SampleCheck check_;  // the command_q reader's callback only
+  LatenessCount late_;  // real time: commands applied later than intended + tolerance
   msg::AppliedInput msg_;
 };
 

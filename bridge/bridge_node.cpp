@@ -1,5 +1,7 @@
 #include "bridge/bridge_node.hpp"
 
+#include <pthread.h>
+#include <sched.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -10,6 +12,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <memory>
 #include <set>
@@ -21,6 +24,8 @@
 #include "bridge/base_safety.hpp"
 #include "bridge/kobuki/kobuki_base.hpp"
 #include "common/dds_loop.hpp"
+#include "common/lateness.hpp"
+#include "common/realtime_setup.hpp"
 #include "common/records.hpp"
 #include "common/sample_fields.hpp"
 #include "plant/plant_model.hpp"
@@ -81,6 +86,7 @@ class BridgeNode : public Node {
         plant_(loop.plant),
         input_check_(sample_rules(ctx.scenario, loop, "input")),
         beat_check_(sample_rules(ctx.scenario, loop, "heartbeat")),
+        late_(ctx.scenario.clock),
         limiter_(loop.bridge.max_speed, loop.bridge.max_accel),
         watchdog_(static_cast<std::int64_t>(loop.bridge.watchdog * 1e9)),
         feedback_(static_cast<std::int64_t>(loop.bridge.watchdog * 1e9),
@@ -216,7 +222,8 @@ class BridgeNode : public Node {
 
   std::uint64_t last_k() const override { return k_; }
   std::string detail() const override { return rejection_detail({&input_check_, &beat_check_}); }
-  std::uint64_t deadline_misses() const override { return in_ ? in_->status.deadline_misses.load() : 0; }
+  // Inputs that arrived later than intended + clock.timing_tolerance (the bridge runs in real time).
+  std::uint64_t deadline_misses() const override { return late_.late(); }
   std::uint64_t timeouts() const override { return watchdog_.trips(); }
 
  private:
@@ -260,6 +267,7 @@ class BridgeNode : public Node {
     // Checked before use (loop, k in range and not older than the last accepted, finite values):
     // a rejected sample is counted and logged, never applied, and never feeds the watchdog.
     if (!check_sample(input_check_, u).accept()) return;
+    late_.add(u.header().intended_ns(), dds::monotonic_ns());
     u_ = u.u();
     // The actuator's own timeout samples (safe input) are applied but are not fresh: they do not feed the watchdog.
     if ((u.flags() & msg::FLAG_TIMEOUT) == 0) {
@@ -357,6 +365,7 @@ class BridgeNode : public Node {
   void publish_state(std::uint64_t k) {
     k_ = k;
     dds::fill_header(state_.header(), loop_.name, k, plant_.t(), 0);
+    state_.header().intended_ns(t0_ns_ + static_cast<std::int64_t>(std::ceil(static_cast<double>(k) * publish_period_ * 1e9)));
     const Eigen::Vector3d pose = relative_pose(load_pose());
     const double xs[2] = {pose(0), plant_.x()(1)};
     state_.x().assign(xs, xs + 2);
@@ -462,6 +471,16 @@ class BridgeNode : public Node {
   }
 
   void serial_loop() {
+    // Above the loop's other threads: the base's commands and the guard's beats must not wait for
+    // a busy machine (the process's SCHED_FIFO priority + 10, when it runs SCHED_FIFO).
+    if (const int prio = ctx_.scenario.clock.realtime_priority; prio > 0) {
+      sched_param sp{};
+      int policy = 0;
+      if (pthread_getschedparam(pthread_self(), &policy, &sp) == 0 && policy == SCHED_FIFO &&
+          !set_thread_fifo(pthread_self(), std::min(97, prio + 10)))
+        spdlog::warn("loop {}: serial thread: SCHED_FIFO {} refused: {}", loop_.name, std::min(97, prio + 10),
+                     std::strerror(errno));
+    }
     last_report_ns_ = dds::monotonic_ns();
     reported_ = base_.counters();
     try {
@@ -536,6 +555,7 @@ class BridgeNode : public Node {
   std::uint64_t fresh_inputs_{0};
   std::int64_t t0_ns_{0};
   SampleCheck input_check_, beat_check_;  // before the readers whose callbacks use them
+  LatenessCount late_;                    // inputs later than intended + tolerance
   Eigen::Vector3d pose0_{Eigen::Vector3d::Zero()};  // raw pose at start(), written before started_
 
   // Handed between the threads without a lock.

@@ -1,7 +1,7 @@
 // ncs-bridge-guard: holds the Kobuki's serial device for the whole run and stops the base
 // whatever happens to ncs-bridge. See bridge/README.md, "Safety when the bridge dies".
 //
-//   ncs-bridge-guard --device PATH [--hang-timeout S] [--hold S] -- ncs-bridge ARGS...
+//   ncs-bridge-guard --device PATH [--hang-timeout S] [--hold S] [--priority N] -- ncs-bridge ARGS...
 //
 // The guard opens the device exclusively (flock + TIOCEXCL; a device held by another run is
 // refused naming the holder's pid), commands zero speed, and starts ncs-bridge as its child with
@@ -14,6 +14,7 @@
 // and stops the base itself: no single process death leaves the base moving.
 #include <fcntl.h>
 #include <poll.h>
+#include <sched.h>
 #include <signal.h>
 #include <sys/prctl.h>
 #include <sys/socket.h>
@@ -53,7 +54,7 @@ void say(const std::string& msg) {
 
 [[noreturn]] void usage(const std::string& msg) {
   say(msg);
-  say("usage: ncs-bridge-guard --device PATH [--hang-timeout S] [--hold S] -- ncs-bridge ARGS...");
+  say("usage: ncs-bridge-guard --device PATH [--hang-timeout S] [--hold S] [--priority N] -- ncs-bridge ARGS...");
   std::exit(2);
 }
 
@@ -139,6 +140,7 @@ class ZeroSender {
 struct Args {
   std::string device;
   double hang_timeout = 0.15, hold = 1.5;
+  int priority = 0;          // SCHED_FIFO priority of the guard once its child runs (0: normal scheduling)
   char** command = nullptr;  // ncs-bridge ARGS..., null-terminated (argv's tail)
 };
 
@@ -158,6 +160,8 @@ Args parse_args(int argc, char** argv) {
       a.hang_timeout = number(opt, argv[++i]);
     else if (opt == "--hold")
       a.hold = number(opt, argv[++i]);
+    else if (opt == "--priority")
+      a.priority = static_cast<int>(number(opt, argv[++i]));
     else
       usage("unknown option " + opt);
   }
@@ -301,6 +305,15 @@ int main(int argc, char** argv) {
   const pid_t child = start_child(port, sv[1], a.command);
   if (child < 0) return 1;
   ::close(sv[1]);
+  // Above everything of the run (the bridge's serial thread included): a busy machine must not
+  // delay the guard's watch (set after the fork: the bridge sets its own scheduling).
+  if (a.priority > 0) {
+    sched_param sp{};
+    sp.sched_priority = a.priority;
+    if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0)
+      say("--priority " + std::to_string(a.priority) + ": SCHED_FIFO refused (" + std::strerror(errno) +
+          "); going on with normal scheduling");
+  }
   alive.send('C', child);
   const std::string name = std::string(a.command[0]).substr(std::string(a.command[0]).rfind('/') + 1);
   say("holding " + a.device + " for " + name + " (pid " + std::to_string(child) + "); hang timeout " +

@@ -5,6 +5,7 @@
 #include "channel/network.hpp"
 #include "channel/realtime_link.hpp"
 #include "common/dds_loop.hpp"
+#include "common/lateness.hpp"
 #include "common/records.hpp"
 #include "common/sample_fields.hpp"
 
@@ -33,7 +34,9 @@ class ChannelNode : public Node {
  public:
   ChannelNode(ProcessContext& ctx, const LoopConfig& loop, bool uplink)
       : ctx_(ctx), loop_(loop), uplink_(uplink), cfg_(uplink ? loop.uplink : loop.downlink),
-        check_(sample_rules(ctx.scenario, loop, uplink ? "measurement" : "command")) {
+        check_(sample_rules(ctx.scenario, loop, uplink ? "measurement" : "command")),
+        anchored_(ctx.scenario.clock.anchoring),
+        late_(ctx.scenario.clock) {
     const int dim = uplink ? loop.plant.order : 1;
     const double T = ctx.scenario.clock.period;
     if (ctx.scenario.clock.mode == ClockMode::Lockstep)
@@ -94,7 +97,9 @@ class ChannelNode : public Node {
   }
   std::string detail() const override { return rejection_detail({&check_}); }
   std::uint64_t last_k() const override { return k_; }
+  // Real time: deliveries published later than their intended time + clock.timing_tolerance.
   std::uint64_t deadline_misses() const override {
+    if (rt_) return late_.late();
     return uplink_ ? in_m_->status.deadline_misses.load() : in_c_->status.deadline_misses.load();
   }
 
@@ -113,7 +118,8 @@ class ChannelNode : public Node {
       if (offer_) return offer_to_medium(h, y);
       if (link_) return publish_lockstep(h, link_->step(h.k(), y));
       bool first = false;
-      for (const auto& d : rt_->send(h.k(), y, h, dds::monotonic_ns(), &first)) deliver(d);
+      const std::int64_t now = dds::monotonic_ns();
+      for (const auto& d : rt_->send(h.k(), y, h, now, base_of(h, now), anchored_, &first)) deliver(d);
       if (first) ctx_.wake();  // due before whatever the main thread sleeps for
     } catch (const std::exception& e) {
       fail(std::string(uplink_ ? "uplink" : "downlink") + ": " + e.what());
@@ -139,7 +145,7 @@ class ChannelNode : public Node {
       offer_msg_.bits(pk.bits);
       waiting_ = h;
     } else {
-      const Packet* pk = rt_->offer(h.k(), y, h);
+      const Packet* pk = rt_->offer(h.k(), y, h, base_of(h, dds::monotonic_ns()));
       if (!pk) return;  // real time: only a frame is offered
       offer_msg_.transmitted(true);
       offer_msg_.bits(pk->bits);
@@ -163,16 +169,28 @@ class ChannelNode : public Node {
       }
       bool first = false;
       for (const auto& f : o.frames())
-        for (const auto& d : rt_->outcome(f.k(), f.fate() == msg::FRAME_DELIVERED, dds::monotonic_ns(), &first)) deliver(d);
+        for (const auto& d : rt_->outcome(f.k(), f.fate() == msg::FRAME_DELIVERED, dds::monotonic_ns(),
+                                          f.finish() - f.offer(), anchored_, &first))
+          deliver(d);
       if (first) ctx_.wake();
     } catch (const std::exception& e) {
       fail(std::string(uplink_ ? "uplink" : "downlink") + ": medium " + cfg_.network.medium + ": " + e.what());
     }
   }
 
+  // Real time: the base the channel's delay counts from (docs/TOPICS.md, "Timing"). Uplink: the
+  // sensor's stamp (when it sampled); downlink: the command's intended publication (the uplink's
+  // delivery + the controller's computation). A sender that sets neither: the arrival.
+  std::int64_t base_of(const msg::SampleHeader& h, std::int64_t now) const {
+    if (uplink_ && h.sensor_stamp_ns() > 0) return h.sensor_stamp_ns();
+    return h.intended_ns() > 0 ? h.intended_ns() : now;
+  }
+
   // Real-time delivery (under mutex_): the link discarded what is older than the receiver holds.
   void deliver(const RealtimeLink<msg::SampleHeader>::Delivery& p) {
     out_msg_.header() = p.tag;
+    out_msg_.header().intended_ns(p.intended_ns);
+    late_.add(p.intended_ns, dds::monotonic_ns());
     fill_signal(out_msg_, p.packet.value, p.packet.sign, p.packet.level);
     out_msg_.flags(msg::FLAG_TRANSMITTED | (p.packet.saturated ? msg::FLAG_SATURATED : 0));
     out_msg_.source_k(p.packet.k);
@@ -202,6 +220,7 @@ class ChannelNode : public Node {
     s.drops(c.drops);
     s.holds(c.holds);
     s.saturations(c.saturations);
+    s.late(c.late);
     s.final_report(final_report);
     stats_->publish(s);
   }
@@ -218,6 +237,8 @@ class ChannelNode : public Node {
   dds::Reader<msg::MediumOutcome>* medium_in_{nullptr};
   ChannelConfig cfg_;
   SampleCheck check_;  // the input reader's callback only: lockstep k = last + 1, real time newer than the last
+  bool anchored_;      // clock.anchoring
+  LatenessCount late_;  // real time: deliveries later than intended + tolerance
   std::unique_ptr<LockstepLink> link_;                    // lockstep
   std::unique_ptr<RealtimeLink<msg::SampleHeader>> rt_;  // real time
   static constexpr std::int64_t kStatsPeriodNs = 1000000000LL;

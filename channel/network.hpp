@@ -31,6 +31,7 @@ struct ChannelCounters {
   // Additions.
   std::uint64_t saturated_components{0};  // component saturations (saturations counts samples with any)
   std::uint64_t discarded{0};             // LockstepLink: arrivals older than (or superseded by) what is held
+  std::uint64_t late{0};                  // RealtimeLink: anchored packets whose hops alone exceeded their delay
 };
 
 // Sender side: quantize, send-on-change, loss, delay draw. Deterministic for a given seed: loss and jitter use

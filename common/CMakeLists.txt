@@ -1,6 +1,7 @@
 # ncs_core: everything without DDS (pure maths, units, scenario, records, the reference run).
 set(NCS_CORE_SOURCES
   ${CMAKE_SOURCE_DIR}/common/expr.cpp
+  ${CMAKE_SOURCE_DIR}/common/realtime_setup.cpp
   ${CMAKE_SOURCE_DIR}/common/records.cpp
   ${CMAKE_SOURCE_DIR}/common/sample_check.cpp
   ${CMAKE_SOURCE_DIR}/common/scenario.cpp

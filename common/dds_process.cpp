@@ -18,6 +18,7 @@
 #include <thread>
 
 #include "common/cli_args.hpp"
+#include "common/realtime_setup.hpp"
 #include <spdlog/spdlog.h>
 
 namespace ncs {
@@ -195,32 +196,33 @@ void load_and_check(ProcessContext& ctx, const std::string& default_role, const 
                         "recording.collect: observer, or recording.enabled: false");
 }
 
-// Scheduling, before any middleware thread exists (threads inherit it): the loop's processes
-// may run SCHED_FIFO (clock.realtime_priority, real time and lockstep: the benchmark's study
-// finds it the fastest lossless lockstep configuration); in real time the recorder yields the
-// CPU to the loop (at SCHED_FIFO N-1 instead it still lost 30 % of 30 s at 1 kHz on 2 cores: it
-// needs ~420 CPU us per sample, the loop ~1100; the loss is CPU, not priority). (Not niced in lockstep,
-// where the plant waits for the recorder's acknowledgments: a niced recorder among many busy
-// units (4 loops, 24 processes) was starved of CPU for more than the launcher's 1 s hang
-// limit and killed as hung; it would lose nothing, but slow the whole run down.)
-// False when SCHED_FIFO was asked for and refused.
-bool set_scheduling(const ProcessContext& ctx, const ProcessTraits& traits) {
+// Scheduling, before any middleware thread exists (threads inherit it; common/realtime_setup.hpp):
+// the loop's processes run SCHED_FIFO clock.realtime_priority (default 50 in real time), locked in
+// memory (clock.lock_memory) and pinned (clock.cpus), so every thread on the control path, the
+// middleware's own included, runs above anything at normal scheduling; what is refused is said in
+// the process's log and the run goes on unprivileged (the launcher says it once on the terminal).
+// The recorder (an observer) stays below the loop: niced in real time (recording.nice). (Not niced
+// in lockstep, where the plant may wait for the recorder's acknowledgments.) The units' own file
+// writers run at normal scheduling (dds::LocalRecords::start_writer).
+void set_scheduling(const ProcessContext& ctx, const ProcessTraits& traits) {
   // Timers fire within a microsecond of their due time instead of the default 50 us slack.
   prctl(PR_SET_TIMERSLACK, 1000UL, 0, 0, 0);
   const Scenario& s = ctx.scenario;
-  if (traits.observer && s.clock.mode == ClockMode::Realtime) {
-    if (setpriority(PRIO_PROCESS, 0, s.recording.nice) != 0)
+  if (traits.observer) {
+    if (s.clock.mode == ClockMode::Realtime && setpriority(PRIO_PROCESS, 0, s.recording.nice) != 0)
       spdlog::warn("recording.nice = {}: setpriority failed: {}", s.recording.nice, std::strerror(errno));
-  } else if (s.clock.realtime_priority > 0 && !traits.observer) {
-    sched_param sp{};
-    sp.sched_priority = s.clock.realtime_priority;
-    if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0) {
-      spdlog::error("clock.realtime_priority = {}: SCHED_FIFO refused ({}); run as root or grant CAP_SYS_NICE / an "
-                    "rtprio limit, or set clock.realtime_priority: 0", sp.sched_priority, std::strerror(errno));
-      return false;
-    }
+    return;
   }
-  return true;
+  std::vector<int> cpus;
+  try {
+    cpus = ClockConfig::parse_cpus(s.clock.cpus);
+  } catch (const std::exception&) {  // checked when the scenario was read
+  }
+  const RealtimeSetup r = apply_realtime_setup(s.clock.realtime_priority, s.clock.lock_memory, cpus);
+  if (!r.notes.empty())
+    spdlog::warn("real-time setup: {}; going on with {}", r.notes, r.describe());
+  else if (s.clock.realtime_priority > 0 || s.clock.lock_memory || !cpus.empty())
+    spdlog::info("real-time setup: {}", r.describe());
 }
 
 // The nodes of one process (one per loop it serves) with their heartbeat links, and the main
@@ -294,7 +296,7 @@ class NodeSet {
       }
       if (now - last_alive_ >= kAliveNs) {
         alive();
-        flush_records();  // rows reach the files every 100 ms
+        if (!records_ || !records_->has_writer()) flush_records();  // lockstep: rows reach the files every 100 ms
       }
       sleep_until(std::min({next, last_poll + kPollNs, last_beat + kBeatNs, last_alive_ + kAliveNs}));
     }
@@ -389,7 +391,7 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
     std::cerr << "ncs-" << ctx.role << ": error: " << e.what() << "\n";
     return 2;
   }
-  if (!set_scheduling(ctx, traits)) return 1;
+  set_scheduling(ctx, traits);
   g_stop = &ctx.stop;
   for (const int sig : {SIGINT, SIGTERM, SIGUSR1, SIGUSR2}) std::signal(sig, on_signal);
 
@@ -401,11 +403,13 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
         ctx.scenario, ctx.domain,
         "ncs-" + ctx.role + "/" + (!ctx.medium.empty() ? ctx.medium : ctx.loops.size() == 1 ? ctx.loops[0] : std::string("*")),
         static_cast<int>(ctx.loops.size()), !traits.observer, dds::identity_name(ctx.role, ctx.loops, ctx.medium));
-    // Lockstep local recording: this process writes the rows of the samples it publishes.
+    // Local recording: this process writes the rows of the samples it publishes (real time: from a
+    // writer thread of its own, below the loop, niced 5; lockstep: from the main thread).
     std::shared_ptr<dds::LocalRecords> records;
     if (records_locally(ctx.scenario) && !traits.observer && !ctx.out_dir.empty()) {
       records = std::make_shared<dds::LocalRecords>(ctx.scenario, ctx.out_dir);
       ctx.participant->record_locally(records);
+      if (ctx.scenario.clock.mode == ClockMode::Realtime) records->start_writer(5);
     }
     NodeSet nodes(ctx, factory, records);
     nodes.start();

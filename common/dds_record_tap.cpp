@@ -2,6 +2,10 @@
 
 #include <filesystem>
 
+#include <spdlog/spdlog.h>
+
+#include "common/realtime_setup.hpp"
+
 #include "common/dds_participant.hpp"
 
 namespace ncs::dds {
@@ -13,7 +17,7 @@ static_assert(kFlagTransmitted == msg::FLAG_TRANSMITTED && kFlagDropped == msg::
               "common/records.hpp kFlag* differ from the FLAG_* constants of idl/ncs.idl");
 
 Stamp stamp_of(const msg::SampleHeader& h, std::int64_t recv_ns) {
-  return Stamp{h.k(), h.t(), h.sensor_stamp_ns(), h.send_stamp_ns(), recv_ns};
+  return Stamp{h.k(), h.t(), h.sensor_stamp_ns(), h.send_stamp_ns(), recv_ns, h.intended_ns()};
 }
 StateRecord record_of(const msg::PlantState& m, std::int64_t recv_ns) {
   StateRecord r{stamp_of(m.header(), recv_ns), from_seq(m.x()), Eigen::Vector3d::Zero(), m.u_applied(), {}};
@@ -47,10 +51,48 @@ LocalRecords::LocalRecords(const Scenario& scenario, std::string out_dir)
     : scenario_(scenario), out_dir_(std::move(out_dir)) {}
 
 LocalRecords::~LocalRecords() {
+  stop_writer();
   try {
     flush();
   } catch (...) {
   }
+}
+
+void LocalRecords::start_writer(int nice) {
+  if (writer_.joinable()) return;
+  writer_ = std::thread([this, nice] {
+    // Below the loop: normal scheduling (the process may be SCHED_FIFO, which threads inherit), niced.
+    set_thread_normal(nice);
+    std::unique_lock<std::mutex> lock(writer_mutex_);
+    while (!writer_stop_) {
+      writer_cv_.wait_for(lock, std::chrono::milliseconds(100), [this] { return writer_stop_; });
+      lock.unlock();
+      try {
+        flush();
+      } catch (const std::exception& e) {
+        spdlog::error("recording: {}", e.what());
+      }
+      lock.lock();
+    }
+  });
+}
+
+void LocalRecords::stop_writer() {
+  if (!writer_.joinable()) return;
+  {
+    std::lock_guard<std::mutex> lock(writer_mutex_);
+    writer_stop_ = true;
+  }
+  writer_cv_.notify_all();
+  writer_.join();
+}
+
+std::uint64_t LocalRecords::lost() const {
+  std::uint64_t n = 0;
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (const auto& [topic, s] : streams_)
+    if (s.queue) n += s.queue->lost();
+  return n;
 }
 
 LocalRecords::Stream* LocalRecords::open_locked(const std::string& topic) {
@@ -95,6 +137,14 @@ void LocalRecords::flush() {
     s.csv->flush();
   }
   if (rows_.capacity() > (1u << 22)) rows_.shrink_to_fit();
+  std::uint64_t lost = 0;
+  for (const auto& [topic, s] : streams_)
+    if (s.queue) lost += s.queue->lost();
+  if (lost > reported_lost_) {
+    spdlog::error("recording: {} rows lost: the file writer fell behind the loop (queues of {} rows full)",
+                  lost - reported_lost_, 1u << 14);
+    reported_lost_ = lost;
+  }
 }
 
 }  // namespace ncs::dds

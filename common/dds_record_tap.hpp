@@ -1,16 +1,24 @@
 // Records of the DDS samples: the conversion of each message to its row (ncs-record and the
-// local taps use the same), and the local recording of lockstep runs (recording.collect: local):
-// every Sample writer of a unit appends the row of each sample it publishes to
+// local taps use the same), and the local recording (recording.collect: local, the default in
+// both clock modes): every Sample writer of a unit appends the row of each sample it publishes to
 // <out>/<loop>/<signal>.csv, so the records are complete by construction and no unit waits for
 // an observer. recv_ns of a local row is the time the unit wrote it (right after publishing).
+// The row goes into a lock-free queue (MpmcQueue: no lock, no system call on the control path);
+// in lockstep the main thread writes the files every 100 ms, in real time a writer thread of its
+// own at normal scheduling (below the loop's SCHED_FIFO threads, niced otherwise).
 #pragma once
 
+#include <atomic>
+#include <condition_variable>
 #include <cstdint>
 #include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <string>
+#include <thread>
+
+#include "common/mpmc_queue.hpp"
 
 #include "common/records.hpp"
 #include "common/scenario.hpp"
@@ -41,30 +49,29 @@ class LocalRecords {
    public:
     virtual ~Queue() = default;
     virtual void format(std::string& rows) = 0;  // appends the queued rows, empties the queue
+    virtual std::uint64_t lost() const = 0;     // rows refused by a full queue
   };
   template <typename R>
   class TypedQueue : public Queue {
    public:
+    // 16384 rows: 16 s at 1 kHz before a writer that is starved of CPU loses a row.
+    TypedQueue() : queued_(1u << 14) {}
     void push(R&& r) {
-      std::lock_guard<std::mutex> lock(mutex_);
-      queued_.push_back(std::move(r));
+      if (!queued_.push(std::move(r))) lost_.fetch_add(1, std::memory_order_relaxed);
     }
     void format(std::string& rows) override {
-      {
-        std::lock_guard<std::mutex> lock(mutex_);
-        queued_.swap(formatting_);
-      }
-      for (auto& r : formatting_) {
+      R r;
+      while (queued_.pop(r)) {
         if (complete) complete(r);
         append_row(rows, r);
       }
-      formatting_.clear();
     }
+    std::uint64_t lost() const { return lost_.load(std::memory_order_relaxed); }
     std::function<void(R&)> complete;  // what the row needs beyond the sample (the state's z), at format time
 
    private:
-    std::mutex mutex_;
-    std::vector<R> queued_, formatting_;
+    MpmcQueue<R> queued_;
+    std::atomic<std::uint64_t> lost_{0};
   };
 
   // The queue of topic "ncs/<loop>/<signal>", or nullptr when the topic is not one of the seven
@@ -83,8 +90,15 @@ class LocalRecords {
     return dynamic_cast<TypedQueue<R>*>(s->queue.get());
   }
   void flush();
+  // Real time: a thread of its own writes the files every 100 ms (normal scheduling, niced by
+  // `nice`), so the process's main thread, a timer on the control path, never touches a file.
+  void start_writer(int nice);
+  bool has_writer() const { return writer_.joinable(); }
+  // Rows refused by a full queue (the writer fell behind), all topics.
+  std::uint64_t lost() const;
 
  private:
+  void stop_writer();
   struct Stream {
     std::unique_ptr<CsvStream> csv;
     std::unique_ptr<Queue> queue;
@@ -94,10 +108,15 @@ class LocalRecords {
 
   const Scenario& scenario_;
   std::string out_dir_;
-  std::mutex mutex_;       // streams_
+  mutable std::mutex mutex_;  // streams_
   std::mutex flush_mutex_;  // one flush at a time
   std::map<std::string, Stream> streams_;  // by topic
   std::string rows_;
+  std::uint64_t reported_lost_{0};
+  std::thread writer_;
+  std::mutex writer_mutex_;
+  std::condition_variable writer_cv_;
+  bool writer_stop_{false};
 };
 
 // The tap of a writer: queues the record of each published sample (types that are no signal: none).

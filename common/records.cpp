@@ -13,6 +13,7 @@
 #include <fstream>
 #include <iomanip>
 #include <sstream>
+#include <tuple>
 
 #include "common/sample_check.hpp"
 #include "controller/backstepping.hpp"
@@ -59,6 +60,7 @@ void row(std::string& o, const Stamp& s, const C&... cells) {
   cell(o, s.sensor_ns);
   cell(o, s.send_ns);
   cell(o, s.recv_ns);
+  cell(o, s.intended_ns);
   (cell(o, cells), ...);
   o += '\n';
 }
@@ -67,7 +69,7 @@ std::string vec_header(const std::string& name, Eigen::Index n) {
   for (Eigen::Index i = 0; i < n; ++i) o += ',' + name + std::to_string(i + 1);
   return o;
 }
-const std::string kStampHeader = "k,t,sensor_ns,send_ns,recv_ns";
+const std::string kStampHeader = "k,t,sensor_ns,send_ns,recv_ns,intended_ns";
 
 }  // namespace
 
@@ -254,7 +256,7 @@ namespace {
 nlohmann::json counters_json(const ChannelCounters& c) {
   return {{"samples", c.samples},     {"transmissions", c.transmissions}, {"bits_sent", c.bits_sent},
           {"raw_bits", c.raw_bits},   {"drops", c.drops},                 {"holds", c.holds},
-          {"saturations", c.saturations}};
+          {"saturations", c.saturations}, {"late", c.late}};
 }
 ChannelCounters counters_of(const nlohmann::json& j) {
   ChannelCounters c;
@@ -264,6 +266,7 @@ ChannelCounters counters_of(const nlohmann::json& j) {
   c.raw_bits = j.value("raw_bits", std::uint64_t{0});
   c.drops = j.value("drops", std::uint64_t{0});
   c.holds = j.value("holds", std::uint64_t{0});
+  c.late = j.value("late", std::uint64_t{0});
   c.saturations = j.value("saturations", std::uint64_t{0});
   return c;
 }
@@ -466,6 +469,27 @@ nlohmann::json channel_json(const ChannelCounters& c) {
 
 namespace {
 
+// Timing fidelity of one signal in real time (docs/TOPICS.md, "Timing"): the lateness of each row,
+// send_ns - intended_ns [us] (rows without an intended time, e.g. the actuator's timeouts, left out).
+struct TimingTally {
+  LogHistogram lateness;
+  std::uint64_t late = 0;  // rows later than the tolerance
+  void add(double us, double tolerance_us) {
+    lateness.add(us);
+    if (us > tolerance_us) late++;
+  }
+  // More than 1 % of the samples later than the tolerance (lateness p99 above it).
+  bool degraded() const { return lateness.count() > 0 && 100 * late > lateness.count(); }
+  nlohmann::json json() const {
+    return {{"samples", lateness.count()},          {"late_samples", late},
+            {"lateness_p50_us", lateness.percentile(50)}, {"lateness_p99_us", lateness.percentile(99)},
+            {"lateness_p999_us", lateness.percentile(99.9)}, {"lateness_max_us", lateness.max()}};
+  }
+};
+
+// The signals on the control path, in its order: the timing verdict looks at each.
+constexpr const char* kTimedSignals[] = {"measurement", "measurement_q", "command", "command_q", "input"};
+
 // What one pass over a loop's files yields: every file's extent, and from the state, telemetry
 // and input files the figures of the summary.
 struct LoopScan {
@@ -473,6 +497,7 @@ struct LoopScan {
   double x10 = 0, worst = 0, max_z_after = 0, final_t = 0, final_x1 = 0, final_theta = 0;
   LogHistogram latency;
   std::uint64_t saturated = 0;
+  std::map<std::string, TimingTally> timing;  // by signal (real time)
 };
 
 LoopScan scan_loop_files(const Scenario& s, const LoopConfig& loop, const std::filesystem::path& d) {
@@ -485,11 +510,17 @@ LoopScan scan_loop_files(const Scenario& s, const LoopConfig& loop, const std::f
     const std::string name = sig;
     std::vector<int> xcols;
     int c_t = f.col("t"), c_sensor = f.col("sensor_ns"), c_send = f.col("send_ns"), c_flags = f.col("flags"),
-        c_theta = f.col("theta_hat1");
+        c_theta = f.col("theta_hat1"), c_intended = f.col("intended_ns");
+    TimingTally* timing = s.clock.mode == ClockMode::Realtime && c_intended >= 0 ? &sc.timing[sig] : nullptr;
+    const double tolerance_us = s.clock.timing_tolerance * 1e6;
     for (int i = 1; f.col("x" + std::to_string(i)) >= 0; ++i) xcols.push_back(f.col("x" + std::to_string(i)));
     Eigen::VectorXd x(static_cast<Eigen::Index>(xcols.size()));
     while (f.next()) {
       e.add(f.k());
+      if (timing) {
+        const std::int64_t intended = f.integer(c_intended), send = f.integer(c_send);
+        if (intended > 0 && send > 0) timing->add(static_cast<double>(send - intended) * 1e-3, tolerance_us);
+      }
       if (name == "state" && !xcols.empty()) {
         for (std::size_t i = 0; i < xcols.size(); ++i) x(static_cast<Eigen::Index>(i)) = f.num(xcols[i]);
         if (e.rows == 1) sc.x10 = x(0);
@@ -561,6 +592,49 @@ std::uint64_t records_json(const LoopConfig& loop, const LoopScan& sc, const Loo
   return loop_lost;
 }
 
+// Real time: how closely the run kept the timing the scenario specifies. The loop's figures are
+// those of `input` (what the actuator applied, the end of the path); each channel gets its
+// deliveries' figures and the packets whose hops alone outlasted the delay; the verdict is
+// degraded when any signal on the control path has more than 1 % of its samples later than
+// clock.timing_tolerance, and the reason names the first such signal.
+void timing_json(const Scenario& s, const LoopScan& sc, const LoopMeta& m, nlohmann::json& L) {
+  const double tolerance_us = s.clock.timing_tolerance * 1e6;
+  const auto tally = [&](const char* sig) {
+    const auto it = sc.timing.find(sig);
+    return it == sc.timing.end() ? TimingTally{} : it->second;
+  };
+  nlohmann::json signals = nlohmann::json::object();
+  std::string reason;
+  for (const char* sig : kTimedSignals) {
+    const TimingTally t = tally(sig);
+    signals[sig] = t.json();
+    if (reason.empty() && t.degraded()) {
+      std::ostringstream r;
+      r << std::fixed << std::setprecision(0) << sig << ": lateness p99 " << t.lateness.percentile(99)
+        << " us > clock.timing_tolerance " << tolerance_us << " us (" << t.late << " of " << t.lateness.count()
+        << " samples late)";
+      reason = r.str();
+    }
+  }
+  signals["state"] = tally("state").json();
+  nlohmann::json T = tally("input").json();
+  T["intended"] = s.clock.anchoring
+                      ? "sensor stamp + the configured delays on the path + the controller's computation (anchored)"
+                      : "sensor stamp + the configured delays on the path + the controller's computation (not "
+                        "anchored: clock.anchoring false, the hops add)";
+  T["anchoring"] = s.clock.anchoring;
+  T["tolerance_us"] = tolerance_us;
+  T["verdict"] = reason.empty() ? "ok" : "degraded";
+  T["reason"] = reason;
+  T["signals"] = signals;
+  L["timing"] = T;
+  for (const auto& [dir, sig, c] : {std::tuple{"uplink", "measurement_q", &m.uplink}, std::tuple{"downlink", "command_q", &m.downlink}}) {
+    nlohmann::json ct = tally(sig).json();
+    ct["late_hops"] = c->late;
+    L[dir]["timing"] = ct;
+  }
+}
+
 nlohmann::json loop_json(const Scenario& s, const LoopConfig& loop, const LoopScan& sc, const LoopMeta& m) {
   const double xs = loop.controller.setpoint;
   nlohmann::json L;
@@ -587,6 +661,7 @@ nlohmann::json loop_json(const Scenario& s, const LoopConfig& loop, const LoopSc
   L["latency_us"] = {{"count", lat.count()},         {"p50", lat.percentile(50)},   {"p90", lat.percentile(90)},
                      {"p99", lat.percentile(99)},    {"p999", lat.percentile(99.9)}, {"max", lat.max()}};
   processes_json(m, L);
+  if (s.clock.mode == ClockMode::Realtime) timing_json(s, sc, m, L);
   return L;
 }
 
@@ -706,6 +781,14 @@ nlohmann::json summarize_records(const Scenario& s, const std::string& dir, cons
   out["status"] = status;
   out["reason"] = reason;
   if (!incomplete.empty()) out["incomplete"] = incomplete;
+  if (s.clock.mode == ClockMode::Realtime) {  // the run's timing: the first degraded loop's reason
+    std::string why;
+    for (const auto& L : loops)
+      if (why.empty() && L.contains("timing") && L["timing"]["verdict"] == "degraded")
+        why = L["name"].get<std::string>() + ": " + L["timing"]["reason"].get<std::string>();
+    out["timing"] = {{"verdict", why.empty() ? "ok" : "degraded"}, {"reason", why},
+                     {"tolerance_us", s.clock.timing_tolerance * 1e6}};
+  }
   return out;
 }
 
@@ -714,7 +797,7 @@ std::string summary_table(const nlohmann::json& sum) {
   o << std::left << std::setw(14) << "loop" << std::right << std::setw(9) << "samples" << std::setw(11) << "final x1"
     << std::setw(11) << "|e(T)|" << std::setw(10) << "oversh." << std::setw(12) << "max||z||" << std::setw(11) << "Thm1 bnd"
     << std::setw(7) << "held" << std::setw(10) << "up bits%" << std::setw(10) << "dn bits%" << std::setw(9) << "misses"
-    << std::setw(11) << "p99 [us]" << "\n";
+    << std::setw(11) << "p99 [us]" << std::setw(12) << "late p99" << "\n";
   const auto d = [](const nlohmann::json& j) { return j.is_number() ? j.get<double>() : std::nan(""); };
   for (const auto& L : sum["loops"]) {
     const auto& th = L["theorem1"];
@@ -729,8 +812,16 @@ std::string summary_table(const nlohmann::json& sum) {
       << (cond ? d(th["bound"]) : std::nan("")) << std::setw(7)
       << (th["held"].is_null() ? "n/a" : (th["held"].get<bool>() ? "yes" : "NO")) << std::setprecision(1) << std::setw(10)
       << pct(L["uplink"]) << std::setw(10) << pct(L["downlink"]) << std::setw(9) << L["deadline_misses"].get<std::uint64_t>()
-      << std::setw(11) << d(L["latency_us"]["p99"]) << "\n";
+      << std::setw(11) << d(L["latency_us"]["p99"]);
+    if (L.contains("timing"))
+      o << std::setw(12) << d(L["timing"]["lateness_p99_us"]);
+    else
+      o << std::setw(12) << "-";
+    o << "\n";
   }
+  if (sum.contains("timing") && sum["timing"]["verdict"] == "degraded")
+    o << "timing: DEGRADED: " << sum["timing"]["reason"].get<std::string>()
+      << " (the emulator's own lateness, not the network's: docs/TOPICS.md, \"Timing\")\n";
   if (sum.contains("media"))
     for (const auto& m : sum["media"])
       o << "medium " << m["name"].get<std::string>() << " (" << m["mac"].get<std::string>() << "): utilization "

@@ -48,6 +48,7 @@ struct Stamp {
   std::int64_t sensor_ns{0};   // CLOCK_MONOTONIC at sampling (0 in ncs-sim)
   std::int64_t send_ns{0};     // when published
   std::int64_t recv_ns{0};     // when the recorder received it
+  std::int64_t intended_ns{0}; // real time: when the emulated system means it to be published (0: lockstep)
 };
 
 // z: the backstepping errors of the true state x ((8)-(9), z_1 = x_1 - x_s), see TrueErrors.

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cctype>
 #include <cstdlib>
 #include <unistd.h>
 #include <optional>
@@ -805,10 +806,9 @@ Scenario load_unchecked(const std::string& path, const std::vector<std::string>&
     c = decode<RecordingConfig>(q);
     // Cross-field: what -1 and auto mean depends on the clock.
     if (c.transient == -1.0) c.transient = 0.5 * s.clock.duration;
-    if (c.collect == "auto") c.collect = s.clock.mode == ClockMode::Lockstep ? "local" : "observer";
-    if (c.collect == "local" && s.clock.mode != ClockMode::Lockstep)
-      q.fail_key("collect", "local is for lockstep runs (in real time a unit writing files would be on the control "
-                            "path): use auto or observer");
+    // Both clock modes record locally by default: each unit queues the rows it publishes (lock-free)
+    // and writes them off the control path, so no sample is lost to an observer short of CPU.
+    if (c.collect == "auto") c.collect = "local";
   }
   {
     r.touch("loops");
@@ -1035,6 +1035,40 @@ std::string to_yaml(const Scenario& s) {
   out.SetDoublePrecision(17);
   out << root;
   return std::string(out.c_str()) + "\n";
+}
+
+}  // namespace ncs
+
+namespace ncs {
+
+std::vector<int> ClockConfig::parse_cpus(const std::string& list) {
+  std::vector<int> cpus;
+  std::size_t i = 0;
+  const auto number = [&](std::size_t& at) {
+    std::size_t end = at;
+    while (end < list.size() && std::isdigit(static_cast<unsigned char>(list[end]))) ++end;
+    if (end == at || end - at > 4) throw std::invalid_argument("a CPU number expected at position " + std::to_string(at + 1));
+    const int v = std::stoi(list.substr(at, end - at));
+    at = end;
+    return v;
+  };
+  while (i < list.size()) {
+    const int a = number(i);
+    int b = a;
+    if (i < list.size() && list[i] == '-') {
+      ++i;
+      b = number(i);
+      if (b < a) throw std::invalid_argument("a range goes up");
+    }
+    if (b >= 1024) throw std::invalid_argument("CPU numbers are below 1024");
+    for (int c = a; c <= b; ++c) cpus.push_back(c);
+    if (i < list.size()) {
+      if (list[i] != ',') throw std::invalid_argument("',' or '-' expected at position " + std::to_string(i + 1));
+      ++i;
+      if (i == list.size()) throw std::invalid_argument("a CPU number expected after ','");
+    }
+  }
+  return cpus;
 }
 
 }  // namespace ncs

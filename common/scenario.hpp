@@ -148,7 +148,15 @@ struct ClockConfig {
   double startup_timeout{20.0};          // every process: wait for its peers to match [s]
   double realtime_step{1e-3};            // realtime plant: internal integration step [s]
   double state_rate_factor{1.0};         // realtime plant: publish state this many times per period
-  int realtime_priority{0};              // SCHED_FIFO priority (1..99) of the loop's processes (real time and lockstep); 0: normal scheduling
+  int realtime_priority{0};              // SCHED_FIFO priority (1..99) of the loop's processes; 0: normal scheduling
+                                         // (default: 50 in real time, 0 in lockstep)
+  bool lock_memory{false};               // mlockall + pre-faulted stack and heap (default: true in real time)
+  std::string cpus;                      // CPU list the loop's processes are pinned to ("1", "0-1", "0,2"); "": no pinning
+  bool anchoring{true};                  // real time: deliveries at the sample's intended time (false: arrival + delay)
+  double timing_tolerance{0.0};          // real time: lateness a sample may have [s] (default: period / 10)
+
+  // The CPUs of `cpus` (empty: no pinning); throws std::invalid_argument on a malformed list.
+  static std::vector<int> parse_cpus(const std::string& list);
 
   template <typename Archive>
   void Serialize(Archive* a) {
@@ -176,9 +184,34 @@ struct ClockConfig {
     a->Visit(NCS_NVP(state_rate_factor).doc("realtime plant: publish state this many times per period").check([](const double& v) {
       return expect(v >= 1 && v <= 1000, "expected 1 <= state_rate_factor <= 1000, got " + config_number(v));
     }));
-    a->Visit(NCS_NVP(realtime_priority).doc("SCHED_FIFO priority 1..99 of the loop's processes, real time and lockstep (0: normal)").check([](const int& v) {
-      return expect(v >= 0 && v <= 99, "expected 0 (off) or a SCHED_FIFO priority 1..99");
+    a->Visit(NCS_NVP(realtime_priority)
+                 .doc("SCHED_FIFO priority 1..99 of the loop's processes (0: normal scheduling; default 50 in real "
+                      "time, 0 in lockstep; refused without privileges: the run says so and goes on)")
+                 .fallback([this] { return mode == ClockMode::Realtime ? 50 : 0; })
+                 .check([](const int& v) { return expect(v >= 0 && v <= 99, "expected 0 (off) or a SCHED_FIFO priority 1..99"); }));
+    a->Visit(NCS_NVP(lock_memory)
+                 .doc("lock the loop's processes in memory, stack and heap pre-faulted (mlockall; default true in real "
+                      "time; needs root or an unlimited memlock limit, else the run says so and goes on)")
+                 .fallback([this] { return mode == ClockMode::Realtime; }));
+    a->Visit(NCS_NVP(cpus).doc("CPUs the loop's processes are pinned to, as taskset lists them (\"1\", \"0-1\", \"0,2\"); "
+                               "\"\": no pinning").check([](const std::string& v) {
+      try {
+        parse_cpus(v);
+        return std::string();
+      } catch (const std::exception& e) {
+        return std::string("expected a CPU list such as \"1\", \"0-1\" or \"0,2\" (") + e.what() + "), got '" + v + "'";
+      }
     }));
+    a->Visit(NCS_NVP(anchoring).doc("real time: each channel delivers a sample at its intended time (sensor stamp + "
+                                    "the delays on its path + the controller's computation), absorbing the emulator's "
+                                    "own hops; false: at arrival + delay (the hops add to the delay)"));
+    a->Visit(NCS_NVP(timing_tolerance)
+                 .doc("real time: lateness a sample may have [s] before the run's timing is degraded (default: period / 10)")
+                 .fallback([this] { return 0.1 * period; })
+                 .check([this](const double& v) {
+                   return expect(v > 0 && v <= period, "expected 0 < timing_tolerance <= period (" + config_number(period) +
+                                                           " s), got " + config_number(v));
+                 }));
   }
 };
 
@@ -224,7 +257,7 @@ struct RecordingConfig {
     }));
     a->Visit(NCS_NVP(nice).doc("realtime: nice value 0..19 of ncs-record").check([](const int& v) { return expect(v >= 0 && v <= 19, "expected 0..19"); }));
     a->Visit(NCS_NVP(allow_loss).doc("realtime: a run whose recorder lost samples still succeeds"));
-    a->Visit(NCS_NVP(collect).doc("auto, local (lockstep: the units write the rows) or observer (ncs-record)").check([](const std::string& v) {
+    a->Visit(NCS_NVP(collect).doc("auto (= local), local (the units write the rows of what they publish, off the control path) or observer (ncs-record subscribes to every signal)").check([](const std::string& v) {
       return expect(v == "auto" || v == "local" || v == "observer", "expected auto, local or observer, got '" + v + "'");
     }));
     a->Visit(NCS_NVP(L_psi).doc("given Lipschitz constant of psi (else estimated on the region)").check([](const std::optional<double>& v) {

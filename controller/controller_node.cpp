@@ -1,6 +1,7 @@
 #include "controller/controller_node.hpp"
 
 #include "common/dds_loop.hpp"
+#include "common/lateness.hpp"
 #include "common/sample_fields.hpp"
 #include "controller/controller_unit.hpp"
 
@@ -16,7 +17,8 @@ class ControllerNode : public Node {
         loop_(loop),
         unit_(loop.controller, controller_model(loop), ctx.scenario.clock.period,
               ctx.scenario.clock.mode == ClockMode::Realtime),
-        check_(sample_rules(ctx.scenario, loop, "measurement_q")) {
+        check_(sample_rules(ctx.scenario, loop, "measurement_q")),
+        late_(ctx.scenario.clock) {
     auto& p = *ctx.participant;
     cmd_ = own(p.writer<msg::Command>(dds::topic_name(loop.name, "command"), dds::TopicClass::Sample));
     tel_ = own(p.writer<msg::Telemetry>(dds::topic_name(loop.name, "telemetry"), dds::TopicClass::Sample));
@@ -28,7 +30,10 @@ class ControllerNode : public Node {
            dds::writer_ready(tel_, dds::expected_readers(ctx_.scenario, 0));
   }
   std::uint64_t last_k() const override { return k_; }
-  std::uint64_t deadline_misses() const override { return in_->status.deadline_misses; }
+  // Real time: samples acted on later than their intended arrival + clock.timing_tolerance.
+  std::uint64_t deadline_misses() const override {
+    return ctx_.scenario.clock.mode == ClockMode::Realtime ? late_.late() : in_->status.deadline_misses.load();
+  }
   std::string detail() const override { return rejection_detail({&check_}); }
   void finish() override { check_.report_pending(); }
 
@@ -42,6 +47,7 @@ class ControllerNode : public Node {
     if (!valid(q) || stopped_) return;
     try {
       const auto t_start = dds::monotonic_ns();
+      late_.add(q.header().intended_ns(), t_start);
       const ControllerOutput o = unit_.step(q.header().k(), q.header().t(), dds::from_seq(q.value()));
       // The control law must not put a non-finite v or estimate on the wire: the run fails.
       if (!o.failure.empty()) {
@@ -50,10 +56,13 @@ class ControllerNode : public Node {
         return;
       }
       cmd_msg_.header() = q.header();
+      // Real time: the command is intended at the sample's intended arrival plus the computation,
+      // which is part of the emulated system (docs/TOPICS.md, "Timing").
+      if (q.header().intended_ns() > 0) cmd_msg_.header().intended_ns(q.header().intended_ns() + (dds::monotonic_ns() - t_start));
       cmd_msg_.v(o.v);
       cmd_->publish(cmd_msg_);
 
-      tel_msg_.header() = q.header();
+      tel_msg_.header() = cmd_msg_.header();
       dds::to_seq(o.theta_hat, tel_msg_.theta_hat());
       dds::to_seq(o.z, tel_msg_.z());
       tel_msg_.alpha_n(o.alpha_n);
@@ -75,6 +84,7 @@ class ControllerNode : public Node {
   dds::Writer<msg::Telemetry>* tel_{nullptr};
   dds::Reader<msg::QuantizedSignal>* in_{nullptr};
   SampleCheck check_;    // the measurement_q reader's callback only
+  LatenessCount late_;   // real time: samples acted on later than intended + tolerance
   bool stopped_{false};
   msg::Command cmd_msg_;
   msg::Telemetry tel_msg_;

@@ -7,6 +7,7 @@
 #include <spdlog/spdlog.h>
 
 #include "common/dds_loop.hpp"
+#include "common/lateness.hpp"
 #include "common/sample_fields.hpp"
 #include "plant/plant_unit.hpp"
 
@@ -23,7 +24,8 @@ class PlantNode : public Node {
         loop_(loop),
         unit_(loop.plant, ctx.scenario.clock),
         input_check_(sample_rules(ctx.scenario, loop, "input")),
-        beat_check_(sample_rules(ctx.scenario, loop, "heartbeat")) {
+        beat_check_(sample_rules(ctx.scenario, loop, "heartbeat")),
+        late_(ctx.scenario.clock) {
     auto& p = *ctx.participant;
     const ClockConfig& c = ctx.scenario.clock;
     steps_ = static_cast<std::uint64_t>(std::llround(c.duration / c.period));
@@ -92,7 +94,10 @@ class PlantNode : public Node {
   }
   std::string detail() const override { return rejection_detail({&input_check_, &beat_check_}); }
   std::uint64_t last_k() const override { return k_; }
-  std::uint64_t deadline_misses() const override { return in_->status.deadline_misses; }
+  // Real time: inputs that arrived later than intended + clock.timing_tolerance.
+  std::uint64_t deadline_misses() const override {
+    return ctx_.scenario.clock.mode == ClockMode::Realtime ? late_.late() : in_->status.deadline_misses.load();
+  }
 
  private:
   void on_heartbeat(const msg::Heartbeat& h) {
@@ -120,9 +125,15 @@ class PlantNode : public Node {
     }
     if (!input_check_.accept()) return;
     if (!lockstep) {
-      // The previous input acted until now: integrate up to the arrival, then switch.
+      // The previous input acted until the new one's intended time (anchoring: the hop from the
+      // actuator is absorbed unless the integration already went past it) or its arrival:
+      // integrate up to then, and switch.
+      const std::int64_t now = dds::monotonic_ns();
+      late_.add(u.header().intended_ns(), now);
+      const std::int64_t intended = u.header().intended_ns();
+      const std::int64_t at = ctx_.scenario.clock.anchoring && intended > 0 && intended < now ? intended : now;
       if (!done_ && t0_ns_ != 0)
-        catch_up(dds::monotonic_ns(), u.u());
+        catch_up(at, u.u());
       else
         unit_.hold(u.u());  // before the start (it acts from the start) or after the end
       return;
@@ -189,6 +200,10 @@ class PlantNode : public Node {
   void publish_state(std::uint64_t k) {
     k_ = k;
     dds::fill_header(state_.header(), loop_.name, k, unit_.state_time(k), 0);
+    // Real time: intended at its due time (next_tick), the integration's time of state k.
+    state_.header().intended_ns(ctx_.scenario.clock.mode == ClockMode::Realtime
+                                    ? t0_ns_ + static_cast<std::int64_t>(std::ceil(unit_.publish_time(k) * 1e9))
+                                    : 0);
     dds::to_seq(unit_.plant().x(), state_.x());
     const Eigen::Vector3d pose = unit_.plant().pose();
     state_.pose().assign(pose.data(), pose.data() + 3);
@@ -216,6 +231,7 @@ class PlantNode : public Node {
   dds::Reader<msg::Heartbeat>* peers_{nullptr};
   dds::Reader<msg::RecordAck>* ack_{nullptr};
   SampleCheck input_check_, beat_check_;  // used under mutex_
+  LatenessCount late_;  // real time: inputs later than intended + tolerance
   mutable std::mutex mutex_;
   dds::PeerRoles peers_ready_;  // under mutex_
   msg::PlantState state_;

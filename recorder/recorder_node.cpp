@@ -67,6 +67,7 @@ ChannelCounters counters(const msg::ChannelStats& s) {
   c.drops = s.drops();
   c.holds = s.holds();
   c.saturations = s.saturations();
+  c.late = s.late();
   return c;
 }
 

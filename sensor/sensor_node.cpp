@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "common/dds_loop.hpp"
+#include "common/lateness.hpp"
 #include "common/sample_fields.hpp"
 #include "sensor/sensor_unit.hpp"
 
@@ -20,7 +21,8 @@ class SensorNode : public Node {
         realtime_(ctx.scenario.clock.mode == ClockMode::Realtime),
         unit_(loop.sensor, ctx.scenario.clock.period,
               static_cast<std::uint64_t>(std::llround(ctx.scenario.clock.duration / ctx.scenario.clock.period))),
-        check_(sample_rules(ctx.scenario, loop, "state")) {
+        check_(sample_rules(ctx.scenario, loop, "state")),
+        late_(ctx.scenario.clock) {
     auto& p = *ctx.participant;
     out_ = own(p.writer<msg::Measurement>(dds::topic_name(loop.name, "measurement"), dds::TopicClass::Sample));
     in_ = own(p.reader<msg::PlantState>(dds::topic_name(loop.name, "state"), dds::TopicClass::Sample,
@@ -33,7 +35,10 @@ class SensorNode : public Node {
   void tick(std::int64_t now) override {
     if (!realtime_ || !started_) return;
     std::lock_guard<std::mutex> lock(mutex_);
-    if (const auto d = unit_.due(now)) sample(latest_, d->k, d->t, now);
+    if (const auto d = unit_.due(now)) {
+      late_.add(d->intended_ns, now);  // the sampling instant t0 + k T missed by more than the tolerance
+      sample(latest_, d->k, d->t, now, d->intended_ns);
+    }
   }
   std::int64_t next_tick(std::int64_t now) const override {
     if (!realtime_ || !started_) return Node::next_tick(now);
@@ -41,9 +46,10 @@ class SensorNode : public Node {
     return std::min(unit_.next_tick(now), Node::next_tick(now));
   }
   std::uint64_t last_k() const override { return k_; }
+  // Real time: samples taken later than their instant t0 + k T + clock.timing_tolerance.
   std::uint64_t deadline_misses() const override {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return unit_.misses() + in_->status.deadline_misses;
+    if (realtime_) return late_.late();
+    return in_->status.deadline_misses;
   }
   std::string detail() const override { return rejection_detail({&check_}); }
   void finish() override { check_.report_pending(); }
@@ -65,10 +71,11 @@ class SensorNode : public Node {
     unit_.state_known();
   }
   // Real time: under mutex_ (from tick); lockstep: from the state callback alone.
-  void sample(const msg::PlantState& s, std::uint64_t k, double t, std::int64_t stamp) {
+  void sample(const msg::PlantState& s, std::uint64_t k, double t, std::int64_t stamp, std::int64_t intended = 0) {
     try {
       const Eigen::VectorXd y = unit_.measure(dds::from_seq(s.x()));
       dds::fill_header(m_.header(), loop_.name, k, t, stamp);
+      m_.header().intended_ns(intended);  // real time: the sampling instant t0 + k T (lockstep: 0)
       dds::to_seq(y, m_.y());
       out_->publish(m_);
       unit_.taken(k);
@@ -87,6 +94,7 @@ class SensorNode : public Node {
   mutable std::mutex mutex_;  // real time: unit_, latest_, m_
   SensorUnit unit_;
   SampleCheck check_;  // used by the state reader's callback only
+  LatenessCount late_;  // real time: sampling instants missed by more than the tolerance
   msg::PlantState latest_;
   msg::Measurement m_;
   std::atomic<bool> started_{false};

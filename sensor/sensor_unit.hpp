@@ -16,6 +16,7 @@ namespace ncs {
 struct SampleDue {
   std::uint64_t k{0};
   double t{0.0};  // [s] since t0
+  std::int64_t intended_ns{0};  // the sampling instant t0 + k T
 };
 
 class SensorUnit {
@@ -36,7 +37,7 @@ class SensorUnit {
     const std::int64_t at = t0_ns_ + static_cast<std::int64_t>(k_) * period_ns_;
     if (now_ns < at) return std::nullopt;
     if (now_ns - at > period_ns_) misses_++;  // a whole period late: the sampling deadline was missed
-    return SampleDue{k_, static_cast<double>(now_ns - t0_ns_) * 1e-9};
+    return SampleDue{k_, static_cast<double>(now_ns - t0_ns_) * 1e-9, at};
   }
   // Sample k went out: the next one is k + 1 (lockstep too: the node's progress).
   void taken(std::uint64_t k) { k_ = k + 1; }

@@ -10,6 +10,7 @@
 #include "common/dds_contract.hpp"
 #include "common/dds_process.hpp"
 #include "common/dds_security.hpp"
+#include "common/realtime_setup.hpp"
 #include "common/scenario.hpp"
 #include "common/scenario_fields.hpp"
 
@@ -89,6 +90,11 @@ Json plan_json(const ncs::Scenario& s) {
   j["state_rate_factor"] = s.clock.state_rate_factor;
   j["step_timeout"] = s.clock.step_timeout;
   j["startup_timeout"] = s.clock.startup_timeout;
+  j["realtime"] = {{"priority", s.clock.realtime_priority}, {"lock_memory", s.clock.lock_memory},
+                   {"cpus", s.clock.cpus}, {"anchoring", s.clock.anchoring},
+                   {"timing_tolerance", s.clock.timing_tolerance},
+                   {"fifo_permitted", s.clock.realtime_priority <= 0 || ncs::fifo_permitted(s.clock.realtime_priority)},
+                   {"lock_permitted", !s.clock.lock_memory || ncs::memory_lock_permitted()}};
   j["domain"] = s.dds.domain;
   j["transport"] = ncs::to_string(s.dds.transport);
   j["discovery_server"] = s.dds.discovery_server;

@@ -44,7 +44,7 @@ import numpy as np  # noqa: E402
 PROG = "plot.py"
 REQUIRED_CSV = ("state", "command", "input", "telemetry")
 OPTIONAL_CSV = ("measurement", "measurement_q", "command_q")
-INT_COLUMNS = {"k", "sensor_ns", "send_ns", "recv_ns", "flags", "source_k", "bits"}
+INT_COLUMNS = {"k", "sensor_ns", "send_ns", "recv_ns", "intended_ns", "flags", "source_k", "bits"}
 COLORS = ["tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:olive"]
 STYLES = ["-", "--", "-.", ":"]
 

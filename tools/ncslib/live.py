@@ -137,6 +137,7 @@ class LoopData:
 
     def __init__(self, owner, loop, d, rows, bridge):
         self.owner, self.name, self.bridge = owner, loop, bridge
+        self.tolerance_us = owner.tolerance_us
         self.series = {}
         self.tails = []
         self.k, self.t = None, None
@@ -160,6 +161,7 @@ class LoopData:
         self.new("theta", None)
         self.new("zq", ["||z^q||"])
         self.new("latency", ["sensor-to-actuator latency [us]"])
+        self.new("lateness", ["applied - intended [us]", "timing tolerance [us]"])
         self.new("bits", ["uplink bits", "downlink bits"])
         self.new("misses", ["deadline misses (all units)"])
         if bridge:
@@ -215,6 +217,9 @@ class LoopData:
         t = r[self.inp.col("t")]
         lat = self._lat_of(r)
         self.add("latency", [t, lat if lat >= 0 else None])
+        a, b = self.inp.col("send_ns"), self.inp.col("intended_ns")
+        if a >= 0 and b >= 0 and r[b] > 0:  # real time: the emulator's own lateness at the actuator
+            self.add("lateness", [t, (r[a] - r[b]) * 1e-3, self.tolerance_us])
         self.add("u", [t, None, None, r[self.inp.col("u")]])
 
     def _base(self, r):
@@ -295,6 +300,7 @@ class RunView:
         self.mode = clock.get("mode", "lockstep")
         self.period = float(clock.get("period", 0.01))
         self.duration = float(clock.get("duration", 1.0))
+        self.tolerance_us = float(clock.get("timing_tolerance", 0.1 * self.period)) * 1e6
         n = max(1, round(self.duration / self.period))
         factor = 1.0 if self.mode == "lockstep" else float(clock.get("state_rate_factor", 1.0))
         rows = {"sample": n + 1, "state": int(n * factor) + 1,

@@ -68,11 +68,12 @@ def summarize(out, status=None, reason=None, quiet=True):
 
 def print_summary(s):
     print(f"{'loop':<12}{'final x1':>10}{'|e(T)|':>10}{'oversh':>8}{'max|z|':>9}{'bound':>9}{'held':>6}"
-          f"{'up bits':>9}{'dn bits':>9}{'misses':>7}{'p99 us':>9}")
+          f"{'up bits':>9}{'dn bits':>9}{'misses':>7}{'p99 us':>9}{'late p99':>10}")
     for l in s["loops"]:
         th = l["theorem1"]
         held = {True: "yes", False: "NO", None: "n/a"}[th["held"]]
         print(f"{l['name']:<12}{fmt(l['final_x1'], '10.4f')}{fmt(l['final_error'], '10.4f')}{fmt(l['overshoot'], '8.3f')}"
               f"{fmt(l['max_z_after_transient'], '9.4f')}{fmt(th['bound'], '9.3f')}{held:>6}"
               f"{fmt(l['uplink']['bits_ratio'], '9.3f')}{fmt(l['downlink']['bits_ratio'], '9.3f')}"
-              f"{l['deadline_misses']:>7}{fmt(l['latency_us']['p99'], '9.1f')}")
+              f"{l['deadline_misses']:>7}{fmt(l['latency_us']['p99'], '9.1f')}"
+              f"{fmt(l.get('timing', {}).get('lateness_p99_us'), '10.1f')}")

@@ -224,6 +224,20 @@ def start_live(live):
         raise SystemExit(2)
 
 
+def realtime_note(info):
+    """One line when the real-time setup the scenario asks for is not permitted here (the run goes on)."""
+    rt = info.get("realtime", {})
+    refused = []
+    if int(rt.get("priority", 0)) > 0 and not rt.get("fifo_permitted", True):
+        refused.append(f"SCHED_FIFO {rt['priority']} (clock.realtime_priority)")
+    if rt.get("lock_memory") and not rt.get("lock_permitted", True):
+        refused.append("memory locking (clock.lock_memory)")
+    if not refused:
+        return None
+    return ("real-time setup not permitted: " + " and ".join(refused) + " need root, CAP_SYS_NICE/an rtprio limit "
+            "or an unlimited memlock limit; going on unprivileged (timing: see summary.json)")
+
+
 def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, label=None, live=None):
     """One run: returns (exit code, summary dict or None). live: a factory of the live view."""
     os.makedirs(out, exist_ok=True)
@@ -248,6 +262,9 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
     label = label or info["name"]
     log(f"{label}: {len(info['loops'])} loop(s), {info['mode']}, T = {info['period']} s, "
         f"{info['duration']} s, domain {domain}, output {out}")
+    note = realtime_note(info)
+    if note:
+        log(note)
 
     def on_sigint(signum, frame):
         raise Interrupted()
@@ -265,7 +282,12 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
                 link = f"/tmp/ncs-kobuki-{domain}-{l['name']}"
                 # --linger: the simulated base outlives the launcher's death like a real one does,
                 # so the last commands of the bridge and its guard are received and logged.
-                sims.append(Proc(f"kobuki-sim/{l['name']}", [binary("ncs-kobuki-sim"), "--link", link, "--linger", "3",
+                # The simulated base stands in for the robot's own microcontroller, which no load on
+                # this computer slows down: with a SCHED_FIFO loop it runs SCHED_FIFO too (chrt).
+                rt = info.get("realtime", {})
+                chrt = (["chrt", "-f", str(min(97, int(rt["priority"]) + 10))]
+                        if int(rt.get("priority", 0)) > 0 and rt.get("fifo_permitted") and shutil.which("chrt") else [])
+                sims.append(Proc(f"kobuki-sim/{l['name']}", chrt + [binary("ncs-kobuki-sim"), "--link", link, "--linger", "3",
                                                               "--log", os.path.join(out, l["name"] + "_kobuki_commands.csv")],
                                  logdir, "sim"))
                 bridge_sets[l["name"]] = ["--set", f"loops.{l['name']}.bridge.device={link}"]
@@ -314,7 +336,12 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
                 # happens to the bridge (killed, aborted, hung: see bridge/README.md).
                 device = bridge_devices.get(l["name"], l["bridge_device"])
                 hang = min(0.15, float(l.get("bridge_watchdog", 0.2)))
-                guard = [binary("ncs-bridge-guard"), "--device", device, "--hang-timeout", f"{hang:g}", "--"]
+                guard = [binary("ncs-bridge-guard"), "--device", device, "--hang-timeout", f"{hang:g}"]
+                # The guard runs above the loop (and the bridge's serial thread) when the loop is SCHED_FIFO.
+                prio = int(info.get("realtime", {}).get("priority", 0))
+                if prio > 0 and info.get("realtime", {}).get("fifo_permitted"):
+                    guard += ["--priority", str(min(98, prio + 20))]
+                guard += ["--"]
                 procs.append(Proc(f"bridge/{l['name']}", guard + [binary("ncs-bridge")] + common + ["--loop", l["name"]]
                                   + bridge_sets.get(l["name"], []), logdir, "plant", alive))
             elif not per_role:
@@ -458,6 +485,11 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
         if not quiet:
             print_summary(summary)
         warn_incomplete_records(summary, info)
+        timing = summary.get("timing", {})
+        if timing.get("verdict") == "degraded":
+            # Said even with --quiet: the emulator's own lateness must not pass for network delay.
+            log(f"timing degraded: {timing.get('reason')} (the emulator's own lateness, not the scenario's network; "
+                "docs/TOPICS.md, \"Timing\")")
         if code == 0 and summary.get("status", "ok") != "ok":
             log(f"run failed: {summary.get('reason')}")
             code = 1

@@ -1,0 +1,165 @@
+"""Timing fidelity in real time (docs/TOPICS.md, "Timing"): Section V Case I at 100 Hz with a
+2 ms delay on each channel (scenarios/section5_realtime.yaml).
+
+What is checked, from the recorded rows themselves (every row carries its intended time):
+- anchoring: the downlink delivers each sample at its intended time, so its lateness does not
+  contain the controller's (the hops before it are absorbed). Without anchoring the downlink's
+  lateness of sample k is, by construction, the controller's lateness of k plus the hop between
+  them: never smaller. The test runs both and asserts the check passes anchored and FAILS with
+  `clock.anchoring: false` (the check's negative control).
+- no sample is ever delivered before its intended time, and the realised sensor-to-actuator
+  latency is never shorter than the configured delays;
+- summary.json's timing block equals what this file computes from the CSV rows (lateness
+  percentiles and late samples, per signal), and the verdict follows the tolerance: a tiny
+  `clock.timing_tolerance` marks the run degraded with a reason that names the signal, and the
+  launcher's table says so (negative control of the verdict);
+- the records are complete in real time: every topic's file has every k from its first to its
+  last row (the units write their own rows; no observer can lose any).
+"""
+import json
+import os
+import sys
+import unittest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import ncs_testlib as t  # noqa: E402
+
+SCENARIO = t.scenario("section5_realtime.yaml")
+PERIOD, DURATION, DELAY = 0.01, 4.0, 0.002
+SETS = [f"clock.duration={DURATION}", f"loops.*.uplink.network.delay={DELAY}",
+        f"loops.*.downlink.network.delay={DELAY}"]
+TIMED = ("measurement", "measurement_q", "command", "command_q", "input")
+
+
+def rows(out, signal):
+    """Rows of a signal as dicts of ints/floats, keyed by column name."""
+    tab = t.load(out, "qbot", signal)
+    return [dict(zip(tab.header, r)) for r in tab.rows]
+
+
+def lateness_us(out, signal):
+    """send_ns - intended_ns [us] of every row that has an intended time, by k."""
+    return {int(r["k"]): (r["send_ns"] - r["intended_ns"]) * 1e-3 for r in rows(out, signal) if r["intended_ns"] > 0}
+
+
+def percentile(values, p):
+    """The linear-interpolation percentile (numpy's default), without numpy."""
+    v = sorted(values)
+    rank = p / 100.0 * (len(v) - 1)
+    lo = int(rank)
+    hi = min(lo + 1, len(v) - 1)
+    return v[lo] + (v[hi] - v[lo]) * (rank - lo)
+
+
+def downlink_absorbs(out):
+    """The fraction of samples whose downlink lateness is below the controller's lateness of the
+    same sample: 0 exactly when the downlink's delay counts from the arrival (not anchored)."""
+    cmd, cq = lateness_us(out, "command"), lateness_us(out, "command_q")
+    ks = sorted(set(cmd) & set(cq))
+    return sum(1 for k in ks if cq[k] < cmd[k]) / max(1, len(ks)), len(ks)
+
+
+class Timing(t.RunTestCase):
+    SCRATCH = "timing"
+    EXCLUSIVE = True
+
+    @classmethod
+    def setUpClass(cls):
+        super().setUpClass()
+        cls.anchored = cls.scratch.sub("anchored")
+        cls.r_anchored = t.run_launcher(SCENARIO, cls.anchored, SETS)
+        cls.free = cls.scratch.sub("free")
+        cls.r_free = t.run_launcher(SCENARIO, cls.free, SETS + ["clock.anchoring=false"])
+
+    def test_runs_succeed(self):
+        for r in (self.r_anchored, self.r_free):
+            self.assertEqual(r.returncode, 0, r.describe())
+
+    def test_anchoring_absorbs_the_hops_and_the_check_fails_without_it(self):
+        frac, n = downlink_absorbs(self.anchored)
+        frac_free, n_free = downlink_absorbs(self.free)
+        print(f"\n  downlink lateness below the controller's: anchored {frac:.2f} of {n}, "
+              f"not anchored {frac_free:.2f} of {n_free}", file=sys.stderr)
+        self.assertGreater(n, 300)
+        self.assertGreater(n_free, 300)
+        # Not anchored, the downlink's lateness contains the controller's plus a hop: the check
+        # must fail there (its negative control), and pass anchored.
+        self.assertEqual(frac_free, 0.0, "without anchoring the downlink's lateness cannot be below the controller's")
+        self.assertGreater(frac, 0.25, "anchored, the downlink's lateness must not contain the hops before it")
+
+    def test_never_early_never_shorter_than_configured(self):
+        for out in (self.anchored, self.free):
+            for sig in ("measurement_q", "command_q"):
+                early = [k for k, v in lateness_us(out, sig).items() if v < 0]
+                self.assertEqual(early, [], f"{out}: {sig} published before its intended time at k = {early[:5]}")
+            short = [int(r["k"]) for r in rows(out, "input")
+                     if r["sensor_ns"] > 0 and r["send_ns"] - r["sensor_ns"] < 2 * DELAY * 1e9]
+            self.assertEqual(short, [], f"{out}: input applied sooner than the configured 4 ms at k = {short[:5]}")
+
+    def test_summary_timing_equals_the_rows(self):
+        s = self.r_anchored.summary()
+        loop = t.loop_summary(s, "qbot")
+        tim = loop["timing"]
+        tol = tim["tolerance_us"]
+        self.assertAlmostEqual(tol, 0.1 * PERIOD * 1e6)  # the default: a tenth of the period
+        self.assertTrue(tim["anchoring"])
+        for sig in TIMED:
+            lat = list(lateness_us(self.anchored, sig).values())
+            got = tim["signals"][sig]
+            self.assertEqual(got["samples"], len(lat), sig)
+            self.assertEqual(got["late_samples"], sum(1 for v in lat if v > tol), sig)
+            for p, key in ((50, "lateness_p50_us"), (99, "lateness_p99_us")):
+                # 400 bins per decade: 0.6 % wide (and values below 1 ns share the lowest bin).
+                self.assertLess(abs(got[key] - percentile(lat, p)), 0.01 * abs(percentile(lat, p)) + 0.01, (sig, key))
+            self.assertAlmostEqual(got["lateness_max_us"], max(lat), places=2)
+        self.assertEqual(tim["lateness_p99_us"], tim["signals"]["input"]["lateness_p99_us"])
+        degraded = any(100 * tim["signals"][sig]["late_samples"] > tim["signals"][sig]["samples"] for sig in TIMED)
+        self.assertEqual(tim["verdict"], "degraded" if degraded else "ok", json.dumps(tim, indent=1))
+        self.assertEqual(s["timing"]["verdict"], tim["verdict"])
+        # The channels: their deliveries' figures and the packets whose hops outlasted the delay.
+        for d, sig in (("uplink", "measurement_q"), ("downlink", "command_q")):
+            self.assertEqual(loop[d]["timing"]["samples"], tim["signals"][sig]["samples"])
+            self.assertIn("late_hops", loop[d]["timing"])
+        # Deadline misses are the late samples the units counted themselves (same tolerance).
+        procs = loop["processes"]
+        self.assertEqual(loop["deadline_misses"], sum(p["deadline_misses"] for p in procs.values()))
+        cq_late = tim["signals"]["command_q"]["late_samples"]
+        self.assertLessEqual(abs(procs["downlink"]["deadline_misses"] - cq_late), 2 + cq_late // 100,
+                             "the downlink's own count of late deliveries disagrees with its rows")
+        print(f"\n  anchored: input lateness p50 {tim['lateness_p50_us']:.0f} us, p99 {tim['lateness_p99_us']:.0f} us, "
+              f"max {tim['lateness_max_us']:.0f} us, late {tim['late_samples']}; verdict {tim['verdict']}",
+              file=sys.stderr)
+
+    def test_records_complete(self):
+        for out in (self.anchored, self.free):
+            s = json.load(open(os.path.join(out, "summary.json")))
+            recs = t.loop_summary(s, "qbot")["records"]
+            for sig in t.SIGNALS:
+                ks = [int(r["k"]) for r in rows(out, sig)]
+                self.assertGreater(len(ks), 0.9 * DURATION / PERIOD, f"{out}: {sig}")
+                if sig != "state":  # one row per sample k, none lost
+                    self.assertEqual(ks, list(range(ks[0], ks[0] + len(ks))), f"{out}: {sig}.csv has gaps")
+                self.assertEqual(recs[sig]["lost"], 0, sig)
+                self.assertEqual(recs[sig]["k_gaps"], 0, sig)
+
+    def test_tolerance_decides_the_verdict(self):
+        out = self.scratch.sub("tight")
+        r = t.run_launcher(SCENARIO, out, SETS[:1] + ["clock.timing_tolerance=1e-6"])
+        self.assertEqual(r.returncode, 0, r.describe())
+        s = r.summary()
+        self.assertEqual(s["timing"]["verdict"], "degraded", json.dumps(s["timing"]))
+        reason = s["timing"]["reason"]
+        self.assertRegex(reason, r"^qbot: (measurement|measurement_q|command|command_q|input): lateness p99 \d+ us > "
+                                 r"clock.timing_tolerance 1 us \(\d+ of \d+ samples late\)$")
+        # The status of the run is not touched: its timing is what is marked, and the launcher says
+        # so on its own line (even with --quiet).
+        self.assertEqual(s["status"], "ok")
+        self.assertIn(f"ncs: timing degraded: {reason} (the emulator's own lateness", r.stderr)
+        # Positive control: the same check on the default tolerance's anchored run finds no such line
+        # unless its verdict is degraded.
+        if self.r_anchored.summary()["timing"]["verdict"] == "ok":
+            self.assertNotIn("timing degraded", self.r_anchored.stderr)
+
+
+if __name__ == "__main__":
+    unittest.main(verbosity=2)
