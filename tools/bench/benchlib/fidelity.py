@@ -322,7 +322,8 @@ class FidelityMixin:
                     pass
             hog = h.check()
         res = {"command": " ".join(cmd[:-1]), "policy": "SCHED_FIFO 90" if fifo else "SCHED_OTHER",
-               "hogs": hogs, "hog_check": hog, "hogs_left": [m[0] for m in h.left], "seconds": seconds}
+               "hogs": hogs, "hog_check": hog, "hogs_left": [m[0] for m in h.left], "seconds": seconds,
+               "loadavg_end": list(os.getloadavg())}
         if p.returncode != 0 or not os.path.exists(path):
             res["error"] = f"exit {p.returncode}: {err.strip()[-300:]}"
             self.errors.append(f"fidelity cyclictest {name}: {res['error']}")
@@ -357,7 +358,7 @@ class FidelityMixin:
         with Hogs(hogs, 30.0 * seconds + 180, self.ncs._child_setup) as h:
             run = self.emulate(name, SCENARIO, base + sets)
             hog = h.check()
-        res = {"hog_check": hog, "hogs_left": [m[0] for m in h.left]}
+        res = {"hog_check": hog, "hogs_left": [m[0] for m in h.left], "loadavg_end": list(os.getloadavg())}
         self.fidelity_check_hogs(f"emulator {row}", res)
         if not run:
             res["error"] = "the run failed (see errors)"
@@ -553,23 +554,23 @@ def fidelity_markdown(R, f, pct_cells):
         o.append(f"- {n}")
     if F.get("notes"):
         o.append("")
-    o.append("| floor | policy | hogs (cores used) | wake-ups | p50 | p90 | p99 | p99.9 | max | overflows |")
-    o.append("|---|---|---|---|---|---|---|---|---|---|")
+    o.append("| floor | policy | hogs (cores used) | wake-ups | p50 | p90 | p99 | p99.9 | max | overflows | load after |")
+    o.append("|---|---|---|---|---|---|---|---|---|---|---|")
     for k, c in F["floor"].items():
         s = c.get("latency_us")
         hog = c.get("hog_check")
         hogs = f"{c['hogs']} ({f(hog['cpu_cores'], '.2f')})" if hog else "0"
         if not s:
-            o.append(f"| {k} | {c['policy']} | {hogs} | failed: {c.get('error', '')} | | | | | | |")
+            o.append(f"| {k} | {c['policy']} | {hogs} | failed: {c.get('error', '')} | | | | | | | |")
             continue
-        o.append(f"| {k} | {c['policy']} | {hogs} | {s['count']} | {pct_cells(s)} | {s['overflows']} |")
+        o.append(f"| {k} | {c['policy']} | {hogs} | {s['count']} | {pct_cells(s)} | {s['overflows']} | {_load(c, f)} |")
     o.append("")
     o.append("| row | what | excess p50 / p99 / p99.9 / max | x floor p99 / p99.9 | lateness p50 / p99 / p99.9 / max | "
-             "late / deadline misses | rows min / expected | hogs (cores) | floor |")
-    o.append("|---|---|---|---|---|---|---|---|---|")
+             "late / deadline misses | rows min / expected | hogs (cores) | floor | load after |")
+    o.append("|---|---|---|---|---|---|---|---|---|---|")
     for k, r in F["rows"].items():
         if r.get("skipped") or r.get("error"):
-            o.append(f"| {k} | {r['what']} | not run: {r.get('skipped') or r.get('error')} | | | | | | |")
+            o.append(f"| {k} | {r['what']} | not run: {r.get('skipped') or r.get('error')} | | | | | | | |")
             continue
         ex, lt = r.get("excess_us") or {}, r.get("lateness_us") or {}
         xo = r.get("excess_over_floor") or {}
@@ -580,7 +581,7 @@ def fidelity_markdown(R, f, pct_cells):
         o.append(f"| {k} | {r['what']}{'; ' + '; '.join(r['notes']) if r.get('notes') else ''} | {four(ex)} | "
                  f"{_x(xo.get('p99'), f)} / {_x(xo.get('p999'), f)} | {lat} | "
                  f"{'n/a' if late is None else late} / {r.get('deadline_misses')} | {r.get('rows_min')} / {r.get('expected_rows')} | "
-                 f"{f(hog['cpu_cores'], '.2f') if hog else ''} | {r.get('floor') or 'n/a'} |")
+                 f"{f(hog['cpu_cores'], '.2f') if hog else ''} | {r.get('floor') or 'n/a'} | {_load(r, f)} |")
     o.append("")
     T = F.get("targets") or {}
     if T:
@@ -601,6 +602,11 @@ def fidelity_markdown(R, f, pct_cells):
                      f"{t.get('rows_min')} of {t.get('expected_rows')} | | {_met(t, f)} |")
         o.append("")
     return o
+
+
+def _load(r, f):
+    la = r.get("loadavg_end")
+    return f(la[0], ".1f") if la else ""
 
 
 def _x(v, f):
