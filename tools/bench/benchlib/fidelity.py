@@ -22,8 +22,8 @@ privileged rows, the SCHED_OTHER one for unprivileged rows).
 
 The hogs are a stress-ng process group of their own, started for one measurement and stopped
 right after it (context manager, atexit and SIGHUP handler; PR_SET_PDEATHSIG on stress-ng, whose
-workers die with it; --timeout as the last resort); that they ran is checked from their CPU time
-over the measurement (every worker busy, together at least HOG_MIN_CORES cores).
+workers die with it; --timeout as the last resort); that they ran is checked from /proc: every
+worker alive and runnable at the end, each with CPU time over the measurement (HOG_WORKER_MIN_SHARE).
 """
 import atexit
 import csv
@@ -41,8 +41,11 @@ from .stats import ratio, stats
 SCENARIO = os.path.join(ROOT, "scenarios", "section5_realtime.yaml")
 DELAY_S = 0.002            # per channel (uplink and downlink): 2 + 2 ms
 HOGS = 2                   # stress-ng --cpu 2
-HOG_MIN_CORES = 0.2        # the hogs together used at least this many cores over a measurement (a shared machine: less)
-HOG_WORKER_MIN_SHARE = 0.1  # and every worker at least this share of one core
+# That the hogs ran: every worker alive and runnable (state R) at the end of the measurement and
+# each with at least this share of one core over it. SCHED_FIFO rows at 1 kHz leave SCHED_OTHER
+# hogs little on two cores (0.16 cores together seen with a test suite beside): the cores they
+# got are reported, not required; a stopped or dead hog has none.
+HOG_WORKER_MIN_SHARE = 0.02
 PRIORITY = 50              # clock.realtime_priority of the privileged rows
 CYCLIC_PRIORITY = 90       # cyclictest -p
 HIST_US = 100000           # cyclictest -h: 1 us buckets up to 100 ms (beyond: overflow, bounded by its max)
@@ -134,13 +137,16 @@ class Hogs:
         if not self.n:
             return None
         wall = max(1e-6, time.time() - self.t0)
-        now = {pid: t for pid, _, t in self.workers()}
+        ws = self.workers()
+        now = {pid: t for pid, _, t in ws}
+        runnable = sum(1 for pid, st, _ in ws if st == "R" and pid in self.ticks0)
         shares = [(now[pid] - t0) / self.CLK / wall for pid, t0 in self.ticks0.items() if pid in now]
         cores = sum(shares)
-        ran = len(shares) >= self.n and cores >= HOG_MIN_CORES and min(shares or [0]) >= HOG_WORKER_MIN_SHARE
+        ran = len(shares) >= self.n and runnable >= self.n and min(shares or [0]) >= HOG_WORKER_MIN_SHARE
         if wall < 1.0 and len(shares) >= self.n:
             ran = None  # too short to judge from CPU ticks (a run that failed at once)
-        return {"hogs": self.n, "workers": len(shares), "cpu_cores": cores, "min_worker_share": min(shares) if shares else None,
+        return {"hogs": self.n, "workers": len(shares), "runnable": runnable, "cpu_cores": cores,
+                "min_worker_share": min(shares) if shares else None,
                 "seconds": wall, "ran": ran, "loadavg": list(os.getloadavg())}
 
     def __exit__(self, *exc):
@@ -343,8 +349,8 @@ class FidelityMixin:
     def fidelity_check_hogs(self, what, res):
         hog = res.get("hog_check")
         if hog is not None and hog["ran"] is False:
-            res["invalid"] = (f"the {hog['hogs']} hogs were not running: {hog['workers']} workers, "
-                              f"{hog['cpu_cores']:.2f} cores over {hog['seconds']:.1f} s")
+            res["invalid"] = (f"the {hog['hogs']} hogs were not running: {hog['workers']} workers, {hog['runnable']} runnable, "
+                              f"{hog['cpu_cores']:.2f} cores over {hog['seconds']:.1f} s (least {hog['min_worker_share']})")
             self.errors.append(f"fidelity {what}: {res['invalid']}")
             log(self.errors[-1])
         if res.get("hogs_left"):
