@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """run_bench.py: the emulator's benchmarks in one go (docs/BENCHMARKS.md).
 
-  tools/bench/run_bench.py --smoke            everything tiny (CI, about a minute and a half)
+  tools/bench/run_bench.py --smoke            everything tiny (CI, about three minutes)
   tools/bench/run_bench.py                    medium durations (a few minutes)
   tools/bench/run_bench.py --full             the durations of the targets (60 s real-time runs, ...)
 
