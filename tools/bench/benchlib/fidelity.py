@@ -395,7 +395,7 @@ class FidelityMixin:
                     "verdict_reason": (timing or {}).get("reason"), "deadline_misses": L.get("deadline_misses"),
                     "actuator_timeouts": L.get("actuator_timeouts"), "rows": rows, "expected_rows": expected,
                     "rows_min": min([v for v in rows.values() if v is not None], default=None), "records_lost": lost,
-                    "all_recorded": bool(rows) and all(v == expected for v in rows.values()),
+                    "all_recorded": bool(rows) and all(v is not None and v >= expected for v in rows.values()),
                     "recorder_latency_us": L.get("latency_us"), "resources": run["resources"], "notes": notes})
         if jitter:
             notes.append(f"network.jitter {jitter * 1e3:g} ms configured: not subtracted from the excess")
