@@ -9,6 +9,7 @@
 #include <array>
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -136,9 +137,11 @@ class BridgeNode : public Node {
     peers_ = own(p.reader<msg::Heartbeat>(dds::topic_name(loop.name, "heartbeat"), dds::TopicClass::Status,
                                       [this](const msg::Heartbeat& h) { on_heartbeat(h); }));
     serial_ = std::thread([this] { serial_loop(); });
+    if (base_csv_) base_writer_ = std::thread([this] { base_writer_loop(); });
   }
 
   ~BridgeNode() override {
+    stop_base_writer();
     stop_serial();
     base_.stop();  // again (the KobukiBase destructor does it too)
   }
@@ -164,10 +167,6 @@ class BridgeNode : public Node {
   }
 
   void tick(std::int64_t now) override {
-    if (base_csv_ && now - last_base_flush_ns_ > 100000000LL) {  // the base's rows, every 100 ms
-      last_base_flush_ns_ = now;
-      write_base_rows();
-    }
     std::lock_guard<std::mutex> lock(mutex_);
     if (!started_ || done_) return;
     const ClockConfig& c = ctx_.scenario.clock;
@@ -216,7 +215,8 @@ class BridgeNode : public Node {
                    limiter_.accel_limited(), stopped ? "sent" : "NOT sent (line lost)");
     }
     spdlog::info("loop {}: serial counters: {}", loop_.name, counters_text(k));
-    if (base_csv_) write_base_rows();  // after stop_serial(): the ring's last rows
+    stop_base_writer();
+    if (base_csv_) write_base_rows();  // after stop_serial() and the writer: the ring's last rows
     if (out_) out_->flush(1.0);
   }
 
@@ -332,7 +332,32 @@ class BridgeNode : public Node {
     base_ring_[head % base_ring_.size()] = BaseRow{now - t0_ns_, now, cmd, speed, fb->battery_volts()};
     base_head_.store(head + 1, std::memory_order_release);
   }
-  // Main thread: the ring's rows to base.csv.
+  // The base's rows reach base.csv every 100 ms from a thread of their own at normal scheduling
+  // (below the loop): no file write on the main thread, which integrates and publishes the state.
+  void base_writer_loop() {
+    set_thread_normal(5);
+    std::unique_lock<std::mutex> lock(base_writer_mutex_);
+    while (!base_writer_quit_) {
+      base_writer_cv_.wait_for(lock, std::chrono::milliseconds(100), [this] { return base_writer_quit_; });
+      if (base_writer_quit_) break;
+      lock.unlock();
+      try {
+        write_base_rows();
+      } catch (const std::exception& e) {
+        spdlog::error("loop {}: base.csv: {}", loop_.name, e.what());
+      }
+      lock.lock();
+    }
+  }
+  void stop_base_writer() {
+    {
+      std::lock_guard<std::mutex> lock(base_writer_mutex_);
+      base_writer_quit_ = true;
+    }
+    base_writer_cv_.notify_all();
+    if (base_writer_.joinable()) base_writer_.join();
+  }
+  // The ring's rows to base.csv (the writer thread; at the end, the main thread once it is joined).
   void write_base_rows() {
     const std::uint64_t head = base_head_.load(std::memory_order_acquire);
     std::uint64_t tail = base_tail_.load(std::memory_order_relaxed);
@@ -581,8 +606,11 @@ class BridgeNode : public Node {
   std::atomic<bool> finished_{false};
 
   kb::KobukiBase base_;  // serial thread only (constructor, finish() and destructor after the join)
-  std::unique_ptr<CsvStream> base_csv_;  // main thread (constructor, tick, finish)
-  std::int64_t last_base_flush_ns_{0};   // main thread
+  std::unique_ptr<CsvStream> base_csv_;  // the base writer thread (constructor, base_writer_loop, finish)
+  std::thread base_writer_;
+  std::mutex base_writer_mutex_;
+  std::condition_variable base_writer_cv_;
+  bool base_writer_quit_{false};
   struct BaseRow {
     std::int64_t t_ns, mono_ns;
     double cmd, speed, battery;

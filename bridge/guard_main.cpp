@@ -65,6 +65,13 @@ double number(const std::string& opt, const char* v) {
   return d;
 }
 
+int priority(const std::string& opt, const char* v) {
+  char* end = nullptr;
+  const long p = std::strtol(v, &end, 10);
+  if (end == v || *end != '\0' || p < 1 || p > 99) usage(opt + ": expected a SCHED_FIFO priority 1..99, got '" + v + "'");
+  return static_cast<int>(p);
+}
+
 std::string proc_state(pid_t pid) {
   std::ifstream f("/proc/" + std::to_string(pid) + "/stat");
   std::string all((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
@@ -161,7 +168,7 @@ Args parse_args(int argc, char** argv) {
     else if (opt == "--hold")
       a.hold = number(opt, argv[++i]);
     else if (opt == "--priority")
-      a.priority = static_cast<int>(number(opt, argv[++i]));
+      a.priority = priority(opt, argv[++i]);
     else
       usage("unknown option " + opt);
   }

@@ -191,7 +191,7 @@ void load_and_check(ProcessContext& ctx, const std::string& default_role, const 
   }
   for (const auto& name : ctx.loops) find_loop(ctx.scenario, name);  // throws on unknown names
   if (records_locally(ctx.scenario) && !traits.observer && ctx.out_dir.empty())
-    throw ScenarioError(cl.scenario_file + ": recording.collect is local (the lockstep default): every unit writes the "
+    throw ScenarioError(cl.scenario_file + ": recording.collect is local (the default): every unit writes the "
                         "rows it publishes and needs the run's folder, --out DIR (the recorder's); or set "
                         "recording.collect: observer, or recording.enabled: false");
 }

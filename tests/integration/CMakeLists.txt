@@ -9,7 +9,8 @@ foreach(src ${NCS_INTEGRATION_TESTS})
     ENVIRONMENT "NCS_BUILD_DIR=${CMAKE_BINARY_DIR};NCS_ROOT=${CMAKE_SOURCE_DIR};NCS_NO_BUILD=1")
 endforeach()
 # Wall-clock tests measure latency and deadlines: they run alone, never next to another DDS run.
-foreach(t test_realtime test_live test_bridge test_bench_smoke test_fault_matrix test_bridge_safety test_bad_input test_recording test_security)
+foreach(t test_realtime test_live test_bridge test_bench_smoke test_fault_matrix test_bridge_safety test_bad_input test_recording test_security
+          test_timing test_stress)
   if(TEST integration.${t})
     set_tests_properties(integration.${t} PROPERTIES RUN_SERIAL TRUE)
   endif()
@@ -18,6 +19,11 @@ endforeach()
 # everything else (`tools/ncs test -LE slow` leaves it out while iterating).
 if(TEST integration.test_fault_matrix)
   set_tests_properties(integration.test_fault_matrix PROPERTIES LABELS "integration;dds;slow" TIMEOUT 1500)
+endif()
+
+# Real time on a busy machine (stress-ng CPU hogs beside the run): label stress, run by CI like the rest.
+if(TEST integration.test_stress)
+  set_tests_properties(integration.test_stress PROPERTIES LABELS "integration;dds;stress" TIMEOUT 900)
 endif()
 
 # C++ tests that start processes (tests/unit is in-process code only): one GoogleTest binary each.

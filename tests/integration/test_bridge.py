@@ -396,9 +396,10 @@ class TestBridgeWatchdog(BridgeTestBase):
         lock = launcher.DomainLock(info["domain"])
         procs = []
         try:
-            common = ["--scenario", resolved, "--domain", str(lock.domain)]
+            # --out for every unit: they write the rows they publish (recording.collect: local).
+            common = ["--scenario", resolved, "--domain", str(lock.domain), "--out", out]
             P = launcher.Proc
-            procs.append(P("recorder", [exe("ncs-record")] + common + ["--all-loops", "--out", out], logdir, "recorder"))
+            procs.append(P("recorder", [exe("ncs-record")] + common + ["--all-loops"], logdir, "recorder"))
             roles = [("sensor", "ncs-sensor", []), ("uplink", "ncs-channel", ["--role", "uplink"]),
                      ("controller", "ncs-controller", []), ("downlink", "ncs-channel", ["--role", "downlink"]),
                      ("actuator", "ncs-actuator", [])]
@@ -560,7 +561,8 @@ class TestBridgeRefusals(BridgeTestBase):
         info = launcher.plan(SCENARIO, TRANSPORT + ["dds.security.enabled=false"] + list(sets), resolved)
         lock = launcher.DomainLock(info["domain"])
         try:
-            p = subprocess.run([exe("ncs-bridge"), "--scenario", resolved, "--domain", str(lock.domain), "--loop", LOOP],
+            p = subprocess.run([exe("ncs-bridge"), "--scenario", resolved, "--domain", str(lock.domain), "--loop", LOOP,
+                                "--out", self.dir],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=timeout)
         finally:
             lock.release()
@@ -580,7 +582,7 @@ class TestBridgeRefusals(BridgeTestBase):
             text = f.read().replace("mode: realtime", "mode: lockstep")
         with open(resolved, "w") as f:
             f.write(text)
-        b = subprocess.run([exe("ncs-bridge"), "--scenario", resolved, "--domain", "0", "--loop", LOOP],
+        b = subprocess.run([exe("ncs-bridge"), "--scenario", resolved, "--domain", "0", "--loop", LOOP, "--out", self.dir],
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60)
         self.assertNotEqual(b.returncode, 0, b.stdout)
         self.assertIn("realtime", b.stdout)

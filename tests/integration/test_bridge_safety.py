@@ -78,7 +78,7 @@ class BridgeSafety(unittest.TestCase):
             # ncs-bridge by hand, without the guard: refused the same way (flock + TIOCEXCL).
             b = subprocess.run([os.path.join(t.BIN, "ncs-bridge"), "--scenario",
                                 os.path.join(out, "scenario.resolved.yaml"), "--domain", "230", "--loop", "qbot",
-                                "--set", f"loops.qbot.bridge.device={device}"],
+                                "--out", out + "-by-hand", "--set", f"loops.qbot.bridge.device={device}"],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60, env=t.env())
             self.assertNotEqual(b.returncode, 0, b.stdout)
             self.assertIn("in use by pid", b.stdout)

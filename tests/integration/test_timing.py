@@ -132,7 +132,8 @@ class Timing(t.RunTestCase):
 
     def test_records_complete(self):
         for out in (self.anchored, self.free):
-            s = json.load(open(os.path.join(out, "summary.json")))
+            with open(os.path.join(out, "summary.json")) as f:
+                s = json.load(f)
             recs = t.loop_summary(s, "qbot")["records"]
             for sig in t.SIGNALS:
                 ks = [int(r["k"]) for r in rows(out, sig)]
