@@ -25,6 +25,20 @@ find_program(FASTDDSGEN fastddsgen REQUIRED)
 
 set(NCS_WARNINGS -Wall -Wextra -Wpedantic)
 
+# Test hooks (docs/TESTING.md, "Negative controls"): with NCS_TEST_HOOKS the build compiles in
+# the few NCS_TEST_BREAK_* environment switches the negative-control tests use to break a safety
+# property on purpose (a guard that does not stop, a launcher that blames the wrong process), and
+# writes the marker build/ncs-test-hooks that the Python launcher requires before it honours its
+# own. ON for the tree's build that the tests use; configure a build to package or install with
+# -DNCS_TEST_HOOKS=OFF (nothing is compiled in, no marker; the marker is never installed).
+option(NCS_TEST_HOOKS "compile in the NCS_TEST_BREAK_* switches of the negative-control tests" ON)
+if(NCS_TEST_HOOKS)
+  file(WRITE ${CMAKE_BINARY_DIR}/ncs-test-hooks
+       "NCS_TEST_HOOKS=ON: the launcher and ncs-bridge-guard honour NCS_TEST_BREAK_* (docs/TESTING.md)\n")
+else()
+  file(REMOVE ${CMAKE_BINARY_DIR}/ncs-test-hooks)
+endif()
+
 include(GNUInstallDirs)
 include(CTest)
 include(${CMAKE_SOURCE_DIR}/cmake/NcsTargets.cmake)

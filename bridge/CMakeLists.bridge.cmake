@@ -15,6 +15,9 @@ install(TARGETS ncs-kobuki-sim RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 add_executable(ncs-bridge-guard ${CMAKE_CURRENT_SOURCE_DIR}/guard_main.cpp)
 target_compile_options(ncs-bridge-guard PRIVATE ${NCS_WARNINGS})
 target_link_libraries(ncs-bridge-guard PRIVATE ncs_kobuki)
+if(NCS_TEST_HOOKS)
+  target_compile_definitions(ncs-bridge-guard PRIVATE NCS_TEST_HOOKS=1)
+endif()
 install(TARGETS ncs-bridge-guard RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
 # The DDS bridge process (written by the lead).

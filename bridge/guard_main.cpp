@@ -102,6 +102,11 @@ class ZeroSender {
   ZeroSender(kb::SerialPort& port, std::string path) : port_(port), path_(std::move(path)) {}
   // One BaseControl(0, 0); on a lost line, tries to open the device again (a replugged USB cable).
   bool send() {
+#ifdef NCS_TEST_HOOKS
+    // Negative control (tests/integration/test_fault_matrix.py): a guard that never stops the base.
+    static const bool broken = std::getenv("NCS_TEST_BREAK_GUARD_ZERO") != nullptr;
+    if (broken) return true;
+#endif
     if (!port_.is_open()) {
       try {
         port_.open(path_);

@@ -20,8 +20,22 @@ if(TEST integration.test_fault_matrix)
   set_tests_properties(integration.test_fault_matrix PROPERTIES LABELS "integration;dds;slow" TIMEOUT 1500)
 endif()
 
+# The same matrix's bridge cases (24 runs, ~3 min) with two CPU hogs beside them (stress-ng,
+# tools/deps.sh): the base must stop within its bound under load too. Part of `tools/ncs test` and CI;
+# `tools/ncs test -LE stress` leaves it out, `tools/ncs test -L stress` runs it alone.
+if(TEST integration.test_fault_matrix)
+  add_test(NAME stress.fault_matrix_bridge COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_fault_matrix.py)
+  set_tests_properties(stress.fault_matrix_bridge PROPERTIES LABELS "stress;dds;slow" TIMEOUT 900 RUN_SERIAL TRUE
+    ENVIRONMENT "NCS_BUILD_DIR=${CMAKE_BINARY_DIR};NCS_ROOT=${CMAKE_SOURCE_DIR};NCS_NO_BUILD=1;NCS_FAULT_ONLY=bridge*:*:*;NCS_FAULT_STRESS=2")
+endif()
+
 # C++ tests that start processes (tests/unit is in-process code only): one GoogleTest binary each.
-if(TARGET ncs_kobuki AND TARGET ncs-kobuki-sim)
+# Without its targets the test is still listed, and fails: a test that is not built is not a pass.
+if(NOT (TARGET ncs_kobuki AND TARGET ncs-kobuki-sim))
+  message(WARNING "ncs_kobuki or ncs-kobuki-sim is not built: integration.test_kobuki_sim_process will fail")
+  add_test(NAME integration.test_kobuki_sim_process COMMAND ${CMAKE_COMMAND} -E false)
+  set_tests_properties(integration.test_kobuki_sim_process PROPERTIES LABELS "integration")
+else()
   add_executable(test_kobuki_sim_process ${CMAKE_CURRENT_SOURCE_DIR}/test_kobuki_sim_process.cpp)
   target_compile_options(test_kobuki_sim_process PRIVATE ${NCS_WARNINGS})
   target_link_libraries(test_kobuki_sim_process PRIVATE ncs_kobuki GTest::gtest GTest::gtest_main)

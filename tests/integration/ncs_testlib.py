@@ -142,12 +142,13 @@ def launcher_cmd(scenario_path, out, sets=(), extra=()):
     return cmd + list(extra)
 
 
-def start_launcher(scenario_path, out, sets=(), extra=(), new_session=False):
-    """Starts `ncs run` in the background; stdout/stderr go to files in the out dir's parent."""
+def start_launcher(scenario_path, out, sets=(), extra=(), new_session=False, env=None):
+    """Starts `ncs run` in the background; stdout/stderr go to files in the out dir's parent.
+    env: the launcher's environment (default: env())."""
     cmd = launcher_cmd(scenario_path, out, sets, extra)
     base = out.rstrip("/")
     so, se = open(base + ".stdout", "w"), open(base + ".stderr", "w")
-    p = subprocess.Popen(cmd, stdout=so, stderr=se, env=env(), start_new_session=new_session)
+    p = subprocess.Popen(cmd, stdout=so, stderr=se, env=env or globals()["env"](), start_new_session=new_session)
     p.ncs_cmd, p.ncs_out, p.ncs_files, p.ncs_t0 = cmd, out, (so, se, base + ".stdout", base + ".stderr"), time.time()
     p.ncs_shm = set()
     return p

@@ -28,6 +28,12 @@ def data_path(*parts):
     return os.path.join(ROOT, *parts)
 
 
+def test_break(name):
+    """A negative-control switch (docs/TESTING.md): NCS_TEST_BREAK_<name> set, honoured only by a
+    build configured with NCS_TEST_HOOKS (its marker build/ncs-test-hooks); never by an installed ncs."""
+    return bool(os.environ.get("NCS_TEST_BREAK_" + name)) and os.path.exists(os.path.join(build_dir(), "ncs-test-hooks"))
+
+
 def log(msg):
     print(f"ncs: {msg}", file=sys.stderr, flush=True)
 

@@ -11,7 +11,7 @@ import time
 
 from .domains import DomainLock
 from .keys import require_keystore
-from .paths import PYTHON, binary, data_path, log
+from .paths import PYTHON, binary, data_path, log, test_break
 from .plan import plan
 from .report import print_summary, show_progress, summarize, warn_incomplete_records
 from .shm import clean_domain_ports, clean_shm, remove_run_shm, shm_files_of
@@ -345,6 +345,8 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
             failed += [p for p in procs + sims if p.poll() not in (None, 0)]
             if failed:
                 p = failed[0]
+                if test_break("BLAME"):  # negative control: blame another process of the run
+                    p = next(q for q in procs + sims if q is not p)
                 how = exit_text(alive.child_failed[p.p.pid]) if p.poll() is None else p.describe_exit()
                 if externals and "did not match within clock.startup_timeout" in p.tail(20):
                     # A peer of an external unit gave up waiting for it: name the unit and its topics.
@@ -360,12 +362,17 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
             h = alive.hung(procs, hang_after)
             if h:
                 p, pid, silent, state = h
-                who = p.name if pid == p.p.pid else f"{p.name} (pid {pid} under pid {p.p.pid})"
+                if test_break("LEAVE_HUNG"):  # negative control: forget the stopped process, leave it behind
+                    procs.remove(p)
+                    pid = None
+                if test_break("BLAME"):  # negative control: blame another process of the run
+                    p = next(q for q in procs if q is not p)
+                who = p.name if pid in (None, p.p.pid) else f"{p.name} (pid {pid} under pid {p.p.pid})"
                 log(f"{who} stopped answering: no sign of life for {silent:.1f} s, process state {state}; "
                     f"killing it and stopping the run")
                 why.append(f"{who} stopped answering (process state {state})")
                 try:
-                    os.kill(pid, signal.SIGKILL)
+                    os.kill(pid, signal.SIGKILL) if pid else None
                 except OSError:
                     pass
                 code = 1
@@ -438,10 +445,12 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
         for p in procs + sims:
             p.log.close()
         alive.close()
-        remove_run_shm(owned_shm)
-        clean_domain_ports(domain)  # before the domain is free for another run
+        if not test_break("KEEP_SHM"):  # negative control: leave the run's /dev/shm files behind
+            remove_run_shm(owned_shm)
+            clean_domain_ports(domain)  # before the domain is free for another run
         lock.release()
-        clean_shm(tool=False)  # this run's own files went with remove_run_shm and clean_domain_ports
+        if not test_break("KEEP_SHM"):
+            clean_shm(tool=False)  # this run's own files went with remove_run_shm and clean_domain_ports
     if not quiet:
         sys.stderr.write("\n")
     summary = None
