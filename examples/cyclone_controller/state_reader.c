@@ -77,6 +77,7 @@ int main(int argc, char **argv) {
   }
   fflush(stdout);
   dds_delete(pp);
+  if (got < count) fprintf(stderr, "cyclone reader: timeout: %ld of %ld samples within %g s\n", got, count, timeout);
   fprintf(stderr, "cyclone reader: %ld samples\n", got);
   return got > 0 ? 0 : 1;
 }

@@ -10,7 +10,10 @@ DDS vendor or not, meeting the topic contract only.
 - An external unit that never appears: the launcher names the unit and the topics it waited
   for and exits non-zero before the loop starts, leaving no process behind.
 - dds.ros2_names: the Cyclone reader finds the states under the ROS 2 names (rt/ncs/<loop>/state,
-  ncs::msg::dds_::PlantState_), and not under the plain ones.
+  ncs::msg::dds_::PlantState_), and not under the plain ones; dds.profiles_file with port base
+  7000: a reader on port base 7000 hears the run, one on the standard ports does not. Each
+  negative reader runs beside a positive one against the same live run and must end by its own
+  timeout while the run still goes.
 The examples are built by CMake when their dependency is installed (tools/deps.sh installs
 cyclonedds-dev and cyclonedds-tools); a missing example binary fails these tests.
 """
@@ -32,6 +35,11 @@ FASTDDS_CONTROLLER = os.path.join(t.BIN, "ncs-example-fastdds-controller")
 EXTERNAL_CONTROLLER = "loops.qbot.controller.external=true"
 SECTION5 = t.scenario("section5.yaml")
 REALTIME = t.scenario("section5_realtime.yaml")
+# examples/cyclone_controller/loopback.h's configuration (the readers' default).
+LOOPBACK_CYCLONE = ("<CycloneDDS><Domain id=\"any\"><General><Interfaces><NetworkInterface address=\"127.0.0.1\"/>"
+                    "</Interfaces><AllowMulticast>false</AllowMulticast></General><Discovery><ParticipantIndex>auto"
+                    "</ParticipantIndex><MaxAutoParticipantIndex>119</MaxAutoParticipantIndex><Peers><Peer "
+                    "address=\"127.0.0.1\"/></Peers></Discovery></Domain></CycloneDDS>")
 
 
 def require(path):
@@ -226,18 +234,39 @@ class ExternalUnits(unittest.TestCase):
             ref = by_k[int(row[0])]
             self.assertEqual(row[1:], [ref[i] for i in ix], f"k = {int(row[0])}")
 
-    def test_ros2_names_seen_by_foreign_reader(self):
-        require(CYCLONE_READER)
-        r, rd = self.read_states("ros2", ["clock.duration=20", "recording.collect=observer", "dds.ros2_names=true"],
-                                 ["--ros2-names"])
+    def readers_against_one_run(self, name, sets, positive_args, negative_args, positive_env=None):
+        """One real-time run (15 s of wall-clock time, whatever the machine's load) and two readers
+        started together against it: the positive one must read 20 states, the negative one must
+        read none and end by its own timeout (its message), while the run is still going: so that
+        it heard nothing because nothing was there for it, not because the run had ended."""
+        out = self.scratch.sub(name)
+        p = t.start_launcher(REALTIME, out, ["clock.duration=15"] + sets)
+        try:
+            domain = wait_domain(p)
+            base = [CYCLONE_READER, "--domain", str(domain), "--loop", "qbot"]
+            pos = subprocess.Popen(base + ["--count", "20", "--timeout", "12"] + positive_args, stdout=subprocess.PIPE,
+                                   stderr=subprocess.PIPE, text=True, env=dict(os.environ, **(positive_env or {})))
+            neg = subprocess.Popen(base + ["--count", "20", "--timeout", "6"] + negative_args, stdout=subprocess.PIPE,
+                                   stderr=subprocess.PIPE, text=True)
+            pos_out, pos_err = pos.communicate(timeout=60)
+            neg_out, neg_err = neg.communicate(timeout=60)
+            run_alive = p.poll() is None  # the negative reader ended before the run did
+        finally:
+            r = t.finish_launcher(p, timeout=180)
         self.assertEqual(r.returncode, 0, r.describe())
-        self.assertEqual(rd.returncode, 0, rd.stderr)
-        self.assertIn("rt/ncs/qbot/state", rd.stderr)
-        self.assertEqual(len(rd.stdout.splitlines()), 20)
-        # The plain names are gone: a reader of ncs/qbot/state hears nothing.
-        r2, rd2 = self.read_states("ros2-plain", ["clock.duration=3", "dds.ros2_names=true"], ["--timeout", "4"])
-        self.assertEqual(r2.returncode, 0, r2.describe())
-        self.assertNotEqual(rd2.returncode, 0, "a reader of the plain name got states: " + rd2.stdout[:200])
+        self.assertEqual(pos.returncode, 0, pos_err)
+        self.assertEqual(len(pos_out.splitlines()), 20, pos_out)
+        self.assertTrue(run_alive, "the run ended before the negative reader's timeout: its silence proves nothing")
+        self.assertEqual(neg.returncode, 1, neg_err)
+        self.assertEqual(neg_out, "", "the negative reader got states")
+        self.assertIn("cyclone reader: timeout: 0 of 20 samples within 6 s", neg_err)
+        return pos_err, neg_err
+
+    def test_ros2_names_seen_by_foreign_reader(self):
+        # Under dds.ros2_names the states are on rt/ncs/qbot/state, and the plain name is silent.
+        require(CYCLONE_READER)
+        pos_err, _ = self.readers_against_one_run("ros2", ["dds.ros2_names=true"], ["--ros2-names"], [])
+        self.assertIn("rt/ncs/qbot/state", pos_err)
 
     def test_ros2_names_external_controllers(self):
         # Both example controllers close the loop under the ROS 2 names (topics and types).
@@ -266,12 +295,11 @@ class ExternalUnits(unittest.TestCase):
         self.assertIn("<rtps>", text)
         with open(port_profile, "w") as f:
             f.write(text.replace("<rtps>", "<rtps><port><portBase>7000</portBase></port>", 1))
+        # A Cyclone reader on port base 7000 hears the run, one on the standard ports does not.
         require(CYCLONE_READER)
-        r, rd = self.read_states("profile-port7000", ["clock.duration=10", "recording.collect=observer",
-                                                 f"dds.profiles_file={port_profile}"], ["--timeout", "6"])
-        self.assertEqual(r.returncode, 0, r.describe())
-        self.assertEqual(len(t.load(r.out, "qbot", "state")), 1001)
-        self.assertNotEqual(rd.returncode, 0, "a reader on the standard ports heard the run: " + rd.stdout[:200])
+        uri = LOOPBACK_CYCLONE.replace("<Discovery>", "<Discovery><Ports><Base>7000</Base></Ports>", 1)
+        self.readers_against_one_run("profile-port7000", [f"dds.profiles_file={port_profile}"], [], [],
+                                     positive_env={"CYCLONEDDS_URI": uri})
         # A missing file is refused before anything starts, naming the field.
         r = t.run_launcher(SECTION5, self.scratch.sub("profile-missing"), ["dds.profiles_file=/nonexistent/p.xml"])
         self.assertEqual(r.returncode, 2, r.describe())

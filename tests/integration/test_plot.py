@@ -1,11 +1,12 @@
 #!/usr/bin/python3
 """tools/plot.py on real records: ncs-sim runs Section V Case I (no quantization) and Case II
 (logarithmic quantizers) for a few seconds; plot.py draws each run and the comparison (Figs. 3-5),
-and its compare.md must carry the numbers of each summary.json. Also: ||z|| computed by plot.py
-from the true state (records without z columns) equals the recorder's max ||z|| after the
-transient (C++ BacksteppingController), z columns in the records are plotted as they are,
-the gains equal finite differences of (10)-(11) evaluated by definition for n = 1..5, missing
-records give a non-zero exit naming the file, and empty CSVs (a run stopped early) do not crash.
+and its compare.md must carry the numbers of each summary.json. Also: z of the recorded true
+state computed here, in Python, from the paper's (8)-(11) and the scenario's gains c (not by the
+C++ code) equals the z1..zn columns the C++ side wrote, and its max after the transient equals
+the recorder's max ||z|| (n = 2 and n = 4); z columns in the records are plotted as they are,
+missing records give a non-zero exit naming the file, and empty CSVs (a run stopped early) do
+not crash. (That the gains equal finite differences of (10)-(11) is tests/unit/test_gains.cpp.)
 
 Environment: NCS_BUILD_DIR (build folder with bin/ncs-sim), NCS_ROOT (repository)."""
 
@@ -34,6 +35,27 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 sys.dont_write_bytecode = True  # no __pycache__ in the source tree
 sys.path.insert(0, os.path.join(ROOT, "tools"))
 import plot  # noqa: E402
+
+
+def paper_z(x, c, setpoint):
+    """z of the states x (rows: samples, columns: x_1..x_n) by the paper's (8)-(11) for the chain
+    x_i' = x_{i+1} with set point x_s (docs/paper/errata.md: z_1 = x_1 - x_s):
+    z_1 = x_1 - x_s, z_i = x_i - alpha_{i-1}; alpha_1 = -c_1 z_1,
+    alpha_i = -z_{i-1} - c_i z_i + sum_{k<i} (d alpha_{i-1} / d x_k) x_{k+1}.
+    Each alpha_i is linear in e = (x_1 - x_s, x_2, ..., x_n): carried as its coefficient row."""
+    n = len(c)
+    e = np.array(x, dtype=float)
+    e[:, 0] -= setpoint
+    unit = np.eye(n)
+    zc, alpha = [], np.zeros(n)  # z_i and alpha_{i-1} as coefficient rows over e
+    for i in range(n):
+        zi = unit[i] - alpha
+        zc.append(zi)
+        nxt = -c[i] * zi - (zc[i - 1] if i else 0.0)
+        for k in range(i):  # d alpha_{i-1} / d x_{k+1} times x_{k+2} (= e_{k+2})
+            nxt = nxt + alpha[k] * unit[k + 1]
+        alpha = nxt
+    return e @ np.array(zc).T
 
 
 def run(cmd, **kw):
@@ -169,16 +191,25 @@ class PlotTest(unittest.TestCase):
         self.assertEqual([r["run"] for r in rows], ["A", "B", "C"])
 
     # ------------------------------------------------------------------ maths against the C++ side
-    def test_z_norm_matches_recorder_summary(self):
-        for d, s in ((self.case1, self.sum1), (self.case2, self.sum2)):
-            r = plot.Run(d)
-            loop = r.loops[0]
-            z, t = loop.z_norm(), loop.t()
-            got = float(np.max(z[t >= r.transient]))
-            want = s["loops"][0]["max_z_after_transient"]
-            self.assertAlmostEqual(got, want, delta=1e-9 * max(1.0, want))
+    def assert_paper_z(self, run_dir, c, setpoint, want_max):
+        """z of the recorded true state by (8)-(11), computed here, against the C++ z columns and
+        the recorder's max ||z|| after the transient."""
+        r = plot.Run(run_dir)
+        st = r.loops[0].tables["state"]
+        n = len(c)
+        x = np.column_stack([st.get(f"x{i + 1}") for i in range(n)])
+        z = paper_z(x, c, setpoint)
+        cxx = np.column_stack([st.get(f"z{i + 1}") for i in range(n)])
+        np.testing.assert_allclose(cxx, z, rtol=1e-9, atol=1e-9, err_msg="the C++ z columns differ from (8)-(11)")
+        t = st.get("t")
+        got = float(np.max(np.linalg.norm(z, axis=1)[t >= r.transient]))
+        self.assertAlmostEqual(got, want_max, delta=1e-9 * max(1.0, want_max))
 
-    def test_z_norm_matches_recorder_for_n4(self):
+    def test_z_of_the_paper_matches_records_and_recorder(self):
+        for d, s in ((self.case1, self.sum1), (self.case2, self.sum2)):
+            self.assert_paper_z(d, [1.5, 0.9], 1.0, s["loops"][0]["max_z_after_transient"])  # section5.yaml
+
+    def test_z_of_the_paper_matches_records_and_recorder_for_n4(self):
         d = os.path.join(self.tmp, "n4")
         os.makedirs(d)
         scen = os.path.join(d, "n4.yaml")
@@ -194,9 +225,7 @@ class PlotTest(unittest.TestCase):
         self.assertEqual(p.returncode, 0, p.stderr)
         with open(os.path.join(out, "summary.json")) as f:
             want = json.load(f)["loops"][0]["max_z_after_transient"]
-        r = plot.Run(out)
-        z, t = r.loops[0].z_norm(), r.loops[0].t()
-        self.assertAlmostEqual(float(np.max(z[t >= r.transient])), want, delta=1e-9 * max(1.0, want))
+        self.assert_paper_z(out, [1.1, 1.3, 0.7, 0.9], 1.0, want)
         p = plot_cmd(out)
         self.assertEqual(p.returncode, 0, p.stderr)
         self.assert_figure(os.path.join(out, "figures", "four_states"))
