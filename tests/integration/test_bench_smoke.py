@@ -2,7 +2,7 @@
 """The benchmark driver end to end: `tools/bench/run_bench.py --smoke` into a temporary folder,
 then the JSON must hold every section with sane numbers (positive, finite latencies, integer
 counts, throughput > 0, peak RSS > 0) and the run must leave no process and no shared-memory file
-behind. The order p50 <= p99 <= max of one sample is the percentile function's, checked on known
+behind (seen in /proc and /dev/shm by the test itself, not by the driver's JSON). The order p50 <= p99 <= max of one sample is the percentile function's, checked on known
 data (test_percentiles), not on the run's figures where it cannot fail.
 No timing thresholds: the figures depend on the machine."""
 import importlib.util
@@ -13,11 +13,35 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 import unittest
 
 ROOT = os.environ.get("NCS_ROOT") or os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 BUILD = os.environ.get("NCS_BUILD_DIR", os.path.join(ROOT, "build"))
 DRIVER = os.path.join(ROOT, "tools", "bench", "run_bench.py")
+
+
+sys.path.insert(0, os.path.join(ROOT, "tools"))
+from ncslib.shm import shm_files_of  # noqa: E402  (a /proc/PID/maps and fd reader)
+
+
+def tagged_processes(tag):
+    """Live (not zombie) pids whose environment holds tag."""
+    pids, raw = [], tag.encode()
+    for d in os.listdir("/proc"):
+        if not d.isdigit() or int(d) == os.getpid():
+            continue
+        try:
+            with open(f"/proc/{d}/environ", "rb") as f:
+                if raw not in f.read().split(b"\0"):
+                    continue
+            with open(f"/proc/{d}/stat") as f:
+                if f.read().rsplit(")", 1)[1].split()[0] == "Z":
+                    continue
+        except OSError:
+            continue
+        pids.append(int(d))
+    return pids
 
 
 class BenchSmoke(unittest.TestCase):
@@ -28,10 +52,29 @@ class BenchSmoke(unittest.TestCase):
                 raise AssertionError(f"{exe} is not built in {BUILD}: build first (tools/ncs build)")
         cls.tmp = tempfile.mkdtemp(prefix="ncs-bench-smoke-")
         out = os.path.join(cls.tmp, "results")
+        # Every process the driver starts inherits this tag: /proc/PID/environ finds them, whoever
+        # their parent is by then. The test runs alone (RUN_SERIAL): a new /dev/shm file is the run's.
+        cls.tag = f"NCS_BENCH_SMOKE_TAG={os.getpid()}-{cls.tmp}"
         env = dict(os.environ, NCS_BUILD_DIR=BUILD, NCS_ROOT=ROOT)
-        cls.proc = subprocess.run(["/usr/bin/python3", DRIVER, "--smoke", "--out", out, "--build", BUILD],
-                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, timeout=540)
-        cls.log = cls.proc.stdout
+        env["NCS_BENCH_SMOKE_TAG"] = cls.tag.split("=", 1)[1]
+        cls.shm_before = set(os.listdir("/dev/shm"))
+        cls.seen_pids, cls.seen_shm = set(), set()
+        log_path = os.path.join(cls.tmp, "driver.log")
+        with open(log_path, "w") as logf:
+            p = subprocess.Popen(["/usr/bin/python3", DRIVER, "--smoke", "--out", out, "--build", BUILD],
+                                 stdout=logf, stderr=subprocess.STDOUT, text=True, env=env)
+            deadline = time.time() + 540
+            while p.poll() is None and time.time() < deadline:
+                tagged = tagged_processes(cls.tag)
+                cls.seen_pids |= set(tagged)
+                cls.seen_shm |= shm_files_of(tagged)
+                time.sleep(0.25)
+            if p.poll() is None:
+                p.kill()
+            p.wait()
+        cls.proc = p
+        with open(log_path) as f:
+            cls.log = f.read()
         path = os.path.join(out, "bench.json")
         cls.R = json.load(open(path)) if os.path.exists(path) else None
         cls.md = open(os.path.join(out, "bench.md")).read() if os.path.exists(os.path.join(out, "bench.md")) else ""
@@ -222,8 +265,18 @@ class BenchSmoke(unittest.TestCase):
             self.assertIn(heading, self.md)
 
     def test_nothing_left_behind(self):
-        self.assertEqual(self.R["leftover_processes"], [])
-        self.assertEqual(self.R["leftover_shm_files"], [])
+        """Checked here in /proc and /dev/shm, not taken from the driver's own JSON: no process
+        the driver started (found by the tag in its environment) is alive, no /dev/shm file is new;
+        and processes and files of the run were seen while it ran (else the check is empty)."""
+        self.assertGreater(len(self.seen_pids), 5, "hardly any process of the driver was seen (tracking broken?)")
+        self.assertTrue(self.seen_shm, "no /dev/shm file of the driver's processes was seen (tracking broken?)")
+        deadline = time.time() + 5
+        while tagged_processes(self.tag) and time.time() < deadline:
+            time.sleep(0.1)
+        left = tagged_processes(self.tag)
+        self.assertEqual(left, [], f"processes the driver started are still alive: {left}")
+        new = sorted(set(os.listdir("/dev/shm")) - self.shm_before)
+        self.assertEqual(new, [], f"/dev/shm files left behind ({len(self.seen_shm)} seen during the run)")
 
 
 if __name__ == "__main__":
