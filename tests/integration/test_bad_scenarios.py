@@ -160,11 +160,14 @@ def generate(scenario_path):
         n = int(len(data) * frac)
         cut = data[:n].decode("utf-8", errors="ignore")
         try:
-            yaml.safe_load(cut)
-            syntax_ok = True
+            doc = yaml.safe_load(cut)
+            # A valid prefix may pass only if it still is a scenario: a mapping with its loops
+            # (an empty file, or one cut before `loops:`, must be refused).
+            syntax_ok = isinstance(doc, dict) and bool(doc.get("loops"))
         except yaml.YAMLError:
             syntax_ok = False
-        out.append(Variant("truncated", fname, cut, None, "", may_pass=syntax_ok, detail=f"at byte {n}"))
+        out.append(Variant("truncated", fname, cut, None, "", may_pass=syntax_ok,
+                           detail="(empty file)" if n == 0 else f"at byte {n}"))
     return out
 
 

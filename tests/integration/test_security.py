@@ -18,6 +18,7 @@
 """
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -42,12 +43,23 @@ def plant_argv(out):
     return next(a for _, a in t.run_processes(out) if os.path.basename(a[0]) == "ncs-plant")
 
 
-def start_intruders(out, seconds, identities=(None,), cyclone=True):
+def start_intruders(out, seconds, identities=(None,), cyclone=True, keystores=None):
     """Fast DDS intruders (None: no credentials; else the named identity) and the Cyclone DDS one
-    on the run's domain; returns [(name, Popen)]."""
+    on the run's domain; returns [(name, Popen)]. keystores: {name: (identity, keystore)} of more
+    intruders that load the identity from another keystore (of the same CAs)."""
     argv = plant_argv(out)
     resolved, domain = argv[argv.index("--scenario") + 1], argv[argv.index("--domain") + 1]
     procs = []
+    for name, (ident, ks) in (keystores or {}).items():
+        with open(resolved) as f:
+            text = f.read()
+        run_ks = re.search(r"keystore: *['\"]?([^'\"\n]+)", text).group(1).strip()
+        other = os.path.join(os.path.dirname(ks), f"{name}.resolved.yaml")
+        with open(other, "w") as f:
+            f.write(text.replace(run_ks, ks))
+        cmd = [os.path.join(t.BIN, "ncs-intruder"), "--scenario", other, "--domain", domain, "--loop", LOOP,
+               "--seconds", str(seconds), "--u", str(FORGED_U), "--identity", ident]
+        procs.append((name, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=t.env())))
     for ident in identities:
         cmd = [os.path.join(t.BIN, "ncs-intruder"), "--scenario", resolved, "--domain", domain, "--loop", LOOP,
                "--seconds", str(seconds), "--u", str(FORGED_U)]
@@ -118,15 +130,31 @@ class Security(unittest.TestCase):
         return [SECURE, f"dds.security.keystore={keystore or self.ks}"] + list(more)
 
     # ------------------------------------------------------------ keystore
-    def test_keystore_least_privilege_idempotent(self):
-        sensor = os.path.join(self.ks, "enclaves", f"sensor.{LOOP}")
-        with open(os.path.join(sensor, "permissions.xml")) as f:
-            perms = f.read()
+    def check_sensor_least_privilege(self, perms):
         topics = lambda kind: perms.split(f"<{kind}>")[1].split(f"</{kind}>")[0].split("<topic>")[1:]  # noqa: E731
         self.assertEqual(sorted(x.split("<")[0] for x in topics("publish")), [f"ncs/{LOOP}/heartbeat", f"ncs/{LOOP}/measurement"])
         self.assertEqual(sorted(x.split("<")[0] for x in topics("subscribe")), [f"ncs/{LOOP}/heartbeat", f"ncs/{LOOP}/state"])
         self.assertIn("<default>DENY</default>", perms)
         self.assertIn(f"CN=sensor.{LOOP}", perms)
+
+    def test_overgranting_permissions_caught(self):
+        """Negative control: a validly signed permissions file that grants the sensor the plant's
+        input fails the least-privilege check, and the launcher refuses it before anything runs."""
+        ks, xml = self.overgranting_keystore("ks-case-overgrant")
+        with self.assertRaises(AssertionError, msg="the least-privilege check passed on over-granting permissions"):
+            self.check_sensor_least_privilege(xml)
+        f = os.path.join(ks, "enclaves", f"sensor.{LOOP}", "permissions.p7s")
+        out = self.scratch.sub("refused-overgrant")
+        r = t.run_launcher(t.scenario("section5.yaml"), out, self.sets("clock.duration=1", keystore=ks), timeout=60)
+        self.assertEqual(r.returncode, 2, r.describe())
+        self.assertIn(f"DDS Security: {f}: does not grant what the scenario needs of 'sensor.{LOOP}'", r.stderr)
+        self.assertFalse(os.path.exists(os.path.join(out, "logs", "plant_qbot.log")), "a unit was started")
+
+    def test_keystore_least_privilege_idempotent(self):
+        sensor = os.path.join(self.ks, "enclaves", f"sensor.{LOOP}")
+        with open(os.path.join(sensor, "permissions.xml")) as f:
+            perms = f.read()
+        self.check_sensor_least_privilege(perms)
         for d in os.listdir(os.path.join(self.ks, "enclaves")):
             self.assertEqual(os.stat(os.path.join(self.ks, "enclaves", d, "key.pem")).st_mode & 0o777, 0o600, d)
         for f in os.listdir(os.path.join(self.ks, "private")):
@@ -176,13 +204,15 @@ class Security(unittest.TestCase):
 
     def test_realtime_secured_converges_under_attack(self):
         out = self.scratch.sub("rt-secure")
+        overgranted, _ = self.overgranting_keystore("ks-case-overgrant-rt")
         # allow_loss: on a loaded 2-core host the niced recorder, now decrypting every sample,
         # may fall behind its KEEP_LAST history (counted and reported; not what is tested here).
         p = t.start_launcher(t.scenario("section5_realtime.yaml"), out,
                              self.sets("clock.duration=10", "recording.allow_loss=true"))
         try:
             wait_rows(out)  # running: the sensor's stolen identity has states to read
-            intruders = start_intruders(out, seconds=4, identities=(None, f"sensor.{LOOP}"))
+            intruders = start_intruders(out, seconds=4, identities=(None, f"sensor.{LOOP}"),
+                                        keystores={"overgranted-sensor": (f"sensor.{LOOP}", overgranted)})
             got = collect(intruders)
         finally:
             r = t.finish_launcher(p, timeout=120)
@@ -199,16 +229,44 @@ class Security(unittest.TestCase):
         for name in ("fastdds-none", "cyclone"):
             self.assertEqual(received(got[name]), 0, f"{name} received samples of a secured run: {got[name]}")
             self.assertGreater(sum(got[name]["published"].values()), 0, f"{name} did not even try")
-        # The sensor's own credentials: authenticated (it reads state, as the sensor may) but
-        # refused input and command, and the refusal is logged.
-        spy = got[f"fastdds-sensor.{LOOP}"]
+        self.check_sensor_identity_confined(got[f"fastdds-sensor.{LOOP}"])
+        # Negative control: the same check against the sensor identity of a keystore whose
+        # permissions (signed by the same CA) grant it the plant's input: it must fire.
+        spy = got["overgranted-sensor"]
+        self.assertGreater(spy["received"].get(f"ncs/{LOOP}/input", 0), 0,
+                           f"the over-granting permissions did not let the intruder read input: {spy}")
+        with self.assertRaises(AssertionError, msg="the confinement check passed on over-granting permissions") as cm:
+            self.check_sensor_identity_confined(spy)
+        self.assertIn(f"ncs/{LOOP}/input", str(cm.exception))
+        print(f"\n  negative control: confinement check fired on over-granting permissions", file=sys.stderr)
+
+    def check_sensor_identity_confined(self, spy):
+        """The sensor's own credentials: authenticated (it reads state, as the sensor may) but
+        refused input and command, and the refusal is logged."""
         self.assertGreater(spy["received"][f"ncs/{LOOP}/state"], 0, f"sensor identity did not authenticate: {spy}")
-        for topic in ("input", "command"):
-            self.assertIn(f"ncs/{LOOP}/{topic}", spy["refused"], spy)
-            self.assertIn(f"refused: cannot create DDS writer on topic ncs/{LOOP}/{topic}", spy["stderr"])
-        self.assertEqual(spy["published"], {}, spy)
         for topic in ("measurement_q", "command", "command_q", "input", "telemetry"):  # not the sensor's to read
             self.assertIn(f"ncs/{LOOP}/{topic}", spy["refused"], spy)
+            self.assertEqual(spy["received"].get(f"ncs/{LOOP}/{topic}", 0), 0, f"ncs/{LOOP}/{topic} read: {spy}")
+        for topic in ("input", "command"):
+            self.assertIn(f"refused: cannot create DDS writer on topic ncs/{LOOP}/{topic}", spy["stderr"])
+        self.assertEqual(spy["published"], {}, spy)
+
+    def overgranting_keystore(self, name):
+        """A copy of the keystore whose sensor permissions also grant it the plant's input
+        (subscribe), properly signed by the permissions CA: too much, but valid."""
+        ks = self.bad_copy(name)
+        d = os.path.join(ks, "enclaves", f"sensor.{LOOP}")
+        with open(os.path.join(d, "permissions.xml")) as f:
+            xml = f.read()
+        grant = f"<topic>ncs/{LOOP}/state</topic>"
+        self.assertEqual(xml.count(grant), 1, xml)
+        xml = xml.replace(grant, grant + f"<topic>ncs/{LOOP}/input</topic>")
+        with open(os.path.join(d, "permissions.xml"), "w") as f:
+            f.write(xml)
+        subprocess.run(["openssl", "smime", "-sign", "-text", "-in", os.path.join(d, "permissions.xml"), "-out",
+                        os.path.join(d, "permissions.p7s"), "-signer", os.path.join(ks, "public", "permissions_ca.cert.pem"),
+                        "-inkey", os.path.join(ks, "private", "permissions_ca.key.pem")], check=True, capture_output=True)
+        return ks, xml
 
     def test_control_unsecured_run_is_open(self):
         """Without security the same intruders do read the loop (so the tests above can fail)."""
@@ -293,17 +351,17 @@ class Security(unittest.TestCase):
         return r
 
     def test_tampered_permissions_refused(self):
-        ks = self.bad_copy("ks-tampered")
+        ks = self.bad_copy("ks-case-1")
         f = os.path.join(ks, "enclaves", f"sensor.{LOOP}", "permissions.p7s")
         with open(f) as fh:
             text = fh.read()
         with open(f, "w") as fh:  # the sensor grants itself the plant's input
             fh.write(text.replace(f"<topic>ncs/{LOOP}/measurement</topic>", f"<topic>ncs/{LOOP}/input</topic>", 1))
-        r = self.assert_refused(ks, f, ["tampered"])
+        r = self.assert_refused(ks, f, [f"DDS Security: {f}: signature does not verify against", "(tampered, or signed by another CA)"])
         print(f"\n  tampered: {r.stderr.strip().splitlines()[-1]}", file=sys.stderr)
 
     def test_certificate_of_another_ca_refused(self):
-        ks = self.bad_copy("ks-other-ca")
+        ks = self.bad_copy("ks-case-2")
         other = self.scratch.sub("ks-foreign")
         shutil.rmtree(other, ignore_errors=True)
         k = keys("section5.yaml", other)
@@ -315,7 +373,7 @@ class Security(unittest.TestCase):
         print(f"\n  other CA: {r.stderr.strip().splitlines()[-1]}", file=sys.stderr)
 
     def test_expired_certificate_refused(self):
-        ks = self.bad_copy("ks-expired")
+        ks = self.bad_copy("ks-case-3")
         d = os.path.join(ks, "enclaves", f"sensor.{LOOP}")
         work = self.scratch.sub("ca-work")
         os.makedirs(work, exist_ok=True)
