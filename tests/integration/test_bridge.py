@@ -287,6 +287,21 @@ class BridgeTestBase(unittest.TestCase):
         self.assertTrue(ok and file_contains(log_path, f"loop {LOOP}: started"),
                         f"the bridge did not start the loop (see {log_path})")
 
+    def wait_moving(self, cmd_log, p=None, timeout=60, window_ns=300_000_000):
+        """Waits until the base has been commanded a non-zero speed for the last window_ns (the loop
+        moves it), instead of sleeping a fixed time; returns when that holds."""
+        def moving():
+            try:
+                cmds = sim_log(cmd_log)
+            except (OSError, KeyError, ValueError):
+                return False
+            if not cmds or (p is not None and p.poll() is not None):
+                return p is not None and p.poll() is not None
+            recent = [c for c in cmds if c[0] >= cmds[-1][0] - window_ns]
+            return cmds[-1][0] - cmds[0][0] >= window_ns and len(recent) >= 5 and all(c[1] != 0 for c in recent)
+        ok = wait_for(moving, timeout)
+        self.assertTrue(ok and (p is None or p.poll() is None), f"the base was not moving within {timeout} s ({cmd_log})")
+
     def counters(self, log_text):
         m = None
         for m in re.finditer(r"serial counters: (.*)", log_text):
@@ -410,7 +425,7 @@ class TestBridgeWatchdog(BridgeTestBase):
             procs.append(bridge)
             self.procs += procs
             self.wait_started(bridge.log_path, bridge.p)
-            time.sleep(2.5)  # moving at a good speed by now
+            self.wait_moving(cmd_log, bridge.p)
             by_role["controller"].p.kill()
             t_kill = time.monotonic_ns()
             by_role["controller"].p.wait()
@@ -447,11 +462,11 @@ class TestBridgeWatchdog(BridgeTestBase):
 
 class TestBridgeSerialFaults(BridgeTestBase):
     def test_garbage_and_bad_checksums_are_counted_and_the_run_goes_on(self):
-        link, _, ctl = self.start_sim()
+        link, cmd_log, ctl = self.start_sim()
         out = os.path.join(self.dir, "run")
         p = self.launch(out, [f"loops.{LOOP}.bridge.device={link}", "clock.duration=8"])
         self.wait_started(self.bridge_log(out), p)
-        time.sleep(1.0)
+        self.wait_moving(cmd_log, p)
         self.control(ctl, "garbage 300")
         time.sleep(0.3)
         self.control(ctl, "corrupt 3")
@@ -476,7 +491,7 @@ class TestBridgeSerialFaults(BridgeTestBase):
         out = os.path.join(self.dir, "run")
         p = self.launch(out, [f"loops.{LOOP}.bridge.device={link}"])
         self.wait_started(self.bridge_log(out), p)
-        time.sleep(1.5)
+        self.wait_moving(cmd_log, p)
         self.control(ctl, "disconnect")
         rc, text = self.wait_launcher(p, out, limit=60)
         self.assertNotEqual(rc, 0, text)
@@ -493,7 +508,7 @@ class TestBridgeSerialFaults(BridgeTestBase):
         out = os.path.join(self.dir, "run")
         p = self.launch(out, [f"loops.{LOOP}.bridge.device={link}"])
         self.wait_started(self.bridge_log(out), p)
-        time.sleep(1.5)
+        self.wait_moving(cmd_log, p)
         t_bump = time.monotonic_ns()
         self.control(ctl, "bump 2")
         rc, text = self.wait_launcher(p, out, limit=60)
@@ -512,7 +527,7 @@ class TestBridgeSerialFaults(BridgeTestBase):
         out = os.path.join(self.dir, "run")
         p = self.launch(out, [f"loops.{LOOP}.bridge.device={link}"])
         self.wait_started(self.bridge_log(out), p)
-        time.sleep(1.5)
+        self.wait_moving(cmd_log, p)
         t_silent = time.monotonic_ns()
         self.control(ctl, "silent")  # no feedback any more; the simulator still reads commands
         rc, text = self.wait_launcher(p, out, limit=60)
@@ -535,7 +550,7 @@ class TestBridgeSignal(BridgeTestBase):
         out = os.path.join(self.dir, "run")
         p = self.launch(out)
         self.wait_started(self.bridge_log(out), p)
-        time.sleep(1.5)
+        self.wait_moving(os.path.join(out, f"{LOOP}_kobuki_commands.csv"), p)
         bridges = [pid for pid, cmd in processes_with(self.dir) if os.path.basename(cmd.split()[0]) == "ncs-bridge"]
         self.assertEqual(len(bridges), 1)
         t_sig = time.monotonic_ns()

@@ -244,7 +244,11 @@ class StopAndCleanUp(t.RunTestCase):
         # The recorder heard every unit finish, and the final channel reports arrived.
         self.assertEqual({role: p["state"] for role, p in loop["processes"].items()},
                          {role: 3 for role in ("plant", "sensor", "uplink", "controller", "downlink", "actuator")})
-        self.assertEqual(loop["uplink"]["samples"], 701)
+        # Every state the recorder recorded went through the uplink, and the uplink's final report
+        # (sent at its end) counts them all: not a number of periods, which depends on the load.
+        self.assertEqual(loop["records_lost"], 0, "the recorder lost rows: the count below is not comparable")
+        self.assertGreater(loop["samples"], 0)
+        self.assertEqual(loop["uplink"]["samples"], loop["samples"], "the uplink's final report is not its last")
 
 
 if __name__ == "__main__":
