@@ -10,7 +10,8 @@
   ncs run SCENARIO --live [PORT] watch it in the browser (127.0.0.1:8765); ncs view OUT: a finished run
   ncs summarize OUT              rebuild OUT/summary.json and the figures from the run's files
   ncs keys SCENARIO [--keystore DIR] [--force] [--check]   DDS Security keystore of a scenario
-  ncs test                       build and run the whole test suite
+  ncs test [--repeat N] [ARGS]   build and run the whole test suite (ARGS go to ctest; --repeat N:
+                                 N rounds, every failure listed with its seeds)
   ncs build                      install missing packages (root) and build when stale
 
 Every run gets its own DDS domain (unless the scenario fixes one), its own output folder,
@@ -148,17 +149,61 @@ def cmd_keys(a):
     return 0
 
 
-def cmd_test(a):
-    bootstrap()
-    ctest = ["ctest", "--test-dir", build_dir(), "--output-on-failure", "-j", "2"] + (a.ctest_args or [])
+def _run_ctest(ctest):
     if os.geteuid() == 0 and not os.environ.get("NCS_IN_NETNS") and shutil.which("unshare"):
         # DDS tests in a private network namespace: no traffic can leave, parallel runs cannot hear each other.
         script = "ip link set lo up && ip link set lo multicast on && exec \"$@\""
         env = dict(os.environ, NCS_IN_NETNS="1")
         return subprocess.run(["unshare", "-n", "--", "sh", "-c", script, "sh"] + ctest, env=env).returncode
+    return subprocess.run(ctest).returncode
+
+
+SEED_RE = re.compile(r"\b(NCS_\w*SEED)=(\d+)")
+
+
+def junit_failures(path):
+    """[(test name, seeds 'NCS_..._SEED=N' printed in its output)] of the failed tests of a ctest
+    --output-junit file."""
+    import xml.etree.ElementTree as ET
+    try:
+        root = ET.parse(path).getroot()
+    except (OSError, ET.ParseError) as e:
+        return [(f"(no readable JUnit file {path}: {e})", [])]
+    out = []
+    for tc in root.iter("testcase"):
+        if tc.get("status") in ("fail", "failed") or tc.find("failure") is not None or tc.find("error") is not None:
+            text = " ".join((e.text or "") + " " + " ".join(e.attrib.values()) for e in tc.iter())
+            seeds = sorted({f"{m.group(1)}={m.group(2)}" for m in SEED_RE.finditer(text)})
+            out.append((tc.get("name"), seeds))
+    return out
+
+
+def cmd_test(a):
+    """`ncs test [--repeat N] [ctest args]`: the suite (ctest) in a private network namespace;
+    with --repeat N it runs N times and lists every failure of every round with its seeds."""
+    bootstrap()
+    args = list(a.ctest_args or [])
+    repeat = 1
+    if args[:1] == ["--repeat"] and len(args) > 1 and args[1].isdigit():
+        repeat, args = int(args[1]), args[2:]
+    ctest = ["ctest", "--test-dir", build_dir(), "--output-on-failure", "-j", "2"] + args
     if os.geteuid() != 0:
         log("not root: DDS tests run on the loopback transport outside a network namespace")
-    return subprocess.run(ctest).returncode
+    if repeat == 1:
+        return _run_ctest(ctest)
+    failures = []
+    for i in range(1, repeat + 1):
+        junit = os.path.join(build_dir(), f"test-repeat-{i}.xml")
+        log(f"test round {i} of {repeat} (JUnit: {junit})")
+        rc = _run_ctest(ctest + ["--output-junit", junit])
+        got = junit_failures(junit) if rc != 0 else []
+        if rc != 0 and not got:
+            got = [(f"(ctest exit {rc})", [])]
+        failures += [(i, name, seeds) for name, seeds in got]
+    log(f"{repeat} rounds: {len(failures)} failure(s)")
+    for i, name, seeds in failures:
+        print(f"  round {i}: {name}" + (f"  ({', '.join(seeds)})" if seeds else ""))
+    return 1 if failures else 0
 
 
 def cmd_passthrough(exe):
