@@ -345,9 +345,9 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
             failed += [p for p in procs + sims if p.poll() not in (None, 0)]
             if failed:
                 p = failed[0]
+                how = exit_text(alive.child_failed[p.p.pid]) if p.poll() is None else p.describe_exit()
                 if test_break("BLAME"):  # negative control: blame another process of the run
                     p = next(q for q in procs + sims if q is not p)
-                how = exit_text(alive.child_failed[p.p.pid]) if p.poll() is None else p.describe_exit()
                 if externals and "did not match within clock.startup_timeout" in p.tail(20):
                     # A peer of an external unit gave up waiting for it: name the unit and its topics.
                     msg = external_missing(externals, info["startup_timeout"])
