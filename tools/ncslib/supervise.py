@@ -3,6 +3,7 @@ detection, stopping them (terminate), and the run loop itself (run_scenario)."""
 import ctypes
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -224,6 +225,36 @@ def start_live(live):
         raise SystemExit(2)
 
 
+def _failed(procs, sims, alive):
+    """Processes of the run that failed: a guard that reported its bridge's failure first (it is
+    still holding the base at zero), then every one that exited non-zero."""
+    failed = [p for p in procs if p.poll() is None and p.p.pid in alive.child_failed]
+    return failed + [p for p in procs + sims if p.poll() not in (None, 0)]
+
+
+PEER_FAILED = re.compile(r"\] (\w+) of loop (\S+) failed: (stopped by SIG\w+|killed by SIG\w+)")
+
+
+def _peer_named(p, procs):
+    """(process, how) of the unit that p's log says failed by a signal ('controller of loop qbot
+    failed: stopped by SIGTERM ...'): p then failed because of it."""
+    for m in reversed(list(PEER_FAILED.finditer(p.tail(20)))):
+        for q in procs:
+            if q is not p and q.name in (f"{m.group(1)}/{m.group(2)}", m.group(1)):
+                return q, m.group(3) + f" (as {p.name} reports)"
+    return None
+
+
+def _own_code(p, alive):
+    """The exit code of p, or of the bridge its guard reported."""
+    return alive.child_failed[p.p.pid] if p.poll() is None else p.poll()
+
+
+def _by_signal(code):
+    """An exit by a signal (or a hang the guard killed): a cause, not a consequence."""
+    return code is not None and (code < 0 or code == 124 or 128 < code < 160)
+
+
 def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, label=None, live=None):
     """One run: returns (exit code, summary dict or None). live: a factory of the live view."""
     os.makedirs(out, exist_ok=True)
@@ -341,11 +372,25 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
                 owned_shm |= shm_files_of([p.p.pid for p in procs if p.poll() is None] + list(alive.owner))
             # A guard that reported its bridge's failure comes first: it is still holding the base
             # at zero (and exits after), while peers may fail because of the dead bridge meanwhile.
-            failed = [p for p in procs if p.poll() is None and p.p.pid in alive.child_failed]
-            failed += [p for p in procs + sims if p.poll() not in (None, 0)]
+            failed = _failed(procs, sims, alive)
+            if failed and not any(_by_signal(_own_code(q, alive)) for q in failed):
+                # A peer fails (exit code 1) within milliseconds of the unit it lost, and may be seen
+                # first: the unit's own death by a signal is what the run is stopped for. A short
+                # settle finds it (the guard stops the base meanwhile, independently of this).
+                settle = time.monotonic() + 0.3
+                while time.monotonic() < settle and not any(_by_signal(_own_code(q, alive)) for q in failed):
+                    time.sleep(0.02)
+                    alive.read()
+                    failed += [q for q in _failed(procs, sims, alive) if q not in failed]
+            failed.sort(key=lambda q: not _by_signal(_own_code(q, alive)))  # stable: a guard's report next
+            named = _peer_named(failed[0], procs) if failed and not _by_signal(_own_code(failed[0], alive)) else None
+            if named:  # still flushing its reports after the signal: the peer's log names it and why
+                failed.insert(0, named[0])
             if failed:
                 p = failed[0]
                 how = exit_text(alive.child_failed[p.p.pid]) if p.poll() is None else p.describe_exit()
+                if named:
+                    how = named[1]
                 if test_break("BLAME"):  # negative control: blame another process of the run
                     p = next(q for q in procs + sims if q is not p)
                 if externals and "did not match within clock.startup_timeout" in p.tail(20):
