@@ -4,6 +4,7 @@
 
 #include <unistd.h>
 
+#include <pthread.h>
 #include <sched.h>
 #include <sys/prctl.h>
 #include <sys/resource.h>
@@ -225,6 +226,18 @@ void set_scheduling(const ProcessContext& ctx, const ProcessTraits& traits) {
     spdlog::info("real-time setup: {}", r.describe());
 }
 
+// The main thread (the nodes' timers: sampling instants, anchored deliveries, the watchdogs, the
+// heartbeats and alive records) one priority above the middleware's threads, once every endpoint
+// exists: a middleware thread that busy-waits (e.g. on a peer stopped with SIGSTOP) cannot starve
+// the process's clock or its signs of life.
+void raise_main_thread() {
+  sched_param sp{};
+  int policy = 0;
+  if (pthread_getschedparam(pthread_self(), &policy, &sp) != 0 || policy != SCHED_FIFO || sp.sched_priority >= 98) return;
+  if (!set_thread_fifo(pthread_self(), sp.sched_priority + 1))
+    spdlog::warn("real-time setup: the main thread stays at SCHED_FIFO {}: {}", sp.sched_priority, std::strerror(errno));
+}
+
 // The nodes of one process (one per loop it serves) with their heartbeat links, and the main
 // thread's loop over them: start gating, ticks, heartbeats, alive records, final reports.
 class NodeSet {
@@ -412,6 +425,7 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
       if (ctx.scenario.clock.mode == ClockMode::Realtime) records->start_writer(5);
     }
     NodeSet nodes(ctx, factory, records);
+    raise_main_thread();
     nodes.start();
     std::string failure = nodes.run();
     run_over = nodes.run_over();

@@ -97,14 +97,16 @@ class BadInput(t.RunTestCase):
         clean_out = self.scratch.sub("rt-clean")
         # The recorder observes here (recording.collect: observer), so that its own input checks are
         # tested in real time too; the units' checks are the same either way (local recording, the
-        # default, is the lockstep case below).
-        clean = t.run_launcher(t.scenario("section5_realtime.yaml"), clean_out, ["recording.collect=observer"])
+        # default, is the lockstep case). The observer is niced below the SCHED_FIFO loop and may
+        # lose a sample in the injector's burst (counted, reported): what is tested here is which
+        # samples are rejected, so a loss does not fail the run (recording.allow_loss).
+        observe = ["recording.collect=observer", "recording.allow_loss=true"]
+        clean = t.run_launcher(t.scenario("section5_realtime.yaml"), clean_out, observe)
         self.assertEqual(clean.returncode, 0, clean.describe())
         c = t.loop_summary(clean.summary(), LOOP)
         self.assertEqual(c["rejected"], {}, "a clean run rejected samples")
 
-        out, r, injected = self.run_injected("section5_realtime.yaml", "rt-injected", ["recording.collect=observer"],
-                                             after_k=100)
+        out, r, injected = self.run_injected("section5_realtime.yaml", "rt-injected", observe, after_k=100)
         loop = t.loop_summary(r.summary(), LOOP)
         print(f"\n  realtime: injected after k = {injected['after_k']}; final x1 {loop['final_x1']:.4f} "
               f"(clean {c['final_x1']:.4f}), error {loop['final_error']:.4f} (clean {c['final_error']:.4f}); "
