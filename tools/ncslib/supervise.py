@@ -415,9 +415,12 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
                 failed.insert(0, named[0])
             if failed:
                 p = failed[0]
-                how = exit_text(alive.child_failed[p.p.pid]) if p.poll() is None else p.describe_exit()
-                if named:
+                if named:  # still running (flushing after its signal): its peer's log says how it failed
                     how = named[1]
+                elif p.poll() is None:  # a guard that reported its bridge's failure
+                    how = exit_text(alive.child_failed[p.p.pid])
+                else:
+                    how = p.describe_exit()
                 if test_break("BLAME"):  # negative control: blame another process of the run
                     p = next(q for q in procs + sims if q is not p)
                 if externals and "did not match within clock.startup_timeout" in p.tail(20):
