@@ -76,8 +76,9 @@ def clean_shm(min_age=2.0, tool=True):
         try:
             if f in used or base in used or ("sem." + base) in used or now - os.stat(p).st_mtime < min_age:
                 continue
-            if f.startswith("fastrtps_port") or f.endswith("_el"):
+            if f.endswith("_el") or (f.startswith("fastrtps_port") and (f + "_el") in files):
                 continue  # port and segment lock files: fastdds shm clean decides, it tests their locks
+            # A port whose lock file is gone and that no process maps was left by a killed process.
             os.remove(p)
             removed += 1
         except OSError:
