@@ -28,7 +28,7 @@ class ActuatorNode : public Node {
                                          [this](const msg::QuantizedSignal& q) { on_command(q); }));
   }
   bool ready() const override {
-    return dds::reader_ready(in_) && dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1));
+    return dds::reader_ready(in_, ctx_, loop_, "command_q") && dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1));
   }
   void tick(std::int64_t now) override {
     std::lock_guard<std::mutex> lock(mutex_);

@@ -150,7 +150,7 @@ class BridgeNode : public Node {
 
   bool ready() const override {
     if (halted_) return true;  // let the process start and report the failure through the normal path
-    if (!dds::reader_ready(in_) || !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1))) return false;
+    if (!dds::reader_ready(in_, ctx_, loop_, "input") || !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1))) return false;
     std::lock_guard<std::mutex> lock(mutex_);
     return peers_ready_.all_ready();
   }

@@ -70,8 +70,10 @@ class ChannelNode : public Node {
   }
 
   bool ready() const override {
-    const bool in = uplink_ ? dds::reader_ready(in_m_) : dds::reader_ready(in_c_);
-    if (offer_ && !(dds::reader_ready(medium_in_) && dds::writer_ready(offer_, 1))) return false;
+    const bool in = uplink_ ? dds::reader_ready(in_m_, ctx_, loop_, "measurement") : dds::reader_ready(in_c_, ctx_, loop_, "command");
+    if (offer_ && !(dds::reader_ready(medium_in_, ctx_, loop_, uplink_ ? "uplink_medium" : "downlink_medium") &&
+                    dds::writer_ready(offer_, 1)))
+      return false;
     return in && dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1));
   }
 

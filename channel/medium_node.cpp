@@ -277,7 +277,7 @@ class MediumEngine {
 class MediumPort : public Node {
  public:
   MediumPort(ProcessContext& ctx, const LoopConfig& loop, std::shared_ptr<MediumEngine> engine)
-      : engine_(std::move(engine)) {
+      : ctx_(ctx), loop_(loop), engine_(std::move(engine)) {
     auto& p = *ctx.participant;
     const auto& ch = engine_->channels();
     for (std::size_t c = 0; c < ch.size(); ++c) {
@@ -287,13 +287,14 @@ class MediumPort : public Node {
       engine_->attach(c, w);
       attached_.push_back(c);
       writers_.push_back(w);
+      signals_.push_back(dir + "_offer");
       readers_.push_back(own(p.reader<msg::MediumOffer>(dds::topic_name(loop.name, dir + "_offer"), dds::TopicClass::Sample,
                                                         [e = engine_.get(), c](const msg::MediumOffer& m) { e->on_offer(c, m); })));
     }
   }
   bool ready() const override {
-    for (const auto* r : readers_)
-      if (!dds::reader_ready(r)) return false;
+    for (std::size_t i = 0; i < readers_.size(); ++i)
+      if (!dds::reader_ready(readers_[i], ctx_, loop_, signals_[i])) return false;
     for (const auto* w : writers_)
       if (!dds::writer_ready(w, 1)) return false;
     return true;
@@ -316,9 +317,12 @@ class MediumPort : public Node {
   void before_close() override {
     for (const std::size_t c : attached_) engine_->attach(c, nullptr);
   }
+  ProcessContext& ctx_;
+  const LoopConfig& loop_;
   std::shared_ptr<MediumEngine> engine_;
   std::vector<dds::Writer<msg::MediumOutcome>*> writers_;
   std::vector<dds::Reader<msg::MediumOffer>*> readers_;
+  std::vector<std::string> signals_;  // each reader's signal (<direction>_offer)
   std::vector<std::size_t> attached_;  // the engine's channel indices of this loop
 };
 

@@ -38,7 +38,8 @@ std::string describe(const Qos& q, bool writer) {
 
 }  // namespace
 
-const std::vector<RoleEndpoint>& role_endpoints(const std::string& role) {
+namespace {
+const std::map<std::string, std::vector<RoleEndpoint>>& endpoint_table() {
   static const std::vector<RoleEndpoint> clock = {{"state", "PlantState", true, true, true},
                                                   {"input", "AppliedInput", false, true, true},
                                                   {"record_ack", "RecordAck", false, true, false}};
@@ -79,6 +80,20 @@ const std::vector<RoleEndpoint>& role_endpoints(const std::string& role) {
         {"command_q", "QuantizedSignal", false, true, true},
         {"input", "AppliedInput", false, true, true},
         {"record_ack", "RecordAck", true, true, false}}}};
+  return table;
+}
+}  // namespace
+
+std::vector<std::string> publishing_roles(const std::string& signal) {
+  std::vector<std::string> roles;
+  for (const auto& [role, endpoints] : endpoint_table())
+    for (const auto& e : endpoints)
+      if (e.publish && signal == e.signal) roles.push_back(role);
+  return roles;
+}
+
+const std::vector<RoleEndpoint>& role_endpoints(const std::string& role) {
+  const auto& table = endpoint_table();
   const auto it = table.find(role);
   if (it == table.end()) throw Error("no topics are defined for role '" + role + "' (common/dds_contract.cpp)");
   return it->second;

@@ -24,6 +24,8 @@ struct RoleEndpoint {
 // sensor, uplink, controller, downlink, actuator, plant, bridge, recorder, medium (ncs-medium: the
 // endpoints of both channels of each loop it serves); throws Error for another.
 const std::vector<RoleEndpoint>& role_endpoints(const std::string& role);
+// The roles that publish `signal` in a loop (from the same table): "state" -> plant, bridge.
+std::vector<std::string> publishing_roles(const std::string& signal);
 
 struct EndpointContract {
   std::string direction;  // "publish" or "subscribe" (what the external unit does)

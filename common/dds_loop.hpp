@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "common/dds_contract.hpp"
 #include "common/dds_participant.hpp"
 #include "common/dds_process.hpp"
 
@@ -50,9 +51,21 @@ template <typename W>
 bool writer_ready(const W& w, int expected) {
   return w && w->matched() >= expected;
 }
+// A reader of `signal` is ready once it matched the writer of a unit that publishes the signal
+// (publishing_roles): one of our processes, known by its participant name "ncs-<role>/...", or,
+// when that unit is external (the user's own participant, any name), any writer. Not merely some
+// writer of the topic: one that is not the loop's (an injector, a stray program) made a lockstep
+// unit ready before it had matched its upstream writer, and the loop's first best-effort sample
+// was dropped on the reader's side.
 template <typename R>
-bool reader_ready(const R& r) {
-  return r && r->status.matched.load() >= 1;
+bool reader_ready(const R& r, const ProcessContext& ctx, const LoopConfig& loop, const std::string& signal) {
+  if (!r) return false;
+  std::vector<std::string> prefixes;
+  for (const auto& role : publishing_roles(signal)) {
+    if (unit_external(loop, role)) return r->status.matched.load() >= 1;
+    prefixes.push_back("ncs-" + role + "/");
+  }
+  return ctx.participant->matched_writer_of(r->status, prefixes);
 }
 
 }  // namespace ncs::dds

@@ -181,7 +181,9 @@ Participant::Participant(const Scenario& scenario, int domain, const std::string
     // payload protection: off whenever payloads are signed or encrypted (docs/SECURITY.md).
     if (sec.protection != "none") data_sharing_ = false;
   }
-  participant_ = factory->create_participant(static_cast<fdds::DomainId_t>(domain), q);
+  // The listener hears participant discovery only (StatusMask::none(): every endpoint status
+  // stays with the endpoints' own listeners).
+  participant_ = factory->create_participant(static_cast<fdds::DomainId_t>(domain), q, &directory_, fdds::StatusMask::none());
   if (!participant_ && secure) {
     const IdentityFiles f = identity_files(sec, identity);
     throw Error("cannot create the secured DDS participant '" + name + "' (identity '" + identity +
@@ -203,6 +205,34 @@ Participant::Participant(const Scenario& scenario, int domain, const std::string
   publisher_ = participant_->create_publisher(fdds::PUBLISHER_QOS_DEFAULT);
   subscriber_ = participant_->create_subscriber(fdds::SUBSCRIBER_QOS_DEFAULT);
   if (!publisher_ || !subscriber_) throw Error("cannot create DDS publisher/subscriber for '" + name + "'");
+}
+
+void PeerDirectory::on_participant_discovery(fdds::DomainParticipant*, eprosima::fastrtps::rtps::ParticipantDiscoveryInfo&& info) {
+  using S = eprosima::fastrtps::rtps::ParticipantDiscoveryInfo::DISCOVERY_STATUS;
+  std::lock_guard<std::mutex> lock(mutex_);
+  const auto& prefix = info.info.m_guid.guidPrefix;
+  if (info.status == S::REMOVED_PARTICIPANT || info.status == S::DROPPED_PARTICIPANT)
+    names_.erase(prefix);
+  else
+    names_[prefix] = info.info.m_participantName.to_string();
+}
+
+std::string PeerDirectory::name_of(const eprosima::fastrtps::rtps::GuidPrefix_t& prefix) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const auto it = names_.find(prefix);
+  return it == names_.end() ? std::string() : it->second;
+}
+
+bool Participant::matched_writer_of(const ReaderStatus& status, const std::vector<std::string>& name_prefixes) const {
+  for (const auto& g : status.matched_writers()) {
+    // A writer of this very participant (a process serving several roles' topics) is its own.
+    const std::string name =
+        participant_ && g.guidPrefix == participant_->guid().guidPrefix ? participant_->get_qos().name().to_string()
+                                                                       : directory_.name_of(g.guidPrefix);
+    for (const auto& p : name_prefixes)
+      if (!name.empty() && name.compare(0, p.size(), p) == 0) return true;
+  }
+  return false;
 }
 
 Participant::~Participant() {

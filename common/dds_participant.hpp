@@ -10,6 +10,7 @@
 #include <thread>
 #include <functional>
 #include <map>
+#include <set>
 #include <memory>
 #include <mutex>
 #include <stdexcept>
@@ -17,6 +18,7 @@
 #include <vector>
 
 #include <fastdds/dds/domain/DomainParticipant.hpp>
+#include <fastdds/dds/domain/DomainParticipantListener.hpp>
 #include <fastdds/dds/publisher/DataWriter.hpp>
 #include <fastdds/dds/publisher/DataWriterListener.hpp>
 #include <fastdds/dds/publisher/Publisher.hpp>
@@ -104,6 +106,37 @@ struct ReaderStatus {
   // both may count the same sample, so lost() is the larger of the two.
   std::atomic<std::uint64_t> lost_reported{0}, lost_seq{0};
   std::uint64_t lost() const { return std::max(lost_reported.load(), lost_seq.load()); }
+  // The writers matched now (their GUIDs), so that readiness can ask whose writer it is.
+  void matched_writer(const eprosima::fastrtps::rtps::GUID_t& g, int change) {
+    std::lock_guard<std::mutex> lock(writers_mutex);
+    if (change > 0) writers.insert(g);
+    if (change < 0) writers.erase(g);
+  }
+  std::vector<eprosima::fastrtps::rtps::GUID_t> matched_writers() const {
+    std::lock_guard<std::mutex> lock(writers_mutex);
+    return {writers.begin(), writers.end()};
+  }
+
+ private:
+  mutable std::mutex writers_mutex;
+  std::set<eprosima::fastrtps::rtps::GUID_t> writers;
+};
+
+// The names of the participants discovered on the domain, by GUID prefix (filled from discovery;
+// a participant that left is forgotten). A control-path reader is ready only once it matched the
+// writer of the unit upstream of it (Participant::matched_writer_of): any writer of the topic
+// would do otherwise, and a stray or injected writer that matched first made a lockstep unit
+// ready before the real upstream writer was matched on the reader's side, so the loop's first
+// best-effort sample was dropped ("no input for sample k = 0").
+class PeerDirectory : public fdds::DomainParticipantListener {
+ public:
+  void on_participant_discovery(fdds::DomainParticipant*, eprosima::fastrtps::rtps::ParticipantDiscoveryInfo&& info) override;
+  // "" when the participant is unknown.
+  std::string name_of(const eprosima::fastrtps::rtps::GuidPrefix_t& prefix) const;
+
+ private:
+  mutable std::mutex mutex_;
+  std::map<eprosima::fastrtps::rtps::GuidPrefix_t, std::string> names_;
 };
 
 template <typename T>
@@ -189,6 +222,9 @@ class Participant {
   fdds::DataWriterQos writer_qos(TopicClass cls) const;
   fdds::DataReaderQos reader_qos(TopicClass cls, ReaderRole role = ReaderRole::Control) const;
   fdds::DomainParticipant* raw() { return participant_; }
+  // True when `status`'s reader matched a writer of a participant whose name starts with one of
+  // `name_prefixes` (our processes are named "ncs-<role>/<loop>", see dds_process.cpp).
+  bool matched_writer_of(const ReaderStatus& status, const std::vector<std::string>& name_prefixes) const;
   // Takes samples waiting in any reader of this participant (see Reader::poll).
   void poll_readers();
   // Non-null when samples are handed to a worker thread (dds.dispatch).
@@ -203,6 +239,7 @@ class Participant {
   std::string register_type();
 
   const Scenario& scenario_;
+  PeerDirectory directory_;  // outlives participant_ (deleted in the destructor's body)
   bool data_sharing_{true};  // dds.data_sharing, off when payloads are protected (dds.security)
   fdds::DomainParticipant* participant_{nullptr};
   fdds::Publisher* publisher_{nullptr};
@@ -331,6 +368,7 @@ class Reader : public fdds::DataReaderListener, public Pollable {
     if (r_ && r_->get_unread_count() > 0) on_data_available(r_);
   }
   void on_subscription_matched(fdds::DataReader*, const fdds::SubscriptionMatchedStatus& s) override {
+    status.matched_writer(eprosima::fastrtps::rtps::iHandle2GUID(s.last_publication_handle), s.current_count_change);
     status.matched = s.current_count;
   }
   void on_sample_lost(fdds::DataReader*, const fdds::SampleLostStatus& s) override {

@@ -44,8 +44,8 @@ class PlantNode : public Node {
   }
 
   bool ready() const override {
-    if (!dds::reader_ready(in_) || !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1))) return false;
-    if (ack_ && !dds::reader_ready(ack_)) return false;
+    if (!dds::reader_ready(in_, ctx_, loop_, "input") || !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1))) return false;
+    if (ack_ && !dds::reader_ready(ack_, ctx_, loop_, "record_ack")) return false;
     std::lock_guard<std::mutex> lock(mutex_);
     return peers_ready_.all_ready();
   }

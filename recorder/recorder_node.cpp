@@ -81,6 +81,7 @@ class RecorderNode : public Node {
  public:
   RecorderNode(ProcessContext& ctx, const LoopConfig& loop, RunCollector& collector)
       : ctx_(ctx),
+        loop_(loop),
         lockstep_(ctx.scenario.clock.mode == ClockMode::Lockstep),
         local_(records_locally(ctx.scenario)),
         collector_(collector),
@@ -226,10 +227,11 @@ class RecorderNode : public Node {
  public:
   // Every observed topic's reader matched its writer (none observed: local recording).
   bool ready() const override {
-    return (!observe_[kState] || dds::reader_ready(state_)) && (!observe_[kMeas] || dds::reader_ready(meas_)) &&
-           (!observe_[kMq] || dds::reader_ready(mq_)) && (!observe_[kCmd] || dds::reader_ready(cmd_)) &&
-           (!observe_[kCq] || dds::reader_ready(cq_)) && (!observe_[kIn] || dds::reader_ready(in_)) &&
-           (!observe_[kTel] || dds::reader_ready(tel_));
+    const auto ready = [this](const auto& r, const char* signal) { return dds::reader_ready(r, ctx_, loop_, signal); };
+    return (!observe_[kState] || ready(state_, "state")) && (!observe_[kMeas] || ready(meas_, "measurement")) &&
+           (!observe_[kMq] || ready(mq_, "measurement_q")) && (!observe_[kCmd] || ready(cmd_, "command")) &&
+           (!observe_[kCq] || ready(cq_, "command_q")) && (!observe_[kIn] || ready(in_, "input")) &&
+           (!observe_[kTel] || ready(tel_, "telemetry"));
   }
   // Done once the plant finished, both channels sent their final report and every unit of
   // the loop said DONE (or FAILED), or 5 s after the plant finished.
@@ -336,6 +338,7 @@ class RecorderNode : public Node {
   }
 
   ProcessContext& ctx_;
+  const LoopConfig& loop_;
   bool lockstep_;
   bool local_;                      // recording.collect: local (the units write the signal files)
   bool observe_[kTopics]{};         // topics this recorder subscribes to and writes

@@ -1,6 +1,7 @@
 // The middleware layer in one process: the loopback participant's transport and QoS as
 // docs/TOPICS.md states them, the installed XML profile, and a typed round trip.
 #include <chrono>
+#include <functional>
 #include <thread>
 
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
@@ -139,4 +140,32 @@ TEST(DdsLayer, BadDomainIsAClearError) {
   } catch (const ncs::dds::Error& e) {
     EXPECT_NE(std::string(e.what()).find("0..232"), std::string::npos);
   }
+}
+
+// Readiness asks whose writer a reader matched: a writer of another participant (an injector, a
+// stray program) on the topic does not make the reader ready for its upstream unit; the upstream
+// unit's own writer does, and one of this very participant counts as its own.
+TEST(DdsLayer, ReaderReadinessNamesTheUpstreamWriter) {
+  const auto s = scenario(ncs::ClockMode::Lockstep);
+  const std::string topic = "ncs/test/command_q";
+  Participant actuator(s, test_domain(), "ncs-actuator/test"), stray(s, test_domain(), "ncs-inject/test");
+  auto r = actuator.reader<ncs::msg::QuantizedSignal>(topic, TopicClass::Sample, [](const ncs::msg::QuantizedSignal&) {});
+  auto ws = stray.writer<ncs::msg::QuantizedSignal>(topic, TopicClass::Sample);
+  const auto wait_for = [](const std::function<bool()>& cond) {
+    for (int i = 0; i < 1000 && !cond(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    return cond();
+  };
+  // Negative control: the count alone (what readiness used to be) says ready.
+  ASSERT_TRUE(wait_for([&] { return r->status.matched >= 1 && actuator.matched_writer_of(r->status, {"ncs-inject/"}); }))
+      << "the stray writer did not match, or its participant's name was not learnt from discovery";
+  EXPECT_FALSE(actuator.matched_writer_of(r->status, {"ncs-downlink/"})) << "a stray writer made the reader ready";
+  {
+    Participant downlink(s, test_domain(), "ncs-downlink/test");
+    auto wd = downlink.writer<ncs::msg::QuantizedSignal>(topic, TopicClass::Sample);
+    EXPECT_TRUE(wait_for([&] { return actuator.matched_writer_of(r->status, {"ncs-downlink/"}); }));
+  }
+  // The upstream participant left: not ready any more.
+  EXPECT_TRUE(wait_for([&] { return !actuator.matched_writer_of(r->status, {"ncs-downlink/"}); }));
+  auto own = actuator.writer<ncs::msg::QuantizedSignal>(topic, TopicClass::Sample);
+  EXPECT_TRUE(wait_for([&] { return actuator.matched_writer_of(r->status, {"ncs-actuator/"}); }));
 }
