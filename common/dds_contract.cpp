@@ -54,7 +54,7 @@ const std::map<std::string, std::vector<RoleEndpoint>>& endpoint_table() {
       {"controller",
        {{"measurement_q", "QuantizedSignal", false, true, true},
         {"command", "Command", true, true, true},
-        {"telemetry", "Telemetry", true, true, true}}},
+        {"telemetry", "Telemetry", true, true, false}}},
       {"downlink",
        {{"command", "Command", false, true, true},
         {"command_q", "QuantizedSignal", true, true, true},

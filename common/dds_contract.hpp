@@ -18,7 +18,8 @@ struct RoleEndpoint {
   const char* type;    // idl/ncs.idl
   bool publish;        // the role writes it (else reads it)
   bool sample;         // Sample class (else Status)
-  bool required;       // an external unit must have it (false: statistics, the recorder's acknowledgments)
+  bool required;       // an external unit must have it for the loop to run (false: statistics, the
+                       // recorder's acknowledgments, the controller's telemetry)
   bool medium{false};  // only with a shared medium (network.medium): the channel's frames and their fate
 };
 // sensor, uplink, controller, downlink, actuator, plant, bridge, recorder, medium (ncs-medium: the

@@ -563,6 +563,14 @@ void processes_json(const LoopMeta& m, nlohmann::json& L) {
   L["rejected"] = rejections_json(rejected);
 }
 
+// An external controller need not publish telemetry (docs/EXTERNAL.md): what needs it is then
+// reported as not available, with this reason, instead of an incomplete record.
+constexpr const char* kNoTelemetry =
+    "the external controller publishes no telemetry (optional for an external unit; docs/EXTERNAL.md)";
+bool telemetry_available(const LoopConfig& loop, const LoopScan& sc) {
+  return sc.ext.at("telemetry").rows > 0 || !unit_external(loop, "controller");
+}
+
 // The records' extent; "lost": samples published that the recorder did not record (the
 // middleware's count and gaps in the writer's sequence numbers); lockstep: "missing" rows of
 // 0..N, each incomplete file named in `incomplete`. Returns the loop's lost samples.
@@ -577,7 +585,10 @@ std::uint64_t records_json(const LoopConfig& loop, const LoopScan& sc, const Loo
     nlohmann::json r = {{"rows", e.rows}, {"first_k", e.rows ? nlohmann::json(e.first_k) : nlohmann::json(nullptr)},
                         {"last_k", e.rows ? nlohmann::json(e.last_k) : nlohmann::json(nullptr)},
                         {"k_gaps", e.k_gaps}, {"disordered", e.disordered}, {"lost", lost}};
-    if (lockstep) {
+    if (e.rows == 0 && !telemetry_available(loop, sc) && std::string(sig) == "telemetry") {
+      r["available"] = false;
+      r["reason"] = kNoTelemetry;
+    } else if (lockstep) {
       const std::uint64_t missing = e.rows >= N + 1 ? 0 : N + 1 - e.rows;
       r["missing"] = missing;
       if (missing || e.k_gaps || e.disordered)
@@ -645,7 +656,12 @@ nlohmann::json loop_json(const Scenario& s, const LoopConfig& loop, const LoopSc
   L["final_x1"] = st.rows ? sc.final_x1 : 0.0;
   L["final_error"] = st.rows ? std::abs(sc.final_x1 - xs) : 0.0;
   L["overshoot"] = st.rows ? (std::abs(xs - sc.x10) > 1e-12 ? sc.worst / std::abs(xs - sc.x10) : sc.worst) : 0.0;
-  L["final_theta_hat"] = sc.final_theta;
+  if (telemetry_available(loop, sc)) {
+    L["final_theta_hat"] = sc.final_theta;
+  } else {
+    L["final_theta_hat"] = nullptr;
+    L["not_available"] = {{"final_theta_hat", kNoTelemetry}};
+  }
   L["max_z_after_transient"] = sc.max_z_after;
   const Theorem1Result bound = theorem1_for_loop(s, loop);
   const bool held = bound.condition_holds && sc.max_z_after <= bound.bound + kBoundTolerance;

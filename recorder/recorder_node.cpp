@@ -114,6 +114,9 @@ class RecorderNode : public Node {
       for (const auto& [role, topics] : published)
         if (unit_external(loop, role))
           for (auto i : topics) observe_[i] = true;
+      // An external controller need not publish telemetry (its control law may have no theta_hat,
+      // z or alpha_n): the run starts without it, and the rows are awaited only if it offers them.
+      optional_[kTel] = unit_external(loop, "controller");
     }
     observes_any_ = std::find(std::begin(observe_), std::end(observe_), true) != std::end(observe_);
     if (observes_any_) {
@@ -231,7 +234,7 @@ class RecorderNode : public Node {
     return (!observe_[kState] || ready(state_, "state")) && (!observe_[kMeas] || ready(meas_, "measurement")) &&
            (!observe_[kMq] || ready(mq_, "measurement_q")) && (!observe_[kCmd] || ready(cmd_, "command")) &&
            (!observe_[kCq] || ready(cq_, "command_q")) && (!observe_[kIn] || ready(in_, "input")) &&
-           (!observe_[kTel] || ready(tel_, "telemetry"));
+           (!observe_[kTel] || optional_[kTel] || ready(tel_, "telemetry"));
   }
   // Done once the plant finished, both channels sent their final report and every unit of
   // the loop said DONE (or FAILED), or 5 s after the plant finished.
@@ -244,8 +247,10 @@ class RecorderNode : public Node {
     bool all_done = final_up_ && final_down_ && (local_ || got_last_state_);
     // Local recording with external units: their topics come through this recorder, on a path
     // of their own; wait for the last row of each (lockstep: k = 0..N).
+    // An optional topic is awaited once its writer showed up (matched or a row arrived).
     if (local_ && lockstep_)
-      for (int i = 0; i < kTopics; ++i) all_done = all_done && (!observe_[i] || rows_[i] > last_state_k_);
+      for (int i = 0; i < kTopics; ++i)
+        all_done = all_done && (!observe_[i] || (optional_[i] && !offered(i)) || rows_[i] > last_state_k_);
     for (const auto& [role, p] : meta_.processes) all_done = all_done && p.state >= msg::STATE_DONE;
     // Local recording: every unit writes its files before it reports DONE, so all must have.
     if (local_)
@@ -327,6 +332,8 @@ class RecorderNode : public Node {
     for (int j = 1; j < kTopics; ++j) low = std::min(low, rows_[j]);
     if (low >= acked_rows_ + kAckEvery && !ack_due_.exchange(true)) ctx_.wake();
   }
+  // An optional topic's writer showed up: it matched this recorder's reader, or a row came.
+  bool offered(int i) const { return rows_[i] > 0 || (i == kTel && tel_ && tel_->status.matched.load() >= 1); }
   void publish_ack(bool force) {
     std::uint64_t low = rows_[0];
     for (int i = 1; i < kTopics; ++i) low = std::min(low, rows_[i]);
@@ -342,6 +349,7 @@ class RecorderNode : public Node {
   bool lockstep_;
   bool local_;                      // recording.collect: local (the units write the signal files)
   bool observe_[kTopics]{};         // topics this recorder subscribes to and writes
+  bool optional_[kTopics]{};        // observed topics an external unit may leave out (telemetry)
   // Endpoints, owned by the Node base (own(): closed by the runtime before the node is destroyed).
   dds::Writer<msg::RecordAck>* ack_{nullptr};
   dds::Reader<msg::PlantState>* state_{nullptr};

@@ -5,13 +5,14 @@
  * backstepping law of the paper (19)-(25) exactly as the C++ controller does
  * (controller/backstepping.cpp, controller/controller_unit.cpp: explicit Euler step of the
  * projected update law, radial map back into the ball), and publishes ncs/<loop>/command
- * (Command) and ncs/<loop>/telemetry (Telemetry). The plant model is the QBot of Section V:
+ * (Command) and ncs/<loop>/telemetry (Telemetry; optional for an external unit: --no-telemetry
+ * publishes the command alone, what a controller must do). The plant model is the QBot of Section V:
  * psi = 0, phi = -x2^2 (--damping v2) or -x2|x2| (--damping v-abs-v); n = 2 .. 32 integrator
  * chain (gains c_1..c_n), one unknown parameter.
  *
  *   ncs-example-cyclone-controller --domain N --loop qbot [--realtime --period 0.01]
  *       [--c 1.5,0.9] [--gamma 0.1] [--L-theta 0.2] [--theta-hat0 0] [--setpoint 1]
- *       [--damping v2] [--deadline S] [--lease 2] [--count K] [--ros2-names]
+ *       [--damping v2] [--deadline S] [--lease 2] [--count K] [--ros2-names] [--no-telemetry]
  *
  * Loopback only by default: without CYCLONEDDS_URI the domain is configured for 127.0.0.1
  * (no multicast, unicast discovery of participant indices 0..119 on 127.0.0.1), the same as the
@@ -56,13 +57,13 @@ static void usage(const char *argv0) {
   fprintf(stderr,
           "usage: %s --domain N --loop NAME [--realtime] [--period T] [--c c1,c2,...] [--gamma G]\n"
           "          [--L-theta L] [--theta-hat0 TH] [--setpoint XS] [--damping v2|v-abs-v]\n"
-          "          [--deadline S] [--lease S] [--count K] [--ros2-names]\n", argv0);
+          "          [--deadline S] [--lease S] [--count K] [--ros2-names] [--no-telemetry]\n", argv0);
 }
 
 int main(int argc, char **argv) {
   struct ncs_law w;
   memset(&w, 0, sizeof w);
-  int domain = -1, realtime = 0, ros2 = 0;
+  int domain = -1, realtime = 0, ros2 = 0, telemetry = 1;
   const char *loop = NULL;
   double period = 0.01, deadline = -1.0, lease = 2.0;
   long long count = -1;
@@ -78,6 +79,7 @@ int main(int argc, char **argv) {
     const char *v = i + 1 < argc ? argv[i + 1] : NULL;
     if (!strcmp(a, "--realtime")) { realtime = 1; continue; }
     if (!strcmp(a, "--ros2-names")) { ros2 = 1; continue; }
+    if (!strcmp(a, "--no-telemetry")) { telemetry = 0; continue; }
     if (!v) { usage(argv[0]); return 2; }
     ++i;
     if (!strcmp(a, "--domain")) domain = atoi(v);
@@ -157,7 +159,7 @@ int main(int argc, char **argv) {
 
   dds_entity_t rd = dds_create_reader(pp, tp_in, rq, NULL);
   dds_entity_t w_cmd = dds_create_writer(pp, tp_cmd, wq, NULL);
-  dds_entity_t w_tel = dds_create_writer(pp, tp_tel, wq, NULL);
+  dds_entity_t w_tel = telemetry ? dds_create_writer(pp, tp_tel, wq, NULL) : 0;
   dds_delete_qos(wq);
   dds_delete_qos(rq);
   if (rd < 0 || w_cmd < 0 || w_tel < 0) { fprintf(stderr, "dds_create_reader/writer failed\n"); return 1; }
@@ -209,19 +211,21 @@ int main(int argc, char **argv) {
             cmd.header.send_stamp_ns = monotonic_ns();
             cmd.v = o.v;
             if (dds_write(w_cmd, &cmd) < 0) { fprintf(stderr, "dds_write command failed\n"); code = 1; stop = 1; }
-            ncs_msg_Telemetry tel;
-            memset(&tel, 0, sizeof tel);
-            tel.header = q->header;
-            tel.theta_hat._buffer = &o.theta_used;
-            tel.theta_hat._length = tel.theta_hat._maximum = 1;
-            tel.z._buffer = o.z;
-            tel.z._length = tel.z._maximum = (uint32_t)w.n;
-            tel.alpha_n = o.alpha_n;
-            tel.v = o.v;
-            tel.Vq = o.V;
-            tel.step_ns = (double)(monotonic_ns() - t0);
-            tel.header.send_stamp_ns = monotonic_ns();
-            if (dds_write(w_tel, &tel) < 0) { fprintf(stderr, "dds_write telemetry failed\n"); code = 1; stop = 1; }
+            if (telemetry) {
+              ncs_msg_Telemetry tel;
+              memset(&tel, 0, sizeof tel);
+              tel.header = q->header;
+              tel.theta_hat._buffer = &o.theta_used;
+              tel.theta_hat._length = tel.theta_hat._maximum = 1;
+              tel.z._buffer = o.z;
+              tel.z._length = tel.z._maximum = (uint32_t)w.n;
+              tel.alpha_n = o.alpha_n;
+              tel.v = o.v;
+              tel.Vq = o.V;
+              tel.step_ns = (double)(monotonic_ns() - t0);
+              tel.header.send_stamp_ns = monotonic_ns();
+              if (dds_write(w_tel, &tel) < 0) { fprintf(stderr, "dds_write telemetry failed\n"); code = 1; stop = 1; }
+            }
             expect_k = k + 1;
             last_k = (long long)k;
             ++handled;
@@ -234,7 +238,7 @@ int main(int argc, char **argv) {
   fprintf(stderr, "cyclone controller: %lld samples handled, theta_hat = %.17g\n", handled, w.theta_hat);
   /* Let reliable readers acknowledge the last samples before the participant goes. */
   dds_wait_for_acks(w_cmd, DDS_SECS(1));
-  dds_wait_for_acks(w_tel, DDS_SECS(1));
+  if (telemetry) dds_wait_for_acks(w_tel, DDS_SECS(1));
   dds_delete(pp);
   return code;
 }

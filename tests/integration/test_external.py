@@ -128,6 +128,33 @@ class ExternalUnits(unittest.TestCase):
         require(CYCLONE_CONTROLLER)
         self.check_equals_sim("cyclone-lockstep", [CYCLONE_CONTROLLER])
 
+    def test_cyclone_command_only_controller(self):
+        # A controller must publish its command, nothing else: one without telemetry (a PID or an
+        # MPC has no theta_hat, z or alpha_n) runs, the loop equals ncs-sim, and what needs the
+        # telemetry is reported as not available with the reason instead of failing the run.
+        require(CYCLONE_CONTROLLER)
+        sets = ["clock.duration=5"]
+        r, ext = self.run_with_external("command-only", SECTION5, sets, [CYCLONE_CONTROLLER, "--no-telemetry"])
+        self.assertEqual(r.returncode, 0, "launcher failed:\n" + r.describe() + "\n--- external ---\n" + ext[2])
+        self.assertRegex(r.stderr, r"publish\s+ncs/qbot/command\s+type ncs::msg::Command \(required\)")
+        self.assertRegex(r.stderr, r"publish\s+ncs/qbot/telemetry\s+type ncs::msg::Telemetry \(optional\)")
+        sim = self.scratch.sub("command-only-sim")
+        s = t.run_sim(SECTION5, sim, sets)
+        self.assertEqual(s.returncode, 0, s.describe())
+        c = t.compare_runs(r.out, sim, signals=[x for x in t.SIGNALS if x != "telemetry"])
+        print(f"\n  command-only: lockstep with a command-only external controller vs ncs-sim: {c}", file=sys.stderr)
+        self.assertFalse(c.problems, str(c))
+        self.assertLessEqual(c.max_diff, TOL, str(c))
+        self.assertEqual(len(t.load(r.out, "qbot", "telemetry")), 0, "telemetry rows without a telemetry writer")
+        loop = t.loop_summary(r.summary(), "qbot")
+        self.assertIsNone(loop["final_theta_hat"])
+        self.assertIn("publishes no telemetry", loop["not_available"]["final_theta_hat"])
+        tel = loop["records"]["telemetry"]
+        self.assertEqual((tel["rows"], tel["available"]), (0, False), tel)
+        self.assertNotIn("missing", tel)
+        # The controller that does publish telemetry gets its rows checked as before (no
+        # "not available" when they are there): the other lockstep tests of this class.
+
     def test_cyclone_controller_one_loop_of_four_per_role(self):
         # layout per-role, 4 loops: ncs-controller serves three, the Cyclone controller the fourth;
         # every loop still equals ncs-sim.

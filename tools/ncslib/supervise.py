@@ -198,7 +198,7 @@ def print_external_contract(loops, domain, startup_timeout):
         log(f"external unit: {role} of loop {loop} (not started; start yours now: DDS domain {domain}, "
             f"matched within clock.startup_timeout = {startup_timeout:g} s). docs/EXTERNAL.md:")
         for e in eps:
-            opt = "" if e["required"] else " (optional)"
+            opt = " (required)" if e["required"] else " (optional)"
             sys.stderr.write(f"    {e['direction']:<9} {e['topic']}  type {e['type']}{opt}\n"
                              f"              QoS: {e['qos']}\n")
     return externals
