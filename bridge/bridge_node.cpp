@@ -148,6 +148,11 @@ class BridgeNode : public Node {
   // The runtime closes the endpoints after the process's final heartbeat: one more, with the counters.
   void before_close() override { publish_final_heartbeat(); }
 
+  std::string waiting_for() const override {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const std::string m = peers_ready_.missing();
+    return m.empty() ? std::string() : "peers not READY on the heartbeats: " + m;
+  }
   bool ready() const override {
     if (halted_) return true;  // let the process start and report the failure through the normal path
     if (!dds::reader_ready(in_, ctx_, loop_, "input") || !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1))) return false;

@@ -47,9 +47,17 @@ inline void fill_header(msg::SampleHeader& h, const std::string& loop, std::uint
   h.sensor_stamp_ns(sensor_ns);
 }
 
+// A writer is ready once `expected` readers matched it. Either check notes what it still waits
+// for (Participant::note_waiting): a start-up timeout names every such endpoint and its peers.
 template <typename W>
 bool writer_ready(const W& w, int expected) {
-  return w && w->matched() >= expected;
+  if (!w) return false;
+  const bool ready = w->matched() >= expected;
+  w->participant().note_waiting("writer " + w->topic(),
+                                ready ? "" : "waits for " + std::to_string(expected) + " reader(s), matched " +
+                                                 std::to_string(w->matched()) + " (" +
+                                                 w->participant().peer_names(w->matched_readers()) + ")");
+  return ready;
 }
 // A reader of `signal` is ready once it matched the writer of a unit that publishes the signal
 // (publishing_roles): one of our processes, known by its participant name "ncs-<role>/...", or,
@@ -61,11 +69,17 @@ template <typename R>
 bool reader_ready(const R& r, const ProcessContext& ctx, const LoopConfig& loop, const std::string& signal) {
   if (!r) return false;
   std::vector<std::string> prefixes;
+  std::string roles;
+  bool external = false;
   for (const auto& role : publishing_roles(signal)) {
-    if (unit_external(loop, role)) return r->status.matched.load() >= 1;
+    external = external || unit_external(loop, role);
     prefixes.push_back("ncs-" + role + "/");
+    roles += (roles.empty() ? "" : " or ") + role + (unit_external(loop, role) ? " (external)" : "");
   }
-  return ctx.participant->matched_writer_of(r->status, prefixes);
+  const bool ready = external ? r->status.matched.load() >= 1 : ctx.participant->matched_peer_of(r->status.writers, prefixes);
+  ctx.participant->note_waiting("reader " + r->topic(), ready ? "" : "waits for the writer of " + roles + ", matched " +
+                                                                        ctx.participant->peer_names(r->status.writers));
+  return ready;
 }
 
 }  // namespace ncs::dds

@@ -223,16 +223,55 @@ std::string PeerDirectory::name_of(const eprosima::fastrtps::rtps::GuidPrefix_t&
   return it == names_.end() ? std::string() : it->second;
 }
 
-bool Participant::matched_writer_of(const ReaderStatus& status, const std::vector<std::string>& name_prefixes) const {
-  for (const auto& g : status.matched_writers()) {
-    // A writer of this very participant (a process serving several roles' topics) is its own.
-    const std::string name =
-        participant_ && g.guidPrefix == participant_->guid().guidPrefix ? participant_->get_qos().name().to_string()
-                                                                       : directory_.name_of(g.guidPrefix);
+std::string PeerDirectory::names() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::string s;
+  for (const auto& [prefix, name] : names_) s += (s.empty() ? "" : ", ") + name;
+  return s.empty() ? "none" : s;
+}
+
+namespace {
+std::string name_of_guid(fdds::DomainParticipant* own, const PeerDirectory& dir, const eprosima::fastrtps::rtps::GUID_t& g) {
+  // An endpoint of this very participant (a process serving several roles' topics) is its own.
+  if (own && g.guidPrefix == own->guid().guidPrefix) return own->get_qos().name().to_string();
+  return dir.name_of(g.guidPrefix);
+}
+}  // namespace
+
+bool Participant::matched_peer_of(const MatchedPeers& peers, const std::vector<std::string>& name_prefixes) const {
+  for (const auto& g : peers.guids()) {
+    const std::string name = name_of_guid(participant_, directory_, g);
     for (const auto& p : name_prefixes)
       if (!name.empty() && name.compare(0, p.size(), p) == 0) return true;
   }
   return false;
+}
+
+std::string Participant::peer_names(const MatchedPeers& peers) const {
+  std::string s;
+  for (const auto& g : peers.guids()) {
+    const std::string name = name_of_guid(participant_, directory_, g);
+    s += (s.empty() ? "" : ", ") + (name.empty() ? std::string("?") : name);
+  }
+  return s.empty() ? "none" : s;
+}
+
+void Participant::note_waiting(const std::string& endpoint, const std::string& what) {
+  std::lock_guard<std::mutex> lock(waiting_mutex_);
+  if (what.empty())
+    waiting_.erase(endpoint);
+  else
+    waiting_[endpoint] = what;
+}
+
+std::string Participant::waiting_report() const {
+  std::string s;
+  {
+    std::lock_guard<std::mutex> lock(waiting_mutex_);
+    for (const auto& [endpoint, what] : waiting_) s += (s.empty() ? "" : "; ") + endpoint + " " + what;
+  }
+  return (s.empty() ? std::string("no endpoint waiting (peers' heartbeats)") : s) +
+         "; participants discovered: " + directory_.names();
 }
 
 Participant::~Participant() {

@@ -95,8 +95,28 @@ class Error : public std::runtime_error {
 };
 
 // Counters a reader keeps from its listener (read from any thread).
+// The remote endpoints an endpoint matched now (their GUIDs), so that readiness can ask whose
+// endpoint it is (Participant::matched_peer_of) and a start-up failure can name them.
+class MatchedPeers {
+ public:
+  void change(const eprosima::fastrtps::rtps::GUID_t& g, int change) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (change > 0) guids_.insert(g);
+    if (change < 0) guids_.erase(g);
+  }
+  std::vector<eprosima::fastrtps::rtps::GUID_t> guids() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return {guids_.begin(), guids_.end()};
+  }
+
+ private:
+  mutable std::mutex mutex_;
+  std::set<eprosima::fastrtps::rtps::GUID_t> guids_;
+};
+
 struct ReaderStatus {
   std::atomic<int> matched{0};
+  MatchedPeers writers;  // the writers matched now
   std::atomic<int> alive_writers{0};
   std::atomic<int> lost_writers{0};             // liveliness lost (peer died or hung)
   std::atomic<std::uint64_t> deadline_misses{0};
@@ -106,25 +126,11 @@ struct ReaderStatus {
   // both may count the same sample, so lost() is the larger of the two.
   std::atomic<std::uint64_t> lost_reported{0}, lost_seq{0};
   std::uint64_t lost() const { return std::max(lost_reported.load(), lost_seq.load()); }
-  // The writers matched now (their GUIDs), so that readiness can ask whose writer it is.
-  void matched_writer(const eprosima::fastrtps::rtps::GUID_t& g, int change) {
-    std::lock_guard<std::mutex> lock(writers_mutex);
-    if (change > 0) writers.insert(g);
-    if (change < 0) writers.erase(g);
-  }
-  std::vector<eprosima::fastrtps::rtps::GUID_t> matched_writers() const {
-    std::lock_guard<std::mutex> lock(writers_mutex);
-    return {writers.begin(), writers.end()};
-  }
-
- private:
-  mutable std::mutex writers_mutex;
-  std::set<eprosima::fastrtps::rtps::GUID_t> writers;
 };
 
 // The names of the participants discovered on the domain, by GUID prefix (filled from discovery;
 // a participant that left is forgotten). A control-path reader is ready only once it matched the
-// writer of the unit upstream of it (Participant::matched_writer_of): any writer of the topic
+// writer of the unit upstream of it (Participant::matched_peer_of): any writer of the topic
 // would do otherwise, and a stray or injected writer that matched first made a lockstep unit
 // ready before the real upstream writer was matched on the reader's side, so the loop's first
 // best-effort sample was dropped ("no input for sample k = 0").
@@ -133,6 +139,8 @@ class PeerDirectory : public fdds::DomainParticipantListener {
   void on_participant_discovery(fdds::DomainParticipant*, eprosima::fastrtps::rtps::ParticipantDiscoveryInfo&& info) override;
   // "" when the participant is unknown.
   std::string name_of(const eprosima::fastrtps::rtps::GuidPrefix_t& prefix) const;
+  // Every participant known now, comma-separated.
+  std::string names() const;
 
  private:
   mutable std::mutex mutex_;
@@ -222,9 +230,16 @@ class Participant {
   fdds::DataWriterQos writer_qos(TopicClass cls) const;
   fdds::DataReaderQos reader_qos(TopicClass cls, ReaderRole role = ReaderRole::Control) const;
   fdds::DomainParticipant* raw() { return participant_; }
-  // True when `status`'s reader matched a writer of a participant whose name starts with one of
+  // True when one of `peers` belongs to a participant whose name starts with one of
   // `name_prefixes` (our processes are named "ncs-<role>/<loop>", see dds_process.cpp).
-  bool matched_writer_of(const ReaderStatus& status, const std::vector<std::string>& name_prefixes) const;
+  bool matched_peer_of(const MatchedPeers& peers, const std::vector<std::string>& name_prefixes) const;
+  // The participant names of `peers` ("?" for one not known), comma-separated; "none" if empty.
+  std::string peer_names(const MatchedPeers& peers) const;
+  // What the start-up still waits for: readiness checks note an endpoint that is not ready
+  // (key: "reader ncs/qbot/command"), and clear the note once it is.
+  void note_waiting(const std::string& endpoint, const std::string& what);
+  // Every endpoint still waiting, and the participants discovered (authenticated, when secured).
+  std::string waiting_report() const;
   // Takes samples waiting in any reader of this participant (see Reader::poll).
   void poll_readers();
   // Non-null when samples are handed to a worker thread (dds.dispatch).
@@ -240,6 +255,8 @@ class Participant {
 
   const Scenario& scenario_;
   PeerDirectory directory_;  // outlives participant_ (deleted in the destructor's body)
+  mutable std::mutex waiting_mutex_;
+  std::map<std::string, std::string> waiting_;  // note_waiting
   bool data_sharing_{true};  // dds.data_sharing, off when payloads are protected (dds.security)
   fdds::DomainParticipant* participant_{nullptr};
   fdds::Publisher* publisher_{nullptr};
@@ -282,9 +299,11 @@ NCS_PUBSUB(MediumOutcome)
 class WriterListener : public fdds::DataWriterListener {
  public:
   void on_publication_matched(fdds::DataWriter*, const fdds::PublicationMatchedStatus& s) override {
+    readers.change(eprosima::fastrtps::rtps::iHandle2GUID(s.last_subscription_handle), s.current_count_change);
     matched = s.current_count;
   }
   std::atomic<int> matched{0};
+  MatchedPeers readers;  // the readers matched now
 };
 
 template <typename T>
@@ -303,6 +322,9 @@ class Writer {
     if (tap_) tap_(sample);  // local recording (recording.collect: local)
   }
   int matched() const { return listener_.matched.load(); }
+  const MatchedPeers& matched_readers() const { return listener_.readers; }
+  std::string topic() const { return w_ ? w_->get_topic()->get_name() : std::string(); }
+  Participant& participant() const { return p_; }
   // Blocks until every reliable reader acknowledged (used before exiting so nothing is lost), at
   // most `seconds` and never past the process's flush deadline (set_flush_deadline), so a
   // process serving many loops does not wait once per loop for a reader that is gone.
@@ -362,13 +384,15 @@ class Reader : public fdds::DataReaderListener, public Pollable {
       cb_(sample_, rx);
     }
   }
+  std::string topic() const { return r_ ? r_->get_topicdescription()->get_name() : std::string(); }
+  Participant& participant() const { return p_; }
   // Takes what is waiting without a notification (a safety net: the process runtime calls it
   // every few milliseconds, so a coalesced data-available notification cannot stall a loop).
   void poll() override {
     if (r_ && r_->get_unread_count() > 0) on_data_available(r_);
   }
   void on_subscription_matched(fdds::DataReader*, const fdds::SubscriptionMatchedStatus& s) override {
-    status.matched_writer(eprosima::fastrtps::rtps::iHandle2GUID(s.last_publication_handle), s.current_count_change);
+    status.writers.change(eprosima::fastrtps::rtps::iHandle2GUID(s.last_publication_handle), s.current_count_change);
     status.matched = s.current_count;
   }
   void on_sample_lost(fdds::DataReader*, const fdds::SampleLostStatus& s) override {

@@ -268,7 +268,7 @@ class NodeSet {
     while (!ctx_.stop && !all_ready()) {
       if (dds::monotonic_ns() - t0 > startup_ns)
         throw dds::Error("peers did not match within clock.startup_timeout = " +
-                         std::to_string(ctx_.scenario.clock.startup_timeout) + " s");
+                         std::to_string(ctx_.scenario.clock.startup_timeout) + " s: " + not_ready());
       if (dds::monotonic_ns() - last_alive_ >= kAliveNs) alive();
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }
@@ -348,6 +348,17 @@ class NodeSet {
     for (const auto& n : nodes_)
       if (!n->ready()) return false;
     return true;
+  }
+  // What the start-up waits for: every endpoint not matched (all nodes asked, so that each notes
+  // its own), or the peers whose READY heartbeat has not come.
+  std::string not_ready() const {
+    std::string peers;
+    for (const auto& n : nodes_)
+      if (!n->ready()) {
+        const std::string w = n->waiting_for();
+        if (!w.empty()) peers += (peers.empty() ? "" : "; ") + w;
+      }
+    return ctx_.participant->waiting_report() + (peers.empty() ? "" : "; " + peers);
   }
   // Deadline misses count while the loop runs: once its plant is DONE, the silence of the
   // readers until this process is stopped is not a miss, so the count is frozen there.

@@ -21,6 +21,8 @@ class Node {
   virtual ~Node() = default;
   // True when every reader and writer of the node has matched its peers.
   virtual bool ready() const = 0;
+  // Besides the endpoints (which note themselves): what else ready() waits for, in words.
+  virtual std::string waiting_for() const { return {}; }
   // Called once when the process is ready (all of its nodes ready).
   virtual void start() {}
   // Called from the main thread: timers, timeouts, watchdogs. The main thread sleeps between

@@ -43,6 +43,11 @@ class PlantNode : public Node {
                                       [this](const msg::RecordAck& a) { on_ack(a); }));
   }
 
+  std::string waiting_for() const override {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const std::string m = peers_ready_.missing();
+    return m.empty() ? std::string() : "peers not READY on the heartbeats: " + m;
+  }
   bool ready() const override {
     if (!dds::reader_ready(in_, ctx_, loop_, "input") || !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1))) return false;
     if (ack_ && !dds::reader_ready(ack_, ctx_, loop_, "record_ack")) return false;

@@ -156,16 +156,16 @@ TEST(DdsLayer, ReaderReadinessNamesTheUpstreamWriter) {
     return cond();
   };
   // Negative control: the count alone (what readiness used to be) says ready.
-  ASSERT_TRUE(wait_for([&] { return r->status.matched >= 1 && actuator.matched_writer_of(r->status, {"ncs-inject/"}); }))
+  ASSERT_TRUE(wait_for([&] { return r->status.matched >= 1 && actuator.matched_peer_of(r->status.writers, {"ncs-inject/"}); }))
       << "the stray writer did not match, or its participant's name was not learnt from discovery";
-  EXPECT_FALSE(actuator.matched_writer_of(r->status, {"ncs-downlink/"})) << "a stray writer made the reader ready";
+  EXPECT_FALSE(actuator.matched_peer_of(r->status.writers, {"ncs-downlink/"})) << "a stray writer made the reader ready";
   {
     Participant downlink(s, test_domain(), "ncs-downlink/test");
     auto wd = downlink.writer<ncs::msg::QuantizedSignal>(topic, TopicClass::Sample);
-    EXPECT_TRUE(wait_for([&] { return actuator.matched_writer_of(r->status, {"ncs-downlink/"}); }));
+    EXPECT_TRUE(wait_for([&] { return actuator.matched_peer_of(r->status.writers, {"ncs-downlink/"}); }));
   }
   // The upstream participant left: not ready any more.
-  EXPECT_TRUE(wait_for([&] { return !actuator.matched_writer_of(r->status, {"ncs-downlink/"}); }));
+  EXPECT_TRUE(wait_for([&] { return !actuator.matched_peer_of(r->status.writers, {"ncs-downlink/"}); }));
   auto own = actuator.writer<ncs::msg::QuantizedSignal>(topic, TopicClass::Sample);
-  EXPECT_TRUE(wait_for([&] { return actuator.matched_writer_of(r->status, {"ncs-actuator/"}); }));
+  EXPECT_TRUE(wait_for([&] { return actuator.matched_peer_of(r->status.writers, {"ncs-actuator/"}); }));
 }
