@@ -3,12 +3,14 @@
 #include "common/dds_security.hpp"
 
 #include <algorithm>
+#include <cstdlib>
 #include <ctime>
 #include <fstream>
 #include <regex>
 #include <sstream>
 
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/log/Log.hpp>
 #include <fastdds/rtps/attributes/ServerAttributes.h>
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 #include <fastdds/rtps/transport/shared_mem/SharedMemTransportDescriptor.h>
@@ -139,6 +141,13 @@ Participant::Participant(const Scenario& scenario, int domain, const std::string
   const DdsConfig& c = scenario.dds;
   // dds.profiles_file: the user's Fast DDS XML profiles; its default participant profile (and
   // with it its transports and discovery) is used as it is, instead of dds.transport.
+  // NCS_FASTDDS_LOG=warning|info: the middleware's own log at that verbosity (a diagnosis aid,
+  // e.g. of the security handshake; default: its errors only).
+  if (const char* v = std::getenv("NCS_FASTDDS_LOG")) {
+    const std::string level = v;
+    if (level == "warning") fdds::Log::SetVerbosity(fdds::Log::Warning);
+    if (level == "info") fdds::Log::SetVerbosity(fdds::Log::Info);
+  }
   fdds::DomainParticipantQos q = factory->get_default_participant_qos();
   if (!c.profiles_file.empty()) {
     if (factory->load_XML_profiles_file(c.profiles_file) != ReturnCode_t::RETCODE_OK)
@@ -183,6 +192,12 @@ Participant::Participant(const Scenario& scenario, int domain, const std::string
   }
   // The listener hears participant discovery only (StatusMask::none(): every endpoint status
   // stays with the endpoints' own listeners).
+  if (const char* a = std::getenv("NCS_EXP_ANNOUNCE")) {  // experiment
+    auto& d = q.wire_protocol().builtin.discovery_config;
+    d.initial_announcements.count = static_cast<std::uint32_t>(std::atoi(a));
+    d.initial_announcements.period = eprosima::fastrtps::Duration_t(0.1);
+    d.leaseDuration_announcementperiod = eprosima::fastrtps::Duration_t(0.5);
+  }
   participant_ = factory->create_participant(static_cast<fdds::DomainId_t>(domain), q, &directory_, fdds::StatusMask::none());
   if (!participant_ && secure) {
     const IdentityFiles f = identity_files(sec, identity);

@@ -238,6 +238,20 @@ void raise_main_thread() {
     spdlog::warn("real-time setup: the main thread stays at SCHED_FIFO {}: {}", sp.sched_priority, std::strerror(errno));
 }
 
+// Secured runs: when a process's endpoints have not all matched this long after its start, it
+// joins the domain again with a new participant (at 4 s, 10 s and 17 s, within
+// clock.startup_timeout). Fast DDS 2.9.1 leaves about one secured UDP start in four with a pair
+// of participants of which one completed the authentication handshake and the other never does
+// (docs/SECURITY.md, "Start-up"); a new participant is a new handshake with every peer. An
+// unsecured start has no handshake, and never rejoins. Returns 0 for no rejoin.
+std::int64_t rejoin_at(const Scenario& s, std::int64_t t_start, int attempt) {
+  static constexpr double kRejoinAfter[] = {4.0, 10.0, 17.0};
+  if (!s.dds.security.enabled.value_or(false) || attempt >= 3) return 0;
+  const double at = kRejoinAfter[attempt];
+  if (at > s.clock.startup_timeout - 2.0) return 0;
+  return t_start + static_cast<std::int64_t>(at * 1e9);
+}
+
 // The nodes of one process (one per loop it serves) with their heartbeat links, and the main
 // thread's loop over them: start gating, ticks, heartbeats, alive records, final reports.
 class NodeSet {
@@ -258,14 +272,19 @@ class NodeSet {
     frozen_misses_.assign(nodes_.size(), -1);
   }
 
-  // Publishes STARTING, waits until every node matched (within clock.startup_timeout), publishes
-  // READY and starts the nodes.
-  void start() {
+  // Publishes STARTING, waits until every node matched (within clock.startup_timeout from t0),
+  // publishes READY and starts the nodes. Returns false, started nothing, when not every node
+  // matched by `rejoin_at` (> 0): the caller joins the domain again with a new participant.
+  bool start(std::int64_t t0, std::int64_t rejoin_at) {
     beat_all(msg::STATE_STARTING);
     alive();
-    const auto t0 = dds::monotonic_ns();
     const auto startup_ns = static_cast<std::int64_t>(ctx_.scenario.clock.startup_timeout * 1e9);
     while (!ctx_.stop && !all_ready()) {
+      if (rejoin_at > 0 && dds::monotonic_ns() > rejoin_at) {
+        spdlog::warn("not every endpoint matched after {:.1f} s ({}): joining the domain again with a new participant",
+                     static_cast<double>(dds::monotonic_ns() - t0) * 1e-9, not_ready());
+        return false;
+      }
       if (dds::monotonic_ns() - t0 > startup_ns)
         throw dds::Error("peers did not match within clock.startup_timeout = " +
                          std::to_string(ctx_.scenario.clock.startup_timeout) + " s: " + not_ready());
@@ -274,11 +293,12 @@ class NodeSet {
     }
     // Stopped while waiting (a peer failed, the launcher stops the run): not ready, nothing starts
     // (a plant would otherwise publish its first state on the way out).
-    if (ctx_.stop) return;
+    if (ctx_.stop) return true;
     spdlog::info("ready: every endpoint matched after {:.2f} s", static_cast<double>(dds::monotonic_ns() - t0) * 1e-9);
     beat_all(msg::STATE_READY);
     for (auto& n : nodes_) n->start();
     dds::arm_deadlines();
+    return true;
   }
 
   // The main thread sleeps until the earliest timer of its nodes, the next heartbeat or the next
@@ -423,30 +443,35 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
   bool run_over = false;
   try {
     alive_record('A');
-    ctx.participant = std::make_unique<dds::Participant>(
-        ctx.scenario, ctx.domain,
-        "ncs-" + ctx.role + "/" + (!ctx.medium.empty() ? ctx.medium : ctx.loops.size() == 1 ? ctx.loops[0] : std::string("*")),
-        static_cast<int>(ctx.loops.size()), !traits.observer, dds::identity_name(ctx.role, ctx.loops, ctx.medium));
     // Local recording: this process writes the rows of the samples it publishes (real time: from a
     // writer thread of its own, below the loop, niced 5; lockstep: from the main thread).
     std::shared_ptr<dds::LocalRecords> records;
     if (records_locally(ctx.scenario) && !traits.observer && !ctx.out_dir.empty()) {
       records = std::make_shared<dds::LocalRecords>(ctx.scenario, ctx.out_dir);
-      ctx.participant->record_locally(records);
       if (ctx.scenario.clock.mode == ClockMode::Realtime) records->start_writer(5);
     }
-    NodeSet nodes(ctx, factory, records);
-    raise_main_thread();
-    nodes.start();
-    std::string failure = nodes.run();
-    run_over = nodes.run_over();
-    // A signal before the run ended is a failure of this unit: its peers hear FAILED at once (the
-    // plant and the bridge then fail too, and the bridge keeps the base stopped).
-    if (failure.empty() && g_signal != 0 && !run_over)
-      failure = std::string("stopped by SIG") + sigabbrev_np(g_signal) + " before the run ended";
-    alive_record('E');
-    nodes.finish(failure);
-    if (!failure.empty()) code = 1;
+    const auto t_start = dds::monotonic_ns();
+    for (int attempt = 0;; ++attempt) {
+      // Replaces the participant of an attempt that gave up (its nodes are gone by now).
+      ctx.participant = std::make_unique<dds::Participant>(
+          ctx.scenario, ctx.domain,
+          "ncs-" + ctx.role + "/" + (!ctx.medium.empty() ? ctx.medium : ctx.loops.size() == 1 ? ctx.loops[0] : std::string("*")),
+          static_cast<int>(ctx.loops.size()), !traits.observer, dds::identity_name(ctx.role, ctx.loops, ctx.medium));
+      if (records) ctx.participant->record_locally(records);
+      NodeSet nodes(ctx, factory, records);
+      raise_main_thread();
+      if (!nodes.start(t_start, rejoin_at(ctx.scenario, t_start, attempt))) continue;
+      std::string failure = nodes.run();
+      run_over = nodes.run_over();
+      // A signal before the run ended is a failure of this unit: its peers hear FAILED at once (the
+      // plant and the bridge then fail too, and the bridge keeps the base stopped).
+      if (failure.empty() && g_signal != 0 && !run_over)
+        failure = std::string("stopped by SIG") + sigabbrev_np(g_signal) + " before the run ended";
+      alive_record('E');
+      nodes.finish(failure);
+      if (!failure.empty()) code = 1;
+      break;
+    }
     ctx.participant.reset();
   } catch (const std::exception& e) {
     spdlog::error("{}", e.what());
