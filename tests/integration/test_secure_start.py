@@ -1,0 +1,162 @@
+#!/usr/bin/python3
+"""Secured runs over UDP start every time (docs/SECURITY.md, "Start-up").
+
+Fast DDS 2.9.1 leaves about one secured UDP start in four with a pair of participants of which one
+completed the authentication handshake and the other never does; the units then rejoin the domain
+with a new participant (common/dds_process.cpp, rejoin_at).
+
+- one host: NCS_SECURE_STARTS (default 10) consecutive starts of Section V in real time,
+  `dds.transport: udp`, security on, each run to its end; every start must succeed. Prints the
+  count and how many runs needed a rejoin (`tools/ncs test` runs it in a private network
+  namespace with multicast on lo; the benchmark of 50 starts is `NCS_SECURE_STARTS=50`).
+- two hosts (network namespaces joined by a veth pair, UDP only): NCS_SECURE_STARTS_2HOSTS
+  (default 3) lockstep runs with the chain's middle on host B, secured; each ends like ncs-sim.
+"""
+import glob
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+import unittest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import ncs_testlib as t  # noqa: E402
+
+SECURE = ["dds.transport=udp", "dds.security.enabled=true"]
+
+
+def keys(scenario_path, keystore):
+    cmd = [t.PYTHON, t.LAUNCHER, "keys", scenario_path, "--keystore", keystore]
+    p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=t.env(), timeout=300)
+    if p.returncode != 0:
+        raise AssertionError(f"$ {' '.join(cmd)}\n{p.stderr}")
+
+
+def rejoined(out):
+    for f in glob.glob(os.path.join(out, "logs", "*.log")):
+        with open(f, errors="replace") as fh:
+            if "joining the domain again" in fh.read():
+                return True
+    return False
+
+
+class SecureStart(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        if os.environ.get("NCS_IN_NETNS") != "1" or os.geteuid() != 0:
+            raise AssertionError("udp runs only inside a private network namespace: run the suite as root with "
+                                 f"tools/ncs test (NCS_IN_NETNS={os.environ.get('NCS_IN_NETNS', 'unset')})")
+        cls.host = t.HostLock(exclusive=True).acquire()
+        cls.scratch = t.Scratch("secure-start")
+        cls.keystore = cls.scratch.sub("keys")
+        keys(t.scenario("section5_realtime.yaml"), cls.keystore)
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.scratch.cleanup()
+        cls.host.release()
+
+    def test_secured_udp_starts_every_time(self):
+        n = int(os.environ.get("NCS_SECURE_STARTS", "10"))
+        sets = SECURE + [f"dds.security.keystore={self.keystore}", "clock.duration=0.5"]
+        failures, rejoins, t0 = [], 0, time.time()
+        for i in range(n):
+            r = t.run_launcher(t.scenario("section5_realtime.yaml"), self.scratch.sub(f"run-{i}"), sets)
+            if r.returncode != 0:
+                failures.append(f"start {i + 1}: {r.describe()}")
+            rejoins += rejoined(r.out)
+        print(f"\n  secured UDP starts: {n - len(failures)} of {n} consecutive runs started and ended "
+              f"({rejoins} needed a rejoin), {time.time() - t0:.0f} s", file=sys.stderr)
+        self.assertFalse(failures, "\n\n".join(failures[:3]))
+
+    def test_secured_two_hosts_over_veth(self):
+        n = int(os.environ.get("NCS_SECURE_STARTS_2HOSTS", "3"))
+        scen = t.scenario("section5.yaml")
+        ks = self.scratch.sub("keys-lockstep")
+        keys(scen, ks)
+        sets = ["clock.duration=2", "dds.transport=udp", "dds.shared_memory=false", "dds.data_sharing=false",
+                "dds.security.enabled=true", f"dds.security.keystore={ks}"]
+        resolved = self.scratch.sub("two-hosts.yaml")
+        subprocess.run([os.path.join(t.BIN, "ncs-check"), scen, "--resolved", resolved] +
+                       [x for s in sets for x in ("--set", s)], check=True, stdout=subprocess.DEVNULL)
+        ref = self.scratch.sub("two-hosts-sim")
+        s = t.run_sim(scen, ref, ["clock.duration=2"])
+        self.assertEqual(s.returncode, 0, s.describe())
+        host_b = subprocess.Popen(["unshare", "-n", "sleep", "600"])
+        try:
+            pid = str(self.wait_netns(host_b))
+            nsb = ["nsenter", "-t", pid, "-n"]
+            sh = lambda *c: subprocess.run(list(c), check=True)  # noqa: E731
+            sh("ip", "link", "add", "ncsSA", "type", "veth", "peer", "name", "ncsSB", "netns", pid)
+            sh("ip", "addr", "add", "10.213.8.1/24", "dev", "ncsSA")
+            sh("ip", "link", "set", "ncsSA", "up", "multicast", "on")
+            sh(*nsb, "ip", "link", "set", "lo", "up")
+            sh(*nsb, "ip", "addr", "add", "10.213.8.2/24", "dev", "ncsSB")
+            sh(*nsb, "ip", "link", "set", "ncsSB", "up", "multicast", "on")
+            sh("ip", "route", "add", "239.0.0.0/8", "dev", "ncsSA")
+            sh(*nsb, "ip", "route", "add", "239.0.0.0/8", "dev", "ncsSB")
+            ok = 0
+            for i in range(n):
+                out = self.scratch.sub(f"two-hosts-{i}")
+                problem = self.two_host_run(resolved, out, nsb, domain=20 + i)
+                if problem is None:
+                    ok += 1
+                    self.assertEqual(t.compare_runs(out, ref).max_diff, 0.0, f"start {i + 1}: differs from ncs-sim")
+                else:
+                    self.fail(f"two hosts, secured start {i + 1} of {n}: {problem}")
+            print(f"\n  secured starts across a veth pair: {ok} of {n}", file=sys.stderr)
+        finally:
+            host_b.kill()
+            host_b.wait()
+            subprocess.run(["ip", "link", "del", "ncsSA"], stderr=subprocess.DEVNULL)
+            subprocess.run([t.LAUNCHER, "clean-shm"], stdout=subprocess.DEVNULL, env=t.env())
+
+    @staticmethod
+    def wait_netns(p):
+        mine = os.readlink("/proc/self/ns/net")
+        for _ in range(250):
+            try:
+                if os.readlink(f"/proc/{p.pid}/ns/net") != mine and open(f"/proc/{p.pid}/comm").read().strip() == "sleep":
+                    return p.pid
+            except OSError:
+                pass
+            time.sleep(0.02)
+        raise AssertionError("host B's network namespace did not come up")
+
+    @staticmethod
+    def two_host_run(resolved, out, nsb, domain):
+        """Plant and recorder on host A, sensor .. actuator on host B; None when the run ended
+        normally, else what went wrong with the processes' log."""
+        common = ["--scenario", resolved, "--domain", str(domain), "--loop", "qbot", "--out", out]
+        os.makedirs(out, exist_ok=True)
+        log = open(os.path.join(out, "procs.log"), "w")
+        procs = []
+        start = lambda prefix, exe, extra=(): procs.append(subprocess.Popen(  # noqa: E731
+            prefix + [os.path.join(t.BIN, exe)] + common + list(extra), stdout=log, stderr=subprocess.STDOUT))
+        try:
+            start([], "ncs-record")
+            for exe, extra in (("ncs-sensor", []), ("ncs-channel", ["--role", "uplink"]), ("ncs-controller", []),
+                               ("ncs-channel", ["--role", "downlink"]), ("ncs-actuator", [])):
+                start(nsb, exe, extra)
+            start([], "ncs-plant")
+            plant, recorder = procs[-1], procs[0]
+            rc = plant.wait(120)
+            for p in procs[1:-1]:
+                p.send_signal(signal.SIGTERM)
+            rcs = [p.wait(30) for p in procs[1:-1]] + [recorder.wait(30)]
+            log.close()
+            if rc != 0 or any(rcs):
+                with open(log.name) as f:
+                    return f"plant exit {rc}, others {rcs}\n" + f.read()[-4000:]
+            return None
+        finally:
+            for p in procs:
+                if p.poll() is None:
+                    p.kill()
+                    p.wait()
+
+
+if __name__ == "__main__":
+    unittest.main(verbosity=2)
