@@ -148,6 +148,14 @@ class BridgeNode : public Node {
   // The runtime closes the endpoints after the process's final heartbeat: one more, with the counters.
   void before_close() override { publish_final_heartbeat(); }
 
+  std::vector<std::string> peers_unheard() const override {
+    std::vector<std::string> missing;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      missing = peers_ready_.missing_roles();
+    }
+    return dds::unmatched_roles(*ctx_.participant, peers_->status.writers, missing);
+  }
   std::string waiting_for() const override {
     std::lock_guard<std::mutex> lock(mutex_);
     const std::string m = peers_ready_.missing();

@@ -27,6 +27,12 @@ class PeerRoles {
     if (state >= msg::STATE_READY && state != msg::STATE_FAILED) ready_.insert(role);
   }
   bool all_ready() const { return missing().empty(); }
+  std::vector<std::string> missing_roles() const {
+    std::vector<std::string> m;
+    for (const auto& r : roles_)
+      if (!ready_.count(r)) m.push_back(r);
+    return m;
+  }
   // The roles not heard READY yet, comma-separated ("" when none).
   std::string missing() const {
     std::string s;
@@ -39,6 +45,20 @@ class PeerRoles {
   std::vector<std::string> roles_;
   std::set<std::string> ready_;
 };
+
+// The participant name of a peer role's process: "ncs-<role>/", a medium's "ncs-medium/<name>".
+inline std::string participant_prefix(const std::string& role) {
+  if (role.rfind("medium:", 0) == 0) return "ncs-medium/" + role.substr(7);
+  return "ncs-" + role + "/";
+}
+// The roles of `roles` none of whose writers `writers` holds.
+inline std::vector<std::string> unmatched_roles(const Participant& p, const MatchedPeers& writers,
+                                                const std::vector<std::string>& roles) {
+  std::vector<std::string> out;
+  for (const auto& role : roles)
+    if (!p.matched_peer_of(writers, {participant_prefix(role)})) out.push_back(role);
+  return out;
+}
 
 inline void fill_header(msg::SampleHeader& h, const std::string& loop, std::uint64_t k, double t, std::int64_t sensor_ns) {
   h.loop(loop);

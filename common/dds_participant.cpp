@@ -271,6 +271,11 @@ std::string Participant::peer_names(const MatchedPeers& peers) const {
   return s.empty() ? "none" : s;
 }
 
+bool Participant::any_waiting() const {
+  std::lock_guard<std::mutex> lock(waiting_mutex_);
+  return !waiting_.empty();
+}
+
 void Participant::note_waiting(const std::string& endpoint, const std::string& what) {
   std::lock_guard<std::mutex> lock(waiting_mutex_);
   if (what.empty())

@@ -240,6 +240,7 @@ class Participant {
   void note_waiting(const std::string& endpoint, const std::string& what);
   // Every endpoint still waiting, and the participants discovered (authenticated, when secured).
   std::string waiting_report() const;
+  bool any_waiting() const;
   // Takes samples waiting in any reader of this participant (see Reader::poll).
   void poll_readers();
   // Non-null when samples are handed to a worker thread (dds.dispatch).

@@ -239,13 +239,13 @@ void raise_main_thread() {
 }
 
 // Secured runs: when a process's endpoints have not all matched this long after its start, it
-// joins the domain again with a new participant (at 4 s, 10 s and 17 s, within
+// joins the domain again with a new participant (at 5 s, 11 s and 17 s, within
 // clock.startup_timeout). Fast DDS 2.9.1 leaves about one secured UDP start in four with a pair
 // of participants of which one completed the authentication handshake and the other never does
 // (docs/SECURITY.md, "Start-up"); a new participant is a new handshake with every peer. An
 // unsecured start has no handshake, and never rejoins. Returns 0 for no rejoin.
 std::int64_t rejoin_at(const Scenario& s, std::int64_t t_start, int attempt) {
-  static constexpr double kRejoinAfter[] = {4.0, 10.0, 17.0};
+  static constexpr double kRejoinAfter[] = {5.0, 11.0, 17.0};
   if (!s.dds.security.enabled.value_or(false) || attempt >= 3) return 0;
   const double at = kRejoinAfter[attempt];
   if (at > s.clock.startup_timeout - 2.0) return 0;
@@ -280,7 +280,7 @@ class NodeSet {
     alive();
     const auto startup_ns = static_cast<std::int64_t>(ctx_.scenario.clock.startup_timeout * 1e9);
     while (!ctx_.stop && !all_ready()) {
-      if (rejoin_at > 0 && dds::monotonic_ns() > rejoin_at) {
+      if (rejoin_at > 0 && dds::monotonic_ns() > rejoin_at && should_rejoin()) {
         spdlog::warn("not every endpoint matched after {:.1f} s ({}): joining the domain again with a new participant",
                      static_cast<double>(dds::monotonic_ns() - t0) * 1e-9, not_ready());
         return false;
@@ -368,6 +368,19 @@ class NodeSet {
     for (const auto& n : nodes_)
       if (!n->ready()) return false;
     return true;
+  }
+  // A new participant can help when one of this process's endpoints is not matched, or the
+  // heartbeat writer of a peer whose READY it waits for was never matched: a handshake with this
+  // participant that did not complete (on either side). A peer whose heartbeats come but say
+  // STARTING waits for something of its own, and rejoins itself if that is a handshake.
+  bool should_rejoin() const {
+    bool waiting = false;
+    for (const auto& n : nodes_) waiting = !n->ready() || waiting;  // every node notes its endpoints
+    if (!waiting) return false;
+    if (ctx_.participant->any_waiting()) return true;
+    for (const auto& n : nodes_)
+      if (!n->peers_unheard().empty()) return true;
+    return false;
   }
   // What the start-up waits for: every endpoint not matched (all nodes asked, so that each notes
   // its own), or the peers whose READY heartbeat has not come.

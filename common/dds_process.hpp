@@ -23,6 +23,9 @@ class Node {
   virtual bool ready() const = 0;
   // Besides the endpoints (which note themselves): what else ready() waits for, in words.
   virtual std::string waiting_for() const { return {}; }
+  // The peer roles whose READY heartbeat ready() still waits for and whose heartbeat writer this
+  // node's heartbeat reader has not matched (the loop's clock).
+  virtual std::vector<std::string> peers_unheard() const { return {}; }
   // Called once when the process is ready (all of its nodes ready).
   virtual void start() {}
   // Called from the main thread: timers, timeouts, watchdogs. The main thread sleeps between

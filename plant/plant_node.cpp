@@ -43,6 +43,14 @@ class PlantNode : public Node {
                                       [this](const msg::RecordAck& a) { on_ack(a); }));
   }
 
+  std::vector<std::string> peers_unheard() const override {
+    std::vector<std::string> missing;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      missing = peers_ready_.missing_roles();
+    }
+    return dds::unmatched_roles(*ctx_.participant, peers_->status.writers, missing);
+  }
   std::string waiting_for() const override {
     std::lock_guard<std::mutex> lock(mutex_);
     const std::string m = peers_ready_.missing();
