@@ -336,6 +336,7 @@ class NodeSet {
     }
     for (auto& n : nodes_) n->finish();
     flush_records();  // before DONE: the recorder summarizes the files once every unit is DONE
+    if (records_) records_->close_mcap();  // and merges the MCAP fragments: this one complete
     if (failure.empty()) beat_all(msg::STATE_DONE);
     // Let reliable peers receive the final reports before the participant goes away.
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
@@ -420,7 +421,9 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
     // writer thread of its own, below the loop, niced 5; lockstep: from the main thread).
     std::shared_ptr<dds::LocalRecords> records;
     if (records_locally(ctx.scenario) && !traits.observer && !ctx.out_dir.empty()) {
-      records = std::make_shared<dds::LocalRecords>(ctx.scenario, ctx.out_dir);
+      // Its MCAP fragment is named after the role and the loop it serves (all: a process of several loops).
+      records = std::make_shared<dds::LocalRecords>(ctx.scenario, ctx.out_dir,
+                                                    ctx.role + "-" + (ctx.loops.size() == 1 ? ctx.loops[0] : "all"));
       ctx.participant->record_locally(records);
       if (ctx.scenario.clock.mode == ClockMode::Realtime) records->start_writer(5);
     }

@@ -1,5 +1,7 @@
 #include "common/dds_record_tap.hpp"
 
+#include <unistd.h>
+
 #include <filesystem>
 
 #include <spdlog/spdlog.h>
@@ -47,13 +49,19 @@ TelemetryRecord record_of(const msg::Telemetry& m, std::int64_t recv_ns) {
                          m.Vq(), m.step_ns()};
 }
 
-LocalRecords::LocalRecords(const Scenario& scenario, std::string out_dir)
-    : scenario_(scenario), out_dir_(std::move(out_dir)) {}
+LocalRecords::LocalRecords(const Scenario& scenario, std::string out_dir, const std::string& process)
+    : scenario_(scenario), out_dir_(std::move(out_dir)) {
+  if (records_mcap(scenario)) {
+    const std::string name = process.empty() ? "process-" + std::to_string(::getpid()) : process;
+    mcap_ = std::make_unique<McapSink>((std::filesystem::path(out_dir_) / "mcap" / (name + ".mcap")).string());
+  }
+}
 
 LocalRecords::~LocalRecords() {
   stop_writer();
   try {
     flush();
+    if (mcap_) mcap_->close();
   } catch (...) {
   }
 }
@@ -116,13 +124,21 @@ LocalRecords::Stream* LocalRecords::open_locked(const std::string& topic) {
   else if (signal == "telemetry") header = telemetry_header(r, n);
   else return nullptr;
   Stream& s = streams_[topic];
-  if (!s.csv) {
-    const auto dir = std::filesystem::path(out_dir_) / loop_name;
-    std::filesystem::create_directories(dir);
-    s.csv = std::make_unique<CsvStream>((dir / (signal + ".csv")).string(), header);
+  if (s.loop.empty()) {
+    s.loop = loop_name;
+    if (records_csv(scenario_)) {
+      const auto dir = std::filesystem::path(out_dir_) / loop_name;
+      std::filesystem::create_directories(dir);
+      s.csv = std::make_unique<CsvStream>((dir / (signal + ".csv")).string(), header);
+    }
     if (signal == "state") s.errors = std::make_shared<const TrueErrors>(*loop);
   }
   return &s;
+}
+
+void LocalRecords::close_mcap() {
+  std::lock_guard<std::mutex> f(flush_mutex_);
+  if (mcap_) mcap_->close();
 }
 
 void LocalRecords::flush() {
@@ -131,11 +147,12 @@ void LocalRecords::flush() {
   for (auto& [topic, s] : streams_) {
     if (!s.queue) continue;
     rows_.clear();
-    s.queue->format(rows_);
+    s.queue->format(s.csv ? &rows_ : nullptr, mcap_.get(), topic, s.loop);
     if (rows_.empty()) continue;
     s.csv->append_rows(rows_);
     s.csv->flush();
   }
+  if (mcap_) mcap_->flush();  // one chunk per flush: a killed process keeps every earlier one
   if (rows_.capacity() > (1u << 22)) rows_.shrink_to_fit();
   std::uint64_t lost = 0;
   for (const auto& [topic, s] : streams_)

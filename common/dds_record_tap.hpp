@@ -5,7 +5,9 @@
 // an observer. recv_ns of a local row is the time the unit wrote it (right after publishing).
 // The row goes into a lock-free queue (MpmcQueue: no lock, no system call on the control path);
 // in lockstep the main thread writes the files every 100 ms, in real time a writer thread of its
-// own at normal scheduling (below the loop's SCHED_FIFO threads, niced otherwise).
+// own at normal scheduling (below the loop's SCHED_FIFO threads, niced otherwise). With recording.format
+// mcap or both the same thread also rebuilds each sample from its row and writes its CDR bytes to the
+// process's MCAP fragment <out>/mcap/<process>.mcap (common/dds_mcap.hpp): nothing more on the control path.
 #pragma once
 
 #include <atomic>
@@ -18,6 +20,7 @@
 #include <string>
 #include <thread>
 
+#include "common/dds_mcap.hpp"
 #include "common/mpmc_queue.hpp"
 
 #include "common/records.hpp"
@@ -42,13 +45,15 @@ TelemetryRecord record_of(const msg::Telemetry& m, std::int64_t recv_ns);
 // process's main thread calls every 100 ms and before it reports DONE, off the loop's path.
 class LocalRecords {
  public:
-  LocalRecords(const Scenario& scenario, std::string out_dir);
+  // process: the name of this process's MCAP fragment (e.g. "sensor-loop1").
+  LocalRecords(const Scenario& scenario, std::string out_dir, const std::string& process = "");
   ~LocalRecords();
 
   class Queue {
    public:
     virtual ~Queue() = default;
-    virtual void format(std::string& rows) = 0;  // appends the queued rows, empties the queue
+    // Empties the queue: appends the rows to *rows (if given), the samples to *mcap (if given).
+    virtual void format(std::string* rows, McapSink* mcap, const std::string& topic, const std::string& loop) = 0;
     virtual std::uint64_t lost() const = 0;     // rows refused by a full queue
   };
   template <typename R>
@@ -59,11 +64,12 @@ class LocalRecords {
     void push(R&& r) {
       if (!queued_.push(std::move(r))) lost_.fetch_add(1, std::memory_order_relaxed);
     }
-    void format(std::string& rows) override {
+    void format(std::string* rows, McapSink* mcap, const std::string& topic, const std::string& loop) override {
       R r;
       while (queued_.pop(r)) {
         if (complete) complete(r);
-        append_row(rows, r);
+        if (rows) append_row(*rows, r);
+        if (mcap) mcap->add(topic, loop, r);
       }
     }
     std::uint64_t lost() const { return lost_.load(std::memory_order_relaxed); }
@@ -90,6 +96,8 @@ class LocalRecords {
     return dynamic_cast<TypedQueue<R>*>(s->queue.get());
   }
   void flush();
+  // Writes the MCAP fragment's summary and footer (after the last flush; a later sample is not recorded in it).
+  void close_mcap();
   // Real time: a thread of its own writes the files every 100 ms (normal scheduling, niced by
   // `nice`), so the process's main thread, a timer on the control path, never touches a file.
   void start_writer(int nice);
@@ -103,6 +111,7 @@ class LocalRecords {
     std::unique_ptr<CsvStream> csv;
     std::unique_ptr<Queue> queue;
     std::shared_ptr<const TrueErrors> errors;  // state: z of the true state
+    std::string loop;
   };
   Stream* open_locked(const std::string& topic);
 
@@ -113,6 +122,7 @@ class LocalRecords {
   std::map<std::string, Stream> streams_;  // by topic
   std::string rows_;
   std::uint64_t reported_lost_{0};
+  std::unique_ptr<McapSink> mcap_;  // recording.format mcap or both
   std::thread writer_;
   std::mutex writer_mutex_;
   std::condition_variable writer_cv_;

@@ -241,6 +241,9 @@ struct RecordingConfig {
   // "observer" (ncs-record subscribes to every topic; the plant waits for its acknowledgments in
   // lockstep), "auto" (local in lockstep, observer in real time). Resolved at load: never "auto".
   std::string collect{"auto"};
+  // What the signal rows are written as: "csv" (<out>/<loop>/<signal>.csv), "mcap" (<out>/run.mcap,
+  // the samples' CDR bytes, docs/RECORDING.md) or "both".
+  std::string format{"both"};
   std::optional<double> L_psi;           // given Lipschitz constants (else estimated on the region)
   std::optional<double> L_phi;
 
@@ -259,6 +262,9 @@ struct RecordingConfig {
     a->Visit(NCS_NVP(allow_loss).doc("realtime: a run whose recorder lost samples still succeeds"));
     a->Visit(NCS_NVP(collect).doc("auto (= local), local (the units write the rows of what they publish, off the control path) or observer (ncs-record subscribes to every signal)").check([](const std::string& v) {
       return expect(v == "auto" || v == "local" || v == "observer", "expected auto, local or observer, got '" + v + "'");
+    }));
+    a->Visit(NCS_NVP(format).doc("csv (<out>/<loop>/<signal>.csv), mcap (<out>/run.mcap, docs/RECORDING.md) or both").check([](const std::string& v) {
+      return expect(v == "csv" || v == "mcap" || v == "both", "expected csv, mcap or both, got '" + v + "'");
     }));
     a->Visit(NCS_NVP(L_psi).doc("given Lipschitz constant of psi (else estimated on the region)").check([](const std::optional<double>& v) {
       return expect(!v || *v >= 0, "expected a Lipschitz constant >= 0, got " + config_number(v.value_or(0)));
@@ -306,6 +312,9 @@ std::vector<std::string> medium_loops(const Scenario& s, const std::string& medi
 
 // True when the units write the signal files themselves (recording.collect resolved to local).
 inline bool records_locally(const Scenario& s) { return s.recording.enabled && s.recording.collect == "local"; }
+// recording.format: which files the signal rows go to.
+inline bool records_csv(const Scenario& s) { return s.recording.format != "mcap"; }
+inline bool records_mcap(const Scenario& s) { return s.recording.enabled && s.recording.format != "csv"; }
 
 // Loads a scenario file, applies overrides ("loops.0.uplink.quantizer.delta=0.1",
 // "loops.*.plant.x0=[0.5, 0]", "clock.period=0.001") and validates everything.

@@ -1,6 +1,7 @@
 // ncs-record: subscribes to every topic of the run's loops and streams <out>/<loop>/<signal>.csv
 // while the run goes (recorder/recorder_node.cpp); at the end (or on SIGINT/SIGTERM) it writes
-// <out>/summary.json from the files (the code of ncs-summarize: common/records.hpp).
+// <out>/summary.json from the files (the code of ncs-summarize: common/records.hpp), then, with
+// recording.format mcap or both, <out>/run.mcap from the processes' fragments (common/mcap.hpp).
 // Exit status: the process's, or 3 when the records are incomplete (lockstep: a missing row;
 // real time: a lost sample unless recording.allow_loss).
 #include <filesystem>
@@ -34,19 +35,27 @@ int main(int argc, char** argv) {
       collector = std::make_unique<ncs::RunCollector>(out, ctx.scenario.clock.duration);
       mode = ncs::to_string(ctx.scenario.clock.mode);
       collector->set_mode(mode);
+      if (ncs::records_mcap(ctx.scenario))
+        collector->mcap = std::make_unique<ncs::dds::McapSink>((std::filesystem::path(out) / "mcap" / "recorder.mcap").string());
     }
     return ncs::make_recorder_node(ctx, loop, *collector);
   }, observer);
   if (mode.empty() || !collector) return code;  // never started (bad arguments or scenario)
   try {
+    if (collector->mcap) collector->mcap->close();  // its fragment complete before any merge
     const ncs::Scenario s = ncs::load_scenario(scenario_of(argc, argv));
     ncs::RunMeta meta = collector->finish(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
     if (code != 0) {
       meta.status = "failed";
       meta.reason = "ncs-record ended with exit code " + std::to_string(code) + " before the run finished";
     }
-    const nlohmann::json summary = ncs::summarize_records(s, out, meta);
+    const nlohmann::json summary = ncs::dds::summarize_run(s, out, meta);
     ncs::write_file_atomic((std::filesystem::path(out) / "summary.json").string(), summary.dump(2) + "\n");
+    // The run's single MCAP file from every process's fragment, the summary attached (docs/RECORDING.md).
+    if (collector->mcap) {
+      const std::string merged = ncs::mcap::merge_run(out);
+      if (!merged.empty()) std::cerr << "ncs-record: " << merged << "\n";
+    }
     if (code == 0 && summary["status"] != "ok") {
       std::cerr << "ncs-record: " << summary["reason"].get<std::string>() << "\n";
       return 3;

@@ -116,7 +116,8 @@ class RecorderNode : public Node {
           for (auto i : topics) observe_[i] = true;
     }
     observes_any_ = std::find(std::begin(observe_), std::end(observe_), true) != std::end(observe_);
-    if (observes_any_) {
+    for (int i = 0; i < kTopics; ++i) topics_[i] = dds::topic_name(loop.name, kSignals[i]);
+    if (observes_any_ && records_csv(ctx.scenario)) {
       const auto dir = std::filesystem::path(collector.out_dir()) / loop.name;
       std::filesystem::create_directories(dir);
       const auto f = [&](const char* sig) { return (dir / (std::string(sig) + ".csv")).string(); };
@@ -170,7 +171,8 @@ class RecorderNode : public Node {
                                             if (!check(m)) return;
                                             auto row = received(m, rx);
                                             complete(row);
-                                            sinks_[i]->append(row);
+                                            if (sinks_[i]) sinks_[i]->append(row);
+                                            if (collector_.mcap) collector_.mcap->add(topics_[i], loop_.name, row);
                                             recorded(i);
                                             after_record(m);
                                           },
@@ -298,6 +300,13 @@ class RecorderNode : public Node {
         fail(std::string("ncs-record: ") + e.what());
       }
     }
+    if (collector_.mcap) {
+      try {
+        collector_.mcap->flush();
+      } catch (const std::exception& e) {
+        fail(std::string("ncs-record: ") + e.what());
+      }
+    }
   }
   double t_now() const {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -368,6 +377,7 @@ class RecorderNode : public Node {
   msg::RecordAck ack_msg_;
   std::int64_t next_flush_ns_{0};
   std::unique_ptr<CsvStream> sinks_[kTopics];
+  std::string topics_[kTopics];
   bool final_up_{false}, final_down_{false};
   std::int64_t plant_done_ns_{0};
   bool got_last_state_{false};

@@ -1,4 +1,5 @@
 #pragma once
+#include "common/dds_mcap.hpp"
 #include "common/dds_process.hpp"
 #include "common/records.hpp"
 
@@ -18,6 +19,8 @@ class RunCollector {
   // The final progress.json; returns the run's metadata.
   RunMeta finish(double wall_seconds);
   const std::string& out_dir() const { return out_dir_; }
+  // recording.format mcap or both: the MCAP fragment of the topics this recorder observes.
+  std::unique_ptr<dds::McapSink> mcap;
 
  private:
   void write_locked(bool final);

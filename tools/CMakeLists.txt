@@ -15,3 +15,5 @@ ncs_process(inject SOURCES inject_main.cpp)
 # ncs-intruder: an attacker without or with stolen credentials (tests/integration/test_security.py).
 ncs_process(intruder SOURCES intruder_main.cpp LIBS nlohmann_json::nlohmann_json)
 add_subdirectory(cyclone)
+# ncs-mcap: OUT/run.mcap from a run's CSV files (export) or from its processes' fragments (merge).
+ncs_process(mcap SOURCES mcap_main.cpp)

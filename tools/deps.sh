@@ -14,11 +14,24 @@ PACKAGES=(
   python3-distributed chromium libjs-dygraphs libjs-chart.js fonts-dejavu-core linux-perf
   rt-tests stress-ng clang-format
 )
+# Foxglove's MCAP readers for tests/integration/test_mcap.py, the exact versions of tests/mcap/package-lock.json,
+# into tests/mcap/node_modules (gitignored); again only when the lock file is newer than the installed tree.
+npm_deps() {
+  local dir
+  dir="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)/tests/mcap"
+  [ -f "$dir/package-lock.json" ] || return 0
+  [ "$dir/node_modules/.package-lock.json" -nt "$dir/package-lock.json" ] && return 0
+  if ! command -v npm >/dev/null; then
+    echo "npm (Node.js 18 or newer) is needed for the MCAP tests (tests/mcap): not found" >&2
+    return 1
+  fi
+  (cd "$dir" && npm ci --ignore-scripts --no-audit --no-fund --loglevel=error)
+}
 missing=()
 for p in "${PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
-[ ${#missing[@]} -eq 0 ] && exit 0
+if [ ${#missing[@]} -eq 0 ]; then npm_deps; exit 0; fi
 if [ "$(id -u)" -ne 0 ]; then
   echo "Missing Debian packages. Install them with:" >&2
   echo "  sudo apt-get update && sudo apt-get install -y --no-install-recommends ${missing[*]}" >&2
@@ -28,3 +41,4 @@ echo "Installing: ${missing[*]}" >&2
 export DEBIAN_FRONTEND=noninteractive
 apt-get update -qq
 apt-get install -y -qq --no-install-recommends "${missing[@]}"
+npm_deps

@@ -2,13 +2,16 @@
 // scenario (OUT/scenario.resolved.yaml) and the run's metadata the recorder keeps in
 // OUT/progress.json (channel counters, process reports, losses). The same code computes the
 // recorder's own end-of-run summary (common/records.hpp, summarize_records), so a run
-// interrupted by a crash gets the summary it would have had, from the rows on disk.
+// interrupted by a crash gets the summary it would have had, from the rows on disk; and its MCAP
+// fragments are merged into OUT/run.mcap (recording.format mcap or both, docs/RECORDING.md).
 #include <filesystem>
 #include <fstream>
 #include <iostream>
 
 #include "common/cli_args.hpp"
 
+#include "common/dds_mcap.hpp"
+#include "common/mcap.hpp"
 #include "common/records.hpp"
 
 int main(int argc, char** argv) {
@@ -54,8 +57,13 @@ int main(int argc, char** argv) {
       p["meta"] = ncs::meta_to_json(meta);
       ncs::write_file_atomic((fs::path(out) / "progress.json").string(), p.dump() + "\n");
     }
-    const nlohmann::json summary = ncs::summarize_records(s, out, meta);
+    const nlohmann::json summary = ncs::dds::summarize_run(s, out, meta);
     ncs::write_file_atomic((fs::path(out) / "summary.json").string(), summary.dump(2) + "\n");
+    // A run cut short leaves MCAP fragments (<out>/mcap/): merged here, every complete chunk kept.
+    if (ncs::records_mcap(s)) {
+      const std::string merged = ncs::mcap::merge_run(out);
+      if (!merged.empty()) std::cerr << "ncs-summarize: " << merged << "\n";
+    }
     if (print) std::cout << ncs::summary_table(summary);
     std::cerr << "ncs-summarize: " << (fs::path(out) / "summary.json").string() << ": status " << summary["status"].get<std::string>()
               << (summary["reason"].get<std::string>().empty() ? "" : " (" + summary["reason"].get<std::string>() + ")") << "\n";

@@ -9,7 +9,7 @@ foreach(src ${NCS_INTEGRATION_TESTS})
     ENVIRONMENT "NCS_BUILD_DIR=${CMAKE_BINARY_DIR};NCS_ROOT=${CMAKE_SOURCE_DIR};NCS_NO_BUILD=1")
 endforeach()
 # Wall-clock tests measure latency and deadlines: they run alone, never next to another DDS run.
-foreach(t test_realtime test_live test_bridge test_bench_smoke test_fault_matrix test_bridge_safety test_bad_input test_recording test_security
+foreach(t test_realtime test_live test_bridge test_bench_smoke test_fault_matrix test_bridge_safety test_bad_input test_recording test_mcap test_security
           test_timing test_stress)
   if(TEST integration.${t})
     set_tests_properties(integration.${t} PROPERTIES RUN_SERIAL TRUE)

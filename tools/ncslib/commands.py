@@ -9,6 +9,7 @@
   ncs media-sweep SCENARIO       final error against the number of loops on a shared medium
   ncs run SCENARIO --live [PORT] watch it in the browser (127.0.0.1:8765); ncs view OUT: a finished run
   ncs summarize OUT              rebuild OUT/summary.json and the figures from the run's files
+  ncs export OUT --mcap          OUT/run.mcap from the run's CSV files (docs/RECORDING.md)
   ncs keys SCENARIO [--keystore DIR] [--force] [--check]   DDS Security keystore of a scenario
   ncs test [--repeat N] [ARGS]   build and run the whole test suite (ARGS go to ctest; --repeat N:
                                  N rounds, every failure listed with its seeds)
@@ -50,6 +51,16 @@ def cmd_summarize(a):
     if not a.no_plot:
         return subprocess.run([PYTHON, data_path("tools", "plot.py"), a.out]).returncode
     return 0
+
+
+def cmd_export(a):
+    """OUT/run.mcap from the CSV files of a run folder (ncs-mcap export; docs/RECORDING.md)."""
+    bootstrap()
+    if not a.mcap:
+        raise SystemExit("ncs export: say what to export to: --mcap (the only format so far)")
+    if not os.path.exists(os.path.join(a.out, "scenario.resolved.yaml")):
+        raise SystemExit(f"ncs: {a.out}: no scenario.resolved.yaml (not a run folder)")
+    return subprocess.run([binary("ncs-mcap"), "export", a.out]).returncode
 
 
 # ---------------------------------------------------------------- commands
@@ -250,6 +261,10 @@ def main():
     su.add_argument("--quiet", action="store_true")
     su.add_argument("--no-plot", action="store_true")
     su.set_defaults(f=cmd_summarize)
+    ex = sub.add_parser("export", help="convert a run folder's CSV files (OUT/run.mcap with --mcap)")
+    ex.add_argument("out")
+    ex.add_argument("--mcap", action="store_true", help="write OUT/run.mcap (Foxglove, Lichtblick, PlotJuggler)")
+    ex.set_defaults(f=cmd_export)
     add_view_command(sub)
     k = sub.add_parser("keys", help="create or extend the DDS Security keystore of a scenario (docs/SECURITY.md)")
     k.add_argument("scenario")
