@@ -262,6 +262,9 @@ class Run:
                 p = os.path.join(self.dir, n, sig + ".csv")
                 if not os.path.isfile(p):
                     missing.append(p)
+        if missing and ((self.scenario.get("recording") or {}).get("format") == "mcap"):
+            raise RecordsError(f"{self.dir}: no figures: recording.format: mcap writes no CSV files (the samples are in "
+                               f"run.mcap, docs/RECORDING.md; the figures need format csv or both)")
         if missing:
             raise RecordsError(f"{self.dir}: missing records: " + ", ".join(missing))
         self.transient = self.summary.get("transient")

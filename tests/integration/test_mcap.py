@@ -12,6 +12,7 @@ by tools/deps.sh with `npm ci`):
   merges them into run.mcap, which opens with its indexes and decodes the same;
 - `ncs export OUT --mcap` of a run recorded with recording.format: csv (which writes no MCAP) gives a run.mcap
   whose messages equal the CSV rows and, wall-clock stamps aside, those of the live recording of the same run;
+- recording.format: mcap writes no CSV file, the same samples, and a summary (from run.mcap) with every row;
 - negative controls: a flipped byte in a chunk fails Foxglove's reader (CRC), a bad recording.format is refused
   with the file, the field and what was expected.
 """
@@ -187,6 +188,20 @@ class McapTest(unittest.TestCase):
             body = {k: v for k, v in m["message"].items() if k not in ("header", "step_ns")}
             return m["topic"], json.dumps(h, sort_keys=True), json.dumps(body, sort_keys=True)
         self.assertEqual(sorted(map(key, live)), sorted(map(key, exported)))
+        # recording.format: mcap: no CSV file, the same samples, and the summary computed from run.mcap's rows.
+        mcap_out = self.run_ok(LOCKSTEP, "ls-mcap", ["clock.duration=3", "recording.format=mcap"])
+        self.assertFalse(glob.glob(os.path.join(mcap_out, "qbot", "*.csv")))
+        _, only = read_mcap(os.path.join(mcap_out, "run.mcap"), "indexed", self.scratch.sub("ls-mcap.jsonl"))
+        self.assertEqual(sorted(map(key, live)), sorted(map(key, only)))
+        with open(os.path.join(out, "summary.json")) as f:
+            recs_both = t.loop_summary(json.load(f), "qbot")["records"]
+        with open(os.path.join(mcap_out, "summary.json")) as f:
+            s_mcap = json.load(f)
+        self.assertEqual(s_mcap["status"], "ok", s_mcap.get("reason"))
+        recs_mcap = t.loop_summary(s_mcap, "qbot")["records"]
+        for sig in t.SIGNALS:
+            self.assertEqual(recs_mcap[sig]["rows"], recs_both[sig]["rows"], sig)
+            self.assertEqual(recs_mcap[sig]["missing"], 0, sig)
 
     def test_lockstep_observer(self):
         out = self.run_ok(LOCKSTEP, "ls-obs", ["clock.duration=2", "recording.collect=observer"])
