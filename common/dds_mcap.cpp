@@ -1,12 +1,12 @@
 #include "common/dds_mcap.hpp"
 
+#include <fastdds/rtps/common/SerializedPayload.h>
+#include <spdlog/spdlog.h>
+
 #include <cstring>
 #include <filesystem>
 #include <functional>
 #include <stdexcept>
-
-#include <fastdds/rtps/common/SerializedPayload.h>
-#include <spdlog/spdlog.h>
 
 #include "common/dds_participant.hpp"
 #include "common/dds_record_tap.hpp"
@@ -33,13 +33,32 @@ void header(msg::SampleHeader& h, const Stamp& s, const std::string& loop) {
   h.intended_ns(s.intended_ns);
 }
 
-template <typename M> struct TypeOf;
-template <> struct TypeOf<msg::PlantState> { using T = msg::PlantStatePubSubType; };
-template <> struct TypeOf<msg::Measurement> { using T = msg::MeasurementPubSubType; };
-template <> struct TypeOf<msg::QuantizedSignal> { using T = msg::QuantizedSignalPubSubType; };
-template <> struct TypeOf<msg::Command> { using T = msg::CommandPubSubType; };
-template <> struct TypeOf<msg::AppliedInput> { using T = msg::AppliedInputPubSubType; };
-template <> struct TypeOf<msg::Telemetry> { using T = msg::TelemetryPubSubType; };
+template <typename M>
+struct TypeOf;
+template <>
+struct TypeOf<msg::PlantState> {
+  using T = msg::PlantStatePubSubType;
+};
+template <>
+struct TypeOf<msg::Measurement> {
+  using T = msg::MeasurementPubSubType;
+};
+template <>
+struct TypeOf<msg::QuantizedSignal> {
+  using T = msg::QuantizedSignalPubSubType;
+};
+template <>
+struct TypeOf<msg::Command> {
+  using T = msg::CommandPubSubType;
+};
+template <>
+struct TypeOf<msg::AppliedInput> {
+  using T = msg::AppliedInputPubSubType;
+};
+template <>
+struct TypeOf<msg::Telemetry> {
+  using T = msg::TelemetryPubSubType;
+};
 }  // namespace
 
 msg::PlantState msg_of(const StateRecord& r, const std::string& loop) {
@@ -155,7 +174,9 @@ std::uint64_t mcap_to_csv(const std::string& mcap_path, const Scenario& s, const
           };
         } else if (sig == "measurement") {
           open(measurement_header(n));
-          o.add = [csv](std::string_view b, std::int64_t t) { csv->append(record_of(deserialize_cdr<msg::Measurement>(b), t)); };
+          o.add = [csv](std::string_view b, std::int64_t t) {
+            csv->append(record_of(deserialize_cdr<msg::Measurement>(b), t));
+          };
         } else if (sig == "measurement_q" || sig == "command_q") {
           open(sig == "command_q" ? signal_header(1, "v") : signal_header(n, "x"));
           o.add = [csv](std::string_view b, std::int64_t t) {
@@ -163,7 +184,9 @@ std::uint64_t mcap_to_csv(const std::string& mcap_path, const Scenario& s, const
           };
         } else if (sig == "command") {
           open(command_header());
-          o.add = [csv](std::string_view b, std::int64_t t) { csv->append(record_of(deserialize_cdr<msg::Command>(b), t)); };
+          o.add = [csv](std::string_view b, std::int64_t t) {
+            csv->append(record_of(deserialize_cdr<msg::Command>(b), t));
+          };
         } else if (sig == "input") {
           open(input_header());
           o.add = [csv](std::string_view b, std::int64_t t) {
@@ -171,7 +194,9 @@ std::uint64_t mcap_to_csv(const std::string& mcap_path, const Scenario& s, const
           };
         } else {
           open(telemetry_header(r, n));
-          o.add = [csv](std::string_view b, std::int64_t t) { csv->append(record_of(deserialize_cdr<msg::Telemetry>(b), t)); };
+          o.add = [csv](std::string_view b, std::int64_t t) {
+            csv->append(record_of(deserialize_cdr<msg::Telemetry>(b), t));
+          };
         }
       }
   std::uint64_t rows = 0;
@@ -185,15 +210,20 @@ std::uint64_t mcap_to_csv(const std::string& mcap_path, const Scenario& s, const
   return rows;
 }
 
-nlohmann::json summarize_run(const Scenario& s, const std::string& out, const RunMeta& meta) {
+nlohmann::json summarize_run(const Scenario& s, const std::string& out, const RunMeta& meta,
+                             const std::function<void()>& merge) {
   namespace fs = std::filesystem;
   if (records_csv(s)) return summarize_records(s, out, meta);
-  mcap::merge_run(out);
+  if (merge)
+    merge();
+  else
+    mcap::merge_run(out);
   const fs::path tmp = fs::path(out) / ".rows-from-mcap";
   fs::remove_all(tmp);
   fs::create_directories(tmp);
   if (fs::exists(fs::path(out) / "run.mcap")) mcap_to_csv((fs::path(out) / "run.mcap").string(), s, tmp.string());
-  if (fs::exists(fs::path(out) / "media")) fs::create_directory_symlink(fs::absolute(fs::path(out) / "media"), tmp / "media");
+  if (fs::exists(fs::path(out) / "media"))
+    fs::create_directory_symlink(fs::absolute(fs::path(out) / "media"), tmp / "media");
   nlohmann::json j;
   try {
     j = summarize_records(s, tmp.string(), meta);
@@ -232,7 +262,7 @@ void McapSink::write(const std::string& topic, const M& m, const Stamp& s) {
   w.add_message(it->second, static_cast<std::uint32_t>(s.k), t(s.recv_ns), t(s.send_ns), bytes_.data(), bytes_.size());
 }
 
-#define NCS_MCAP_ADD(R)                                                             \
+#define NCS_MCAP_ADD(R)                                                               \
   void McapSink::add(const std::string& topic, const std::string& loop, const R& r) { \
     std::lock_guard<std::mutex> lock(mutex_);                                         \
     write(topic, msg_of(r, loop), r.s);                                               \
@@ -251,7 +281,8 @@ McapSink::~McapSink() {
   } catch (const std::exception& e) {
     spdlog::error("recording: {}: {}", path_, e.what());
   }
-  if (after_close_ > 0) spdlog::warn("recording: {}: {} samples after the file was closed, not in it", path_, after_close_);
+  if (after_close_ > 0)
+    spdlog::warn("recording: {}: {} samples after the file was closed, not in it", path_, after_close_);
 }
 
 void McapSink::flush() {

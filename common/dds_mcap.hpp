@@ -6,6 +6,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -68,8 +69,10 @@ class McapSink {
 std::uint64_t mcap_to_csv(const std::string& mcap_path, const Scenario& s, const std::string& dir);
 
 // summarize_records of the run folder out; with recording.format: mcap (no CSV file) from the rows of
-// out/run.mcap (merged first from the fragments), expanded by mcap_to_csv into a scratch folder.
-nlohmann::json summarize_run(const Scenario& s, const std::string& out, const RunMeta& meta);
+// out/run.mcap (merged first from the fragments by merge(), default mcap::merge_run), expanded by mcap_to_csv
+// into a scratch folder.
+nlohmann::json summarize_run(const Scenario& s, const std::string& out, const RunMeta& meta,
+                             const std::function<void()>& merge = {});
 
 // The CDR bytes of a sample, exactly as the writer of the topic serializes it.
 template <typename M>

@@ -4,16 +4,16 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <chrono>
-#include <filesystem>
-#include <tuple>
 #include <array>
 #include <cerrno>
+#include <chrono>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
+#include <tuple>
 
 namespace ncs::mcap {
 
@@ -99,7 +99,8 @@ struct Cursor {
   T le() {
     need(sizeof(T));
     std::uint64_t v = 0;
-    for (std::size_t i = 0; i < sizeof(T); ++i) v |= static_cast<std::uint64_t>(static_cast<unsigned char>(p[i])) << (8 * i);
+    for (std::size_t i = 0; i < sizeof(T); ++i)
+      v |= static_cast<std::uint64_t>(static_cast<unsigned char>(p[i])) << (8 * i);
     p += sizeof(T);
     return static_cast<T>(v);
   }
@@ -165,7 +166,8 @@ std::uint16_t Writer::add_schema(const std::string& name, const std::string& enc
   return schemas_.back().id;
 }
 
-std::uint16_t Writer::add_channel(std::uint16_t schema_id, const std::string& topic, const std::string& message_encoding,
+std::uint16_t Writer::add_channel(std::uint16_t schema_id, const std::string& topic,
+                                  const std::string& message_encoding,
                                   const std::map<std::string, std::string>& metadata) {
   for (const auto& c : channels_)
     if (c.topic == topic && c.schema_id == schema_id && c.message_encoding == message_encoding) return c.id;
@@ -204,10 +206,10 @@ void Writer::close_chunk() {
   std::string c;
   le<std::uint64_t>(c, chunk_start_);
   le<std::uint64_t>(c, chunk_end_);
-  le<std::uint64_t>(c, chunk_.size());                            // uncompressed size
-  le<std::uint32_t>(c, crc32(chunk_.data(), chunk_.size()));      // uncompressed CRC
-  str(c, "");                                                     // compression: none
-  le<std::uint64_t>(c, chunk_.size());                            // records, uint64 length-prefixed
+  le<std::uint64_t>(c, chunk_.size());                        // uncompressed size
+  le<std::uint32_t>(c, crc32(chunk_.data(), chunk_.size()));  // uncompressed CRC
+  str(c, "");                                                 // compression: none
+  le<std::uint64_t>(c, chunk_.size());                        // records, uint64 length-prefixed
   c += chunk_;
   record(pending_, kChunk, c);
   const std::uint64_t chunk_length = offset_ + pending_.size() - chunk_offset;
@@ -371,12 +373,14 @@ void Writer::close() {
 // ---------------------------------------------------------------- reader
 
 ScanResult scan(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
+  // One allocation of the file's size (a run's file can be large; no second copy through a stream buffer).
+  std::ifstream f(path, std::ios::binary | std::ios::ate);
   if (!f) throw std::runtime_error("cannot read " + path);
-  std::ostringstream ss;
-  ss << f.rdbuf();
+  std::string bytes(static_cast<std::size_t>(f.tellg()), '\0');
+  f.seekg(0);
+  if (!f.read(bytes.data(), static_cast<std::streamsize>(bytes.size()))) throw std::runtime_error("cannot read " + path);
   try {
-    return scan_bytes(ss.str());
+    return scan_bytes(std::move(bytes));
   } catch (const std::exception& e) {
     throw std::runtime_error(path + ": " + e.what());
   }
@@ -445,10 +449,12 @@ ScanResult scan_bytes(std::string bytes) {
         const auto crc = c.le<std::uint32_t>();
         const auto compression = c.str();
         const auto records = c.bytes(c.le<std::uint64_t>());
-        if (!compression.empty() || records.size() != size || (crc != 0 && crc32(records.data(), records.size()) != crc)) {
+        if (!compression.empty() || records.size() != size ||
+            (crc != 0 && crc32(records.data(), records.size()) != crc)) {
           ++r.bad_chunks;  // compressed (not written by us) or damaged: its messages are not trusted
           if (r.problem.empty())
-            r.problem = compression.empty() ? "chunk at byte " + std::to_string(at) + ": CRC mismatch" : "compressed chunk";
+            r.problem =
+                compression.empty() ? "chunk at byte " + std::to_string(at) + ": CRC mismatch" : "compressed chunk";
           return true;
         }
         const auto n_messages = r.messages.size();
@@ -499,7 +505,8 @@ ScanResult scan_bytes(std::string bytes) {
     return r;
   }
   if (!data_end) {
-    if (r.problem.empty()) r.problem = "no data end record (the file was cut short at byte " + std::to_string(end) + ")";
+    if (r.problem.empty())
+      r.problem = "no data end record (the file was cut short at byte " + std::to_string(end) + ")";
     return r;
   }
   if (data_crc != 0 && crc32(b.data(), data_end_at) != data_crc) {
@@ -548,7 +555,8 @@ std::uint64_t merge(const MergeInput& in, const std::string& out_path) {
       for (const auto& sc : s.schemas) schema_ids[sc.id] = w.add_schema(sc.name, sc.encoding, sc.data);
       for (const auto& ch : s.channels) {
         const auto it = schema_ids.find(ch.schema_id);
-        channel_ids[ch.id] = w.add_channel(it == schema_ids.end() ? 0 : it->second, ch.topic, ch.message_encoding, ch.metadata);
+        channel_ids[ch.id] =
+            w.add_channel(it == schema_ids.end() ? 0 : it->second, ch.topic, ch.message_encoding, ch.metadata);
       }
       for (std::size_t j = 0; j < s.messages.size(); ++j) {
         const auto it = channel_ids.find(s.messages[j].channel_id);
@@ -592,7 +600,8 @@ std::string merge_run(const std::string& out_dir) {
   std::vector<std::string> fragments;
   if (fs::is_directory(out / "mcap"))
     for (const auto& e : fs::directory_iterator(out / "mcap"))
-      if (e.is_regular_file() && e.path().extension() == ".mcap" && fresh(e.path())) fragments.push_back(e.path().string());
+      if (e.is_regular_file() && e.path().extension() == ".mcap" && fresh(e.path()))
+        fragments.push_back(e.path().string());
   std::sort(fragments.begin(), fragments.end());
   // Nothing new: run.mcap of this run is rewritten only to attach the summary of now (ncs summarize).
   if (fragments.empty() && !(fs::exists(run) && fresh(run))) return {};
@@ -614,16 +623,18 @@ std::string merge_run(const std::string& out_dir) {
     return ss.str();
   };
   const auto now = static_cast<std::uint64_t>(
-      std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch()).count());
-  if (fs::exists(resolved)) in.attachments.push_back({0, now, "scenario.resolved.yaml", "application/yaml", read(resolved)});
+      std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
+          .count());
+  if (fs::exists(resolved))
+    in.attachments.push_back({0, now, "scenario.resolved.yaml", "application/yaml", read(resolved)});
   if (fs::exists(out / "summary.json"))
     in.attachments.push_back({0, now, "summary.json", "application/json", read(out / "summary.json")});
   in.metadata.push_back({"ncs", {{"fragments", states}, {"writer", "ncs-emulator (docs/RECORDING.md)"}}});
   const std::uint64_t n = merge(in, run.string());
   for (const auto& f : complete) fs::remove(f, ec);
   if (fs::is_directory(out / "mcap") && fs::is_empty(out / "mcap", ec)) fs::remove(out / "mcap", ec);
-  return run.string() + ": " + std::to_string(n) + " messages from " + std::to_string(fragments.size()) + " fragments (" +
-         std::to_string(complete.size()) + " complete)";
+  return run.string() + ": " + std::to_string(n) + " messages from " + std::to_string(fragments.size()) +
+         " fragments (" + std::to_string(complete.size()) + " complete)";
 }
 
 }  // namespace ncs::mcap

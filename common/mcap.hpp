@@ -19,9 +19,21 @@ namespace ncs::mcap {
 std::uint32_t crc32(const void* data, std::size_t n, std::uint32_t crc = 0);
 
 enum Op : std::uint8_t {
-  kHeader = 0x01, kFooter = 0x02, kSchema = 0x03, kChannel = 0x04, kMessage = 0x05, kChunk = 0x06,
-  kMessageIndex = 0x07, kChunkIndex = 0x08, kAttachment = 0x09, kAttachmentIndex = 0x0A, kStatistics = 0x0B,
-  kMetadata = 0x0C, kMetadataIndex = 0x0D, kSummaryOffset = 0x0E, kDataEnd = 0x0F,
+  kHeader = 0x01,
+  kFooter = 0x02,
+  kSchema = 0x03,
+  kChannel = 0x04,
+  kMessage = 0x05,
+  kChunk = 0x06,
+  kMessageIndex = 0x07,
+  kChunkIndex = 0x08,
+  kAttachment = 0x09,
+  kAttachmentIndex = 0x0A,
+  kStatistics = 0x0B,
+  kMetadata = 0x0C,
+  kMetadataIndex = 0x0D,
+  kSummaryOffset = 0x0E,
+  kDataEnd = 0x0F,
 };
 extern const char kMagic[8];
 
@@ -64,8 +76,8 @@ class Writer {
   std::uint16_t add_schema(const std::string& name, const std::string& encoding, const std::string& data);
   std::uint16_t add_channel(std::uint16_t schema_id, const std::string& topic, const std::string& message_encoding,
                             const std::map<std::string, std::string>& metadata = {});
-  void add_message(std::uint16_t channel_id, std::uint32_t sequence, std::uint64_t log_time,
-                   std::uint64_t publish_time, const void* data, std::size_t size);
+  void add_message(std::uint16_t channel_id, std::uint32_t sequence, std::uint64_t log_time, std::uint64_t publish_time,
+                   const void* data, std::size_t size);
   void add_attachment(const Attachment& a);
   void add_metadata(const Metadata& m);
   // Closes the open chunk once it holds this many bytes of records.
@@ -81,11 +93,11 @@ class Writer {
   std::string path_;
   int fd_{-1};
   bool closed_{false};
-  std::uint64_t offset_{0};   // bytes written to the file so far
-  std::uint32_t data_crc_{0}; // CRC of everything written so far (the data section, with the magic)
-  std::string pending_;       // whole records not yet written
+  std::uint64_t offset_{0};    // bytes written to the file so far
+  std::uint32_t data_crc_{0};  // CRC of everything written so far (the data section, with the magic)
+  std::string pending_;        // whole records not yet written
   std::size_t chunk_size_{1u << 20};
-  std::string chunk_;         // records of the open chunk
+  std::string chunk_;  // records of the open chunk
   std::uint64_t chunk_start_{0}, chunk_end_{0};
   std::map<std::uint16_t, std::vector<std::pair<std::uint64_t, std::uint64_t>>> chunk_index_;  // (log_time, offset)
   std::vector<Schema> schemas_;

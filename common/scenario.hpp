@@ -263,9 +263,12 @@ struct RecordingConfig {
     a->Visit(NCS_NVP(collect).doc("auto (= local), local (the units write the rows of what they publish, off the control path) or observer (ncs-record subscribes to every signal)").check([](const std::string& v) {
       return expect(v == "auto" || v == "local" || v == "observer", "expected auto, local or observer, got '" + v + "'");
     }));
-    a->Visit(NCS_NVP(format).doc("csv (<out>/<loop>/<signal>.csv), mcap (<out>/run.mcap, docs/RECORDING.md) or both").check([](const std::string& v) {
-      return expect(v == "csv" || v == "mcap" || v == "both", "expected csv, mcap or both, got '" + v + "'");
-    }));
+    a->Visit(NCS_NVP(format)
+                 .doc("csv (<out>/<loop>/<signal>.csv), mcap (<out>/run.mcap, docs/RECORDING.md) or both")
+                 .check([](const std::string& v) {
+                   return expect(v == "csv" || v == "mcap" || v == "both",
+                                 "expected csv, mcap or both, got '" + v + "'");
+                 }));
     a->Visit(NCS_NVP(L_psi).doc("given Lipschitz constant of psi (else estimated on the region)").check([](const std::optional<double>& v) {
       return expect(!v || *v >= 0, "expected a Lipschitz constant >= 0, got " + config_number(v.value_or(0)));
     }));

@@ -53,7 +53,8 @@ std::uint64_t each_row(const fs::path& path, F&& f) {
   std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   std::size_t at = text.find('\n');
   if (at == std::string::npos) return 0;
-  const auto columns = static_cast<std::size_t>(std::count(text.begin(), text.begin() + static_cast<long>(at), ',')) + 1;
+  const auto columns =
+      static_cast<std::size_t>(std::count(text.begin(), text.begin() + static_cast<long>(at), ',')) + 1;
   std::uint64_t n = 0, line = 1;
   for (++at; at < text.size();) {
     const std::size_t end = text.find('\n', at);
@@ -153,7 +154,8 @@ int export_run(const std::string& out) {
   in.fragments = {tmp};
   for (const char* name : {"scenario.resolved.yaml", "summary.json"})
     if (fs::exists(fs::path(out) / name))
-      in.attachments.push_back({0, 0, name, fs::path(name).extension() == ".json" ? "application/json" : "application/yaml",
+      in.attachments.push_back({0, 0, name,
+                                fs::path(name).extension() == ".json" ? "application/json" : "application/yaml",
                                 read(fs::path(out) / name)});
   in.metadata.push_back({"ncs", {{"source", "exported from the CSV files (ncs-mcap export)"}}});
   const auto n = ncs::mcap::merge(in, (fs::path(out) / "run.mcap").string());

@@ -48,7 +48,9 @@ class Decoder {
       const s = this.schemas.get(c.schemaId);
       if (!s) throw new Error(`${c.topic}: unknown schema ${c.schemaId}`);
       if (s.encoding !== "omgidl") throw new Error(`${c.topic}: schema encoding ${s.encoding}, expected omgidl`);
-      if (c.messageEncoding !== "cdr") throw new Error(`${c.topic}: message encoding ${c.messageEncoding}, expected cdr`);
+      if (c.messageEncoding !== "cdr") {
+        throw new Error(`${c.topic}: message encoding ${c.messageEncoding}, expected cdr`);
+      }
       r = { reader: new MessageReader(s.name, parseIDL(new TextDecoder().decode(s.data))), schema: s.name };
       this.readers.set(c.id, r);
     }

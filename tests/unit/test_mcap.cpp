@@ -1,13 +1,13 @@
 // The MCAP writer and reader (common/mcap.hpp): CRC, record layout, a file cut short, a damaged chunk, merge.
 // Foxglove's own reader checks the files of real runs (tests/integration/test_mcap.py).
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 
 #include "common/mcap.hpp"
-#include <unistd.h>
 
 namespace fs = std::filesystem;
 using namespace ncs::mcap;
@@ -42,7 +42,8 @@ struct TempDir {
 // 3 chunks of 100 messages on 2 channels: payload "m<i>", log time 1000 + i, sequence i.
 void write_sample(const std::string& path) {
   Writer w(path);
-  const auto s = w.add_schema("ncs::msg::Command", "omgidl", "module ncs { module msg { struct Command { double v; }; }; };");
+  const auto s =
+      w.add_schema("ncs::msg::Command", "omgidl", "module ncs { module msg { struct Command { double v; }; }; };");
   const auto a = w.add_channel(s, "ncs/a/command", "cdr");
   const auto b = w.add_channel(s, "ncs/b/command", "cdr", {{"k", "v"}});
   for (int i = 0; i < 300; ++i) {
@@ -58,7 +59,7 @@ void write_sample(const std::string& path) {
 }  // namespace
 
 TEST(Mcap, Crc32OfTheCheckString) {
-  EXPECT_EQ(crc32("123456789", 9), 0xCBF43926u);  // CRC-32/ISO-HDLC check value
+  EXPECT_EQ(crc32("123456789", 9), 0xCBF43926u);                // CRC-32/ISO-HDLC check value
   EXPECT_EQ(crc32("6789", 4, crc32("12345", 5)), 0xCBF43926u);  // incremental
   EXPECT_EQ(crc32("", 0), 0u);
 }
@@ -129,7 +130,7 @@ TEST(Mcap, CutShortKeepsEveryCompleteChunk) {
     const ScanResult r = scan_bytes(b.substr(0, cut));
     EXPECT_FALSE(r.complete) << cut;
     EXPECT_EQ(r.messages.size() % 100, 0u) << cut;  // whole chunks only
-    EXPECT_GE(r.messages.size(), last) << cut;       // never fewer for a longer prefix
+    EXPECT_GE(r.messages.size(), last) << cut;      // never fewer for a longer prefix
     last = r.messages.size();
     saw_partial = saw_partial || (r.messages.size() > 0 && r.messages.size() < 300);
     for (std::size_t i = 0; i < r.messages.size(); ++i) EXPECT_EQ(r.messages[i].data, "m" + std::to_string(i));
