@@ -386,3 +386,22 @@ TEST(Scenario, NetworksAttachChannelsAndRoundTrip) {
   expect_contains(error_of(write("net-bad.yaml", text), {"networks.bus.mac=csma", "networks.bus.propagation=0.001"}),
                   {"networks.bus.propagation", "shortest frame"});
 }
+
+// recording.format (docs/RECORDING.md): both by default, csv/mcap select the files; a bad value names the
+// file, the field and what it expects; the resolved copy keeps it.
+TEST(Scenario, RecordingFormat) {
+  const auto file = write("format.yaml", kSection5);
+  const auto s = load_scenario(file);
+  EXPECT_EQ(s.recording.format, "both");
+  EXPECT_TRUE(ncs::records_csv(s));
+  EXPECT_TRUE(ncs::records_mcap(s));
+  const auto csv = load_scenario(file, {"recording.format=csv"});
+  EXPECT_TRUE(ncs::records_csv(csv));
+  EXPECT_FALSE(ncs::records_mcap(csv));
+  const auto mcap = load_scenario(file, {"recording.format=mcap"});
+  EXPECT_FALSE(ncs::records_csv(mcap));
+  EXPECT_TRUE(ncs::records_mcap(mcap));
+  EXPECT_EQ(load_scenario(write("format-resolved.yaml", ncs::to_yaml(mcap))).recording.format, "mcap");
+  expect_contains(error_of(file, {"recording.format=xml"}),
+                  {"format.yaml", "recording.format", "expected csv, mcap or both"});
+}
