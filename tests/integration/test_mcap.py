@@ -11,7 +11,8 @@ by tools/deps.sh with `npm ci`):
   (as a reader recovers an unindexed file) give > 0 messages, each equal to its CSV row; `ncs summarize OUT`
   merges them into run.mcap, which opens with its indexes and decodes the same;
 - `ncs export OUT --mcap` of a run recorded with recording.format: csv (which writes no MCAP) gives a run.mcap
-  whose messages equal the CSV rows and, wall-clock stamps aside, those of the live recording of the same run;
+  whose messages equal the CSV rows and, wall-clock stamps aside, those of the live recording of the same
+  scenario; the export of a live run's own CSV files equals that run's run.mcap message for message;
 - recording.format: mcap writes no CSV file, the same samples, and a summary (from run.mcap) with every row;
 - negative controls: a flipped byte in a chunk fails Foxglove's reader (CRC), a bad recording.format is refused
   with the file, the field and what was expected.
@@ -188,6 +189,16 @@ class McapTest(unittest.TestCase):
             body = {k: v for k, v in m["message"].items() if k not in ("header", "step_ns")}
             return m["topic"], json.dumps(h, sort_keys=True), json.dumps(body, sort_keys=True)
         self.assertEqual(sorted(map(key, live)), sorted(map(key, exported)))
+        # The export of the live run's own CSV files is that run's recording, message for message (times too).
+        again = self.scratch.sub("ls-again")
+        shutil.copytree(out, again)
+        os.remove(os.path.join(again, "run.mcap"))
+        p = subprocess.run([t.PYTHON, t.LAUNCHER, "export", again, "--mcap"], stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True, env=t.env(), timeout=120)
+        self.assertEqual(p.returncode, 0, p.stderr)
+        _, re_exported = read_mcap(os.path.join(again, "run.mcap"), "indexed", self.scratch.sub("ls-again.jsonl"))
+        canon = lambda ms: sorted(json.dumps(m, sort_keys=True) for m in ms)  # noqa: E731
+        self.assertEqual(canon(live), canon(re_exported))
         # recording.format: mcap: no CSV file, the same samples, and the summary computed from run.mcap's rows.
         mcap_out = self.run_ok(LOCKSTEP, "ls-mcap", ["clock.duration=3", "recording.format=mcap"])
         self.assertFalse(glob.glob(os.path.join(mcap_out, "qbot", "*.csv")))
