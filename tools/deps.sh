@@ -22,8 +22,13 @@ npm_deps() {
   [ -f "$dir/package-lock.json" ] || return 0
   [ "$dir/node_modules/.package-lock.json" -nt "$dir/package-lock.json" ] && return 0
   if ! command -v npm >/dev/null; then
-    echo "npm (Node.js 18 or newer) is needed for the MCAP tests (tests/mcap): not found" >&2
-    return 1
+    # Debian 12's own Node.js 18 and npm (a machine may have Node.js from elsewhere: then it is used).
+    if [ "$(id -u)" -ne 0 ]; then
+      echo "npm (Node.js 18 or newer) is needed for the MCAP tests (tests/mcap). Install it with:" >&2
+      echo "  sudo apt-get install -y --no-install-recommends nodejs npm" >&2
+      return 1
+    fi
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends nodejs npm
   fi
   (cd "$dir" && npm ci --ignore-scripts --no-audit --no-fund --loglevel=error)
 }
