@@ -13,6 +13,13 @@
  *   ncs-example-cyclone-controller --domain N --loop qbot [--realtime --period 0.01]
  *       [--c 1.5,0.9] [--gamma 0.1] [--L-theta 0.2] [--theta-hat0 0] [--setpoint 1]
  *       [--damping v2] [--deadline S] [--lease 2] [--count K] [--ros2-names] [--no-telemetry]
+ *       [--readers N]
+ *
+ * Before it handles the first sample it waits (up to 20 s) until its command writer matched N
+ * readers (default 2: the downlink and the recorder) and its telemetry writer N - 1: the
+ * emulator sees this program's writers from its readers' side only, and a sample published
+ * before the writer matched a reader is not that reader's (VOLATILE), so the recorder would miss
+ * the first commands of a fast lockstep run (docs/EXTERNAL.md).
  *
  * Loopback only by default: without CYCLONEDDS_URI the domain is configured for 127.0.0.1
  * (no multicast, unicast discovery of participant indices 0..119 on 127.0.0.1), the same as the
@@ -57,13 +64,13 @@ static void usage(const char *argv0) {
   fprintf(stderr,
           "usage: %s --domain N --loop NAME [--realtime] [--period T] [--c c1,c2,...] [--gamma G]\n"
           "          [--L-theta L] [--theta-hat0 TH] [--setpoint XS] [--damping v2|v-abs-v]\n"
-          "          [--deadline S] [--lease S] [--count K] [--ros2-names] [--no-telemetry]\n", argv0);
+          "          [--deadline S] [--lease S] [--count K] [--ros2-names] [--no-telemetry] [--readers N]\n", argv0);
 }
 
 int main(int argc, char **argv) {
   struct ncs_law w;
   memset(&w, 0, sizeof w);
-  int domain = -1, realtime = 0, ros2 = 0, telemetry = 1;
+  int domain = -1, realtime = 0, ros2 = 0, telemetry = 1, readers = 2;
   const char *loop = NULL;
   double period = 0.01, deadline = -1.0, lease = 2.0;
   long long count = -1;
@@ -94,6 +101,7 @@ int main(int argc, char **argv) {
     else if (!strcmp(a, "--deadline")) deadline = atof(v);
     else if (!strcmp(a, "--lease")) lease = atof(v);
     else if (!strcmp(a, "--count")) count = atoll(v);
+    else if (!strcmp(a, "--readers")) readers = atoi(v);
     else { usage(argv[0]); return 2; }
   }
   if (domain < 0 || domain > 232 || !loop || strlen(loop) > 31 || !(period > 0)) {
@@ -169,6 +177,16 @@ int main(int argc, char **argv) {
   dds_waitset_attach(ws, rc, 0);
   fprintf(stderr, "cyclone controller: loop %s, domain %d, %s, waiting on %s\n", loop, domain,
           realtime ? "real time" : "lockstep", t_in);
+
+  /* Publish only once the writers matched their readers (see the top of this file). */
+  for (int waited = 0; !stop && waited < 2000; ++waited) {
+    dds_publication_matched_status_t pc, pt;
+    dds_get_publication_matched_status(w_cmd, &pc);
+    pt.current_count = (uint32_t)readers;
+    if (telemetry) dds_get_publication_matched_status(w_tel, &pt);
+    if ((int)pc.current_count >= readers && (int)pt.current_count >= readers - 1) break;
+    dds_sleepfor(DDS_MSECS(10));
+  }
 
   unsigned long long expect_k = 0;
   long long handled = 0, last_k = -1;
