@@ -10,6 +10,7 @@
 #include <sys/resource.h>
 
 #include <algorithm>
+#include <cmath>
 #include <chrono>
 #include <cerrno>
 #include <csignal>
@@ -239,15 +240,23 @@ void raise_main_thread() {
 }
 
 // Secured runs: when a process's endpoints have not all matched this long after its start, it
-// joins the domain again with a new participant (at 5 s, 11 s and 17 s, within
-// clock.startup_timeout). Fast DDS 2.9.1 leaves about one secured UDP start in four with a pair
-// of participants of which one completed the authentication handshake and the other never does
-// (docs/SECURITY.md, "Start-up"); a new participant is a new handshake with every peer. An
-// unsecured start has no handshake, and never rejoins. Returns 0 for no rejoin.
+// joins the domain again with a new participant (at 5 s, 11 s and 17 s for a run of up to 7
+// processes, within clock.startup_timeout). Fast DDS 2.9.1 leaves about one secured UDP start in
+// four with a pair of participants of which one completed the authentication handshake and the
+// other never does (docs/SECURITY.md, "Start-up"); a new participant is a new handshake with every
+// peer. The handshakes of a run grow with the square of its processes, and so do the times (a
+// secured run of 20 processes takes longer than 5 s to match on 2 cores; rejoining then only
+// restarts its handshakes): scaled by (P / 7)^2, P the run's processes. An unsecured start has no
+// handshake, and never rejoins. Returns 0 for no rejoin.
 std::int64_t rejoin_at(const Scenario& s, std::int64_t t_start, int attempt) {
   static constexpr double kRejoinAfter[] = {5.0, 11.0, 17.0};
   if (!s.dds.security.enabled.value_or(false) || attempt >= 3) return 0;
-  const double at = kRejoinAfter[attempt];
+  std::size_t processes = 1 + s.networks.size();  // the recorder, the media
+  if (s.dds.layout == "per-role")
+    processes += 6;  // a process per role for every loop, the plants one per loop
+  for (const auto& l : s.loops) processes += s.dds.layout == "per-role" ? 1 : 6 - external_roles(l).size();
+  const double scale = std::max(1.0, std::pow(static_cast<double>(processes) / 7.0, 2.0));
+  const double at = kRejoinAfter[attempt] * scale;
   if (at > s.clock.startup_timeout - 2.0) return 0;
   return t_start + static_cast<std::int64_t>(at * 1e9);
 }
