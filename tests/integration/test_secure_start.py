@@ -143,8 +143,8 @@ class SecureStart(unittest.TestCase):
             start([], "ncs-plant")
             plant, recorder = procs[-1], procs[0]
             rc = plant.wait(120)
-            for p in procs[1:-1]:
-                p.send_signal(signal.SIGTERM)
+            for p in procs[1:-1]:  # what the launcher sends once the plant is done: "the run is over"
+                p.send_signal(signal.SIGUSR2)
             rcs = [p.wait(30) for p in procs[1:-1]] + [recorder.wait(30)]
             log.close()
             if rc != 0 or any(rcs):
