@@ -149,22 +149,12 @@ class BridgeNode : public Node {
   void before_close() override { publish_final_heartbeat(); }
 
   std::vector<std::string> peers_unheard() const override {
-    std::vector<std::string> missing;
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      missing = peers_ready_.missing_roles();
-    }
-    return dds::unmatched_roles(*ctx_.participant, peers_->status.writers, missing);
+    return peers_ready_.unheard(*ctx_.participant, peers_->status.writers);
   }
-  std::string waiting_for() const override {
-    std::lock_guard<std::mutex> lock(mutex_);
-    const std::string m = peers_ready_.missing();
-    return m.empty() ? std::string() : "peers not READY on the heartbeats: " + m;
-  }
+  std::string waiting_for() const override { return peers_ready_.waiting_for(); }
   bool ready() const override {
     if (halted_) return true;  // let the process start and report the failure through the normal path
     if (!dds::reader_ready(in_, ctx_, loop_, "input") || !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1))) return false;
-    std::lock_guard<std::mutex> lock(mutex_);
     return peers_ready_.all_ready();
   }
 
@@ -587,7 +577,7 @@ class BridgeNode : public Node {
 
   mutable std::mutex mutex_;  // main and DDS threads only (never the serial thread): up to t0_ns_
   Plant plant_;               // virtual velocity dynamics (x_1 of it is the virtual position, for diagnostics)
-  dds::PeerRoles peers_ready_;  // under mutex_
+  dds::PeerRoles peers_ready_;  // its own lock
   msg::PlantState state_;
   double u_{0.0};
   std::uint64_t fresh_inputs_{0};

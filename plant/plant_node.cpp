@@ -44,22 +44,12 @@ class PlantNode : public Node {
   }
 
   std::vector<std::string> peers_unheard() const override {
-    std::vector<std::string> missing;
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      missing = peers_ready_.missing_roles();
-    }
-    return dds::unmatched_roles(*ctx_.participant, peers_->status.writers, missing);
+    return peers_ready_.unheard(*ctx_.participant, peers_->status.writers);
   }
-  std::string waiting_for() const override {
-    std::lock_guard<std::mutex> lock(mutex_);
-    const std::string m = peers_ready_.missing();
-    return m.empty() ? std::string() : "peers not READY on the heartbeats: " + m;
-  }
+  std::string waiting_for() const override { return peers_ready_.waiting_for(); }
   bool ready() const override {
     if (!dds::reader_ready(in_, ctx_, loop_, "input") || !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1))) return false;
     if (ack_ && !dds::reader_ready(ack_, ctx_, loop_, "record_ack")) return false;
-    std::lock_guard<std::mutex> lock(mutex_);
     return peers_ready_.all_ready();
   }
 
@@ -246,7 +236,7 @@ class PlantNode : public Node {
   SampleCheck input_check_, beat_check_;  // used under mutex_
   LatenessCount late_;  // real time: inputs later than intended + tolerance
   mutable std::mutex mutex_;
-  dds::PeerRoles peers_ready_;  // under mutex_
+  dds::PeerRoles peers_ready_;  // its own lock
   msg::PlantState state_;
   std::atomic<std::uint64_t> k_{0};
   bool done_{false};

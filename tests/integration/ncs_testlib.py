@@ -421,3 +421,125 @@ class RunTestCase(unittest.TestCase):
     def tearDownClass(cls):
         cls.scratch.cleanup()
         cls.host.release()
+
+
+class TwoHosts:
+    """Host B: a network namespace of its own (a `sleep` started with `unshare -n`), joined to
+    this one (host A) by a veth pair on 10.213.<net>.0/24 (A .1, B .2) with multicast routed
+    through it, so that discovery crosses the pair. Use it as a context manager; `nsb` is the
+    command prefix that runs a program on host B. Needs root (the tests run in a namespace)."""
+
+    def __init__(self, net, name):
+        self.net, self.name, self.sleeper = net, name, None
+
+    def __enter__(self):
+        self.sleeper = subprocess.Popen(["unshare", "-n", "sleep", "600"])
+        try:
+            pid = str(self._wait_netns())
+            self.nsb = ["nsenter", "-t", pid, "-n"]
+            a, b = f"{self.name}A", f"{self.name}B"
+            for c in (["ip", "link", "add", a, "type", "veth", "peer", "name", b, "netns", pid],
+                      ["ip", "addr", "add", f"10.213.{self.net}.1/24", "dev", a],
+                      ["ip", "link", "set", a, "up", "multicast", "on"],
+                      self.nsb + ["ip", "link", "set", "lo", "up"],
+                      self.nsb + ["ip", "addr", "add", f"10.213.{self.net}.2/24", "dev", b],
+                      self.nsb + ["ip", "link", "set", b, "up", "multicast", "on"],
+                      ["ip", "route", "add", "239.0.0.0/8", "dev", a],
+                      self.nsb + ["ip", "route", "add", "239.0.0.0/8", "dev", b]):
+                subprocess.run(c, check=True)
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+        return self
+
+    def __exit__(self, *exc):
+        if self.sleeper:
+            self.sleeper.kill()
+            self.sleeper.wait()
+        subprocess.run(["ip", "link", "del", f"{self.name}A"], stderr=subprocess.DEVNULL)
+        subprocess.run([LAUNCHER, "clean-shm"], stdout=subprocess.DEVNULL, env=env())
+        return False
+
+    def _wait_netns(self):
+        """The sleeper's pid once it runs in a network namespace other than ours (unshare, then exec)."""
+        mine = os.readlink("/proc/self/ns/net")
+        for _ in range(250):
+            try:
+                with open(f"/proc/{self.sleeper.pid}/comm") as f:
+                    comm = f.read().strip()
+                if os.readlink(f"/proc/{self.sleeper.pid}/ns/net") != mine and comm == "sleep":
+                    return self.sleeper.pid
+            except OSError:
+                pass
+            time.sleep(0.02)
+        raise AssertionError("host B's network namespace did not come up")
+
+
+def _allow_core():
+    import resource
+    resource.setrlimit(resource.RLIMIT_CORE, (resource.RLIM_INFINITY, resource.RLIM_INFINITY))
+
+
+def crash_report(proc, cwd):
+    """A process that died of a signal leaves a core in its working folder (kernel.core_pattern
+    `core`, the rlimit set at its start): the stacks of its threads from gdb, or "" without a core."""
+    cores = sorted(f for f in os.listdir(cwd) if f == "core" or f.startswith("core."))
+    if proc.returncode is None or proc.returncode >= 0 or not cores or not shutil.which("gdb"):
+        return ""
+    exe = next(a for a in proc.args if a.startswith(BIN))
+    g = subprocess.run(["gdb", "-batch", "-ex", "thread apply all bt 20", exe, os.path.join(cwd, cores[-1])],
+                       capture_output=True, text=True, timeout=120)
+    return f"\n--- {os.path.basename(exe)} died of signal {-proc.returncode}; its threads (gdb):\n" + g.stdout[-6000:]
+
+
+def _exit_or_stop(p, timeout):
+    """p's exit code, or a text saying it was still running after `timeout` s (then stopped)."""
+    try:
+        return p.wait(timeout)
+    except subprocess.TimeoutExpired:
+        stop_process(p)
+        return f"still running after {timeout} s (then SIGTERM: {p.returncode})"
+
+
+def run_split(resolved, out, nsb, domain, on_b, on_a=(), units_out=False):
+    """One run split over two hosts: the recorder, `on_a` (e.g. the medium: (exe, args)) and the
+    plant on host A, `on_b` ((exe, args) of the middle units) on host B (the `nsb` prefix). Once
+    the plant is done, the middle units get SIGUSR2, as the launcher sends them ("the run is
+    over"), and the recorder ends by itself. Returns None when every process ended with 0, else
+    what went wrong, with the processes' log and the stacks of any process that crashed (each
+    runs in a folder of its own under `out`, where a core lands)."""
+    common = ["--scenario", resolved, "--domain", str(domain), "--loop", "qbot"]
+    os.makedirs(out, exist_ok=True)
+    procs, cwds = [], []
+    with open(os.path.join(out, "procs.log"), "w") as log:
+        def start(prefix, exe, extra, record_out):
+            cwds.append(os.path.join(out, "cwd", f"{len(procs)}-{exe}"))
+            os.makedirs(cwds[-1], exist_ok=True)
+            procs.append(subprocess.Popen(prefix + [os.path.join(BIN, exe)] + common + list(extra) +
+                                          (["--out", out] if record_out else []), stdout=log,
+                                          stderr=subprocess.STDOUT, cwd=cwds[-1], preexec_fn=_allow_core))
+        try:
+            start([], "ncs-record", [], True)
+            for exe, extra in on_b:
+                start(nsb, exe, extra, units_out)
+            for exe, extra in on_a:
+                start([], exe, extra, True)
+            start([], "ncs-plant", [], units_out)
+            plant, recorder, middle = procs[-1], procs[0], procs[1:-1]
+            rc = plant.wait(120)
+            for p in middle:
+                p.send_signal(signal.SIGUSR2)
+            # A recorder that never heard the failed plant waits for it: the launcher would stop it.
+            rcs = [_exit_or_stop(p, 30) for p in middle] + [_exit_or_stop(recorder, 30 if rc == 0 else 10)]
+        finally:
+            for p in procs:
+                if p.poll() is None:
+                    p.kill()
+                    p.wait()
+    if rc == 0 and not any(rcs):
+        return None
+    with open(os.path.join(out, "procs.log")) as f:
+        problem = f"plant exit {rc}, others {rcs}\n" + f.read()[-4000:]
+    for p, cwd in zip(procs, cwds):
+        problem += crash_report(p, cwd)
+    return problem

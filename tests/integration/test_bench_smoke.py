@@ -22,7 +22,7 @@ DRIVER = os.path.join(ROOT, "tools", "bench", "run_bench.py")
 
 
 sys.path.insert(0, os.path.join(ROOT, "tools"))
-from ncslib.shm import shm_files_of  # noqa: E402  (a /proc/PID/maps and fd reader)
+from ncslib.shm import shm_files_of, used_shm_files  # noqa: E402  (/proc/PID/maps and fd readers)
 
 
 def tagged_processes(tag):
@@ -53,7 +53,7 @@ class BenchSmoke(unittest.TestCase):
         cls.tmp = tempfile.mkdtemp(prefix="ncs-bench-smoke-")
         out = os.path.join(cls.tmp, "results")
         # Every process the driver starts inherits this tag: /proc/PID/environ finds them, whoever
-        # their parent is by then. The test runs alone (RUN_SERIAL): a new /dev/shm file is the run's.
+        # their parent is by then. The test runs alone (RUN_SERIAL).
         cls.tag = f"NCS_BENCH_SMOKE_TAG={os.getpid()}-{cls.tmp}"
         env = dict(os.environ, NCS_BUILD_DIR=BUILD, NCS_ROOT=ROOT)
         env["NCS_BENCH_SMOKE_TAG"] = cls.tag.split("=", 1)[1]
@@ -275,7 +275,11 @@ class BenchSmoke(unittest.TestCase):
             time.sleep(0.1)
         left = tagged_processes(self.tag)
         self.assertEqual(left, [], f"processes the driver started are still alive: {left}")
-        new = sorted(set(os.listdir("/dev/shm")) - self.shm_before)
+        # The driver's processes are gone by now: a new file that no live process holds is theirs,
+        # left behind; one that another program on the machine holds (a suite beside this one,
+        # a port file of a shared domain) is that program's.
+        held = used_shm_files()
+        new = sorted(f for f in set(os.listdir("/dev/shm")) - self.shm_before if f not in held)
         self.assertEqual(new, [], f"/dev/shm files left behind ({len(self.seen_shm)} seen during the run)")
 
 

@@ -14,10 +14,8 @@ with a new participant (common/dds_process.cpp, rejoin_at).
 """
 import glob
 import os
-import signal
 import subprocess
 import sys
-import tempfile
 import time
 import unittest
 
@@ -84,78 +82,19 @@ class SecureStart(unittest.TestCase):
         ref = self.scratch.sub("two-hosts-sim")
         s = t.run_sim(scen, ref, ["clock.duration=2"])
         self.assertEqual(s.returncode, 0, s.describe())
-        host_b = subprocess.Popen(["unshare", "-n", "sleep", "600"])
-        try:
-            pid = str(self.wait_netns(host_b))
-            nsb = ["nsenter", "-t", pid, "-n"]
-            sh = lambda *c: subprocess.run(list(c), check=True)  # noqa: E731
-            sh("ip", "link", "add", "ncsSA", "type", "veth", "peer", "name", "ncsSB", "netns", pid)
-            sh("ip", "addr", "add", "10.213.8.1/24", "dev", "ncsSA")
-            sh("ip", "link", "set", "ncsSA", "up", "multicast", "on")
-            sh(*nsb, "ip", "link", "set", "lo", "up")
-            sh(*nsb, "ip", "addr", "add", "10.213.8.2/24", "dev", "ncsSB")
-            sh(*nsb, "ip", "link", "set", "ncsSB", "up", "multicast", "on")
-            sh("ip", "route", "add", "239.0.0.0/8", "dev", "ncsSA")
-            sh(*nsb, "ip", "route", "add", "239.0.0.0/8", "dev", "ncsSB")
-            ok = 0
+        middle = (("ncs-sensor", []), ("ncs-channel", ["--role", "uplink"]), ("ncs-controller", []),
+                  ("ncs-channel", ["--role", "downlink"]), ("ncs-actuator", []))
+        ok = 0
+        with t.TwoHosts(8, "ncsS") as hosts:
             for i in range(n):
                 out = self.scratch.sub(f"two-hosts-{i}")
-                problem = self.two_host_run(resolved, out, nsb, domain=20 + i)
-                if problem is None:
-                    ok += 1
-                    self.assertEqual(t.compare_runs(out, ref).max_diff, 0.0, f"start {i + 1}: differs from ncs-sim")
-                else:
+                # Plant and recorder on host A, sensor .. actuator on host B.
+                problem = t.run_split(resolved, out, hosts.nsb, domain=20 + i, on_b=middle, units_out=True)
+                if problem is not None:
                     self.fail(f"two hosts, secured start {i + 1} of {n}: {problem}")
-            print(f"\n  secured starts across a veth pair: {ok} of {n}", file=sys.stderr)
-        finally:
-            host_b.kill()
-            host_b.wait()
-            subprocess.run(["ip", "link", "del", "ncsSA"], stderr=subprocess.DEVNULL)
-            subprocess.run([t.LAUNCHER, "clean-shm"], stdout=subprocess.DEVNULL, env=t.env())
-
-    @staticmethod
-    def wait_netns(p):
-        mine = os.readlink("/proc/self/ns/net")
-        for _ in range(250):
-            try:
-                if os.readlink(f"/proc/{p.pid}/ns/net") != mine and open(f"/proc/{p.pid}/comm").read().strip() == "sleep":
-                    return p.pid
-            except OSError:
-                pass
-            time.sleep(0.02)
-        raise AssertionError("host B's network namespace did not come up")
-
-    @staticmethod
-    def two_host_run(resolved, out, nsb, domain):
-        """Plant and recorder on host A, sensor .. actuator on host B; None when the run ended
-        normally, else what went wrong with the processes' log."""
-        common = ["--scenario", resolved, "--domain", str(domain), "--loop", "qbot", "--out", out]
-        os.makedirs(out, exist_ok=True)
-        log = open(os.path.join(out, "procs.log"), "w")
-        procs = []
-        start = lambda prefix, exe, extra=(): procs.append(subprocess.Popen(  # noqa: E731
-            prefix + [os.path.join(t.BIN, exe)] + common + list(extra), stdout=log, stderr=subprocess.STDOUT))
-        try:
-            start([], "ncs-record")
-            for exe, extra in (("ncs-sensor", []), ("ncs-channel", ["--role", "uplink"]), ("ncs-controller", []),
-                               ("ncs-channel", ["--role", "downlink"]), ("ncs-actuator", [])):
-                start(nsb, exe, extra)
-            start([], "ncs-plant")
-            plant, recorder = procs[-1], procs[0]
-            rc = plant.wait(120)
-            for p in procs[1:-1]:  # what the launcher sends once the plant is done: "the run is over"
-                p.send_signal(signal.SIGUSR2)
-            rcs = [p.wait(30) for p in procs[1:-1]] + [recorder.wait(30)]
-            log.close()
-            if rc != 0 or any(rcs):
-                with open(log.name) as f:
-                    return f"plant exit {rc}, others {rcs}\n" + f.read()[-4000:]
-            return None
-        finally:
-            for p in procs:
-                if p.poll() is None:
-                    p.kill()
-                    p.wait()
+                ok += 1
+                self.assertEqual(t.compare_runs(out, ref).max_diff, 0.0, f"start {i + 1}: differs from ncs-sim")
+        print(f"\n  secured starts across a veth pair: {ok} of {n}", file=sys.stderr)
 
 
 if __name__ == "__main__":

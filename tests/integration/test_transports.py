@@ -7,13 +7,13 @@ these tests need `tools/ncs test` as root to put the suite in one (NCS_IN_NETNS=
 the class fails with the reason instead of skipping."""
 import csv
 import os
-import shutil
-import signal
 import subprocess
 import sys
 import tempfile
-import time
 import unittest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from ncs_testlib import TwoHosts, run_split  # noqa: E402
 
 ROOT = os.environ.get("NCS_ROOT", os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
 BUILD = os.environ.get("NCS_BUILD_DIR", os.path.join(ROOT, "build"))
@@ -125,70 +125,21 @@ class Transports(unittest.TestCase):
             resolved = os.path.join(tmp, "resolved.yaml")
             subprocess.run([os.path.join(BIN, "ncs-check"), SCENARIO, "--resolved", resolved] +
                            [x for s in sets for x in ("--set", s)], check=True, stdout=subprocess.DEVNULL)
-            host_b = subprocess.Popen(["unshare", "-n", "sleep", "600"])
-            procs = []
-            try:
-                # Wait until the child is in its own network namespace (unshare, then exec sleep).
-                mine = os.readlink("/proc/self/ns/net")
-                for _ in range(200):
-                    try:
-                        if os.readlink(f"/proc/{host_b.pid}/ns/net") != mine and \
-                                open(f"/proc/{host_b.pid}/comm").read().strip() == "sleep":
-                            break
-                    except OSError:
-                        pass
-                    time.sleep(0.02)
-                pid = str(host_b.pid)
-                nsb = ["nsenter", "-t", pid, "-n"]
-                sh = lambda *c: subprocess.run(list(c), check=True)
-                sh("ip", "link", "add", "ncsA", "type", "veth", "peer", "name", "ncsB", "netns", pid)
-                sh("ip", "addr", "add", "10.213.7.1/24", "dev", "ncsA")
-                sh("ip", "link", "set", "ncsA", "up", "multicast", "on")
-                sh(*nsb, "ip", "link", "set", "lo", "up")
-                sh(*nsb, "ip", "addr", "add", "10.213.7.2/24", "dev", "ncsB")
-                sh(*nsb, "ip", "link", "set", "ncsB", "up", "multicast", "on")
-                # Multicast discovery leaves through the veth on both hosts.
-                sh("ip", "route", "add", "239.0.0.0/8", "dev", "ncsA")
-                sh(*nsb, "ip", "route", "add", "239.0.0.0/8", "dev", "ncsB")
-                common = ["--scenario", resolved, "--domain", "7", "--loop", "qbot"]
-                out = os.path.join(tmp, "emu")
-                log = open(os.path.join(tmp, "procs.log"), "w")
-                units_out = ["--out", out] if collect == "local" else []
-                start = lambda prefix, exe, extra=(): procs.append(subprocess.Popen(
-                    prefix + [os.path.join(BIN, exe)] + common + list(extra), stdout=log, stderr=subprocess.STDOUT))
-                start([], "ncs-record", ["--out", out])
-                for exe, extra in (("ncs-sensor", []), ("ncs-channel", ["--role", "uplink"]), ("ncs-controller", []),
-                                   ("ncs-channel", ["--role", "downlink"]), ("ncs-actuator", [])):
-                    start(nsb, exe, extra + units_out)
-                if medium:
-                    start([], "ncs-medium", ["--medium", "bus", "--out", out])
-                start([], "ncs-plant", units_out)
-                plant, recorder = procs[-1], procs[0]
-                plant_rc = plant.wait(120)
-                log.close()
-                with open(log.name) as f:
-                    self.assertEqual(plant_rc, 0, f.read())
-                for p in procs[1:-1]:
-                    p.send_signal(signal.SIGTERM)
-                for p in procs[1:-1]:
-                    self.assertEqual(p.wait(20), 0)
-                self.assertEqual(recorder.wait(30), 0)
-                ref = reference(tmp, ["clock.duration=4"] + on_bus)
-                self.assertLess(max_difference(out, ref), 1e-9)
-                if medium:
-                    with open(os.path.join(out, "media", "bus.csv")) as a, open(os.path.join(ref, "media", "bus.csv")) as b:
-                        got, want = a.read(), b.read()
-                    self.assertGreater(want.count("\n"), 700)
-                    self.assertEqual(got, want, "the medium's schedule across the veth differs from ncs-sim's")
-            finally:
-                for p in procs:
-                    if p.poll() is None:
-                        p.kill()
-                        p.wait()
-                host_b.kill()
-                host_b.wait()
-                subprocess.run(["ip", "link", "del", "ncsA"], stderr=subprocess.DEVNULL)
-                subprocess.run([NCS, "clean-shm"], stdout=subprocess.DEVNULL, env=dict(os.environ, NCS_BUILD_DIR=BUILD))
+            middle = (("ncs-sensor", []), ("ncs-channel", ["--role", "uplink"]), ("ncs-controller", []),
+                      ("ncs-channel", ["--role", "downlink"]), ("ncs-actuator", []))
+            out = os.path.join(tmp, "emu")
+            with TwoHosts(7, "ncsT") as hosts:
+                problem = run_split(resolved, out, hosts.nsb, domain=7, on_b=middle,
+                                    on_a=[("ncs-medium", ["--medium", "bus"])] if medium else [],
+                                    units_out=collect == "local")
+            self.assertIsNone(problem, problem)
+            ref = reference(tmp, ["clock.duration=4"] + on_bus)
+            self.assertLess(max_difference(out, ref), 1e-9)
+            if medium:
+                with open(os.path.join(out, "media", "bus.csv")) as a, open(os.path.join(ref, "media", "bus.csv")) as b:
+                    got, want = a.read(), b.read()
+                self.assertGreater(want.count("\n"), 700)
+                self.assertEqual(got, want, "the medium's schedule across the veth differs from ncs-sim's")
 
 
 if __name__ == "__main__":
