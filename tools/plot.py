@@ -302,17 +302,54 @@ def no_data(ax, what="no samples recorded"):
     ax.text(0.5, 0.5, what, transform=ax.transAxes, ha="center", va="center", color="0.4", fontsize=11)
 
 
+# Drawing and saving take nine tenths of the time: each figure is drawn in a forked child while
+# the next is built, as many at once as there are cores (NCS_PLOT_JOBS=1: one after the other).
+JOBS = max(1, int(os.environ.get("NCS_PLOT_JOBS", os.cpu_count() or 1)))
+_drawing = []  # (pid, the figure's first file) of the children still drawing
+
+
+def _save(fig, paths):
+    fig.tight_layout()
+    for p in paths:
+        fig.savefig(p, dpi=150 if p.endswith(".png") else None)
+
+
+def wait_figures(at_most=0):
+    """Waits until at most `at_most` figures are still being drawn; an error if one failed."""
+    while len(_drawing) > at_most:
+        pid, path = _drawing.pop(0)
+        _, status = os.waitpid(pid, 0)
+        if os.waitstatus_to_exitcode(status) != 0:
+            raise OSError(f"drawing {path} failed (exit status {os.waitstatus_to_exitcode(status)})")
+
+
 def finish(fig, ax_list, path_noext, written):
     for ax in ax_list:
         ax.grid(True, alpha=0.3)
         handles, labels = ax.get_legend_handles_labels()
         if handles:
             ax.legend(loc="best", fontsize=8, framealpha=0.85)
-    fig.tight_layout()
-    for ext in ("png", "svg"):
-        p = f"{path_noext}.{ext}"
-        fig.savefig(p, dpi=150 if ext == "png" else None)
-        written.append(p)
+    paths = [f"{path_noext}.{ext}" for ext in ("png", "svg")]
+    written.extend(paths)
+    if JOBS > 1:
+        wait_figures(JOBS - 1)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        pid = os.fork()
+        if pid == 0:
+            code = 1
+            try:
+                _save(fig, paths)
+                code = 0
+            except BaseException:
+                import traceback
+                traceback.print_exc()
+            finally:
+                sys.stderr.flush()
+                os._exit(code)
+        _drawing.append((pid, paths[0]))
+    else:
+        _save(fig, paths)
     plt.close(fig)
 
 
@@ -849,6 +886,7 @@ def main(argv=None):
     try:
         if a.sweep:
             written = plot_sweep(a.sweep, a.out or os.path.dirname(a.sweep))
+            wait_figures()
             print(f"{PROG}: {len(written)} files in {a.out or os.path.dirname(a.sweep)}")
         elif not a.runs:
             ap.error("a run folder expected")
@@ -858,12 +896,14 @@ def main(argv=None):
             pairs = [parse_pair(s) for s in a.runs]
             runs = [Run(d, n) for n, d in pairs]
             written = plot_compare(runs, a.out)
+            wait_figures()
             print(f"{PROG}: {len(written)} files in {a.out}")
         else:
             if len(a.runs) != 1:
                 ap.error("one run folder expected (use --compare --out OUT NAME=DIR ... for several)")
             run = Run(a.runs[0])
             written = plot_run(run)
+            wait_figures()
             print(f"{PROG}: {len(written)} figures in {os.path.join(run.dir, 'figures')}")
     except RecordsError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)

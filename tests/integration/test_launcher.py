@@ -20,6 +20,7 @@ import signal
 import subprocess
 import sys
 import time
+import tempfile
 import unittest
 
 import yaml
@@ -148,6 +149,45 @@ class Overrides(t.RunTestCase):
             c = t.compare_runs(out, other)
             self.assertGreater(c.max_diff, 1e-6, f"--set {left_out} had no effect: {c}")
         self.assertLess(abs(t.loop_summary(r.summary(), "qbot")["final_x1"] - 0.5), 0.1)
+        self.check_wall(r, out, state)
+
+    def check_wall(self, r, out, state):
+        """wall.json: start-up, loop and shut-down add up to no more than the launcher's run as this
+        test saw it, and the loop is the plant's own first-to-last stamps of state.csv."""
+        with open(os.path.join(out, "wall.json")) as f:
+            w = json.load(f)
+        self.assertEqual(w["steps"], 301)
+        for part in ("startup_s", "loop_s", "shutdown_s"):
+            self.assertGreater(w[part], 0.0, part)
+        send = state.col("send_ns")
+        self.assertAlmostEqual(w["loop_s"], (send[-1] - send[0]) * 1e-9, places=6)
+        self.assertLessEqual(w["startup_s"] + w["loop_s"] + w["shutdown_s"], r.seconds)
+
+
+class BuildStamp(unittest.TestCase):
+    """The launcher skips asking make when the tree's fingerprint is the one of the last build: any
+    edited, added or removed source file must change it; files of build folders must not."""
+
+    def test_fingerprint_follows_the_tree(self):
+        from ncslib.bootstrap import tree_fingerprint
+        with tempfile.TemporaryDirectory() as root:
+            os.makedirs(os.path.join(root, "common"))
+            os.makedirs(os.path.join(root, "build", "bin"))
+            src = os.path.join(root, "common", "a.cpp")
+            with open(src, "w") as f:
+                f.write("int a;\n")
+            seen = [tree_fingerprint(root)]
+            with open(os.path.join(root, "build", "bin", "ncs-x"), "w") as f:
+                f.write("built")
+            self.assertEqual(tree_fingerprint(root), seen[-1], "a file of the build folder changed it")
+            os.utime(src, ns=(1, 1))
+            seen.append(tree_fingerprint(root))
+            with open(os.path.join(root, "common", "b.hpp"), "w") as f:
+                f.write("")
+            seen.append(tree_fingerprint(root))
+            os.remove(src)
+            seen.append(tree_fingerprint(root))
+            self.assertEqual(len(set(seen)), 4, "an edit, an added file or a removed one went unnoticed")
 
 
 class StopAndCleanUp(t.RunTestCase):

@@ -192,7 +192,7 @@ def junit_failures(path):
 def cmd_test(a):
     """`ncs test [--repeat N] [ctest args]`: the suite (ctest) in a private network namespace;
     with --repeat N it runs N times and lists every failure of every round with its seeds."""
-    bootstrap()
+    bootstrap(force=True)
     args = list(a.ctest_args or [])
     repeat = 1
     if args[:1] == ["--repeat"] and len(args) > 1 and args[1].isdigit():
@@ -253,7 +253,7 @@ def main():
     t.add_argument("ctest_args", nargs=argparse.REMAINDER)
     t.set_defaults(f=cmd_test)
     b = sub.add_parser("build", help="install packages (root) and build")
-    b.set_defaults(f=lambda a: bootstrap() or 0)
+    b.set_defaults(f=lambda a: bootstrap(force=True) or 0)
     su = sub.add_parser("summarize", help="rebuild summary.json and the figures of a run folder from its CSV files")
     su.add_argument("out")
     su.add_argument("--status", choices=("ok", "failed"))

@@ -14,6 +14,7 @@ from .domains import DomainLock
 from .keys import require_keystore
 from .paths import PYTHON, binary, data_path, log, test_break
 from .plan import plan
+from . import wall
 from .report import print_summary, show_progress, summarize, warn_incomplete_records
 from .shm import clean_domain_ports, clean_shm, remove_run_shm, shm_files_of
 
@@ -271,6 +272,7 @@ def _by_signal(code):
 
 def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, label=None, live=None):
     """One run: returns (exit code, summary dict or None). live: a factory of the live view."""
+    began_ns = wall.run_began_ns()
     os.makedirs(out, exist_ok=True)
     resolved = os.path.join(out, "scenario.resolved.yaml")
     info = plan(scenario, sets, resolved)   # validation: nothing starts on a bad scenario
@@ -280,7 +282,7 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
     domain = lock.domain
     logdir = os.path.join(out, "logs")
     os.makedirs(logdir, exist_ok=True)
-    for stale in ("summary.json", "progress.json", "summary.json.tmp", "progress.json.tmp"):
+    for stale in ("summary.json", "progress.json", "summary.json.tmp", "progress.json.tmp", "wall.json"):
         if os.path.exists(os.path.join(out, stale)):
             os.remove(os.path.join(out, stale))
     # --out for every process: in lockstep the units write the signal files themselves
@@ -555,6 +557,14 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
         code = code or 1
     if live:
         live.end(code, summary, why)
+    times = wall.measure(out, [l["name"] for l in info["loops"]], began_ns, time.monotonic_ns()) if code == 0 else None
     if code == 0 and plot and summary:
+        t_fig = time.monotonic()
         subprocess.run([PYTHON, data_path("tools", "plot.py"), out])
+        if times:
+            times["figures_s"] = time.monotonic() - t_fig
+    if times:
+        wall.write(out, times)
+        if not quiet:
+            log(wall.text(times))
     return code, summary
