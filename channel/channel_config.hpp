@@ -78,6 +78,9 @@ struct NetworkConfig {
   // A shared medium of the scenario's `networks:` (docs/NETWORKS.md); "" : the channel's own ideal link.
   std::string medium;
   long priority{0};  // on a priority medium the lower value wins
+  // On a switched medium, the ports of the switch this channel's frames enter and leave by ("":
+  // the loop's own, LOOP.plant for the uplink's from and the downlink's to, LOOP.controller else).
+  std::string port_from, port_to;
 
   template <typename Archive>
   void Serialize(Archive* a) {
@@ -104,6 +107,8 @@ struct NetworkConfig {
     a->Visit(NCS_NVP(priority).doc("priority medium: arbitration priority, the lower value wins").check([](const long& v) {
       return expect(v >= 0 && v <= 1000000, "expected 0..1000000, got " + std::to_string(v));
     }));
+    a->Visit(NCS_NVP(port_from).doc("switched medium: the switch port the frames come in by (\"\": LOOP.plant for an uplink, LOOP.controller for a downlink)"));
+    a->Visit(NCS_NVP(port_to).doc("switched medium: the switch port the frames go out by (\"\": LOOP.controller for an uplink, LOOP.plant for a downlink)"));
   }
 };
 

@@ -10,7 +10,9 @@ namespace ncs {
 
 namespace {
 constexpr std::pair<MacKind, const char*> kMacNames[] = {
-    {MacKind::Fifo, "fifo"}, {MacKind::Priority, "priority"}, {MacKind::Tdma, "tdma"}, {MacKind::Csma, "csma"}};
+    {MacKind::Fifo, "fifo"}, {MacKind::Priority, "priority"},       {MacKind::Tdma, "tdma"},
+    {MacKind::Csma, "csma"}, {MacKind::RoundRobin, "round_robin"}, {MacKind::Fdma, "fdma"},
+    {MacKind::Switched, "switched"}};
 constexpr std::pair<FrameFate, const char*> kFateNames[] = {{FrameFate::Delivered, "delivered"},
                                                             {FrameFate::QueueFull, "queue_full"},
                                                             {FrameFate::SlotTooShort, "slot_too_short"},
@@ -20,19 +22,22 @@ constexpr std::pair<FrameFate, const char*> kFateNames[] = {{FrameFate::Delivere
 
 MacKind parse_mac_kind(const std::string& s) {
   if (const auto m = enum_parse(kMacNames, s)) return *m;
-  throw std::invalid_argument("mac: expected one of fifo, priority, tdma, csma, got \"" + s + "\"");
+  throw std::invalid_argument("mac: expected one of fifo, priority, tdma, csma, round_robin, fdma, switched, got \"" + s + "\"");
 }
 std::string to_string(MacKind m) { return enum_name(kMacNames, m, "unknown"); }
 std::string to_string(FrameFate f) { return enum_name(kFateNames, f, "unknown"); }
 
-Medium::Medium(const MediumConfig& cfg, std::vector<std::string> channels)
+Medium::Medium(const MediumConfig& cfg, std::vector<std::string> channels, std::vector<std::pair<std::string, std::string>> ports)
     : cfg_(cfg), channels_(std::move(channels)), queues_(channels_.size()), rng_(cfg.seed) {
+  if (cfg_.mac == MacKind::Switched) setup_ports(std::move(ports));
   if (!(cfg_.bit_rate > 0 && std::isfinite(cfg_.bit_rate)))
     throw std::invalid_argument("bit_rate: expected a finite bit rate > 0 bit/s");
   if (cfg_.queue < 1) throw std::invalid_argument("queue: expected at least 1 frame");
   backoff_slot_ = cfg_.backoff_slot > 0 ? cfg_.backoff_slot : static_cast<double>(cfg_.overhead_bits + 1) / cfg_.bit_rate;
-  if (cfg_.mac == MacKind::Tdma) {
-    if (!(cfg_.slot > 0)) throw std::invalid_argument("slot: expected a slot length > 0 s for mac tdma");
+  token_time_ = static_cast<double>(cfg_.overhead_bits + 1) / cfg_.bit_rate;
+  if (cfg_.mac == MacKind::Tdma || cfg_.mac == MacKind::RoundRobin || cfg_.mac == MacKind::Fdma) {
+    if (cfg_.mac == MacKind::Tdma && !(cfg_.slot > 0)) throw std::invalid_argument("slot: expected a slot length > 0 s for mac tdma");
+    const char* what = cfg_.mac == MacKind::Tdma ? "slot" : cfg_.mac == MacKind::RoundRobin ? "turn" : "band";
     owned_slots_.resize(channels_.size());
     if (cfg_.schedule.empty()) {
       for (std::size_t c = 0; c < channels_.size(); ++c) slot_owner_.push_back(static_cast<int>(c));
@@ -48,8 +53,53 @@ Medium::Medium(const MediumConfig& cfg, std::vector<std::string> channels)
       owned_slots_[static_cast<std::size_t>(slot_owner_[p])].push_back(static_cast<long>(p));
     for (std::size_t c = 0; c < channels_.size(); ++c)
       if (owned_slots_[c].empty())
-        throw std::invalid_argument("schedule: channel '" + channels_[c] + "' is attached to this medium but owns no slot");
+        throw std::invalid_argument("schedule: channel '" + channels_[c] + "' is attached to this medium but owns no " + what);
+    channel_busy_.assign(channels_.size(), 0.0);
+    for (std::size_t c = 0; c < channels_.size(); ++c)
+      band_rate_.push_back(cfg_.bit_rate * static_cast<double>(owned_slots_[c].size()) / static_cast<double>(slot_owner_.size()));
   }
+}
+
+void Medium::setup_ports(std::vector<std::pair<std::string, std::string>> ports) {
+  if (ports.empty())
+    for (const auto& c : channels_) ports.emplace_back(c + ".from", c + ".to");
+  if (ports.size() != channels_.size())
+    throw std::invalid_argument("ports: expected a (from, to) pair for each of the " + std::to_string(channels_.size()) +
+                                " attached channels, got " + std::to_string(ports.size()));
+  const auto index = [this](const std::string& name) {
+    const auto it = std::find(port_names_.begin(), port_names_.end(), name);
+    if (it != port_names_.end()) return static_cast<int>(it - port_names_.begin());
+    port_names_.push_back(name);
+    return static_cast<int>(port_names_.size() - 1);
+  };
+  for (std::size_t c = 0; c < channels_.size(); ++c) {
+    if (ports[c].first == ports[c].second)
+      throw std::invalid_argument("port_to: channel '" + channels_[c] + "' sends from and to the same port '" + ports[c].first + "'");
+    in_port_.push_back(index(ports[c].first));
+    out_port_.push_back(index(ports[c].second));
+  }
+  in_busy_.assign(port_names_.size(), 0.0);
+  out_busy_.assign(port_names_.size(), 0.0);
+  out_queue_.resize(port_names_.size());
+}
+
+std::size_t Medium::queued_out() const {
+  std::size_t n = 0;
+  for (const auto& q : out_queue_) n += q.size();
+  return n;
+}
+
+double Medium::frame_time_on(int channel, unsigned payload_bits) const {
+  if (cfg_.mac != MacKind::Fdma) return frame_time(payload_bits);
+  return (static_cast<double>(payload_bits) + static_cast<double>(cfg_.overhead_bits)) /
+         band_rate_[static_cast<std::size_t>(channel)];
+}
+
+double Medium::earliest_offer() const {
+  double e = std::numeric_limits<double>::infinity();
+  for (const auto& q : queues_)
+    if (!q.empty()) e = std::min(e, q.front().f.offer);
+  return e;
 }
 
 double Medium::frame_time(unsigned payload_bits) const {
@@ -66,6 +116,9 @@ std::vector<FrameOutcome> Medium::still_waiting() const {
   std::vector<FrameOutcome> out;
   for (const auto& q : queues_)
     for (const auto& w : q) out.push_back(unsent(w, FrameFate::Waiting));
+  for (const auto& x : crossing_) out.push_back(unsent(x.w, FrameFate::Waiting));  // switched: in the switch
+  for (const auto& q : out_queue_)
+    for (const auto& x : q) out.push_back(unsent(x.w, FrameFate::Waiting));
   return out;
 }
 
@@ -94,7 +147,8 @@ void Medium::offer(const MediumFrame& f) {
   ++stats_.frames;
   stats_.offered_time += tx;
   Waiting w{f, seq_++, f.offer, 0};
-  if (waiting() >= static_cast<std::size_t>(cfg_.queue)) return drop(w, FrameFate::QueueFull);
+  // (switched: the sending hosts' queues are not bounded; the switch's output queues are)
+  if (cfg_.mac != MacKind::Switched && waiting() >= static_cast<std::size_t>(cfg_.queue)) return drop(w, FrameFate::QueueFull);
   if (cfg_.mac == MacKind::Tdma && tx > cfg_.slot) return drop(w, FrameFate::SlotTooShort);
   queues_[static_cast<std::size_t>(f.channel)].push_back(w);
 }
@@ -112,6 +166,21 @@ void Medium::run(double horizon) {
     case MacKind::Fifo:
     case MacKind::Priority:
       while (step_queue(horizon)) {
+      }
+      decided_ = horizon;
+      break;
+    case MacKind::RoundRobin:
+      while (step_round_robin(horizon)) {
+      }
+      decided_ = horizon;
+      break;
+    case MacKind::Fdma:
+      while (step_fdma(horizon)) {
+      }
+      decided_ = horizon;
+      break;
+    case MacKind::Switched:
+      while (step_switched(horizon)) {
       }
       decided_ = horizon;
       break;
@@ -137,7 +206,7 @@ void Medium::start(int channel, double t) {
   auto& q = queues_[static_cast<std::size_t>(channel)];
   const Waiting w = q.front();
   q.pop_front();
-  const double tx = frame_time(w.f.payload_bits);
+  const double tx = frame_time_on(channel, w.f.payload_bits);
   FrameOutcome o;
   o.channel = channel;
   o.k = w.f.k;
@@ -147,18 +216,19 @@ void Medium::start(int channel, double t) {
   o.payload_bits = w.f.payload_bits;
   o.frame_bits = w.f.payload_bits + static_cast<unsigned>(cfg_.overhead_bits);
   o.collisions = w.collisions;
-  busy_until_ = o.finish;
+  if (cfg_.mac == MacKind::Fdma)
+    channel_busy_[static_cast<std::size_t>(channel)] = o.finish;  // the other bands stay free
+  else
+    busy_until_ = o.finish;
   ++stats_.delivered;
-  stats_.busy_time += tx;
+  stats_.busy_time += frame_time(w.f.payload_bits);  // the frame's bits at the whole bit rate (fdma: its share of the time)
   if (!q.empty()) q.front().ready = std::max(q.front().f.offer, o.finish);
   out_.push_back(o);
 }
 
 // fifo and priority: when the medium is free, the best waiting frame offered by then starts.
 bool Medium::step_queue(double horizon) {
-  double earliest = std::numeric_limits<double>::infinity();
-  for (const auto& q : queues_)
-    if (!q.empty()) earliest = std::min(earliest, q.front().f.offer);
+  const double earliest = earliest_offer();
   if (!std::isfinite(earliest)) return false;
   const double t = std::max(busy_until_, earliest);
   if (!(t < horizon)) return false;
@@ -204,6 +274,110 @@ bool Medium::step_tdma(double horizon) {
   }
   if (best < 0 || !(best_t < horizon)) return false;
   start(best, best_t);
+  return true;
+}
+
+// round_robin: the token's holder sends its head if it was offered by the token's arrival, else
+// the token moves on; passes in which no head was offered yet are skipped at once.
+bool Medium::step_round_robin(double horizon) {
+  const auto n = static_cast<std::int64_t>(slot_owner_.size());
+  while (true) {
+    if (waiting() == 0) return false;  // where the token is then is computed when a frame comes
+    const double at = anchor_t_ + static_cast<double>(hops_) * token_time_;
+    if (!(at < horizon)) return false;
+    const int owner = slot_owner_[static_cast<std::size_t>((anchor_pos_ + hops_) % n)];
+    const auto& q = queues_[static_cast<std::size_t>(owner)];
+    if (!q.empty() && q.front().f.offer <= at) {
+      start(owner, at);
+      anchor_t_ = busy_until_;
+      anchor_pos_ = static_cast<long>((anchor_pos_ + hops_) % n);
+      hops_ = 1;  // the token passes on after the frame
+      return true;
+    }
+    // Every visit before the first offer (or the horizon) finds nothing: go to the first visit at
+    // or after it, counted in passes from the anchor (the same times however the horizons split).
+    const double until = std::min(earliest_offer(), horizon);
+    std::int64_t h = hops_ + 1;
+    if (std::isfinite(until) && until > anchor_t_ + static_cast<double>(h) * token_time_) {
+      h = std::max(h, static_cast<std::int64_t>(std::ceil((until - anchor_t_) / token_time_)));
+      while (h > hops_ + 1 && anchor_t_ + static_cast<double>(h - 1) * token_time_ >= until) --h;
+      while (anchor_t_ + static_cast<double>(h) * token_time_ < until) ++h;
+    }
+    hops_ = h;
+  }
+}
+
+// fdma: every channel's head starts once its band is free; the earliest start is decided first.
+bool Medium::step_fdma(double horizon) {
+  int best = -1;
+  double best_t = std::numeric_limits<double>::infinity();
+  for (std::size_t c = 0; c < queues_.size(); ++c) {
+    if (queues_[c].empty()) continue;
+    const double t = std::max(queues_[c].front().f.offer, channel_busy_[c]);
+    if (t < best_t) {
+      best_t = t;
+      best = static_cast<int>(c);
+    }
+  }
+  if (best < 0 || !(best_t < horizon)) return false;
+  start(best, best_t);
+  return true;
+}
+
+// switched: the earliest of three events, and at equal times in this order: a frame starts on its
+// output port's link (freeing its place in the queue), a frame reaches its output queue (or is
+// dropped there), a frame starts on its input port's link (each port's frames in offer order).
+// Ties within a kind go to the lower index.
+bool Medium::step_switched(double horizon) {
+  constexpr double kNever = std::numeric_limits<double>::infinity();
+  double t_out = kNever, t_arr = kNever, t_in = kNever;
+  std::size_t q_out = 0, i_arr = 0, c_in = 0;
+  for (std::size_t q = 0; q < out_queue_.size(); ++q)
+    if (!out_queue_[q].empty()) {
+      const double t = std::max(out_queue_[q].front().arrive, out_busy_[q]);
+      if (t < t_out) t_out = t, q_out = q;
+    }
+  for (std::size_t i = 0; i < crossing_.size(); ++i)
+    if (crossing_[i].arrive < t_arr ||
+        (crossing_[i].arrive == t_arr && crossing_[i].w.f.channel < crossing_[i_arr].w.f.channel))
+      t_arr = crossing_[i].arrive, i_arr = i;
+  for (std::size_t c = 0; c < queues_.size(); ++c) {
+    if (queues_[c].empty()) continue;
+    const int p = in_port_[c];
+    bool first = true;  // the oldest frame of its input port
+    for (std::size_t d = 0; d < queues_.size() && first; ++d)
+      first = d == c || in_port_[d] != p || queues_[d].empty() || queues_[d].front().seq > queues_[c].front().seq;
+    const double t = std::max(queues_[c].front().f.offer, in_busy_[static_cast<std::size_t>(p)]);
+    if (first && t < t_in) t_in = t, c_in = c;
+  }
+  const double t = std::min({t_out, t_arr, t_in});
+  if (!(t < horizon)) return false;
+  if (t_out == t) {
+    const InSwitch x = out_queue_[q_out].front();
+    out_queue_[q_out].pop_front();
+    FrameOutcome o = unsent(x.w, FrameFate::Delivered);
+    o.start = x.start;
+    o.finish = t_out + frame_time(x.w.f.payload_bits);
+    out_busy_[q_out] = o.finish;
+    ++stats_.delivered;
+    stats_.busy_time += frame_time(x.w.f.payload_bits);
+    out_.push_back(o);
+  } else if (t_arr == t) {
+    const InSwitch x = crossing_[i_arr];
+    crossing_.erase(crossing_.begin() + static_cast<std::ptrdiff_t>(i_arr));
+    auto& q = out_queue_[static_cast<std::size_t>(out_port_[static_cast<std::size_t>(x.w.f.channel)])];
+    const std::size_t held = cfg_.shared_buffer ? queued_out() : q.size();
+    if (held >= static_cast<std::size_t>(cfg_.queue))
+      drop(x.w, FrameFate::QueueFull);
+    else
+      q.push_back(x);
+  } else {
+    const Waiting w = queues_[c_in].front();
+    queues_[c_in].pop_front();
+    const double end_in = t_in + frame_time(w.f.payload_bits);
+    in_busy_[static_cast<std::size_t>(in_port_[c_in])] = end_in;
+    crossing_.push_back({w, t_in, end_in + cfg_.switch_latency});
+  }
   return true;
 }
 

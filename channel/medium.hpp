@@ -11,9 +11,22 @@
 //             idle, waits for the end of a transmission it senses; starts closer than `propagation`
 //             collide: the medium is busy until the last colliding start + propagation, each
 //             colliding frame backs off r * backoff_slot, r uniform in [0, 2^min(attempts,10) - 1]
-//             (seeded stream, drawn in channel order), and is dropped after max_attempts collisions.
+//             (seeded stream, drawn in channel order), and is dropped after max_attempts collisions;
+//   round_robin  token passing: a token visits the channels in cycle order (`schedule`), starting
+//             with the first at t = 0; its holder sends the head of its queue if it was offered by
+//             then (one frame per visit), and passing the token on takes one minimum frame,
+//             (overhead_bits + 1) / bit_rate, after the frame or at once;
+//   fdma      frequency division: the bit rate is split into equal bands, owned as `schedule`
+//             says (empty: one band per channel); each channel sends its frames one after another
+//             at its bands' share of the bit rate, whatever the other channels do;
+//   switched  a star of full-duplex links at bit_rate through a store-and-forward switch: a
+//             channel's frame crosses the link of its `from` port (frames of one port one after
+//             another, in offer order), waits switch_latency once wholly received, then joins the
+//             output queue of its `to` port (first come first served; a full queue drops it:
+//             `queue` per port, or all ports together with shared_buffer) and crosses that
+//             port's link. start = the first bit on the input link, finish = the last bit out.
 // Each channel's frames keep their order. `queue` bounds the frames waiting (all channels
-// together): a frame offered to a full queue is dropped.
+// together; switched: the output queues): a frame offered to a full queue is dropped.
 //
 // Time only moves forward: offer() takes frames in non-decreasing offer time, advance(h) decides
 // every start before h (csma: before h - propagation, so a start is decided only when every frame
@@ -28,6 +41,7 @@
 #include <limits>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "channel/medium_config.hpp"
@@ -71,7 +85,10 @@ class Medium {
   // channels: the names of the attached channels by index ("LOOP.uplink"), used by tdma's schedule
   // (empty schedule: each channel owns one slot, in index order). Throws std::invalid_argument
   // naming the field for a schedule entry that is no attached channel or a channel without a slot.
-  Medium(const MediumConfig& cfg, std::vector<std::string> channels);
+  // ports (switched only): each channel's (from, to) port names, by index (empty: each channel
+  // from a port of its own to a port of its own); a channel whose from and to are one port is refused.
+  Medium(const MediumConfig& cfg, std::vector<std::string> channels,
+         std::vector<std::pair<std::string, std::string>> ports = {});
 
   // Offers a frame (decides every start before its offer time first). Offer times must not
   // decrease; payload_bits > 0. Throws std::invalid_argument otherwise.
@@ -81,6 +98,9 @@ class Medium {
   std::vector<FrameOutcome> advance(double horizon);
 
   double frame_time(unsigned payload_bits) const;  // (payload + overhead_bits) / bit_rate
+  // The frame's time as the channel sends it: frame_time, or over its bands' share (fdma).
+  double frame_time_on(int channel, unsigned payload_bits) const;
+  double token_time() const { return token_time_; }  // round_robin: passing the token on
   const MediumStats& stats() const { return stats_; }
   std::size_t waiting() const;                     // frames offered, not yet started
   std::vector<FrameOutcome> still_waiting() const; // those frames (fate Waiting, start = finish = offer), in channel order
@@ -98,6 +118,11 @@ class Medium {
   bool step_queue(double horizon);     // fifo, priority
   bool step_tdma(double horizon);
   bool step_csma(double horizon);
+  bool step_round_robin(double horizon);
+  bool step_fdma(double horizon);
+  bool step_switched(double horizon);
+  void setup_ports(std::vector<std::pair<std::string, std::string>> ports);
+  double earliest_offer() const;  // of the heads of the queues (infinity when none waits)
   void start(int channel, double t);  // the channel's head starts at t
   void drop(const Waiting& w, FrameFate why);
   // The outcome of a frame that never started (dropped or still waiting): start = finish = offer.
@@ -111,8 +136,28 @@ class Medium {
   double busy_until_{0.0};
   double decided_{-std::numeric_limits<double>::infinity()};  // starts before this are decided
   double last_offer_{-std::numeric_limits<double>::infinity()};
-  std::vector<int> slot_owner_;                // tdma: owner of each slot of the cycle
+  std::vector<int> slot_owner_;                // tdma, round_robin, fdma: owner of each position of the cycle
   std::vector<std::vector<long>> owned_slots_; // tdma: slot positions of each channel
+  // round_robin: the token reaches cycle position (anchor_pos_ + hops_) % cycle at anchor_t_ +
+  // hops_ * token_time_ (an integer count of passes since the last frame, so that the times are
+  // the same however the evaluation is split into horizons).
+  double token_time_{0.0}, anchor_t_{0.0};
+  std::int64_t hops_{0};
+  long anchor_pos_{0};
+  std::vector<double> band_rate_;              // fdma: each channel's bit rate
+  std::vector<double> channel_busy_;           // fdma: when each channel's band falls free
+  // switched: ports by index, each channel's input and output port, the links' busy times, the
+  // frames received by the switch (arriving at their output queue at `arrive`) and the queues.
+  struct InSwitch {
+    Waiting w;
+    double start{0.0}, arrive{0.0};
+  };
+  std::vector<std::string> port_names_;
+  std::vector<int> in_port_, out_port_;
+  std::vector<double> in_busy_, out_busy_;
+  std::vector<InSwitch> crossing_;              // through the switch, not yet in an output queue
+  std::vector<std::deque<InSwitch>> out_queue_; // per output port, in arrival order
+  std::size_t queued_out() const;
   double backoff_slot_{0.0};
   std::mt19937_64 rng_;
   std::vector<FrameOutcome> out_;

@@ -59,7 +59,7 @@ class MediumEngine {
         last_step_(static_cast<std::uint64_t>(std::llround(ctx.scenario.clock.duration / ctx.scenario.clock.period))) {
     std::vector<std::string> names;
     for (const auto& c : channels_) names.push_back(c.name);
-    medium_ = std::make_unique<Medium>(named_.config, std::move(names));
+    medium_ = std::make_unique<Medium>(named_.config, std::move(names), medium_ports(channels_));
     if (!ctx.out_dir.empty()) {  // the frame file, streamed: a killed medium leaves its rows up to the last flush
       namespace fs = std::filesystem;
       fs::create_directories(fs::path(ctx.out_dir) / "media");

@@ -742,7 +742,16 @@ void decode_networks(Scenario& s, Reader& r, const YAML::Node& root, const std::
         Reader(root["loops"][i], "loops[" + std::to_string(i) + "]." + (up ? "uplink" : "downlink") + ".network", path)
             .fail_key("medium", "expected no shared medium on an external channel (ncs-medium exchanges frames with "
                                 "ncs-channel only; docs/NETWORKS.md), got '" + n.medium + "'");
-      if (n.medium.empty() || find_medium(s, n.medium)) continue;
+      const NamedMedium* on = n.medium.empty() ? nullptr : find_medium(s, n.medium);
+      if (on && on->config.mac == MacKind::Switched) {
+        const auto chans = medium_channels(s, n.medium);
+        const std::string name = s.loops[i].name + (up ? ".uplink" : ".downlink");
+        for (const auto& c : chans)
+          if (c.name == name && c.port_from == c.port_to)
+            Reader(root["loops"][i], "loops[" + std::to_string(i) + "]." + (up ? "uplink" : "downlink") + ".network", path)
+                .fail_key("port_to", "expected another port than port_from ('" + c.port_from + "'): a frame crosses the switch");
+      }
+      if (n.medium.empty() || on) continue;
       Reader(root["loops"][i], "loops[" + std::to_string(i) + "]." + (up ? "uplink" : "downlink") + ".network", path)
           .fail_key("medium", "expected the name of a medium under 'networks:' (" + (names.empty() ? "none defined" : names) +
                                   "), got '" + n.medium + "'");
@@ -755,11 +764,14 @@ void decode_networks(Scenario& s, Reader& r, const YAML::Node& root, const std::
         Reader(nets[m.name], "networks." + m.name, path)
             .fail_key("schedule", "expected channels attached to this medium (LOOP.uplink or LOOP.downlink: " +
                                       (channels.empty() ? std::string("none attached") : channels.front() + ", ...") + "), got '" + e + "'");
-    if (m.config.mac == MacKind::Tdma && !m.config.schedule.empty())
+    const MacKind mac = m.config.mac;
+    if ((mac == MacKind::Tdma || mac == MacKind::RoundRobin || mac == MacKind::Fdma) && !m.config.schedule.empty())
       for (const auto& c : channels)
         if (std::find(m.config.schedule.begin(), m.config.schedule.end(), c) == m.config.schedule.end())
           Reader(nets[m.name], "networks." + m.name, path)
-              .fail_key("schedule", "expected a slot for every attached channel, '" + c + "' has none");
+              .fail_key("schedule", std::string("expected ") +
+                                        (mac == MacKind::Tdma ? "a slot" : mac == MacKind::RoundRobin ? "a turn of the token" : "a band") +
+                                        " for every attached channel, '" + c + "' has none");
   }
 }
 
@@ -781,9 +793,21 @@ Scenario load_unchecked(const std::string& path, const std::vector<std::string>&
   if (!root.IsMap())
     throw ScenarioError(path + ":" + std::to_string(std::max(root.Mark().line, 0) + 1) +
                         ": expected a mapping at the top (name, dds, clock, loops, ...)");
+  // `loops.L.replicate=N` sets how many copies the file's loop entry L becomes (an index or the
+  // entry's name; a sweep over the number of loops): applied before the loops are expanded, every
+  // other override after, to the expanded loops (name0 .. name{N-1}).
+  std::vector<std::string> after;
+  for (const auto& o : overrides) {
+    const std::string p = o.substr(0, o.find('='));
+    const auto dot = p.find('.', 6);
+    if (p.rfind("loops.", 0) == 0 && dot != std::string::npos && p.substr(dot) == ".replicate")
+      apply_override(root, o, path);
+    else
+      after.push_back(o);
+  }
   root["loops"] = expand_loops(root, path);
   root.remove("loop_defaults");
-  for (const auto& o : overrides) apply_override(root, o, path);
+  for (const auto& o : after) apply_override(root, o, path);
 
   Scenario s;
   s.source = path;
@@ -863,8 +887,19 @@ std::vector<MediumChannel> medium_channels(const Scenario& s, const std::string&
   for (std::size_t i = 0; i < s.loops.size(); ++i)
     for (const bool up : {true, false}) {
       const NetworkConfig& n = (up ? s.loops[i].uplink : s.loops[i].downlink).network;
-      if (n.medium == medium) out.push_back({s.loops[i].name + (up ? ".uplink" : ".downlink"), i, up, n.priority});
+      if (n.medium != medium) continue;
+      const std::string& l = s.loops[i].name;
+      const std::string plant = l + ".plant", controller = l + ".controller";
+      out.push_back({l + (up ? ".uplink" : ".downlink"), i, up, n.priority,
+                     !n.port_from.empty() ? n.port_from : up ? plant : controller,
+                     !n.port_to.empty() ? n.port_to : up ? controller : plant});
     }
+  return out;
+}
+
+std::vector<std::pair<std::string, std::string>> medium_ports(const std::vector<MediumChannel>& channels) {
+  std::vector<std::pair<std::string, std::string>> out;
+  for (const auto& c : channels) out.emplace_back(c.port_from, c.port_to);
   return out;
 }
 

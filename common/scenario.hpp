@@ -9,6 +9,7 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Dense>
@@ -307,7 +308,10 @@ struct MediumChannel {
   std::size_t loop{0};
   bool uplink{true};
   long priority{0};
+  std::string port_from, port_to;  // switched medium: resolved (LOOP.plant / LOOP.controller by default)
 };
+// The (from, to) ports of every channel on the medium, by index (Medium's ports argument).
+std::vector<std::pair<std::string, std::string>> medium_ports(const std::vector<MediumChannel>& channels);
 std::vector<MediumChannel> medium_channels(const Scenario& s, const std::string& medium);
 const NamedMedium* find_medium(const Scenario& s, const std::string& name);  // nullptr if absent
 // The loops with a channel on the medium, in loop order (the loops its ncs-medium serves).

@@ -32,8 +32,9 @@ class Media {
   explicit Media(const Scenario& s) {
     for (const auto& m : s.networks) {
       std::vector<std::string> names;
-      for (const auto& c : medium_channels(s, m.name)) names.push_back(c.name);
-      media_.push_back(std::make_unique<Medium>(m.config, names));
+      const auto channels = medium_channels(s, m.name);
+      for (const auto& c : channels) names.push_back(c.name);
+      media_.push_back(std::make_unique<Medium>(m.config, names, medium_ports(channels)));
       MediumRecord r;
       r.name = m.name;
       r.channels = names;

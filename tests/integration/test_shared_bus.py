@@ -5,7 +5,7 @@
   alone) and the bus carries everything (utilization ~0.5, no drop); with raw doubles the offered load exceeds the bus (utilization > 1), the queue
   fills and frames drop, and the loops that lose arbitration end farther from the set point.
 - utilization in summary.json equals the sum of the frame times in media/<bus>.csv over the run time.
-- every MAC (fifo, priority, tdma, csma): the channel delivers each frame at the step its medium
+- every MAC (fifo, priority, tdma, csma, round_robin, fdma, switched): the channel delivers each frame at the step its medium
   delay gives (k + round(medium_delay / T)), never earlier, and two runs give identical files.
 - a scenario naming a medium that does not exist is refused naming the field.
 - over DDS the medium is its own process (ncs-medium): in lockstep, three loops on one bus record
@@ -29,6 +29,9 @@ import ncs_testlib as t  # noqa: E402
 
 BUS = t.scenario("shared_bus.yaml")
 RAW = ["loops.*.uplink.quantizer.kind=none", "loops.*.downlink.quantizer.kind=none"]
+# switched: one controller port for every loop (uplinks out by it, downlinks in by it), so that
+# the loops contend for its links and its output queue.
+CENTRAL = ["loops.*.uplink.network.port_to=ctl", "loops.*.downlink.network.port_from=ctl"]
 
 
 def bus_with(loops, scratch):
@@ -134,7 +137,7 @@ class SharedBus(t.RunTestCase):
     def test_every_mac_delivers_on_its_schedule_and_is_deterministic(self):
         base = ["clock.duration=2"]
         macs = {"fifo": [], "priority": [], "csma": ["networks.bus.propagation=0.00005"],
-                "tdma": ["networks.bus.slot=0.0015"]}
+                "tdma": ["networks.bus.slot=0.0015"], "round_robin": [], "fdma": [], "switched": CENTRAL}
         for mac, extra in macs.items():
             with self.subTest(mac=mac):
                 sets = base + [f"networks.bus.mac={mac}", "networks.bus.bit_rate=50000"] + extra
@@ -147,12 +150,39 @@ class SharedBus(t.RunTestCase):
                     self.assertEqual(a.read(), b.read(), f"{mac}: the schedules differ")
                 n = self.check_delivery_steps(d1)
                 self.assertGreater(n, 300, f"{mac}: too few delivered frames checked")
-                delays = [float(f["start"]) - float(f["offer"]) for f in frames(d1) if f["fate"] == "delivered"]
-                self.assertGreater(max(delays), 0.0, f"{mac}: no frame ever waited at 50 kbit/s")
+                sent = [f for f in frames(d1) if f["fate"] == "delivered"]
+                delays = [float(f["start"]) - float(f["offer"]) for f in sent]
+                if mac == "fdma":
+                    self.check_bands(sent, 50000)
+                else:
+                    self.assertGreater(max(delays), 0.0, f"{mac}: no frame ever waited at 50 kbit/s")
+                if mac == "switched":  # store and forward: two links and the switch's latency at least
+                    for f in sent:
+                        self.assertGreaterEqual(float(f["finish"]) - float(f["start"]),
+                                                2 * int(f["frame_bits"]) / 50000 + 5e-6 - 1e-12, f"switched: {f}")
+                if mac == "round_robin":  # one frame at a time, and the token passes between two
+                    ordered = sorted(sent, key=lambda f: float(f["start"]))
+                    for a, b in zip(ordered, ordered[1:]):
+                        self.assertGreaterEqual(float(b["start"]), float(a["finish"]) + 48 / 50000 - 1e-12,
+                                                f"round_robin: {b['channel']} k={b['k']} started before the token came")
                 print(f"\n  {mac}: utilization {s1['media'][0]['utilization']:.3f}, drops {s1['media'][0]['drops']}, "
                       f"collisions {s1['media'][0]['collisions']}, {n} deliveries checked", file=sys.stderr)
                 if mac == "csma":
                     self.assertGreater(s1["media"][0]["collisions"], 0)
+
+    def check_bands(self, sent, bit_rate):
+        """fdma: every channel sends on a band of bit_rate / channels: each frame lasts its bits over
+        that, a channel's frames never overlap, and different channels' frames do (at once)."""
+        channels = sorted({f["channel"] for f in sent})
+        band = bit_rate / len(channels)
+        for f in sent:
+            self.assertAlmostEqual(float(f["finish"]) - float(f["start"]), int(f["frame_bits"]) / band, places=9)
+        for c in channels:
+            mine = sorted((float(f["start"]), float(f["finish"])) for f in sent if f["channel"] == c)
+            for a, b in zip(mine, mine[1:]):
+                self.assertGreaterEqual(b[0], a[1] - 1e-12, f"fdma: {c} sent two frames at once")
+        spans = sorted((float(f["start"]), float(f["finish"])) for f in sent)
+        self.assertTrue(any(b[0] < a[1] for a, b in zip(spans, spans[1:])), "fdma: no two channels ever sent at once")
 
     def test_unknown_medium_is_refused_naming_the_field(self):
         d = self.scratch.sub("bad")
@@ -162,7 +192,11 @@ class SharedBus(t.RunTestCase):
         self.assertIn("expected the name of a medium under 'networks:' (bus)", r.stderr)
         r = t.run_sim(BUS, d, ["networks.bus.mac=token-ring"])
         self.assertEqual(r.returncode, 2, r.describe())
-        self.assertIn("mac: expected one of fifo, priority, tdma, csma", r.stderr)
+        self.assertIn("mac: expected one of fifo, priority, tdma, csma, round_robin, fdma, switched", r.stderr)
+        r = t.run_sim(BUS, d, ["networks.bus.mac=switched", "loops.0.uplink.network.port_to=qbot0.plant"])
+        self.assertEqual(r.returncode, 2, r.describe())
+        self.assertIn("loops[0].uplink.network.port_to", r.stderr)
+        self.assertIn("expected another port than port_from ('qbot0.plant')", r.stderr)
         # an external channel (the user's own program) cannot take part in the medium's exchange
         r = t.run_launcher(BUS, d, ["loops.0.uplink.external=true"])
         self.assertEqual(r.returncode, 2, r.describe())
@@ -185,6 +219,8 @@ class SharedBus(t.RunTestCase):
         three = bus_with(3, self.scratch.sub("scenarios"))
         macs = {"priority": [], "fifo": ["networks.bus.mac=fifo"], "csma": ["networks.bus.mac=csma", "networks.bus.propagation=0.00005"],
                 "tdma": ["networks.bus.mac=tdma", "networks.bus.slot=0.0015"],
+                "round_robin": ["networks.bus.mac=round_robin"], "fdma": ["networks.bus.mac=fdma"],
+                "switched": ["networks.bus.mac=switched"] + CENTRAL,
                 "fifo-raw": ["networks.bus.mac=fifo", "networks.bus.queue=2", "networks.bus.bit_rate=20000"] + RAW,
                 "priority-per-role": ["dds.layout=per-role"]}
         for mac, extra in macs.items():

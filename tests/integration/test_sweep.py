@@ -19,6 +19,8 @@ import subprocess
 import sys
 import unittest
 
+import yaml
+
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import ncs_testlib as t  # noqa: E402
 
@@ -31,11 +33,12 @@ DELTA = "loops.*.uplink.quantizer.delta+loops.*.downlink.quantizer.delta"
 GRID = [f"{KIND}=logarithmic,hysteresis,uniform", f"{DELTA}=0.02:0.1:3"]
 METRICS = ["status", "reason", "final_error", "overshoot", "ultimate_band", "max_z_after_transient",
            "bits_per_sample_up", "bits_per_sample_down", "transmissions_up", "transmissions_down",
-           "samples", "saturated_inputs", "condition_49", "margin_49", "bound", "bound_held", "wall_seconds"]
+           "samples", "saturated_inputs", "condition_49", "margin_49", "bound", "bound_held",
+           "loops", "final_error_max", "final_error_mean", "utilization", "drops", "queue_delay_p99", "wall_seconds"]
 
 
-def sweep(out, grid=GRID, extra=(), sets=BASE, timeout=300):
-    cmd = [t.PYTHON, t.LAUNCHER, "sweep", SECTION5, "--out", out]
+def sweep(out, grid=GRID, extra=(), sets=BASE, timeout=300, scenario=SECTION5):
+    cmd = [t.PYTHON, t.LAUNCHER, "sweep", scenario, "--out", out]
     for g in grid:
         cmd += ["--grid", g]
     for s in sets:
@@ -148,6 +151,33 @@ class Sweep(t.RunTestCase):
         _, b = rows_of(sim)
         self.assertEqual(len(a), 2)
         self.assertEqual(without_timing(a), without_timing(b))
+
+    def test_6_number_of_loops_is_a_sweep_path(self):
+        """loops.0.replicate is swept like any path (the former media-sweep): each row counts the
+        run's loops, and its error and medium figures are those of ncs-sim on the file with that
+        many copies written out by hand."""
+        bus = t.scenario("shared_bus.yaml")
+        out = self.scratch.sub("replicate")
+        p = sweep(out, grid=["loops.0.replicate=1,3"], sets=["clock.duration=1"], extra=["--no-plot"], scenario=bus)
+        self.assertEqual(p.returncode, 0, describe(p))
+        _, rows = rows_of(out)
+        self.assertEqual([r["loops"] for r in rows], ["1", "3"])
+        self.assertLess(float(rows[0]["utilization"]), float(rows[1]["utilization"]))
+        with open(bus) as f:
+            doc = yaml.safe_load(f)
+        doc["loops"][0]["replicate"] = 3
+        doc.pop("variants", None)
+        three = os.path.join(self.scratch.sub("by-hand"), "three.yaml")
+        with open(three, "w") as f:
+            yaml.safe_dump(doc, f, sort_keys=False)
+        ref = self.scratch.sub("by-hand-run")
+        r = t.run_sim(three, ref, ["clock.duration=1"])
+        self.assertEqual(r.returncode, 0, r.describe())
+        with open(os.path.join(ref, "summary.json")) as f:
+            s = json.load(f)
+        errs = [float(x["final_error"]) for x in s["loops"]]
+        self.assertEqual(float(rows[1]["final_error_max"]), float("%.10g" % max(errs)))
+        self.assertEqual(float(rows[1]["utilization"]), float("%.10g" % s["media"][0]["utilization"]))
 
     def test_3_bad_override_is_a_failed_row_and_the_sweep_goes_on(self):
         out = self.scratch.sub("bad")

@@ -242,7 +242,8 @@ TEST(Medium, UtilizationIsTheSumOfFrameTimesOverTheRun) {
 }
 
 TEST(Medium, AdvancingInSmallStepsGivesTheSameScheduleAsAtOnce) {
-  for (const MacKind mac : {MacKind::Fifo, MacKind::Priority, MacKind::Tdma, MacKind::Csma}) {
+  for (const MacKind mac : {MacKind::Fifo, MacKind::Priority, MacKind::Tdma, MacKind::Csma, MacKind::RoundRobin, MacKind::Fdma,
+                            MacKind::Switched}) {
     MediumConfig c = cfg(mac);
     c.slot = 0.03;
     c.propagation = 0.0005;
@@ -267,6 +268,162 @@ TEST(Medium, AdvancingInSmallStepsGivesTheSameScheduleAsAtOnce) {
       EXPECT_EQ(lazy[i].fate, eager[i].fate);
       EXPECT_EQ(lazy[i].start, eager[i].start);
     }
+  }
+}
+
+// 1000 bit/s, 10 header bits: the token takes 11 ms to pass; frames of 10 bits take 20 ms.
+TEST(Medium, RoundRobinTheTokenHolderSendsOneFrameAndPassesTheToken) {
+  Medium m(cfg(MacKind::RoundRobin), kThree);
+  EXPECT_DOUBLE_EQ(m.token_time(), 0.011);
+  m.offer(frame(1, 0, 0.000, 10));
+  m.offer(frame(2, 0, 0.000, 10));
+  m.offer(frame(0, 0, 0.005, 10));
+  m.offer(frame(2, 1, 0.006, 10));
+  const auto out = m.advance(0.5);
+  ASSERT_EQ(out.size(), 4u);
+  // t = 0: the token is at a (nothing offered yet); b at 11 ms; c after b's frame and a pass;
+  // a after c's; c's second frame waits for the token's next visit, one frame per visit.
+  expect_frame(out[0], 1, 0, 0.011, 0.031);
+  expect_frame(out[1], 2, 0, 0.042, 0.062);
+  expect_frame(out[2], 0, 0, 0.073, 0.093);
+  expect_frame(out[3], 2, 1, 0.115, 0.135);  // a -> b (nothing, 104 ms) -> c at 115 ms
+  // Idle: the token goes round every 33 ms; a frame offered at 1 s is sent at a's first visit
+  // after it: from c's pass at 135 + 11 = 146 ms (a), visits of a at 146 + 33 j ms.
+  m.offer(frame(0, 1, 1.0, 10));
+  const auto later = m.advance(2.0);
+  ASSERT_EQ(later.size(), 1u);
+  expect_frame(later[0], 0, 1, 0.146 + 26 * 0.033, 0.146 + 26 * 0.033 + 0.020);  // 1.004 s
+}
+
+TEST(Medium, RoundRobinFollowsTheScheduleAndCountsOnlyFramesAsBusy) {
+  MediumConfig c = cfg(MacKind::RoundRobin);
+  c.schedule = {"a.uplink", "a.uplink", "a.downlink"};  // a twice per round
+  Medium m(c, kTwo);
+  for (std::uint64_t k = 0; k < 3; ++k) m.offer(frame(0, k, 0.0, 10));
+  m.offer(frame(1, 0, 0.0, 10));
+  const auto out = m.advance(1.0);
+  ASSERT_EQ(out.size(), 4u);
+  expect_frame(out[0], 0, 0, 0.000, 0.020);  // position 0 (a)
+  expect_frame(out[1], 0, 1, 0.031, 0.051);  // position 1 (a)
+  expect_frame(out[2], 1, 0, 0.062, 0.082);  // position 2 (downlink)
+  expect_frame(out[3], 0, 2, 0.093, 0.113);  // position 0 again
+  EXPECT_NEAR(m.stats().busy_time, 0.080, 1e-12);  // the token's passes are not frames
+}
+
+TEST(Medium, RoundRobinIdleTokenTimesDoNotDependOnTheHorizons) {
+  MediumConfig c = cfg(MacKind::RoundRobin);
+  c.bit_rate = 1e6;  // the token passes in 11 us: many passes between sparse frames
+  std::vector<FrameOutcome> fine;
+  Medium a(c, kThree), b(c, kThree);
+  for (std::uint64_t k = 0; k < 40; ++k) {
+    const double t = 0.0137 * static_cast<double>(k * k % 17) + 0.25 * static_cast<double>(k);
+    const MediumFrame f = frame(static_cast<int>(k % 3), k, t, 8);
+    a.offer(f);
+    b.offer(f);
+    for (int i = 1; i <= 7; ++i)
+      for (const auto& o : a.advance(t + 0.00031 * i)) fine.push_back(o);
+  }
+  for (const auto& o : a.advance(1e9)) fine.push_back(o);
+  const auto once = b.advance(1e9);
+  ASSERT_EQ(fine.size(), 40u);
+  ASSERT_EQ(once.size(), 40u);
+  for (std::size_t i = 0; i < fine.size(); ++i) {
+    EXPECT_EQ(fine[i].k, once[i].k);
+    EXPECT_EQ(fine[i].start, once[i].start) << "frame " << i;  // exactly, not nearly
+    EXPECT_GE(fine[i].start, fine[i].offer);
+    EXPECT_LT(fine[i].start - fine[i].offer, 3 * b.token_time() + 1e-12);  // at most one round idle
+  }
+}
+
+// fdma: two channels, a band each of 500 bit/s: a 10-bit frame takes 40 ms, a 30-bit one 80 ms.
+TEST(Medium, FdmaChannelsSendAtTheirShareWithoutWaitingForEachOther) {
+  Medium m(cfg(MacKind::Fdma), kTwo);
+  EXPECT_NEAR(m.frame_time_on(0, 10), 0.040, 1e-12);
+  m.offer(frame(0, 0, 0.000, 10));
+  m.offer(frame(1, 0, 0.000, 30));
+  m.offer(frame(0, 1, 0.010, 10));
+  const auto out = m.advance(1.0);
+  ASSERT_EQ(out.size(), 3u);
+  expect_frame(out[0], 0, 0, 0.000, 0.040);
+  expect_frame(out[1], 1, 0, 0.000, 0.080);  // at the same time, on its own band
+  expect_frame(out[2], 0, 1, 0.040, 0.080);  // waits for its own band only
+  EXPECT_NEAR(m.stats().busy_time, 0.080, 1e-12);  // 80 bits at 1000 bit/s
+}
+
+TEST(Medium, FdmaBandsFollowTheSchedule) {
+  MediumConfig c = cfg(MacKind::Fdma);
+  c.schedule = {"a.uplink", "a.uplink", "a.downlink"};  // 2/3 and 1/3 of the bit rate
+  Medium m(c, kTwo);
+  m.offer(frame(0, 0, 0.0, 10));
+  m.offer(frame(1, 0, 0.0, 10));
+  const auto out = m.advance(1.0);
+  ASSERT_EQ(out.size(), 2u);
+  expect_frame(out[0], 0, 0, 0.0, 0.030);
+  expect_frame(out[1], 1, 0, 0.0, 0.060);
+  MediumConfig bad = cfg(MacKind::Fdma);
+  bad.schedule = {"a.uplink"};
+  try {
+    Medium n(bad, kTwo);
+    FAIL() << "a channel without a band was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_THAT(e.what(), HasSubstr("'a.downlink' is attached to this medium but owns no band"));
+  }
+}
+
+// switched: 1000 bit/s links, 10-bit frames take 20 ms on each link, 1 ms through the switch.
+MediumConfig switched(long queue, bool shared = false) {
+  MediumConfig c = cfg(MacKind::Switched);
+  c.switch_latency = 0.001;
+  c.queue = queue;
+  c.shared_buffer = shared;
+  return c;
+}
+
+TEST(Medium, SwitchedStoresAndForwardsThroughTheOutputPortsQueue) {
+  // a and b send from ports of their own to one controller port; c from its own port to another.
+  Medium m(switched(16), kThree, {{"s1", "ctl"}, {"s2", "ctl"}, {"s3", "other"}});
+  m.offer(frame(0, 0, 0.000, 10));
+  m.offer(frame(1, 0, 0.000, 10));
+  m.offer(frame(2, 0, 0.000, 10));
+  m.offer(frame(0, 1, 0.005, 10));  // behind a's first frame on the s1 link
+  const auto out = m.advance(1.0);
+  ASSERT_EQ(out.size(), 4u);
+  // in at 0-20 ms, in the ctl queue at 21 ms: a first (lower index), b after it on the ctl link.
+  expect_frame(out[0], 0, 0, 0.000, 0.041);
+  expect_frame(out[1], 2, 0, 0.000, 0.041);  // its own ports: at the same time
+  expect_frame(out[2], 1, 0, 0.000, 0.061);
+  // a's second frame: on the s1 link at 20-40 ms, in the ctl queue at 41 ms as b starts out.
+  expect_frame(out[3], 0, 1, 0.020, 0.081);
+  EXPECT_EQ(m.stats().drops, 0u);
+  EXPECT_NEAR(m.stats().busy_time, 0.080, 1e-12);  // each frame's time once
+}
+
+TEST(Medium, SwitchedDropsAtAFullOutputQueueEachPortOrShared) {
+  for (const bool shared : {false, true}) {
+    // a, b, c into the ctl port at once with room for one waiting frame: a goes out at 21 ms, b
+    // waits, c is dropped; d (b's ports reversed) comes back to s1 and finds room only per port.
+    const std::vector<std::string> four = {"a.uplink", "b.uplink", "c.uplink", "a.downlink"};
+    Medium m(switched(1, shared), four, {{"s1", "ctl"}, {"s2", "ctl"}, {"s3", "ctl"}, {"s4", "s1"}});
+    for (int ch = 0; ch < 3; ++ch) m.offer(frame(ch, 0, 0.000, 10));
+    m.offer(frame(3, 0, 0.000, 10));
+    const auto out = m.advance(1.0);
+    ASSERT_EQ(out.size(), 4u) << "shared " << shared;
+    std::vector<FrameFate> fates(4, FrameFate::Waiting);
+    for (const auto& o : out) fates[static_cast<std::size_t>(o.channel)] = o.fate;
+    EXPECT_EQ(fates[0], FrameFate::Delivered);
+    EXPECT_EQ(fates[1], FrameFate::Delivered);
+    EXPECT_EQ(fates[2], FrameFate::QueueFull);
+    // d reaches s1's queue at 21 ms, after a left ctl's and b waits there: shared, the one place is taken.
+    EXPECT_EQ(fates[3], shared ? FrameFate::QueueFull : FrameFate::Delivered) << "shared " << shared;
+  }
+}
+
+TEST(Medium, SwitchedRefusesAChannelFromAndToOnePort) {
+  try {
+    Medium m(switched(4), kTwo, {{"p", "q"}, {"q", "q"}});
+    FAIL() << "a channel from and to port q was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_THAT(e.what(), HasSubstr("channel 'a.downlink' sends from and to the same port 'q'"));
   }
 }
 

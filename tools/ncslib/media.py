@@ -1,19 +1,20 @@
 """ncs media-sweep: final error against the number of loops on a shared medium (docs/NETWORKS.md).
 
-The scenario's first `loops` entry is replicated 1..N times (its `replicate`), each count run
-with ncs-sim (the lockstep reference, exact and fast) once per variant of the scenario; the
-figure shows, per variant, the worst and the mean final error |x1(T) - x_s| over the loops and
-the medium's utilization. sweep.json holds the numbers.
+The scenario's first `loops` entry is replicated 1..N times: per variant of the scenario, one
+`ncs sweep --grid loops.0.replicate=1,..,N` with ncs-sim (the lockstep reference, exact and fast;
+its results.csv in OUT/<variant>/). The figure shows, per variant, the worst and the mean final
+error |x1(T) - x_s| over the loops and the medium's utilization; sweep.json holds the numbers.
 """
 import json
 import os
 import subprocess
-import tempfile
 
 import yaml
 
 from .bootstrap import bootstrap
-from .paths import OUT_BASE, PYTHON, binary, data_path
+from .paths import OUT_BASE, PYTHON, data_path
+from .sweep import SweepError
+from .sweep import sweep as point_sweep
 
 
 def parse_counts(text):
@@ -24,36 +25,32 @@ def parse_counts(text):
 
 
 def sweep(scenario, counts, variants, sets, out):
+    """One `ncs sweep` per variant over loops.0.replicate (ncs-sim); the rows of sweep.json."""
     with open(scenario) as f:
         doc = yaml.safe_load(f)
     if not isinstance(doc, dict) or not doc.get("loops"):
         raise SystemExit(f"ncs: {scenario}: expected a scenario with 'loops'")
     if not variants:
         variants = [(v["name"], v.get("set", [])) for v in doc.get("variants") or []] or [("base", [])]
-    doc.pop("variants", None)
+    grid = "loops.0.replicate=" + ",".join(str(n) for n in counts)
     rows = []
-    with tempfile.TemporaryDirectory(prefix="ncs-sweep-") as tmp:
-        for n in counts:
-            doc["loops"][0]["replicate"] = n
-            path = os.path.join(tmp, f"n{n}.yaml")
-            with open(path, "w") as f:
-                yaml.safe_dump(doc, f, sort_keys=False)
-            for name, vsets in variants:
-                d = os.path.join(out, f"{name}-n{n}")
-                os.makedirs(d, exist_ok=True)
-                cmd = [binary("ncs-sim"), path, "--out", d, "--quiet"] + [x for s in sets + vsets for x in ("--set", s)]
-                if subprocess.run(cmd).returncode != 0:
-                    raise SystemExit(f"ncs: ncs-sim failed for {name} with {n} loops")
-                with open(os.path.join(d, "summary.json")) as f:
-                    s = json.load(f)
-                errs = [l["final_error"] for l in s["loops"]]
-                media = s.get("media") or [{}]
-                rows.append({"variant": name, "loops": n, "final_error_max": max(errs),
-                             "final_error_mean": sum(errs) / len(errs),
-                             "utilization": media[0].get("utilization"), "drops": media[0].get("drops"),
-                             "queue_delay_p99": media[0].get("queue_delay_p99")})
-                print(f"{name:12s} loops {n:2d}: final error max {max(errs):.3g}, utilization "
-                      f"{media[0].get('utilization', float('nan')):.3f}, drops {media[0].get('drops')}")
+    for name, vsets in variants:
+        try:
+            _, results = point_sweep(scenario, os.path.join(out, name), grids=[grid], sets=list(sets) + list(vsets),
+                                     plot=False)
+        except SweepError as e:
+            raise SystemExit(f"ncs: media-sweep: {e}")
+        for _, r in sorted(results.items()):
+            if r["status"] != "ok":
+                raise SystemExit(f"ncs: ncs-sim failed for {name} with {r['loops.0.replicate']} loops: {r['reason']}")
+            num = lambda k: float(r[k]) if r[k] not in ("", "nan") else None  # noqa: E731
+            rows.append({"variant": name, "loops": int(r["loops"]), "final_error_max": num("final_error_max"),
+                         "final_error_mean": num("final_error_mean"), "utilization": num("utilization"),
+                         "drops": int(float(r["drops"])) if r["drops"] else None,
+                         "queue_delay_p99": num("queue_delay_p99")})
+            print(f"{name:12s} loops {r['loops']:>2s}: final error max {float(r['final_error_max']):.3g}, utilization "
+                  f"{rows[-1]['utilization'] if rows[-1]['utilization'] is not None else float('nan'):.3f}, "
+                  f"drops {rows[-1]['drops']}")
     with open(os.path.join(out, "sweep.json"), "w") as f:
         json.dump(rows, f, indent=1)
     return rows

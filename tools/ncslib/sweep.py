@@ -6,7 +6,8 @@
   engines   sim (ncs-sim, default) or emulator (real processes via the launcher, one free DDS domain per
             run), on this machine (--jobs) or on a Dask cluster (--scheduler tcp://HOST:PORT, or
             --dask-local N for a local one)
-  results   DIR/results.csv, one row per point, sorted by point index, numbers written with %.10g; the
+  results   DIR/results.csv, one row per point, sorted by point index, numbers written with %.10g (the
+            metrics of one loop, --loop, then over every loop and the first shared medium); the
             point's row is computed where it ran (run_point), so every engine writes the same row. The
             one column that differs between engines and runs is wall_seconds (the last one).
   resume    --resume skips the points DIR/results.csv already has (ok or failed)
@@ -28,7 +29,8 @@ from .paths import OUT_BASE, PYTHON, ROOT, binary, data_path, log
 # The metric columns of results.csv, after `index` and the swept paths. wall_seconds stays last.
 METRICS = ["status", "reason", "final_error", "overshoot", "ultimate_band", "max_z_after_transient",
            "bits_per_sample_up", "bits_per_sample_down", "transmissions_up", "transmissions_down",
-           "samples", "saturated_inputs", "condition_49", "margin_49", "bound", "bound_held", "wall_seconds"]
+           "samples", "saturated_inputs", "condition_49", "margin_49", "bound", "bound_held",
+           "loops", "final_error_max", "final_error_mean", "utilization", "drops", "queue_delay_p99", "wall_seconds"]
 # Columns that naturally differ between two runs of the same point (the engine-identity check ignores them).
 TIMING_COLUMNS = ("wall_seconds",)
 
@@ -170,6 +172,11 @@ def row_of_run(run_dir, loop_name, wall):
            "condition_49": bool(th.get("condition_49_holds")), "margin_49": float(th["margin"]),
            "bound": float("inf") if th.get("bound") is None else float(th["bound"]),
            "bound_held": "" if held is None else bool(held), "wall_seconds": wall}
+    # Over every loop of the run and its first shared medium (a sweep over loops.L.replicate).
+    errs = [float(x["final_error"]) for x in s.get("loops", [])]
+    media = (s.get("media") or [{}])[0]
+    row.update(loops=len(errs), final_error_max=max(errs), final_error_mean=sum(errs) / len(errs),
+               utilization=media.get("utilization"), drops=media.get("drops"), queue_delay_p99=media.get("queue_delay_p99"))
     return row
 
 
