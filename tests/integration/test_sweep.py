@@ -167,6 +167,7 @@ class Sweep(t.RunTestCase):
             doc = yaml.safe_load(f)
         doc["loops"][0]["replicate"] = 3
         doc.pop("variants", None)
+        os.makedirs(self.scratch.sub("by-hand"), exist_ok=True)
         three = os.path.join(self.scratch.sub("by-hand"), "three.yaml")
         with open(three, "w") as f:
             yaml.safe_dump(doc, f, sort_keys=False)
