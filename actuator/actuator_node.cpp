@@ -18,7 +18,7 @@ class ActuatorNode : public Node {
       : ctx_(ctx),
         loop_(loop),
         unit_(loop.actuator, ctx.scenario.clock.period,
-              static_cast<std::uint64_t>(std::llround(ctx.scenario.clock.duration / ctx.scenario.clock.period)),
+              ctx.scenario.clock.last_sample(),
               ctx.scenario.clock.mode == ClockMode::Realtime),
         check_(sample_rules(ctx.scenario, loop, "command_q")),
         late_(ctx.scenario.clock) {

@@ -260,13 +260,15 @@ double Medium::next_slot_start(int channel, double t) const {
   return static_cast<double>(slot) * cfg_.slot;
 }
 
-// tdma: each channel's head starts at its next own slot once the medium is free.
-bool Medium::step_tdma(double horizon) {
+// The channel whose head can start first (`when`: its start time; ties: the lower index) starts
+// then, if that is before the horizon.
+template <typename When>
+bool Medium::start_earliest(double horizon, When when) {
   int best = -1;
   double best_t = std::numeric_limits<double>::infinity();
   for (std::size_t c = 0; c < queues_.size(); ++c) {
     if (queues_[c].empty()) continue;
-    const double t = next_slot_start(static_cast<int>(c), std::max(queues_[c].front().f.offer, busy_until_));
+    const double t = when(c);
     if (t < best_t) {
       best_t = t;
       best = static_cast<int>(c);
@@ -275,6 +277,13 @@ bool Medium::step_tdma(double horizon) {
   if (best < 0 || !(best_t < horizon)) return false;
   start(best, best_t);
   return true;
+}
+
+// tdma: each channel's head starts at its next own slot once the medium is free.
+bool Medium::step_tdma(double horizon) {
+  return start_earliest(horizon, [this](std::size_t c) {
+    return next_slot_start(static_cast<int>(c), std::max(queues_[c].front().f.offer, busy_until_));
+  });
 }
 
 // round_robin: the token's holder sends its head if it was offered by the token's arrival, else
@@ -309,19 +318,8 @@ bool Medium::step_round_robin(double horizon) {
 
 // fdma: every channel's head starts once its band is free; the earliest start is decided first.
 bool Medium::step_fdma(double horizon) {
-  int best = -1;
-  double best_t = std::numeric_limits<double>::infinity();
-  for (std::size_t c = 0; c < queues_.size(); ++c) {
-    if (queues_[c].empty()) continue;
-    const double t = std::max(queues_[c].front().f.offer, channel_busy_[c]);
-    if (t < best_t) {
-      best_t = t;
-      best = static_cast<int>(c);
-    }
-  }
-  if (best < 0 || !(best_t < horizon)) return false;
-  start(best, best_t);
-  return true;
+  return start_earliest(horizon,
+                        [this](std::size_t c) { return std::max(queues_[c].front().f.offer, channel_busy_[c]); });
 }
 
 // switched: the earliest of three events, and at equal times in this order: a frame starts on its

@@ -116,6 +116,8 @@ class Medium {
   };
   void run(double horizon);
   bool step_queue(double horizon);     // fifo, priority
+  template <typename When>
+  bool start_earliest(double horizon, When when);
   bool step_tdma(double horizon);
   bool step_csma(double horizon);
   bool step_round_robin(double horizon);

@@ -56,7 +56,7 @@ class MediumEngine {
   explicit MediumEngine(ProcessContext& ctx)
       : ctx_(ctx), named_(*find_medium(ctx.scenario, ctx.medium)), channels_(medium_channels(ctx.scenario, ctx.medium)),
         lockstep_(ctx.scenario.clock.mode == ClockMode::Lockstep), T_(ctx.scenario.clock.period),
-        last_step_(static_cast<std::uint64_t>(std::llround(ctx.scenario.clock.duration / ctx.scenario.clock.period))) {
+        last_step_(ctx.scenario.clock.last_sample()) {
     std::vector<std::string> names;
     for (const auto& c : channels_) names.push_back(c.name);
     medium_ = std::make_unique<Medium>(named_.config, std::move(names), medium_ports(channels_));

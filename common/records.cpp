@@ -441,7 +441,7 @@ struct Extent {
 };
 
 std::uint64_t lockstep_steps(const Scenario& s) {
-  return static_cast<std::uint64_t>(std::llround(s.clock.duration / s.clock.period));
+  return s.clock.last_sample();
 }
 
 nlohmann::json rejections_json(const std::map<std::string, RejectTable>& by_role) {

@@ -37,7 +37,7 @@ SampleRules sample_rules(const Scenario& s, const LoopConfig& loop, const std::s
   r.check_k = !(topic == "heartbeat" || ends_with(topic, "_stats"));
   r.strict = topic != "input";  // the real-time actuator repeats the last k when it applies the safe input
   const double per_period = (!r.lockstep && topic == "state") ? s.clock.state_rate_factor : 1.0;
-  r.last_k = static_cast<std::uint64_t>(std::llround(s.clock.duration / s.clock.period * per_period));
+  r.last_k = s.clock.last_sample(per_period);
   return r;
 }
 

@@ -5,6 +5,8 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <cmath>
+#include <cstdint>
 #include <limits>
 #include <optional>
 #include <stdexcept>
@@ -142,6 +144,11 @@ struct DdsConfig {
 };
 
 struct ClockConfig {
+  // The last sample of the run, N = duration / period rounded (samples k = 0..N; per_period: a
+  // rate of that many samples per period, the real-time plant's clock.state_rate_factor).
+  std::uint64_t last_sample(double per_period = 1.0) const {
+    return static_cast<std::uint64_t>(std::llround(duration / period * per_period));
+  }
   ClockMode mode{ClockMode::Lockstep};
   double period{0.01};                   // sample period T [s]
   double duration{10.0};                 // simulated (lockstep) or wall (realtime) length [s]

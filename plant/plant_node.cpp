@@ -28,7 +28,7 @@ class PlantNode : public Node {
         late_(ctx.scenario.clock) {
     auto& p = *ctx.participant;
     const ClockConfig& c = ctx.scenario.clock;
-    steps_ = static_cast<std::uint64_t>(std::llround(c.duration / c.period));
+    steps_ = c.last_sample();
     out_ = own(p.writer<msg::PlantState>(dds::topic_name(loop.name, "state"), dds::TopicClass::Sample));
     in_ = own(p.reader<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample,
                                       [this](const msg::AppliedInput& u) { on_input(u); }));

@@ -136,7 +136,7 @@ class RecorderNode : public Node {
     {
       const ClockConfig& c = ctx.scenario.clock;
       const double per_period = c.mode == ClockMode::Lockstep ? 1.0 : c.state_rate_factor;
-      const auto n = static_cast<std::uint64_t>(std::llround(c.duration / c.period * per_period));
+      const auto n = c.last_sample(per_period);
       last_state_k_ = c.mode == ClockMode::Lockstep ? n : std::max<std::uint64_t>(n, 1) - 1;  // realtime: N or N-1
     }
     auto& p = *ctx.participant;

@@ -20,7 +20,7 @@ class SensorNode : public Node {
         loop_(loop),
         realtime_(ctx.scenario.clock.mode == ClockMode::Realtime),
         unit_(loop.sensor, ctx.scenario.clock.period,
-              static_cast<std::uint64_t>(std::llround(ctx.scenario.clock.duration / ctx.scenario.clock.period))),
+              ctx.scenario.clock.last_sample()),
         check_(sample_rules(ctx.scenario, loop, "state")),
         late_(ctx.scenario.clock) {
     auto& p = *ctx.participant;

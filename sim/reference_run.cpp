@@ -93,7 +93,7 @@ class Media {
 class LoopRun {
  public:
   LoopRun(const Scenario& s, const LoopConfig& loop)
-      : loop_(loop), T_(s.clock.period), N_(static_cast<std::uint64_t>(std::llround(s.clock.duration / T_))),
+      : loop_(loop), T_(s.clock.period), N_(s.clock.last_sample()),
         n_(loop.plant.order), unit_(loop.plant, s.clock), sensor_(loop.sensor, T_, N_),
         up_(loop.uplink.quantizer, loop.uplink.network, n_, T_,
             loop.plant.x0.size() == n_ ? loop.plant.x0 : Eigen::VectorXd::Zero(n_)),
@@ -164,7 +164,7 @@ LoopRecord reference_loop(const Scenario& s, const LoopConfig& loop) {
 
 RunRecord reference_run(const Scenario& s) {
   const double T = s.clock.period;
-  const auto N = static_cast<std::uint64_t>(std::llround(s.clock.duration / T));
+  const auto N = s.clock.last_sample();
   std::vector<std::unique_ptr<LoopRun>> loops;
   for (const auto& loop : s.loops) loops.push_back(std::make_unique<LoopRun>(s, loop));
   Media media(s);

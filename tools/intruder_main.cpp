@@ -86,7 +86,7 @@ class Intruder {
   // For --seconds: forged samples at the k the plant waits for (that of the last state read;
   // blind, every k of the run in turn).
   void forge() {
-    const auto n = static_cast<std::uint64_t>(std::llround(s_.clock.duration / s_.clock.period));
+    const auto n = s_.clock.last_sample();
     const auto end = dds::monotonic_ns() + static_cast<std::int64_t>(o_.seconds * 1e9);
     std::uint64_t spray = 0;
     while (dds::monotonic_ns() < end) {

@@ -16,6 +16,7 @@ the clean-up of processes and Fast DDS shared-memory files.
 """
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -162,6 +163,66 @@ class Overrides(t.RunTestCase):
         send = state.col("send_ns")
         self.assertAlmostEqual(w["loop_s"], (send[-1] - send[0]) * 1e-9, places=6)
         self.assertLessEqual(w["startup_s"] + w["loop_s"] + w["shutdown_s"], r.seconds)
+
+
+FAILURE_LINE = re.compile(r"^ncs: (\S+)(?: \(pid \d+ under pid \d+\))? (failed \(.*|stopped answering.*)$", re.M)
+
+
+class StoppedPeerIsTheCause(t.RunTestCase):
+    """A stopped process (SIGSTOP) holds the middleware's shared-memory locks; a peer that waits
+    on one aborts (Fast DDS: "Interprocess mutex timeout", SIGABRT) before the stopped one's
+    silence counts as a hang. Seen in CI: the launcher blamed the aborted peer. It must blame the
+    stopped process; the negative control (the same abort, nobody stopped) blames the peer."""
+    SCRATCH = "launcher-stopped"
+
+    def run_with(self, name, stop_downlink):
+        out = self.scratch.sub(name)
+        p = t.start_launcher(t.scenario("section5.yaml"), out, ["clock.duration=600"])
+        try:
+            t.wait_for_processes(out, ["ncs-channel", "ncs-actuator"])
+            deadline = time.time() + 60
+            while time.time() < deadline:  # the loop runs: every unit has reported alive
+                try:
+                    with open(os.path.join(out, "progress.json")) as f:
+                        if min(json.load(f)["loops"].values()) > 0.5:
+                            break
+                except (OSError, ValueError, KeyError):
+                    pass
+                time.sleep(0.05)
+            procs = t.run_processes(out)
+            downlink = next(pid for pid, argv in procs if "downlink" in argv)
+            actuator = next(pid for pid, argv in procs if os.path.basename(argv[0]) == "ncs-actuator")
+            if stop_downlink:
+                os.kill(downlink, signal.SIGSTOP)
+            os.kill(actuator, signal.SIGABRT)
+            r = t.finish_launcher(p, timeout=60)
+        finally:
+            if p.poll() is None:
+                p.kill()
+        left = t.run_processes(out)
+        for pid, _ in left:
+            for sig in (signal.SIGKILL, signal.SIGCONT):
+                try:
+                    os.kill(pid, sig)
+                except OSError:
+                    pass
+        self.assertEqual(left, [], "processes of the run left behind")
+        self.assertNotEqual(r.returncode, 0, r.describe())
+        m = FAILURE_LINE.search(r.stderr)
+        self.assertIsNotNone(m, r.describe())
+        return r, m
+
+    def test_the_stopped_process_is_blamed(self):
+        r, m = self.run_with("stopped", stop_downlink=True)
+        self.assertEqual(m.group(1), "downlink/qbot", m.group(0))
+        self.assertIn("stopped answering", m.group(0))
+        self.assertIn("meanwhile actuator/qbot: killed by signal SIGABRT", r.stderr)
+        self.assertTrue(r.summary()["reason"].startswith("downlink/qbot stopped answering"), r.summary()["reason"])
+
+    def test_negative_control_nobody_stopped_blames_the_aborted_peer(self):
+        _, m = self.run_with("aborted", stop_downlink=False)
+        self.assertEqual(m.group(1), "actuator/qbot", m.group(0))
+        self.assertIn("SIGABRT", m.group(0))
 
 
 class BuildStamp(unittest.TestCase):

@@ -54,7 +54,7 @@ int main(int argc, char** argv) {
     const ncs::Scenario s = ncs::load_scenario(sa.file, sa.sets);
     const ncs::LoopConfig& loop = s.loops.at(0);
     const double T = s.clock.period;
-    if (steps < 0) steps = static_cast<long>(std::llround(s.clock.duration / T));
+    if (steps < 0) steps = static_cast<long>(s.clock.last_sample());
     const int n = loop.plant.order;
     ncs::Plant plant(loop.plant);
     ncs::SensorModel sensor(loop.sensor);

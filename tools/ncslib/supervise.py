@@ -106,6 +106,20 @@ class AlivePipe:
                 self.child_failed.setdefault(pid, arg)
         self.buf = self.buf[n:]
 
+    def stopped(self, procs):
+        """(proc, pid, seconds silent, state) of a process of the run that is stopped now (state
+        T, SIGSTOP), however short its silence so far; None when none is."""
+        now = time.monotonic()
+        by_pid = {p.p.pid: p for p in procs if p.poll() is None}
+        for pid, t in sorted(self.last.items(), key=lambda kv: kv[1]):
+            owner = by_pid.get(self.owner.get(pid, pid))
+            if owner is None or pid in self.ended:
+                continue
+            state = process_state(pid)
+            if state and state.lower().startswith("t"):
+                return owner, pid, now - t, state
+        return None
+
     def hung(self, procs, after, stopped_after=0.5):
         """(proc, pid, seconds silent, state) of a hung process: stopped (state T, SIGSTOP) and
         silent for longer than `after`, or silent for max(10 s, 5 after) in any other state (a
@@ -402,7 +416,11 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
             # A guard that reported its bridge's failure comes first: it is still holding the base
             # at zero (and exits after), while peers may fail because of the dead bridge meanwhile.
             failed = _failed(procs, sims, alive)
-            if failed and not any(_by_signal(_own_code(q, alive)) for q in failed):
+            # A stopped process (SIGSTOP) keeps the middleware's shared-memory locks: a peer waiting
+            # on one gives up and aborts ("Interprocess mutex timeout", SIGABRT), or times out, before
+            # the stopped one's silence counts as a hang. The stopped one is the cause then.
+            stopped = alive.stopped(procs) if failed else None
+            if failed and not stopped and not any(_by_signal(_own_code(q, alive)) for q in failed):
                 # A peer fails (exit code 1) within milliseconds of the unit it lost, and may be seen
                 # first: the unit's own death by a signal is what the run is stopped for. A short
                 # settle finds it (the guard stops the base meanwhile, independently of this).
@@ -415,7 +433,7 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
             named = _peer_named(failed[0], procs) if failed and not _by_signal(_own_code(failed[0], alive)) else None
             if named:  # still flushing its reports after the signal: the peer's log names it and why
                 failed.insert(0, named[0])
-            if failed:
+            if failed and not stopped:
                 p = failed[0]
                 if named:  # still running (flushing after its signal): its peer's log says how it failed
                     how = named[1]
@@ -436,7 +454,7 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
                 sys.stderr.write("  " + p.tail().replace("\n", "\n  ") + "\n")
                 code = 1
                 break
-            h = alive.hung(procs, hang_after)
+            h = stopped or alive.hung(procs, hang_after)
             if h:
                 p, pid, silent, state = h
                 if test_break("LEAVE_HUNG"):  # negative control: forget the stopped process, leave it behind
@@ -448,6 +466,10 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
                 log(f"{who} stopped answering: no sign of life for {silent:.1f} s, process state {state}; "
                     f"killing it and stopping the run")
                 why.append(f"{who} stopped answering (process state {state})")
+                if stopped:  # said after the cause, so that the first failure line stays the stopped one's
+                    how = failed[0].describe_exit() if failed[0].poll() is not None else "reported a failure"
+                    log(f"(meanwhile {failed[0].name}: {how}, waiting on the stopped process)")
+                    why.append(f"meanwhile {failed[0].name}: {how}")
                 try:
                     os.kill(pid, signal.SIGKILL) if pid else None
                 except OSError:
