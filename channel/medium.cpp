@@ -162,39 +162,20 @@ std::vector<FrameOutcome> Medium::advance(double horizon) {
 
 void Medium::run(double horizon) {
   if (!(horizon > decided_)) return;
+  bool (Medium::*step)(double) = &Medium::step_queue;  // fifo, priority
   switch (cfg_.mac) {
     case MacKind::Fifo:
-    case MacKind::Priority:
-      while (step_queue(horizon)) {
-      }
-      decided_ = horizon;
-      break;
-    case MacKind::RoundRobin:
-      while (step_round_robin(horizon)) {
-      }
-      decided_ = horizon;
-      break;
-    case MacKind::Fdma:
-      while (step_fdma(horizon)) {
-      }
-      decided_ = horizon;
-      break;
-    case MacKind::Switched:
-      while (step_switched(horizon)) {
-      }
-      decided_ = horizon;
-      break;
-    case MacKind::Tdma:
-      while (step_tdma(horizon)) {
-      }
-      decided_ = horizon;
-      break;
-    case MacKind::Csma:
-      while (step_csma(horizon)) {
-      }
-      decided_ = std::max(decided_, horizon - cfg_.propagation);
-      break;
+    case MacKind::Priority: break;
+    case MacKind::Tdma: step = &Medium::step_tdma; break;
+    case MacKind::Csma: step = &Medium::step_csma; break;
+    case MacKind::RoundRobin: step = &Medium::step_round_robin; break;
+    case MacKind::Fdma: step = &Medium::step_fdma; break;
+    case MacKind::Switched: step = &Medium::step_switched; break;
   }
+  while ((this->*step)(horizon)) {
+  }
+  // csma decides a start only when every frame that could collide with it has been offered.
+  decided_ = cfg_.mac == MacKind::Csma ? std::max(decided_, horizon - cfg_.propagation) : horizon;
 }
 
 void Medium::drop(const Waiting& w, FrameFate why) {

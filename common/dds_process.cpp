@@ -251,10 +251,7 @@ void raise_main_thread() {
 std::int64_t rejoin_at(const Scenario& s, std::int64_t t_start, int attempt) {
   static constexpr double kRejoinAfter[] = {5.0, 11.0, 17.0};
   if (!s.dds.security.enabled.value_or(false) || attempt >= 3) return 0;
-  std::size_t processes = 1 + s.networks.size();  // the recorder, the media
-  if (s.dds.layout == "per-role")
-    processes += 6;  // a process per role for every loop, the plants one per loop
-  for (const auto& l : s.loops) processes += s.dds.layout == "per-role" ? 1 : 6 - external_roles(l).size();
+  const std::size_t processes = dds::run_identities(s).size();  // every process the launcher starts
   const double scale = std::max(1.0, std::pow(static_cast<double>(processes) / 7.0, 2.0));
   const double at = kRejoinAfter[attempt] * scale;
   if (at > s.clock.startup_timeout - 2.0) return 0;

@@ -168,6 +168,16 @@ class Overrides(t.RunTestCase):
 FAILURE_LINE = re.compile(r"^ncs: (\S+)(?: \(pid \d+ under pid \d+\))? (failed \(.*|stopped answering.*)$", re.M)
 
 
+def stopped_now(pid):
+    """The process is in state T (stopped) now."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            st = f.read()
+    except OSError:
+        return False
+    return st[st.rfind(")") + 2:][:1] == "T"
+
+
 class StoppedPeerIsTheCause(t.RunTestCase):
     """A stopped process (SIGSTOP) holds the middleware's shared-memory locks; a peer that waits
     on one aborts (Fast DDS: "Interprocess mutex timeout", SIGABRT) before the stopped one's
@@ -194,6 +204,10 @@ class StoppedPeerIsTheCause(t.RunTestCase):
             actuator = next(pid for pid, argv in procs if os.path.basename(argv[0]) == "ncs-actuator")
             if stop_downlink:
                 os.kill(downlink, signal.SIGSTOP)
+                deadline = time.time() + 30
+                while not stopped_now(downlink) and time.time() < deadline:  # the kernel stopped it
+                    time.sleep(0.01)
+                self.assertTrue(stopped_now(downlink), "the downlink did not stop on SIGSTOP")
             os.kill(actuator, signal.SIGABRT)
             r = t.finish_launcher(p, timeout=60)
         finally:

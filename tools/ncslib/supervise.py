@@ -106,45 +106,35 @@ class AlivePipe:
                 self.child_failed.setdefault(pid, arg)
         self.buf = self.buf[n:]
 
-    def stopped(self, procs):
-        """(proc, pid, seconds silent, state) of a process of the run that is stopped now (state
-        T, SIGSTOP), however short its silence so far; None when none is."""
+    def _silent(self, procs, longer_than):
+        """(owner proc, pid, seconds silent, state) of every live pid of the run (a process or a
+        child it reported) silent for longer than `longer_than` s, longest silent first; pids gone
+        or zombies are left out (their exit is reported by their parent)."""
         now = time.monotonic()
         by_pid = {p.p.pid: p for p in procs if p.poll() is None}
         for pid, t in sorted(self.last.items(), key=lambda kv: kv[1]):
             owner = by_pid.get(self.owner.get(pid, pid))
-            if owner is None or pid in self.ended:
+            if owner is None or pid in self.ended or now - t <= longer_than:
                 continue
             state = process_state(pid)
-            if state and state.lower().startswith("t"):
-                return owner, pid, now - t, state
-        return None
+            if state is not None and not state.startswith("Z"):
+                yield owner, pid, now - t, state
+
+    def stopped(self, procs):
+        """(proc, pid, seconds silent, state) of a process of the run that is stopped now (state
+        T, SIGSTOP), however short its silence so far; None when none is."""
+        return next((h for h in self._silent(procs, -1.0) if h[3].lower().startswith("t")), None)
 
     def hung(self, procs, after, stopped_after=0.5):
         """(proc, pid, seconds silent, state) of a hung process: stopped (state T, SIGSTOP) and
         silent for longer than `after`, or silent for max(10 s, 5 after) in any other state (a
         deadlock; a process merely starved of CPU or of a lock on a loaded host must not be
         taken for one). A stopped one first, else the one silent longest."""
-        now = time.monotonic()
-        by_pid = {p.p.pid: p for p in procs if p.poll() is None}
-        found = []
-        for pid, t in self.last.items():
-            owner = by_pid.get(self.owner.get(pid, pid))
-            if owner is None or pid in self.ended or now - t <= after:
-                continue
-            state = process_state(pid)
-            if state is None or state.startswith("Z"):
-                continue  # gone: its exit is reported by its parent
-            if state.lower().startswith("t"):
-                if now - t <= min(after, stopped_after):
-                    continue  # stopped (SIGSTOP): unambiguous, caught after 0.5 s of silence
-            elif now - t <= max(10.0, 5 * after):
-                continue  # not stopped: starved of CPU or of a lock on a loaded host, or deadlocked; 10 s
-            found.append((not state.lower().startswith("t"), t, owner, pid, now - t, state))
-        if not found:
-            return None
-        found.sort(key=lambda f: (f[0], f[1]))
-        return found[0][2:]
+        found = [h for h in self._silent(procs, after)
+                 if (h[2] > min(after, stopped_after) if h[3].lower().startswith("t")  # stopped: unambiguous
+                     else h[2] > max(10.0, 5 * after))]  # else starved of CPU or of a lock, or deadlocked
+        found.sort(key=lambda h: not h[3].lower().startswith("t"))  # stable: then the longest silent
+        return found[0] if found else None
 
     def close(self):
         for fd in (self.r, self.w):
