@@ -1,6 +1,8 @@
 #include "actuator/actuator_node.hpp"
 
 #include <cmath>
+#include <deque>
+#include <limits>
 
 #include "actuator/actuator_unit.hpp"
 #include "common/dds_loop.hpp"
@@ -11,7 +13,9 @@ namespace ncs {
 namespace {
 
 // The DDS adapter of the actuator unit (actuator_unit.hpp): command_q in, input out; the
-// watchdog's timer is the unit's next_tick.
+// watchdog's timer is the unit's next_tick. Real time: a command that arrives before its intended
+// delivery (the downlink publishes clock.delivery_lead early, docs/TOPICS.md "Timing") is held and
+// applied by the main thread's timer at that instant; one that arrives later is applied at once.
 class ActuatorNode : public Node {
  public:
   ActuatorNode(ProcessContext& ctx, const LoopConfig& loop)
@@ -21,7 +25,8 @@ class ActuatorNode : public Node {
               ctx.scenario.clock.last_sample(),
               ctx.scenario.clock.mode == ClockMode::Realtime),
         check_(sample_rules(ctx.scenario, loop, "command_q")),
-        late_(ctx.scenario.clock) {
+        late_(ctx.scenario.clock),
+        lead_ns_(delivery_lead_ns(ctx.scenario, loop)) {
     auto& p = *ctx.participant;
     out_ = own(p.writer<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample));
     in_ = own(p.reader<msg::QuantizedSignal>(dds::topic_name(loop.name, "command_q"), dds::TopicClass::Sample,
@@ -32,11 +37,21 @@ class ActuatorNode : public Node {
   }
   void tick(std::int64_t now) override {
     std::lock_guard<std::mutex> lock(mutex_);
+    try {
+      while (!held_.empty() && held_.front().due_ns <= now) {
+        const Held h = std::move(held_.front());
+        held_.pop_front();
+        apply(h.q, h.due_ns);
+      }
+    } catch (const std::exception& e) {
+      fail(std::string("actuator: ") + e.what());
+    }
     if (const auto o = unit_.tick(now)) publish(*o);
   }
   std::int64_t next_tick(std::int64_t now) const override {
     std::lock_guard<std::mutex> lock(mutex_);
-    return std::min(unit_.next_tick(), Node::next_tick(now));
+    const std::int64_t held = held_.empty() ? std::numeric_limits<std::int64_t>::max() : held_.front().due_ns;
+    return std::min({unit_.next_tick(), held, Node::next_tick(now)});
   }
   std::uint64_t last_k() const override {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -59,13 +74,26 @@ class ActuatorNode : public Node {
     if (!check_sample(check_, q, 1).accept()) return;
     try {
       std::lock_guard<std::mutex> lock(mutex_);
-      late_.add(q.header().intended_ns(), dds::monotonic_ns());
-      msg_.header() = q.header();  // applied at once: intended when the downlink meant to deliver it
-      publish(unit_.command(q.header().k(), q.header().t(), q.value().empty() ? 0.0 : q.value()[0],
-                            (q.flags() & msg::FLAG_HELD) != 0, dds::monotonic_ns()));
+      // Intended delivery: the downlink's intended publication plus the lead it was published with.
+      const std::int64_t due = q.header().intended_ns() > 0 ? q.header().intended_ns() + lead_ns_ : 0;
+      if (due > dds::monotonic_ns()) {
+        held_.push_back(Held{due, q});  // in order: the downlink publishes newer commands later
+        if (held_.size() == 1) ctx_.wake();  // the main thread's timer must fire at `due`
+        return;
+      }
+      apply(q, due);
     } catch (const std::exception& e) {
       fail(std::string("actuator: ") + e.what());
     }
+  }
+  // Under mutex_: q applied now; due its intended delivery (0: none, e.g. an external downlink's).
+  void apply(const msg::QuantizedSignal& q, std::int64_t due) {
+    const std::int64_t now = dds::monotonic_ns();
+    late_.add(due, now);
+    msg_.header() = q.header();
+    msg_.header().intended_ns(due);  // the input is intended when the downlink means to deliver the command
+    publish(unit_.command(q.header().k(), q.header().t(), q.value().empty() ? 0.0 : q.value()[0],
+                          (q.flags() & msg::FLAG_HELD) != 0, now));
   }
   // Under mutex_. A command keeps the downlink's header; a timeout re-stamps the last one's k, t.
   void publish(const AppliedOutput& o) {
@@ -88,6 +116,12 @@ class ActuatorNode : public Node {
   ActuatorUnit unit_;
   SampleCheck check_;  // the command_q reader's callback only
   LatenessCount late_;  // real time: commands applied later than intended + tolerance
+  std::int64_t lead_ns_;  // clock.delivery_lead of this loop (delivery_lead_ns)
+  struct Held {
+    std::int64_t due_ns;  // its intended delivery
+    msg::QuantizedSignal q;
+  };
+  std::deque<Held> held_;  // commands that came before their intended delivery, in order
   msg::AppliedInput msg_;
 };
 

@@ -10,6 +10,9 @@
 // the emulator's own hops before it are absorbed while they are shorter than the delay; a packet
 // whose hops alone exceed it is late: due at once, and counted. Not anchored: due at arrival +
 // delay (the hops add to the delay), still intended at base + delay.
+// Lead (clock.delivery_lead, downlink only): a packet is intended for publication `lead` before its
+// delivery (base + delay - lead); the receiver (the actuator) holds it until the delivery, so the
+// hop to the receiver is absorbed as well while it is shorter than the lead.
 // The lockstep channel is LockstepLink (network.hpp).
 #pragma once
 
@@ -31,12 +34,15 @@ class RealtimeLink {
   struct Delivery {
     Tag tag;
     Packet packet;
-    std::int64_t intended_ns{0};  // when the emulated channel delivers it (base + delay)
+    std::int64_t intended_ns{0};  // its intended publication: the emulated delivery (base + delay) less the lead
   };
 
   // period: the sample period (send-on-change refresh in samples; 0: no refresh).
   RealtimeLink(const QuantizerConfig& q, const NetworkConfig& net, int dim, double period = 0.0)
       : encoder_(q, net, dim, period) {}
+
+  // Publish each packet lead_ns before its intended delivery (anchored only; see above).
+  void set_lead(std::int64_t lead_ns) { lead_ns_ = lead_ns; }
 
   // Sample k arrives at now_ns. Returns the deliveries due at once (a packet without delay when
   // nothing is queued); otherwise the packet waits in the queue. first_due: set true when the
@@ -113,7 +119,7 @@ class RealtimeLink {
   }
   std::uint64_t delivered() const { return delivered_; }
   std::uint64_t late_discards() const { return late_discards_; }
-  // Anchored packets whose hops alone took longer than their delay (delivered at once, late).
+  // Anchored packets whose hops alone took longer than their delay less the lead (published at once, late).
   std::uint64_t late() const { return late_; }
   std::size_t queued() const { return queue_.size(); }
 
@@ -131,7 +137,7 @@ class RealtimeLink {
   void schedule(Delivery d, std::int64_t base_ns, bool anchored, std::int64_t now_ns, bool* first_due,
                 std::vector<Delivery>& out) {
     const auto delay_ns = static_cast<std::int64_t>(d.packet.delay * 1e9);
-    d.intended_ns = base_ns + delay_ns;
+    d.intended_ns = base_ns + delay_ns - (anchored ? lead_ns_ : 0);
     const std::int64_t due = anchored ? d.intended_ns : now_ns + delay_ns;
     if (anchored && due < now_ns) late_++;
     Pending p{due, std::move(d)};
@@ -164,6 +170,7 @@ class RealtimeLink {
   std::uint64_t delivered_{0};
   std::uint64_t late_discards_{0};
   std::uint64_t late_{0};
+  std::int64_t lead_ns_{0};
 };
 
 }  // namespace ncs

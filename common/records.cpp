@@ -608,7 +608,7 @@ std::uint64_t records_json(const LoopConfig& loop, const LoopScan& sc, const Loo
 // deliveries' figures and the packets whose hops alone outlasted the delay; the verdict is
 // degraded when any signal on the control path has more than 1 % of its samples later than
 // clock.timing_tolerance, and the reason names the first such signal.
-void timing_json(const Scenario& s, const LoopScan& sc, const LoopMeta& m, nlohmann::json& L) {
+void timing_json(const Scenario& s, const LoopConfig& loop, const LoopScan& sc, const LoopMeta& m, nlohmann::json& L) {
   const double tolerance_us = s.clock.timing_tolerance * 1e6;
   const auto tally = [&](const char* sig) {
     const auto it = sc.timing.find(sig);
@@ -634,6 +634,9 @@ void timing_json(const Scenario& s, const LoopScan& sc, const LoopMeta& m, nlohm
                       : "sensor stamp + the configured delays on the path + the controller's computation (not "
                         "anchored: clock.anchoring false, the hops add)";
   T["anchoring"] = s.clock.anchoring;
+  // The downlink publishes this much before the delivery, the actuator holds (command_q's intended
+  // time is its publication, the input's the delivery).
+  T["delivery_lead_us"] = static_cast<double>(delivery_lead_ns(s, loop)) * 1e-3;
   T["tolerance_us"] = tolerance_us;
   T["verdict"] = reason.empty() ? "ok" : "degraded";
   T["reason"] = reason;
@@ -677,7 +680,7 @@ nlohmann::json loop_json(const Scenario& s, const LoopConfig& loop, const LoopSc
   L["latency_us"] = {{"count", lat.count()},         {"p50", lat.percentile(50)},   {"p90", lat.percentile(90)},
                      {"p99", lat.percentile(99)},    {"p999", lat.percentile(99.9)}, {"max", lat.max()}};
   processes_json(m, L);
-  if (s.clock.mode == ClockMode::Realtime) timing_json(s, sc, m, L);
+  if (s.clock.mode == ClockMode::Realtime) timing_json(s, loop, sc, m, L);
   return L;
 }
 

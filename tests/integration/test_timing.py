@@ -7,8 +7,12 @@ What is checked, from the recorded rows themselves (every row carries its intend
   lateness of sample k is, by construction, the controller's lateness of k plus the hop between
   them: never smaller. The test runs both and asserts the check passes anchored and FAILS with
   `clock.anchoring: false` (the check's negative control).
-- no sample is ever delivered before its intended time, and the realised sensor-to-actuator
-  latency is never shorter than the configured delays;
+- the last hop: the downlink publishes clock.delivery_lead before the delivery and the actuator
+  holds the command until then (its intended time is the downlink's plus the lead, exactly), so the
+  hop between them is absorbed too; without anchoring there is no lead and the same check fails
+  (its negative control);
+- no sample is ever published or applied before its intended time, and the realised
+  sensor-to-actuator latency is never shorter than the configured delays;
 - summary.json's timing block equals what this file computes from the CSV rows (lateness
   percentiles and late samples, per signal), and the verdict follows the tolerance: a tiny
   `clock.timing_tolerance` marks the run degraded with a reason that names the signal, and the
@@ -51,6 +55,20 @@ def percentile(values, p):
     return v[lo] + (v[hi] - v[lo]) * (rank - lo)
 
 
+def by_k(out, signal):
+    return {int(r["k"]): r for r in rows(out, signal) if r["intended_ns"] > 0}
+
+
+def actuator_absorbs(out):
+    """The fraction of samples whose input lateness is below the hop from the downlink's publication
+    to the actuator's application of the same command: 0 exactly when the actuator applies at
+    arrival (no lead: its lateness is the downlink's plus that hop)."""
+    cq, inp = by_k(out, "command_q"), by_k(out, "input")
+    ks = sorted(set(cq) & set(inp))
+    below = sum(1 for k in ks if inp[k]["send_ns"] - inp[k]["intended_ns"] < inp[k]["send_ns"] - cq[k]["send_ns"])
+    return below / max(1, len(ks)), len(ks)
+
+
 def downlink_absorbs(out):
     """The fraction of samples whose downlink lateness is below the controller's lateness of the
     same sample: 0 exactly when the downlink's delay counts from the arrival (not anchored)."""
@@ -87,9 +105,30 @@ class Timing(t.RunTestCase):
         self.assertEqual(frac_free, 0.0, "without anchoring the downlink's lateness cannot be below the controller's")
         self.assertGreater(frac, 0.25, "anchored, the downlink's lateness must not contain the hops before it")
 
+    def test_the_actuator_holds_until_the_delivery_and_the_check_fails_without_a_lead(self):
+        """The downlink publishes clock.delivery_lead (default min(T / 10, 1 ms) = 1 ms) before the
+        delivery and the actuator applies the command then: the input's intended time is the
+        downlink's intended publication plus the lead, exactly, and the hop between them is absorbed.
+        Without anchoring there is no lead and the check must fail (its negative control)."""
+        lead_us = t.loop_summary(self.r_anchored.summary(), "qbot")["timing"]["delivery_lead_us"]
+        self.assertEqual(lead_us, 1000.0)
+        self.assertEqual(t.loop_summary(self.r_free.summary(), "qbot")["timing"]["delivery_lead_us"], 0.0)
+        for out, lead_ns in ((self.anchored, 1000000), (self.free, 0)):
+            cq, inp = by_k(out, "command_q"), by_k(out, "input")
+            ks = sorted(set(cq) & set(inp))
+            self.assertGreater(len(ks), 300)
+            off = [k for k in ks if inp[k]["intended_ns"] != cq[k]["intended_ns"] + lead_ns]
+            self.assertEqual(off, [], f"{out}: input intended is not command_q intended + {lead_ns} ns at k = {off[:5]}")
+        frac, n = actuator_absorbs(self.anchored)
+        frac_free, n_free = actuator_absorbs(self.free)
+        print(f"\n  input lateness below the downlink-to-actuator hop: with the lead {frac:.2f} of {n}, "
+              f"without {frac_free:.2f} of {n_free}", file=sys.stderr)
+        self.assertEqual(frac_free, 0.0, "without a lead the actuator's lateness cannot be below the last hop")
+        self.assertGreater(frac, 0.9, "with the lead the hop from the downlink to the actuator must be absorbed")
+
     def test_never_early_never_shorter_than_configured(self):
         for out in (self.anchored, self.free):
-            for sig in ("measurement_q", "command_q"):
+            for sig in ("measurement_q", "command_q", "input"):
                 early = [k for k, v in lateness_us(out, sig).items() if v < 0]
                 self.assertEqual(early, [], f"{out}: {sig} published before its intended time at k = {early[:5]}")
             short = [int(r["k"]) for r in rows(out, "input")

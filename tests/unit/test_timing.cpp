@@ -67,6 +67,49 @@ TEST(Anchoring, OffTheDelayCountsFromTheArrival) {
   EXPECT_EQ(l.late(), 0u);
 }
 
+// With a lead (the downlink's clock.delivery_lead): intended for publication 0.5 ms before the
+// 12 ms delivery, and due then; a packet whose hops leave less than the lead is published at once
+// and counted late, still intended at 11.5 ms. Without anchoring the lead is not applied.
+TEST(Anchoring, ALeadPublishesBeforeTheDelivery) {
+  Link l(QuantizerConfig{}, delayed(0.002), 1);
+  l.set_lead(kMs / 2);
+  EXPECT_TRUE(l.send(0, one(1), 0, 11 * kMs, 10 * kMs, true).empty());
+  EXPECT_EQ(l.next_due(), 11 * kMs + kMs / 2);
+  const auto d = l.poll(11 * kMs + kMs / 2);
+  ASSERT_EQ(d.size(), 1u);
+  EXPECT_EQ(d[0].intended_ns, 11 * kMs + kMs / 2);
+  EXPECT_EQ(l.late(), 0u);
+  const auto late = l.send(1, one(2), 0, 21 * kMs + 600000, 19 * kMs, true);  // 1.6 ms of hops: 0.1 ms too many
+  ASSERT_EQ(late.size(), 1u);
+  EXPECT_EQ(late[0].intended_ns, 20 * kMs + kMs / 2);
+  EXPECT_EQ(l.late(), 1u);
+  Link free(QuantizerConfig{}, delayed(0.002), 1);
+  free.set_lead(kMs / 2);
+  EXPECT_TRUE(free.send(0, one(1), 0, 11 * kMs, 10 * kMs, false).empty());
+  EXPECT_EQ(free.next_due(), 13 * kMs);
+}
+
+// The lead in effect: clock.delivery_lead in anchored real time with the emulator's own downlink
+// and actuator; 0 in lockstep, without anchoring, or with either of them external.
+TEST(Anchoring, TheLeadIsOnlyWhereTheActuatorHolds) {
+  Scenario s;
+  s.clock.mode = ClockMode::Realtime;
+  s.clock.delivery_lead = 0.0007;
+  LoopConfig loop;
+  EXPECT_EQ(delivery_lead_ns(s, loop), 700000);
+  loop.actuator.external = true;
+  EXPECT_EQ(delivery_lead_ns(s, loop), 0);
+  loop.actuator.external = false;
+  loop.downlink.external = true;
+  EXPECT_EQ(delivery_lead_ns(s, loop), 0);
+  loop.downlink.external = false;
+  s.clock.anchoring = false;
+  EXPECT_EQ(delivery_lead_ns(s, loop), 0);
+  s.clock.anchoring = true;
+  s.clock.mode = ClockMode::Lockstep;
+  EXPECT_EQ(delivery_lead_ns(s, loop), 0);
+}
+
 // The old form: the arrival is the base.
 TEST(Anchoring, WithoutABaseTheArrivalIsTheBase) {
   Link l(QuantizerConfig{}, delayed(0.002), 1);

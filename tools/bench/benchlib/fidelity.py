@@ -6,7 +6,8 @@ and with `stress-ng --cpu 2` hogs, read from its histogram (`-q -h N --histfile`
 as the emulator. The emulator runs scenarios/section5_realtime.yaml at 100 Hz with 2 + 2 ms channel
 delays (the reference measurement of the issue) and at 1 kHz, unprivileged (normal scheduling) and
 privileged (clock.realtime_priority 50 + clock.lock_memory), and with one part of the real-time
-setup changed at a time (no memory locking, CPU pinning, delivery anchoring off): what each buys.
+setup changed at a time (no memory locking, CPU pinning, delivery anchoring off, no delivery lead):
+what each buys.
 
 Per run:
   excess    = realised sensor-to-actuator latency (input.csv send_ns - sensor_ns) minus the
@@ -67,7 +68,7 @@ SIGNALS = ("state", "measurement", "measurement_q", "command", "command_q", "inp
 # The scenario fields the emulator is growing (clock.realtime_priority exists already).
 # clock.cpus is a CPU list as taskset writes it ("1", "0-1"); the list form [1] is tried too.
 NEW_FIELDS = {"clock.lock_memory": ["true"], "clock.cpus": ["1", "[1]"], "clock.anchoring": ["true"],
-              "clock.timing_tolerance": ["0.001"]}
+              "clock.timing_tolerance": ["0.001"], "clock.delivery_lead": ["0"]}
 
 
 # ---------------------------------------------------------------- hogs
@@ -457,6 +458,8 @@ class FidelityMixin:
             ("100hz_hogs_privileged", "hogs", True, 100, priv, None, "SCHED_FIFO 50 + mlockall, 2 CPU hogs (the target)"),
             ("100hz_hogs_privileged_no_anchoring", "hogs", True, 100, priv + ["clock.anchoring=false"], "clock.anchoring",
              "as the target row, anchoring off: what anchoring buys"),
+            ("100hz_hogs_privileged_no_lead", "hogs", True, 100, priv + ["clock.delivery_lead=0"], "clock.delivery_lead",
+             "as the target row, no delivery lead: what the actuator's hold buys"),
             ("100hz_hogs_privileged_no_lock", "hogs", True, 100, [f"clock.realtime_priority={PRIORITY}", "clock.lock_memory=false"],
              "clock.lock_memory",
              "as the target row without mlockall: what memory locking buys"),
