@@ -1,11 +1,10 @@
 #include "actuator/actuator_node.hpp"
 
 #include <cmath>
-#include <deque>
-#include <limits>
 
 #include "actuator/actuator_unit.hpp"
 #include "common/dds_loop.hpp"
+#include "common/hold_queue.hpp"
 #include "common/lateness.hpp"
 #include "common/sample_fields.hpp"
 
@@ -26,7 +25,7 @@ class ActuatorNode : public Node {
               ctx.scenario.clock.mode == ClockMode::Realtime),
         check_(sample_rules(ctx.scenario, loop, "command_q")),
         late_(ctx.scenario.clock),
-        lead_ns_(delivery_lead_ns(ctx.scenario, loop)) {
+        lead_ns_(delivery_lead_ns(ctx.scenario, loop, false)) {
     auto& p = *ctx.participant;
     out_ = own(p.writer<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample));
     in_ = own(p.reader<msg::QuantizedSignal>(dds::topic_name(loop.name, "command_q"), dds::TopicClass::Sample,
@@ -38,11 +37,7 @@ class ActuatorNode : public Node {
   void tick(std::int64_t now) override {
     std::lock_guard<std::mutex> lock(mutex_);
     try {
-      while (!held_.empty() && held_.front().due_ns <= now) {
-        const Held h = std::move(held_.front());
-        held_.pop_front();
-        apply(h.q, h.due_ns);
-      }
+      for (const auto& [due, q] : held_.pop_due(now)) apply(q, due);
     } catch (const std::exception& e) {
       fail(std::string("actuator: ") + e.what());
     }
@@ -50,8 +45,7 @@ class ActuatorNode : public Node {
   }
   std::int64_t next_tick(std::int64_t now) const override {
     std::lock_guard<std::mutex> lock(mutex_);
-    const std::int64_t held = held_.empty() ? std::numeric_limits<std::int64_t>::max() : held_.front().due_ns;
-    return std::min({unit_.next_tick(), held, Node::next_tick(now)});
+    return std::min({unit_.next_tick(), held_.next_due(), Node::next_tick(now)});
   }
   std::uint64_t last_k() const override {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -77,8 +71,7 @@ class ActuatorNode : public Node {
       // Intended delivery: the downlink's intended publication plus the lead it was published with.
       const std::int64_t due = q.header().intended_ns() > 0 ? q.header().intended_ns() + lead_ns_ : 0;
       if (due > dds::monotonic_ns()) {
-        held_.push_back(Held{due, q});  // in order: the downlink publishes newer commands later
-        if (held_.size() == 1) ctx_.wake();  // the main thread's timer must fire at `due`
+        if (held_.push(due, q)) ctx_.wake();  // the main thread's timer must fire at `due`
         return;
       }
       apply(q, due);
@@ -116,12 +109,8 @@ class ActuatorNode : public Node {
   ActuatorUnit unit_;
   SampleCheck check_;  // the command_q reader's callback only
   LatenessCount late_;  // real time: commands applied later than intended + tolerance
-  std::int64_t lead_ns_;  // clock.delivery_lead of this loop (delivery_lead_ns)
-  struct Held {
-    std::int64_t due_ns;  // its intended delivery
-    msg::QuantizedSignal q;
-  };
-  std::deque<Held> held_;  // commands that came before their intended delivery, in order
+  std::int64_t lead_ns_;  // the downlink's clock.delivery_lead (delivery_lead_ns)
+  HoldQueue<msg::QuantizedSignal> held_;  // commands that came before their intended delivery
   msg::AppliedInput msg_;
 };
 

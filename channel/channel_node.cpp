@@ -43,7 +43,7 @@ class ChannelNode : public Node {
       link_ = std::make_unique<LockstepLink>(cfg_.quantizer, cfg_.network, dim, T, initial_value(dim));
     else
       rt_ = std::make_unique<RealtimeLink<msg::SampleHeader>>(cfg_.quantizer, cfg_.network, dim, T);
-    if (rt_ && !uplink) rt_->set_lead(delivery_lead_ns(ctx.scenario, loop));  // the actuator holds until the delivery
+    if (rt_) rt_->set_lead(delivery_lead_ns(ctx.scenario, loop, uplink));  // the consumer holds until the delivery
     auto& p = *ctx.participant;
     out_ = own(p.writer<msg::QuantizedSignal>(dds::topic_name(loop.name, uplink ? "measurement_q" : "command_q"),
                                           dds::TopicClass::Sample));

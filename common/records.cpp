@@ -634,9 +634,6 @@ void timing_json(const Scenario& s, const LoopConfig& loop, const LoopScan& sc, 
                       : "sensor stamp + the configured delays on the path + the controller's computation (not "
                         "anchored: clock.anchoring false, the hops add)";
   T["anchoring"] = s.clock.anchoring;
-  // The downlink publishes this much before the delivery, the actuator holds (command_q's intended
-  // time is its publication, the input's the delivery).
-  T["delivery_lead_us"] = static_cast<double>(delivery_lead_ns(s, loop)) * 1e-3;
   T["tolerance_us"] = tolerance_us;
   T["verdict"] = reason.empty() ? "ok" : "degraded";
   T["reason"] = reason;
@@ -645,6 +642,9 @@ void timing_json(const Scenario& s, const LoopConfig& loop, const LoopScan& sc, 
   for (const auto& [dir, sig, c] : {std::tuple{"uplink", "measurement_q", &m.uplink}, std::tuple{"downlink", "command_q", &m.downlink}}) {
     nlohmann::json ct = tally(sig).json();
     ct["late_hops"] = c->late;
+    // Published this much before the delivery, the consumer holding it (the channel's intended
+    // time is its publication, its consumer's the delivery).
+    ct["lead_us"] = static_cast<double>(delivery_lead_ns(s, loop, std::string(dir) == "uplink")) * 1e-3;
     L[dir]["timing"] = ct;
   }
 }

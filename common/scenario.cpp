@@ -667,9 +667,11 @@ bool unit_external(const LoopConfig& l, const std::string& role) {
   return std::find(ext.begin(), ext.end(), role) != ext.end();
 }
 
-std::int64_t delivery_lead_ns(const Scenario& s, const LoopConfig& l) {
-  if (s.clock.mode != ClockMode::Realtime || !s.clock.anchoring || l.downlink.external || l.actuator.external) return 0;
-  return std::max<std::int64_t>(0, std::llround(s.clock.delivery_lead * 1e9));
+std::int64_t delivery_lead_ns(const Scenario& s, const LoopConfig& l, bool uplink) {
+  const ChannelConfig& c = uplink ? l.uplink : l.downlink;
+  const bool consumer_external = uplink ? l.controller.external : l.actuator.external;
+  if (s.clock.mode != ClockMode::Realtime || !s.clock.anchoring || c.external || consumer_external) return 0;
+  return std::max<std::int64_t>(0, std::llround(std::min(s.clock.delivery_lead, c.network.delay) * 1e9));
 }
 
 const LoopConfig& find_loop(const Scenario& s, const std::string& name) {

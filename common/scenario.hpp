@@ -162,8 +162,7 @@ struct ClockConfig {
   std::string cpus;                      // CPU list the loop's processes are pinned to ("1", "0-1", "0,2"); "": no pinning
   bool anchoring{true};                  // real time: deliveries at the sample's intended time (false: arrival + delay)
   double timing_tolerance{0.0};          // real time: lateness a sample may have [s] (default: period / 10)
-  double delivery_lead{0.0};             // real time: the downlink publishes this early, the actuator holds [s]
-                                         // (default: min(period / 10, 1 ms); 0: off)
+  double delivery_lead{0.001};           // real time: a channel publishes this early, its consumer holds [s] (0: off)
 
   // The CPUs of `cpus` (empty: no pinning); throws std::invalid_argument on a malformed list.
   static std::vector<int> parse_cpus(const std::string& list);
@@ -223,13 +222,11 @@ struct ClockConfig {
                                                            " s), got " + config_number(v));
                  }));
     a->Visit(NCS_NVP(delivery_lead)
-                 .doc("real time: the downlink publishes each command this much before its intended delivery and the "
-                      "actuator holds it until then, so the last hop between processes is absorbed too [s] (default: "
-                      "min(period / 10, 1 ms); 0: off; anchored runs with the emulator's own actuator only)")
-                 .fallback([this] { return std::min(0.1 * period, 1e-3); })
-                 .check([this](const double& v) {
-                   return expect(v >= 0 && v <= period, "expected 0 <= delivery_lead <= period (" + config_number(period) +
-                                                            " s), got " + config_number(v));
+                 .doc("real time: each channel publishes a sample this much before its intended delivery (at most its "
+                      "network.delay) and the consumer (controller, actuator) holds it until then, so the hop to the "
+                      "consumer is absorbed too [s] (0: off; anchored runs, the emulator's own units only)")
+                 .check([](const double& v) {
+                   return expect(v >= 0 && v <= 1, "expected 0 <= delivery_lead <= 1 s, got " + config_number(v));
                  }));
   }
 };
@@ -353,10 +350,11 @@ ModelFunctions controller_model(const LoopConfig& loop);
 // docs/EXTERNAL.md), in chain order: the launcher starts no process for them.
 std::vector<std::string> external_roles(const LoopConfig& loop);
 bool unit_external(const LoopConfig& loop, const std::string& role);
-// Real time: how much before a command's intended delivery the loop's downlink publishes it
-// (clock.delivery_lead; the actuator holds it until then) [ns]. 0 in lockstep, without anchoring, and
-// when the downlink or the actuator is an external unit (which would not hold it).
-std::int64_t delivery_lead_ns(const Scenario& s, const LoopConfig& loop);
+// Real time: how much before a sample's intended delivery the loop's uplink (downlink) publishes
+// it, its consumer the controller (actuator) holding it until then [ns]: clock.delivery_lead, at
+// most the channel's network.delay. 0 in lockstep, without anchoring, and when the channel or its
+// consumer is an external unit (which would not hold it).
+std::int64_t delivery_lead_ns(const Scenario& s, const LoopConfig& loop, bool uplink);
 // The loop with the given name; throws ScenarioError listing the names if absent.
 const LoopConfig& find_loop(const Scenario& s, const std::string& name);
 

@@ -1,6 +1,7 @@
 #include "controller/controller_node.hpp"
 
 #include "common/dds_loop.hpp"
+#include "common/hold_queue.hpp"
 #include "common/lateness.hpp"
 #include "common/sample_fields.hpp"
 #include "controller/controller_unit.hpp"
@@ -9,7 +10,9 @@ namespace ncs {
 namespace {
 
 // The DDS adapter of the controller unit (controller_unit.hpp): measurement_q in, command and
-// telemetry out.
+// telemetry out. Real time: a sample that arrives before its intended delivery (the uplink
+// publishes clock.delivery_lead early, docs/TOPICS.md "Timing") is held and acted on by the main
+// thread's timer at that instant; one that arrives later is acted on at once.
 class ControllerNode : public Node {
  public:
   ControllerNode(ProcessContext& ctx, const LoopConfig& loop)
@@ -18,7 +21,8 @@ class ControllerNode : public Node {
         unit_(loop.controller, controller_model(loop), ctx.scenario.clock.period,
               ctx.scenario.clock.mode == ClockMode::Realtime),
         check_(sample_rules(ctx.scenario, loop, "measurement_q")),
-        late_(ctx.scenario.clock) {
+        late_(ctx.scenario.clock),
+        lead_ns_(delivery_lead_ns(ctx.scenario, loop, true)) {
     auto& p = *ctx.participant;
     cmd_ = own(p.writer<msg::Command>(dds::topic_name(loop.name, "command"), dds::TopicClass::Sample));
     tel_ = own(p.writer<msg::Telemetry>(dds::topic_name(loop.name, "telemetry"), dds::TopicClass::Sample));
@@ -44,10 +48,35 @@ class ControllerNode : public Node {
   }
 
   void on_sample(const msg::QuantizedSignal& q) {
-    if (!valid(q) || stopped_) return;
+    if (!valid(q)) return;
+    std::lock_guard<std::mutex> lock(mutex_);
+    // Intended delivery: the uplink's intended publication plus the lead it was published with.
+    const std::int64_t due = q.header().intended_ns() > 0 ? q.header().intended_ns() + lead_ns_ : 0;
+    if (due > dds::monotonic_ns()) {
+      if (held_.push(due, q)) ctx_.wake();  // the main thread's timer must fire at `due`
+      return;
+    }
+    act(q, due);
+  }
+
+ public:
+  void tick(std::int64_t now) override {
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (const auto& [due, q] : held_.pop_due(now)) act(q, due);
+  }
+  std::int64_t next_tick(std::int64_t now) const override {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return std::min(held_.next_due(), Node::next_tick(now));
+  }
+
+ private:
+  // Under mutex_: the control law on q now; due its intended delivery (0: none, lockstep or an
+  // external uplink's sample).
+  void act(const msg::QuantizedSignal& q, std::int64_t due) {
+    if (stopped_) return;
     try {
       const auto t_start = dds::monotonic_ns();
-      late_.add(q.header().intended_ns(), t_start);
+      late_.add(due, t_start);
       const ControllerOutput o = unit_.step(q.header().k(), q.header().t(), dds::from_seq(q.value()));
       // The control law must not put a non-finite v or estimate on the wire: the run fails.
       if (!o.failure.empty()) {
@@ -56,9 +85,9 @@ class ControllerNode : public Node {
         return;
       }
       cmd_msg_.header() = q.header();
-      // Real time: the command is intended at the sample's intended arrival plus the computation,
+      // Real time: the command is intended at the sample's intended delivery plus the computation,
       // which is part of the emulated system (docs/TOPICS.md, "Timing").
-      if (q.header().intended_ns() > 0) cmd_msg_.header().intended_ns(q.header().intended_ns() + (dds::monotonic_ns() - t_start));
+      if (due > 0) cmd_msg_.header().intended_ns(due + (dds::monotonic_ns() - t_start));
       cmd_msg_.v(o.v);
       cmd_->publish(cmd_msg_);
 
@@ -78,13 +107,16 @@ class ControllerNode : public Node {
 
   ProcessContext& ctx_;
   const LoopConfig& loop_;
-  ControllerUnit unit_;  // the measurement_q reader's callback only
+  mutable std::mutex mutex_;  // unit_, held_, the messages, stopped_
+  ControllerUnit unit_;
   // Endpoints, owned by the Node base (own(): closed by the runtime before the node is destroyed).
   dds::Writer<msg::Command>* cmd_{nullptr};
   dds::Writer<msg::Telemetry>* tel_{nullptr};
   dds::Reader<msg::QuantizedSignal>* in_{nullptr};
   SampleCheck check_;    // the measurement_q reader's callback only
   LatenessCount late_;   // real time: samples acted on later than intended + tolerance
+  std::int64_t lead_ns_;  // the uplink's clock.delivery_lead (delivery_lead_ns)
+  HoldQueue<msg::QuantizedSignal> held_;  // samples that came before their intended delivery
   bool stopped_{false};
   msg::Command cmd_msg_;
   msg::Telemetry tel_msg_;

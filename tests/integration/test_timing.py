@@ -59,13 +59,13 @@ def by_k(out, signal):
     return {int(r["k"]): r for r in rows(out, signal) if r["intended_ns"] > 0}
 
 
-def actuator_absorbs(out):
-    """The fraction of samples whose input lateness is below the hop from the downlink's publication
-    to the actuator's application of the same command: 0 exactly when the actuator applies at
-    arrival (no lead: its lateness is the downlink's plus that hop)."""
-    cq, inp = by_k(out, "command_q"), by_k(out, "input")
-    ks = sorted(set(cq) & set(inp))
-    below = sum(1 for k in ks if inp[k]["send_ns"] - inp[k]["intended_ns"] < inp[k]["send_ns"] - cq[k]["send_ns"])
+def absorbs_last_hop(out, upstream, consumer):
+    """The fraction of samples whose consumer's lateness is below the hop from the channel's
+    publication to the consumer's action on the same sample: 0 exactly when the consumer acts at
+    arrival (no lead: its lateness is the channel's plus that hop)."""
+    up, c = by_k(out, upstream), by_k(out, consumer)
+    ks = sorted(set(up) & set(c))
+    below = sum(1 for k in ks if c[k]["send_ns"] - c[k]["intended_ns"] < c[k]["send_ns"] - up[k]["send_ns"])
     return below / max(1, len(ks)), len(ks)
 
 
@@ -105,30 +105,43 @@ class Timing(t.RunTestCase):
         self.assertEqual(frac_free, 0.0, "without anchoring the downlink's lateness cannot be below the controller's")
         self.assertGreater(frac, 0.25, "anchored, the downlink's lateness must not contain the hops before it")
 
-    def test_the_actuator_holds_until_the_delivery_and_the_check_fails_without_a_lead(self):
-        """The downlink publishes clock.delivery_lead (default min(T / 10, 1 ms) = 1 ms) before the
-        delivery and the actuator applies the command then: the input's intended time is the
-        downlink's intended publication plus the lead, exactly, and the hop between them is absorbed.
-        Without anchoring there is no lead and the check must fail (its negative control)."""
-        lead_us = t.loop_summary(self.r_anchored.summary(), "qbot")["timing"]["delivery_lead_us"]
-        self.assertEqual(lead_us, 1000.0)
-        self.assertEqual(t.loop_summary(self.r_free.summary(), "qbot")["timing"]["delivery_lead_us"], 0.0)
+    def test_consumers_hold_until_the_delivery_and_the_check_fails_without_a_lead(self):
+        """Each channel publishes clock.delivery_lead (default 1 ms, at most its 2 ms delay) before
+        the delivery and its consumer acts then: the actuator's input is intended at the downlink's
+        intended publication plus the lead, exactly, the controller's command at the uplink's plus
+        the lead plus its computation, and the hop between them is absorbed. Without anchoring there
+        is no lead and the check must fail (its negative control)."""
+        for r, lead_us in ((self.r_anchored, 1000.0), (self.r_free, 0.0)):
+            loop = t.loop_summary(r.summary(), "qbot")
+            self.assertEqual(loop["uplink"]["timing"]["lead_us"], lead_us)
+            self.assertEqual(loop["downlink"]["timing"]["lead_us"], lead_us)
         for out, lead_ns in ((self.anchored, 1000000), (self.free, 0)):
+            mq, cmd = by_k(out, "measurement_q"), by_k(out, "command")
             cq, inp = by_k(out, "command_q"), by_k(out, "input")
             ks = sorted(set(cq) & set(inp))
             self.assertGreater(len(ks), 300)
             off = [k for k in ks if inp[k]["intended_ns"] != cq[k]["intended_ns"] + lead_ns]
             self.assertEqual(off, [], f"{out}: input intended is not command_q intended + {lead_ns} ns at k = {off[:5]}")
-        frac, n = actuator_absorbs(self.anchored)
-        frac_free, n_free = actuator_absorbs(self.free)
-        print(f"\n  input lateness below the downlink-to-actuator hop: with the lead {frac:.2f} of {n}, "
-              f"without {frac_free:.2f} of {n_free}", file=sys.stderr)
-        self.assertEqual(frac_free, 0.0, "without a lead the actuator's lateness cannot be below the last hop")
-        self.assertGreater(frac, 0.9, "with the lead the hop from the downlink to the actuator must be absorbed")
+            ks = sorted(set(mq) & set(cmd))
+            # + the computation: at least 0, less than 1 ms (the law takes microseconds)
+            off = [k for k in ks if not 0 <= cmd[k]["intended_ns"] - mq[k]["intended_ns"] - lead_ns < 1000000]
+            self.assertEqual(off, [], f"{out}: command intended is not measurement_q intended + {lead_ns} ns "
+                                      f"+ the computation at k = {off[:5]}")
+        for upstream, consumer in (("command_q", "input"), ("measurement_q", "command")):
+            frac, n = absorbs_last_hop(self.anchored, upstream, consumer)
+            frac_free, n_free = absorbs_last_hop(self.free, upstream, consumer)
+            print(f"\n  {consumer} lateness below the hop from {upstream}: with the lead {frac:.2f} of {n}, "
+                  f"without {frac_free:.2f} of {n_free}", file=sys.stderr)
+            self.assertGreater(frac, 0.9, f"with the lead the hop from {upstream} to {consumer} must be absorbed")
+        # Exact for the actuator (its input is intended at the delivery itself; the controller's
+        # command adds its computation, which a late uplink may exceed): without the lead the input's
+        # lateness is the downlink's plus the hop, never below it.
+        self.assertEqual(absorbs_last_hop(self.free, "command_q", "input")[0], 0.0,
+                         "without a lead the input's lateness cannot be below the last hop")
 
     def test_never_early_never_shorter_than_configured(self):
         for out in (self.anchored, self.free):
-            for sig in ("measurement_q", "command_q", "input"):
+            for sig in ("measurement_q", "command", "command_q", "input"):  # command, input: the holds
                 early = [k for k, v in lateness_us(out, sig).items() if v < 0]
                 self.assertEqual(early, [], f"{out}: {sig} published before its intended time at k = {early[:5]}")
             short = [int(r["k"]) for r in rows(out, "input")

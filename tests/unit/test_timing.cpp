@@ -5,12 +5,14 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <limits>
 #include <atomic>
 #include <set>
 #include <thread>
 #include <vector>
 
 #include "channel/realtime_link.hpp"
+#include "common/hold_queue.hpp"
 #include "common/lateness.hpp"
 #include "common/mpmc_queue.hpp"
 #include "common/scenario.hpp"
@@ -89,25 +91,51 @@ TEST(Anchoring, ALeadPublishesBeforeTheDelivery) {
   EXPECT_EQ(free.next_due(), 13 * kMs);
 }
 
-// The lead in effect: clock.delivery_lead in anchored real time with the emulator's own downlink
-// and actuator; 0 in lockstep, without anchoring, or with either of them external.
-TEST(Anchoring, TheLeadIsOnlyWhereTheActuatorHolds) {
+// The lead in effect: clock.delivery_lead, at most the channel's delay, in anchored real time with
+// the emulator's own channel and consumer (controller for the uplink, actuator for the downlink);
+// 0 in lockstep, without anchoring, or with either of them external.
+TEST(Anchoring, TheLeadIsOnlyWhereTheConsumerHolds) {
   Scenario s;
   s.clock.mode = ClockMode::Realtime;
   s.clock.delivery_lead = 0.0007;
   LoopConfig loop;
-  EXPECT_EQ(delivery_lead_ns(s, loop), 700000);
+  loop.uplink.network.delay = 0.002;
+  loop.downlink.network.delay = 0.0005;
+  EXPECT_EQ(delivery_lead_ns(s, loop, true), 700000);
+  EXPECT_EQ(delivery_lead_ns(s, loop, false), 500000);  // no more than the delay
   loop.actuator.external = true;
-  EXPECT_EQ(delivery_lead_ns(s, loop), 0);
-  loop.actuator.external = false;
+  EXPECT_EQ(delivery_lead_ns(s, loop, false), 0);
+  EXPECT_EQ(delivery_lead_ns(s, loop, true), 700000);
+  loop.controller.external = true;
+  EXPECT_EQ(delivery_lead_ns(s, loop, true), 0);
+  loop.controller.external = loop.actuator.external = false;
   loop.downlink.external = true;
-  EXPECT_EQ(delivery_lead_ns(s, loop), 0);
+  EXPECT_EQ(delivery_lead_ns(s, loop, false), 0);
   loop.downlink.external = false;
   s.clock.anchoring = false;
-  EXPECT_EQ(delivery_lead_ns(s, loop), 0);
+  EXPECT_EQ(delivery_lead_ns(s, loop, true), 0);
   s.clock.anchoring = true;
   s.clock.mode = ClockMode::Lockstep;
-  EXPECT_EQ(delivery_lead_ns(s, loop), 0);
+  EXPECT_EQ(delivery_lead_ns(s, loop, true), 0);
+}
+
+// Held samples come out at their delivery instants, earliest first; equal instants in arrival order.
+TEST(HoldQueue, ReleasesInDueOrder) {
+  HoldQueue<int> h;
+  EXPECT_EQ(h.next_due(), std::numeric_limits<std::int64_t>::max());
+  EXPECT_TRUE(h.push(20, 1));
+  EXPECT_FALSE(h.push(30, 2));
+  EXPECT_TRUE(h.push(10, 3));  // the earliest now: the timer must wake sooner
+  EXPECT_FALSE(h.push(20, 4));
+  EXPECT_EQ(h.next_due(), 10);
+  EXPECT_TRUE(h.pop_due(9).empty());
+  const auto a = h.pop_due(20);
+  ASSERT_EQ(a.size(), 3u);
+  EXPECT_EQ(a[0], std::make_pair(std::int64_t{10}, 3));
+  EXPECT_EQ(a[1], std::make_pair(std::int64_t{20}, 1));
+  EXPECT_EQ(a[2], std::make_pair(std::int64_t{20}, 4));
+  EXPECT_EQ(h.size(), 1u);
+  EXPECT_EQ(h.next_due(), 30);
 }
 
 // The old form: the arrival is the base.
