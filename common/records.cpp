@@ -478,7 +478,7 @@ struct TimingTally {
     lateness.add(us);
     if (us > tolerance_us) late++;
   }
-  // More than 1 % of the samples later than the tolerance (lateness p99 above it).
+  // More than 1 % of the samples later than the tolerance.
   bool degraded() const { return lateness.count() > 0 && 100 * late > lateness.count(); }
   nlohmann::json json() const {
     return {{"samples", lateness.count()},          {"late_samples", late},
@@ -621,9 +621,12 @@ void timing_json(const Scenario& s, const LoopConfig& loop, const LoopScan& sc, 
     signals[sig] = t.json();
     if (reason.empty() && t.degraded()) {
       std::ostringstream r;
-      r << std::fixed << std::setprecision(0) << sig << ": lateness p99 " << t.lateness.percentile(99)
-        << " us > clock.timing_tolerance " << tolerance_us << " us (" << t.late << " of " << t.lateness.count()
-        << " samples late)";
+      // The count decides (more than 1 %); the p99 of the histogram is its estimate and may sit
+      // just below the tolerance when the late samples are barely over 1 %.
+      r << std::fixed << std::setprecision(0) << sig << ": " << t.late << " of " << t.lateness.count()
+        << " samples later than clock.timing_tolerance " << tolerance_us << " us (" << std::setprecision(1)
+        << 100.0 * static_cast<double>(t.late) / static_cast<double>(t.lateness.count()) << " %, more than 1 %; lateness p99 "
+        << std::setprecision(0) << t.lateness.percentile(99) << " us)";
       reason = r.str();
     }
   }

@@ -22,6 +22,7 @@ What is checked, from the recorded rows themselves (every row carries its intend
 """
 import json
 import os
+import re
 import sys
 import unittest
 
@@ -202,8 +203,13 @@ class Timing(t.RunTestCase):
         s = r.summary()
         self.assertEqual(s["timing"]["verdict"], "degraded", json.dumps(s["timing"]))
         reason = s["timing"]["reason"]
-        self.assertRegex(reason, r"^qbot: (measurement|measurement_q|command|command_q|input): lateness p99 \d+ us > "
-                                 r"clock.timing_tolerance 1 us \(\d+ of \d+ samples late\)$")
+        m = re.match(r"^qbot: (measurement|measurement_q|command|command_q|input): (\d+) of (\d+) samples later than "
+                     r"clock.timing_tolerance 1 us \((\d+\.\d) %, more than 1 %; lateness p99 \d+ us\)$", reason)
+        self.assertTrue(m, reason)
+        late, n, pct = int(m.group(2)), int(m.group(3)), float(m.group(4))
+        self.assertGreater(100 * late, n)  # what the verdict means: more than 1 % late
+        self.assertAlmostEqual(pct, 100.0 * late / n, delta=0.051)
+        self.assertEqual(late, t.loop_summary(s, "qbot")["timing"]["signals"][m.group(1)]["late_samples"])
         # The status of the run is not touched: its timing is what is marked, and the launcher says
         # so on its own line (even with --quiet).
         self.assertEqual(s["status"], "ok")
