@@ -459,7 +459,7 @@ class FidelityMixin:
             ("100hz_hogs_privileged_no_anchoring", "hogs", True, 100, priv + ["clock.anchoring=false"], "clock.anchoring",
              "as the target row, anchoring off: what anchoring buys"),
             ("100hz_hogs_privileged_no_lead", "hogs", True, 100, priv + ["clock.delivery_lead=0"], "clock.delivery_lead",
-             "as the target row, no delivery lead: what the actuator's hold buys"),
+             "as the target row, no delivery lead: what the consumers' hold buys"),
             ("100hz_hogs_privileged_no_lock", "hogs", True, 100, [f"clock.realtime_priority={PRIORITY}", "clock.lock_memory=false"],
              "clock.lock_memory",
              "as the target row without mlockall: what memory locking buys"),
