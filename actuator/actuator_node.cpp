@@ -25,7 +25,7 @@ class ActuatorNode : public Node {
               ctx.scenario.clock.mode == ClockMode::Realtime),
         check_(sample_rules(ctx.scenario, loop, "command_q")),
         late_(ctx.scenario.clock),
-        lead_ns_(delivery_lead_ns(ctx.scenario, loop, false)) {
+        held_(delivery_lead_ns(ctx.scenario, loop, false)) {
     auto& p = *ctx.participant;
     out_ = own(p.writer<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample));
     in_ = own(p.reader<msg::QuantizedSignal>(dds::topic_name(loop.name, "command_q"), dds::TopicClass::Sample,
@@ -37,7 +37,7 @@ class ActuatorNode : public Node {
   void tick(std::int64_t now) override {
     std::lock_guard<std::mutex> lock(mutex_);
     try {
-      for (const auto& [due, q] : held_.pop_due(now)) apply(q, due);
+      held_.release(now, [this](const msg::QuantizedSignal& s, std::int64_t due) { apply(s, due); });
     } catch (const std::exception& e) {
       fail(std::string("actuator: ") + e.what());
     }
@@ -68,13 +68,8 @@ class ActuatorNode : public Node {
     if (!check_sample(check_, q, 1).accept()) return;
     try {
       std::lock_guard<std::mutex> lock(mutex_);
-      // Intended delivery: the downlink's intended publication plus the lead it was published with.
-      const std::int64_t due = q.header().intended_ns() > 0 ? q.header().intended_ns() + lead_ns_ : 0;
-      if (due > dds::monotonic_ns()) {
-        if (held_.push(due, q)) ctx_.wake();  // the main thread's timer must fire at `due`
-        return;
-      }
-      apply(q, due);
+      held_.receive(q, q.header().intended_ns(), dds::monotonic_ns(),
+                    [this](const msg::QuantizedSignal& s, std::int64_t due) { apply(s, due); }, [this] { ctx_.wake(); });
     } catch (const std::exception& e) {
       fail(std::string("actuator: ") + e.what());
     }
@@ -109,8 +104,7 @@ class ActuatorNode : public Node {
   ActuatorUnit unit_;
   SampleCheck check_;  // the command_q reader's callback only
   LatenessCount late_;  // real time: commands applied later than intended + tolerance
-  std::int64_t lead_ns_;  // the downlink's clock.delivery_lead (delivery_lead_ns)
-  HoldQueue<msg::QuantizedSignal> held_;  // commands that came before their intended delivery
+  HoldQueue<msg::QuantizedSignal> held_;  // commands that came before their intended delivery (the downlink's lead)
   msg::AppliedInput msg_;
 };
 

@@ -16,6 +16,25 @@ namespace ncs {
 template <typename T>
 class HoldQueue {
  public:
+  // lead_ns: how much before the delivery instant the channel publishes (delivery_lead_ns).
+  explicit HoldQueue(std::int64_t lead_ns = 0) : lead_ns_(lead_ns) {}
+
+  // A sample its channel intended for publication at intended_ns (0: no intended time, lockstep or
+  // an external unit's), received at now_ns: held when its delivery instant (intended + the lead)
+  // is still ahead, wake() called when the caller's timer must fire sooner; else act(item,
+  // delivery) at once (delivery 0: none).
+  template <typename Act, typename Wake>
+  void receive(const T& item, std::int64_t intended_ns, std::int64_t now_ns, Act&& act, Wake&& wake) {
+    const std::int64_t due = intended_ns > 0 ? intended_ns + lead_ns_ : 0;
+    if (due <= now_ns) return act(item, due);
+    if (push(due, item)) wake();
+  }
+  // act(item, delivery) for every held item due at now_ns, earliest first.
+  template <typename Act>
+  void release(std::int64_t now_ns, Act&& act) {
+    for (const auto& [due, item] : pop_due(now_ns)) act(item, due);
+  }
+
   // Holds `item` until due_ns (in due order; equal times keep their arrival order). True when it is
   // now the earliest held: the caller's timer must wake sooner.
   bool push(std::int64_t due_ns, T item) {
@@ -39,6 +58,7 @@ class HoldQueue {
   std::size_t size() const { return held_.size(); }
 
  private:
+  std::int64_t lead_ns_;
   std::deque<std::pair<std::int64_t, T>> held_;
 };
 

@@ -22,7 +22,7 @@ class ControllerNode : public Node {
               ctx.scenario.clock.mode == ClockMode::Realtime),
         check_(sample_rules(ctx.scenario, loop, "measurement_q")),
         late_(ctx.scenario.clock),
-        lead_ns_(delivery_lead_ns(ctx.scenario, loop, true)) {
+        held_(delivery_lead_ns(ctx.scenario, loop, true)) {
     auto& p = *ctx.participant;
     cmd_ = own(p.writer<msg::Command>(dds::topic_name(loop.name, "command"), dds::TopicClass::Sample));
     tel_ = own(p.writer<msg::Telemetry>(dds::topic_name(loop.name, "telemetry"), dds::TopicClass::Sample));
@@ -50,19 +50,14 @@ class ControllerNode : public Node {
   void on_sample(const msg::QuantizedSignal& q) {
     if (!valid(q)) return;
     std::lock_guard<std::mutex> lock(mutex_);
-    // Intended delivery: the uplink's intended publication plus the lead it was published with.
-    const std::int64_t due = q.header().intended_ns() > 0 ? q.header().intended_ns() + lead_ns_ : 0;
-    if (due > dds::monotonic_ns()) {
-      if (held_.push(due, q)) ctx_.wake();  // the main thread's timer must fire at `due`
-      return;
-    }
-    act(q, due);
+    held_.receive(q, q.header().intended_ns(), dds::monotonic_ns(),
+                  [this](const msg::QuantizedSignal& s, std::int64_t due) { act(s, due); }, [this] { ctx_.wake(); });
   }
 
  public:
   void tick(std::int64_t now) override {
     std::lock_guard<std::mutex> lock(mutex_);
-    for (const auto& [due, q] : held_.pop_due(now)) act(q, due);
+    held_.release(now, [this](const msg::QuantizedSignal& s, std::int64_t due) { act(s, due); });
   }
   std::int64_t next_tick(std::int64_t now) const override {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -115,8 +110,7 @@ class ControllerNode : public Node {
   dds::Reader<msg::QuantizedSignal>* in_{nullptr};
   SampleCheck check_;    // the measurement_q reader's callback only
   LatenessCount late_;   // real time: samples acted on later than intended + tolerance
-  std::int64_t lead_ns_;  // the uplink's clock.delivery_lead (delivery_lead_ns)
-  HoldQueue<msg::QuantizedSignal> held_;  // samples that came before their intended delivery
+  HoldQueue<msg::QuantizedSignal> held_;  // samples that came before their intended delivery (the uplink's lead)
   bool stopped_{false};
   msg::Command cmd_msg_;
   msg::Telemetry tel_msg_;

@@ -138,6 +138,30 @@ TEST(HoldQueue, ReleasesInDueOrder) {
   EXPECT_EQ(h.next_due(), 30);
 }
 
+// receive(): a sample published 1 ms early (lead) is held until intended + lead, the timer woken
+// only when it is the earliest; one that comes after its delivery instant, or without an intended
+// time, is acted on at once; release() acts on the due ones in order.
+TEST(HoldQueue, ReceiveHoldsEarlySamplesAndActsOnLateOnes) {
+  HoldQueue<int> h(kMs);
+  std::vector<std::pair<int, std::int64_t>> acted;
+  int wakes = 0;
+  const auto act = [&](const int& v, std::int64_t due) { acted.emplace_back(v, due); };
+  const auto wake = [&] { ++wakes; };
+  h.receive(1, 10 * kMs, 10 * kMs + 200000, act, wake);  // delivery at 11 ms, now 10.2 ms: held
+  h.receive(2, 20 * kMs, 10 * kMs + 300000, act, wake);  // held behind it: no new wake
+  h.receive(3, 5 * kMs, 10 * kMs + 300000, act, wake);   // delivery at 6 ms: late, at once
+  h.receive(4, 0, 10 * kMs + 300000, act, wake);         // no intended time: at once, delivery 0
+  EXPECT_EQ(wakes, 1);
+  ASSERT_EQ(acted.size(), 2u);
+  EXPECT_EQ(acted[0], std::make_pair(3, 6 * kMs));
+  EXPECT_EQ(acted[1], std::make_pair(4, std::int64_t{0}));
+  EXPECT_EQ(h.next_due(), 11 * kMs);
+  h.release(11 * kMs, act);
+  ASSERT_EQ(acted.size(), 3u);
+  EXPECT_EQ(acted[2], std::make_pair(1, 11 * kMs));
+  EXPECT_EQ(h.next_due(), 21 * kMs);
+}
+
 // The old form: the arrival is the base.
 TEST(Anchoring, WithoutABaseTheArrivalIsTheBase) {
   Link l(QuantizerConfig{}, delayed(0.002), 1);
