@@ -40,6 +40,14 @@ class ControllerNode : public Node {
   }
   std::string detail() const override { return rejection_detail({&check_}); }
   void finish() override { check_.report_pending(); }
+  void tick(std::int64_t now) override {
+    std::lock_guard<std::mutex> lock(mutex_);
+    held_.release(now, [this](const msg::QuantizedSignal& s, std::int64_t due) { act(s, due); });
+  }
+  std::int64_t next_tick(std::int64_t now) const override {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return std::min(held_.next_due(), Node::next_tick(now));
+  }
 
  private:
   // Lockstep: k one past the last handled; real time: newer than the last, within the run.
@@ -54,17 +62,6 @@ class ControllerNode : public Node {
                   [this](const msg::QuantizedSignal& s, std::int64_t due) { act(s, due); }, [this] { ctx_.wake(); });
   }
 
- public:
-  void tick(std::int64_t now) override {
-    std::lock_guard<std::mutex> lock(mutex_);
-    held_.release(now, [this](const msg::QuantizedSignal& s, std::int64_t due) { act(s, due); });
-  }
-  std::int64_t next_tick(std::int64_t now) const override {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return std::min(held_.next_due(), Node::next_tick(now));
-  }
-
- private:
   // Under mutex_: the control law on q now; due its intended delivery (0: none, lockstep or an
   // external uplink's sample).
   void act(const msg::QuantizedSignal& q, std::int64_t due) {
