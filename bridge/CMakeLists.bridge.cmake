@@ -20,7 +20,7 @@ if(NCS_TEST_HOOKS)
 endif()
 install(TARGETS ncs-bridge-guard RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
-# The DDS bridge process (written by the lead).
+# The DDS bridge process ncs-bridge: the loop's plant when it drives a Kobuki base (bridge/README.md).
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp)
   ncs_process(bridge SOURCES main.cpp bridge_node.cpp LIBS ncs_kobuki)
 endif()

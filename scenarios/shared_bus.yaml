@@ -1,4 +1,4 @@
-# Issue 16: six Section V loops (the QBot of section5.yaml, Case II quantizers) sampled at 100 Hz
+# Shared networks (docs/NETWORKS.md): six Section V loops (the QBot of section5.yaml, Case II quantizers) sampled at 100 Hz
 # share one 125 kbit/s CAN-style bus (47 header bits per frame, priority arbitration: the lower
 # value wins; copies of a loop keep the file's priority and the loop order breaks ties, as
 # unique CAN identifiers would). Both directions of every loop use the bus.

@@ -1,4 +1,4 @@
-"""Shared networks (issue 16, docs/NETWORKS.md), through the reference run ncs-sim:
+"""Shared networks (docs/NETWORKS.md), through the reference run ncs-sim:
 
 - scenarios/shared_bus.yaml: six Section V loops on one 125 kbit/s priority bus at 100 Hz. With the
   Case II logarithmic quantizers every loop converges (to the same neighbourhood of x_s as Case II
@@ -73,7 +73,7 @@ class SharedBus(t.RunTestCase):
               f"{[round(l['final_error'], 5) for l in s['loops']]}", file=sys.stderr)
         self.assertEqual(len(s["loops"]), 6)
         self.assertGreater(m["utilization"], 0.40)
-        self.assertLess(m["utilization"], 0.65)  # the issue's estimate: ~53 %
+        self.assertLess(m["utilization"], 0.65)  # estimated from the frame sizes: 6 x (2 x 47 + 15.5) bits / 1250 bits a period, ~53 %
         self.assertEqual(m["drops"], 0)
         self.assertEqual(m["waiting_at_end"], 0)
         # Case II alone (section5.yaml, its own ideal channels) ends in the logarithmic quantizers' limit
@@ -101,7 +101,7 @@ class SharedBus(t.RunTestCase):
         print(f"\n  raw doubles: utilization {m['utilization']:.3f}, drops {m['drops']}, queue delay p99 "
               f"{m['queue_delay_p99'] * 1e3:.3f} ms, final errors "
               f"{[round(l['final_error'], 5) for l in s['loops']]}", file=sys.stderr)
-        self.assertGreater(m["utilization"], 1.0)  # the issue's estimate: ~137 %
+        self.assertGreater(m["utilization"], 1.0)  # estimated: 6 x (2 x 47 + 192) bits / 1250 bits a period, ~137 %
         self.assertGreater(m["drops"], 0)
         self.assertGreater(m["drops_by_cause"].get("queue_full", 0), 0)
         # every frame is 128 + 47 (uplink) or 64 + 47 (downlink) bits

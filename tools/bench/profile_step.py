@@ -8,7 +8,7 @@ works in a VM) and splits the CPU time of the loop's processes (ncs-plant ... nc
 shared object (kernel, Fast DDS, the C library, the emulator's own code, ...) and by symbol:
 
   lockstep_reliable     lockstep, control readers reliable (dds.lockstep_control: reliable, the
-                        configuration before issue 15)
+                        configuration before the second performance pass, 2026-12-15)
   lockstep_best_effort  lockstep, the default (best-effort control readers on loopback)
   realtime_1khz         real time at 1 kHz (section5_realtime.yaml, T = 1 ms)
 
