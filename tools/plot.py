@@ -230,6 +230,22 @@ def _differs(a, pa, b, pb):
     return False
 
 
+def variant_sets(directory):
+    """The overrides a variant of `ncs compare` ran its scenario with (<run>/variant.json), [] without."""
+    try:
+        with open(os.path.join(directory, "variant.json")) as f:
+            sets = (json.load(f) or {}).get("sets") or []
+    except (OSError, ValueError, AttributeError):
+        return []
+    return [str(s) for s in sets] if isinstance(sets, list) else []
+
+
+def scenario_as_run(run):
+    """The scenario's name and the overrides of the run: "section5-case2 with `--set P=V --set ...`"."""
+    name = run.scenario_name or "?"
+    return name + (" with `" + " ".join(f"--set {s}" for s in run.sets) + "`" if run.sets else "")
+
+
 class Run:
     def __init__(self, directory, name=None):
         self.dir = directory.rstrip("/") or "/"
@@ -272,6 +288,7 @@ class Run:
             self.transient = (self.scenario.get("recording") or {}).get("transient", 0.0)
         self.transient = float(self.transient or 0.0)
         self.scenario_name = self.summary.get("scenario") or self.scenario.get("name") or ""
+        self.sets = variant_sets(self.dir)
         self.mode = self.summary.get("mode", "")
         self.loops = [Loop(self, n, configs.get(n), summaries.get(n)) for n in names]
 
@@ -855,7 +872,7 @@ def compare_markdown(runs, out, written):
     lines += media_markdown(runs)
     lines += ["", "## Runs", ""]
     for r in runs:
-        lines.append(f"- **{r.name}**: `{os.path.abspath(r.dir)}` (scenario {r.scenario_name or '?'}, mode {r.mode or '?'}, "
+        lines.append(f"- **{r.name}**: `{os.path.abspath(r.dir)}` (scenario {scenario_as_run(r)}, mode {r.mode or '?'}, "
                      f"transient {r.transient:g} s)")
     lines += ["", "## Figures", ""]
     for p in written:

@@ -6,6 +6,8 @@ the clean-up of processes and Fast DDS shared-memory files.
     expected; exit status non-zero; no unit process is started and no logs folder is created;
   - --set reaches every process: a run with overrides equals ncs-sim with the same overrides and
     differs from ncs-sim without them;
+  - `ncs compare` (and so `ncs main`): compare.md names each variant's scenario as it ran, the
+    scenario's name with that variant's overrides (and the common ones), not the file's name alone;
   - SIGINT to the launcher alone, and to its whole process group (a terminal's Ctrl-C), stops
     the run: exit status 130, no process of the run left, none of its /dev/shm files left;
   - a normal run leaves none of its /dev/shm files behind;
@@ -176,6 +178,42 @@ def stopped_now(pid):
     except OSError:
         return False
     return st[st.rfind(")") + 2:][:1] == "T"
+
+
+class CompareNamesTheScenarioAsRun(t.RunTestCase):
+    """compare.md's "Runs" list: a variant's line names its scenario with the overrides it ran with.
+    (It named the file's scenario alone, so Case I of `ncs main` read "scenario section5-case2".)"""
+    SCRATCH = "launcher-compare"
+    VARIANTS = {"plain": [], "unq": ["loops.*.uplink.quantizer.kind=none", "loops.*.downlink.quantizer.kind=none"],
+                "slow": ["loops.qbot.controller.gamma=0.05"]}
+
+    def compare(self, tag, extra=()):
+        path = self.scratch.sub(f"{tag}.yaml")
+        with open(path, "w") as f:
+            f.write(GOOD)
+        out = self.scratch.sub(f"{tag}-out")
+        cmd = [t.PYTHON, t.LAUNCHER, "compare", path, "--out", out, "--quiet", "--set", "clock.duration=0.5"]
+        for name, sets in self.VARIANTS.items():
+            cmd += ["--variant", f"{name}:" + ",".join(sets)]
+        p = subprocess.run(cmd + list(extra), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                           env=t.env(), timeout=300)
+        self.assertEqual(p.returncode, 0, p.stderr[-4000:])
+        with open(os.path.join(out, "compare.md")) as f:
+            text = f.read()
+        runs = {m.group(1): m.group(2) for m in re.finditer(r"^- \*\*([^*]+)\*\*: `[^`]*` \(scenario (.*)\)$", text, re.M)}
+        self.assertEqual(sorted(runs), sorted(self.VARIANTS), text)
+        for name, sets in self.VARIANTS.items():
+            as_run = " ".join(f"--set {s}" for s in ["clock.duration=0.5"] + sets)
+            self.assertTrue(runs[name].startswith(f"launcher-test with `{as_run}`, mode "),
+                            f"variant {name}: the scenario as run is launcher-test with {as_run}, compare.md says: "
+                            f"{runs[name]}")
+        return out
+
+    def test_emulator_variants(self):
+        self.compare("dds")
+
+    def test_sim_variants(self):
+        self.compare("sim", ["--sim"])
 
 
 class StoppedPeerIsTheCause(t.RunTestCase):

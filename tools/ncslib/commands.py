@@ -89,6 +89,15 @@ def parse_variant(v):
     return check_variant_name(name, "--variant"), [s for s in sets.split(",") if s]
 
 
+def write_variant(d, name, scenario, sets):
+    """<d>/variant.json: the variant's name, the scenario file and the overrides it runs with, so that
+    compare.md names the scenario as run (the resolved file keeps the scenario's own name)."""
+    os.makedirs(d, exist_ok=True)
+    with open(os.path.join(d, "variant.json.tmp"), "w") as f:
+        json.dump({"variant": name, "scenario_file": os.path.abspath(scenario), "sets": list(sets)}, f, indent=1)
+    os.replace(os.path.join(d, "variant.json.tmp"), os.path.join(d, "variant.json"))
+
+
 def cmd_compare(a, variants=None, out=None, sim=False):
     bootstrap()
     out = out or a.out or os.path.join(OUT_BASE, os.path.splitext(os.path.basename(a.scenario))[0] + "-compare")
@@ -104,8 +113,8 @@ def cmd_compare(a, variants=None, out=None, sim=False):
     dirs, code = [], 0
     for name, sets in variants:
         d = os.path.join(out, name)
+        write_variant(d, name, a.scenario, (a.set or []) + sets)
         if sim:
-            os.makedirs(d, exist_ok=True)
             c = subprocess.run([binary("ncs-sim"), a.scenario, "--out", d, "--quiet"] +
                                [x for s in (a.set or []) + sets for x in ("--set", s)]).returncode
         else:
