@@ -26,7 +26,7 @@ import shutil
 import subprocess
 import sys
 
-from .bootstrap import bootstrap
+from .bootstrap import MAIN_TARGETS, bootstrap, build_seconds, minutes
 from .paths import OUT_BASE, PYTHON, binary, build_dir, data_path, log
 from .live import add_run_options, add_view_command, live_from_args
 from .plan import plan
@@ -98,8 +98,8 @@ def write_variant(d, name, scenario, sets):
     os.replace(os.path.join(d, "variant.json.tmp"), os.path.join(d, "variant.json"))
 
 
-def cmd_compare(a, variants=None, out=None, sim=False):
-    bootstrap()
+def cmd_compare(a, variants=None, out=None, sim=False, targets=None):
+    bootstrap(targets=targets)
     out = out or a.out or os.path.join(OUT_BASE, os.path.splitext(os.path.basename(a.scenario))[0] + "-compare")
     if variants is None:
         variants = [parse_variant(v) for v in (a.variant or [])]
@@ -134,7 +134,8 @@ def cmd_main(a):
     a.set = a.set or []
     variants = [("case1", ["loops.*.uplink.quantizer.kind=none", "loops.*.downlink.quantizer.kind=none"]),
                 ("case2", [])]
-    code = cmd_compare(a, variants=variants, out=out)
+    # A stale tree (a fresh clone): only the programs of the two runs are built (overrides may need others).
+    code = cmd_compare(a, variants=variants, out=out, targets=None if a.set else MAIN_TARGETS)
     if code == 0:
         subprocess.run([binary("ncs-bounds"), a.scenario, "--json", os.path.join(out, "theorem1.json")],
                        stdout=open(os.path.join(out, "theorem1.txt"), "w"))
@@ -292,7 +293,32 @@ def main():
         p.add_argument("args", nargs=argparse.REMAINDER)
         p.set_defaults(f=cmd_passthrough(exe))
     if len(sys.argv) > 1 and sys.argv[1] == "test":  # everything after `test` goes to ctest as is
-        a = argparse.Namespace(ctest_args=sys.argv[2:])
-        sys.exit(cmd_test(a) or 0)
-    a = ap.parse_args()
-    sys.exit(a.f(a) or 0)
+        a = argparse.Namespace(ctest_args=sys.argv[2:], cmd="test")
+        f = cmd_test
+    else:
+        a = ap.parse_args()
+        f = a.f
+    if a.cmd not in TIMED:
+        sys.exit(f(a) or 0)
+    code = 1
+    try:
+        code = f(a) or 0
+    except SystemExit as e:
+        code = e.code
+    finally:
+        print_total(a.cmd, code)
+    sys.exit(code)
+
+
+TIMED = ("main", "compare", "build", "test")  # the commands whose total time closes their output
+
+
+def print_total(cmd, code):
+    """'ncs: main took 8 m 12 s in all (build 4 m 01 s), exit 0': from the start of this process
+    (packages, build, runs, figures), the build's share when there was one."""
+    import time
+    from .wall import process_start_ns
+    total = (time.monotonic_ns() - process_start_ns()) / 1e9
+    built = f" (build {minutes(build_seconds[0])})" if build_seconds[0] > 0 else ""
+    status = "" if code in (0, None) else f", exit {code if isinstance(code, int) else 1}"
+    log(f"{cmd} took {minutes(total)} in all{built}{status}")
