@@ -207,6 +207,7 @@ class CompareNamesTheScenarioAsRun(t.RunTestCase):
             self.assertTrue(runs[name].startswith(f"launcher-test with `{as_run}`, mode "),
                             f"variant {name}: the scenario as run is launcher-test with {as_run}, compare.md says: "
                             f"{runs[name]}")
+        self.assertRegex(p.stderr.strip(), r"(^|\n)ncs: compare took .* in all$")
         return out
 
     def test_emulator_variants(self):
@@ -301,6 +302,51 @@ class BuildStamp(unittest.TestCase):
             os.remove(src)
             seen.append(tree_fingerprint(root))
             self.assertEqual(len(set(seen)), 4, "an edit, an added file or a removed one went unnoticed")
+
+
+class BuildOutput(unittest.TestCase):
+    """What a newcomer sees of the build: make's progress as it goes (not minutes of silence), `ncs
+    main` building the programs of its runs only, and the command's total time at the end."""
+
+    MAKE = ["[  1%] Generating ncs.cxx", "[  2%] Building CXX object idl/CMakeFiles/ncs_idl.dir/ncs.cxx.o",
+            "/usr/include/x.h:1: warning: something"] + \
+           [f"[{p:3d}%] Building CXX object common/CMakeFiles/ncs_core.dir/__/channel/f{p}.cpp.o" for p in range(3, 99)] + \
+           ["[ 99%] Linking CXX executable ../bin/ncs-plant", "[100%] Built target ncs-plant"]
+
+    def test_progress_of_a_build_that_is_not_on_a_terminal(self):
+        import io
+        from ncslib.bootstrap import Progress
+        err = io.StringIO()
+        p = Progress("everything", stream=err)
+        for line in self.MAKE:
+            p.line(line + "\n")
+        shown = [int(m.group(1)) for m in re.finditer(r"^ncs: building everything \[\s*(\d+)%\]", err.getvalue(), re.M)]
+        self.assertGreaterEqual(len(shown), 10, err.getvalue())
+        self.assertLessEqual(len(shown), 25, f"one line per 5 % at most: {err.getvalue()}")
+        self.assertEqual(shown, sorted(shown))
+        self.assertGreaterEqual(shown[-1], 95)
+        self.assertIn("compiling channel/f6.cpp", err.getvalue())
+        self.assertNotIn("warning", err.getvalue())
+
+    def test_main_builds_every_program_of_a_section5_run(self):
+        """MAIN_TARGETS (what `ncs main` builds on a stale tree) holds every program the plan of
+        scenarios/section5.yaml starts, with the plant and the recorder; a target that is not a
+        program of the build fails here too."""
+        from ncslib.bootstrap import MAIN_TARGETS
+        with tempfile.TemporaryDirectory() as tmp:
+            p = subprocess.run([os.path.join(t.BIN, "ncs-check"), t.scenario("section5.yaml"), "--resolved",
+                                os.path.join(tmp, "r.yaml")], capture_output=True, text=True, env=t.env())
+        self.assertEqual(p.returncode, 0, p.stderr)
+        info = json.loads(p.stdout)
+        needed = {r["exe"] for r in info["roles"]} | {"ncs-" + l["plant_process"] for l in info["loops"]}
+        needed |= {"ncs-record", "ncs-check", "ncs-bounds", "ncs-summarize"}
+        self.assertEqual(sorted(needed - set(MAIN_TARGETS)), [], "programs of a Section V run that ncs main would not build")
+        self.assertEqual([x for x in MAIN_TARGETS if not os.access(os.path.join(t.BIN, x), os.X_OK)], [])
+
+    def test_the_total_time_closes_the_output(self):
+        p = subprocess.run([t.PYTHON, t.LAUNCHER, "build"], capture_output=True, text=True, env=t.env(), timeout=60)
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertRegex(p.stderr.strip().splitlines()[-1], r"^ncs: build took \d+(\.\d)? s in all$")
 
 
 class StopAndCleanUp(t.RunTestCase):
