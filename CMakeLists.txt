@@ -55,6 +55,12 @@ add_subdirectory(recorder)
 add_subdirectory(sim)
 add_subdirectory(tools)
 add_subdirectory(tests)
+# The programs of one Section V run: on a stale tree `tools/ncs main` builds this target only (one
+# progress count from 0 to 100 %); tests/integration/test_launcher.py checks that the plan of
+# scenarios/section5.yaml starts nothing else.
+add_custom_target(ncs-main-programs)
+add_dependencies(ncs-main-programs ncs-check ncs-plant ncs-sensor ncs-channel ncs-controller ncs-actuator ncs-record
+                 ncs-summarize ncs-bounds)
 # External units written by users (docs/EXTERNAL.md): a controller in C with Cyclone DDS (built when
 # Debian's cyclonedds-dev and cyclonedds-tools are installed; the tests that run it fail without)
 # and one in C++ with Fast DDS.

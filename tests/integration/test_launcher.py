@@ -329,10 +329,15 @@ class BuildOutput(unittest.TestCase):
         self.assertNotIn("warning", err.getvalue())
 
     def test_main_builds_every_program_of_a_section5_run(self):
-        """MAIN_TARGETS (what `ncs main` builds on a stale tree) holds every program the plan of
-        scenarios/section5.yaml starts, with the plant and the recorder; a target that is not a
-        program of the build fails here too."""
+        """The target `ncs main` builds on a stale tree (MAIN_TARGETS: ncs-main-programs of the top
+        CMakeLists.txt) holds every program the plan of scenarios/section5.yaml starts, with the
+        plant and the recorder, and names only programs the build makes."""
         from ncslib.bootstrap import MAIN_TARGETS
+        with open(os.path.join(t.ROOT, "CMakeLists.txt")) as f:
+            m = re.search(r"add_dependencies\(ncs-main-programs\s+([^)]*)\)", f.read())
+        self.assertIsNotNone(m, "no add_dependencies(ncs-main-programs ...) in CMakeLists.txt")
+        self.assertEqual(MAIN_TARGETS, ("ncs-main-programs",))
+        programs = set(m.group(1).split())
         with tempfile.TemporaryDirectory() as tmp:
             p = subprocess.run([os.path.join(t.BIN, "ncs-check"), t.scenario("section5.yaml"), "--resolved",
                                 os.path.join(tmp, "r.yaml")], capture_output=True, text=True, env=t.env())
@@ -340,8 +345,8 @@ class BuildOutput(unittest.TestCase):
         info = json.loads(p.stdout)
         needed = {r["exe"] for r in info["roles"]} | {"ncs-" + l["plant_process"] for l in info["loops"]}
         needed |= {"ncs-record", "ncs-check", "ncs-bounds", "ncs-summarize"}
-        self.assertEqual(sorted(needed - set(MAIN_TARGETS)), [], "programs of a Section V run that ncs main would not build")
-        self.assertEqual([x for x in MAIN_TARGETS if not os.access(os.path.join(t.BIN, x), os.X_OK)], [])
+        self.assertEqual(sorted(needed - programs), [], "programs of a Section V run that ncs main would not build")
+        self.assertEqual(sorted(x for x in programs if not os.access(os.path.join(t.BIN, x), os.X_OK)), [])
 
     def test_the_total_time_closes_the_output(self):
         p = subprocess.run([t.PYTHON, t.LAUNCHER, "build"], capture_output=True, text=True, env=t.env(), timeout=60)

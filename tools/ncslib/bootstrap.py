@@ -6,15 +6,14 @@ import os
 import re
 import subprocess
 import sys
+import threading
 import time
 
 from .paths import ROOT, build_dir, log
 
-# The programs one Section V run (`ncs main`) starts or reads: the plan (ncs-check), the loop's
-# processes, the recorder, the summary after a failure and the Theorem 1 bound. A test
-# (test_launcher, BuildStamp) checks that the plan of scenarios/section5.yaml needs nothing else.
-MAIN_TARGETS = ("ncs-check", "ncs-plant", "ncs-sensor", "ncs-channel", "ncs-controller", "ncs-actuator",
-                "ncs-record", "ncs-summarize", "ncs-bounds")
+# The programs one Section V run (`ncs main`) starts or reads, as one target of the top CMakeLists.txt
+# (the plan, the loop's processes, the recorder, the summary after a failure, the Theorem 1 bound).
+MAIN_TARGETS = ("ncs-main-programs",)
 
 build_seconds = [0.0]  # the time this process spent configuring and building (the command's total names it)
 
@@ -41,6 +40,10 @@ def bootstrap(build_type="RelWithDebInfo", force=False, targets=None):
     if not force and any(_read(s) == f"{sources} {built_fingerprint()}" for s in stamps):
         return
     jobs = str(max(1, os.cpu_count() or 1))
+    if targets and os.path.exists(os.path.join(build_dir(), "Makefile")):
+        # make looks a target up before it regenerates the build files: regenerate first (a target new
+        # in a CMakeLists.txt edited since), which takes no time when no CMake file changed.
+        run_or_die(["cmake", "--build", build_dir(), "--target", "cmake_check_build_system"], quiet=True)
     cmd = ["cmake", "--build", build_dir(), "-j", jobs] + (["--target"] + list(targets) if targets else [])
     what = "the programs of a Section V run" if tuple(targets or ()) == MAIN_TARGETS else \
         (", ".join(targets) if targets else "everything")
@@ -83,26 +86,41 @@ def progress_step(text):
 
 class Progress:
     """Shows a build's progress from make's output lines: on a terminal one line rewritten in place,
-    else a line whenever the percentage moved by 5 or 30 s passed (a CI log stays short)."""
+    else a line whenever the percentage moved by 5 or 30 s passed (a CI log stays short). tick():
+    the same line with the time, while a long compile prints nothing."""
 
     def __init__(self, what, stream=sys.stderr):
         self.what, self.stream = what, stream
         self.tty = stream.isatty()
         self.t0 = time.monotonic()
         self.shown_pct, self.shown_t, self.width = -100, self.t0, 0
+        self.pct, self.step = 0, "starting"
+        self.lock = threading.Lock()
 
     def line(self, text):
         m = PROGRESS_RE.match(text.rstrip("\n"))
-        if not m:
+        if m:
+            with self.lock:
+                self.pct, self.step = int(m.group(1)), progress_step(m.group(2))
+                self.show(force=False)
+
+    def tick(self):
+        with self.lock:
+            self.show(force=True)
+
+    def show(self, force):
+        pct, now = self.pct, time.monotonic()
+        if not self.tty and not force and pct < self.shown_pct + 5 and now - self.shown_t < 30:
             return
-        pct, now = int(m.group(1)), time.monotonic()
-        msg = f"ncs: building {self.what} [{pct:3d}%] {minutes(now - self.t0)}  {progress_step(m.group(2))}"
+        if not self.tty and force and now - self.shown_t < 30:
+            return
+        msg = f"ncs: building {self.what} [{pct:3d}%] {minutes(now - self.t0)}  {self.step}"
         if self.tty:
             cols = max(40, _columns() - 1)
             self.stream.write("\r" + msg[:cols].ljust(self.width))
             self.width = min(len(msg), cols)
             self.stream.flush()
-        elif pct >= self.shown_pct + 5 or now - self.shown_t >= 30:
+        else:
             self.shown_pct, self.shown_t = pct, now
             self.stream.write(msg + "\n")
             self.stream.flush()
@@ -127,10 +145,19 @@ def run_build(cmd, what):
     progress = Progress(what)
     with open(logpath, "w") as logf:
         p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, errors="replace")
+        ended = threading.Event()
+
+        def ticks():  # a compile of a minute prints nothing: the time goes on showing
+            while not ended.wait(1.0 if progress.tty else 5.0):
+                progress.tick()
+        ticker = threading.Thread(target=ticks, daemon=True)
+        ticker.start()
         for text in p.stdout:
             logf.write(text)
             progress.line(text)
         p.wait()
+        ended.set()
+        ticker.join()
     progress.done(p.returncode == 0)
     if p.returncode != 0:
         with open(logpath, errors="replace") as f:
