@@ -872,8 +872,8 @@ def compare_markdown(runs, out, written):
     lines += media_markdown(runs)
     lines += ["", "## Runs", ""]
     for r in runs:
-        lines.append(f"- **{r.name}**: `{os.path.abspath(r.dir)}` (scenario {scenario_as_run(r)}, mode {r.mode or '?'}, "
-                     f"transient {r.transient:g} s)")
+        lines.append(f"- **{r.name}**: `{os.path.abspath(r.dir)}` (scenario {scenario_as_run(r)}, "
+                     f"mode {r.mode or '?'}, transient {r.transient:g} s)")
     lines += ["", "## Figures", ""]
     for p in written:
         if p.endswith(".png"):

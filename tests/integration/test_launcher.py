@@ -200,7 +200,8 @@ class CompareNamesTheScenarioAsRun(t.RunTestCase):
         self.assertEqual(p.returncode, 0, p.stderr[-4000:])
         with open(os.path.join(out, "compare.md")) as f:
             text = f.read()
-        runs = {m.group(1): m.group(2) for m in re.finditer(r"^- \*\*([^*]+)\*\*: `[^`]*` \(scenario (.*)\)$", text, re.M)}
+        line = re.compile(r"^- \*\*([^*]+)\*\*: `[^`]*` \(scenario (.*)\)$", re.M)
+        runs = {m.group(1): m.group(2) for m in line.finditer(text)}
         self.assertEqual(sorted(runs), sorted(self.VARIANTS), text)
         for name, sets in self.VARIANTS.items():
             as_run = " ".join(f"--set {s}" for s in ["clock.duration=0.5"] + sets)
@@ -310,7 +311,8 @@ class BuildOutput(unittest.TestCase):
 
     MAKE = ["[  1%] Generating ncs.cxx", "[  2%] Building CXX object idl/CMakeFiles/ncs_idl.dir/ncs.cxx.o",
             "/usr/include/x.h:1: warning: something"] + \
-           [f"[{p:3d}%] Building CXX object common/CMakeFiles/ncs_core.dir/__/channel/f{p}.cpp.o" for p in range(3, 99)] + \
+           [f"[{p:3d}%] Building CXX object common/CMakeFiles/ncs_core.dir/__/channel/f{p}.cpp.o"
+            for p in range(3, 99)] + \
            ["[ 99%] Linking CXX executable ../bin/ncs-plant", "[100%] Built target ncs-plant"]
 
     def test_progress_of_a_build_that_is_not_on_a_terminal(self):

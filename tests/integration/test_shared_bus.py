@@ -73,7 +73,8 @@ class SharedBus(t.RunTestCase):
               f"{[round(l['final_error'], 5) for l in s['loops']]}", file=sys.stderr)
         self.assertEqual(len(s["loops"]), 6)
         self.assertGreater(m["utilization"], 0.40)
-        self.assertLess(m["utilization"], 0.65)  # estimated from the frame sizes: 6 x (2 x 47 + 15.5) bits / 1250 bits a period, ~53 %
+        # estimated from the frame sizes: 6 x (2 x 47 + 15.5) bits / 1250 bits a period, ~53 %
+        self.assertLess(m["utilization"], 0.65)
         self.assertEqual(m["drops"], 0)
         self.assertEqual(m["waiting_at_end"], 0)
         # Case II alone (section5.yaml, its own ideal channels) ends in the logarithmic quantizers' limit
