@@ -6,6 +6,8 @@ the clean-up of processes and Fast DDS shared-memory files.
     expected; exit status non-zero; no unit process is started and no logs folder is created;
   - --set reaches every process: a run with overrides equals ncs-sim with the same overrides and
     differs from ncs-sim without them;
+  - `ncs compare` (and so `ncs main`): compare.md names each variant's scenario as it ran, the
+    scenario's name with that variant's overrides (and the common ones), not the file's name alone;
   - SIGINT to the launcher alone, and to its whole process group (a terminal's Ctrl-C), stops
     the run: exit status 130, no process of the run left, none of its /dev/shm files left;
   - a normal run leaves none of its /dev/shm files behind;
@@ -178,6 +180,44 @@ def stopped_now(pid):
     return st[st.rfind(")") + 2:][:1] == "T"
 
 
+class CompareNamesTheScenarioAsRun(t.RunTestCase):
+    """compare.md's "Runs" list: a variant's line names its scenario with the overrides it ran with.
+    (It named the file's scenario alone, so Case I of `ncs main` read "scenario section5-case2".)"""
+    SCRATCH = "launcher-compare"
+    VARIANTS = {"plain": [], "unq": ["loops.*.uplink.quantizer.kind=none", "loops.*.downlink.quantizer.kind=none"],
+                "slow": ["loops.qbot.controller.gamma=0.05"]}
+
+    def compare(self, tag, extra=()):
+        path = self.scratch.sub(f"{tag}.yaml")
+        with open(path, "w") as f:
+            f.write(GOOD)
+        out = self.scratch.sub(f"{tag}-out")
+        cmd = [t.PYTHON, t.LAUNCHER, "compare", path, "--out", out, "--quiet", "--set", "clock.duration=0.5"]
+        for name, sets in self.VARIANTS.items():
+            cmd += ["--variant", f"{name}:" + ",".join(sets)]
+        p = subprocess.run(cmd + list(extra), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                           env=t.env(), timeout=300)
+        self.assertEqual(p.returncode, 0, p.stderr[-4000:])
+        with open(os.path.join(out, "compare.md")) as f:
+            text = f.read()
+        line = re.compile(r"^- \*\*([^*]+)\*\*: `[^`]*` \(scenario (.*)\)$", re.M)
+        runs = {m.group(1): m.group(2) for m in line.finditer(text)}
+        self.assertEqual(sorted(runs), sorted(self.VARIANTS), text)
+        for name, sets in self.VARIANTS.items():
+            as_run = " ".join(f"--set {s}" for s in ["clock.duration=0.5"] + sets)
+            self.assertTrue(runs[name].startswith(f"launcher-test with `{as_run}`, mode "),
+                            f"variant {name}: the scenario as run is launcher-test with {as_run}, compare.md says: "
+                            f"{runs[name]}")
+        self.assertRegex(p.stderr.strip(), r"(^|\n)ncs: compare took .* in all$")
+        return out
+
+    def test_emulator_variants(self):
+        self.compare("dds")
+
+    def test_sim_variants(self):
+        self.compare("sim", ["--sim"])
+
+
 class StoppedPeerIsTheCause(t.RunTestCase):
     """A stopped process (SIGSTOP) holds the middleware's shared-memory locks; a peer that waits
     on one aborts (Fast DDS: "Interprocess mutex timeout", SIGABRT) before the stopped one's
@@ -263,6 +303,57 @@ class BuildStamp(unittest.TestCase):
             os.remove(src)
             seen.append(tree_fingerprint(root))
             self.assertEqual(len(set(seen)), 4, "an edit, an added file or a removed one went unnoticed")
+
+
+class BuildOutput(unittest.TestCase):
+    """What a newcomer sees of the build: make's progress as it goes (not minutes of silence), `ncs
+    main` building the programs of its runs only, and the command's total time at the end."""
+
+    MAKE = ["[  1%] Generating ncs.cxx", "[  2%] Building CXX object idl/CMakeFiles/ncs_idl.dir/ncs.cxx.o",
+            "/usr/include/x.h:1: warning: something"] + \
+           [f"[{p:3d}%] Building CXX object common/CMakeFiles/ncs_core.dir/__/channel/f{p}.cpp.o"
+            for p in range(3, 99)] + \
+           ["[ 99%] Linking CXX executable ../bin/ncs-plant", "[100%] Built target ncs-plant"]
+
+    def test_progress_of_a_build_that_is_not_on_a_terminal(self):
+        import io
+        from ncslib.bootstrap import Progress
+        err = io.StringIO()
+        p = Progress("everything", stream=err)
+        for line in self.MAKE:
+            p.line(line + "\n")
+        shown = [int(m.group(1)) for m in re.finditer(r"^ncs: building everything \[\s*(\d+)%\]", err.getvalue(), re.M)]
+        self.assertGreaterEqual(len(shown), 10, err.getvalue())
+        self.assertLessEqual(len(shown), 25, f"one line per 5 % at most: {err.getvalue()}")
+        self.assertEqual(shown, sorted(shown))
+        self.assertGreaterEqual(shown[-1], 95)
+        self.assertIn("compiling channel/f6.cpp", err.getvalue())
+        self.assertNotIn("warning", err.getvalue())
+
+    def test_main_builds_every_program_of_a_section5_run(self):
+        """The target `ncs main` builds on a stale tree (MAIN_TARGETS: ncs-main-programs of the top
+        CMakeLists.txt) holds every program the plan of scenarios/section5.yaml starts, with the
+        plant and the recorder, and names only programs the build makes."""
+        from ncslib.bootstrap import MAIN_TARGETS
+        with open(os.path.join(t.ROOT, "CMakeLists.txt")) as f:
+            m = re.search(r"add_dependencies\(ncs-main-programs\s+([^)]*)\)", f.read())
+        self.assertIsNotNone(m, "no add_dependencies(ncs-main-programs ...) in CMakeLists.txt")
+        self.assertEqual(MAIN_TARGETS, ("ncs-main-programs",))
+        programs = set(m.group(1).split())
+        with tempfile.TemporaryDirectory() as tmp:
+            p = subprocess.run([os.path.join(t.BIN, "ncs-check"), t.scenario("section5.yaml"), "--resolved",
+                                os.path.join(tmp, "r.yaml")], capture_output=True, text=True, env=t.env())
+        self.assertEqual(p.returncode, 0, p.stderr)
+        info = json.loads(p.stdout)
+        needed = {r["exe"] for r in info["roles"]} | {"ncs-" + l["plant_process"] for l in info["loops"]}
+        needed |= {"ncs-record", "ncs-check", "ncs-bounds", "ncs-summarize"}
+        self.assertEqual(sorted(needed - programs), [], "programs of a Section V run that ncs main would not build")
+        self.assertEqual(sorted(x for x in programs if not os.access(os.path.join(t.BIN, x), os.X_OK)), [])
+
+    def test_the_total_time_closes_the_output(self):
+        p = subprocess.run([t.PYTHON, t.LAUNCHER, "build"], capture_output=True, text=True, env=t.env(), timeout=60)
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertRegex(p.stderr.strip().splitlines()[-1], r"^ncs: build took \d+(\.\d)? s in all$")
 
 
 class StopAndCleanUp(t.RunTestCase):
