@@ -63,6 +63,20 @@ enum class LossModel { None, Bernoulli, GilbertElliott };
 LossModel parse_loss_model(const std::string&);  // "none", "bernoulli", "gilbert-elliott"
 std::string to_string(LossModel);
 
+// A radio's position on a wireless medium (docs/NETWORKS.md): x and y [m] as expressions of the
+// loop's plant state x1..xn and t (common/expr.hpp), evaluated on the uplink's sample at each offer;
+// a number is a fixed position. In a scenario `{x: "x1", y: "0"}` or `[x, y]`; "" : the default.
+struct PositionConfig {
+  std::string x, y;
+  bool empty() const { return x.empty() && y.empty(); }
+
+  template <typename Archive>
+  void Serialize(Archive* a) {
+    a->Visit(NCS_NVP(x).doc("[m] an expression of x1..xn and t, or a number (\"\": the default)"));
+    a->Visit(NCS_NVP(y).doc("[m] an expression of x1..xn and t, or a number (\"\": the default)"));
+  }
+};
+
 struct NetworkConfig {
   double delay{0.0};   // fixed delay [s], >= 0
   double jitter{0.0};  // extra delay uniform in [0, jitter] [s], >= 0
@@ -81,6 +95,10 @@ struct NetworkConfig {
   // On a switched medium, the ports of the switch this channel's frames enter and leave by ("":
   // the loop's own, LOOP.plant for the uplink's from and the downlink's to, LOOP.controller else).
   std::string port_from, port_to;
+  // On a wireless medium, where this channel's sender and receiver are ("": the uplink's from is
+  // its plant's end at [0, 0] and its to the controller's end at [0, 0]; a downlink's are its
+  // loop's uplink's the other way round when the uplink is on the same medium, else [0, 0]).
+  PositionConfig position_from, position_to;
 
   template <typename Archive>
   void Serialize(Archive* a) {
@@ -109,6 +127,8 @@ struct NetworkConfig {
     }));
     a->Visit(NCS_NVP(port_from).doc("switched medium: the switch port the frames come in by (\"\": LOOP.plant for an uplink, LOOP.controller for a downlink)"));
     a->Visit(NCS_NVP(port_to).doc("switched medium: the switch port the frames go out by (\"\": LOOP.controller for an uplink, LOOP.plant for a downlink)"));
+    a->Visit(NCS_NVP(position_from).doc("wireless medium: the sender's position {x, y} or [x, y], expressions of the plant state (\"\": docs/NETWORKS.md)"));
+    a->Visit(NCS_NVP(position_to).doc("wireless medium: the receiver's position {x, y} or [x, y] (\"\": docs/NETWORKS.md)"));
   }
 };
 

@@ -141,6 +141,7 @@ class ChannelNode : public Node {
   // Shared medium (under mutex_): the packet waits for the medium's report (on_outcome).
   void offer_to_medium(const msg::SampleHeader& h, const Eigen::VectorXd& y) {
     offer_msg_.header() = h;
+    dds::to_seq(y, offer_msg_.y());  // a wireless medium places the loop's radios with it
     if (link_) {
       const Packet& pk = link_->offer(h.k(), y);
       offer_msg_.transmitted(pk.transmitted);

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "channel/wireless.hpp"
 #include "common/enum_names.hpp"
 
 namespace ncs {
@@ -12,24 +13,40 @@ namespace {
 constexpr std::pair<MacKind, const char*> kMacNames[] = {
     {MacKind::Fifo, "fifo"}, {MacKind::Priority, "priority"},       {MacKind::Tdma, "tdma"},
     {MacKind::Csma, "csma"}, {MacKind::RoundRobin, "round_robin"}, {MacKind::Fdma, "fdma"},
-    {MacKind::Switched, "switched"}};
+    {MacKind::Switched, "switched"}, {MacKind::Wireless, "wireless"}};
+constexpr std::pair<WirelessProfile, const char*> kProfileNames[] = {{WirelessProfile::Ieee802154, "802.15.4"},
+                                                                     {WirelessProfile::Ieee80211b, "802.11b"}};
+constexpr std::pair<BerModel, const char*> kBerNames[] = {{BerModel::Oqpsk, "oqpsk"}, {BerModel::Dbpsk, "dbpsk"}};
 constexpr std::pair<FrameFate, const char*> kFateNames[] = {{FrameFate::Delivered, "delivered"},
                                                             {FrameFate::QueueFull, "queue_full"},
                                                             {FrameFate::SlotTooShort, "slot_too_short"},
                                                             {FrameFate::Collisions, "collisions"},
-                                                            {FrameFate::Waiting, "waiting"}};
+                                                            {FrameFate::Waiting, "waiting"},
+                                                            {FrameFate::Retries, "retries"},
+                                                            {FrameFate::ChannelAccess, "channel_access"}};
 }  // namespace
 
 MacKind parse_mac_kind(const std::string& s) {
   if (const auto m = enum_parse(kMacNames, s)) return *m;
-  throw std::invalid_argument("mac: expected one of fifo, priority, tdma, csma, round_robin, fdma, switched, got \"" + s + "\"");
+  throw std::invalid_argument("mac: expected one of fifo, priority, tdma, csma, round_robin, fdma, switched, wireless, got \"" + s + "\"");
 }
+WirelessProfile parse_wireless_profile(const std::string& s) {
+  if (const auto p = enum_parse(kProfileNames, s)) return *p;
+  throw std::invalid_argument("profile: expected 802.15.4 or 802.11b, got \"" + s + "\"");
+}
+std::string to_string(WirelessProfile p) { return enum_name(kProfileNames, p, "unknown"); }
+BerModel parse_ber_model(const std::string& s) {
+  if (const auto m = enum_parse(kBerNames, s)) return *m;
+  throw std::invalid_argument("ber: expected oqpsk or dbpsk, got \"" + s + "\"");
+}
+std::string to_string(BerModel m) { return enum_name(kBerNames, m, "unknown"); }
 std::string to_string(MacKind m) { return enum_name(kMacNames, m, "unknown"); }
 std::string to_string(FrameFate f) { return enum_name(kFateNames, f, "unknown"); }
 
 Medium::Medium(const MediumConfig& cfg, std::vector<std::string> channels, std::vector<std::pair<std::string, std::string>> ports)
     : cfg_(cfg), channels_(std::move(channels)), queues_(channels_.size()), rng_(cfg.seed) {
   if (cfg_.mac == MacKind::Switched) setup_ports(std::move(ports));
+  if (cfg_.mac == MacKind::Wireless) air_ = std::make_unique<WirelessAir>(cfg_, channels_.size());
   if (!(cfg_.bit_rate > 0 && std::isfinite(cfg_.bit_rate)))
     throw std::invalid_argument("bit_rate: expected a finite bit rate > 0 bit/s");
   if (cfg_.queue < 1) throw std::invalid_argument("queue: expected at least 1 frame");
@@ -59,6 +76,10 @@ Medium::Medium(const MediumConfig& cfg, std::vector<std::string> channels, std::
       band_rate_.push_back(cfg_.bit_rate * static_cast<double>(owned_slots_[c].size()) / static_cast<double>(slot_owner_.size()));
   }
 }
+
+Medium::~Medium() = default;
+Medium::Medium(Medium&&) noexcept = default;
+Medium& Medium::operator=(Medium&&) noexcept = default;
 
 void Medium::setup_ports(std::vector<std::pair<std::string, std::string>> ports) {
   if (ports.empty())
@@ -103,17 +124,20 @@ double Medium::earliest_offer() const {
 }
 
 double Medium::frame_time(unsigned payload_bits) const {
+  if (air_) return air_->frame_time(payload_bits);
   return (static_cast<double>(payload_bits) + static_cast<double>(cfg_.overhead_bits)) / cfg_.bit_rate;
 }
 
 std::size_t Medium::waiting() const {
   std::size_t n = 0;
   for (const auto& q : queues_) n += q.size();
+  if (air_) n += air_->waiting();
   return n;
 }
 
 std::vector<FrameOutcome> Medium::still_waiting() const {
   std::vector<FrameOutcome> out;
+  if (air_) air_->still_waiting(out);
   for (const auto& q : queues_)
     for (const auto& w : q) out.push_back(unsent(w, FrameFate::Waiting));
   for (const auto& x : crossing_) out.push_back(unsent(x.w, FrameFate::Waiting));  // switched: in the switch
@@ -150,6 +174,7 @@ void Medium::offer(const MediumFrame& f) {
   // (switched: the sending hosts' queues are not bounded; the switch's output queues are)
   if (cfg_.mac != MacKind::Switched && waiting() >= static_cast<std::size_t>(cfg_.queue)) return drop(w, FrameFate::QueueFull);
   if (cfg_.mac == MacKind::Tdma && tx > cfg_.slot) return drop(w, FrameFate::SlotTooShort);
+  if (air_) return air_->offer(f);
   queues_[static_cast<std::size_t>(f.channel)].push_back(w);
 }
 
@@ -162,6 +187,11 @@ std::vector<FrameOutcome> Medium::advance(double horizon) {
 
 void Medium::run(double horizon) {
   if (!(horizon > decided_)) return;
+  if (air_) {
+    air_->run(horizon, out_, stats_);
+    decided_ = horizon;
+    return;
+  }
   bool (Medium::*step)(double) = &Medium::step_queue;  // fifo, priority
   switch (cfg_.mac) {
     case MacKind::Fifo:
@@ -171,6 +201,7 @@ void Medium::run(double horizon) {
     case MacKind::RoundRobin: step = &Medium::step_round_robin; break;
     case MacKind::Fdma: step = &Medium::step_fdma; break;
     case MacKind::Switched: step = &Medium::step_switched; break;
+    case MacKind::Wireless: break;  // handled above
   }
   while ((this->*step)(horizon)) {
   }

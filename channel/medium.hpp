@@ -25,6 +25,10 @@
 //             output queue of its `to` port (first come first served; a full queue drops it:
 //             `queue` per port, or all ports together with shared_buffer) and crosses that
 //             port's link. start = the first bit on the input link, finish = the last bit out.
+//   wireless  unslotted CSMA/CA with ACK and retries (IEEE 802.15.4-like, channel/wireless.hpp):
+//             radios at positions, log-distance path loss, SINR against the noise floor and
+//             every other transmission on the air, frame errors from SINR and length, seeded.
+//             start/finish: the transmission that was received (its first and last bit).
 // Each channel's frames keep their order. `queue` bounds the frames waiting (all channels
 // together; switched: the output queues): a frame offered to a full queue is dropped.
 //
@@ -44,9 +48,15 @@
 #include <utility>
 #include <vector>
 
+#include <memory>
+
 #include "channel/medium_config.hpp"
 
 namespace ncs {
+
+struct Point {  // [m]
+  double x{0.0}, y{0.0};
+};
 
 struct MediumFrame {           // what a channel offers
   int channel{0};              // index of the channel on this medium
@@ -54,9 +64,12 @@ struct MediumFrame {           // what a channel offers
   double offer{0.0};           // when it is offered [s]
   unsigned payload_bits{0};    // the quantizer's symbol bits of the sample
   int priority{0};             // priority mac: the lower value wins
+  Point from, to;              // wireless: the sender's and the receiver's position at the offer
 };
 
-enum class FrameFate { Delivered, QueueFull, SlotTooShort, Collisions, Waiting };  // Waiting: at the end of the run
+// Waiting: at the end of the run. Retries and ChannelAccess: wireless, no ACK after the last retry
+// and a busy channel at every CCA.
+enum class FrameFate { Delivered, QueueFull, SlotTooShort, Collisions, Waiting, Retries, ChannelAccess };
 std::string to_string(FrameFate f);
 
 struct FrameOutcome {
@@ -65,7 +78,7 @@ struct FrameOutcome {
   double offer{0.0}, start{0.0}, finish{0.0};  // start/finish of the successful transmission (= offer when dropped)
   unsigned payload_bits{0}, frame_bits{0};
   FrameFate fate{FrameFate::Delivered};
-  int collisions{0};
+  int collisions{0};           // csma: collisions; wireless: failed attempts (data or ACK lost)
   bool delivered() const { return fate == FrameFate::Delivered; }
   double queue_delay() const { return start - offer; }    // waiting (queue, arbitration, slots, backoff)
   double medium_delay() const { return finish - offer; }  // what the medium adds to the channel's delay
@@ -78,7 +91,10 @@ struct MediumStats {
   std::uint64_t collisions{0};  // collision events (csma)
   double offered_time{0.0};     // sum of the frame times of every offered frame [s]
   double busy_time{0.0};        // frame times of the delivered frames plus time lost in collisions [s]
+                                // (wireless: every transmission and ACK on the air)
 };
+
+class WirelessAir;
 
 class Medium {
  public:
@@ -89,6 +105,9 @@ class Medium {
   // from a port of its own to a port of its own); a channel whose from and to are one port is refused.
   Medium(const MediumConfig& cfg, std::vector<std::string> channels,
          std::vector<std::pair<std::string, std::string>> ports = {});
+  ~Medium();
+  Medium(Medium&&) noexcept;
+  Medium& operator=(Medium&&) noexcept;
 
   // Offers a frame (decides every start before its offer time first). Offer times must not
   // decrease; payload_bits > 0. Throws std::invalid_argument otherwise.
@@ -105,6 +124,7 @@ class Medium {
   std::size_t waiting() const;                     // frames offered, not yet started
   std::vector<FrameOutcome> still_waiting() const; // those frames (fate Waiting, start = finish = offer), in channel order
   const MediumConfig& config() const { return cfg_; }
+  const WirelessAir* air() const { return air_.get(); }  // wireless: the radio model (else nullptr)
   const std::vector<std::string>& channels() const { return channels_; }
 
  private:
@@ -123,6 +143,7 @@ class Medium {
   bool step_round_robin(double horizon);
   bool step_fdma(double horizon);
   bool step_switched(double horizon);
+  std::unique_ptr<WirelessAir> air_;  // wireless
   void setup_ports(std::vector<std::pair<std::string, std::string>> ports);
   double earliest_offer() const;  // of the heads of the queues (infinity when none waits)
   void start(int channel, double t);  // the channel's head starts at t

@@ -8,6 +8,7 @@
 #include <mutex>
 
 #include "channel/medium.hpp"
+#include "channel/medium_positions.hpp"
 #include "common/dds_loop.hpp"
 #include "common/records.hpp"
 
@@ -20,6 +21,8 @@ short fate_code(FrameFate f) {
     case FrameFate::QueueFull: return msg::FRAME_QUEUE_FULL;
     case FrameFate::SlotTooShort: return msg::FRAME_SLOT_TOO_SHORT;
     case FrameFate::Collisions: return msg::FRAME_COLLISIONS;
+    case FrameFate::Retries: return msg::FRAME_RETRIES;
+    case FrameFate::ChannelAccess: return msg::FRAME_CHANNEL_ACCESS;
     case FrameFate::Waiting: break;
   }
   throw std::logic_error("a waiting frame has no report");
@@ -60,6 +63,7 @@ class MediumEngine {
     std::vector<std::string> names;
     for (const auto& c : channels_) names.push_back(c.name);
     medium_ = std::make_unique<Medium>(named_.config, std::move(names), medium_ports(channels_));
+    positions_ = std::make_unique<MediumPositions>(channels_, named_.config.mac == MacKind::Wireless);
     if (!ctx.out_dir.empty()) {  // the frame file, streamed: a killed medium leaves its rows up to the last flush
       namespace fs = std::filesystem;
       fs::create_directories(fs::path(ctx.out_dir) / "media");
@@ -90,7 +94,8 @@ class MediumEngine {
       if (t0_ == 0) t0_ = now - static_cast<std::int64_t>(std::llround(m.header().t() * 1e9));
       const double t = std::max(seconds(now), last_offer_);
       last_offer_ = t;
-      medium_->offer({static_cast<int>(c), m.header().k(), t, m.bits(), static_cast<int>(channels_[c].priority)});
+      if (channels_[c].uplink) positions_->sample(c, dds::from_seq(m.y()), m.header().t());
+      medium_->offer(positions_->place({static_cast<int>(c), m.header().k(), t, m.bits(), static_cast<int>(channels_[c].priority), {}, {}}));
       take(medium_->advance(t), now);
       ctx_.wake();
     } catch (const std::exception& e) {
@@ -173,6 +178,7 @@ class MediumEngine {
   struct Offered {
     bool transmitted{false};
     unsigned bits{0};
+    Eigen::VectorXd y;  // the channel's input sample (positions)
   };
 
   double seconds(std::int64_t now) const { return static_cast<double>(now - t0_) * 1e-9; }
@@ -183,7 +189,7 @@ class MediumEngine {
     const bool uplink = channels_[c].uplink;
     if (k < k_ || (k == k_ && !uplink_phase_ && uplink))
       throw std::runtime_error("an offer of sample " + std::to_string(k) + " for a phase the medium has already run");
-    if (!pending_[c].emplace(k, Offered{m.transmitted(), m.bits()}).second)
+    if (!pending_[c].emplace(k, Offered{m.transmitted(), m.bits(), dds::from_seq(m.y())}).second)
       throw std::runtime_error("a second offer of sample " + std::to_string(k));
     while (!done_ && phase_ready()) run_phase();
   }
@@ -201,8 +207,9 @@ class MediumEngine {
     for (std::size_t c = 0; c < channels_.size(); ++c) {
       if (channels_[c].uplink != uplink_phase_) continue;
       const auto it = pending_[c].find(k_);
+      if (channels_[c].uplink) positions_->sample(c, it->second.y, t);  // as ncs-sim: the sample time kT
       if (it->second.transmitted)
-        medium_->offer({static_cast<int>(c), k_, at, it->second.bits, static_cast<int>(channels_[c].priority)});
+        medium_->offer(positions_->place({static_cast<int>(c), k_, at, it->second.bits, static_cast<int>(channels_[c].priority), {}, {}}));
       pending_[c].erase(it);
     }
     for (const FrameOutcome& o : medium_->advance(horizon)) {
@@ -257,6 +264,7 @@ class MediumEngine {
   std::uint64_t last_step_;
   mutable std::mutex mutex_;
   std::unique_ptr<Medium> medium_;
+  std::unique_ptr<MediumPositions> positions_;
   std::unique_ptr<CsvStream> csv_;
   std::int64_t last_flush_{0};
   std::vector<dds::Writer<msg::MediumOutcome>*> writers_;

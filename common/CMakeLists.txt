@@ -7,6 +7,8 @@ set(NCS_CORE_SOURCES
   ${CMAKE_SOURCE_DIR}/common/sample_check.cpp
   ${CMAKE_SOURCE_DIR}/common/scenario.cpp
   ${CMAKE_SOURCE_DIR}/channel/medium.cpp
+  ${CMAKE_SOURCE_DIR}/channel/medium_positions.cpp
+  ${CMAKE_SOURCE_DIR}/channel/wireless.cpp
   ${CMAKE_SOURCE_DIR}/channel/network.cpp
   ${CMAKE_SOURCE_DIR}/channel/quantizer.cpp
   ${CMAKE_SOURCE_DIR}/controller/backstepping.cpp

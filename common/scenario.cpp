@@ -299,6 +299,15 @@ class YamlReadArchive {
   T read(const Field<T>& f) {
     const std::string name = f.name;
     T fallback = f.fallback_fn ? f.fallback_fn() : *f.value;
+    if constexpr (std::is_same_v<T, PositionConfig>) {
+      // A position is also written [x, y] (numbers or expressions).
+      if (r_.has(name) && r_.child(name).IsSequence()) {
+        r_.touch(name);
+        const YAML::Node n = r_.child(name);
+        if (n.size() != 2) r_.fail_key(name, "expected [x, y] or {x: ..., y: ...}, got a list of " + std::to_string(n.size()));
+        return PositionConfig{r_.as<std::string>(name + "[0]", n[0]), r_.as<std::string>(name + "[1]", n[1])};
+      }
+    }
     if constexpr (has_serialize<T>::value) {
       Reader sub = r_.sub(name);
       decode_into(sub, fallback);
@@ -751,6 +760,28 @@ void decode_networks(Scenario& s, Reader& r, const YAML::Node& root, const std::
             Reader(root["loops"][i], "loops[" + std::to_string(i) + "]." + (up ? "uplink" : "downlink") + ".network", path)
                 .fail_key("port_to", "expected another port than port_from ('" + c.port_from + "'): a frame crosses the switch");
       }
+      if (on && on->config.mac == MacKind::Wireless) {
+        Reader where(root["loops"][i], "loops[" + std::to_string(i) + "]." + (up ? "uplink" : "downlink") + ".network", path);
+        const int order = s.loops[i].plant.order;
+        for (const auto& [key, pos] : {std::pair<const char*, const PositionConfig*>{"position_from", &n.position_from},
+                                       {"position_to", &n.position_to}})
+          for (const auto* e : {&pos->x, &pos->y}) {
+            if (e->empty()) continue;
+            try {
+              const Expression ex(*e, order, std::string(key) + (e == &pos->x ? ".x" : ".y"));
+              // A downlink's positions are evaluated on its loop's uplink samples: the uplink must be on the medium.
+              if (!up && (!ex.used_states().empty() || ex.uses_time()) && s.loops[i].uplink.network.medium != n.medium)
+                where.fail_key(key, "expected a fixed position: the loop's uplink is not on medium '" + n.medium +
+                                        "', whose samples a downlink's position is evaluated on, got '" + *e + "'");
+            } catch (const ExpressionError& err) {
+              where.fail_key(key, err.what());
+            }
+          }
+      } else if (on && !(n.position_from.empty() && n.position_to.empty())) {
+        Reader(root["loops"][i], "loops[" + std::to_string(i) + "]." + (up ? "uplink" : "downlink") + ".network", path)
+            .fail_key(n.position_from.empty() ? "position_to" : "position_from",
+                      "expected no position on a " + to_string(on->config.mac) + " medium (positions are for mac: wireless)");
+      }
       if (n.medium.empty() || on) continue;
       Reader(root["loops"][i], "loops[" + std::to_string(i) + "]." + (up ? "uplink" : "downlink") + ".network", path)
           .fail_key("medium", "expected the name of a medium under 'networks:' (" + (names.empty() ? "none defined" : names) +
@@ -765,6 +796,9 @@ void decode_networks(Scenario& s, Reader& r, const YAML::Node& root, const std::
             .fail_key("schedule", "expected channels attached to this medium (LOOP.uplink or LOOP.downlink: " +
                                       (channels.empty() ? std::string("none attached") : channels.front() + ", ...") + "), got '" + e + "'");
     const MacKind mac = m.config.mac;
+    if (mac == MacKind::Wireless && m.config.max_be < m.config.min_be)
+      Reader(nets[m.name], "networks." + m.name, path)
+          .fail_key("max_be", "expected max_be >= min_be (" + std::to_string(m.config.min_be) + "), got " + std::to_string(m.config.max_be));
     if ((mac == MacKind::Tdma || mac == MacKind::RoundRobin || mac == MacKind::Fdma) && !m.config.schedule.empty())
       for (const auto& c : channels)
         if (std::find(m.config.schedule.begin(), m.config.schedule.end(), c) == m.config.schedule.end())
@@ -890,9 +924,28 @@ std::vector<MediumChannel> medium_channels(const Scenario& s, const std::string&
       if (n.medium != medium) continue;
       const std::string& l = s.loops[i].name;
       const std::string plant = l + ".plant", controller = l + ".controller";
-      out.push_back({l + (up ? ".uplink" : ".downlink"), i, up, n.priority,
-                     !n.port_from.empty() ? n.port_from : up ? plant : controller,
-                     !n.port_to.empty() ? n.port_to : up ? controller : plant});
+      MediumChannel c;
+      c.name = l + (up ? ".uplink" : ".downlink");
+      c.loop = i;
+      c.uplink = up;
+      c.priority = n.priority;
+      c.port_from = !n.port_from.empty() ? n.port_from : up ? plant : controller;
+      c.port_to = !n.port_to.empty() ? n.port_to : up ? controller : plant;
+      // wireless: the positions, "0" where none is given; a downlink takes its uplink's the other
+      // way round when that is on the same medium.
+      PositionConfig from = n.position_from, to = n.position_to;
+      const NetworkConfig& upn = s.loops[i].uplink.network;
+      if (!up && upn.medium == medium) {
+        if (from.empty()) from = upn.position_to;
+        if (to.empty()) to = upn.position_from;
+      }
+      c.from_x = from.x.empty() ? "0" : from.x;
+      c.from_y = from.y.empty() ? "0" : from.y;
+      c.to_x = to.x.empty() ? "0" : to.x;
+      c.to_y = to.y.empty() ? "0" : to.y;
+      c.order = s.loops[i].plant.order;
+      c.x0 = s.loops[i].plant.x0.size() == c.order ? s.loops[i].plant.x0 : Eigen::VectorXd::Zero(c.order);
+      out.push_back(std::move(c));
     }
   return out;
 }

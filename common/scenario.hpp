@@ -316,6 +316,12 @@ struct MediumChannel {
   bool uplink{true};
   long priority{0};
   std::string port_from, port_to;  // switched medium: resolved (LOOP.plant / LOOP.controller by default)
+  // wireless medium: the sender's and the receiver's position, expressions of the loop's plant
+  // state (resolved: "0" by default, a downlink's from its uplink's), the plant's order and x0
+  // (what the positions are evaluated on before the loop's first uplink sample).
+  std::string from_x{"0"}, from_y{"0"}, to_x{"0"}, to_y{"0"};
+  int order{1};
+  Eigen::VectorXd x0;
 };
 // The (from, to) ports of every channel on the medium, by index (Medium's ports argument).
 std::vector<std::pair<std::string, std::string>> medium_ports(const std::vector<MediumChannel>& channels);

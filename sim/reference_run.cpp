@@ -7,6 +7,7 @@
 
 #include "actuator/actuator_unit.hpp"
 #include "channel/medium.hpp"
+#include "channel/medium_positions.hpp"
 #include "controller/controller_unit.hpp"
 #include "plant/plant_unit.hpp"
 #include "sensor/sensor_unit.hpp"
@@ -35,6 +36,7 @@ class Media {
       const auto channels = medium_channels(s, m.name);
       for (const auto& c : channels) names.push_back(c.name);
       media_.push_back(std::make_unique<Medium>(m.config, names, medium_ports(channels)));
+      positions_.push_back(std::make_unique<MediumPositions>(channels, m.config.mac == MacKind::Wireless));
       MediumRecord r;
       r.name = m.name;
       r.channels = names;
@@ -43,13 +45,15 @@ class Media {
     for (std::size_t i = 0; i < s.loops.size(); ++i) ports_.push_back({port(s, i, true), port(s, i, false)});
   }
   const Port& port_of(std::size_t loop, bool uplink) const { return ports_[loop][uplink ? 0 : 1]; }
-  // Offers the packet of sample k (if transmitted) or hands it straight to its own link.
-  void offer(std::size_t loop, bool uplink, LockstepLink& link, const Packet& p, double t) {
-    if (!p.transmitted) return;
+  // Offers the packet of sample k (if transmitted) or hands it straight to its own link. y: the
+  // channel's input sample (an uplink's places its loop's radios on a wireless medium, sent or not).
+  void offer(std::size_t loop, bool uplink, LockstepLink& link, const Packet& p, double t, const Eigen::VectorXd& y) {
     const Port& pt = port_of(loop, uplink);
+    if (pt.medium >= 0 && uplink) positions_[static_cast<std::size_t>(pt.medium)]->sample(static_cast<std::size_t>(pt.channel), y, t);
+    if (!p.transmitted) return;
     if (pt.medium < 0) return link.outcome(p.k, true, 0.0);
-    media_[static_cast<std::size_t>(pt.medium)]->offer(
-        {pt.channel, p.k, t, p.bits, static_cast<int>(pt.priority)});
+    const auto m = static_cast<std::size_t>(pt.medium);
+    media_[m]->offer(positions_[m]->place({pt.channel, p.k, t, p.bits, static_cast<int>(pt.priority), {}, {}}));
   }
   // Decides every medium up to horizon and tells each channel what became of its frames.
   template <typename LinkOf>
@@ -82,6 +86,7 @@ class Media {
     throw std::logic_error("medium '" + name + "' not found");
   }
   std::vector<std::unique_ptr<Medium>> media_;
+  std::vector<std::unique_ptr<MediumPositions>> positions_;
   std::vector<std::vector<MediumChannel>> channels_;
   std::vector<std::array<Port, 2>> ports_;
   std::vector<MediumRecord> records_;
@@ -108,9 +113,9 @@ class LoopRun {
     const Plant& plant = unit_.plant();
     st_ = Stamp{k, static_cast<double>(k) * T_, 0, 0, 0};
     rec_.state.push_back({st_, plant.x(), plant.pose(), u_prev_, true_errors_(plant.x())});
-    const Eigen::VectorXd y = sensor_.measure(plant.x());
-    rec_.measurement.push_back({st_, y});
-    return up_.offer(k, y);
+    y_ = sensor_.measure(plant.x());
+    rec_.measurement.push_back({st_, y_});
+    return up_.offer(k, y_);
   }
   const Packet& control(std::uint64_t k) {
     const Delivery xq = up_.deliver(k);
@@ -119,8 +124,10 @@ class LoopRun {
     if (!c.failure.empty()) throw std::runtime_error("loop " + loop_.name + ": controller: " + c.failure);
     rec_.command.push_back({st_, c.v});
     rec_.telemetry.push_back({st_, c.theta_hat, c.z, c.alpha_n, c.v, c.V, 0.0});
-    return down_.offer(k, Eigen::VectorXd::Constant(1, c.v));
+    v_ = Eigen::VectorXd::Constant(1, c.v);
+    return down_.offer(k, v_);
   }
+  const Eigen::VectorXd& input(bool uplink) const { return uplink ? y_ : v_; }  // the channel's last input sample
   void actuate(std::uint64_t k) {
     const Delivery uq = down_.deliver(k);
     rec_.command_q.push_back(signal(st_, uq));
@@ -151,6 +158,7 @@ class LoopRun {
   LoopRecord rec_;
   Stamp st_{};
   double u_prev_{0.0};
+  Eigen::VectorXd y_, v_;
 };
 }  // namespace
 
@@ -171,10 +179,15 @@ RunRecord reference_run(const Scenario& s) {
   const auto link_of = [&](std::size_t loop, bool uplink) -> LockstepLink& { return loops[loop]->link(uplink); };
   for (std::uint64_t k = 0; k <= N; ++k) {
     const double t = static_cast<double>(k) * T;
-    for (std::size_t i = 0; i < loops.size(); ++i) media.offer(i, true, loops[i]->link(true), loops[i]->sense(k), t);
+    for (std::size_t i = 0; i < loops.size(); ++i) {
+      const Packet& p = loops[i]->sense(k);
+      media.offer(i, true, loops[i]->link(true), p, t, loops[i]->input(true));
+    }
     media.advance(t + 0.5 * T, link_of);
-    for (std::size_t i = 0; i < loops.size(); ++i)
-      media.offer(i, false, loops[i]->link(false), loops[i]->control(k), t + 0.5 * T);
+    for (std::size_t i = 0; i < loops.size(); ++i) {
+      const Packet& p = loops[i]->control(k);
+      media.offer(i, false, loops[i]->link(false), p, t + 0.5 * T, loops[i]->input(false));
+    }
     media.advance(static_cast<double>(k + 1) * T, link_of);
     for (auto& l : loops) l->actuate(k);
   }

@@ -8,6 +8,9 @@
 #include <vector>
 
 #include "channel/medium.hpp"
+#include "channel/wireless.hpp"
+
+#include <random>
 
 namespace ncs {
 namespace {
@@ -25,7 +28,7 @@ MediumConfig cfg(MacKind mac) {
 }
 
 MediumFrame frame(int channel, std::uint64_t k, double offer, unsigned bits, int priority = 0) {
-  return MediumFrame{channel, k, offer, bits, priority};
+  return MediumFrame{channel, k, offer, bits, priority, {}, {}};
 }
 
 const std::vector<std::string> kTwo = {"a.uplink", "a.downlink"};
@@ -434,6 +437,223 @@ TEST(Medium, OffersGoingBackInTimeAreRefused) {
   EXPECT_THROW(m.offer(frame(1, 0, 0.6, 0)), std::invalid_argument);
   m.advance(0.9);
   EXPECT_THROW(m.offer(frame(1, 0, 0.8, 10)), std::invalid_argument);
+}
+
+// ---- wireless: 802.15.4 defaults (250 kbit/s, 192 us preamble, 88 header bits, backoff unit 320 us,
+// CCA 128 us, turnaround 192 us, ACK 192 us after the frame, lasting 192 + 40 / 250e3 s = 352 us,
+// ACK wait 864 us). A frame of 32 payload bits lasts 192 us + 120 / 250e3 s = 672 us.
+MediumConfig wireless_cfg() {
+  MediumConfig c;
+  c.mac = MacKind::Wireless;
+  const WirelessDefaults d = wireless_defaults(WirelessProfile::Ieee802154);
+  c.bit_rate = d.bit_rate;
+  c.overhead_bits = d.overhead_bits;
+  c.preamble = d.preamble;
+  c.unit_backoff = d.unit_backoff;
+  c.cca_time = d.cca_time;
+  c.turnaround = d.turnaround;
+  c.min_be = d.min_be;
+  c.max_be = d.max_be;
+  c.max_backoffs = d.max_backoffs;
+  c.max_retries = d.max_retries;
+  c.ack_bits = d.ack_bits;
+  c.ack_delay = d.ack_delay;
+  c.ack_wait = d.ack_wait;
+  c.tx_power = d.tx_power;
+  c.noise_floor = d.noise_floor;
+  c.sensitivity = d.sensitivity;
+  c.cca_threshold = d.sensitivity + 10.0;
+  c.seed = 7;
+  return c;
+}
+
+MediumFrame radio(int channel, std::uint64_t k, double offer, unsigned bits, Point from, Point to) {
+  MediumFrame f{channel, k, offer, bits, 0, {}, {}};
+  f.from = from;
+  f.to = to;
+  return f;
+}
+
+constexpr double kUs = 1e-6;
+
+TEST(Wireless, RadioModelFollowsItsEquations) {
+  const MediumConfig c = wireless_cfg();
+  EXPECT_DOUBLE_EQ(received_dbm(c, 1.0), -40.0);
+  EXPECT_DOUBLE_EQ(received_dbm(c, 0.2), -40.0);          // closer than d0 counts as d0
+  EXPECT_NEAR(received_dbm(c, 10.0), -70.0, 1e-12);        // a = 3: 30 dB per decade
+  EXPECT_NEAR(sensitivity_distance(c), std::pow(10.0, 45.0 / 30.0), 1e-9);  // -85 dBm at 31.6 m
+  EXPECT_NEAR(received_dbm(c, sensitivity_distance(c)), c.sensitivity, 1e-9);
+  // 802.15.4 Annex E at 0 dB and -3 dB (values of the formula, summed by hand in double precision).
+  EXPECT_NEAR(bit_error_rate(BerModel::Oqpsk, 1.0), 1.6152668792294804e-04, 1e-15);
+  EXPECT_NEAR(bit_error_rate(BerModel::Oqpsk, std::pow(10.0, -0.3)), 1.6418637781814748e-02, 1e-13);
+  EXPECT_DOUBLE_EQ(bit_error_rate(BerModel::Oqpsk, 0.0), 0.5);
+  EXPECT_NEAR(frame_error_rate(BerModel::Oqpsk, 1.0, 120), 1.919809172562148e-02, 1e-13);
+  EXPECT_DOUBLE_EQ(bit_error_rate(BerModel::Dbpsk, 2.0), 0.5 * std::exp(-2.0));
+  double last = 1.0;  // the error probability falls with SINR and grows with the frame's length
+  for (double db = -10; db <= 10; db += 0.5) {
+    const double per = frame_error_rate(BerModel::Oqpsk, std::pow(10.0, db / 10), 120);
+    EXPECT_LE(per, last);
+    EXPECT_GE(frame_error_rate(BerModel::Oqpsk, std::pow(10.0, db / 10), 240), per);
+    last = per;
+  }
+}
+
+TEST(Wireless, OneFrameAloneBacksOffSensesSendsAndIsAcknowledged) {
+  Medium m(wireless_cfg(), kTwo);
+  EXPECT_NEAR(m.frame_time(32), 672 * kUs, 1e-15);
+  m.offer(radio(0, 0, 0.0, 32, {1, 0}, {0, 0}));         // 1 m: -40 dBm, SNR 60 dB, PER 0
+  m.offer(radio(0, 1, 100 * kUs, 32, {1, 0}, {0, 0}));   // waits for the first's ACK
+  const auto out = m.advance(1.0);
+  std::mt19937_64 g(7);  // the draws in event order: backoff, data reception, ACK reception, backoff
+  const double r0 = static_cast<double>(g() % 8);
+  g();
+  g();
+  const double r1 = static_cast<double>(g() % 8);
+  const double start0 = r0 * 320 * kUs + 128 * kUs + 192 * kUs;  // backoff, CCA, turnaround
+  const double end0 = start0 + 672 * kUs;
+  const double ack_end = end0 + 192 * kUs + 352 * kUs;
+  const double start1 = ack_end + r1 * 320 * kUs + 128 * kUs + 192 * kUs;
+  ASSERT_EQ(out.size(), 2u);
+  expect_frame(out[0], 0, 0, start0, end0);
+  expect_frame(out[1], 0, 1, start1, start1 + 672 * kUs);
+  EXPECT_EQ(out[0].collisions, 0);
+  EXPECT_EQ(m.stats().delivered, 2u);
+  EXPECT_EQ(m.air()->stats().acks, 2u);
+  EXPECT_NEAR(m.stats().busy_time, 2 * (672 + 352) * kUs, 1e-15);
+  EXPECT_EQ(m.waiting(), 0u);
+}
+
+TEST(Wireless, TwoFramesOnTheAirTogetherInterfereAndTheWeakerRetries) {
+  MediumConfig c = wireless_cfg();
+  c.min_be = c.max_be = 0;  // no random backoff: both sense at 128 us and send at 320 us
+  Medium m(c, kTwo);
+  m.offer(radio(0, 0, 0.0, 32, {0, 0}, {3, 0}));  // a: 3 m to its receiver
+  m.offer(radio(1, 0, 0.0, 32, {3, 1}, {3, 2}));  // b: 1 m from a's receiver, 1 m to its own
+  const auto out = m.advance(1.0);
+  ASSERT_EQ(out.size(), 2u);
+  // b at its receiver: SIR 30 log10(sqrt(13)) = 16.7 dB: received. a at its receiver: SIR -14.3 dB,
+  // PER 1 - 1e-27 = 1: lost, no ACK; its retry at 992 + 864 us senses at 1984 us (b's ACK ended at
+  // 1536 us) and goes alone at 2176 us.
+  expect_frame(out[0], 1, 0, 320 * kUs, 992 * kUs);
+  expect_frame(out[1], 0, 0, 2176 * kUs, 2848 * kUs);
+  EXPECT_EQ(out[0].collisions, 0);
+  EXPECT_EQ(out[1].collisions, 1);
+  EXPECT_EQ(m.stats().collisions, 1u);
+  EXPECT_EQ(m.air()->stats().transmissions, 3u);
+  EXPECT_EQ(m.air()->stats().data_lost, 1u);
+  // The same two frames far from each other's receivers: both received at once.
+  Medium apart(c, kTwo);
+  apart.offer(radio(0, 0, 0.0, 32, {0, 0}, {1, 0}));
+  apart.offer(radio(1, 0, 0.0, 32, {100, 0}, {101, 0}));
+  const auto both = apart.advance(1.0);
+  ASSERT_EQ(both.size(), 2u);
+  expect_frame(both[0], 0, 0, 320 * kUs, 992 * kUs);
+  expect_frame(both[1], 1, 0, 320 * kUs, 992 * kUs);
+}
+
+TEST(Wireless, BeyondTheSensitivityDistanceEveryRetryIsLostThenTheFrameIsDropped) {
+  MediumConfig c = wireless_cfg();
+  c.min_be = c.max_be = 0;
+  Medium m(c, kTwo);
+  m.offer(radio(0, 0, 0.0, 32, {0, 0}, {32, 0}));  // 32 m > 31.6 m: -85.2 dBm < sensitivity
+  EXPECT_TRUE(m.advance(7424 * kUs - 1e-9).empty());
+  // Each attempt: CCA 128 + turnaround 192 + frame 672 + ACK wait 864 = 1856 us; the fourth's
+  // wait ends at 4 * 1856 = 7424 us: the third retry was the last.
+  const auto out = m.advance(1.0);
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out[0].fate, FrameFate::Retries);
+  EXPECT_EQ(to_string(out[0].fate), "retries");
+  EXPECT_EQ(out[0].collisions, 4);
+  EXPECT_EQ(m.air()->stats().transmissions, 4u);
+  EXPECT_EQ(m.stats().drops, 1u);
+  EXPECT_EQ(m.stats().delivered, 0u);
+  // Just inside the sensitivity distance the same frame goes through at once.
+  Medium in(c, kTwo);
+  in.offer(radio(0, 0, 0.0, 32, {0, 0}, {20, 0}));
+  const auto ok = in.advance(1.0);
+  ASSERT_EQ(ok.size(), 1u);
+  expect_frame(ok[0], 0, 0, 320 * kUs, 992 * kUs);
+}
+
+TEST(Wireless, ABusyChannelAtEveryCcaDropsTheFrameForChannelAccess) {
+  MediumConfig c = wireless_cfg();
+  c.min_be = c.max_be = 0;
+  Medium m(c, kTwo);
+  m.offer(radio(1, 0, 0.0, 100000, {1, 0}, {2, 0}));       // b on the air from 320 us for 0.4 s
+  m.offer(radio(0, 0, 1000 * kUs, 32, {0, 0}, {0, 1}));   // a senses -40 dBm >= -75 dBm five times
+  const auto out = m.advance(0.1);
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out[0].channel, 0);
+  EXPECT_EQ(out[0].fate, FrameFate::ChannelAccess);
+  EXPECT_EQ(to_string(out[0].fate), "channel_access");
+  EXPECT_EQ(m.air()->stats().busy_cca, 5u);  // NB 1..5 > macMaxCSMABackoffs 4
+  EXPECT_EQ(m.waiting(), 1u);                 // b still on the air
+  const auto rest = m.still_waiting();
+  ASSERT_EQ(rest.size(), 1u);
+  EXPECT_EQ(rest[0].channel, 1);
+  // Far away (the power at a below the CCA threshold: a hidden sender) a sends at once.
+  Medium hidden(c, kTwo);
+  hidden.offer(radio(1, 0, 0.0, 100000, {1000, 0}, {1001, 0}));
+  hidden.offer(radio(0, 0, 1000 * kUs, 32, {0, 0}, {0, 1}));
+  const auto sent = hidden.advance(0.1);
+  ASSERT_EQ(sent.size(), 1u);
+  expect_frame(sent[0], 0, 0, 1320 * kUs, 1992 * kUs);
+}
+
+TEST(Wireless, AdvancingInSmallStepsGivesTheSameScheduleAsAtOnce) {
+  MediumConfig c = wireless_cfg();
+  c.noise_floor = -60;  // SNR near the PER slope: draws decide
+  const std::vector<std::string> four = {"a.uplink", "a.downlink", "b.uplink", "b.downlink"};
+  std::vector<MediumFrame> frames;
+  std::mt19937_64 g(3);
+  for (std::uint64_t k = 0; k < 400; ++k) {
+    const double t = static_cast<double>(k) * 0.002;
+    const double d = 0.5 + static_cast<double>(g() % 100) * 0.01;
+    frames.push_back(radio(0, k, t, 10 + static_cast<unsigned>(g() % 50), {d, 0}, {0, 0}));
+    frames.push_back(radio(2, k, t, 20, {0, 0.7}, {0, 0}));
+    frames.push_back(radio(1, k, t + 0.001, 8, {0, 0}, {d, 0}));
+    frames.push_back(radio(3, k, t + 0.001, 8, {0, 0}, {0, 0.7}));
+  }
+  Medium eager(c, four), lazy(c, four);
+  std::vector<FrameOutcome> a, b;
+  for (std::size_t i = 0; i < frames.size(); ++i) {  // up to each next offer, and once in between
+    eager.offer(frames[i]);
+    const double next = i + 1 < frames.size() ? frames[i + 1].offer : 10.0;
+    for (const double h : {0.5 * (frames[i].offer + next), next})
+      for (const auto& o : eager.advance(h)) a.push_back(o);
+  }
+  for (const auto& o : eager.advance(10.0)) a.push_back(o);
+  for (const auto& f : frames) lazy.offer(f);
+  for (const auto& o : lazy.advance(10.0)) b.push_back(o);
+  ASSERT_EQ(a.size(), b.size());
+  ASSERT_EQ(a.size(), frames.size());
+  std::size_t delivered = 0, dropped = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a[i].channel, b[i].channel);
+    EXPECT_EQ(a[i].k, b[i].k);
+    EXPECT_EQ(a[i].fate, b[i].fate);
+    EXPECT_EQ(a[i].start, b[i].start);
+    EXPECT_EQ(a[i].finish, b[i].finish);
+    EXPECT_EQ(a[i].collisions, b[i].collisions);
+    (a[i].delivered() ? delivered : dropped)++;
+  }
+  EXPECT_GT(delivered, 100u);  // both fates occur: the comparison covers the draws
+  EXPECT_GT(dropped, 10u);
+}
+
+TEST(Wireless, QueueBoundsTheFramesNotDone) {
+  MediumConfig c = wireless_cfg();
+  c.queue = 2;
+  Medium m(c, kTwo);
+  m.offer(radio(0, 0, 0.0, 32, {1, 0}, {0, 0}));
+  m.offer(radio(0, 1, 0.0, 32, {1, 0}, {0, 0}));
+  m.offer(radio(0, 2, 0.0, 32, {1, 0}, {0, 0}));  // the first is in CSMA/CA, the second waits: full
+  const auto out = m.advance(1.0);
+  ASSERT_EQ(out.size(), 3u);
+  EXPECT_EQ(out[0].fate, FrameFate::QueueFull);
+  EXPECT_EQ(out[0].k, 2u);
+  EXPECT_TRUE(out[1].delivered());
+  EXPECT_TRUE(out[2].delivered());
 }
 
 }  // namespace

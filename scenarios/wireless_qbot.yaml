@@ -1,0 +1,51 @@
+# Issue 26: the Section V QBot on a wireless link whose quality depends on where the robot is.
+# An access point at the origin serves two loops on one 802.15.4-like channel (mac: wireless,
+# unslotted CSMA/CA, ACK, 3 retries; docs/NETWORKS.md):
+#   qbot  regulates to x_s = 3 m, driving away from the access point: its radio is at (x1, 0),
+#         evaluated on each uplink sample; the signal falls 40 dB per decade (a = 4), and at a
+#         low transmit power (-25 dBm) in a noisy band (-81 dBm) its frame error probability
+#         rises from ~0 below 2 m to ~85 % per attempt at 3 m (sensitivity -85 dBm: nothing is
+#         received beyond 10^(20/40) = 3.16 m);
+#   near  a second robot regulating to 0.5 m, 0.2 m beside the access point's axis: strong, but
+#         hidden from qbot (qbot hears it at -81 dBm, below the CCA threshold of -75 dBm), so the
+#         two uplinks collide when their backoffs overlap and near's frame, 19 dB stronger at the
+#         access point, captures it: interference.
+# Both directions of both loops are on the air; a downlink's radios are its uplink's the other way
+# round. `tools/ncs run scenarios/wireless_qbot.yaml --sim` (or without --sim: ncs-medium over DDS,
+# equal to ncs-sim frame for frame); docs/NETWORKS.md has the figure (tools/wireless_figure.py).
+name: wireless_qbot
+description: the Section V QBot driving 3 m away from a wireless access point, a second loop beside the access point
+dds:
+  transport: loopback
+clock:
+  mode: lockstep
+  period: 0.01
+  duration: 30.0
+recording:
+  transient: 20.0
+  lipschitz_region: 1.0
+networks:
+  air:
+    mac: wireless
+    profile: 802.15.4
+    tx_power: -25.0
+    path_loss_exponent: 4.0
+    noise_floor: -81.0
+    seed: 26
+loop_defaults:
+  plant: {model: qbot, theta: [0.1], x0: [0.0, 0.0], damping: v2, integrator: rk4, substeps: 10}
+  uplink:
+    quantizer: {kind: logarithmic, delta: 0.06, y_min: 0.04}
+  controller: {c: [1.5, 0.9], gamma: 0.1, L_theta: 0.2, theta_hat0: [0.0]}
+  downlink:
+    quantizer: {kind: logarithmic, delta: 0.06, y_min: 0.08}
+    network: {medium: air}
+loops:
+  - name: qbot
+    controller: {setpoint: 3.0}
+    uplink:
+      network: {medium: air, position_from: {x: "x1", y: "0"}, position_to: [0, 0]}
+  - name: near
+    controller: {setpoint: 0.5}
+    uplink:
+      network: {medium: air, position_from: {x: "x1", y: "0.2"}, position_to: [0, 0]}
