@@ -172,7 +172,9 @@ void Medium::offer(const MediumFrame& f) {
   stats_.offered_time += tx;
   Waiting w{f, seq_++, f.offer, 0};
   // (switched: the sending hosts' queues are not bounded; the switch's output queues are)
-  if (cfg_.mac != MacKind::Switched && waiting() >= static_cast<std::size_t>(cfg_.queue)) return drop(w, FrameFate::QueueFull);
+  // (wireless: each radio's own buffer, `queue` frames not done per channel)
+  if (air_ && air_->waiting(f.channel) >= static_cast<std::size_t>(cfg_.queue)) return drop(w, FrameFate::QueueFull);
+  if (!air_ && cfg_.mac != MacKind::Switched && waiting() >= static_cast<std::size_t>(cfg_.queue)) return drop(w, FrameFate::QueueFull);
   if (cfg_.mac == MacKind::Tdma && tx > cfg_.slot) return drop(w, FrameFate::SlotTooShort);
   if (air_) return air_->offer(f);
   queues_[static_cast<std::size_t>(f.channel)].push_back(w);

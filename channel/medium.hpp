@@ -30,7 +30,7 @@
 //             every other transmission on the air, frame errors from SINR and length, seeded.
 //             start/finish: the transmission that was received (its first and last bit).
 // Each channel's frames keep their order. `queue` bounds the frames waiting (all channels
-// together; switched: the output queues): a frame offered to a full queue is dropped.
+// together; switched: the output queues; wireless: each channel's radio): a frame offered to a full queue is dropped.
 //
 // Time only moves forward: offer() takes frames in non-decreasing offer time, advance(h) decides
 // every start before h (csma: before h - propagation, so a start is decided only when every frame

@@ -59,6 +59,8 @@ std::size_t WirelessAir::waiting() const {
   return n;
 }
 
+std::size_t WirelessAir::waiting(int channel) const { return ch_.at(static_cast<std::size_t>(channel)).q.size(); }
+
 void WirelessAir::still_waiting(std::vector<FrameOutcome>& out) const {
   for (std::size_t c = 0; c < ch_.size(); ++c)
     for (std::size_t i = 0; i < ch_[c].q.size(); ++i) {

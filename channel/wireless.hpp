@@ -60,6 +60,7 @@ class WirelessAir {
   // Handles every event before horizon; delivered and dropped frames go to out.
   void run(double horizon, std::vector<FrameOutcome>& out, MediumStats& st);
   std::size_t waiting() const;  // frames not done (queued, in CSMA/CA, on the air, awaiting an ACK)
+  std::size_t waiting(int channel) const;  // of one channel (its radio's buffer)
   // The frames not done and not delivered (fate Waiting, start = finish = offer), in channel order.
   void still_waiting(std::vector<FrameOutcome>& out) const;
   double frame_time(unsigned payload_bits) const;  // preamble + (payload + overhead) / bit_rate

@@ -301,6 +301,10 @@ class YamlReadArchive {
     T fallback = f.fallback_fn ? f.fallback_fn() : *f.value;
     if constexpr (std::is_same_v<T, PositionConfig>) {
       // A position is also written [x, y] (numbers or expressions).
+      if (r_.has(name) && r_.child(name).IsScalar() && r_.child(name).Scalar().empty()) {  // "": the default
+        r_.touch(name);
+        return PositionConfig{};
+      }
       if (r_.has(name) && r_.child(name).IsSequence()) {
         r_.touch(name);
         const YAML::Node n = r_.child(name);

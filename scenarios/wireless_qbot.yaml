@@ -31,6 +31,7 @@ networks:
     tx_power: -25.0
     path_loss_exponent: 4.0
     noise_floor: -81.0
+    queue: 2               # each radio holds two frames: a newer sample waits behind at most one older
     seed: 26
 loop_defaults:
   plant: {model: qbot, theta: [0.1], x0: [0.0, 0.0], damping: v2, integrator: rk4, substeps: 10}

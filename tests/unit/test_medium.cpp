@@ -641,19 +641,22 @@ TEST(Wireless, AdvancingInSmallStepsGivesTheSameScheduleAsAtOnce) {
   EXPECT_GT(dropped, 10u);
 }
 
-TEST(Wireless, QueueBoundsTheFramesNotDone) {
+TEST(Wireless, QueueBoundsEachRadiosFramesNotDone) {
   MediumConfig c = wireless_cfg();
   c.queue = 2;
   Medium m(c, kTwo);
   m.offer(radio(0, 0, 0.0, 32, {1, 0}, {0, 0}));
   m.offer(radio(0, 1, 0.0, 32, {1, 0}, {0, 0}));
   m.offer(radio(0, 2, 0.0, 32, {1, 0}, {0, 0}));  // the first is in CSMA/CA, the second waits: full
+  m.offer(radio(1, 0, 0.0, 32, {0, 0}, {1, 0}));  // the other radio's buffer is its own
   const auto out = m.advance(1.0);
-  ASSERT_EQ(out.size(), 3u);
+  ASSERT_EQ(out.size(), 4u);
   EXPECT_EQ(out[0].fate, FrameFate::QueueFull);
   EXPECT_EQ(out[0].k, 2u);
-  EXPECT_TRUE(out[1].delivered());
-  EXPECT_TRUE(out[2].delivered());
+  EXPECT_EQ(out[0].channel, 0);
+  std::size_t delivered = 0;
+  for (const auto& o : out) delivered += o.delivered();
+  EXPECT_EQ(delivered, 3u);
 }
 
 }  // namespace
