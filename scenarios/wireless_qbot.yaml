@@ -2,17 +2,19 @@
 # An access point at the origin serves two loops on one 802.15.4-like channel (mac: wireless,
 # unslotted CSMA/CA, ACK, 3 retries; docs/NETWORKS.md):
 #   qbot  regulates to x_s = 3 m, driving away from the access point: its radio is at (x1, 0),
-#         evaluated on each uplink sample; the signal falls 40 dB per decade (a = 4), and at a
-#         low transmit power (-25 dBm) in a noisy band (-81 dBm) its frame error probability
-#         rises from ~0 below 2 m to ~85 % per attempt at 3 m (sensitivity -85 dBm: nothing is
-#         received beyond 10^(20/40) = 3.16 m);
-#   near  a second robot regulating to 0.5 m, 0.2 m beside the access point's axis: strong, but
-#         hidden from qbot (qbot hears it at -81 dBm, below the CCA threshold of -75 dBm), so the
-#         two uplinks collide when their backoffs overlap and near's frame, 19 dB stronger at the
-#         access point, captures it: interference.
-# Both directions of both loops are on the air; a downlink's radios are its uplink's the other way
-# round. `tools/ncs run scenarios/wireless_qbot.yaml --sim` (or without --sim: ncs-medium over DDS,
-# equal to ncs-sim frame for frame); docs/NETWORKS.md has the figure (tools/wireless_figure.py).
+#         evaluated on each uplink sample. At a low transmit power (-25 dBm) in free space (a = 2)
+#         and a noisy band (-72.5 dBm, a busy 2.4 GHz band) the SINR falls from +7.5 dB at 1 m to
+#         -2 dB at 3 m: a frame's error probability per attempt rises from ~0 below 2 m to ~45 % at
+#         3 m, and the retries then cost time, fill the radio's buffer (queue: 2) and lose frames;
+#   near  a second robot regulating to 0.5 m, 0.2 m beside the access point's axis: on the same
+#         air, its frames meet qbot's (CCAs that end together, and frames the CCA does not hear
+#         once qbot is more than ~2.6 m from it, where it hears it below the -75 dBm threshold),
+#         and near's frame, about 15 dB stronger at the access point, captures it: interference.
+# Nothing is received beyond the sensitivity distance, 10^((-25 - 40 + 85) / 20) = 10 m; here the
+# SINR ends the link well before it. Both directions of both loops are on the air; a downlink's
+# radios are its uplink's the other way round. `ncs-sim scenarios/wireless_qbot.yaml --out DIR` or
+# `tools/ncs run scenarios/wireless_qbot.yaml` (ncs-medium over DDS, equal to ncs-sim frame for
+# frame); docs/NETWORKS.md has the figure (tools/wireless_figure.py).
 name: wireless_qbot
 description: the Section V QBot driving 3 m away from a wireless access point, a second loop beside the access point
 dds:
@@ -29,8 +31,8 @@ networks:
     mac: wireless
     profile: 802.15.4
     tx_power: -25.0
-    path_loss_exponent: 4.0
-    noise_floor: -81.0
+    path_loss_exponent: 2.0
+    noise_floor: -72.5
     queue: 2               # each radio holds two frames: a newer sample waits behind at most one older
     seed: 26
 loop_defaults:

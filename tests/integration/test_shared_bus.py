@@ -5,11 +5,12 @@
   alone) and the bus carries everything (utilization ~0.5, no drop); with raw doubles the offered load exceeds the bus (utilization > 1), the queue
   fills and frames drop, and the loops that lose arbitration end farther from the set point.
 - utilization in summary.json equals the sum of the frame times in media/<bus>.csv over the run time.
-- every MAC (fifo, priority, tdma, csma, round_robin, fdma, switched): the channel delivers each frame at the step its medium
+- every MAC (fifo, priority, tdma, csma, round_robin, fdma, switched; wireless in test_wireless.py): the channel delivers each frame at the step its medium
   delay gives (k + round(medium_delay / T)), never earlier, and two runs give identical files.
 - a scenario naming a medium that does not exist is refused naming the field.
 - over DDS the medium is its own process (ncs-medium): in lockstep, three loops on one bus record
-  exactly what ncs-sim records for every MAC (signals and the frame file); in real time it releases
+  exactly what ncs-sim records for every MAC (signals and the frame file), wireless included (two
+  loops of scenarios/wireless_qbot.yaml, positions bound to the state); in real time it releases
   frames on the wall clock, one at a time, and drops when its queue is full; killed, the run fails;
   secured (DDS Security), it has its own identity with only its topics and still equals ncs-sim.
 """
@@ -244,6 +245,36 @@ class SharedBus(t.RunTestCase):
                     self.assertGreater(s["media"][0]["collisions"], 0)
                 if mac == "fifo-raw":
                     self.assertGreater(s["media"][0]["drops_by_cause"].get("queue_full", 0), 0)
+
+    def test_lockstep_over_dds_equals_ncs_sim_for_wireless(self):
+        """mac: wireless (scenarios/wireless_qbot.yaml: two loops, the robot's radio bound to its
+        state, evaluated by ncs-medium from the y each uplink offer carries): lockstep over DDS
+        records exactly what ncs-sim computes, frame file byte for byte, with the 802.15.4 defaults,
+        in a noisy band where retries and drops by cause occur, and with the 802.11b profile."""
+        qbot = t.scenario("wireless_qbot.yaml")
+        variants = {"802.15.4": ["clock.duration=1"],
+                    "lossy": ["clock.duration=1", "networks.air.noise_floor=-63"],
+                    "802.11b": ["clock.duration=1", "networks.air.profile=802.11b", "networks.air.tx_power=-20",
+                                "networks.air.noise_floor=-70", "networks.air.sensitivity=-90"]}
+        for name, sets in variants.items():
+            with self.subTest(variant=name):
+                ref, sref = self.sim(f"sim-wireless-{name}", sets, qbot)
+                d, s = self.dds(f"dds-wireless-{name}", sets, qbot)
+                c = t.compare_runs(d, ref)
+                m = s["media"][0]
+                print(f"\n  wireless {name} over DDS vs ncs-sim: {c}; frames {m['frames']}, delivered {m['delivered']}, "
+                      f"drops {m['drops_by_cause']}, failed attempts {m['collisions']}", file=sys.stderr)
+                self.assertFalse(c.problems, f"{name}: {c}")
+                self.assertEqual(c.max_diff, 0.0, f"{name}: {c}")
+                with open(os.path.join(d, "media", "air.csv")) as a, open(os.path.join(ref, "media", "air.csv")) as b:
+                    self.assertEqual(a.read(), b.read(), f"{name}: the medium's schedule differs from ncs-sim's")
+                self.assertEqual(s["media"], sref["media"], f"{name}: summaries differ")
+                self.assertGreater(m["frames"], 300)
+                for loop in s["loops"]:
+                    self.assertIn("medium:air", loop["processes"], loop["name"])
+                if name == "lossy":  # the comparison covers the frame-error draws and the retries
+                    self.assertGreater(m["collisions"], 50)
+                    self.assertGreater(m["drops_by_cause"].get("retries", 0), 0)
 
     def test_two_media_two_processes_equal_ncs_sim(self):
         """Uplinks on the priority bus, downlinks on a second, csma medium: two ncs-medium processes,

@@ -2,12 +2,13 @@
 
 - a sweep of the access point's position with the robot standing still: the delivered fraction of
   each direction falls with the distance (monotone within three binomial standard deviations, a
-  thousand frames a point), and beyond the sensitivity distance (P_rx < sensitivity) no frame is
-  ever delivered: every one is dropped after its last retry (cause `retries`);
+  thousand frames a point); in a quiet band every frame arrives up to the sensitivity distance and
+  beyond it (P_rx < sensitivity) none is ever delivered: each is dropped after its last retry
+  (cause `retries`);
 - scenarios/wireless_qbot.yaml: the uplink's delivered fraction falls as the robot drives away
   from the access point, the second loop beside the access point loses almost nothing, and takes
-  frames from the first (interference: with its loop on its own links the first loop's far
-  frames fare better);
+  frames from the first (interference: standing 3 m away, the first loop delivers more when the
+  second is on its own links);
 - positions are refused where they make no sense (a bad expression, positions on another MAC, a
   downlink bound to the state without its uplink on the medium).
 """
@@ -44,41 +45,34 @@ class Wireless(t.RunTestCase):
         self.assertEqual(r.returncode, 0, r.describe())
         return d, r.summary()
 
-    def standing_robot(self):
-        """wireless_qbot's air with its first loop alone, the robot at x = 0 (set point 0)."""
+    def standing_robot(self, loops=1):
+        """wireless_qbot's air with its first loop (and the near loop: loops=2), the robot at x = 0
+        (set point 0), the access point where the test puts it."""
         with open(QBOT) as f:
             doc = yaml.safe_load(f)
-        doc["loops"] = doc["loops"][:1]
+        doc["loops"] = doc["loops"][:loops]
         doc["loops"][0]["controller"]["setpoint"] = 0.0
         doc["clock"]["duration"] = 10.0
         doc["recording"]["transient"] = 5.0
-        path = os.path.join(self.scratch.sub("scenarios"), "standing.yaml")
+        folder = self.scratch.sub("scenarios")
+        os.makedirs(folder, exist_ok=True)
+        path = os.path.join(folder, f"standing{loops}.yaml")
         with open(path, "w") as f:
             yaml.safe_dump(doc, f, sort_keys=False)
         return path, doc["networks"]["air"]
 
-    def test_delivered_fraction_falls_with_distance_and_is_zero_beyond_sensitivity(self):
+    def test_delivered_fraction_falls_with_distance(self):
+        """The noisy band of wireless_qbot: the SINR's slope, a thousand frames a point."""
         scenario, net = self.standing_robot()
-        d_max = sensitivity_distance(net)
-        self.assertAlmostEqual(d_max, 10 ** 0.5, places=9)  # -25 - 40 + 85 = 20 dB at 40 dB per decade
-        distances = [1.0, 2.0, 2.4, 2.6, 2.8, 2.9, 3.0, 3.1, 3.15, 3.2, 3.5, 5.0]
+        distances = [1.0, 2.0, 2.5, 2.75, 3.0, 3.25, 3.5, 3.75, 4.0, 4.5, 6.0]
         table = {}
         for dist in distances:
-            d, s = self.sim(f"ap-{dist}", [f"loops.0.uplink.network.position_to=[{dist}, 0]"], scenario)
+            d, _ = self.sim(f"ap-{dist}", [f"loops.0.uplink.network.position_to=[{dist}, 0]"], scenario)
             rows = frames(d)
             for direction in ("uplink", "downlink"):
                 mine = [f for f in rows if f["channel"] == f"qbot.{direction}"]
                 self.assertGreaterEqual(len(mine), 1000, f"{dist} m: too few {direction} frames")
-                ok = sum(f["fate"] == "delivered" for f in mine)
-                table[(dist, direction)] = (ok / len(mine), len(mine))
-                if dist > d_max:  # beyond the sensitivity distance: nothing, ever; each lost after its retries
-                    self.assertEqual(ok, 0, f"{dist} m > {d_max:.3f} m: {direction} frames delivered")
-                    self.assertEqual({f["fate"] for f in mine if f["fate"] != "waiting"}, {"retries"}, f"{dist} m")
-                    self.assertEqual({int(f["collisions"]) for f in mine if f["fate"] == "retries"},
-                                     {1 + int(net.get("max_retries", 3))}, "every attempt lost")
-            if dist > d_max:
-                self.assertEqual(s["media"][0]["delivered"], 0)
-                self.assertEqual(s["media"][0]["drops_by_cause"].get("retries", 0), s["media"][0]["drops"])
+                table[(dist, direction)] = (sum(f["fate"] == "delivered" for f in mine) / len(mine), len(mine))
         print("\n  distance [m]: delivered uplink / downlink", file=sys.stderr)
         for dist in distances:
             print(f"  {dist:5.2f}: {table[(dist, 'uplink')][0]:.3f} / {table[(dist, 'downlink')][0]:.3f}", file=sys.stderr)
@@ -88,39 +82,72 @@ class Wireless(t.RunTestCase):
             for (a, na), (b, nb), da, db in zip(fr, fr[1:], distances, distances[1:]):
                 sigma = math.sqrt(max(a * (1 - a), b * (1 - b), 1e-4) * (1 / na + 1 / nb))
                 self.assertLessEqual(b, a + 3 * sigma, f"{direction}: delivered fraction rose from {da} m ({a:.3f}) to {db} m ({b:.3f})")
-            inside = [table[(dist, direction)][0] for dist in distances if dist <= d_max]
-            self.assertLess(inside[-1], 0.5, f"{direction}: the slope before the sensitivity distance is missing")
-            self.assertGreater(inside[-1], 0.0, f"{direction}: nothing delivered inside the sensitivity distance")
+            self.assertLess(fr[-1][0], 0.05, f"{direction}: still delivering at {distances[-1]} m")
+            self.assertTrue(any(0.2 < f < 0.8 for f, _ in fr), f"{direction}: no point on the slope")
+
+    def test_no_frame_is_delivered_beyond_the_sensitivity_distance(self):
+        """A quiet band (-100 dBm): the SINR is 15 dB at the sensitivity, so the link holds up to
+        d_max and ends there: inside every frame arrives, beyond none, each dropped after its
+        last retry (or at the radio's full buffer while the retries last)."""
+        scenario, net = self.standing_robot()
+        net = dict(net, noise_floor=-100.0)
+        d_max = sensitivity_distance(net)
+        self.assertAlmostEqual(d_max, 10.0, places=9)  # -25 - 40 + 85 = 20 dB at 20 dB per decade
+        for dist in (0.98 * d_max, 1.02 * d_max, 1.5 * d_max, 3 * d_max):
+            d, s = self.sim(f"quiet-{dist:.2f}", [f"loops.0.uplink.network.position_to=[{dist!r}, 0]",
+                                                 "networks.air.noise_floor=-100"], scenario)
+            m = s["media"][0]
+            for direction in ("uplink", "downlink"):
+                mine = [f for f in frames(d) if f["channel"] == f"qbot.{direction}"]
+                self.assertGreaterEqual(len(mine), 1000)
+                ok = sum(f["fate"] == "delivered" for f in mine)
+                if dist < d_max:
+                    self.assertEqual(ok, len(mine), f"{dist:.2f} m < {d_max} m: {direction} frames lost")
+                    continue
+                self.assertEqual(ok, 0, f"{dist:.2f} m > {d_max} m: {direction} frames delivered")
+                gone = [f for f in mine if f["fate"] not in ("waiting", "queue_full")]
+                self.assertGreater(len(gone), 100)
+                self.assertEqual({f["fate"] for f in gone}, {"retries"}, f"{dist:.2f} m")
+                self.assertEqual({int(f["collisions"]) for f in gone}, {1 + int(net.get("max_retries", 3))}, "every attempt lost")
+            if dist > d_max:
+                self.assertEqual(m["delivered"], 0)
+                self.assertGreater(m["drops_by_cause"].get("retries", 0), 0)
 
     def test_wireless_qbot_loses_more_as_it_drives_and_the_near_loop_interferes(self):
         d, s = self.sim("qbot")
         rows = frames(d)
-        x = {int(r["k"]): float(r["x1"]) for r in csv.DictReader(open(os.path.join(d, "qbot", "state.csv")))}
+        with open(os.path.join(d, "qbot", "state.csv"), newline="") as f:
+            x = {int(r["k"]): float(r["x1"]) for r in csv.DictReader(f)}
         up = [(x[int(f["k"])], f["fate"] == "delivered") for f in rows if f["channel"] == "qbot.uplink"]
 
-        def band(lo, hi, frames_=up):
-            sel = [ok for dist, ok in frames_ if lo <= dist < hi]
+        def band(lo, hi):
+            sel = [ok for dist, ok in up if lo <= dist < hi]
             return sum(sel) / len(sel), len(sel)
 
         near_band, n1 = band(0.0, 2.0)
         far_band, n2 = band(2.8, 3.5)
         self.assertGreater(n1, 50)
         self.assertGreater(n2, 500)
-        self.assertGreater(near_band, 0.95, "close to the access point the uplink should deliver nearly everything")
+        self.assertGreater(near_band, 0.85, "close to the access point the uplink should deliver nearly everything")
         self.assertLess(far_band, near_band - 0.2, "far from the access point the uplink should lose frames")
         loops = {lp["name"]: lp for lp in s["loops"]}
         self.assertLess(abs(x[max(x)] - 3.0), 0.5, f"qbot ended at {x[max(x)]}")
         near = [f for f in rows if f["channel"] == "near.uplink"]
-        self.assertGreater(sum(f["fate"] == "delivered" for f in near) / len(near), 0.98)
-        # Interference: the near loop on its own links leaves the air to qbot.
-        d2, _ = self.sim("qbot-alone", ["loops.1.uplink.network.medium=", "loops.1.downlink.network.medium="])
-        x2 = {int(r["k"]): float(r["x1"]) for r in csv.DictReader(open(os.path.join(d2, "qbot", "state.csv")))}
-        up2 = [(x2[int(f["k"])], f["fate"] == "delivered") for f in frames(d2) if f["channel"] == "qbot.uplink"]
-        alone, n3 = band(2.8, 3.5, up2)
-        print(f"\n  qbot uplink delivered: below 2 m {near_band:.3f} ({n1}), 2.8-3.5 m {far_band:.3f} ({n2}), "
-              f"2.8-3.5 m without the near loop {alone:.3f} ({n3}); final errors "
+        self.assertGreater(sum(f["fate"] == "delivered" for f in near) / len(near), 0.9)
+        # Interference, at equal positions: qbot standing 3 m from the access point, with the near
+        # loop on the air and on its own links.
+        scenario, _ = self.standing_robot(loops=2)
+        on_air = {}
+        for case, sets in (("shared", []), ("alone", ['loops.1.uplink.network.medium=""', 'loops.1.downlink.network.medium=""'])):
+            d2, _ = self.sim(f"standing-{case}", ["loops.0.uplink.network.position_to=[3.0, 0]"] + sets, scenario)
+            mine = [f for f in frames(d2) if f["channel"] == "qbot.uplink"]
+            on_air[case] = (sum(f["fate"] == "delivered" for f in mine) / len(mine), len(mine))
+        print(f"\n  qbot uplink delivered: below 2 m {near_band:.3f} ({n1}), 2.8-3.5 m {far_band:.3f} ({n2}); standing at 3 m "
+              f"{on_air['shared'][0]:.3f} with the near loop on the air, {on_air['alone'][0]:.3f} without; final errors "
               f"{ {k: v.get('final_error') for k, v in loops.items()} }", file=sys.stderr)
-        self.assertGreater(alone, far_band + 0.02, "the near loop's frames should cost qbot frames")
+        (a, na), (b, nb) = on_air["alone"], on_air["shared"]
+        sigma = math.sqrt(max(a * (1 - a), b * (1 - b)) * (1 / na + 1 / nb))
+        self.assertGreater(a - b, 3 * sigma, "the near loop's frames should cost qbot frames")
 
     def test_bad_positions_are_refused_naming_the_field(self):
         d = self.scratch.sub("bad")
@@ -130,8 +157,8 @@ class Wireless(t.RunTestCase):
         r = t.run_sim(QBOT, d, ["networks.air.mac=fifo"])
         self.assertEqual(r.returncode, 2, r.describe())
         self.assertIn("expected no position on a fifo medium", r.stderr)
-        r = t.run_sim(QBOT, d, ["loops.0.uplink.network.medium=", "loops.0.uplink.network.position_from=",
-                                "loops.0.uplink.network.position_to=", "loops.0.downlink.network.position_to.x=x1"])
+        r = t.run_sim(QBOT, d, ['loops.0.uplink.network.medium=""', 'loops.0.uplink.network.position_from=""',
+                                'loops.0.uplink.network.position_to=""', "loops.0.downlink.network.position_to.x=x1"])
         self.assertEqual(r.returncode, 2, r.describe())
         self.assertIn("loops[0].downlink.network.position_to", r.stderr)
         self.assertIn("expected a fixed position", r.stderr)
