@@ -309,7 +309,14 @@ class YamlReadArchive {
         r_.touch(name);
         const YAML::Node n = r_.child(name);
         if (n.size() != 2) r_.fail_key(name, "expected [x, y] or {x: ..., y: ...}, got a list of " + std::to_string(n.size()));
-        return PositionConfig{r_.as<std::string>(name + "[0]", n[0]), r_.as<std::string>(name + "[1]", n[1])};
+        // A number is checked as one (finite, |v| <= 1e9: the error names its line) and kept as its text.
+        const auto coordinate = [&](std::size_t i) {
+          const std::string key = name + "[" + std::to_string(i) + "]";
+          double v = 0.0;
+          if (n[i].IsScalar() && YAML::convert<double>::decode(n[i], v)) r_.as<double>(key, n[i]);
+          return r_.as<std::string>(key, n[i]);
+        };
+        return PositionConfig{coordinate(0), coordinate(1)};
       }
     }
     if constexpr (has_serialize<T>::value) {

@@ -52,6 +52,10 @@ ALLOWED = [
     ("*", LOOP + r"\.actuator\.safe_input", ("0", "-1"), "any finite input (clamped to u_min..u_max)"),
     ("*", r"networks\.[A-Za-z0-9_-]+\.overhead_bits", ("0",), "a medium without frame headers"),
     ("*", LOOP + r"\.(up|down)link\.network\.priority", ("0",), "priority 0: the most urgent"),
+    ("*", LOOP + r"\.(up|down)link\.network\.position_(from|to)\[\d\]", ("0", "-1"), "any finite position [m]"),
+    ("*", r"networks\.[A-Za-z0-9_-]+\.(tx_power|noise_floor|sensitivity|cca_threshold)", ("0", "-1"), "any power in -300..100 dBm"),
+    ("*", r"networks\.[A-Za-z0-9_-]+\.path_loss_exponent", ("0",), "a = 0: no loss with distance"),
+    ("*", r"networks\.[A-Za-z0-9_-]+\.seed", ("0",), "any unsigned seed"),
 ]
 
 
