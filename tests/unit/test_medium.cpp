@@ -1,6 +1,7 @@
 // The shared medium (channel/medium.hpp) against hand-computed schedules: fifo order and delays,
 // priority arbitration order without pre-emption, tdma slot times, csma collisions and backoff with
-// a fixed seed, queue-full drops, utilization = sum of frame times, lazy evaluation = eager.
+// a fixed seed, queue-full drops, utilization = sum of frame times, lazy evaluation = eager; the
+// wireless MAC (Wireless.*): its radio equations and CSMA/CA schedules computed by hand.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
