@@ -15,7 +15,6 @@
   secured (DDS Security), it has its own identity with only its topics and still equals ncs-sim.
 """
 import csv
-import json
 import os
 import re
 import subprocess
@@ -213,6 +212,26 @@ class SharedBus(t.RunTestCase):
         self.assertEqual(t.run_processes(d), [], "processes left behind")
         return d, r.summary()
 
+    def assert_dds_equals_sim(self, name, sets, scenario, medium):
+        """Lockstep over DDS records exactly what ncs-sim computes: every loop signal, the medium's
+        frame file byte for byte and its summary; the medium ran as its own process and reported
+        like every unit. Returns the DDS run's summary."""
+        ref, sref = self.sim(f"sim-{name}", sets, scenario)
+        d, s = self.dds(f"dds-{name}", sets, scenario)
+        c = t.compare_runs(d, ref)
+        m = s["media"][0]
+        print(f"\n  {name} over DDS vs ncs-sim: {c}; frames {m['frames']}, utilization {m['utilization']:.3f}, "
+              f"drops {m['drops_by_cause']}, collisions or failed attempts {m['collisions']}", file=sys.stderr)
+        self.assertFalse(c.problems, f"{name}: {c}")
+        self.assertEqual(c.max_diff, 0.0, f"{name}: {c}")
+        with open(os.path.join(d, "media", medium + ".csv")) as a, open(os.path.join(ref, "media", medium + ".csv")) as b:
+            self.assertEqual(a.read(), b.read(), f"{name}: the medium's schedule differs from ncs-sim's")
+        self.assertEqual(s["media"], sref["media"], f"{name}: summaries differ")
+        self.assertGreater(m["frames"], 300)
+        for loop in s["loops"]:
+            self.assertIn(f"medium:{medium}", loop["processes"], loop["name"])
+        return s
+
     def test_lockstep_over_dds_equals_ncs_sim_for_every_mac(self):
         """The medium as its own process (ncs-medium) between the channel processes of three loops:
         for each MAC the lockstep run over DDS records exactly what ncs-sim computes, loop signals
@@ -228,20 +247,7 @@ class SharedBus(t.RunTestCase):
         for mac, extra in macs.items():
             with self.subTest(mac=mac):
                 sets = base + extra
-                ref, sref = self.sim(f"sim-{mac}", sets, three)
-                d, s = self.dds(f"dds-{mac}", sets, three)
-                c = t.compare_runs(d, ref)
-                print(f"\n  {mac} over DDS vs ncs-sim: {c}; utilization {s['media'][0]['utilization']:.3f}, drops "
-                      f"{s['media'][0]['drops']}, collisions {s['media'][0]['collisions']}", file=sys.stderr)
-                self.assertFalse(c.problems, f"{mac}: {c}")
-                self.assertEqual(c.max_diff, 0.0, f"{mac}: {c}")
-                with open(os.path.join(d, "media", "bus.csv")) as a, open(os.path.join(ref, "media", "bus.csv")) as b:
-                    self.assertEqual(a.read(), b.read(), f"{mac}: the medium's schedule differs from ncs-sim's")
-                self.assertEqual(s["media"], sref["media"], f"{mac}: summaries differ")
-                self.assertGreater(s["media"][0]["frames"], 300)
-                # the medium ran as its own process and reported like every unit
-                for loop in s["loops"]:
-                    self.assertIn("medium:bus", loop["processes"], loop["name"])
+                s = self.assert_dds_equals_sim(mac, sets, three, "bus")
                 if mac == "csma":
                     self.assertGreater(s["media"][0]["collisions"], 0)
                 if mac == "fifo-raw":
@@ -259,20 +265,7 @@ class SharedBus(t.RunTestCase):
                                 "networks.air.noise_floor=-70", "networks.air.sensitivity=-90"]}
         for name, sets in variants.items():
             with self.subTest(variant=name):
-                ref, sref = self.sim(f"sim-wireless-{name}", sets, qbot)
-                d, s = self.dds(f"dds-wireless-{name}", sets, qbot)
-                c = t.compare_runs(d, ref)
-                m = s["media"][0]
-                print(f"\n  wireless {name} over DDS vs ncs-sim: {c}; frames {m['frames']}, delivered {m['delivered']}, "
-                      f"drops {m['drops_by_cause']}, failed attempts {m['collisions']}", file=sys.stderr)
-                self.assertFalse(c.problems, f"{name}: {c}")
-                self.assertEqual(c.max_diff, 0.0, f"{name}: {c}")
-                with open(os.path.join(d, "media", "air.csv")) as a, open(os.path.join(ref, "media", "air.csv")) as b:
-                    self.assertEqual(a.read(), b.read(), f"{name}: the medium's schedule differs from ncs-sim's")
-                self.assertEqual(s["media"], sref["media"], f"{name}: summaries differ")
-                self.assertGreater(m["frames"], 300)
-                for loop in s["loops"]:
-                    self.assertIn("medium:air", loop["processes"], loop["name"])
+                m = self.assert_dds_equals_sim(f"wireless-{name}", sets, qbot, "air")["media"][0]
                 if name == "lossy":  # the comparison covers the frame-error draws and the retries
                     self.assertGreater(m["collisions"], 50)
                     self.assertGreater(m["drops_by_cause"].get("retries", 0), 0)
