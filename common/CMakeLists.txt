@@ -31,6 +31,9 @@ set(NCS_DDS_SOURCES
 add_library(ncs_dds STATIC ${NCS_DDS_SOURCES})
 target_compile_options(ncs_dds PRIVATE ${NCS_WARNINGS})
 target_link_libraries(ncs_dds PUBLIC ncs_core ncs_idl fastrtps fastcdr)
+if(NCS_TEST_HOOKS)  # the stop's negative controls (common/dds_process.cpp)
+  target_compile_definitions(ncs_dds PRIVATE NCS_TEST_HOOKS=1)
+endif()
 # idl/ncs.idl as a string constant: the schema of the MCAP channels (common/dds_mcap.cpp), built in, so that
 # a run never reads the source tree. configure_file re-runs when the IDL changes.
 file(READ ${CMAKE_SOURCE_DIR}/idl/ncs.idl NCS_IDL_TEXT)

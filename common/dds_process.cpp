@@ -15,6 +15,7 @@
 #include <cerrno>
 #include <csignal>
 #include <cstdlib>
+#include <cstdio>
 #include <cstring>
 #include <iostream>
 #include <thread>
@@ -32,7 +33,29 @@ volatile std::sig_atomic_t g_fast_stop = 0;
 volatile std::sig_atomic_t g_run_over = 0;  // SIGUSR2: "the run is over" (stop, not a failure)
 // SIGTERM/SIGINT: stop, publishing final reports (flushes within 2 s). SIGUSR1: the launcher's
 // stop of a failed run (peers are dead or stopped and will not acknowledge): flushes within 0.3 s.
+// A process still alive this long after its first stop signal ends itself (SIGALRM, _exit): its
+// main thread may be blocked behind a thread that never yields (a SCHED_FIFO middleware thread of a
+// peer pinned to the same CPU), and then it would never see the stop. The launcher's stop and a
+// killed launcher's PR_SET_PDEATHSIG (SIGTERM) both rely on the process ending. Units flush within
+// 2 s of a stop; the recorder (an observer) may write a large run's files for longer.
+unsigned g_self_exit_s = 10;
+volatile std::sig_atomic_t g_self_exit_armed = 0;
+char g_self_exit_msg[200];
+std::size_t g_self_exit_len = 0;
+void on_alarm(int) {
+  if (g_self_exit_len > 0) (void)!::write(STDERR_FILENO, g_self_exit_msg, g_self_exit_len);
+  ::_exit(3);
+}
+bool g_ignore_stop = false;  // negative controls (NCS_TEST_HOOKS builds only): a stop never seen,
+bool g_no_self_exit = false;  // and no self-exit (tests/integration/test_stop_backstop.py)
+void arm_self_exit() {
+  if (g_self_exit_armed || g_no_self_exit) return;
+  g_self_exit_armed = 1;
+  ::alarm(g_self_exit_s);
+}
 void on_signal(int sig) {
+  arm_self_exit();
+  if (g_ignore_stop) return;
   if (sig == SIGUSR1) g_fast_stop = 1;
   if (sig == SIGUSR2) {
     g_run_over = 1;
@@ -457,6 +480,17 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
   }
   set_scheduling(ctx, traits);
   g_stop = &ctx.stop;
+  g_self_exit_s = traits.observer ? 60 : 10;
+  g_self_exit_len = static_cast<std::size_t>(std::snprintf(
+      g_self_exit_msg, sizeof g_self_exit_msg,
+      "ncs-%s: error: still running %u s after the stop signal (a thread blocked, or starved at its CPU): exiting now\n",
+      ctx.role.c_str(), g_self_exit_s));
+  g_self_exit_len = std::min(g_self_exit_len, sizeof g_self_exit_msg - 1);
+  std::signal(SIGALRM, on_alarm);
+#ifdef NCS_TEST_HOOKS
+  g_ignore_stop = std::getenv("NCS_TEST_BREAK_IGNORE_STOP") != nullptr;
+  g_no_self_exit = std::getenv("NCS_TEST_BREAK_NO_SELF_EXIT") != nullptr;
+#endif
   for (const int sig : {SIGINT, SIGTERM, SIGUSR1, SIGUSR2}) std::signal(sig, on_signal);
 
   int code = 0;

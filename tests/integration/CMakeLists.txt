@@ -10,7 +10,7 @@ foreach(src ${NCS_INTEGRATION_TESTS})
 endforeach()
 # Wall-clock tests measure latency and deadlines: they run alone, never next to another DDS run.
 foreach(t test_realtime test_live test_bridge test_bench_smoke test_fault_matrix test_bridge_safety test_bad_input test_recording test_mcap
-          test_security test_timing test_stress test_secure_start)
+          test_security test_timing test_stress test_secure_start test_stop_backstop)
   if(TEST integration.${t})
     set_tests_properties(integration.${t} PROPERTIES RUN_SERIAL TRUE)
   endif()

@@ -10,6 +10,7 @@ import json
 import math
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -44,6 +45,14 @@ def tagged_processes(tag):
     return pids
 
 
+def process_name(pid):
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            return f.read().replace(b"\0", b" ").decode(errors="replace").strip()[:200]
+    except OSError:
+        return "(gone)"
+
+
 class BenchSmoke(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
@@ -62,19 +71,33 @@ class BenchSmoke(unittest.TestCase):
         log_path = os.path.join(cls.tmp, "driver.log")
         with open(log_path, "w") as logf:
             p = subprocess.Popen(["/usr/bin/python3", DRIVER, "--smoke", "--out", out, "--build", BUILD],
-                                 stdout=logf, stderr=subprocess.STDOUT, text=True, env=env)
+                                 stdout=logf, stderr=subprocess.STDOUT, text=True, env=env, start_new_session=True)
             deadline = time.time() + 540
             while p.poll() is None and time.time() < deadline:
                 tagged = tagged_processes(cls.tag)
                 cls.seen_pids |= set(tagged)
                 cls.seen_shm |= shm_files_of(tagged)
                 time.sleep(0.25)
-            if p.poll() is None:
-                p.kill()
+            timed_out = p.poll() is None
+            if timed_out:
+                os.killpg(p.pid, signal.SIGKILL)
             p.wait()
         cls.proc = p
         with open(log_path) as f:
             cls.log = f.read()
+        if timed_out:
+            cls.log += "\n(test: the driver did not finish within 540 s; killed its process group)\n"
+        # What the driver left (alive 5 s after it ended) is reported by test_nothing_left_behind;
+        # it is killed here all the same, so that it cannot load the tests that run after this one.
+        deadline = time.time() + 5
+        while tagged_processes(cls.tag) and time.time() < deadline:
+            time.sleep(0.1)
+        cls.left = {pid: process_name(pid) for pid in sorted(tagged_processes(cls.tag))}
+        for pid in cls.left:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
         path = os.path.join(out, "bench.json")
         cls.R = json.load(open(path)) if os.path.exists(path) else None
         cls.md = open(os.path.join(out, "bench.md")).read() if os.path.exists(os.path.join(out, "bench.md")) else ""
@@ -270,11 +293,7 @@ class BenchSmoke(unittest.TestCase):
         and processes and files of the run were seen while it ran (else the check is empty)."""
         self.assertGreater(len(self.seen_pids), 5, "hardly any process of the driver was seen (tracking broken?)")
         self.assertTrue(self.seen_shm, "no /dev/shm file of the driver's processes was seen (tracking broken?)")
-        deadline = time.time() + 5
-        while tagged_processes(self.tag) and time.time() < deadline:
-            time.sleep(0.1)
-        left = tagged_processes(self.tag)
-        self.assertEqual(left, [], f"processes the driver started are still alive: {left}")
+        self.assertEqual(self.left, {}, "processes the driver started were still alive 5 s after it ended (killed since)")
         # The driver's processes are gone by now: a new file that no live process holds is theirs,
         # left behind; one that another program on the machine holds (a suite beside this one,
         # a port file of a shared domain) is that program's.

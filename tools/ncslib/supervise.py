@@ -172,23 +172,93 @@ class Proc:
             return ""
 
 
-def terminate(procs, grace=5.0, sig=signal.SIGTERM):
+def demote(p):
+    """Normal scheduling for every thread of p. A SCHED_FIFO thread that never yields (a middleware
+    thread spinning, the loop's processes pinned to one CPU) keeps every other thread of that
+    priority on its CPU from running, the exit of a killed process included; at normal scheduling
+    each gets its turn."""
+    try:
+        tids = os.listdir(f"/proc/{p.p.pid}/task")
+    except OSError:
+        return
+    for t in tids:
+        try:
+            os.sched_setscheduler(int(t), os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            pass
+
+
+POLICY = {0: "OTHER", 1: "FIFO", 2: "RR", 3: "BATCH", 5: "IDLE", 6: "DEADLINE"}
+
+
+def thread_report(procs):
+    """Every thread of the run's live processes: state, policy and priority, CPU time, the CPU it
+    last ran on, where it sleeps (wchan) and, as root, its kernel stack. Written when a process
+    hangs: which thread held the CPU or the lock is the evidence a hang leaves."""
+    out = []
+    for p in procs:
+        if p.poll() is not None:
+            continue
+        try:
+            tids = sorted(os.listdir(f"/proc/{p.p.pid}/task"), key=int)
+        except OSError:
+            continue
+        out.append(f"{p.name} (pid {p.p.pid})")
+        for t in tids:
+            base = f"/proc/{p.p.pid}/task/{t}"
+            try:
+                with open(base + "/stat") as f:
+                    st = f.read()
+                comm, rest = st[st.index("(") + 1:st.rindex(")")], st[st.rindex(")") + 2:].split()
+                with open(base + "/wchan") as f:
+                    wchan = f.read().strip() or "-"
+            except (OSError, ValueError):
+                continue
+            # rest[0] is field 3 (state): utime 14, stime 15, rt_priority 40, policy 41, processor 39
+            ticks = int(rest[11]) + int(rest[12])
+            line = (f"  tid {t:>7} {comm:<16} {rest[0]} {POLICY.get(int(rest[38]), rest[38])} {rest[37]:>2} "
+                    f"cpu {ticks / os.sysconf('SC_CLK_TCK'):.2f} s on CPU {rest[36]} wchan {wchan}")
+            try:
+                with open(base + "/stack") as f:
+                    stack = [l.split()[-1] for l in f.read().splitlines() if l.strip()]
+                line += " stack " + " < ".join(stack[:8])
+            except OSError:
+                pass
+            out.append(line)
+    return "\n".join(out) + "\n"
+
+
+def terminate(procs, grace=5.0, sig=signal.SIGTERM, demote_first=False):
     """Stops the processes: SIGTERM (final reports, flushed within 2 s) or SIGUSR1 (a failed
-    run: flushed within 0.3 s, since dead peers never acknowledge); SIGKILL after `grace`."""
+    run: flushed within 0.3 s, since dead peers never acknowledge); SIGKILL after `grace`, to
+    every late process at once (one of them may be what keeps another from ending), each demoted
+    to normal scheduling first. demote_first: demote before the signal too (a failed run). Never
+    waits without a bound."""
     alive = [p for p in procs if p.poll() is None]
     for p in alive:
+        if demote_first:
+            demote(p)
         try:
             p.p.send_signal(sig)
         except ProcessLookupError:
             pass
     deadline = time.monotonic() + grace
+    late = []
     for p in alive:
         try:
             p.p.wait(max(0.05, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
-            log(f"{p.name} did not stop within {grace:.0f} s of SIGTERM: killing it")
-            p.p.kill()
-            p.p.wait()
+            late.append(p)
+    for p in late:
+        log(f"{p.name} did not stop within {grace:g} s of {signal_name(sig)}: killing it")
+        demote(p)
+        p.p.kill()
+    for p in late:
+        try:
+            p.p.wait(10)
+        except subprocess.TimeoutExpired:
+            log(f"{p.name} (pid {p.p.pid}) is still there 10 s after SIGKILL (process state "
+                f"{process_state(p.p.pid)})")
 
 
 class Interrupted(Exception):
@@ -453,8 +523,14 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
                 if test_break("BLAME"):  # negative control: blame another process of the run
                     p = next(q for q in procs if q is not p)
                 who = p.name if pid in (None, p.p.pid) else f"{p.name} (pid {pid} under pid {p.p.pid})"
+                report = os.path.join(out, "logs", "hang-threads.txt")
+                try:
+                    with open(report, "w") as f:
+                        f.write(thread_report(procs + sims))
+                except OSError:
+                    report = None
                 log(f"{who} stopped answering: no sign of life for {silent:.1f} s, process state {state}; "
-                    f"killing it and stopping the run")
+                    f"killing it and stopping the run" + (f" (every thread of the run: {report})" if report else ""))
                 why.append(f"{who} stopped answering (process state {state})")
                 if stopped:  # said after the cause, so that the first failure line stays the stopped one's
                     how = failed[0].describe_exit() if failed[0].poll() is not None else "reported a failure"
@@ -500,7 +576,8 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
             for g in guards:
                 if g.poll() is None:
                     g.p.send_signal(signal.SIGUSR1)
-            terminate([p for p in procs if p not in guards], grace=1.0, sig=signal.SIGUSR1)
+            # Demoted first: a failed run's processes must get the CPU to end (supervise.demote).
+            terminate([p for p in procs if p not in guards], grace=1.0, sig=signal.SIGUSR1, demote_first=True)
             terminate(guards, sig=signal.SIGUSR1)
         # Orderly end: the middle units publish their final reports, then the recorder writes.
         # SIGUSR2 says "the run is over" (a unit that missed its plant's DONE heartbeat must not
