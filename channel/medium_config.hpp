@@ -30,6 +30,9 @@ std::string to_string(WirelessProfile p);
 enum class BerModel { Oqpsk, Dbpsk };
 BerModel parse_ber_model(const std::string& s);
 std::string to_string(BerModel m);
+// "" when text is empty or a valid path loss expression of the distance d, else what is wrong
+// (channel/wireless.cpp, where it is compiled).
+std::string path_loss_expr_error(const std::string& text);
 
 // The defaults a wireless profile gives (docs/NETWORKS.md cites the clauses).
 struct WirelessDefaults {
@@ -78,6 +81,7 @@ struct MediumConfig {
   double path_loss_d0{1.0};       // [m] reference distance
   double path_loss_p0{40.0};      // [dB] loss at d0 (40: free space at 2.4 GHz and 1 m)
   double path_loss_exponent{3.0}; // a: P_rx = tx_power - p0 - 10 a log10(d / d0) (d < d0 counts as d0)
+  std::string path_loss_expr;     // [dB] the path loss as an expression of d [m]: P_rx = tx_power - L(d); "": the model above
   double noise_floor{-100.0};     // [dBm]
   double sensitivity{-85.0};      // [dBm] below it no frame is received (PER = 1)
   double cca_threshold{-75.0};    // [dBm] CCA: busy when the power on the air reaches it (default sensitivity + 10)
@@ -166,6 +170,13 @@ struct MediumConfig {
     a->Visit(NCS_NVP(path_loss_exponent).doc("wireless: a of P_rx = tx_power - p0 - 10 a log10(d / d0) (2: free space, 3-4: indoors)").check([](const double& v) {
       return expect(v >= 0 && v <= 10, "expected 0..10, got " + config_number(v));
     }));
+    a->Visit(NCS_NVP(path_loss_expr)
+                 .doc("wireless: [dB] the path loss as an expression of the distance d [m] (e.g. \"40 + 30 * log10(max(d, 1))\"), "
+                      "P_rx = tx_power - L(d), instead of path_loss_d0, path_loss_p0 and path_loss_exponent; \"\": that model")
+                 .check([](const std::string& v) {
+                   const std::string e = path_loss_expr_error(v);
+                   return expect(e.empty(), e);
+                 }));
     dbm_field(NCS_NVP(noise_floor).doc("wireless: [dBm] noise power in the receiver's band"), &WirelessDefaults::noise_floor);
     dbm_field(NCS_NVP(sensitivity).doc("wireless: [dBm] a frame received weaker than this is lost (PER = 1)"), &WirelessDefaults::sensitivity);
     a->Visit(NCS_NVP(cca_threshold).doc("wireless: [dBm] CCA reports busy from this power on the air (default sensitivity + 10)").fallback([this] {

@@ -40,8 +40,27 @@ double frame_error_rate(BerModel m, double sinr, unsigned bits) {
   return std::clamp(-std::expm1(static_cast<double>(bits) * std::log1p(-ber)), 0.0, 1.0);
 }
 
+std::unique_ptr<Expression> compile_path_loss(const std::string& text) {
+  return std::make_unique<Expression>(text, std::vector<std::string>{"d"},
+                                      "expected the path loss [dB] as an expression of the distance d [m]");
+}
+
+std::string path_loss_expr_error(const std::string& text) {
+  if (text.empty()) return "";
+  try {
+    compile_path_loss(text);
+  } catch (const ExpressionError& e) {
+    return e.what();
+  }
+  return "";
+}
+
 WirelessAir::WirelessAir(const MediumConfig& cfg, std::size_t channels)
-    : cfg_(cfg), ch_(channels), noise_mw_(dbm_to_mw(cfg.noise_floor)), rng_(cfg.seed) {
+    : cfg_(cfg),
+      loss_(cfg.path_loss_expr.empty() ? nullptr : compile_path_loss(cfg.path_loss_expr)),
+      ch_(channels),
+      noise_mw_(dbm_to_mw(cfg.noise_floor)),
+      rng_(cfg.seed) {
   if (cfg_.max_be < cfg_.min_be) throw std::invalid_argument("max_be: expected max_be >= min_be");
   if (cfg_.min_be < 0 || cfg_.max_be > 30) throw std::invalid_argument("max_be: expected 0 <= min_be <= max_be <= 30");
 }
@@ -123,18 +142,25 @@ void WirelessAir::backoff(std::size_t c, double t) {
 bool WirelessAir::busy(const Point& at, double t) const {
   double mw = 0.0;
   for (const Tx& o : air_)
-    if (o.start < t && o.end > t - cfg_.cca_time) mw += dbm_to_mw(received_dbm(cfg_, distance(o.from, at)));
+    if (o.start < t && o.end > t - cfg_.cca_time) mw += dbm_to_mw(rx_dbm(o.from, at));
   return mw > 0.0 && 10.0 * std::log10(mw) >= cfg_.cca_threshold;
+}
+
+double WirelessAir::rx_dbm(const Point& from, const Point& to) const {
+  const double d = distance(from, to);
+  if (!loss_) return received_dbm(cfg_, d);
+  const Eigen::Matrix<double, 1, 1> v(d);
+  return cfg_.tx_power - (*loss_)(v);
 }
 
 // Whether a transmission is received at `at`: sensitivity, then SINR against the noise floor and
 // every other transmission overlapping it; one draw whatever the error probability.
 bool WirelessAir::received(const Tx& tx, const Point& at, unsigned bits) {
-  const double p_rx = received_dbm(cfg_, distance(tx.from, at));
+  const double p_rx = rx_dbm(tx.from, at);
   double interference = 0.0;
   for (const Tx& o : air_)
     if (o.id != tx.id && o.start < tx.end && o.end > tx.start)
-      interference += dbm_to_mw(received_dbm(cfg_, distance(o.from, at)));
+      interference += dbm_to_mw(rx_dbm(o.from, at));
   const double sinr = dbm_to_mw(p_rx) / (noise_mw_ + interference);
   const double per = p_rx < cfg_.sensitivity ? 1.0 : frame_error_rate(cfg_.ber, sinr, bits);
   return uniform01() >= per;

@@ -10,7 +10,8 @@
 //             BE = min(BE + 1, max_be), a new backoff, or the frame is dropped (channel_access)
 //             once NB > max_backoffs; clear: the frame goes on the air turnaround later and lasts
 //             preamble + (payload + overhead_bits) / bit_rate.
-//   reception at its end: P_rx = tx_power - path_loss_p0 - 10 a log10(max(d, d0) / d0) [dBm];
+//   reception at its end: P_rx = tx_power - path_loss_p0 - 10 a log10(max(d, d0) / d0) [dBm]
+//             (path_loss_expr: P_rx = tx_power - L(d), L the user's expression of d);
 //             below sensitivity the frame is lost (PER = 1); else SINR = P_rx / (noise + the sum
 //             of every other transmission overlapping it, at the receiver), PER = 1 - (1 - BER(SINR))^bits
 //             (bits: payload + overhead), and one uniform draw u decides: received when u >= PER.
@@ -27,18 +28,23 @@
 
 #include <cstdint>
 #include <deque>
+#include <memory>
 #include <random>
 #include <vector>
 
 #include "channel/medium.hpp"
+#include "common/expr.hpp"
 
 namespace ncs {
 
 // The radio maths (docs/NETWORKS.md).
 double distance(const Point& a, const Point& b);
-double received_dbm(const MediumConfig& c, double d);  // P_rx at distance d [m]
-// The distance beyond which P_rx < sensitivity: no frame is ever received there.
+double received_dbm(const MediumConfig& c, double d);  // P_rx at distance d [m] (the log-distance model)
+// The distance beyond which P_rx < sensitivity: no frame is ever received there (the log-distance
+// model; with path_loss_expr, where L(d) > tx_power - sensitivity).
 double sensitivity_distance(const MediumConfig& c);
+// path_loss_expr compiled: L(d) [dB] (throws ExpressionError naming the field).
+std::unique_ptr<Expression> compile_path_loss(const std::string& text);
 double bit_error_rate(BerModel m, double sinr);  // sinr: linear power ratio
 double frame_error_rate(BerModel m, double sinr, unsigned bits);
 inline double dbm_to_mw(double dbm) { return std::pow(10.0, dbm / 10.0); }
@@ -88,11 +94,13 @@ class WirelessAir {
   void done(std::size_t c, FrameFate fate, double t, std::vector<FrameOutcome>& out, MediumStats& st);
   bool busy(const Point& at, double t) const;
   bool received(const Tx& tx, const Point& at, unsigned bits);
+  double rx_dbm(const Point& from, const Point& to) const;  // P_rx: the model or path_loss_expr
   void prune(double now);
   FrameOutcome outcome(std::size_t c, FrameFate fate) const;
   double uniform01();
 
   MediumConfig cfg_;
+  std::unique_ptr<Expression> loss_;  // path_loss_expr (empty: the log-distance model)
   std::vector<Chan> ch_;
   std::vector<Tx> air_;  // transmissions (frames and ACKs) that may still overlap one that matters
   std::uint64_t next_id_{1};

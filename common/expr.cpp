@@ -37,17 +37,24 @@ std::string format_error(const std::string& what, const std::string& text, int p
   return os.str();
 }
 
-// Turn a muparser error into ours, with a hint for the most common mistake (a variable that is not defined).
-ExpressionError translate(const mu::ParserError& e, const std::string& what, const std::string& text, int n) {
-  std::string msg = e.GetMsg();
-  if (e.GetCode() == mu::ecUNASSIGNABLE_TOKEN) {
-    std::ostringstream os;
-    os << msg << " (unknown name '" << e.GetToken() << "'; variables are ";
-    if (n >= 2) os << "x1..x" << n << " and t)";
-    else if (n == 1) os << "x1 and t)";
-    else os << "t only)";
-    msg = os.str();
+// The variables of an expression, as its errors list them: "x1..x3 and t", "x1 and t", "t only", "d".
+std::string variables_hint(const std::vector<std::string>& names, int n, bool with_time) {
+  if (!with_time) {
+    std::string s;
+    for (std::size_t i = 0; i < names.size(); ++i) s += (i ? ", " : "") + names[i];
+    return s.empty() ? "none" : s;
   }
+  if (n >= 2) return "x1..x" + std::to_string(n) + " and t";
+  if (n == 1) return "x1 and t";
+  return "t only";
+}
+
+// Turn a muparser error into ours, with a hint for the most common mistake (a variable that is not defined).
+ExpressionError translate(const mu::ParserError& e, const std::string& what, const std::string& text,
+                          const std::string& variables) {
+  std::string msg = e.GetMsg();
+  if (e.GetCode() == mu::ecUNASSIGNABLE_TOKEN)
+    msg += " (unknown name '" + e.GetToken() + "'; variables are " + variables + ")";
   return ExpressionError(format_error(what, text, e.GetPos(), msg), text, e.GetPos());
 }
 
@@ -59,12 +66,26 @@ ExpressionError::ExpressionError(const std::string& msg, std::string text, int p
 Expression::Expression(const std::string& text, int n, const std::string& what)
     : text_(text), what_(what), n_(n) {
   if (n < 0) throw std::invalid_argument(what + ": expected n >= 0 state variables, got " + std::to_string(n));
-  buf_ = std::make_unique<double[]>(static_cast<std::size_t>(n) + 1);
-  for (int k = 0; k <= n; ++k) buf_[k] = 0.0;
+  for (int k = 0; k < n; ++k) names_.push_back("x" + std::to_string(k + 1));
+  compile(true);
+}
+
+Expression::Expression(const std::string& text, const std::vector<std::string>& names, const std::string& what)
+    : text_(text), what_(what), n_(static_cast<int>(names.size())), names_(names) {
+  compile(false);
+}
+
+void Expression::compile(bool with_time) {
+  const std::string hint = variables_hint(names_, n_, with_time);
+  buf_ = std::make_unique<double[]>(static_cast<std::size_t>(n_) + 1);
+  for (int k = 0; k <= n_; ++k) buf_[k] = 0.0;
   parser_ = std::make_unique<mu::Parser>();
   try {
-    for (int k = 0; k < n; ++k) parser_->DefineVar("x" + std::to_string(k + 1), &buf_[k]);
-    parser_->DefineVar("t", &buf_[n]);
+    for (int k = 0; k < n_; ++k) parser_->DefineVar(names_[static_cast<std::size_t>(k)], &buf_[k]);
+    if (with_time) {
+      parser_->DefineVar("t", &buf_[n_]);
+      names_.push_back("t");
+    }
     // muparser 2.3.3 defines _pi as 3.141592653589 (12 digits): redefine both constants at full precision.
     parser_->DefineConst("_pi", 3.14159265358979323846);
     parser_->DefineConst("_e", 2.71828182845904523536);
@@ -73,22 +94,23 @@ Expression::Expression(const std::string& text, int n, const std::string& what)
     parser_->DefineFun("sq", fn_sq);
     parser_->DefineFun("heaviside", fn_heaviside);
     parser_->DefineFun("atan2", fn_atan2);
-    parser_->SetExpr(text);
+    parser_->SetExpr(text_);
     // muparser parses lazily: force the full parse now so that bad text (including undefined names) fails here,
     // not in the hot path. Only then ask for the used variables (GetUsedVar accepts undefined names).
     parser_->Eval();
     const mu::varmap_type& used = parser_->GetUsedVar();
     for (const auto& kv : used) {
-      if (kv.first == "t") {
+      if (with_time && kv.first == "t") {
         uses_time_ = true;
       } else {
-        used_states_.push_back(std::stoi(kv.first.substr(1)));
+        const auto at = std::find(names_.begin(), names_.end(), kv.first);
+        used_states_.push_back(static_cast<int>(at - names_.begin()) + 1);
       }
     }
     std::sort(used_states_.begin(), used_states_.end());
     parser_->Eval();  // leave the parser in its evaluated (bytecode) state
   } catch (const mu::ParserError& e) {
-    throw translate(e, what_, text_, n_);
+    throw translate(e, what_, text_, hint);
   }
 }
 
@@ -103,7 +125,7 @@ double Expression::operator()(const Eigen::Ref<const Eigen::VectorXd>& x, double
   try {
     return parser_->Eval();
   } catch (const mu::ParserError& e) {
-    throw translate(e, what_, text_, n_);
+    throw translate(e, what_, text_, "");
   }
 }
 

@@ -45,6 +45,9 @@ class Expression {
  public:
   // `what` names the expression in error messages (e.g. "model.psi"). Throws ExpressionError.
   Expression(const std::string& text, int n, const std::string& what = "expression");
+  // An expression of the named variables (e.g. {"d"}: a path loss of the distance), in that
+  // order in x; no t (uses_time() false), used_states() 1-based positions in `names`.
+  Expression(const std::string& text, const std::vector<std::string>& names, const std::string& what);
   ~Expression();
   Expression(Expression&&) noexcept;
   Expression& operator=(Expression&&) noexcept;
@@ -69,6 +72,9 @@ class Expression {
   std::vector<int> used_states_;
   std::unique_ptr<double[]> buf_;  // x1..xn, then t (stable address bound into the parser)
   std::unique_ptr<mu::Parser> parser_;
+  std::vector<std::string> names_;  // the variables in buf_ order (t last when time is defined)
+
+  void compile(bool with_time);
 };
 
 // The known functions of plant (7): psi: R^n -> R, phi: R^n -> R^r.

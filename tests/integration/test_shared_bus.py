@@ -257,16 +257,20 @@ class SharedBus(t.RunTestCase):
         """mac: wireless (scenarios/wireless_qbot.yaml: two loops, the robot's radio bound to its
         state, evaluated by ncs-medium from the y each uplink offer carries): lockstep over DDS
         records exactly what ncs-sim computes, frame file byte for byte, with the 802.15.4 defaults,
-        in a noisy band where retries and drops by cause occur, and with the 802.11b profile."""
+        in a noisy band where retries and drops by cause occur, with the 802.11b profile, and with a
+        path loss of the user's (networks.air.path_loss_expr)."""
         qbot = t.scenario("wireless_qbot.yaml")
         variants = {"802.15.4": ["clock.duration=1"],
                     "lossy": ["clock.duration=1", "networks.air.noise_floor=-63"],
                     "802.11b": ["clock.duration=1", "networks.air.profile=802.11b", "networks.air.tx_power=-20",
-                                "networks.air.noise_floor=-70", "networks.air.sensitivity=-90"]}
+                                "networks.air.noise_floor=-70", "networks.air.sensitivity=-90"],
+                    # the user's path loss: the model and a wall 1.5 m from each receiver
+                    "path_loss_expr": ["clock.duration=1", "networks.air.noise_floor=-63",
+                                       'networks.air.path_loss_expr="40 + 30 * log10(max(d, 1)) + (d > 1.5 ? 6 : 0)"']}
         for name, sets in variants.items():
             with self.subTest(variant=name):
                 m = self.assert_dds_equals_sim(f"wireless-{name}", sets, qbot, "air")["media"][0]
-                if name == "lossy":  # the comparison covers the frame-error draws and the retries
+                if name in ("lossy", "path_loss_expr"):  # the comparison covers the frame-error draws and the retries
                     self.assertGreater(m["collisions"], 50)
                     self.assertGreater(m["drops_by_cause"].get("retries", 0), 0)
 

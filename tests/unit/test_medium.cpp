@@ -532,7 +532,7 @@ TEST(Wireless, TwoFramesOnTheAirTogetherInterfereAndTheWeakerRetries) {
   m.offer(radio(1, 0, 0.0, 32, {3, 1}, {3, 2}));  // b: 1 m from a's receiver, 1 m to its own
   const auto out = m.advance(1.0);
   ASSERT_EQ(out.size(), 2u);
-  // b at its receiver: SIR 30 log10(sqrt(13)) = 16.7 dB: received. a at its receiver: SIR -14.3 dB,
+  // b at its receiver: SIR 30 * log10(sqrt(13)) = 16.7 dB: received. a at its receiver: SIR -14.3 dB,
   // PER 1 - 1e-27 = 1: lost, no ACK; its retry at 992 + 864 us senses at 1984 us (b's ACK ended at
   // 1536 us) and goes alone at 2176 us.
   expect_frame(out[0], 1, 0, 320 * kUs, 992 * kUs);
@@ -640,6 +640,81 @@ TEST(Wireless, AdvancingInSmallStepsGivesTheSameScheduleAsAtOnce) {
   }
   EXPECT_GT(delivered, 100u);  // both fates occur: the comparison covers the draws
   EXPECT_GT(dropped, 10u);
+}
+
+// The frames of two loops on one air, draws deciding (noise near the PER slope).
+std::vector<MediumFrame> drawn_frames(std::size_t n, double spread) {
+  std::vector<MediumFrame> frames;
+  std::mt19937_64 g(3);
+  for (std::uint64_t k = 0; k < n; ++k) {
+    const double t = static_cast<double>(k) * 0.002;
+    const double d = 0.5 + static_cast<double>(g() % 100) * spread;
+    frames.push_back(radio(0, k, t, 10 + static_cast<unsigned>(g() % 50), {d, 0}, {0, 0}));
+    frames.push_back(radio(2, k, t, 20, {0, 0.7}, {0, 0}));
+    frames.push_back(radio(1, k, t + 0.001, 8, {0, 0}, {d, 0}));
+    frames.push_back(radio(3, k, t + 0.001, 8, {0, 0}, {0, 0.7}));
+  }
+  return frames;
+}
+
+std::vector<FrameOutcome> schedule(const MediumConfig& c, const std::vector<MediumFrame>& frames) {
+  Medium m(c, {"a.uplink", "a.downlink", "b.uplink", "b.downlink"});
+  for (const auto& f : frames) m.offer(f);
+  return m.advance(100.0);
+}
+
+TEST(Wireless, PathLossExpressionOfTheModelGivesTheModelsSchedule) {
+  MediumConfig model = wireless_cfg();
+  model.noise_floor = -60;
+  MediumConfig expr = model;
+  expr.path_loss_expr = "40 + 30 * log10(max(d, 1))";  // p0 = 40 dB, a = 3, d0 = 1 m: the model, written out
+  expr.path_loss_p0 = 0;                               // unused with an expression
+  expr.path_loss_exponent = 9;
+  const auto frames = drawn_frames(300, 0.01);
+  const auto a = schedule(model, frames), b = schedule(expr, frames);
+  ASSERT_EQ(a.size(), frames.size());
+  ASSERT_EQ(b.size(), a.size());
+  std::size_t dropped = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a[i].channel, b[i].channel);
+    EXPECT_EQ(a[i].k, b[i].k);
+    EXPECT_EQ(a[i].fate, b[i].fate);
+    EXPECT_EQ(a[i].start, b[i].start);
+    EXPECT_EQ(a[i].finish, b[i].finish);
+    dropped += a[i].delivered() ? 0 : 1;
+  }
+  EXPECT_GT(dropped, 10u);  // the draws decide: equal fates are a comparison of the powers
+  // Another loss changes the schedule (else the comparison above could not fail).
+  MediumConfig lossier = expr;
+  lossier.path_loss_expr = "57 + 30 * log10(max(d, 1))";  // 17 dB more: the noise floor now matters
+  const auto c = schedule(lossier, frames);
+  ASSERT_EQ(c.size(), a.size());
+  std::size_t differ = 0;
+  for (std::size_t i = 0; i < a.size(); ++i)
+    differ += a[i].fate != c[i].fate || a[i].start != c[i].start || a[i].finish != c[i].finish ? 1 : 0;
+  EXPECT_GT(differ, 10u);
+}
+
+TEST(Wireless, PathLossExpressionWithAWallLosesTheFramesBehindIt) {
+  MediumConfig c = wireless_cfg();
+  c.min_be = c.max_be = 0;
+  c.path_loss_expr = "40 + 30 * log10(max(d, 1)) + (d > 4 ? 100 : 0)";  // a wall 4 m from the receiver
+  Medium behind(c, kTwo);
+  behind.offer(radio(0, 0, 0.0, 32, {5, 0}, {0, 0}));  // the model alone: -61 dBm, received
+  const auto lost = behind.advance(1.0);
+  ASSERT_EQ(lost.size(), 1u);
+  EXPECT_EQ(lost[0].fate, FrameFate::Retries);
+  EXPECT_EQ(behind.air()->stats().transmissions, 4u);  // the first attempt and 3 retries, each lost
+  Medium before(c, kTwo);
+  before.offer(radio(0, 0, 0.0, 32, {3, 0}, {0, 0}));
+  const auto ok = before.advance(1.0);
+  ASSERT_EQ(ok.size(), 1u);
+  expect_frame(ok[0], 0, 0, 320 * kUs, 992 * kUs);
+  // The check of the scenario field: empty or a valid expression of d, else what is wrong.
+  EXPECT_EQ(path_loss_expr_error(""), "");
+  EXPECT_EQ(path_loss_expr_error("40 + 20 * log10(d)"), "");
+  EXPECT_THAT(path_loss_expr_error("40 + 20 * log10(r)"), ::testing::HasSubstr("unknown name 'r'; variables are d"));
+  EXPECT_THROW(compile_path_loss("40 + t"), ExpressionError);  // no time: the loss depends on d only
 }
 
 TEST(Wireless, QueueBoundsEachRadiosFramesNotDone) {

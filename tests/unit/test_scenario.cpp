@@ -405,3 +405,21 @@ TEST(Scenario, RecordingFormat) {
   expect_contains(error_of(file, {"recording.format=xml"}),
                   {"format.yaml", "recording.format", "expected csv, mcap or both"});
 }
+
+TEST(Scenario, PathLossExpressionIsCompiledWhenRead) {
+  const std::string text = with("uplink: {quantizer: {kind: logarithmic, delta: 0.06, y_min: 0.04}}",
+                                "uplink: {quantizer: {kind: logarithmic, delta: 0.06, y_min: 0.04}, network: {medium: air}}") +
+                           "networks:\n  air: {mac: wireless, path_loss_expr: \"40 + 30 * log10(max(d, 1))\"}\n";
+  const std::string file = write("pathloss.yaml", text);
+  const auto s = load_scenario(file);
+  ASSERT_EQ(s.networks.size(), 1u);
+  EXPECT_EQ(s.networks[0].config.path_loss_expr, "40 + 30 * log10(max(d, 1))");
+  EXPECT_EQ(load_scenario(write("pathloss-again.yaml", ncs::to_yaml(s))).networks[0].config.path_loss_expr,
+            "40 + 30 * log10(max(d, 1))");
+  // A name that is not d: the file, the field, the text, the position and what the variables are.
+  expect_contains(error_of(file, {"networks.air.path_loss_expr=40 + 30 * log10(x)"}),
+                  {"pathloss.yaml", "networks.air.path_loss_expr", "expression of the distance d",
+                   "'40 + 30 * log10(x)' at position", "unknown name 'x'; variables are d"});
+  expect_contains(error_of(file, {"networks.air.path_loss_expr=40 +"}),
+                  {"networks.air.path_loss_expr", "in expression '40 +'"});
+}
