@@ -601,47 +601,6 @@ TEST(Wireless, ABusyChannelAtEveryCcaDropsTheFrameForChannelAccess) {
   expect_frame(sent[0], 0, 0, 1320 * kUs, 1992 * kUs);
 }
 
-TEST(Wireless, AdvancingInSmallStepsGivesTheSameScheduleAsAtOnce) {
-  MediumConfig c = wireless_cfg();
-  c.noise_floor = -60;  // SNR near the PER slope: draws decide
-  const std::vector<std::string> four = {"a.uplink", "a.downlink", "b.uplink", "b.downlink"};
-  std::vector<MediumFrame> frames;
-  std::mt19937_64 g(3);
-  for (std::uint64_t k = 0; k < 400; ++k) {
-    const double t = static_cast<double>(k) * 0.002;
-    const double d = 0.5 + static_cast<double>(g() % 100) * 0.01;
-    frames.push_back(radio(0, k, t, 10 + static_cast<unsigned>(g() % 50), {d, 0}, {0, 0}));
-    frames.push_back(radio(2, k, t, 20, {0, 0.7}, {0, 0}));
-    frames.push_back(radio(1, k, t + 0.001, 8, {0, 0}, {d, 0}));
-    frames.push_back(radio(3, k, t + 0.001, 8, {0, 0}, {0, 0.7}));
-  }
-  Medium eager(c, four), lazy(c, four);
-  std::vector<FrameOutcome> a, b;
-  for (std::size_t i = 0; i < frames.size(); ++i) {  // up to each next offer, and once in between
-    eager.offer(frames[i]);
-    const double next = i + 1 < frames.size() ? frames[i + 1].offer : 10.0;
-    for (const double h : {0.5 * (frames[i].offer + next), next})
-      for (const auto& o : eager.advance(h)) a.push_back(o);
-  }
-  for (const auto& o : eager.advance(10.0)) a.push_back(o);
-  for (const auto& f : frames) lazy.offer(f);
-  for (const auto& o : lazy.advance(10.0)) b.push_back(o);
-  ASSERT_EQ(a.size(), b.size());
-  ASSERT_EQ(a.size(), frames.size());
-  std::size_t delivered = 0, dropped = 0;
-  for (std::size_t i = 0; i < a.size(); ++i) {
-    EXPECT_EQ(a[i].channel, b[i].channel);
-    EXPECT_EQ(a[i].k, b[i].k);
-    EXPECT_EQ(a[i].fate, b[i].fate);
-    EXPECT_EQ(a[i].start, b[i].start);
-    EXPECT_EQ(a[i].finish, b[i].finish);
-    EXPECT_EQ(a[i].collisions, b[i].collisions);
-    (a[i].delivered() ? delivered : dropped)++;
-  }
-  EXPECT_GT(delivered, 100u);  // both fates occur: the comparison covers the draws
-  EXPECT_GT(dropped, 10u);
-}
-
 // The frames of two loops on one air, draws deciding (noise near the PER slope).
 std::vector<MediumFrame> drawn_frames(std::size_t n, double spread) {
   std::vector<MediumFrame> frames;
@@ -663,6 +622,42 @@ std::vector<FrameOutcome> schedule(const MediumConfig& c, const std::vector<Medi
   return m.advance(100.0);
 }
 
+// Two schedules frame for frame; returns how many frames were dropped.
+std::size_t expect_same_schedule(const std::vector<FrameOutcome>& a, const std::vector<FrameOutcome>& b) {
+  EXPECT_EQ(a.size(), b.size());
+  std::size_t dropped = 0;
+  for (std::size_t i = 0; i < std::min(a.size(), b.size()); ++i) {
+    EXPECT_EQ(a[i].channel, b[i].channel);
+    EXPECT_EQ(a[i].k, b[i].k);
+    EXPECT_EQ(a[i].fate, b[i].fate);
+    EXPECT_EQ(a[i].start, b[i].start);
+    EXPECT_EQ(a[i].finish, b[i].finish);
+    EXPECT_EQ(a[i].collisions, b[i].collisions);
+    dropped += a[i].delivered() ? 0 : 1;
+  }
+  return dropped;
+}
+
+TEST(Wireless, AdvancingInSmallStepsGivesTheSameScheduleAsAtOnce) {
+  MediumConfig c = wireless_cfg();
+  c.noise_floor = -60;  // SNR near the PER slope: draws decide
+  const auto frames = drawn_frames(400, 0.01);
+  Medium eager(c, {"a.uplink", "a.downlink", "b.uplink", "b.downlink"});
+  std::vector<FrameOutcome> a;
+  for (std::size_t i = 0; i < frames.size(); ++i) {  // up to each next offer, and once in between
+    eager.offer(frames[i]);
+    const double next = i + 1 < frames.size() ? frames[i + 1].offer : 10.0;
+    for (const double h : {0.5 * (frames[i].offer + next), next})
+      for (const auto& o : eager.advance(h)) a.push_back(o);
+  }
+  for (const auto& o : eager.advance(10.0)) a.push_back(o);
+  const auto b = schedule(c, frames);  // all offers, then at once
+  ASSERT_EQ(a.size(), frames.size());
+  const std::size_t dropped = expect_same_schedule(a, b);
+  EXPECT_GT(a.size() - dropped, 100u);  // both fates occur: the comparison covers the draws
+  EXPECT_GT(dropped, 10u);
+}
+
 TEST(Wireless, PathLossExpressionOfTheModelGivesTheModelsSchedule) {
   MediumConfig model = wireless_cfg();
   model.noise_floor = -60;
@@ -673,17 +668,7 @@ TEST(Wireless, PathLossExpressionOfTheModelGivesTheModelsSchedule) {
   const auto frames = drawn_frames(300, 0.01);
   const auto a = schedule(model, frames), b = schedule(expr, frames);
   ASSERT_EQ(a.size(), frames.size());
-  ASSERT_EQ(b.size(), a.size());
-  std::size_t dropped = 0;
-  for (std::size_t i = 0; i < a.size(); ++i) {
-    EXPECT_EQ(a[i].channel, b[i].channel);
-    EXPECT_EQ(a[i].k, b[i].k);
-    EXPECT_EQ(a[i].fate, b[i].fate);
-    EXPECT_EQ(a[i].start, b[i].start);
-    EXPECT_EQ(a[i].finish, b[i].finish);
-    dropped += a[i].delivered() ? 0 : 1;
-  }
-  EXPECT_GT(dropped, 10u);  // the draws decide: equal fates are a comparison of the powers
+  EXPECT_GT(expect_same_schedule(a, b), 10u);  // the draws decide: equal fates are a comparison of the powers
   // Another loss changes the schedule (else the comparison above could not fail).
   MediumConfig lossier = expr;
   lossier.path_loss_expr = "57 + 30 * log10(max(d, 1))";  // 17 dB more: the noise floor now matters
