@@ -1,5 +1,6 @@
 #include "plant/plant_node.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <optional>
 #include <set>
@@ -132,13 +133,19 @@ class PlantNode : public Node {
       // actuator is absorbed unless the integration already went past it) or its arrival:
       // integrate up to then, and switch.
       const std::int64_t now = dds::monotonic_ns();
-      late_.add(u.header().intended_ns(), now);
       const std::int64_t intended = u.header().intended_ns();
       const std::int64_t at = ctx_.scenario.clock.anchoring && intended > 0 && intended < now ? intended : now;
-      if (!done_ && t0_ns_ != 0)
+      if (!done_ && t0_ns_ != 0) {
+        // Late is what the plant applies late: the input acts from `at`, or from where the
+        // integration already is when that is past it (the hop from the actuator is absorbed
+        // otherwise, and counting its arrival would count a delay the loop never saw).
+        const auto integrated = t0_ns_ + static_cast<std::int64_t>(std::llround(unit_.plant().t() * 1e9));
+        late_.add(intended, std::max(at, integrated));
         catch_up(at, u.u());
-      else
+      } else {
+        late_.add(intended, now);
         unit_.hold(u.u());  // before the start (it acts from the start) or after the end
+      }
       return;
     }
     if (k_ == steps_) {  // the last input closes the run
@@ -178,6 +185,10 @@ class PlantNode : public Node {
   void realtime_tick(std::int64_t now) {
     std::lock_guard<std::mutex> lock(mutex_);
     if (done_) return;
+    // Integrates only when the next state is due: a wake-up for anything else (a heartbeat, a
+    // poll, another reader) must not carry the integration past the intended time of an input
+    // still on its way from the actuator (on_input applies it there).
+    if (now < t0_ns_ + static_cast<std::int64_t>(std::ceil(unit_.publish_time(k_ + 1) * 1e9))) return;
     const double elapsed = static_cast<double>(now - t0_ns_) * 1e-9;
     if (!catch_up(now)) return;
     if (unit_.state_due(k_ + 1)) publish_state(k_ + 1);

@@ -89,6 +89,10 @@ class Timing(t.RunTestCase):
         cls.r_anchored = t.run_launcher(SCENARIO, cls.anchored, SETS)
         cls.free = cls.scratch.sub("free")
         cls.r_free = t.run_launcher(SCENARIO, cls.free, SETS + ["clock.anchoring=false"])
+        # A tolerance of 1 us (no delays): nearly every sample is late by it.
+        cls.r_tight = t.run_launcher(SCENARIO, cls.scratch.sub("tight"), SETS[:1] + ["clock.timing_tolerance=1e-6"])
+        cls.r_tight_free = t.run_launcher(SCENARIO, cls.scratch.sub("tight-free"),
+                                          SETS[:1] + ["clock.timing_tolerance=1e-6", "clock.anchoring=false"])
 
     def test_runs_succeed(self):
         for r in (self.r_anchored, self.r_free):
@@ -197,8 +201,7 @@ class Timing(t.RunTestCase):
                 self.assertEqual(recs[sig]["k_gaps"], 0, sig)
 
     def test_tolerance_decides_the_verdict(self):
-        out = self.scratch.sub("tight")
-        r = t.run_launcher(SCENARIO, out, SETS[:1] + ["clock.timing_tolerance=1e-6"])
+        r = self.r_tight
         self.assertEqual(r.returncode, 0, r.describe())
         s = r.summary()
         self.assertEqual(s["timing"]["verdict"], "degraded", json.dumps(s["timing"]))
@@ -218,6 +221,24 @@ class Timing(t.RunTestCase):
         # unless its verdict is degraded.
         if self.r_anchored.summary()["timing"]["verdict"] == "ok":
             self.assertNotIn("timing degraded", self.r_anchored.stderr)
+
+    def test_the_plant_counts_what_it_applies_late(self):
+        """The plant switches to an input at the input's intended time when its integration has not
+        gone past it, so what it counts late (its deadline misses) is what it applied late, not the
+        input's arrival: at a 1 us tolerance, anchored, almost none of the inputs it applied (each
+        arrived tens of microseconds after its intended time, which the input rows show). Without
+        anchoring it switches at the arrival and nearly every input counts (negative control)."""
+        for r in (self.r_tight, self.r_tight_free):
+            self.assertEqual(r.returncode, 0, r.describe())
+        n = int(DURATION / PERIOD)
+        anchored = t.loop_summary(self.r_tight.summary(), "qbot")["processes"]["plant"]["deadline_misses"]
+        free = t.loop_summary(self.r_tight_free.summary(), "qbot")["processes"]["plant"]["deadline_misses"]
+        late_inputs = t.loop_summary(self.r_tight.summary(), "qbot")["timing"]["signals"]["input"]["late_samples"]
+        print(f"\n  plant deadline misses at a 1 us tolerance: anchored {anchored} of {n} "
+              f"(input rows late: {late_inputs}); anchoring off {free}", file=sys.stderr)
+        self.assertGreater(late_inputs, n // 2)  # the inputs are late by the tolerance: the plant had to absorb it
+        self.assertLess(anchored, n // 20)  # a rare input that comes after the next state is due
+        self.assertGreater(free, n // 2)
 
 
 if __name__ == "__main__":
