@@ -91,6 +91,8 @@ std::int64_t g_final_beat_deadline_ns = 0;
 
 constexpr std::int64_t kBeatNs = 250000000LL;  // RUNNING heartbeat period
 constexpr std::int64_t kPollNs = 5000000LL;    // reader poll (safety net) period
+constexpr std::int64_t kRematchNs = 2000000000LL;  // a match lost before the start, not made again: rejoin
+const std::string kRejoin = "\x01rejoin";          // NodeSet::run's answer for "join the domain again"
 
 }  // namespace
 
@@ -331,13 +333,31 @@ class NodeSet {
   }
 
   // The main thread sleeps until the earliest timer of its nodes, the next heartbeat or the next
-  // reader poll, or until a middleware thread wakes it; it never spins. Returns the first failure.
-  std::string run() {
+  // reader poll, or until a middleware thread wakes it; it never spins. Returns the first failure,
+  // or kRejoin: `may_rejoin` (a secured run with a rejoin left) and, before the loop's clock has
+  // started, an endpoint of this process that had matched lost its match (a peer joined the
+  // domain again) and has not matched the peer's new participant within kRematchNs. Fast DDS
+  // 2.9.1 leaves such a pair one-sided now and then, and the peer's own rejoins do not mend it
+  // (a plant that rejoined three times, each time unmatched by the READY actuator); a new
+  // participant of this side does.
+  std::string run(bool may_rejoin = false) {
     std::int64_t last_beat = dds::monotonic_ns();
     std::int64_t last_poll = last_beat;
+    std::int64_t unmatched_since = 0;
     std::string failure;
     while (!ctx_.stop) {
       const auto now = dds::monotonic_ns();
+      if (may_rejoin && !clock_started()) {
+        if (all_ready()) {
+          unmatched_since = 0;
+        } else if (unmatched_since == 0) {
+          unmatched_since = now;
+        } else if (now - unmatched_since > kRematchNs) {
+          spdlog::warn("a match was lost before the loop started and not made again within {:.1f} s ({}): joining "
+                       "the domain again with a new participant", static_cast<double>(kRematchNs) * 1e-9, not_ready());
+          return kRejoin;
+        }
+      }
       bool all_done = true;
       for (std::size_t i = 0; i < nodes_.size(); ++i) misses(i);  // freeze as soon as the plant is done
       std::int64_t next = now + Node::kIdleTickNs;
@@ -402,6 +422,14 @@ class NodeSet {
   // A new participant can help when one of this process's endpoints is not matched, or the
   // heartbeat writer of a peer whose READY it waits for was never matched: a handshake with this
   // participant that did not complete (on either side). A peer whose heartbeats come but say
+  // Whether the clock of every loop of this process (its plant or bridge) has said READY or later:
+  // from then on the loop may be running, and nothing rejoins. The clock itself has started once
+  // it runs (it said READY when its start() returned).
+  bool clock_started() const {
+    for (const auto& b : beats_)
+      if (b->clock_role() != ctx_.role && !b->clock_at_least(msg::STATE_READY)) return false;
+    return true;
+  }
   // STARTING waits for something of its own, and rejoins itself if that is a handshake.
   bool should_rejoin() const {
     bool waiting = false;
@@ -517,7 +545,8 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
       NodeSet nodes(ctx, factory, records);
       raise_main_thread();
       if (!nodes.start(t_start, rejoin_at(ctx.scenario, t_start, attempt))) continue;
-      std::string failure = nodes.run();
+      std::string failure = nodes.run(rejoin_at(ctx.scenario, t_start, attempt + 1) > 0);
+      if (failure == kRejoin) continue;
       run_over = nodes.run_over();
       // A signal before the run ended is a failure of this unit: its peers hear FAILED at once (the
       // plant and the bridge then fail too, and the bridge keeps the base stopped).

@@ -141,6 +141,9 @@ class HeartbeatLink {
   short state_of(const std::string& role) const;
   // The loop's clock (its plant, or the bridge in its place) said DONE: the run is over for the loop.
   bool clock_done() const { return state_of(clock_role_) == msg::STATE_DONE; }
+  // The loop's clock was last seen in `state` or later (FAILED counts as later).
+  bool clock_at_least(short state) const { return state_of(clock_role_) >= state; }
+  const std::string& clock_role() const { return clock_role_; }
 
  private:
   ProcessContext& ctx_;
