@@ -347,7 +347,8 @@ class NodeSet {
     std::string failure;
     while (!ctx_.stop) {
       const auto now = dds::monotonic_ns();
-      if (may_rejoin && !clock_started()) {
+      if (may_rejoin && clock_started()) may_rejoin = false;  // once: nothing on the loop's path after the start
+      if (may_rejoin) {
         if (all_ready()) {
           unmatched_since = 0;
         } else if (unmatched_since == 0) {
@@ -419,9 +420,6 @@ class NodeSet {
       if (!n->ready()) return false;
     return true;
   }
-  // A new participant can help when one of this process's endpoints is not matched, or the
-  // heartbeat writer of a peer whose READY it waits for was never matched: a handshake with this
-  // participant that did not complete (on either side). A peer whose heartbeats come but say
   // Whether the clock of every loop of this process (its plant or bridge) has said READY or later:
   // from then on the loop may be running, and nothing rejoins. The clock itself has started once
   // it runs (it said READY when its start() returned).
@@ -430,6 +428,9 @@ class NodeSet {
       if (b->clock_role() != ctx_.role && !b->clock_at_least(msg::STATE_READY)) return false;
     return true;
   }
+  // A new participant can help when one of this process's endpoints is not matched, or the
+  // heartbeat writer of a peer whose READY it waits for was never matched: a handshake with this
+  // participant that did not complete (on either side). A peer whose heartbeats come but say
   // STARTING waits for something of its own, and rejoins itself if that is a handshake.
   bool should_rejoin() const {
     bool waiting = false;
