@@ -154,7 +154,7 @@ class BridgeNode : public Node {
   std::string waiting_for() const override { return peers_ready_.waiting_for(); }
   bool ready() const override {
     if (halted_) return true;  // let the process start and report the failure through the normal path
-    if (!dds::reader_ready(in_, ctx_, loop_, "input") || !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1))) return false;
+    if (!dds::reader_ready(in_, ctx_, loop_, "input") || !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_, "state")) return false;
     return peers_ready_.all_ready();
   }
 

@@ -75,7 +75,7 @@ class ChannelNode : public Node {
     if (offer_ && !(dds::reader_ready(medium_in_, ctx_, loop_, uplink_ ? "uplink_medium" : "downlink_medium") &&
                     dds::writer_ready(offer_, 1)))
       return false;
-    return in && dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1));
+    return in && dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_, uplink_ ? "measurement_q" : "command_q");
   }
 
   void tick(std::int64_t now) override {

@@ -92,6 +92,14 @@ std::vector<std::string> publishing_roles(const std::string& signal) {
   return roles;
 }
 
+std::vector<std::string> subscribing_roles(const std::string& signal) {
+  std::vector<std::string> roles;
+  for (const auto& [role, endpoints] : endpoint_table())
+    for (const auto& e : endpoints)
+      if (!e.publish && signal == e.signal) roles.push_back(role);
+  return roles;
+}
+
 const std::vector<RoleEndpoint>& role_endpoints(const std::string& role) {
   const auto& table = endpoint_table();
   const auto it = table.find(role);

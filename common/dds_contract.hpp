@@ -27,6 +27,8 @@ struct RoleEndpoint {
 const std::vector<RoleEndpoint>& role_endpoints(const std::string& role);
 // The roles that publish `signal` in a loop (from the same table): "state" -> plant, bridge.
 std::vector<std::string> publishing_roles(const std::string& signal);
+// The roles that subscribe to `signal` in a loop: "measurement_q" -> controller, recorder.
+std::vector<std::string> subscribing_roles(const std::string& signal);
 
 struct EndpointContract {
   std::string direction;  // "publish" or "subscribe" (what the external unit does)

@@ -96,6 +96,28 @@ bool writer_ready(const W& w, int expected) {
                                                  w->participant().peer_names(w->matched_readers()) + ")");
   return ready;
 }
+// How long a writer of `signal` waits after matching an external unit's reader before it counts
+// as ready: the match is seen from our side only, and the external participant may not have
+// matched our writer yet (its discovery of our endpoints lags ours of its). A VOLATILE sample
+// sent before that is dropped on its side: in lockstep the loop's first sample, and the run
+// stalled at clock.step_timeout (a Cyclone DDS controller under dds.ros2_names, once in CI). The
+// emulator's own units say so on their heartbeats; an external unit need not publish any.
+inline constexpr std::int64_t kExternalSettleNs = 1000000000LL;
+inline bool external_reader(const LoopConfig& loop, const std::string& signal) {
+  for (const auto& role : subscribing_roles(signal))
+    if (unit_external(loop, role)) return true;
+  return false;
+}
+// writer_ready for the writer of `signal`: also kExternalSettleNs after its latest match when an
+// external unit reads the signal.
+template <typename W>
+bool writer_ready(const W& w, int expected, const LoopConfig& loop, const std::string& signal) {
+  if (!writer_ready(w, expected)) return false;
+  if (!external_reader(loop, signal) || monotonic_ns() - w->matched_at_ns() >= kExternalSettleNs) return true;
+  w->participant().note_waiting("writer " + w->topic(), "matched the external unit's reader less than " +
+                                                            std::to_string(kExternalSettleNs / 1000000) + " ms ago");
+  return false;
+}
 // A reader of `signal` is ready once it matched the writer of a unit that publishes the signal
 // (publishing_roles): one of our processes, known by its participant name "ncs-<role>/...", or,
 // when that unit is external (the user's own participant, any name), any writer. Not merely some

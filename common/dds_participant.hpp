@@ -301,9 +301,11 @@ class WriterListener : public fdds::DataWriterListener {
  public:
   void on_publication_matched(fdds::DataWriter*, const fdds::PublicationMatchedStatus& s) override {
     readers.change(eprosima::fastrtps::rtps::iHandle2GUID(s.last_subscription_handle), s.current_count_change);
+    if (s.current_count_change > 0) matched_at_ns = monotonic_ns();
     matched = s.current_count;
   }
   std::atomic<int> matched{0};
+  std::atomic<std::int64_t> matched_at_ns{0};  // CLOCK_MONOTONIC of the latest new match
   MatchedPeers readers;  // the readers matched now
 };
 
@@ -323,6 +325,7 @@ class Writer {
     if (tap_) tap_(sample);  // local recording (recording.collect: local)
   }
   int matched() const { return listener_.matched.load(); }
+  std::int64_t matched_at_ns() const { return listener_.matched_at_ns.load(); }
   const MatchedPeers& matched_readers() const { return listener_.readers; }
   std::string topic() const { return w_ ? w_->get_topic()->get_name() : std::string(); }
   Participant& participant() const { return p_; }

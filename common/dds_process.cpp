@@ -48,6 +48,7 @@ void on_alarm(int) {
 }
 bool g_ignore_stop = false;  // negative controls (NCS_TEST_HOOKS builds only): a stop never seen,
 bool g_no_self_exit = false;  // and no self-exit (tests/integration/test_stop_backstop.py)
+bool g_never_matched = false;  // and a plant whose start never matches (test_secure_start.py)
 void arm_self_exit() {
   if (g_self_exit_armed || g_no_self_exit) return;
   g_self_exit_armed = 1;
@@ -310,7 +311,7 @@ class NodeSet {
     beat_all(msg::STATE_STARTING);
     alive();
     const auto startup_ns = static_cast<std::int64_t>(ctx_.scenario.clock.startup_timeout * 1e9);
-    while (!ctx_.stop && !all_ready()) {
+    while (!ctx_.stop && !(all_ready() && !g_never_matched)) {
       if (rejoin_at > 0 && dds::monotonic_ns() > rejoin_at && should_rejoin()) {
         spdlog::warn("not every endpoint matched after {:.1f} s ({}): joining the domain again with a new participant",
                      static_cast<double>(dds::monotonic_ns() - t0) * 1e-9, not_ready());
@@ -519,6 +520,14 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
 #ifdef NCS_TEST_HOOKS
   g_ignore_stop = std::getenv("NCS_TEST_BREAK_IGNORE_STOP") != nullptr;
   g_no_self_exit = std::getenv("NCS_TEST_BREAK_NO_SELF_EXIT") != nullptr;
+  // A plant's first start never matches (the launcher's restart of a secured start): the marker
+  // file NCS_TEST_BREAK_PLANT_UNMATCHED_ONCE names is made by the first plant, which then waits
+  // out clock.startup_timeout; a plant that finds it starts normally.
+  if (const char* marker = std::getenv("NCS_TEST_BREAK_PLANT_UNMATCHED_ONCE"); marker && ctx.role == "plant")
+    if (std::FILE* f = std::fopen(marker, "wx")) {
+      std::fclose(f);
+      g_never_matched = true;
+    }
 #endif
   for (const int sig : {SIGINT, SIGTERM, SIGUSR1, SIGUSR2}) std::signal(sig, on_signal);
 

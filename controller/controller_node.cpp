@@ -30,7 +30,7 @@ class ControllerNode : public Node {
                                          [this](const msg::QuantizedSignal& q) { on_sample(q); }));
   }
   bool ready() const override {
-    return dds::reader_ready(in_, ctx_, loop_, "measurement_q") && dds::writer_ready(cmd_, dds::expected_readers(ctx_.scenario, 1)) &&
+    return dds::reader_ready(in_, ctx_, loop_, "measurement_q") && dds::writer_ready(cmd_, dds::expected_readers(ctx_.scenario, 1), loop_, "command") &&
            dds::writer_ready(tel_, dds::expected_readers(ctx_.scenario, 0));
   }
   std::uint64_t last_k() const override { return k_; }

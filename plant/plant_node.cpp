@@ -49,7 +49,7 @@ class PlantNode : public Node {
   }
   std::string waiting_for() const override { return peers_ready_.waiting_for(); }
   bool ready() const override {
-    if (!dds::reader_ready(in_, ctx_, loop_, "input") || !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1))) return false;
+    if (!dds::reader_ready(in_, ctx_, loop_, "input") || !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_, "state")) return false;
     if (ack_ && !dds::reader_ready(ack_, ctx_, loop_, "record_ack")) return false;
     return peers_ready_.all_ready();
   }

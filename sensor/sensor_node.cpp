@@ -29,7 +29,7 @@ class SensorNode : public Node {
                                     [this](const msg::PlantState& s) { on_state(s); }));
   }
   bool ready() const override {
-    return dds::reader_ready(in_, ctx_, loop_, "state") && dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1));
+    return dds::reader_ready(in_, ctx_, loop_, "state") && dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_, "measurement");
   }
   void start() override { started_ = true; }
   void tick(std::int64_t now) override {

@@ -59,15 +59,47 @@ class SecureStart(unittest.TestCase):
     def test_secured_udp_starts_every_time(self):
         n = int(os.environ.get("NCS_SECURE_STARTS", "10"))
         sets = SECURE + [f"dds.security.keystore={self.keystore}", "clock.duration=0.5"]
-        failures, rejoins, t0 = [], 0, time.time()
+        failures, rejoins, restarts, t0 = [], 0, 0, time.time()
         for i in range(n):
             r = t.run_launcher(t.scenario("section5_realtime.yaml"), self.scratch.sub(f"run-{i}"), sets)
             if r.returncode != 0:
                 failures.append(f"start {i + 1}: {r.describe()}")
             rejoins += rejoined(r.out)
+            restarts += os.path.isdir(os.path.join(r.out, "start-attempt-1"))
         print(f"\n  secured UDP starts: {n - len(failures)} of {n} consecutive runs started and ended "
-              f"({rejoins} needed a rejoin), {time.time() - t0:.0f} s", file=sys.stderr)
+              f"({rejoins} needed a rejoin, {restarts} a restart by the launcher), {time.time() - t0:.0f} s", file=sys.stderr)
         self.assertFalse(failures, "\n\n".join(failures[:3]))
+
+    def test_unmatched_start_is_made_again(self):
+        # A plant whose first start never matches (NCS_TEST_BREAK_PLANT_UNMATCHED_ONCE, an
+        # NCS_TEST_HOOKS build) fails that start at clock.startup_timeout; the launcher starts
+        # the secured run again from nothing and it runs. Negative controls: without the restart
+        # (NCS_TEST_BREAK_NO_RESTART) the same start fails the run, and an unsecured run is never
+        # restarted (its start failures are not the middleware's handshake).
+        sets = SECURE + [f"dds.security.keystore={self.keystore}", "clock.duration=0.5", "clock.startup_timeout=8"]
+        cases = (("restarted", sets, {}), ("no-restart", sets, {"NCS_TEST_BREAK_NO_RESTART": "1"}),
+                 ("unsecured", ["dds.transport=udp", "dds.security.enabled=false", "clock.duration=0.5", "clock.startup_timeout=3"], {}))
+        results = {}
+        for name, case_sets, extra_env in cases:
+            out = self.scratch.sub(f"unmatched-{name}")
+            env = dict(t.env(), NCS_TEST_BREAK_PLANT_UNMATCHED_ONCE=out + ".marker", **extra_env)
+            p = t.start_launcher(t.scenario("section5_realtime.yaml"), out, case_sets, env=env)
+            results[name] = t.finish_launcher(p, timeout=120)
+            self.assertTrue(os.path.exists(out + ".marker"), f"{name}: the hook never fired (not an NCS_TEST_HOOKS build?)")
+        r = results["restarted"]
+        self.assertEqual(r.returncode, 0, r.describe())
+        self.assertEqual(r.summary().get("start_attempts"), 2, r.summary())
+        self.assertIn("starting the run again, attempt 2 of 3", r.stderr)
+        with open(os.path.join(r.out, "start-attempt-1", "logs", "plant_qbot.log")) as f:
+            self.assertIn("peers did not match within clock.startup_timeout", f.read())
+        with open(os.path.join(r.out, "logs", "plant_qbot.log")) as f:
+            self.assertIn("ready: every endpoint matched", f.read())
+        for name in ("no-restart", "unsecured"):
+            r = results[name]
+            self.assertNotEqual(r.returncode, 0, f"{name}: the never-matching start did not fail the run\n" + r.describe())
+            self.assertIn("peers did not match within clock.startup_timeout", r.stderr, r.describe())
+            self.assertNotIn("starting the run again", r.stderr, r.describe())
+            self.assertFalse(os.path.exists(os.path.join(r.out, "start-attempt-1")), name)
 
     def test_secured_two_hosts_over_veth(self):
         n = int(os.environ.get("NCS_SECURE_STARTS_2HOSTS", "3"))

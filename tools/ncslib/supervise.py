@@ -344,8 +344,52 @@ def _by_signal(code):
     return code is not None and (code < 0 or code == 124 or 128 < code < 160)
 
 
+# A secured run whose processes did not all match within clock.startup_timeout is started again
+# from nothing, at most this many times in all: Fast DDS 2.9.1 leaves a pair of participants
+# half-authenticated now and then, and the units' own rejoins (common/dds_process.cpp) mend most
+# such starts, not every one (docs/SECURITY.md, "Start-up").
+START_ATTEMPTS = 3
+
+
 def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, label=None, live=None):
-    """One run: returns (exit code, summary dict or None). live: a factory of the live view."""
+    """One run: returns (exit code, summary dict or None). live: a factory of the live view.
+    A secured start that did not match is made again (START_ATTEMPTS); the failed start's logs are
+    kept in out/start-attempt-N/, and summary.json says "start_attempts"."""
+    for attempt in range(1, START_ATTEMPTS + 1):
+        # The live view serves one run; NCS_TEST_BREAK_NO_RESTART: the negative control of the restart.
+        may_restart = attempt < START_ATTEMPTS and live is None and not test_break("NO_RESTART")
+        code, summary, unmatched = _run_once(scenario, sets, out, quiet, timeout, plot, label, live, may_restart)
+        if not unmatched:
+            if attempt > 1:
+                _note_start_attempts(out, summary, attempt)
+            return code, summary
+        keep = os.path.join(out, f"start-attempt-{attempt}")
+        shutil.rmtree(keep, ignore_errors=True)
+        os.makedirs(keep)
+        for name in ("logs", "summary.json"):
+            if os.path.exists(os.path.join(out, name)):
+                os.rename(os.path.join(out, name), os.path.join(keep, name))
+        log(f"secured start: not every process matched within clock.startup_timeout (Fast DDS 2.9.1 left a "
+            f"handshake half done); starting the run again, attempt {attempt + 1} of {START_ATTEMPTS} (the failed "
+            f"start's logs: {keep})")
+    raise AssertionError("unreachable: the last attempt never restarts")
+
+
+def _note_start_attempts(out, summary, attempts):
+    """summary.json of a run that started at its attempt `attempts` says so."""
+    spath = os.path.join(out, "summary.json")
+    if summary is None or not os.path.exists(spath):
+        return
+    summary["start_attempts"] = attempts
+    with open(spath + ".tmp", "w") as f:
+        json.dump(summary, f, indent=2)
+    os.replace(spath + ".tmp", spath)
+
+
+def _run_once(scenario, sets, out, quiet, timeout, plot, label, live, may_restart):
+    """One attempt of run_scenario: (exit code, summary or None, whether it was a secured start that
+    did not match and is to be made again; nothing after the stop is done then)."""
+    unmatched_start = False
     began_ns = wall.run_began_ns()
     os.makedirs(out, exist_ok=True)
     resolved = os.path.join(out, "scenario.resolved.yaml")
@@ -503,6 +547,10 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
                     how = p.describe_exit()
                 if test_break("BLAME"):  # negative control: blame another process of the run
                     p = next(q for q in procs + sims if q is not p)
+                secured = (info.get("security") or {}).get("enabled")
+                if (may_restart and secured and not externals
+                        and "did not match within clock.startup_timeout" in p.tail(20)):
+                    unmatched_start = True
                 if externals and "did not match within clock.startup_timeout" in p.tail(20):
                     # A peer of an external unit gave up waiting for it: name the unit and its topics.
                     msg = external_missing(externals, info["startup_timeout"])
@@ -619,6 +667,8 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
             clean_shm(tool=False)  # this run's own files went with remove_run_shm and clean_domain_ports
     if not quiet:
         sys.stderr.write("\n")
+    if unmatched_start:
+        return code, None, True
     summary = None
     spath = os.path.join(out, "summary.json")
     if info["recording"] and (code != 0 or not os.path.exists(spath)):
@@ -656,4 +706,4 @@ def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, labe
         wall.write(out, times)
         if not quiet:
             log(wall.text(times))
-    return code, summary
+    return code, summary, False
