@@ -92,6 +92,14 @@ struct MediumConfig {
 
   template <typename Archive>
   void Serialize(Archive* a) {
+    SerializeMac(a);
+    SerializeWireless(a);
+  }
+
+ private:
+  // The MAC's fields (every medium), then the wireless radio's (mac: wireless), in this order.
+  template <typename Archive>
+  void SerializeMac(Archive* a) {
     a->Visit(NCS_NVP(mac).doc("fifo, priority, tdma, csma, round_robin, fdma, switched or wireless").text_as(parse_mac_kind, [](const MacKind& m) { return to_string(m); }));
     a->Visit(NCS_NVP(profile).doc("wireless: 802.15.4 or 802.11b, the standard whose constants are the defaults of the wireless fields")
                  .text_as(parse_wireless_profile, [](const WirelessProfile& p) { return to_string(p); }));
@@ -134,6 +142,9 @@ struct MediumConfig {
       return expect(v >= 0 && v <= 1, "expected 0 <= switch_latency <= 1 s, got " + config_number(v));
     }));
     a->Visit(NCS_NVP(shared_buffer).doc("switched: queue bounds the frames of all output ports together (false: each port)"));
+  }
+  template <typename Archive>
+  void SerializeWireless(Archive* a) {
     const auto time_field = [a, this](Field<double> f, double WirelessDefaults::*def) {
       a->Visit(std::move(f).fallback([this, def, v = f.value] { return wireless() ? profile_defaults().*def : *v; }).check([](const double& v) {
         return expect(v >= 0 && v <= 1, "expected 0 <= value <= 1 s, got " + config_number(v));

@@ -1,10 +1,13 @@
-# ncs_process(<name> SOURCES ...): an executable ncs-<name> linked to the middleware layer.
+# ncs_process(<name> [NOINSTALL] SOURCES ...): an executable ncs-<name> linked to the middleware
+# layer; installed unless NOINSTALL (test fixtures and benchmark programs are not the product).
 function(ncs_process name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(ARG "NOINSTALL" "" "SOURCES;LIBS" ${ARGN})
   add_executable(ncs-${name} ${ARG_SOURCES})
   target_compile_options(ncs-${name} PRIVATE ${NCS_WARNINGS})
   target_link_libraries(ncs-${name} PRIVATE ncs_dds ncs_core ${ARG_LIBS})
-  install(TARGETS ncs-${name} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+  if(NOT ARG_NOINSTALL)
+    install(TARGETS ncs-${name} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+  endif()
 endfunction()
 
 # ncs_library(NAME SOURCES a.cpp ... LIBS lib ...): a static library of the project (sources

@@ -131,14 +131,9 @@ void discovery_server_transport(fdds::DomainParticipantQos& q, const DdsConfig& 
   d.m_DiscoveryServers.push_back(server);
 }
 
-}  // namespace
-
-Participant::Participant(const Scenario& scenario, int domain, const std::string& name, int loops_served,
-                         bool publishes_samples, const std::string& identity)
-    : scenario_(scenario) {
-  if (domain < 0 || domain > 232) throw Error("DDS domain must be 0..232, got " + std::to_string(domain));
+// The participant's QoS from dds.*: the user's profiles file or dds.transport, and the leases.
+fdds::DomainParticipantQos participant_qos(const DdsConfig& c, const std::string& name) {
   auto* factory = fdds::DomainParticipantFactory::get_instance();
-  const DdsConfig& c = scenario.dds;
   // dds.profiles_file: the user's Fast DDS XML profiles; its default participant profile (and
   // with it its transports and discovery) is used as it is, instead of dds.transport.
   // NCS_FASTDDS_LOG=warning|info: the middleware's own log at that verbosity (a diagnosis aid,
@@ -181,6 +176,18 @@ Participant::Participant(const Scenario& scenario, int domain, const std::string
   q.wire_protocol().builtin.discovery_config.leaseDuration = eprosima::fastrtps::c_TimeInfinite;
   q.wire_protocol().builtin.discovery_config.leaseDuration_announcementperiod =
       eprosima::fastrtps::Duration_t(c.liveliness_lease / 2);
+  return q;
+}
+
+}  // namespace
+
+Participant::Participant(const Scenario& scenario, int domain, const std::string& name, int loops_served,
+                         bool publishes_samples, const std::string& identity)
+    : scenario_(scenario) {
+  if (domain < 0 || domain > 232) throw Error("DDS domain must be 0..232, got " + std::to_string(domain));
+  auto* factory = fdds::DomainParticipantFactory::get_instance();
+  const DdsConfig& c = scenario.dds;
+  fdds::DomainParticipantQos q = participant_qos(c, name);
   const SecurityConfig& sec = c.security;
   const bool secure = sec.enabled.value_or(false);
   data_sharing_ = c.data_sharing;
@@ -192,12 +199,6 @@ Participant::Participant(const Scenario& scenario, int domain, const std::string
   }
   // The listener hears participant discovery only (StatusMask::none(): every endpoint status
   // stays with the endpoints' own listeners).
-  if (const char* a = std::getenv("NCS_EXP_ANNOUNCE")) {  // experiment
-    auto& d = q.wire_protocol().builtin.discovery_config;
-    d.initial_announcements.count = static_cast<std::uint32_t>(std::atoi(a));
-    d.initial_announcements.period = eprosima::fastrtps::Duration_t(0.1);
-    d.leaseDuration_announcementperiod = eprosima::fastrtps::Duration_t(0.5);
-  }
   participant_ = factory->create_participant(static_cast<fdds::DomainId_t>(domain), q, &directory_, fdds::StatusMask::none());
   if (!participant_ && secure) {
     const IdentityFiles f = identity_files(sec, identity);

@@ -494,22 +494,9 @@ class NodeSet {
   std::int64_t last_alive_{dds::monotonic_ns()};
 };
 
-}  // namespace
-
-int run_process(const std::string& default_role, int argc, char** argv, const NodeFactory& factory,
-                const ProcessTraits& traits) {
-  ProcessContext ctx;
-  ctx.role = default_role;
-  CommandLine cl;
-  if (const int code = parse_command_line(ctx, default_role, argc, argv, cl); code >= 0) return code;
-  try {
-    load_and_check(ctx, default_role, cl, traits);
-  } catch (const std::exception& e) {
-    std::cerr << "ncs-" << ctx.role << ": error: " << e.what() << "\n";
-    return 2;
-  }
-  set_scheduling(ctx, traits);
-  g_stop = &ctx.stop;
+// The stop signals (on_signal) and the self-exit after one (on_alarm, 10 s; the recorder 60 s),
+// with the negative controls of NCS_TEST_HOOKS builds.
+void arm_stop_handling(const ProcessContext& ctx, const ProcessTraits& traits) {
   g_self_exit_s = traits.observer ? 60 : 10;
   g_self_exit_len = static_cast<std::size_t>(std::snprintf(
       g_self_exit_msg, sizeof g_self_exit_msg,
@@ -530,6 +517,25 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
     }
 #endif
   for (const int sig : {SIGINT, SIGTERM, SIGUSR1, SIGUSR2}) std::signal(sig, on_signal);
+}
+
+}  // namespace
+
+int run_process(const std::string& default_role, int argc, char** argv, const NodeFactory& factory,
+                const ProcessTraits& traits) {
+  ProcessContext ctx;
+  ctx.role = default_role;
+  CommandLine cl;
+  if (const int code = parse_command_line(ctx, default_role, argc, argv, cl); code >= 0) return code;
+  try {
+    load_and_check(ctx, default_role, cl, traits);
+  } catch (const std::exception& e) {
+    std::cerr << "ncs-" << ctx.role << ": error: " << e.what() << "\n";
+    return 2;
+  }
+  set_scheduling(ctx, traits);
+  g_stop = &ctx.stop;
+  arm_stop_handling(ctx, traits);
 
   int code = 0;
   bool run_over = false;

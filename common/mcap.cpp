@@ -403,122 +403,97 @@ std::size_t walk(std::string_view b, std::size_t at, F&& on_record) {
 }
 }  // namespace
 
-ScanResult scan_bytes(std::string bytes) {
-  ScanResult r;
-  r.bytes = std::move(bytes);
-  const std::string_view b(r.bytes);
-  if (b.size() < 8 || b.compare(0, 8, std::string_view(kMagic, 8)) != 0) throw std::runtime_error("not an MCAP file");
-  bool data_end = false;
-  std::uint32_t data_crc = 0;
-  std::size_t data_end_at = 0;
-  const auto inner = [&r](std::uint8_t op, std::string_view content) {
-    Cursor c{content.data(), content.data() + content.size()};
-    if (op == kSchema) {
-      Schema s;
-      s.id = c.le<std::uint16_t>();
-      s.name = c.str();
-      s.encoding = c.str();
-      s.data = c.str();
-      r.schemas.push_back(std::move(s));
-    } else if (op == kChannel) {
-      Channel ch;
-      ch.id = c.le<std::uint16_t>();
-      ch.schema_id = c.le<std::uint16_t>();
-      ch.topic = c.str();
-      ch.message_encoding = c.str();
-      ch.metadata = c.string_map();
-      r.channels.push_back(std::move(ch));
-    } else if (op == kMessage) {
-      Message m;
-      m.channel_id = c.le<std::uint16_t>();
-      m.sequence = c.le<std::uint32_t>();
-      m.log_time = c.le<std::uint64_t>();
-      m.publish_time = c.le<std::uint64_t>();
-      m.data = std::string_view(c.p, static_cast<std::size_t>(c.end - c.p));
-      r.messages.push_back(m);
-    }
-  };
-  std::size_t end = 8;
+namespace {
+// A schema, channel or message record (of the data section or of a chunk) into r.
+void scan_record(ScanResult& r, std::uint8_t op, std::string_view content) {
+  Cursor c{content.data(), content.data() + content.size()};
+  if (op == kSchema) {
+    Schema s;
+    s.id = c.le<std::uint16_t>();
+    s.name = c.str();
+    s.encoding = c.str();
+    s.data = c.str();
+    r.schemas.push_back(std::move(s));
+  } else if (op == kChannel) {
+    Channel ch;
+    ch.id = c.le<std::uint16_t>();
+    ch.schema_id = c.le<std::uint16_t>();
+    ch.topic = c.str();
+    ch.message_encoding = c.str();
+    ch.metadata = c.string_map();
+    r.channels.push_back(std::move(ch));
+  } else if (op == kMessage) {
+    Message m;
+    m.channel_id = c.le<std::uint16_t>();
+    m.sequence = c.le<std::uint32_t>();
+    m.log_time = c.le<std::uint64_t>();
+    m.publish_time = c.le<std::uint64_t>();
+    m.data = std::string_view(c.p, static_cast<std::size_t>(c.end - c.p));
+    r.messages.push_back(m);
+  }
+}
+
+// A chunk at byte `at`: its records into r, or counted bad (compressed, CRC, cut short: none of
+// its messages is kept).
+void scan_chunk(ScanResult& r, std::string_view content, std::size_t at) {
+  Cursor c{content.data(), content.data() + content.size()};
+  c.le<std::uint64_t>();
+  c.le<std::uint64_t>();
+  const auto size = c.le<std::uint64_t>();
+  const auto crc = c.le<std::uint32_t>();
+  const auto compression = c.str();
+  const auto records = c.bytes(c.le<std::uint64_t>());
+  if (!compression.empty() || records.size() != size || (crc != 0 && crc32(records.data(), records.size()) != crc)) {
+    ++r.bad_chunks;  // compressed (not written by us) or damaged: its messages are not trusted
+    if (r.problem.empty())
+      r.problem = compression.empty() ? "chunk at byte " + std::to_string(at) + ": CRC mismatch" : "compressed chunk";
+    return;
+  }
+  const auto n_messages = r.messages.size();
   try {
-    end = walk(b, 8, [&](std::uint8_t op, std::string_view content, std::size_t at) {
-      Cursor c{content.data(), content.data() + content.size()};
-      if (op == kChunk) {
-        c.le<std::uint64_t>();
-        c.le<std::uint64_t>();
-        const auto size = c.le<std::uint64_t>();
-        const auto crc = c.le<std::uint32_t>();
-        const auto compression = c.str();
-        const auto records = c.bytes(c.le<std::uint64_t>());
-        if (!compression.empty() || records.size() != size ||
-            (crc != 0 && crc32(records.data(), records.size()) != crc)) {
-          ++r.bad_chunks;  // compressed (not written by us) or damaged: its messages are not trusted
-          if (r.problem.empty())
-            r.problem =
-                compression.empty() ? "chunk at byte " + std::to_string(at) + ": CRC mismatch" : "compressed chunk";
-          return true;
-        }
-        const auto n_messages = r.messages.size();
-        try {
-          const auto stop = walk(records, 0, [&](std::uint8_t iop, std::string_view ic, std::size_t) {
-            inner(iop, ic);
-            return true;
-          });
-          if (stop != records.size()) throw std::runtime_error("records cut short");
-        } catch (const std::exception& e) {
-          r.messages.resize(n_messages);
-          ++r.bad_chunks;
-          if (r.problem.empty()) r.problem = "chunk at byte " + std::to_string(at) + ": " + e.what();
-          return true;
-        }
-        ++r.chunks;
-      } else if (op == kAttachment) {
-        Attachment a;
-        a.log_time = c.le<std::uint64_t>();
-        a.create_time = c.le<std::uint64_t>();
-        a.name = c.str();
-        a.media_type = c.str();
-        a.data = std::string(c.bytes(c.le<std::uint64_t>()));
-        const auto fields = static_cast<std::size_t>(c.p - content.data());
-        const auto crc = c.le<std::uint32_t>();
-        if (crc != 0 && crc != crc32(content.data(), fields)) {
-          if (r.problem.empty()) r.problem = "attachment " + a.name + ": CRC mismatch";
-          return true;
-        }
-        r.attachments.push_back(std::move(a));
-      } else if (op == kMetadata) {
-        Metadata m;
-        m.name = c.str();
-        m.entries = c.string_map();
-        r.metadata.push_back(std::move(m));
-      } else if (op == kDataEnd) {
-        data_crc = c.le<std::uint32_t>();
-        data_end = true;
-        data_end_at = at;
-        return false;
-      } else {
-        inner(op, content);
-      }
+    const auto stop = walk(records, 0, [&](std::uint8_t iop, std::string_view ic, std::size_t) {
+      scan_record(r, iop, ic);
       return true;
     });
+    if (stop != records.size()) throw std::runtime_error("records cut short");
   } catch (const std::exception& e) {
-    if (r.problem.empty()) r.problem = std::string("malformed record: ") + e.what();
-    return r;
+    r.messages.resize(n_messages);
+    ++r.bad_chunks;
+    if (r.problem.empty()) r.problem = "chunk at byte " + std::to_string(at) + ": " + e.what();
+    return;
   }
-  if (!data_end) {
-    if (r.problem.empty())
-      r.problem = "no data end record (the file was cut short at byte " + std::to_string(end) + ")";
-    return r;
+  ++r.chunks;
+}
+
+void scan_attachment(ScanResult& r, std::string_view content) {
+  Cursor c{content.data(), content.data() + content.size()};
+  Attachment a;
+  a.log_time = c.le<std::uint64_t>();
+  a.create_time = c.le<std::uint64_t>();
+  a.name = c.str();
+  a.media_type = c.str();
+  a.data = std::string(c.bytes(c.le<std::uint64_t>()));
+  const auto fields = static_cast<std::size_t>(c.p - content.data());
+  const auto crc = c.le<std::uint32_t>();
+  if (crc != 0 && crc != crc32(content.data(), fields)) {
+    if (r.problem.empty()) r.problem = "attachment " + a.name + ": CRC mismatch";
+    return;
   }
+  r.attachments.push_back(std::move(a));
+}
+
+// The data section's end, the footer and the summary's CRC; the first problem into r.problem.
+void check_end(ScanResult& r, std::string_view b, std::uint32_t data_crc, std::size_t data_end_at) {
   if (data_crc != 0 && crc32(b.data(), data_end_at) != data_crc) {
     if (r.problem.empty()) r.problem = "data section CRC mismatch";
-    return r;
+    return;
   }
   // The footer: the last record before the closing magic.
   const std::size_t footer_at = b.size() >= 8 + 29 ? b.size() - 8 - 29 : 0;
   if (footer_at == 0 || b.compare(b.size() - 8, 8, std::string_view(kMagic, 8)) != 0 ||
       static_cast<std::uint8_t>(b[footer_at]) != kFooter) {
     if (r.problem.empty()) r.problem = "no footer";
-    return r;
+    return;
   }
   Cursor f{b.data() + footer_at + 9, b.data() + b.size() - 8};
   const auto summary_start = f.le<std::uint64_t>();
@@ -527,9 +502,53 @@ ScanResult scan_bytes(std::string bytes) {
   const std::size_t from = summary_start ? summary_start : footer_at;
   if (from > footer_at || (crc != 0 && crc32(b.data() + from, footer_at + 9 + 16 - from) != crc)) {
     if (r.problem.empty()) r.problem = "summary CRC mismatch";
-    return r;
+    return;
   }
   r.complete = r.problem.empty();
+}
+}  // namespace
+
+ScanResult scan_bytes(std::string bytes) {
+  ScanResult r;
+  r.bytes = std::move(bytes);
+  const std::string_view b(r.bytes);
+  if (b.size() < 8 || b.compare(0, 8, std::string_view(kMagic, 8)) != 0) throw std::runtime_error("not an MCAP file");
+  bool data_end = false;
+  std::uint32_t data_crc = 0;
+  std::size_t data_end_at = 0;
+  std::size_t end = 8;
+  try {
+    end = walk(b, 8, [&](std::uint8_t op, std::string_view content, std::size_t at) {
+      if (op == kChunk) {
+        scan_chunk(r, content, at);
+      } else if (op == kAttachment) {
+        scan_attachment(r, content);
+      } else if (op == kMetadata) {
+        Cursor c{content.data(), content.data() + content.size()};
+        Metadata m;
+        m.name = c.str();
+        m.entries = c.string_map();
+        r.metadata.push_back(std::move(m));
+      } else if (op == kDataEnd) {
+        Cursor c{content.data(), content.data() + content.size()};
+        data_crc = c.le<std::uint32_t>();
+        data_end = true;
+        data_end_at = at;
+        return false;
+      } else {
+        scan_record(r, op, content);
+      }
+      return true;
+    });
+  } catch (const std::exception& e) {
+    if (r.problem.empty()) r.problem = std::string("malformed record: ") + e.what();
+    return r;
+  }
+  if (!data_end) {
+    if (r.problem.empty()) r.problem = "no data end record (the file was cut short at byte " + std::to_string(end) + ")";
+    return r;
+  }
+  check_end(r, b, data_crc, data_end_at);
   return r;
 }
 

@@ -827,7 +827,8 @@ void decode_networks(Scenario& s, Reader& r, const YAML::Node& root, const std::
   }
 }
 
-Scenario load_unchecked(const std::string& path, const std::vector<std::string>& overrides) {
+// The scenario file's YAML tree, its keys checked, with the overrides applied (loops expanded).
+YAML::Node load_tree(const std::string& path, const std::vector<std::string>& overrides) {
   YAML::Node root;
   {
     std::ifstream in(path, std::ios::binary);
@@ -860,21 +861,62 @@ Scenario load_unchecked(const std::string& path, const std::vector<std::string>&
   root["loops"] = expand_loops(root, path);
   root.remove("loop_defaults");
   for (const auto& o : after) apply_override(root, o, path);
+  return root;
+}
 
+// dds.profiles_file: relative to the scenario's folder; it must exist now.
+void resolve_profiles_file(Scenario& s, Reader& r, const std::string& path) {
+  if (s.dds.profiles_file.empty()) return;
+  std::filesystem::path pf(s.dds.profiles_file);
+  if (pf.is_relative()) pf = std::filesystem::absolute(std::filesystem::path(path).parent_path() / pf);
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(pf, ec))
+    r.sub("dds").fail_key("profiles_file", "expected a Fast DDS XML profiles file, '" + pf.string() + "' does not exist");
+  s.dds.profiles_file = pf.lexically_normal().string();
+}
+
+void decode_loops(Scenario& s, Reader& r, YAML::Node& root, const std::string& path) {
+  r.touch("loops");
+  YAML::Node loops = root["loops"];
+  if (!loops || loops.size() == 0) r.fail("expected at least one loop under 'loops'");
+  std::set<std::string> names;
+  for (std::size_t i = 0; i < loops.size(); ++i) {
+    s.loops.push_back(decode_loop(Reader(loops[i], "loops[" + std::to_string(i) + "]", path)));
+    if (!names.insert(s.loops.back().name).second)
+      Reader(loops[i], "loops[" + std::to_string(i) + "].name", path).fail("duplicate loop name '" + s.loops.back().name + "'");
+  }
+}
+
+void decode_variants(Scenario& s, Reader& r, YAML::Node& root, const std::string& path) {
+  r.touch("variants");
+  YAML::Node vs = root["variants"];
+  if (vs && !vs.IsSequence()) Reader(vs, "variants", path).fail("expected a list of {name, set: [PATH=VALUE, ...]}");
+  for (std::size_t i = 0; vs && i < vs.size(); ++i) {
+    Reader v(vs[i], "variants[" + std::to_string(i) + "]", path);
+    Variant var;
+    var.name = v.require<std::string>("name");
+    if (!valid_scenario_name(var.name))
+      v.fail_key("name", "expected 1-31 characters from [A-Za-z0-9_-] (it names the output folder), got '" + var.name + "'");
+    for (const auto& other : s.variants)
+      if (other.name == var.name) v.fail_key("name", "duplicate variant name '" + var.name + "'");
+    var.sets = v.strings("set", {}, 1000);
+    for (std::size_t j = 0; j < var.sets.size(); ++j)
+      if (var.sets[j].find('=') == std::string::npos || var.sets[j].find('=') == 0)
+        v.fail_key("set", "expected PATH=VALUE entries, got '" + var.sets[j] + "' (entry " + std::to_string(j) + ")");
+    v.finish();
+    s.variants.push_back(var);
+  }
+}
+
+Scenario load_unchecked(const std::string& path, const std::vector<std::string>& overrides) {
+  YAML::Node root = load_tree(path, overrides);
   Scenario s;
   s.source = path;
   Reader r(root, "", path);
   s.name = r.require<std::string>("name");
   s.description = r.get<std::string>("description", "");
   s.dds = decode<DdsConfig>(r.sub("dds"));
-  if (!s.dds.profiles_file.empty()) {  // relative to the scenario's folder; must exist now
-    std::filesystem::path pf(s.dds.profiles_file);
-    if (pf.is_relative()) pf = std::filesystem::absolute(std::filesystem::path(path).parent_path() / pf);
-    std::error_code ec;
-    if (!std::filesystem::is_regular_file(pf, ec))
-      r.sub("dds").fail_key("profiles_file", "expected a Fast DDS XML profiles file, '" + pf.string() + "' does not exist");
-    s.dds.profiles_file = pf.lexically_normal().string();
-  }
+  resolve_profiles_file(s, r, path);
   s.clock = decode<ClockConfig>(r.sub("clock"));
   {
     Reader q = r.sub("recording");
@@ -886,37 +928,8 @@ Scenario load_unchecked(const std::string& path, const std::vector<std::string>&
     // and writes them off the control path, so no sample is lost to an observer short of CPU.
     if (c.collect == "auto") c.collect = "local";
   }
-  {
-    r.touch("loops");
-    YAML::Node loops = root["loops"];
-    if (!loops || loops.size() == 0) r.fail("expected at least one loop under 'loops'");
-    std::set<std::string> names;
-    for (std::size_t i = 0; i < loops.size(); ++i) {
-      s.loops.push_back(decode_loop(Reader(loops[i], "loops[" + std::to_string(i) + "]", path)));
-      if (!names.insert(s.loops.back().name).second)
-        Reader(loops[i], "loops[" + std::to_string(i) + "].name", path).fail("duplicate loop name '" + s.loops.back().name + "'");
-    }
-  }
-  {
-    r.touch("variants");
-    YAML::Node vs = root["variants"];
-    if (vs && !vs.IsSequence()) Reader(vs, "variants", path).fail("expected a list of {name, set: [PATH=VALUE, ...]}");
-    for (std::size_t i = 0; vs && i < vs.size(); ++i) {
-      Reader v(vs[i], "variants[" + std::to_string(i) + "]", path);
-      Variant var;
-      var.name = v.require<std::string>("name");
-      if (!valid_scenario_name(var.name))
-        v.fail_key("name", "expected 1-31 characters from [A-Za-z0-9_-] (it names the output folder), got '" + var.name + "'");
-      for (const auto& other : s.variants)
-        if (other.name == var.name) v.fail_key("name", "duplicate variant name '" + var.name + "'");
-      var.sets = v.strings("set", {}, 1000);
-      for (std::size_t j = 0; j < var.sets.size(); ++j)
-        if (var.sets[j].find('=') == std::string::npos || var.sets[j].find('=') == 0)
-          v.fail_key("set", "expected PATH=VALUE entries, got '" + var.sets[j] + "' (entry " + std::to_string(j) + ")");
-      v.finish();
-      s.variants.push_back(var);
-    }
-  }
+  decode_loops(s, r, root, path);
+  decode_variants(s, r, root, path);
   decode_networks(s, r, root, path);
   r.finish();
   resolve_security(s, root, path);

@@ -70,6 +70,7 @@ class ControllerNode : public Node {
       const auto t_start = dds::monotonic_ns();
       late_.add(due, t_start);
       const ControllerOutput o = unit_.step(q.header().k(), q.header().t(), dds::from_seq(q.value()));
+      const std::int64_t computation_ns = dds::monotonic_ns() - t_start;  // the law's time, on the wire twice
       // The control law must not put a non-finite v or estimate on the wire: the run fails.
       if (!o.failure.empty()) {
         stopped_ = true;  // nothing more goes out; the run stops on the failure
@@ -79,7 +80,7 @@ class ControllerNode : public Node {
       cmd_msg_.header() = q.header();
       // Real time: the command is intended at the sample's intended delivery plus the computation,
       // which is part of the emulated system (docs/TOPICS.md, "Timing").
-      if (due > 0) cmd_msg_.header().intended_ns(due + (dds::monotonic_ns() - t_start));
+      if (due > 0) cmd_msg_.header().intended_ns(due + computation_ns);
       cmd_msg_.v(o.v);
       cmd_->publish(cmd_msg_);
 
@@ -89,7 +90,7 @@ class ControllerNode : public Node {
       tel_msg_.alpha_n(o.alpha_n);
       tel_msg_.v(o.v);
       tel_msg_.Vq(o.V);
-      tel_msg_.step_ns(static_cast<double>(dds::monotonic_ns() - t_start));
+      tel_msg_.step_ns(static_cast<double>(computation_ns));  // exactly what the command's intended time adds
       tel_->publish(tel_msg_);
       k_ = q.header().k();
     } catch (const std::exception& e) {

@@ -576,11 +576,9 @@ double spectral_norm(const Eigen::MatrixXd& J) {
   return std::sqrt(std::max(S.diagonal().maxCoeff(), 0.0));
 }
 
-}  // namespace
+using VectorFn = std::function<Eigen::VectorXd(const Eigen::VectorXd&)>;
 
-LipschitzEstimate estimate_lipschitz_detailed(const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& f,
-                                              const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
-                                              int samples, std::uint64_t seed) {
+void check_lipschitz_args(const VectorFn& f, const Eigen::VectorXd& lower, const Eigen::VectorXd& upper, int samples) {
   if (!f) throw std::invalid_argument("lipschitz.f: expected a function, got none");
   if (lower.size() == 0 || lower.size() != upper.size())
     throw std::invalid_argument("lipschitz.box: expected lower and upper of the same size >= 1, got " +
@@ -590,20 +588,27 @@ LipschitzEstimate estimate_lipschitz_detailed(const std::function<Eigen::VectorX
       throw std::invalid_argument("lipschitz.box: expected finite lower[" + std::to_string(i) + "] <= upper[" +
                                   std::to_string(i) + "], got " + fmt(lower[i]) + " and " + fmt(upper[i]));
   if (samples < 1) throw std::invalid_argument("lipschitz.samples: expected >= 1, got " + std::to_string(samples));
+}
 
-  const Eigen::Index n = lower.size();
-  LipschitzEstimate est;
-  Sampler rng(seed);
-  auto call = [&](const Eigen::VectorXd& x) {
+// The Jacobian norm search of estimate_lipschitz_detailed on the box [lower, upper]: every
+// evaluation of f counted in est, the largest norm and where it was kept there.
+struct JacobianSearch {
+  const VectorFn& f;
+  const Eigen::VectorXd& lower;
+  const Eigen::VectorXd& upper;
+  LipschitzEstimate& est;
+
+  Eigen::VectorXd call(const Eigen::VectorXd& x) {
     ++est.evaluations;
     return f(x);
-  };
-  auto clamp = [&](Eigen::VectorXd x) {
-    for (Eigen::Index i = 0; i < n; ++i) x[i] = std::min(std::max(x[i], lower[i]), upper[i]);
+  }
+  Eigen::VectorXd clamp(Eigen::VectorXd x) const {
+    for (Eigen::Index i = 0; i < x.size(); ++i) x[i] = std::min(std::max(x[i], lower[i]), upper[i]);
     return x;
-  };
+  }
   // Spectral norm of the central-difference Jacobian at x (steps may leave the box by h).
-  auto jac_norm = [&](const Eigen::VectorXd& x) {
+  double jac_norm(const Eigen::VectorXd& x) {
+    const Eigen::Index n = x.size();
     Eigen::MatrixXd J;
     for (Eigen::Index i = 0; i < n; ++i) {
       const double h = 1e-6 * std::max(1.0, std::abs(x[i]));
@@ -617,42 +622,26 @@ LipschitzEstimate estimate_lipschitz_detailed(const std::function<Eigen::VectorX
     if (J.rows() == 0) return 0.0;
     if (!J.allFinite()) return std::numeric_limits<double>::infinity();
     return spectral_norm(J);
-  };
-  auto consider = [&](const Eigen::VectorXd& x) {
+  }
+  void consider(const Eigen::VectorXd& x) {
     const double g = jac_norm(x);
     if (g > est.jacobian_max || est.argmax.size() == 0) {
       est.jacobian_max = g;
       est.argmax = x;
     }
-  };
-
-  // 1. Difference quotients over random pairs.
-  for (int s = 0; s < samples; ++s) {
-    const Eigen::VectorXd x = rng.point(lower, upper), y = rng.point(lower, upper);
-    const double d = (x - y).norm();
-    if (d > 0.0) est.pair_max = std::max(est.pair_max, (call(x) - call(y)).norm() / d);
   }
-  // 2. Jacobian norms at the corners (n <= 10), then at random points.
-  const bool corners = n <= 10;
-  if (corners) {
-    for (long mask = 0; mask < (1L << n); ++mask) {
-      Eigen::VectorXd x(n);
-      for (Eigen::Index i = 0; i < n; ++i) x[i] = (mask >> i) & 1 ? upper[i] : lower[i];
-      consider(x);
-    }
-  }
-  for (int s = 0; s < samples; ++s) consider(rng.point(lower, upper));
-  // 3. Local refinement: coordinate search from the best point, halving the step on failure.
-  const Eigen::VectorXd width = upper - lower;
-  const double wmax = width.maxCoeff();
-  int refine_steps = 0;
-  if (wmax > 0.0) {
+  // Local refinement: coordinate search from the best point, halving the step on failure.
+  // Returns the points it tried.
+  int refine() {
+    const Eigen::VectorXd width = upper - lower;
+    int refine_steps = 0;
+    if (!(width.maxCoeff() > 0.0)) return refine_steps;
     double step = 0.1;
     Eigen::VectorXd x = est.argmax;
     double best = est.jacobian_max;
     while (step > 1e-6 && refine_steps < 400) {
       bool moved = false;
-      for (Eigen::Index i = 0; i < n && !moved; ++i) {
+      for (Eigen::Index i = 0; i < x.size() && !moved; ++i) {
         for (double sgn : {1.0, -1.0}) {
           Eigen::VectorXd y = x;
           y[i] += sgn * step * width[i];
@@ -674,7 +663,38 @@ LipschitzEstimate estimate_lipschitz_detailed(const std::function<Eigen::VectorX
       est.jacobian_max = best;
       est.argmax = x;
     }
+    return refine_steps;
   }
+};
+
+}  // namespace
+
+LipschitzEstimate estimate_lipschitz_detailed(const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& f,
+                                              const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
+                                              int samples, std::uint64_t seed) {
+  check_lipschitz_args(f, lower, upper, samples);
+  const Eigen::Index n = lower.size();
+  LipschitzEstimate est;
+  Sampler rng(seed);
+  JacobianSearch search{f, lower, upper, est};
+  // 1. Difference quotients over random pairs.
+  for (int s = 0; s < samples; ++s) {
+    const Eigen::VectorXd x = rng.point(lower, upper), y = rng.point(lower, upper);
+    const double d = (x - y).norm();
+    if (d > 0.0) est.pair_max = std::max(est.pair_max, (search.call(x) - search.call(y)).norm() / d);
+  }
+  // 2. Jacobian norms at the corners (n <= 10), then at random points.
+  const bool corners = n <= 10;
+  if (corners) {
+    for (long mask = 0; mask < (1L << n); ++mask) {
+      Eigen::VectorXd x(n);
+      for (Eigen::Index i = 0; i < n; ++i) x[i] = (mask >> i) & 1 ? upper[i] : lower[i];
+      search.consider(x);
+    }
+  }
+  for (int s = 0; s < samples; ++s) search.consider(rng.point(lower, upper));
+  // 3. Local refinement from the best point.
+  const int refine_steps = search.refine();
   est.value = std::max(est.pair_max, est.jacobian_max);
 
   std::ostringstream how;

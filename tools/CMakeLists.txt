@@ -11,9 +11,9 @@ install(FILES plot.py sweep_plot.py DESTINATION ${CMAKE_INSTALL_DATADIR}/ncs/too
 install(DIRECTORY live/ DESTINATION ${CMAKE_INSTALL_DATADIR}/ncs/tools/live)  # the live view page (docs/LIVE.md)
 add_subdirectory(bench)
 # ncs-inject: publishes bad samples on a running loop's topics (tests/integration/test_bad_input.py).
-ncs_process(inject SOURCES inject_main.cpp)
+ncs_process(inject NOINSTALL SOURCES inject_main.cpp)
 # ncs-intruder: an attacker without or with stolen credentials (tests/integration/test_security.py).
-ncs_process(intruder SOURCES intruder_main.cpp LIBS nlohmann_json::nlohmann_json)
+ncs_process(intruder NOINSTALL SOURCES intruder_main.cpp LIBS nlohmann_json::nlohmann_json)
 add_subdirectory(cyclone)
 # ncs-mcap: OUT/run.mcap from a run's CSV files (export) or from its processes' fragments (merge).
 ncs_process(mcap SOURCES mcap_main.cpp)

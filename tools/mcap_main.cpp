@@ -76,6 +76,65 @@ std::uint64_t each_row(const fs::path& path, F&& f) {
   return n;
 }
 
+// The CSV rows of one loop into the sink; returns how many.
+std::uint64_t export_loop(ncs::dds::McapSink& sink, const ncs::LoopConfig& loop, const std::string& out) {
+  std::uint64_t rows = 0;
+  const auto n = static_cast<Eigen::Index>(loop.plant.order);
+  const auto r = static_cast<Eigen::Index>(loop.controller.theta_hat0.size());
+  const fs::path dir = fs::path(out) / loop.name;
+  const auto topic = [&](const char* signal) { return ncs::dds::topic_name(loop.name, signal); };
+  rows += each_row(dir / "state.csv", [&](Row& c) {
+    ncs::StateRecord rec{c.stamp(), c.vec(n), {}, 0, {}};
+    rec.pose = c.vec(3);
+    rec.u_applied = c.d();
+    sink.add(topic("state"), loop.name, rec);
+  });
+  rows += each_row(dir / "measurement.csv", [&](Row& c) {
+    ncs::MeasurementRecord rec{c.stamp(), {}};
+    rec.y = c.vec(n);
+    sink.add(topic("measurement"), loop.name, rec);
+  });
+  const auto signal = [&](const char* name, Eigen::Index m) {
+    rows += each_row(dir / (std::string(name) + ".csv"), [&](Row& c) {
+      ncs::SignalRecord rec;
+      rec.s = c.stamp();
+      rec.value = c.vec(m);
+      for (Eigen::Index j = 0; j < m; ++j) rec.sign.push_back(static_cast<int>(c.ll()));
+      for (Eigen::Index j = 0; j < m; ++j) rec.level.push_back(static_cast<long>(c.ll()));
+      rec.flags = static_cast<std::uint32_t>(c.ull());
+      rec.source_k = c.ull();
+      rec.bits = static_cast<std::uint32_t>(c.ull());
+      sink.add(topic(name), loop.name, rec);
+    });
+  };
+  signal("measurement_q", n);
+  rows += each_row(dir / "command.csv", [&](Row& c) {
+    ncs::CommandRecord rec{c.stamp(), 0};
+    rec.v = c.d();
+    sink.add(topic("command"), loop.name, rec);
+  });
+  signal("command_q", 1);
+  rows += each_row(dir / "input.csv", [&](Row& c) {
+    ncs::InputRecord rec{c.stamp(), 0, 0, 0};
+    rec.u = c.d();
+    rec.u_requested = c.d();
+    rec.flags = static_cast<std::uint32_t>(c.ull());
+    sink.add(topic("input"), loop.name, rec);
+  });
+  rows += each_row(dir / "telemetry.csv", [&](Row& c) {
+    ncs::TelemetryRecord rec;
+    rec.s = c.stamp();
+    rec.theta_hat = c.vec(r);
+    rec.z = c.vec(n);
+    rec.alpha_n = c.d();
+    rec.v = c.d();
+    rec.V = c.d();
+    rec.step_ns = c.d();
+    sink.add(topic("telemetry"), loop.name, rec);
+  });
+  return rows;
+}
+
 int export_run(const std::string& out) {
   const ncs::Scenario s = ncs::load_scenario((fs::path(out) / "scenario.resolved.yaml").string());
   const std::string tmp = (fs::path(out) / "run.mcap.export").string();
@@ -83,59 +142,7 @@ int export_run(const std::string& out) {
   {
     ncs::dds::McapSink sink(tmp);
     for (const auto& loop : s.loops) {
-      const auto n = static_cast<Eigen::Index>(loop.plant.order);
-      const auto r = static_cast<Eigen::Index>(loop.controller.theta_hat0.size());
-      const fs::path dir = fs::path(out) / loop.name;
-      const auto topic = [&](const char* signal) { return ncs::dds::topic_name(loop.name, signal); };
-      rows += each_row(dir / "state.csv", [&](Row& c) {
-        ncs::StateRecord rec{c.stamp(), c.vec(n), {}, 0, {}};
-        rec.pose = c.vec(3);
-        rec.u_applied = c.d();
-        sink.add(topic("state"), loop.name, rec);
-      });
-      rows += each_row(dir / "measurement.csv", [&](Row& c) {
-        ncs::MeasurementRecord rec{c.stamp(), {}};
-        rec.y = c.vec(n);
-        sink.add(topic("measurement"), loop.name, rec);
-      });
-      const auto signal = [&](const char* name, Eigen::Index m) {
-        rows += each_row(dir / (std::string(name) + ".csv"), [&](Row& c) {
-          ncs::SignalRecord rec;
-          rec.s = c.stamp();
-          rec.value = c.vec(m);
-          for (Eigen::Index j = 0; j < m; ++j) rec.sign.push_back(static_cast<int>(c.ll()));
-          for (Eigen::Index j = 0; j < m; ++j) rec.level.push_back(static_cast<long>(c.ll()));
-          rec.flags = static_cast<std::uint32_t>(c.ull());
-          rec.source_k = c.ull();
-          rec.bits = static_cast<std::uint32_t>(c.ull());
-          sink.add(topic(name), loop.name, rec);
-        });
-      };
-      signal("measurement_q", n);
-      rows += each_row(dir / "command.csv", [&](Row& c) {
-        ncs::CommandRecord rec{c.stamp(), 0};
-        rec.v = c.d();
-        sink.add(topic("command"), loop.name, rec);
-      });
-      signal("command_q", 1);
-      rows += each_row(dir / "input.csv", [&](Row& c) {
-        ncs::InputRecord rec{c.stamp(), 0, 0, 0};
-        rec.u = c.d();
-        rec.u_requested = c.d();
-        rec.flags = static_cast<std::uint32_t>(c.ull());
-        sink.add(topic("input"), loop.name, rec);
-      });
-      rows += each_row(dir / "telemetry.csv", [&](Row& c) {
-        ncs::TelemetryRecord rec;
-        rec.s = c.stamp();
-        rec.theta_hat = c.vec(r);
-        rec.z = c.vec(n);
-        rec.alpha_n = c.d();
-        rec.v = c.d();
-        rec.V = c.d();
-        rec.step_ns = c.d();
-        sink.add(topic("telemetry"), loop.name, rec);
-      });
+      rows += export_loop(sink, loop, out);
       sink.flush();
     }
     sink.close();

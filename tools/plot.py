@@ -272,15 +272,16 @@ class Run:
         if not names:  # neither file tells: take the folders that hold records
             names = sorted(d for d in os.listdir(self.dir) if os.path.isfile(os.path.join(self.dir, d, "state.csv")))
         if not names and not missing:
-            missing.append(os.path.join(self.dir, "<loop>", "state.csv") + " (no loop in summary.json or scenario.resolved.yaml)")
+            missing.append(os.path.join(self.dir, "<loop>", "state.csv")
+                           + " (no loop in summary.json or scenario.resolved.yaml)")
         for n in names:
             for sig in REQUIRED_CSV:
                 p = os.path.join(self.dir, n, sig + ".csv")
                 if not os.path.isfile(p):
                     missing.append(p)
         if missing and ((self.scenario.get("recording") or {}).get("format") == "mcap"):
-            raise RecordsError(f"{self.dir}: no figures: recording.format: mcap writes no CSV files (the samples are in "
-                               f"run.mcap, docs/RECORDING.md; the figures need format csv or both)")
+            raise RecordsError(f"{self.dir}: no figures: recording.format: mcap writes no CSV files (the samples "
+                               f"are in run.mcap, docs/RECORDING.md; the figures need format csv or both)")
         if missing:
             raise RecordsError(f"{self.dir}: missing records: " + ", ".join(missing))
         self.transient = self.summary.get("transient")
@@ -420,7 +421,8 @@ def plot_run(run):
             else:
                 no_data(ax)
             if i == 0:
-                ax.axhline(loop.setpoint, color="k", linestyle="--", linewidth=1.0, label=f"set point $x_s$ = {loop.setpoint:g}")
+                ax.axhline(loop.setpoint, color="k", linestyle="--", linewidth=1.0,
+                           label=f"set point $x_s$ = {loop.setpoint:g}")
             ax.set_xlabel("t [s]")
             ax.set_ylabel(loop.label(i))
             ax.set_title(f"{sym}(t) - {title} (cf. Fig. {fig_no})")
@@ -529,7 +531,8 @@ def plot_theta(ax, loops, single=False):
         if loop.L_theta is not None and ("L", loop.L_theta) not in true_drawn and len(tel):
             true_drawn.add(("L", loop.L_theta))
             L = float(loop.L_theta)
-            ax.axhline(L, color="0.6", linestyle=":", linewidth=1.0, label=f"projection radius $\\pm L_\\theta$ = {L:g}")
+            ax.axhline(L, color="0.6", linestyle=":", linewidth=1.0,
+                       label=f"projection radius $\\pm L_\\theta$ = {L:g}")
             ax.axhline(-L, color="0.6", linestyle=":", linewidth=1.0)
     if not drew:
         no_data(ax, "no samples recorded" if any(l.tables["telemetry"].indexed("theta_hat") for l in loops) or
@@ -681,16 +684,18 @@ def plot_media_compare(runs, out, written):
                     continue
                 x = loop.x(0)
                 if len(x):
-                    ax.plot(loop.t(), x, linewidth=1.0, label=loop.name, color=plt.cm.viridis(i / max(1, len(r.loops) - 1)))
+                    ax.plot(loop.t(), x, linewidth=1.0, label=loop.name,
+                            color=plt.cm.viridis(i / max(1, len(r.loops) - 1)))
                     drew = True
             if not drew:
                 no_data(ax)
             for sp in sorted({l.setpoint for l in r.loops}):
                 ax.axhline(sp, color="k", linestyle=":", linewidth=1.0)
             m = media_entry(r, name)
+            qd = m.get("queue_delay_p99")
+            qd = fmt(1e3 * qd) if isinstance(qd, (int, float)) else "n/a"
             ax.set_title(f"({chr(ord('a') + j)}) {r.name}: utilization {fmt(m.get('utilization'))}, "
-                         f"drops {fmt(m.get('drops'))}, queueing delay p99 {fmt(1e3 * m['queue_delay_p99']) if isinstance(m.get('queue_delay_p99'), (int, float)) else 'n/a'} ms",
-                         fontsize=9)
+                         f"drops {fmt(m.get('drops'))}, queueing delay p99 {qd} ms", fontsize=9)
             ax.set_ylabel(r.loops[0].label(0) if r.loops else "x")
             if len(r.loops) <= 12:
                 ax.legend(fontsize=6, ncol=6, loc="lower right")
@@ -729,7 +734,8 @@ def plot_sweep(path, out):
         rs = sorted((r for r in rows if r["variant"] == v), key=lambda r: r["loops"])
         n = [r["loops"] for r in rs]
         st = style(j)
-        ax.semilogy(n, [max(r["final_error_max"], 1e-12) for r in rs], marker="o", color=st["color"], label=f"{v}: worst loop")
+        ax.semilogy(n, [max(r["final_error_max"], 1e-12) for r in rs], marker="o", color=st["color"],
+                    label=f"{v}: worst loop")
         ax.semilogy(n, [max(r["final_error_mean"], 1e-12) for r in rs], marker=".", linestyle=":", color=st["color"],
                     label=f"{v}: mean over loops")
         au.plot(n, [r["utilization"] if r["utilization"] is not None else float("nan") for r in rs], marker="o",
@@ -859,10 +865,12 @@ def table_row(run, s):
 
 def compare_markdown(runs, out, written):
     lines = ["# Run comparison", "",
-             "Figures per run and loop from each run's `summary.json` (final error ‖x_1(T) - x_s‖ as an absolute value, overshoot "
-             "relative to the distance from x_1(0) to x_s, max ‖z‖ after the transient against the Theorem 1 bound "
-             "sqrt(M/epsilon), bits sent over raw bits and transmissions per channel). n/a: null in summary.json.", "",
-             "| " + " | ".join(TABLE_COLUMNS) + " |", "|" + "|".join(["---"] * 2 + ["---:"] * (len(TABLE_COLUMNS) - 2)) + "|"]
+             "Figures per run and loop from each run's `summary.json` (final error ‖x_1(T) - x_s‖ as an absolute "
+             "value, overshoot relative to the distance from x_1(0) to x_s, max ‖z‖ after the transient against the "
+             "Theorem 1 bound sqrt(M/epsilon), bits sent over raw bits and transmissions per channel). n/a: null in "
+             "summary.json.",
+             "", "| " + " | ".join(TABLE_COLUMNS) + " |",
+             "|" + "|".join(["---"] * 2 + ["---:"] * (len(TABLE_COLUMNS) - 2)) + "|"]
     for r in runs:
         entries = r.summary.get("loops") or []
         if not entries:

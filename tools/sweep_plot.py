@@ -76,7 +76,8 @@ def note_failed(fig, failed):
 def line_plot(ax, rows, x, groups, metric):
     keys = sorted({group_key(r, groups) for r in rows})
     for k in keys:
-        pts = sorted((num(r[x]), num(r[metric])) for r in rows if group_key(r, groups) == k and num(r[metric]) is not None)
+        pts = sorted((num(r[x]), num(r[metric])) for r in rows
+                     if group_key(r, groups) == k and num(r[metric]) is not None)
         if pts:
             ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", ms=3, label=group_label(k, groups))
     ax.set_xlabel(short(x))

@@ -95,7 +95,8 @@ def main():
     for name, d in data.items():
         report[name] = {"bands": bands(d["frames"], edges), "final_error": d["final_error"], "fates": d["fates"],
                         "uplink_delivered": sum(ok for _, _, ok in d["frames"]) / max(1, len(d["frames"]))}
-        print(f"{name}: final error {d['final_error']:.4g}, uplink delivered {report[name]['uplink_delivered']:.3f}, fates {d['fates']}")
+        print(f"{name}: final error {d['final_error']:.4g}, uplink delivered {report[name]['uplink_delivered']:.3f}, "
+              f"fates {d['fates']}")
         for b in report[name]["bands"]:
             frac = "-" if b["delivered"] is None else f"{b['delivered']:.3f}"
             print(f"  {b['from']:.2f}..{b['to']:.2f} m: {b['frames']} uplink frames, delivered {frac}")

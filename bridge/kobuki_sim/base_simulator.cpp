@@ -516,34 +516,7 @@ void BaseSimulator::handle_control_fifo() {
   }
 }
 
-void BaseSimulator::tick(Clock::time_point now, double dt) {
-  std::lock_guard<std::mutex> lk(mu_);
-  check_connection();
-  if (faults_.set_encoders) {
-    model_.set_encoders(faults_.set_encoders->first, faults_.set_encoders->second);
-    faults_.set_encoders.reset();
-  }
-  if (cfg_.cmd_timeout > 0.0 && stats_.last_command &&
-      now - last_cmd_time_ > std::chrono::duration<double>(cfg_.cmd_timeout)) {
-    model_.set_target(0.0, 0.0);
-  }
-  model_.step(dt);
-  sim_ms_ += dt * 1000.0;
-  ++tick_count_;
-  const auto stamp = static_cast<std::uint16_t>(static_cast<std::uint64_t>(std::llround(sim_ms_)) & 0xFFFF);
-  stats_.timestamp_ms = stamp;
-  if (faults_.silent && faults_.silent_until != Clock::time_point{} && now >= faults_.silent_until)
-    faults_.silent = false;
-  if (faults_.silent) return;
-  if (master_ < 0 || !stats_.client_connected) {
-    ++stats_.feedback_unsent;
-    return;
-  }
-  if (faults_.drop > 0) {
-    --faults_.drop;
-    ++stats_.feedback_dropped;
-    return;
-  }
+std::vector<SubPayload> BaseSimulator::feedback(Clock::time_point now, std::uint16_t stamp) {
   CoreSensors cs;
   cs.timestamp_ms = stamp;
   cs.bumper = now < faults_.bump_until ? kBumperCentre : 0;
@@ -579,27 +552,61 @@ void BaseSimulator::tick(Clock::time_point now, double dt) {
     for (int i = len(rng_); i > 0; --i) u.data.push_back(static_cast<std::uint8_t>(byte(rng_)));
     subs.push_back(std::move(u));
   }
-  Bytes pkt = encode_packet(subs);
+  return subs;
+}
+
+void BaseSimulator::send_garbage() {
+  if (faults_.garbage == 0) return;
+  // Garbage never contains the first header byte, so exactly N bytes are skipped by a reader.
+  std::uniform_int_distribution<int> byte(0, 254);
+  Bytes g;
+  const std::uint64_t n = std::min<std::uint64_t>(faults_.garbage, 2048);
+  for (std::uint64_t i = 0; i < n; ++i) {
+    int v = byte(rng_);
+    if (v >= kHeader0) ++v;
+    g.push_back(static_cast<std::uint8_t>(v));
+  }
+  if (write_master(g)) {
+    faults_.garbage -= n;
+    stats_.garbage_sent += n;
+  }
+}
+
+void BaseSimulator::tick(Clock::time_point now, double dt) {
+  std::lock_guard<std::mutex> lk(mu_);
+  check_connection();
+  if (faults_.set_encoders) {
+    model_.set_encoders(faults_.set_encoders->first, faults_.set_encoders->second);
+    faults_.set_encoders.reset();
+  }
+  if (cfg_.cmd_timeout > 0.0 && stats_.last_command &&
+      now - last_cmd_time_ > std::chrono::duration<double>(cfg_.cmd_timeout)) {
+    model_.set_target(0.0, 0.0);
+  }
+  model_.step(dt);
+  sim_ms_ += dt * 1000.0;
+  ++tick_count_;
+  const auto stamp = static_cast<std::uint16_t>(static_cast<std::uint64_t>(std::llround(sim_ms_)) & 0xFFFF);
+  stats_.timestamp_ms = stamp;
+  if (faults_.silent && faults_.silent_until != Clock::time_point{} && now >= faults_.silent_until)
+    faults_.silent = false;
+  if (faults_.silent) return;
+  if (master_ < 0 || !stats_.client_connected) {
+    ++stats_.feedback_unsent;
+    return;
+  }
+  if (faults_.drop > 0) {
+    --faults_.drop;
+    ++stats_.feedback_dropped;
+    return;
+  }
+  Bytes pkt = encode_packet(feedback(now, stamp));
   if (faults_.corrupt > 0) {
     --faults_.corrupt;
     pkt.back() = static_cast<std::uint8_t>(pkt.back() ^ 0xFF);
     ++stats_.feedback_corrupted;
   }
-  if (faults_.garbage > 0) {
-    // Garbage never contains the first header byte, so exactly N bytes are skipped by a reader.
-    std::uniform_int_distribution<int> byte(0, 254);
-    Bytes g;
-    const std::uint64_t n = std::min<std::uint64_t>(faults_.garbage, 2048);
-    for (std::uint64_t i = 0; i < n; ++i) {
-      int v = byte(rng_);
-      if (v >= kHeader0) ++v;
-      g.push_back(static_cast<std::uint8_t>(v));
-    }
-    if (write_master(g)) {
-      faults_.garbage -= n;
-      stats_.garbage_sent += n;
-    }
-  }
+  send_garbage();
   if (write_master(pkt)) {
     ++stats_.feedback_sent;
   } else {

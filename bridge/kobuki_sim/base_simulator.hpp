@@ -138,6 +138,10 @@ class BaseSimulator {
   void open_pty();
   void close_pty();
   void tick(std::chrono::steady_clock::time_point now, double dt);
+  // One feedback packet's sub-payloads at `now` (under mu_): core sensors, inertia, currents, the
+  // version answer once asked, an unknown id now and then (cfg_.unknown_every).
+  std::vector<SubPayload> feedback(std::chrono::steady_clock::time_point now, std::uint16_t stamp);
+  void send_garbage();  // the garbage fault's bytes (under mu_)
   void handle_rx();
   void handle_control_fifo();
   void check_connection();

@@ -7,7 +7,7 @@ CPU, the exit of a killed process included, then waits for ever).
    so (common/dds_process.cpp; NCS_TEST_BREAK_IGNORE_STOP: the signal is not passed on to the
    main thread). Negative control: with the self-exit off as well (NCS_TEST_BREAK_NO_SELF_EXIT) it
    is still alive 13 s after the signal.
-2. The launcher's terminate() (tools/ncslib/supervise.py) ends a process that a SCHED_FIFO
+2. The launcher's terminate() (tools/ncslib/procs.py) ends a process that a SCHED_FIFO
    spinner on its CPU starves: it demotes the process to normal scheduling before SIGKILL.
    Negative control: without the demotion the killed process is still there when terminate()
    gives up (its wait is bounded: it never hangs the launcher).
@@ -21,7 +21,7 @@ import types
 import unittest
 
 import ncs_testlib as t
-from ncslib import supervise  # noqa: E402  (ncs_testlib puts tools/ on the path)
+from ncslib import procs  # noqa: E402  (ncs_testlib puts tools/ on the path)
 from ncslib.domains import DomainLock  # noqa: E402
 
 SCENARIO = os.path.join(t.SCENARIOS, "section5_realtime.yaml")
@@ -156,15 +156,15 @@ class Starved(unittest.TestCase):
         spinner = self.start([t.PYTHON, "-c", "while True: pass"])
         self.assertTrue(wait_for(lambda: alive(spinner.pid), 5))
         proc = types.SimpleNamespace(name="stubborn", p=stubborn, poll=stubborn.poll)
-        saved = supervise.demote
+        saved = procs.demote
         if not demote:
-            supervise.demote = lambda p: None
+            procs.demote = lambda p: None
         try:
             t0 = time.monotonic()
-            supervise.terminate([proc], grace=0.5)
+            procs.terminate([proc], grace=0.5)
             took = time.monotonic() - t0
         finally:
-            supervise.demote = saved
+            procs.demote = saved
         return stubborn, spinner, took
 
     def test_terminate_ends_a_starved_process(self):

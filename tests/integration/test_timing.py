@@ -127,9 +127,13 @@ class Timing(t.RunTestCase):
             self.assertGreater(len(ks), 300)
             off = [k for k in ks if inp[k]["intended_ns"] != cq[k]["intended_ns"] + lead_ns]
             self.assertEqual(off, [], f"{out}: input intended is not command_q intended + {lead_ns} ns at k = {off[:5]}")
-            ks = sorted(set(mq) & set(cmd))
-            # + the computation: at least 0, less than 1 ms (the law takes microseconds)
-            off = [k for k in ks if not 0 <= cmd[k]["intended_ns"] - mq[k]["intended_ns"] - lead_ns < 1000000]
+            tel = by_k(out, "telemetry")
+            ks = sorted(set(mq) & set(cmd) & set(tel))
+            self.assertGreater(len(ks), 300)
+            # + the computation, exactly the one the controller reports (telemetry step_ns, >= 0;
+            # not a wall-clock bound: a preempted law takes longer, once over 1 ms in CI)
+            off = [k for k in ks if cmd[k]["intended_ns"] - mq[k]["intended_ns"] - lead_ns != tel[k]["step_ns"]
+                   or tel[k]["step_ns"] < 0]
             self.assertEqual(off, [], f"{out}: command intended is not measurement_q intended + {lead_ns} ns "
                                       f"+ the computation at k = {off[:5]}")
         for upstream, consumer in (("command_q", "input"), ("measurement_q", "command")):

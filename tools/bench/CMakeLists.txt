@@ -5,5 +5,5 @@ foreach(src ${NCS_BENCH_MAINS})
   get_filename_component(name ${src} NAME_WE)
   string(REGEX REPLACE "_main$" "" name ${name})
   string(REPLACE "_" "-" name ${name})
-  ncs_process(bench-${name} SOURCES ${src})
+  ncs_process(bench-${name} NOINSTALL SOURCES ${src})  # benchmark programs are not installed
 endforeach()

@@ -4,7 +4,8 @@
   bootstrap  packages, configure and build when stale
   domains    the Fast DDS port formula and the per-run domain lock
   plan       the plan of a run from ncs-check
-  supervise  the processes of a run, their alive records, hang detection, the run loop
+  procs      the processes of a run: start with a log, alive records, state, threads, terminate
+  supervise  a run: plan, start, supervision (failures, hangs), stop, summary; the secured restart
   shm        shared-memory files: tracking and cleanup
   report     progress, the summary table, missing-record warnings, ncs-summarize
   sweep      ncs sweep: a scenario over a grid of overrides, on ncs-sim or the emulator, local or Dask
@@ -20,8 +21,8 @@ from .paths import OUT_BASE, PYTHON, ROOT, binary, build_dir, data_path, log
 from .plan import plan
 from .report import print_summary, summarize, warn_incomplete_records
 from .shm import clean_domain_ports, clean_shm, remove_run_shm, shm_files_of, used_shm_files
-from .supervise import (AlivePipe, Interrupted, Proc, _child_setup, exit_text, process_state, run_scenario,
-                        signal_name, terminate)
+from .procs import AlivePipe, Proc, _child_setup, exit_text, process_state, signal_name, terminate
+from .supervise import Interrupted, run_scenario
 
 __all__ = ["bootstrap", "run_or_die", "main", "DomainLock", "domain_in_use", "domain_of_port", "lock_dir",
            "port_base", "OUT_BASE", "PYTHON", "ROOT", "binary", "build_dir", "data_path", "log", "plan",

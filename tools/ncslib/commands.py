@@ -118,7 +118,8 @@ def cmd_compare(a, variants=None, out=None, sim=False, targets=None):
             c = subprocess.run([binary("ncs-sim"), a.scenario, "--out", d, "--quiet"] +
                                [x for s in (a.set or []) + sets for x in ("--set", s)]).returncode
         else:
-            c, _ = run_scenario(a.scenario, (a.set or []) + sets, d, quiet=getattr(a, "quiet", False), plot=False, label=name)
+            c, _ = run_scenario(a.scenario, (a.set or []) + sets, d, quiet=getattr(a, "quiet", False), plot=False,
+                                label=name)
         code = code or c
         dirs.append(f"{name}={d}")
     if code == 0:
@@ -162,7 +163,8 @@ def cmd_keys(a):
         made = create_keystore(ks, ids, force=a.force)
         check_keystore(ks, ids, info["security"]["protection"])
     except KeystoreError as e:
-        hint = "" if a.check or a.force else "\n  (files that exist are kept: --force renews the CAs and every identity)"
+        hint = ("" if a.check or a.force
+                else "\n  (files that exist are kept: --force renews the CAs and every identity)")
         log(f"keys: {e}{hint}")
         return 2
     print(f"ncs: keystore {ks}: {len(ids)} identities ({', '.join(i['name'] for i in ids)}); "

@@ -69,7 +69,8 @@ class DomainLock:
 
     def __init__(self, fixed=-1):
         folder = lock_dir()
-        candidates = [fixed] if fixed >= 0 else random.Random(os.getpid() ^ int(time.time() * 1e6)).sample(range(1, 200), 199)
+        rng = random.Random(os.getpid() ^ int(time.time() * 1e6))
+        candidates = [fixed] if fixed >= 0 else rng.sample(range(1, 200), 199)
         for d in candidates:
             path = os.path.join(folder, f"{d}.lock")
             try:

@@ -70,8 +70,9 @@ def _new_key(path):
 
 def _new_ca(cert, key, cn):
     _new_key(key)
-    openssl("req", "-new", "-x509", "-sha256", "-key", key, "-out", cert, "-days", str(DAYS), "-subj", f"/O={ORG}/CN={cn}",
-            "-addext", "basicConstraints=critical,CA:TRUE", "-addext", "keyUsage=critical,keyCertSign,cRLSign,digitalSignature")
+    openssl("req", "-new", "-x509", "-sha256", "-key", key, "-out", cert, "-days", str(DAYS),
+            "-subj", f"/O={ORG}/CN={cn}", "-addext", "basicConstraints=critical,CA:TRUE",
+            "-addext", "keyUsage=critical,keyCertSign,cRLSign,digitalSignature")
 
 
 def subject_of(name):
@@ -100,11 +101,15 @@ def _new_identity(d, name, p):
                 "-set_serial", serial, "-days", str(DAYS), "-out", cert)
 
 
+XSI = "http://www.w3.org/2001/XMLSchema-instance"
+OMG_SCHEMAS = "http://www.omg.org/spec/DDS-SECURITY/20170901"
+
+
 def governance_xml(level):
     disc, meta, data = PROTECTIONS[level]
     return f"""<?xml version="1.0" encoding="UTF-8"?>
 <!-- ncs governance ({level}): written by `tools/ncs keys`, signed by the permissions CA. -->
-<dds xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://www.omg.org/spec/DDS-SECURITY/20170901/omg_shared_ca_governance.xsd">
+<dds xmlns:xsi="{XSI}" xsi:noNamespaceSchemaLocation="{OMG_SCHEMAS}/omg_shared_ca_governance.xsd">
   <domain_access_rules>
     <domain_rule>
       <domains><id_range><min>{DOMAINS[0]}</min><max>{DOMAINS[1]}</max></id_range></domains>
@@ -140,13 +145,16 @@ def _topics(kind, topics):
 def permissions_xml(ident, subject, valid_from, valid_to):
     """Exactly the topics of the identity's role (and loops); everything else denied."""
     # Always a rule for the domains (joining them needs one), its topics only if the role has any.
+    domains = f"<domains><id_range><min>{DOMAINS[0]}</min><max>{DOMAINS[1]}</max></id_range></domains>"
+    topics = _topics("publish", ident["publish"]) + _topics("subscribe", ident["subscribe"])
     allow = f"""
       <allow_rule>
-        <domains><id_range><min>{DOMAINS[0]}</min><max>{DOMAINS[1]}</max></id_range></domains>{_topics("publish", ident["publish"])}{_topics("subscribe", ident["subscribe"])}
+        {domains}{topics}
       </allow_rule>"""
+    name, role, loops = ident["name"], ident["role"], ", ".join(ident["loops"]) or "-"
     return f"""<?xml version="1.0" encoding="UTF-8"?>
-<!-- ncs permissions of {ident["name"]} (role {ident["role"]}, loops {", ".join(ident["loops"]) or "-"}): written by `tools/ncs keys`. -->
-<dds xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://www.omg.org/spec/DDS-SECURITY/20170901/omg_shared_ca_permissions.xsd">
+<!-- ncs permissions of {name} (role {role}, loops {loops}): written by `tools/ncs keys`. -->
+<dds xmlns:xsi="{XSI}" xsi:noNamespaceSchemaLocation="{OMG_SCHEMAS}/omg_shared_ca_permissions.xsd">
   <permissions>
     <grant name="{ident["name"]}">
       <subject_name>{subject}</subject_name>

@@ -22,6 +22,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from urllib.parse import parse_qs, urlparse
 
 from .paths import data_path, log
+from .procs import exit_text
 
 DEFAULT_PORT = 8765
 MAX_POINTS = 2000      # per series, whole run
@@ -438,7 +439,8 @@ class RunView:
                     "status": self.status, "reason": self.reason, "launcher": self.launcher,
                     "final": bool(self.progress.get("final")), "seq": self.seq, "loops": loops,
                     "problems": self.problems,
-                    "polls": {"count": self.requests, "first_ns": self.first_request_ns, "last_ns": self.last_request_ns},
+                    "polls": {"count": self.requests, "first_ns": self.first_request_ns,
+                              "last_ns": self.last_request_ns},
                     "server_time": time.time()}
 
 
@@ -544,7 +546,6 @@ def launcher_units(procs, alive, loops, seen, stopping=False):
     yet), running (alive records), done (exit 0), failed (its exit, e.g. killed by SIGKILL) or,
     once the launcher is stopping the run, stopped (by the launcher). `seen` keeps each process's
     end as first observed (the cause of a failure stays "failed")."""
-    from .supervise import exit_text
     units = {l: {} for l in loops}
     for p in procs:
         role, _, loop = p.name.partition("/")
@@ -638,7 +639,8 @@ def cmd_view(a):
 def add_run_options(r):
     """--live [PORT], --live-bind ADDR, --live-keep SECONDS for `ncs run`."""
     r.add_argument("--live", nargs="?", type=int, const=DEFAULT_PORT, metavar="PORT",
-                   help=f"serve a live view of the run on http://127.0.0.1:PORT/ (default {DEFAULT_PORT}; 0: any free port)")
+                   help=f"serve a live view of the run on http://127.0.0.1:PORT/ (default {DEFAULT_PORT}; "
+                        "0: any free port)")
     r.add_argument("--live-bind", default="127.0.0.1", metavar="ADDR",
                    help="address the live view listens on (default 127.0.0.1, this host only)")
     r.add_argument("--live-keep", type=float, default=2.0, metavar="SECONDS",
@@ -650,7 +652,8 @@ def add_run_options(r):
 def add_view_command(sub):
     v = sub.add_parser("view", help="serve the live page for a run folder (docs/LIVE.md)")
     v.add_argument("out")
-    v.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"TCP port (default {DEFAULT_PORT}; 0: any free port)")
+    v.add_argument("--port", type=int, default=DEFAULT_PORT,
+                   help=f"TCP port (default {DEFAULT_PORT}; 0: any free port)")
     v.add_argument("--bind", default="127.0.0.1", metavar="ADDR", help="listen address (default 127.0.0.1)")
     v.add_argument("--seconds", type=float, help="stop after this many seconds (default: at Ctrl-C)")
     v.set_defaults(f=cmd_view)

@@ -5,7 +5,8 @@ import sys
 
 _TOOLS = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # The source tree (tools/ncslib), or the installed prefix (<prefix>/share/ncs/tools/ncslib).
-if os.path.basename(os.path.dirname(_TOOLS)) == "ncs" and os.path.basename(os.path.dirname(os.path.dirname(_TOOLS))) == "share":
+if (os.path.basename(os.path.dirname(_TOOLS)) == "ncs"
+        and os.path.basename(os.path.dirname(os.path.dirname(_TOOLS))) == "share"):
     ROOT = os.path.dirname(os.path.dirname(os.path.dirname(_TOOLS)))
 else:
     ROOT = os.path.dirname(_TOOLS)
@@ -31,7 +32,8 @@ def data_path(*parts):
 def test_break(name):
     """A negative-control switch (docs/TESTING.md): NCS_TEST_BREAK_<name> set, honoured only by a
     build configured with NCS_TEST_HOOKS (its marker build/ncs-test-hooks); never by an installed ncs."""
-    return bool(os.environ.get("NCS_TEST_BREAK_" + name)) and os.path.exists(os.path.join(build_dir(), "ncs-test-hooks"))
+    return (bool(os.environ.get("NCS_TEST_BREAK_" + name))
+            and os.path.exists(os.path.join(build_dir(), "ncs-test-hooks")))
 
 
 def log(msg):

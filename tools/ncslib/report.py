@@ -72,7 +72,8 @@ def print_summary(s):
     for l in s["loops"]:
         th = l["theorem1"]
         held = {True: "yes", False: "NO", None: "n/a"}[th["held"]]
-        print(f"{l['name']:<12}{fmt(l['final_x1'], '10.4f')}{fmt(l['final_error'], '10.4f')}{fmt(l['overshoot'], '8.3f')}"
+        print(f"{l['name']:<12}{fmt(l['final_x1'], '10.4f')}{fmt(l['final_error'], '10.4f')}"
+              f"{fmt(l['overshoot'], '8.3f')}"
               f"{fmt(l['max_z_after_transient'], '9.4f')}{fmt(th['bound'], '9.3f')}{held:>6}"
               f"{fmt(l['uplink']['bits_ratio'], '9.3f')}{fmt(l['downlink']['bits_ratio'], '9.3f')}"
               f"{l['deadline_misses']:>7}{fmt(l['latency_us']['p99'], '9.1f')}"

@@ -14,7 +14,6 @@
 """
 import csv
 import hashlib
-import io
 import json
 import math
 import os
@@ -176,7 +175,8 @@ def row_of_run(run_dir, loop_name, wall):
     errs = [float(x["final_error"]) for x in s.get("loops", [])]
     media = (s.get("media") or [{}])[0]
     row.update(loops=len(errs), final_error_max=max(errs), final_error_mean=sum(errs) / len(errs),
-               utilization=media.get("utilization"), drops=media.get("drops"), queue_delay_p99=media.get("queue_delay_p99"))
+               utilization=media.get("utilization"), drops=media.get("drops"),
+               queue_delay_p99=media.get("queue_delay_p99"))
     return row
 
 
@@ -228,11 +228,13 @@ def run_point(task):
             if p.returncode != 0 and row["status"] == "ok":
                 row.update(status="failed", reason=f"exit code {p.returncode}: {_last_error(p.stderr)}")
         else:
-            row = {"status": "failed", "reason": f"exit code {p.returncode}: {_last_error(p.stderr)}", "wall_seconds": wall}
+            row = {"status": "failed", "reason": f"exit code {p.returncode}: {_last_error(p.stderr)}",
+                   "wall_seconds": wall}
         if not same:
             row["reason"] = row.get("reason", "").replace(scen, task["scenario"])
     except subprocess.TimeoutExpired:
-        row = {"status": "failed", "reason": f"timed out after {task.get('timeout')} s", "wall_seconds": time.monotonic() - t0}
+        row = {"status": "failed", "reason": f"timed out after {task.get('timeout')} s",
+               "wall_seconds": time.monotonic() - t0}
     except Exception as e:  # a point never ends the sweep: its row says why
         row = {"status": "failed", "reason": f"{type(e).__name__}: {e}", "wall_seconds": time.monotonic() - t0}
     finally:
@@ -334,7 +336,8 @@ class Progress:
         if self.tty:
             sys.stderr.write("\r" + msg + ("\n" if self.done == self.total else ""))
         else:
-            sys.stderr.write(msg + (f"  (point {row['index']}: {row['reason']})" if row["status"] != "ok" else "") + "\n")
+            why = f"  (point {row['index']}: {row['reason']})" if row["status"] != "ok" else ""
+            sys.stderr.write(msg + why + "\n")
         sys.stderr.flush()
 
 
