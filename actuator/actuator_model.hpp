@@ -10,7 +10,7 @@
 namespace ncs {
 
 struct ActuatorOutput {
-  double u{0.0};          // applied
+  double u{0.0};  // applied
   bool saturated{false};
   bool timeout{false};
 };

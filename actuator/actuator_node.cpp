@@ -20,8 +20,7 @@ class ActuatorNode : public Node {
   ActuatorNode(ProcessContext& ctx, const LoopConfig& loop)
       : ctx_(ctx),
         loop_(loop),
-        unit_(loop.actuator, ctx.scenario.clock.period,
-              ctx.scenario.clock.last_sample(),
+        unit_(loop.actuator, ctx.scenario.clock.period, ctx.scenario.clock.last_sample(),
               ctx.scenario.clock.mode == ClockMode::Realtime),
         check_(sample_rules(ctx.scenario, loop, "command_q")),
         late_(ctx.scenario.clock),
@@ -29,10 +28,11 @@ class ActuatorNode : public Node {
     auto& p = *ctx.participant;
     out_ = own(p.writer<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample));
     in_ = own(p.reader<msg::QuantizedSignal>(dds::topic_name(loop.name, "command_q"), dds::TopicClass::Sample,
-                                         [this](const msg::QuantizedSignal& q) { on_command(q); }));
+                                             [this](const msg::QuantizedSignal& q) { on_command(q); }));
   }
   bool ready() const override {
-    return dds::reader_ready(in_, ctx_, loop_, "command_q") && dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1));
+    return dds::reader_ready(in_, ctx_, loop_, "command_q") &&
+           dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1));
   }
   void tick(std::int64_t now) override {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -68,8 +68,9 @@ class ActuatorNode : public Node {
     if (!check_sample(check_, q, 1).accept()) return;
     try {
       std::lock_guard<std::mutex> lock(mutex_);
-      held_.receive(q, q.header().intended_ns(), dds::monotonic_ns(),
-                    [this](const msg::QuantizedSignal& s, std::int64_t due) { apply(s, due); }, [this] { ctx_.wake(); });
+      held_.receive(
+          q, q.header().intended_ns(), dds::monotonic_ns(),
+          [this](const msg::QuantizedSignal& s, std::int64_t due) { apply(s, due); }, [this] { ctx_.wake(); });
     } catch (const std::exception& e) {
       fail(std::string("actuator: ") + e.what());
     }
@@ -102,14 +103,16 @@ class ActuatorNode : public Node {
   dds::Writer<msg::AppliedInput>* out_{nullptr};
   dds::Reader<msg::QuantizedSignal>* in_{nullptr};
   ActuatorUnit unit_;
-  SampleCheck check_;  // the command_q reader's callback only
-  LatenessCount late_;  // real time: commands applied later than intended + tolerance
+  SampleCheck check_;                     // the command_q reader's callback only
+  LatenessCount late_;                    // real time: commands applied later than intended + tolerance
   HoldQueue<msg::QuantizedSignal> held_;  // commands that came before their intended delivery (the downlink's lead)
   msg::AppliedInput msg_;
 };
 
 }  // namespace
 
-std::unique_ptr<Node> make_actuator_node(ProcessContext& ctx, const LoopConfig& loop) { return std::make_unique<ActuatorNode>(ctx, loop); }
+std::unique_ptr<Node> make_actuator_node(ProcessContext& ctx, const LoopConfig& loop) {
+  return std::make_unique<ActuatorNode>(ctx, loop);
+}
 
 }  // namespace ncs

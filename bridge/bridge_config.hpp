@@ -31,9 +31,10 @@ struct BridgeConfig {
     a->Visit(NCS_NVP(connect_timeout).doc("[s] refuse to run if the base does not answer").check([](const double& v) {
       return expect(v > 0 && v <= kConfigMaxTimeout, "expected 0 < connect_timeout <= 3600 s, got " + config_number(v));
     }));
-    a->Visit(NCS_NVP(position_source).doc("odometry or topic (external positioning system)").check([](const std::string& v) {
-      return expect(v == "odometry" || v == "topic", "expected 'odometry' or 'topic'");
-    }));
+    a->Visit(
+        NCS_NVP(position_source).doc("odometry or topic (external positioning system)").check([](const std::string& v) {
+          return expect(v == "odometry" || v == "topic", "expected 'odometry' or 'topic'");
+        }));
   }
 };
 

@@ -107,7 +107,8 @@ class BridgeNode : public Node {
     try {
       base_.open(cfg_.device, timeout, device_fd);
     } catch (const kb::KobukiError& e) {
-      throw std::runtime_error("bridge.device '" + cfg_.device + "': the base did not answer within bridge.connect_timeout = " +
+      throw std::runtime_error("bridge.device '" + cfg_.device +
+                               "': the base did not answer within bridge.connect_timeout = " +
                                fmt_double(cfg_.connect_timeout, 2) + " s (" + e.what() + ")");
     } catch (const kb::SerialError& e) {
       if (e.kind() == kb::SerialError::Kind::Busy)
@@ -117,10 +118,11 @@ class BridgeNode : public Node {
     if (!base_.stop())  // a known state: stopped
       throw std::runtime_error("bridge.device '" + cfg_.device + "': cannot send the initial stop command");
     store_pose();
-    spdlog::info("loop {}: base on {} answered (battery {} V); watchdog {} s, max speed {} m/s, max accel {} m/s^2, "
-                 "position from {}",
-                 loop_.name, cfg_.device, base_.latest() ? fmt_double(base_.latest()->battery_volts(), 1) : "?",
-                 cfg_.watchdog, cfg_.max_speed, cfg_.max_accel, cfg_.position_source);
+    spdlog::info(
+        "loop {}: base on {} answered (battery {} V); watchdog {} s, max speed {} m/s, max accel {} m/s^2, "
+        "position from {}",
+        loop_.name, cfg_.device, base_.latest() ? fmt_double(base_.latest()->battery_volts(), 1) : "?", cfg_.watchdog,
+        cfg_.max_speed, cfg_.max_accel, cfg_.position_source);
 
     if (!ctx.out_dir.empty()) {  // <out>/<loop>/base.csv: what the base did (docs/LIVE.md)
       const auto dir = std::filesystem::path(ctx.out_dir) / loop.name;
@@ -133,9 +135,9 @@ class BridgeNode : public Node {
     beat_ = own(p.writer<msg::Heartbeat>(dds::topic_name(loop.name, "heartbeat"), dds::TopicClass::Status));
     peers_ready_.expect(loop_peer_roles(ctx.scenario, &loop));
     in_ = own(p.reader<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample,
-                                      [this](const msg::AppliedInput& u) { on_input(u); }));
+                                          [this](const msg::AppliedInput& u) { on_input(u); }));
     peers_ = own(p.reader<msg::Heartbeat>(dds::topic_name(loop.name, "heartbeat"), dds::TopicClass::Status,
-                                      [this](const msg::Heartbeat& h) { on_heartbeat(h); }));
+                                          [this](const msg::Heartbeat& h) { on_heartbeat(h); }));
     serial_ = std::thread([this] { serial_loop(); });
     if (base_csv_) base_writer_ = std::thread([this] { base_writer_loop(); });
   }
@@ -154,7 +156,9 @@ class BridgeNode : public Node {
   std::string waiting_for() const override { return peers_ready_.waiting_for(); }
   bool ready() const override {
     if (halted_) return true;  // let the process start and report the failure through the normal path
-    if (!dds::reader_ready(in_, ctx_, loop_, "input") || !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_, "state")) return false;
+    if (!dds::reader_ready(in_, ctx_, loop_, "input") ||
+        !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_, "state"))
+      return false;
     return peers_ready_.all_ready();
   }
 
@@ -212,10 +216,11 @@ class BridgeNode : public Node {
       std::lock_guard<std::mutex> lock(mutex_);
       const double virt = plant_.x()(0);
       const double odo = started_ ? position(load_pose()) : x_offset_;
-      spdlog::info("loop {}: finished: x odometry {:.4f} m, x virtual {:.4f} m, v virtual {:.4f} m/s; {} fresh inputs, "
-                   "{} watchdog trips, {} speed-limited and {} accel-limited commands; final stop {}",
-                   loop_.name, odo, virt, plant_.x()(1), fresh_inputs_, watchdog_.trips(), limiter_.speed_limited(),
-                   limiter_.accel_limited(), stopped ? "sent" : "NOT sent (line lost)");
+      spdlog::info(
+          "loop {}: finished: x odometry {:.4f} m, x virtual {:.4f} m, v virtual {:.4f} m/s; {} fresh inputs, "
+          "{} watchdog trips, {} speed-limited and {} accel-limited commands; final stop {}",
+          loop_.name, odo, virt, plant_.x()(1), fresh_inputs_, watchdog_.trips(), limiter_.speed_limited(),
+          limiter_.accel_limited(), stopped ? "sent" : "NOT sent (line lost)");
     }
     spdlog::info("loop {}: serial counters: {}", loop_.name, counters_text(k));
     stop_base_writer();
@@ -238,11 +243,12 @@ class BridgeNode : public Node {
 
   static std::string counters_text(const kb::KobukiCounters& k) {
     return "packets=" + std::to_string(k.packets) + " core_sensors=" + std::to_string(k.core_sensors) +
-           " garbage_bytes=" + std::to_string(k.garbage_bytes) + " checksum_errors=" + std::to_string(k.checksum_errors) +
-           " length_errors=" + std::to_string(k.length_errors) + " unknown_subpayloads=" +
-           std::to_string(k.unknown_subpayloads) + " malformed=" + std::to_string(k.malformed_payloads) +
-           " commands=" + std::to_string(k.commands_sent) + " write_errors=" + std::to_string(k.write_errors) +
-           " bytes=" + std::to_string(k.bytes_received);
+           " garbage_bytes=" + std::to_string(k.garbage_bytes) +
+           " checksum_errors=" + std::to_string(k.checksum_errors) +
+           " length_errors=" + std::to_string(k.length_errors) +
+           " unknown_subpayloads=" + std::to_string(k.unknown_subpayloads) +
+           " malformed=" + std::to_string(k.malformed_payloads) + " commands=" + std::to_string(k.commands_sent) +
+           " write_errors=" + std::to_string(k.write_errors) + " bytes=" + std::to_string(k.bytes_received);
   }
 
   // Records the failure and makes the serial thread stop the base at once.
@@ -262,7 +268,8 @@ class BridgeNode : public Node {
     std::lock_guard<std::mutex> lock(mutex_);
     if (!beat_check_.begin(h.loop().c_str()).accept()) return;  // another loop's: counted, ignored
     peers_ready_.heard(role, h.state());
-    if (h.state() == msg::STATE_FAILED) fail_and_halt(role + " of loop " + loop_.name + " failed: " + h.detail().to_string());
+    if (h.state() == msg::STATE_FAILED)
+      fail_and_halt(role + " of loop " + loop_.name + " failed: " + h.detail().to_string());
   }
 
   void on_input(const msg::AppliedInput& u) {
@@ -308,7 +315,8 @@ class BridgeNode : public Node {
   Eigen::Vector3d relative_pose(const Eigen::Vector3d& raw) const {
     const double dx = raw(0) - pose0_(0), dy = raw(1) - pose0_(1);
     const double c = std::cos(pose0_(2)), s = std::sin(pose0_(2));
-    return Eigen::Vector3d(x_offset_ + c * dx + s * dy, -s * dx + c * dy, std::remainder(raw(2) - pose0_(2), 2.0 * kPi));
+    return Eigen::Vector3d(x_offset_ + c * dx + s * dy, -s * dx + c * dy,
+                           std::remainder(raw(2) - pose0_(2), 2.0 * kPi));
   }
 
   // One row of base.csv per feedback packet once the run started: commanded speed, measured
@@ -322,7 +330,8 @@ class BridgeNode : public Node {
     double speed = std::nan("");
     const auto dt_ms = static_cast<std::uint16_t>(fb->timestamp_ms - last_fb_ms_);
     if (have_last_fb_ && dt_ms > 0)
-      speed = ((o.x() - last_fb_x_) * std::cos(o.heading()) + (o.y() - last_fb_y_) * std::sin(o.heading())) / (dt_ms * 1e-3);
+      speed = ((o.x() - last_fb_x_) * std::cos(o.heading()) + (o.y() - last_fb_y_) * std::sin(o.heading())) /
+              (dt_ms * 1e-3);
     have_last_fb_ = true;
     last_fb_ms_ = fb->timestamp_ms;
     last_fb_x_ = o.x();
@@ -375,7 +384,8 @@ class BridgeNode : public Node {
     base_tail_.store(tail, std::memory_order_release);
     base_csv_->append_rows(rows);
     base_csv_->flush();
-    if (const std::uint64_t d = base_dropped_.exchange(0)) spdlog::warn("loop {}: base.csv: {} rows dropped", loop_.name, d);
+    if (const std::uint64_t d = base_dropped_.exchange(0))
+      spdlog::warn("loop {}: base.csv: {} rows dropped", loop_.name, d);
   }
 
   // One byte to ncs-bridge-guard every 20 ms from the serial thread: the guard takes a silence
@@ -393,7 +403,8 @@ class BridgeNode : public Node {
   void publish_state(std::uint64_t k) {
     k_ = k;
     dds::fill_header(state_.header(), loop_.name, k, plant_.t(), 0);
-    state_.header().intended_ns(t0_ns_ + static_cast<std::int64_t>(std::ceil(static_cast<double>(k) * publish_period_ * 1e9)));
+    state_.header().intended_ns(t0_ns_ +
+                                static_cast<std::int64_t>(std::ceil(static_cast<double>(k) * publish_period_ * 1e9)));
     const Eigen::Vector3d pose = relative_pose(load_pose());
     const double xs[2] = {pose(0), plant_.x()(1)};
     state_.x().assign(xs, xs + 2);
@@ -408,17 +419,18 @@ class BridgeNode : public Node {
     const std::int64_t fresh = last_fresh_ns_.load();
     switch (watchdog_.update(started_ && !done_, now, fresh)) {
       case InputWatchdog::Change::Tripped:
-        spdlog::warn("loop {}: watchdog: no fresh input for {:.1f} ms (bridge.watchdog = {} s, last fresh input at "
-                     "mono_ns={}): commanding zero speed",
-                     loop_.name, static_cast<double>(now - fresh) * 1e-6, cfg_.watchdog, fresh);
+        spdlog::warn(
+            "loop {}: watchdog: no fresh input for {:.1f} ms (bridge.watchdog = {} s, last fresh input at "
+            "mono_ns={}): commanding zero speed",
+            loop_.name, static_cast<double>(now - fresh) * 1e-6, cfg_.watchdog, fresh);
         break;
       case InputWatchdog::Change::Recovered:
-        spdlog::info("loop {}: watchdog: fresh input again at mono_ns={}; commanding the virtual velocity again "
-                     "(ramped at bridge.max_accel)",
-                     loop_.name, fresh);
+        spdlog::info(
+            "loop {}: watchdog: fresh input again at mono_ns={}; commanding the virtual velocity again "
+            "(ramped at bridge.max_accel)",
+            loop_.name, fresh);
         break;
-      case InputWatchdog::Change::None:
-        break;
+      case InputWatchdog::Change::None: break;
     }
     return started_ && !done_ && watchdog_.tripped();
   }
@@ -438,10 +450,12 @@ class BridgeNode : public Node {
     const std::int64_t now = dds::monotonic_ns();
     if (!beat_guard(now)) {
       base_.stop();
-      return halt("ncs-bridge-guard (the process that stops the base if this one dies) is gone: "
-                  "commanding zero speed and stopping the run");
+      return halt(
+          "ncs-bridge-guard (the process that stops the base if this one dies) is gone: "
+          "commanding zero speed and stopping the run");
     }
-    if (r.hangup) return halt("serial line " + cfg_.device + " lost: " + r.error + " (" + counters_text(base_.counters()) + ")");
+    if (r.hangup)
+      return halt("serial line " + cfg_.device + " lost: " + r.error + " (" + counters_text(base_.counters()) + ")");
     if (!r.error.empty()) {
       base_.stop();
       return halt("serial line " + cfg_.device + ": read error: " + r.error);
@@ -522,7 +536,8 @@ class BridgeNode : public Node {
       }
     } catch (const kb::SerialError& e) {
       if (e.hangup())
-        fail_and_halt("serial line " + cfg_.device + " lost: " + e.what() + " (" + counters_text(base_.counters()) + ")");
+        fail_and_halt("serial line " + cfg_.device + " lost: " + e.what() + " (" + counters_text(base_.counters()) +
+                      ")");
       else {
         base_.stop();
         fail_and_halt("serial line " + cfg_.device + ": " + e.what());
@@ -545,7 +560,8 @@ class BridgeNode : public Node {
     try {
       if (!beat_ || !finished_) return;  // only after the process's own final heartbeat
       const std::string why = failure();
-      std::string counters = "serial " + counters_text(base_.counters()) + " watchdog_trips=" + std::to_string(watchdog_.trips());
+      std::string counters =
+          "serial " + counters_text(base_.counters()) + " watchdog_trips=" + std::to_string(watchdog_.trips());
       const std::string rejected = rejection_detail({&input_check_, &beat_check_});
       if (!rejected.empty()) counters += " " + rejected;
       msg::Heartbeat h;
@@ -575,15 +591,15 @@ class BridgeNode : public Node {
   double x_offset_{0.0};
   double publish_period_{0.01};
 
-  mutable std::mutex mutex_;  // main and DDS threads only (never the serial thread): up to t0_ns_
-  Plant plant_;               // virtual velocity dynamics (x_1 of it is the virtual position, for diagnostics)
+  mutable std::mutex mutex_;    // main and DDS threads only (never the serial thread): up to t0_ns_
+  Plant plant_;                 // virtual velocity dynamics (x_1 of it is the virtual position, for diagnostics)
   dds::PeerRoles peers_ready_;  // its own lock
   msg::PlantState state_;
   double u_{0.0};
   std::uint64_t fresh_inputs_{0};
   std::int64_t t0_ns_{0};
-  SampleCheck input_check_, beat_check_;  // before the readers whose callbacks use them
-  LatenessCount late_;                    // inputs later than intended + tolerance
+  SampleCheck input_check_, beat_check_;            // before the readers whose callbacks use them
+  LatenessCount late_;                              // inputs later than intended + tolerance
   Eigen::Vector3d pose0_{Eigen::Vector3d::Zero()};  // raw pose at start(), written before started_
 
   // Handed between the threads without a lock.
@@ -608,7 +624,7 @@ class BridgeNode : public Node {
   std::atomic<bool> quit_{false};
   std::atomic<bool> finished_{false};
 
-  kb::KobukiBase base_;  // serial thread only (constructor, finish() and destructor after the join)
+  kb::KobukiBase base_;                  // serial thread only (constructor, finish() and destructor after the join)
   std::unique_ptr<CsvStream> base_csv_;  // the base writer thread (constructor, base_writer_loop, finish)
   std::thread base_writer_;
   std::mutex base_writer_mutex_;
@@ -620,11 +636,10 @@ class BridgeNode : public Node {
   };
   std::array<BaseRow, 512> base_ring_{};  // serial thread writes slot head, main thread reads up to head
   std::atomic<std::uint64_t> base_head_{0}, base_tail_{0}, base_dropped_{0};
-  bool have_last_fb_{false};             // serial thread: the previous packet, for the measured speed
+  bool have_last_fb_{false};  // serial thread: the previous packet, for the measured speed
   std::uint16_t last_fb_ms_{0};
   double last_fb_x_{0.0}, last_fb_y_{0.0};
   std::thread serial_;
-
 };
 
 }  // namespace

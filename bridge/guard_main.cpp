@@ -61,14 +61,16 @@ void say(const std::string& msg) {
 double number(const std::string& opt, const char* v) {
   char* end = nullptr;
   const double d = std::strtod(v, &end);
-  if (end == v || *end != '\0' || !(d > 0) || d > 60) usage(opt + ": expected a number of seconds in (0, 60], got '" + v + "'");
+  if (end == v || *end != '\0' || !(d > 0) || d > 60)
+    usage(opt + ": expected a number of seconds in (0, 60], got '" + v + "'");
   return d;
 }
 
 int priority(const std::string& opt, const char* v) {
   char* end = nullptr;
   const long p = std::strtol(v, &end, 10);
-  if (end == v || *end != '\0' || p < 1 || p > 99) usage(opt + ": expected a SCHED_FIFO priority 1..99, got '" + v + "'");
+  if (end == v || *end != '\0' || p < 1 || p > 99)
+    usage(opt + ": expected a SCHED_FIFO priority 1..99, got '" + v + "'");
   return static_cast<int>(p);
 }
 
@@ -301,8 +303,8 @@ int main(int argc, char** argv) {
   try {
     port.open(a.device);  // exclusive: flock + TIOCEXCL
   } catch (const kb::SerialError& e) {
-    say(std::string("error: bridge.device '") + a.device + "': " +
-        (e.kind() == kb::SerialError::Kind::Busy ? "refused: " : "cannot open: ") + e.what());
+    say(std::string("error: bridge.device '") + a.device +
+        "': " + (e.kind() == kb::SerialError::Kind::Busy ? "refused: " : "cannot open: ") + e.what());
     return 1;
   }
   ZeroSender zeros(port, a.device);

@@ -19,12 +19,12 @@ std::string to_string(QuantizerKind);
 
 struct QuantizerConfig {
   QuantizerKind kind{QuantizerKind::None};
-  double delta{0.0};          // logarithmic/hysteresis: 0 < delta < 1
-  double y_min{0.0};          // logarithmic/hysteresis: > 0
-  double step{0.0};           // uniform: q > 0 ; uniform-hysteresis: threshold D > 0
-  long max_level{0};          // finite range as a level count (0 = unbounded):
-                              //   logarithmic: levels i = 1..max_level; hysteresis: y_i and y_i(1+delta), i = 1..max_level;
-                              //   uniform: |code| <= max_level; not allowed for none / uniform-hysteresis
+  double delta{0.0};  // logarithmic/hysteresis: 0 < delta < 1
+  double y_min{0.0};  // logarithmic/hysteresis: > 0
+  double step{0.0};   // uniform: q > 0 ; uniform-hysteresis: threshold D > 0
+  long max_level{0};  // finite range as a level count (0 = unbounded):
+                      //   logarithmic: levels i = 1..max_level; hysteresis: y_i and y_i(1+delta), i = 1..max_level;
+                      //   uniform: |code| <= max_level; not allowed for none / uniform-hysteresis
   double max_magnitude{0.0};  // finite range as a magnitude: |output| <= max_magnitude (0 = unbounded);
                               //   if both limits are given the stricter one applies
   // Hysteresis only. true (default): the latched ("true") hysteresis: the previous output is kept while |y| stays
@@ -40,9 +40,13 @@ struct QuantizerConfig {
     a->Visit(NCS_NVP(kind)
                  .doc("none, logarithmic, hysteresis, uniform or uniform-hysteresis")
                  .text_as(parse_quantizer_kind, [](const QuantizerKind& k) { return to_string(k); }));
-    a->Visit(NCS_NVP(delta).doc("logarithmic/hysteresis: 0 < delta < 1 (rho = (1-delta)/(1+delta))").check([](const double& v) {
-      return expect(v >= 0 && v < 1, "expected 0 <= delta < 1 (0 < delta < 1 for logarithmic/hysteresis), got " + config_number(v));
-    }));
+    a->Visit(NCS_NVP(delta)
+                 .doc("logarithmic/hysteresis: 0 < delta < 1 (rho = (1-delta)/(1+delta))")
+                 .check([](const double& v) {
+                   return expect(
+                       v >= 0 && v < 1,
+                       "expected 0 <= delta < 1 (0 < delta < 1 for logarithmic/hysteresis), got " + config_number(v));
+                 }));
     a->Visit(NCS_NVP(y_min).doc("logarithmic/hysteresis: smallest nonzero level > 0").check([](const double& v) {
       return expect(v >= 0, "expected y_min >= 0 (> 0 for logarithmic/hysteresis), got " + config_number(v));
     }));
@@ -51,7 +55,8 @@ struct QuantizerConfig {
     }));
     a->Visit(NCS_NVP(max_level).doc("finite range as a level count (0: unbounded)"));
     a->Visit(NCS_NVP(max_magnitude).doc("finite range as a magnitude |output| <= max_magnitude (0: unbounded)"));
-    a->Visit(NCS_NVP(latch).doc("hysteresis: true (default) keeps the output while |y| stays in its band; false: the literal direction table"));
+    a->Visit(NCS_NVP(latch).doc(
+        "hysteresis: true (default) keeps the output while |y| stays in its band; false: the literal direction table"));
   }
 };
 
@@ -108,27 +113,38 @@ struct NetworkConfig {
     a->Visit(NCS_NVP(jitter).doc("extra delay uniform in [0, jitter] [s]").check([](const double& v) {
       return expect(v <= kConfigMaxTimeout, "expected 0 <= jitter <= 3600 s, got " + config_number(v));
     }));
-    a->Visit(NCS_NVP(loss)
-                 .doc("none, bernoulli or gilbert-elliott")
-                 .text_as(parse_loss_model, [](const LossModel& m) { return to_string(m); }));
+    a->Visit(NCS_NVP(loss).doc("none, bernoulli or gilbert-elliott").text_as(parse_loss_model, [](const LossModel& m) {
+      return to_string(m);
+    }));
     a->Visit(NCS_NVP(loss_probability).doc("bernoulli: P(drop) per transmitted packet"));
     a->Visit(NCS_NVP(p_good_to_bad).doc("gilbert-elliott: P(good -> bad) per sample"));
     a->Visit(NCS_NVP(p_bad_to_good).doc("gilbert-elliott: P(bad -> good) per sample"));
     a->Visit(NCS_NVP(loss_good).doc("gilbert-elliott: P(drop) in the good state"));
     a->Visit(NCS_NVP(loss_bad).doc("gilbert-elliott: P(drop) in the bad state"));
     a->Visit(NCS_NVP(send_on_change).doc("transmit only when a component's symbol or value changed"));
-    a->Visit(NCS_NVP(send_on_change_refresh).doc("send-on-change: re-send an unchanged value at least every this many s (0: never)").check([](const double& v) {
-      return expect(v >= 0 && v <= kConfigMaxTimeout, "expected 0 (never) <= send_on_change_refresh <= 3600 s, got " + config_number(v));
-    }));
+    a->Visit(NCS_NVP(send_on_change_refresh)
+                 .doc("send-on-change: re-send an unchanged value at least every this many s (0: never)")
+                 .check([](const double& v) {
+                   return expect(v >= 0 && v <= kConfigMaxTimeout,
+                                 "expected 0 (never) <= send_on_change_refresh <= 3600 s, got " + config_number(v));
+                 }));
     a->Visit(NCS_NVP(seed).doc("seed of the loss and jitter streams"));
     a->Visit(NCS_NVP(medium).doc("name of a shared medium under `networks:` (\"\": an own ideal link)"));
-    a->Visit(NCS_NVP(priority).doc("priority medium: arbitration priority, the lower value wins").check([](const long& v) {
-      return expect(v >= 0 && v <= 1000000, "expected 0..1000000, got " + std::to_string(v));
-    }));
-    a->Visit(NCS_NVP(port_from).doc("switched medium: the switch port the frames come in by (\"\": LOOP.plant for an uplink, LOOP.controller for a downlink)"));
-    a->Visit(NCS_NVP(port_to).doc("switched medium: the switch port the frames go out by (\"\": LOOP.controller for an uplink, LOOP.plant for a downlink)"));
-    a->Visit(NCS_NVP(position_from).doc("wireless medium: the sender's position {x, y} or [x, y], expressions of the plant state (\"\": docs/NETWORKS.md)"));
-    a->Visit(NCS_NVP(position_to).doc("wireless medium: the receiver's position {x, y} or [x, y] (\"\": docs/NETWORKS.md)"));
+    a->Visit(
+        NCS_NVP(priority).doc("priority medium: arbitration priority, the lower value wins").check([](const long& v) {
+          return expect(v >= 0 && v <= 1000000, "expected 0..1000000, got " + std::to_string(v));
+        }));
+    a->Visit(
+        NCS_NVP(port_from).doc("switched medium: the switch port the frames come in by (\"\": LOOP.plant for an "
+                               "uplink, LOOP.controller for a downlink)"));
+    a->Visit(
+        NCS_NVP(port_to).doc("switched medium: the switch port the frames go out by (\"\": LOOP.controller for an "
+                             "uplink, LOOP.plant for a downlink)"));
+    a->Visit(NCS_NVP(position_from)
+                 .doc("wireless medium: the sender's position {x, y} or [x, y], expressions of the plant state (\"\": "
+                      "docs/NETWORKS.md)"));
+    a->Visit(
+        NCS_NVP(position_to).doc("wireless medium: the receiver's position {x, y} or [x, y] (\"\": docs/NETWORKS.md)"));
   }
 };
 
@@ -137,13 +153,14 @@ void validate(const NetworkConfig&);  // throws std::invalid_argument naming the
 struct ChannelConfig {
   QuantizerConfig quantizer;
   NetworkConfig network;
-  bool external{false};    // served by the user's own program (docs/EXTERNAL.md)
+  bool external{false};  // served by the user's own program (docs/EXTERNAL.md)
 
   template <typename Archive>
   void Serialize(Archive* a) {
     a->Visit(NCS_NVP(quantizer).doc("the quantizer of every component"));
     a->Visit(NCS_NVP(network).doc("delay, jitter, loss and send-on-change"));
-    a->Visit(NCS_NVP(external).doc("true: your own program serves this unit over the topics (docs/EXTERNAL.md); the launcher does not start it"));
+    a->Visit(NCS_NVP(external).doc(
+        "true: your own program serves this unit over the topics (docs/EXTERNAL.md); the launcher does not start it"));
   }
 };
 

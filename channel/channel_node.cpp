@@ -33,7 +33,10 @@ void fill_signal(msg::QuantizedSignal& out, const Eigen::VectorXd& value, const 
 class ChannelNode : public Node {
  public:
   ChannelNode(ProcessContext& ctx, const LoopConfig& loop, bool uplink)
-      : ctx_(ctx), loop_(loop), uplink_(uplink), cfg_(uplink ? loop.uplink : loop.downlink),
+      : ctx_(ctx),
+        loop_(loop),
+        uplink_(uplink),
+        cfg_(uplink ? loop.uplink : loop.downlink),
         check_(sample_rules(ctx.scenario, loop, uplink ? "measurement" : "command")),
         anchored_(ctx.scenario.clock.anchoring),
         late_(ctx.scenario.clock) {
@@ -46,36 +49,38 @@ class ChannelNode : public Node {
     if (rt_) rt_->set_lead(delivery_lead_ns(ctx.scenario, loop, uplink));  // the consumer holds until the delivery
     auto& p = *ctx.participant;
     out_ = own(p.writer<msg::QuantizedSignal>(dds::topic_name(loop.name, uplink ? "measurement_q" : "command_q"),
-                                          dds::TopicClass::Sample));
+                                              dds::TopicClass::Sample));
     stats_ = own(p.writer<msg::ChannelStats>(dds::topic_name(loop.name, uplink ? "uplink_stats" : "downlink_stats"),
-                                         dds::TopicClass::Status));
+                                             dds::TopicClass::Status));
     if (uplink)
-      in_m_ = own(p.reader<msg::Measurement>(dds::topic_name(loop.name, "measurement"), dds::TopicClass::Sample,
-                                         [this](const msg::Measurement& m) {
-                                           if (!check_sample(check_, m, static_cast<std::size_t>(loop_.plant.order)).accept())
-                                             return;
-                                           on_input(m.header(), dds::from_seq(m.y()));
-                                         }));
+      in_m_ = own(p.reader<msg::Measurement>(
+          dds::topic_name(loop.name, "measurement"), dds::TopicClass::Sample, [this](const msg::Measurement& m) {
+            if (!check_sample(check_, m, static_cast<std::size_t>(loop_.plant.order)).accept()) return;
+            on_input(m.header(), dds::from_seq(m.y()));
+          }));
     else
       in_c_ = own(p.reader<msg::Command>(dds::topic_name(loop.name, "command"), dds::TopicClass::Sample,
-                                     [this](const msg::Command& c) {
-                                       if (!check_sample(check_, c).accept()) return;
-                                       on_input(c.header(), Eigen::VectorXd::Constant(1, c.v()));
-                                     }));
+                                         [this](const msg::Command& c) {
+                                           if (!check_sample(check_, c).accept()) return;
+                                           on_input(c.header(), Eigen::VectorXd::Constant(1, c.v()));
+                                         }));
     if (!cfg_.network.medium.empty()) {
       const std::string dir = uplink ? "uplink" : "downlink";
       offer_ = own(p.writer<msg::MediumOffer>(dds::topic_name(loop.name, dir + "_offer"), dds::TopicClass::Sample));
-      medium_in_ = own(p.reader<msg::MediumOutcome>(dds::topic_name(loop.name, dir + "_medium"), dds::TopicClass::Sample,
-                                                    [this](const msg::MediumOutcome& o) { on_outcome(o); }));
+      medium_in_ =
+          own(p.reader<msg::MediumOutcome>(dds::topic_name(loop.name, dir + "_medium"), dds::TopicClass::Sample,
+                                           [this](const msg::MediumOutcome& o) { on_outcome(o); }));
     }
   }
 
   bool ready() const override {
-    const bool in = uplink_ ? dds::reader_ready(in_m_, ctx_, loop_, "measurement") : dds::reader_ready(in_c_, ctx_, loop_, "command");
+    const bool in = uplink_ ? dds::reader_ready(in_m_, ctx_, loop_, "measurement")
+                            : dds::reader_ready(in_c_, ctx_, loop_, "command");
     if (offer_ && !(dds::reader_ready(medium_in_, ctx_, loop_, uplink_ ? "uplink_medium" : "downlink_medium") &&
                     dds::writer_ready(offer_, 1)))
       return false;
-    return in && dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_, uplink_ ? "measurement_q" : "command_q");
+    return in && dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_,
+                                   uplink_ ? "measurement_q" : "command_q");
   }
 
   void tick(std::int64_t now) override {
@@ -164,9 +169,11 @@ class ChannelNode : public Node {
         throw std::runtime_error("medium report for loop '" + o.header().loop().to_string() + "' on this loop's topic");
       if (link_) {
         if (!waiting_ || o.header().k() != waiting_->k())
-          throw std::runtime_error("medium report of step " + std::to_string(o.header().k()) + (waiting_ ?
-                                   ", expected step " + std::to_string(waiting_->k()) : ", before this channel offered its sample"));
-        for (const auto& f : o.frames()) link_->outcome(f.k(), f.fate() == msg::FRAME_DELIVERED, f.finish() - f.offer());
+          throw std::runtime_error("medium report of step " + std::to_string(o.header().k()) +
+                                   (waiting_ ? ", expected step " + std::to_string(waiting_->k())
+                                             : ", before this channel offered its sample"));
+        for (const auto& f : o.frames())
+          link_->outcome(f.k(), f.fate() == msg::FRAME_DELIVERED, f.finish() - f.offer());
         const msg::SampleHeader h = *waiting_;
         waiting_.reset();
         return publish_lockstep(h, link_->deliver(h.k()));
@@ -237,13 +244,13 @@ class ChannelNode : public Node {
   dds::Writer<msg::ChannelStats>* stats_{nullptr};
   dds::Reader<msg::Measurement>* in_m_{nullptr};
   dds::Reader<msg::Command>* in_c_{nullptr};
-  dds::Writer<msg::MediumOffer>* offer_{nullptr};        // shared medium only
+  dds::Writer<msg::MediumOffer>* offer_{nullptr};  // shared medium only
   dds::Reader<msg::MediumOutcome>* medium_in_{nullptr};
   ChannelConfig cfg_;
-  SampleCheck check_;  // the input reader's callback only: lockstep k = last + 1, real time newer than the last
-  bool anchored_;      // clock.anchoring
+  SampleCheck check_;   // the input reader's callback only: lockstep k = last + 1, real time newer than the last
+  bool anchored_;       // clock.anchoring
   LatenessCount late_;  // real time: deliveries later than intended + tolerance
-  std::unique_ptr<LockstepLink> link_;                    // lockstep
+  std::unique_ptr<LockstepLink> link_;                   // lockstep
   std::unique_ptr<RealtimeLink<msg::SampleHeader>> rt_;  // real time
   static constexpr std::int64_t kStatsPeriodNs = 1000000000LL;
   mutable std::mutex mutex_;  // the links, out_msg_

@@ -4,4 +4,4 @@
 namespace ncs {
 // role "uplink": measurement -> measurement_q (Q1 per component); "downlink": command -> command_q (Q2).
 std::unique_ptr<Node> make_channel_node(ProcessContext& ctx, const LoopConfig& loop);
-}
+}  // namespace ncs

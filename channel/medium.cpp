@@ -11,8 +11,8 @@ namespace ncs {
 
 namespace {
 constexpr std::pair<MacKind, const char*> kMacNames[] = {
-    {MacKind::Fifo, "fifo"}, {MacKind::Priority, "priority"},       {MacKind::Tdma, "tdma"},
-    {MacKind::Csma, "csma"}, {MacKind::RoundRobin, "round_robin"}, {MacKind::Fdma, "fdma"},
+    {MacKind::Fifo, "fifo"},         {MacKind::Priority, "priority"},      {MacKind::Tdma, "tdma"},
+    {MacKind::Csma, "csma"},         {MacKind::RoundRobin, "round_robin"}, {MacKind::Fdma, "fdma"},
     {MacKind::Switched, "switched"}, {MacKind::Wireless, "wireless"}};
 constexpr std::pair<WirelessProfile, const char*> kProfileNames[] = {{WirelessProfile::Ieee802154, "802.15.4"},
                                                                      {WirelessProfile::Ieee80211b, "802.11b"}};
@@ -28,7 +28,8 @@ constexpr std::pair<FrameFate, const char*> kFateNames[] = {{FrameFate::Delivere
 
 MacKind parse_mac_kind(const std::string& s) {
   if (const auto m = enum_parse(kMacNames, s)) return *m;
-  throw std::invalid_argument("mac: expected one of fifo, priority, tdma, csma, round_robin, fdma, switched, wireless, got \"" + s + "\"");
+  throw std::invalid_argument(
+      "mac: expected one of fifo, priority, tdma, csma, round_robin, fdma, switched, wireless, got \"" + s + "\"");
 }
 WirelessProfile parse_wireless_profile(const std::string& s) {
   if (const auto p = enum_parse(kProfileNames, s)) return *p;
@@ -43,17 +44,20 @@ std::string to_string(BerModel m) { return enum_name(kBerNames, m, "unknown"); }
 std::string to_string(MacKind m) { return enum_name(kMacNames, m, "unknown"); }
 std::string to_string(FrameFate f) { return enum_name(kFateNames, f, "unknown"); }
 
-Medium::Medium(const MediumConfig& cfg, std::vector<std::string> channels, std::vector<std::pair<std::string, std::string>> ports)
+Medium::Medium(const MediumConfig& cfg, std::vector<std::string> channels,
+               std::vector<std::pair<std::string, std::string>> ports)
     : cfg_(cfg), channels_(std::move(channels)), queues_(channels_.size()), rng_(cfg.seed) {
   if (cfg_.mac == MacKind::Switched) setup_ports(std::move(ports));
   if (cfg_.mac == MacKind::Wireless) air_ = std::make_unique<WirelessAir>(cfg_, channels_.size());
   if (!(cfg_.bit_rate > 0 && std::isfinite(cfg_.bit_rate)))
     throw std::invalid_argument("bit_rate: expected a finite bit rate > 0 bit/s");
   if (cfg_.queue < 1) throw std::invalid_argument("queue: expected at least 1 frame");
-  backoff_slot_ = cfg_.backoff_slot > 0 ? cfg_.backoff_slot : static_cast<double>(cfg_.overhead_bits + 1) / cfg_.bit_rate;
+  backoff_slot_ =
+      cfg_.backoff_slot > 0 ? cfg_.backoff_slot : static_cast<double>(cfg_.overhead_bits + 1) / cfg_.bit_rate;
   token_time_ = static_cast<double>(cfg_.overhead_bits + 1) / cfg_.bit_rate;
   if (cfg_.mac == MacKind::Tdma || cfg_.mac == MacKind::RoundRobin || cfg_.mac == MacKind::Fdma) {
-    if (cfg_.mac == MacKind::Tdma && !(cfg_.slot > 0)) throw std::invalid_argument("slot: expected a slot length > 0 s for mac tdma");
+    if (cfg_.mac == MacKind::Tdma && !(cfg_.slot > 0))
+      throw std::invalid_argument("slot: expected a slot length > 0 s for mac tdma");
     const char* what = cfg_.mac == MacKind::Tdma ? "slot" : cfg_.mac == MacKind::RoundRobin ? "turn" : "band";
     owned_slots_.resize(channels_.size());
     if (cfg_.schedule.empty()) {
@@ -62,7 +66,8 @@ Medium::Medium(const MediumConfig& cfg, std::vector<std::string> channels, std::
       for (const auto& name : cfg_.schedule) {
         const auto it = std::find(channels_.begin(), channels_.end(), name);
         if (it == channels_.end())
-          throw std::invalid_argument("schedule: '" + name + "' is no channel attached to this medium (LOOP.uplink or LOOP.downlink)");
+          throw std::invalid_argument("schedule: '" + name +
+                                      "' is no channel attached to this medium (LOOP.uplink or LOOP.downlink)");
         slot_owner_.push_back(static_cast<int>(it - channels_.begin()));
       }
     }
@@ -70,10 +75,12 @@ Medium::Medium(const MediumConfig& cfg, std::vector<std::string> channels, std::
       owned_slots_[static_cast<std::size_t>(slot_owner_[p])].push_back(static_cast<long>(p));
     for (std::size_t c = 0; c < channels_.size(); ++c)
       if (owned_slots_[c].empty())
-        throw std::invalid_argument("schedule: channel '" + channels_[c] + "' is attached to this medium but owns no " + what);
+        throw std::invalid_argument("schedule: channel '" + channels_[c] + "' is attached to this medium but owns no " +
+                                    what);
     channel_busy_.assign(channels_.size(), 0.0);
     for (std::size_t c = 0; c < channels_.size(); ++c)
-      band_rate_.push_back(cfg_.bit_rate * static_cast<double>(owned_slots_[c].size()) / static_cast<double>(slot_owner_.size()));
+      band_rate_.push_back(cfg_.bit_rate * static_cast<double>(owned_slots_[c].size()) /
+                           static_cast<double>(slot_owner_.size()));
   }
 }
 
@@ -85,8 +92,9 @@ void Medium::setup_ports(std::vector<std::pair<std::string, std::string>> ports)
   if (ports.empty())
     for (const auto& c : channels_) ports.emplace_back(c + ".from", c + ".to");
   if (ports.size() != channels_.size())
-    throw std::invalid_argument("ports: expected a (from, to) pair for each of the " + std::to_string(channels_.size()) +
-                                " attached channels, got " + std::to_string(ports.size()));
+    throw std::invalid_argument("ports: expected a (from, to) pair for each of the " +
+                                std::to_string(channels_.size()) + " attached channels, got " +
+                                std::to_string(ports.size()));
   const auto index = [this](const std::string& name) {
     const auto it = std::find(port_names_.begin(), port_names_.end(), name);
     if (it != port_names_.end()) return static_cast<int>(it - port_names_.begin());
@@ -95,7 +103,8 @@ void Medium::setup_ports(std::vector<std::pair<std::string, std::string>> ports)
   };
   for (std::size_t c = 0; c < channels_.size(); ++c) {
     if (ports[c].first == ports[c].second)
-      throw std::invalid_argument("port_to: channel '" + channels_[c] + "' sends from and to the same port '" + ports[c].first + "'");
+      throw std::invalid_argument("port_to: channel '" + channels_[c] + "' sends from and to the same port '" +
+                                  ports[c].first + "'");
     in_port_.push_back(index(ports[c].first));
     out_port_.push_back(index(ports[c].second));
   }
@@ -174,7 +183,8 @@ void Medium::offer(const MediumFrame& f) {
   // (switched: the sending hosts' queues are not bounded; the switch's output queues are)
   // (wireless: each radio's own buffer, `queue` frames not done per channel)
   if (air_ && air_->waiting(f.channel) >= static_cast<std::size_t>(cfg_.queue)) return drop(w, FrameFate::QueueFull);
-  if (!air_ && cfg_.mac != MacKind::Switched && waiting() >= static_cast<std::size_t>(cfg_.queue)) return drop(w, FrameFate::QueueFull);
+  if (!air_ && cfg_.mac != MacKind::Switched && waiting() >= static_cast<std::size_t>(cfg_.queue))
+    return drop(w, FrameFate::QueueFull);
   if (cfg_.mac == MacKind::Tdma && tx > cfg_.slot) return drop(w, FrameFate::SlotTooShort);
   if (air_) return air_->offer(f);
   queues_[static_cast<std::size_t>(f.channel)].push_back(w);
@@ -235,7 +245,8 @@ void Medium::start(int channel, double t) {
   else
     busy_until_ = o.finish;
   ++stats_.delivered;
-  stats_.busy_time += frame_time(w.f.payload_bits);  // the frame's bits at the whole bit rate (fdma: its share of the time)
+  stats_.busy_time +=
+      frame_time(w.f.payload_bits);  // the frame's bits at the whole bit rate (fdma: its share of the time)
   if (!q.empty()) q.front().ready = std::max(q.front().f.offer, o.finish);
   out_.push_back(o);
 }

@@ -58,13 +58,13 @@ struct Point {  // [m]
   double x{0.0}, y{0.0};
 };
 
-struct MediumFrame {           // what a channel offers
-  int channel{0};              // index of the channel on this medium
-  std::uint64_t k{0};          // the sample
-  double offer{0.0};           // when it is offered [s]
-  unsigned payload_bits{0};    // the quantizer's symbol bits of the sample
-  int priority{0};             // priority mac: the lower value wins
-  Point from, to;              // wireless: the sender's and the receiver's position at the offer
+struct MediumFrame {         // what a channel offers
+  int channel{0};            // index of the channel on this medium
+  std::uint64_t k{0};        // the sample
+  double offer{0.0};         // when it is offered [s]
+  unsigned payload_bits{0};  // the quantizer's symbol bits of the sample
+  int priority{0};           // priority mac: the lower value wins
+  Point from, to;            // wireless: the sender's and the receiver's position at the offer
 };
 
 // Waiting: at the end of the run. Retries and ChannelAccess: wireless, no ACK after the last retry
@@ -78,14 +78,14 @@ struct FrameOutcome {
   double offer{0.0}, start{0.0}, finish{0.0};  // start/finish of the successful transmission (= offer when dropped)
   unsigned payload_bits{0}, frame_bits{0};
   FrameFate fate{FrameFate::Delivered};
-  int collisions{0};           // csma: collisions; wireless: failed attempts (data or ACK lost)
+  int collisions{0};  // csma: collisions; wireless: failed attempts (data or ACK lost)
   bool delivered() const { return fate == FrameFate::Delivered; }
   double queue_delay() const { return start - offer; }    // waiting (queue, arbitration, slots, backoff)
   double medium_delay() const { return finish - offer; }  // what the medium adds to the channel's delay
 };
 
 struct MediumStats {
-  std::uint64_t frames{0};      // offered
+  std::uint64_t frames{0};  // offered
   std::uint64_t delivered{0};
   std::uint64_t drops{0};       // queue full, too long for the slot, too many collisions
   std::uint64_t collisions{0};  // collision events (csma)
@@ -121,8 +121,9 @@ class Medium {
   double frame_time_on(int channel, unsigned payload_bits) const;
   double token_time() const { return token_time_; }  // round_robin: passing the token on
   const MediumStats& stats() const { return stats_; }
-  std::size_t waiting() const;                     // frames offered, not yet started
-  std::vector<FrameOutcome> still_waiting() const; // those frames (fate Waiting, start = finish = offer), in channel order
+  std::size_t waiting() const;  // frames offered, not yet started
+  std::vector<FrameOutcome> still_waiting()
+      const;  // those frames (fate Waiting, start = finish = offer), in channel order
   const MediumConfig& config() const { return cfg_; }
   const WirelessAir* air() const { return air_.get(); }  // wireless: the radio model (else nullptr)
   const std::vector<std::string>& channels() const { return channels_; }
@@ -135,7 +136,7 @@ class Medium {
     int collisions{0};
   };
   void run(double horizon);
-  bool step_queue(double horizon);     // fifo, priority
+  bool step_queue(double horizon);  // fifo, priority
   template <typename When>
   bool start_earliest(double horizon, When when);
   bool step_tdma(double horizon);
@@ -145,7 +146,7 @@ class Medium {
   bool step_switched(double horizon);
   std::unique_ptr<WirelessAir> air_;  // wireless
   void setup_ports(std::vector<std::pair<std::string, std::string>> ports);
-  double earliest_offer() const;  // of the heads of the queues (infinity when none waits)
+  double earliest_offer() const;      // of the heads of the queues (infinity when none waits)
   void start(int channel, double t);  // the channel's head starts at t
   void drop(const Waiting& w, FrameFate why);
   // The outcome of a frame that never started (dropped or still waiting): start = finish = offer.
@@ -159,16 +160,16 @@ class Medium {
   double busy_until_{0.0};
   double decided_{-std::numeric_limits<double>::infinity()};  // starts before this are decided
   double last_offer_{-std::numeric_limits<double>::infinity()};
-  std::vector<int> slot_owner_;                // tdma, round_robin, fdma: owner of each position of the cycle
-  std::vector<std::vector<long>> owned_slots_; // tdma: slot positions of each channel
+  std::vector<int> slot_owner_;                 // tdma, round_robin, fdma: owner of each position of the cycle
+  std::vector<std::vector<long>> owned_slots_;  // tdma: slot positions of each channel
   // round_robin: the token reaches cycle position (anchor_pos_ + hops_) % cycle at anchor_t_ +
   // hops_ * token_time_ (an integer count of passes since the last frame, so that the times are
   // the same however the evaluation is split into horizons).
   double token_time_{0.0}, anchor_t_{0.0};
   std::int64_t hops_{0};
   long anchor_pos_{0};
-  std::vector<double> band_rate_;              // fdma: each channel's bit rate
-  std::vector<double> channel_busy_;           // fdma: when each channel's band falls free
+  std::vector<double> band_rate_;     // fdma: each channel's bit rate
+  std::vector<double> channel_busy_;  // fdma: when each channel's band falls free
   // switched: ports by index, each channel's input and output port, the links' busy times, the
   // frames received by the switch (arriving at their output queue at `arrive`) and the queues.
   struct InSwitch {
@@ -178,8 +179,8 @@ class Medium {
   std::vector<std::string> port_names_;
   std::vector<int> in_port_, out_port_;
   std::vector<double> in_busy_, out_busy_;
-  std::vector<InSwitch> crossing_;              // through the switch, not yet in an output queue
-  std::vector<std::deque<InSwitch>> out_queue_; // per output port, in arrival order
+  std::vector<InSwitch> crossing_;               // through the switch, not yet in an output queue
+  std::vector<std::deque<InSwitch>> out_queue_;  // per output port, in arrival order
   std::size_t queued_out() const;
   double backoff_slot_{0.0};
   std::mt19937_64 rng_;

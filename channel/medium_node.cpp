@@ -57,8 +57,11 @@ msg::FrameReport report_of(const FrameOutcome& o) {
 class MediumEngine {
  public:
   explicit MediumEngine(ProcessContext& ctx)
-      : ctx_(ctx), named_(*find_medium(ctx.scenario, ctx.medium)), channels_(medium_channels(ctx.scenario, ctx.medium)),
-        lockstep_(ctx.scenario.clock.mode == ClockMode::Lockstep), T_(ctx.scenario.clock.period),
+      : ctx_(ctx),
+        named_(*find_medium(ctx.scenario, ctx.medium)),
+        channels_(medium_channels(ctx.scenario, ctx.medium)),
+        lockstep_(ctx.scenario.clock.mode == ClockMode::Lockstep),
+        T_(ctx.scenario.clock.period),
         last_step_(ctx.scenario.clock.last_sample()) {
     std::vector<std::string> names;
     for (const auto& c : channels_) names.push_back(c.name);
@@ -67,7 +70,8 @@ class MediumEngine {
     if (!ctx.out_dir.empty()) {  // the frame file, streamed: a killed medium leaves its rows up to the last flush
       namespace fs = std::filesystem;
       fs::create_directories(fs::path(ctx.out_dir) / "media");
-      csv_ = std::make_unique<CsvStream>((fs::path(ctx.out_dir) / "media" / (named_.name + ".csv")).string(), medium_header());
+      csv_ = std::make_unique<CsvStream>((fs::path(ctx.out_dir) / "media" / (named_.name + ".csv")).string(),
+                                         medium_header());
     }
     writers_.assign(channels_.size(), nullptr);
     pending_.resize(channels_.size());
@@ -86,7 +90,8 @@ class MediumEngine {
     if (!failure_.empty()) return;
     try {
       if (m.header().loop().to_string() != ctx_.scenario.loops[channels_[c].loop].name)
-        throw std::runtime_error("an offer of loop '" + m.header().loop().to_string() + "' on " + channels_[c].name + "'s topic");
+        throw std::runtime_error("an offer of loop '" + m.header().loop().to_string() + "' on " + channels_[c].name +
+                                 "'s topic");
       if (lockstep_) return offer_lockstep(c, m);
       if (!m.transmitted()) return;
       const std::int64_t now = dds::monotonic_ns();
@@ -95,7 +100,8 @@ class MediumEngine {
       const double t = std::max(seconds(now), last_offer_);
       last_offer_ = t;
       if (channels_[c].uplink) positions_->sample(c, dds::from_seq(m.y()), m.header().t());
-      medium_->offer(positions_->place({static_cast<int>(c), m.header().k(), t, m.bits(), static_cast<int>(channels_[c].priority), {}, {}}));
+      medium_->offer(positions_->place(
+          {static_cast<int>(c), m.header().k(), t, m.bits(), static_cast<int>(channels_[c].priority), {}, {}}));
       take(medium_->advance(t), now);
       ctx_.wake();
     } catch (const std::exception& e) {
@@ -185,7 +191,9 @@ class MediumEngine {
 
   void offer_lockstep(std::size_t c, const msg::MediumOffer& m) {
     const std::uint64_t k = m.header().k();
-    if (done_) throw std::runtime_error("an offer of sample " + std::to_string(k) + " after the last step " + std::to_string(last_step_));
+    if (done_)
+      throw std::runtime_error("an offer of sample " + std::to_string(k) + " after the last step " +
+                               std::to_string(last_step_));
     const bool uplink = channels_[c].uplink;
     if (k < k_ || (k == k_ && !uplink_phase_ && uplink))
       throw std::runtime_error("an offer of sample " + std::to_string(k) + " for a phase the medium has already run");
@@ -209,7 +217,8 @@ class MediumEngine {
       const auto it = pending_[c].find(k_);
       if (channels_[c].uplink) positions_->sample(c, it->second.y, t);  // as ncs-sim: the sample time kT
       if (it->second.transmitted)
-        medium_->offer(positions_->place({static_cast<int>(c), k_, at, it->second.bits, static_cast<int>(channels_[c].priority), {}, {}}));
+        medium_->offer(positions_->place(
+            {static_cast<int>(c), k_, at, it->second.bits, static_cast<int>(channels_[c].priority), {}, {}}));
       pending_[c].erase(it);
     }
     for (const FrameOutcome& o : medium_->advance(horizon)) {
@@ -269,7 +278,7 @@ class MediumEngine {
   std::int64_t last_flush_{0};
   std::vector<dds::Writer<msg::MediumOutcome>*> writers_;
   std::vector<std::map<std::uint64_t, Offered>> pending_;  // lockstep: offers by sample, per channel
-  std::vector<std::vector<FrameOutcome>> reports_;          // lockstep: decided, not yet reported, per channel
+  std::vector<std::vector<FrameOutcome>> reports_;         // lockstep: decided, not yet reported, per channel
   std::uint64_t k_{0};
   bool uplink_phase_{true};
   bool done_{false};
@@ -296,8 +305,9 @@ class MediumPort : public Node {
       attached_.push_back(c);
       writers_.push_back(w);
       signals_.push_back(dir + "_offer");
-      readers_.push_back(own(p.reader<msg::MediumOffer>(dds::topic_name(loop.name, dir + "_offer"), dds::TopicClass::Sample,
-                                                        [e = engine_.get(), c](const msg::MediumOffer& m) { e->on_offer(c, m); })));
+      readers_.push_back(
+          own(p.reader<msg::MediumOffer>(dds::topic_name(loop.name, dir + "_offer"), dds::TopicClass::Sample,
+                                         [e = engine_.get(), c](const msg::MediumOffer& m) { e->on_offer(c, m); })));
     }
   }
   bool ready() const override {
@@ -330,7 +340,7 @@ class MediumPort : public Node {
   std::shared_ptr<MediumEngine> engine_;
   std::vector<dds::Writer<msg::MediumOutcome>*> writers_;
   std::vector<dds::Reader<msg::MediumOffer>*> readers_;
-  std::vector<std::string> signals_;  // each reader's signal (<direction>_offer)
+  std::vector<std::string> signals_;   // each reader's signal (<direction>_offer)
   std::vector<std::size_t> attached_;  // the engine's channel indices of this loop
 };
 

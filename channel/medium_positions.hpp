@@ -37,7 +37,7 @@ class MediumPositions {
     Eigen::VectorXd y;
     double t{0.0};
   };
-  std::vector<std::size_t> loop_of_;                      // channel -> index into loops_
+  std::vector<std::size_t> loop_of_;  // channel -> index into loops_
   std::vector<Loop> loops_;
   std::vector<std::array<std::unique_ptr<Expression>, 4>> expr_;  // from x, from y, to x, to y (empty: not wireless)
 };

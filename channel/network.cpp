@@ -187,9 +187,11 @@ const Packet& LockstepLink::offer(std::uint64_t k, const Eigen::VectorXd& y) {
 void LockstepLink::outcome(std::uint64_t source_k, bool delivered, double medium_delay) {
   const auto it = on_medium_.find(source_k);
   if (it == on_medium_.end())
-    throw std::invalid_argument("outcome: no transmitted packet of sample " + std::to_string(source_k) + " waits for the medium");
+    throw std::invalid_argument("outcome: no transmitted packet of sample " + std::to_string(source_k) +
+                                " waits for the medium");
   if (delivered && !it->second.dropped) {
-    const auto d = static_cast<std::uint64_t>(std::llround((it->second.delay + medium_delay) / period_));  // whole periods
+    const auto d =
+        static_cast<std::uint64_t>(std::llround((it->second.delay + medium_delay) / period_));  // whole periods
     pending_.emplace(source_k + d, std::move(it->second));
   }
   on_medium_.erase(it);

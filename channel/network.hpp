@@ -71,7 +71,7 @@ class ChannelEncoder {
   ChannelCounters counters_;
 };
 
-struct Delivery {  // what the receiver holds at step k
+struct Delivery {             // what the receiver holds at step k
   std::uint64_t k{0};         // receiver step
   std::uint64_t source_k{0};  // sample the held value came from (0 while the initial value is held)
   Eigen::VectorXd value;
@@ -118,7 +118,7 @@ class LockstepLink {
   double period_;
   std::multimap<std::uint64_t, Packet> pending_;  // by arrival step
   std::map<std::uint64_t, Packet> on_medium_;     // transmitted packets waiting for the medium's outcome, by k
-  Packet current_;                                 // the packet of the last offered sample
+  Packet current_;                                // the packet of the last offered sample
   std::optional<std::uint64_t> last_step_;
   std::optional<std::uint64_t> held_source_;
   Delivery held_;

@@ -40,8 +40,8 @@ QuantizerKind parse_quantizer_kind(const std::string& s) {
   if (s == "hysteresis") return QuantizerKind::Hysteresis;
   if (s == "uniform") return QuantizerKind::Uniform;
   if (s == "uniform-hysteresis") return QuantizerKind::UniformHysteresis;
-  throw std::invalid_argument("kind: expected one of none, logarithmic, hysteresis, uniform, uniform-hysteresis, got \"" +
-                              s + "\"");
+  throw std::invalid_argument(
+      "kind: expected one of none, logarithmic, hysteresis, uniform, uniform-hysteresis, got \"" + s + "\"");
 }
 
 std::string to_string(QuantizerKind k) {
@@ -117,8 +117,7 @@ Quantizer::Quantizer(const QuantizerConfig& cfg) : cfg_(cfg) {
         tighten(static_cast<long>(std::min(std::floor(cfg_.max_magnitude / cfg_.step + kMagnitudeSlack), kMaxIndex)));
       break;
     case QuantizerKind::None:
-    case QuantizerKind::UniformHysteresis:
-      break;
+    case QuantizerKind::UniformHysteresis: break;
   }
   max_index_ = limit;
 }
@@ -138,9 +137,9 @@ double Quantizer::sector_delta() const { return is_log_kind(cfg_.kind) ? cfg_.de
 double Quantizer::sector_Delta() const {
   switch (cfg_.kind) {
     case QuantizerKind::Logarithmic:
-    case QuantizerKind::Hysteresis: return cfg_.y_min;               // (6) with Delta = y_min
-    case QuantizerKind::Uniform: return 0.5 * cfg_.step;             // |q round(y/q) - y| <= q/2
-    case QuantizerKind::UniformHysteresis: return cfg_.step;         // |Q - y| < D
+    case QuantizerKind::Hysteresis: return cfg_.y_min;        // (6) with Delta = y_min
+    case QuantizerKind::Uniform: return 0.5 * cfg_.step;      // |q round(y/q) - y| <= q/2
+    case QuantizerKind::UniformHysteresis: return cfg_.step;  // |Q - y| < D
     case QuantizerKind::None: return 0.0;
   }
   return 0.0;
@@ -196,7 +195,7 @@ double Quantizer::decode(int sign, long level) const {
 
 double Quantizer::edge(long i) const {
   if (i == 0) return cfg_.y_min / (1.0 + cfg_.delta);  // dead zone |y| <= y_min/(1+delta)
-  return level_value(i) / (1.0 - cfg_.delta);           // y_i/(1-delta) = y_{i+1}/(1+delta): one number per edge
+  return level_value(i) / (1.0 - cfg_.delta);          // y_i/(1-delta) = y_{i+1}/(1+delta): one number per edge
 }
 
 double Quantizer::grid(long m) const {
@@ -207,8 +206,8 @@ double Quantizer::grid(long m) const {
 
 double Quantizer::alphabet(long j) const {
   if (j == 0) return 0.0;
-  if (j % 2 == 1) return level_value((j + 1) / 2);     // a_{2i-1} = y_i
-  return level_value(j / 2) * (1.0 + cfg_.delta);      // a_{2i} = y_i (1+delta)
+  if (j % 2 == 1) return level_value((j + 1) / 2);  // a_{2i-1} = y_i
+  return level_value(j / 2) * (1.0 + cfg_.delta);   // a_{2i} = y_i (1+delta)
 }
 
 long Quantizer::static_level(double a) const {
@@ -223,7 +222,7 @@ long Quantizer::static_level(double a) const {
 }
 
 long Quantizer::interval(double a) const {
-  const long i = static_level(a);                 // a in (G_{2i-2}, G_{2i}]
+  const long i = static_level(a);                      // a in (G_{2i-2}, G_{2i}]
   return a <= level_value(i) ? 2 * i - 2 : 2 * i - 1;  // split at G_{2i-1} = y_i
 }
 
@@ -235,7 +234,8 @@ QuantizedValue Quantizer::logarithmic(double y) const {
   const double a = std::fabs(y);
   const int s = sgn(y);
   if (a <= edge(0)) return QuantizedValue{0.0, 0, 0, false};  // Q(y) = 0 for |y| <= y_min/(1+delta)
-  long i = std::isinf(a) ? max_index_ + 1 : static_level(a);  // Q(y) = y_i sgn(y) on y_i/(1+delta) < |y| <= y_i/(1-delta)
+  long i =
+      std::isinf(a) ? max_index_ + 1 : static_level(a);  // Q(y) = y_i sgn(y) on y_i/(1+delta) < |y| <= y_i/(1-delta)
   bool sat = false;
   if (max_index_ > 0 && i > max_index_) {
     i = max_index_;
@@ -270,7 +270,8 @@ QuantizedValue Quantizer::hysteresis(double y) {
     }
     return from_static();
   };
-  // Table of docs/paper/quantizers.md on the grid G_m, intervals I_m = (G_m, G_{m+1}]: increasing -> a_m, decreasing -> a_{m+1}.
+  // Table of docs/paper/quantizers.md on the grid G_m, intervals I_m = (G_m, G_{m+1}]: increasing -> a_m, decreasing ->
+  // a_{m+1}.
   auto table = [&](bool increasing) {
     const long m = std::isinf(a) ? max_index_ + 1 : interval(a);
     return hysteresis_value(increasing ? m : m + 1, s, false);
@@ -289,8 +290,7 @@ QuantizedValue Quantizer::hysteresis(double y) {
   }
   // Latched: a_j may be output on its band I_{j-1} u I_j (a_0 on [0, G_1]); keep it while |y| stays there.
   const long jp = prev_q_.level;
-  const bool in_band = (jp == 0) ? a <= grid(1)
-                                 : (s == prev_q_.sign && a > grid(jp - 1) && a <= grid(jp + 1));
+  const bool in_band = (jp == 0) ? a <= grid(1) : (s == prev_q_.sign && a > grid(jp - 1) && a <= grid(jp + 1));
   if (in_band) {
     QuantizedValue q = prev_q_;
     q.saturated = false;

@@ -1,4 +1,5 @@
-// Scalar quantizers of the networked channel (paper (2), (3), (6); the quantizer kinds and their parameters are described in docs/SCENARIOS.md).
+// Scalar quantizers of the networked channel (paper (2), (3), (6); the quantizer kinds and their parameters are
+// described in docs/SCENARIOS.md).
 #pragma once
 
 #include <string>
@@ -31,8 +32,8 @@ class Quantizer {
   void reset();  // forget memory (next sample is a "first sample")
   const QuantizerConfig& config() const;
 
-  double sector_delta() const;  // delta in |Q(y)-y| <= delta|y| + Delta, (6): delta for log kinds, 0 otherwise
-  double sector_Delta() const;  // Delta: y_min for log kinds, q/2 uniform, D uniform-hysteresis, 0 none
+  double sector_delta() const;       // delta in |Q(y)-y| <= delta|y| + Delta, (6): delta for log kinds, 0 otherwise
+  double sector_Delta() const;       // Delta: y_min for log kinds, q/2 uniform, D uniform-hysteresis, 0 none
   double level_value(long i) const;  // log kinds: y_i = rho^(1-i) y_min (0 for i = 0); uniform: i*q; else throws
   // Bits to transmit this symbol. Finite range: fixed length ceil(log2(#symbols)) (zero and both signs counted).
   // Unbounded range: prefix-free variable length: 1 bit for the zero symbol, otherwise sign bit + Elias-gamma of
@@ -40,9 +41,9 @@ class Quantizer {
   int symbol_bits(const QuantizedValue& q) const;
 
   // Additions.
-  double rho() const;                          // (1-delta)/(1+delta) for log kinds, 0 otherwise
-  double decode(int sign, long level) const;   // value of a symbol (receiver side); throws for none/uniform-hysteresis
-  long max_index() const;  // largest allowed |level| after applying max_level/max_magnitude (0 = unbounded)
+  double rho() const;                         // (1-delta)/(1+delta) for log kinds, 0 otherwise
+  double decode(int sign, long level) const;  // value of a symbol (receiver side); throws for none/uniform-hysteresis
+  long max_index() const;     // largest allowed |level| after applying max_level/max_magnitude (0 = unbounded)
   long symbol_count() const;  // number of distinct symbols for a finite range (0 = unbounded/raw)
 
  private:

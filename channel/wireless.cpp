@@ -16,7 +16,7 @@ double received_dbm(const MediumConfig& c, double d) {
 
 double sensitivity_distance(const MediumConfig& c) {
   const double margin = c.tx_power - c.path_loss_p0 - c.sensitivity;  // [dB] at d0
-  if (margin < 0) return 0.0;                                          // not even at d0
+  if (margin < 0) return 0.0;                                         // not even at d0
   if (c.path_loss_exponent <= 0) return std::numeric_limits<double>::infinity();
   return c.path_loss_d0 * std::pow(10.0, margin / (10.0 * c.path_loss_exponent));
 }
@@ -159,8 +159,7 @@ bool WirelessAir::received(const Tx& tx, const Point& at, unsigned bits) {
   const double p_rx = rx_dbm(tx.from, at);
   double interference = 0.0;
   for (const Tx& o : air_)
-    if (o.id != tx.id && o.start < tx.end && o.end > tx.start)
-      interference += dbm_to_mw(rx_dbm(o.from, at));
+    if (o.id != tx.id && o.start < tx.end && o.end > tx.start) interference += dbm_to_mw(rx_dbm(o.from, at));
   const double sinr = dbm_to_mw(p_rx) / (noise_mw_ + interference);
   const double per = p_rx < cfg_.sensitivity ? 1.0 : frame_error_rate(cfg_.ber, sinr, bits);
   return uniform01() >= per;
@@ -221,7 +220,8 @@ void WirelessAir::step(std::size_t c, std::vector<FrameOutcome>& out, MediumStat
       prune(t);
       return;
     case Phase::AckEnd:
-      if (received(h.ack, f.from, static_cast<unsigned>(cfg_.ack_bits))) return done(c, FrameFate::Delivered, t, out, st);
+      if (received(h.ack, f.from, static_cast<unsigned>(cfg_.ack_bits)))
+        return done(c, FrameFate::Delivered, t, out, st);
       ++wstats_.acks_lost;
       ++h.failed;
       ++st.collisions;

@@ -54,7 +54,7 @@ struct WirelessStats {
   std::uint64_t data_lost{0};      // of those, not received
   std::uint64_t acks{0};
   std::uint64_t acks_lost{0};
-  std::uint64_t busy_cca{0};       // CCAs that found the channel busy
+  std::uint64_t busy_cca{0};  // CCAs that found the channel busy
 };
 
 class WirelessAir {
@@ -65,7 +65,7 @@ class WirelessAir {
   void offer(const MediumFrame& f);
   // Handles every event before horizon; delivered and dropped frames go to out.
   void run(double horizon, std::vector<FrameOutcome>& out, MediumStats& st);
-  std::size_t waiting() const;  // frames not done (queued, in CSMA/CA, on the air, awaiting an ACK)
+  std::size_t waiting() const;             // frames not done (queued, in CSMA/CA, on the air, awaiting an ACK)
   std::size_t waiting(int channel) const;  // of one channel (its radio's buffer)
   // The frames not done and not delivered (fate Waiting, start = finish = offer), in channel order.
   void still_waiting(std::vector<FrameOutcome>& out) const;
@@ -83,10 +83,10 @@ class WirelessAir {
   struct Chan {
     std::deque<MediumFrame> q;  // the head is in progress unless phase is Idle
     Phase phase{Phase::Idle};
-    double next{0.0};           // the time of the next event
+    double next{0.0};  // the time of the next event
     int nb{0}, be{0}, retries{0}, failed{0};
     bool delivered{false};
-    Tx data, ack;               // the head's current transmission and ACK
+    Tx data, ack;  // the head's current transmission and ACK
   };
   void step(std::size_t c, std::vector<FrameOutcome>& out, MediumStats& st);
   void start_frame(std::size_t c, double t);

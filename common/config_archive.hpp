@@ -59,18 +59,44 @@ struct Field {
   std::size_t max_entries{0};                         // lists: at most this many entries (0: MAX_DIM)
   std::function<long()> square_dim;                   // matrices: the size a scalar stands for (times identity)
 
-  Field&& doc(const char* t) && { text = t; return std::move(*this); }
-  template <typename F> Field&& fallback(F f) && { fallback_fn = std::move(f); return std::move(*this); }
-  template <typename F> Field&& check(F f) && { check_fn = std::move(f); return std::move(*this); }
-  template <typename F> Field&& check_now(F f) && { check_now_fn = std::move(f); return std::move(*this); }
-  template <typename P, typename Q> Field&& text_as(P parse, Q print) && {
+  Field&& doc(const char* t) && {
+    text = t;
+    return std::move(*this);
+  }
+  template <typename F>
+  Field&& fallback(F f) && {
+    fallback_fn = std::move(f);
+    return std::move(*this);
+  }
+  template <typename F>
+  Field&& check(F f) && {
+    check_fn = std::move(f);
+    return std::move(*this);
+  }
+  template <typename F>
+  Field&& check_now(F f) && {
+    check_now_fn = std::move(f);
+    return std::move(*this);
+  }
+  template <typename P, typename Q>
+  Field&& text_as(P parse, Q print) && {
     parse_fn = std::move(parse);
     print_fn = std::move(print);
     return std::move(*this);
   }
-  Field&& unbounded() && { allow_inf = true; return std::move(*this); }
-  Field&& at_most(std::size_t n) && { max_entries = n; return std::move(*this); }
-  template <typename F> Field&& square(F dim) && { square_dim = std::move(dim); return std::move(*this); }
+  Field&& unbounded() && {
+    allow_inf = true;
+    return std::move(*this);
+  }
+  Field&& at_most(std::size_t n) && {
+    max_entries = n;
+    return std::move(*this);
+  }
+  template <typename F>
+  Field&& square(F dim) && {
+    square_dim = std::move(dim);
+    return std::move(*this);
+  }
 };
 
 template <typename T>

@@ -31,7 +31,8 @@ std::string describe(const Qos& q, bool writer) {
     os << ", deadline shorter than the readers' " << q.deadline().period.to_ns() << " ns (e.g. 2 T)";
   else
     os << ", deadline " << seconds(q.deadline().period) << " or longer (or none)";
-  os << ", liveliness AUTOMATIC lease " << seconds(q.liveliness().lease_duration) << (writer ? " or shorter" : " or longer");
+  os << ", liveliness AUTOMATIC lease " << seconds(q.liveliness().lease_duration)
+     << (writer ? " or shorter" : " or longer");
   os << ", data representation XCDR1";
   return os.str();
 }
@@ -114,7 +115,8 @@ std::vector<EndpointContract> external_contract(const Scenario& s, const LoopCon
   // our writers offer: the QoS of our control-path readers.
   std::vector<RoleEndpoint> io = role_endpoints(role);
   if (role == "plant" || role == "bridge" || role == "recorder" || role == "medium")
-    throw Error("external_contract: no contract for role '" + role + "' (the loop's clock, the recorder and a shared medium cannot be external)");
+    throw Error("external_contract: no contract for role '" + role +
+                "' (the loop's clock, the recorder and a shared medium cannot be external)");
   io.push_back({"heartbeat", "Heartbeat", true, false, false});
   std::vector<EndpointContract> out;
   for (const auto& e : io) {

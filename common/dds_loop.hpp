@@ -77,7 +77,8 @@ class PeerRoles {
   std::set<std::string> ready_;
 };
 
-inline void fill_header(msg::SampleHeader& h, const std::string& loop, std::uint64_t k, double t, std::int64_t sensor_ns) {
+inline void fill_header(msg::SampleHeader& h, const std::string& loop, std::uint64_t k, double t,
+                        std::int64_t sensor_ns) {
   h.loop(loop);
   h.k(k);
   h.t(t);
@@ -91,9 +92,10 @@ bool writer_ready(const W& w, int expected) {
   if (!w) return false;
   const bool ready = w->matched() >= expected;
   w->participant().note_waiting("writer " + w->topic(),
-                                ready ? "" : "waits for " + std::to_string(expected) + " reader(s), matched " +
-                                                 std::to_string(w->matched()) + " (" +
-                                                 w->participant().peer_names(w->matched_readers()) + ")");
+                                ready ? ""
+                                      : "waits for " + std::to_string(expected) + " reader(s), matched " +
+                                            std::to_string(w->matched()) + " (" +
+                                            w->participant().peer_names(w->matched_readers()) + ")");
   return ready;
 }
 // How long a writer of `signal` waits after matching an external unit's reader before it counts
@@ -135,9 +137,11 @@ bool reader_ready(const R& r, const ProcessContext& ctx, const LoopConfig& loop,
     prefixes.push_back("ncs-" + role + "/");
     roles += (roles.empty() ? "" : " or ") + role + (unit_external(loop, role) ? " (external)" : "");
   }
-  const bool ready = external ? r->status.matched.load() >= 1 : ctx.participant->matched_peer_of(r->status.writers, prefixes);
-  ctx.participant->note_waiting("reader " + r->topic(), ready ? "" : "waits for the writer of " + roles + ", matched " +
-                                                                        ctx.participant->peer_names(r->status.writers));
+  const bool ready =
+      external ? r->status.matched.load() >= 1 : ctx.participant->matched_peer_of(r->status.writers, prefixes);
+  ctx.participant->note_waiting(
+      "reader " + r->topic(),
+      ready ? "" : "waits for the writer of " + roles + ", matched " + ctx.participant->peer_names(r->status.writers));
   return ready;
 }
 

@@ -113,14 +113,17 @@ std::string default_participant_profile(const std::string& file) {
     names.push_back(m[1]);
   }
   if (names.size() == 1) return names[0];
-  throw Error("dds.profiles_file: '" + file + "': expected one <participant profile_name=...> or one with "
-              "is_default_profile=\"true\", found " + std::to_string(names.size()) + " without a default");
+  throw Error("dds.profiles_file: '" + file +
+              "': expected one <participant profile_name=...> or one with "
+              "is_default_profile=\"true\", found " +
+              std::to_string(names.size()) + " without a default");
 }
 
 // discovery-server: clients of `fastdds discovery -i 0 -l IP -p PORT`.
 void discovery_server_transport(fdds::DomainParticipantQos& q, const DdsConfig& c) {
   const auto colon = c.discovery_server.rfind(':');
-  if (colon == std::string::npos) throw Error("dds.discovery_server: expected IP:PORT, got '" + c.discovery_server + "'");
+  if (colon == std::string::npos)
+    throw Error("dds.discovery_server: expected IP:PORT, got '" + c.discovery_server + "'");
   const std::string ip = c.discovery_server.substr(0, colon);
   const auto port = static_cast<std::uint32_t>(std::stoul(c.discovery_server.substr(colon + 1)));
   eprosima::fastdds::rtps::RemoteServerAttributes server;
@@ -156,15 +159,16 @@ fdds::DomainParticipantQos participant_qos(const DdsConfig& c, const std::string
   }
   q.name(name);
   if (c.profiles_file.empty()) switch (c.transport) {
-    case Transport::Loopback: loopback_transport(q, c); break;
-    case Transport::Udp:  // Fast DDS defaults: multicast discovery on every interface
-      if (!c.shared_memory) {  // UDP only: what crosses between hosts even when they share /dev/shm
-        q.transport().use_builtin_transports = false;
-        q.transport().user_transports.push_back(std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>());
-      }
-      break;
-    case Transport::DiscoveryServer: discovery_server_transport(q, c); break;
-  }
+      case Transport::Loopback: loopback_transport(q, c); break;
+      case Transport::Udp:       // Fast DDS defaults: multicast discovery on every interface
+        if (!c.shared_memory) {  // UDP only: what crosses between hosts even when they share /dev/shm
+          q.transport().use_builtin_transports = false;
+          q.transport().user_transports.push_back(
+              std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>());
+        }
+        break;
+      case Transport::DiscoveryServer: discovery_server_transport(q, c); break;
+    }
   // Lease of the participant itself: infinite. Fast DDS 2.9.1 (Debian keeps its assertions) aborts
   // in PDP::check_remote_participant_liveliness when a remote participant's lease timer fires while
   // that participant is being removed (it left): the callback runs on the cleared proxy
@@ -199,7 +203,8 @@ Participant::Participant(const Scenario& scenario, int domain, const std::string
   }
   // The listener hears participant discovery only (StatusMask::none(): every endpoint status
   // stays with the endpoints' own listeners).
-  participant_ = factory->create_participant(static_cast<fdds::DomainId_t>(domain), q, &directory_, fdds::StatusMask::none());
+  participant_ =
+      factory->create_participant(static_cast<fdds::DomainId_t>(domain), q, &directory_, fdds::StatusMask::none());
   if (!participant_ && secure) {
     const IdentityFiles f = identity_files(sec, identity);
     throw Error("cannot create the secured DDS participant '" + name + "' (identity '" + identity +
@@ -223,7 +228,8 @@ Participant::Participant(const Scenario& scenario, int domain, const std::string
   if (!publisher_ || !subscriber_) throw Error("cannot create DDS publisher/subscriber for '" + name + "'");
 }
 
-void PeerDirectory::on_participant_discovery(fdds::DomainParticipant*, eprosima::fastrtps::rtps::ParticipantDiscoveryInfo&& info) {
+void PeerDirectory::on_participant_discovery(fdds::DomainParticipant*,
+                                             eprosima::fastrtps::rtps::ParticipantDiscoveryInfo&& info) {
   using S = eprosima::fastrtps::rtps::ParticipantDiscoveryInfo::DISCOVERY_STATUS;
   std::lock_guard<std::mutex> lock(mutex_);
   const auto& prefix = info.info.m_guid.guidPrefix;
@@ -247,7 +253,8 @@ std::string PeerDirectory::names() const {
 }
 
 namespace {
-std::string name_of_guid(fdds::DomainParticipant* own, const PeerDirectory& dir, const eprosima::fastrtps::rtps::GUID_t& g) {
+std::string name_of_guid(fdds::DomainParticipant* own, const PeerDirectory& dir,
+                         const eprosima::fastrtps::rtps::GUID_t& g) {
   // An endpoint of this very participant (a process serving several roles' topics) is its own.
   if (own && g.guidPrefix == own->guid().guidPrefix) return own->get_qos().name().to_string();
   return dir.name_of(g.guidPrefix);
@@ -363,7 +370,8 @@ void Dispatcher::post(const void* owner, std::function<void()> job) {
 void Dispatcher::forget(const void* owner) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    jobs_.erase(std::remove_if(jobs_.begin(), jobs_.end(), [&](const auto& j) { return j.first == owner; }), jobs_.end());
+    jobs_.erase(std::remove_if(jobs_.begin(), jobs_.end(), [&](const auto& j) { return j.first == owner; }),
+                jobs_.end());
   }
   std::lock_guard<std::mutex> wait_running(exec_mutex_);
 }
@@ -457,7 +465,9 @@ bool lockstep_best_effort(const Scenario& s) {
   return s.dds.lockstep_control == "best-effort";
 }
 
-fdds::DataWriterQos Participant::writer_qos(TopicClass cls) const { return dds::writer_qos(scenario_, cls, data_sharing_); }
+fdds::DataWriterQos Participant::writer_qos(TopicClass cls) const {
+  return dds::writer_qos(scenario_, cls, data_sharing_);
+}
 fdds::DataReaderQos Participant::reader_qos(TopicClass cls, ReaderRole role) const {
   return dds::reader_qos(scenario_, cls, role, data_sharing_);
 }
@@ -466,8 +476,9 @@ fdds::DataWriterQos writer_qos(const Scenario& scenario_, TopicClass cls, bool d
   fdds::DataWriterQos q = fdds::DATAWRITER_QOS_DEFAULT;
   common_qos(q, cls, scenario_, data_sharing);
   q.reliability().max_blocking_time = eprosima::fastrtps::Duration_t(scenario_.clock.step_timeout);
-  q.publish_mode().kind = scenario_.dds.publish_mode == "async" && cls == TopicClass::Sample ? fdds::ASYNCHRONOUS_PUBLISH_MODE
-                                                                                             : fdds::SYNCHRONOUS_PUBLISH_MODE;
+  q.publish_mode().kind = scenario_.dds.publish_mode == "async" && cls == TopicClass::Sample
+                              ? fdds::ASYNCHRONOUS_PUBLISH_MODE
+                              : fdds::SYNCHRONOUS_PUBLISH_MODE;
   // Plain CDR (XCDR1) for the @final types of idl/ncs.idl, stated explicitly: what another vendor's
   // writers must offer too, our readers accept XCDR1 only (the default; docs/EXTERNAL.md).
   q.representation().m_value = {fdds::XCDR_DATA_REPRESENTATION};

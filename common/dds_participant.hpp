@@ -55,7 +55,7 @@ enum class ReaderRole { Control, Record };
 // external unit must meet, docs/EXTERNAL.md).
 fdds::DataWriterQos writer_qos(const Scenario& s, TopicClass cls, bool data_sharing = true);
 fdds::DataReaderQos reader_qos(const Scenario& s, TopicClass cls, ReaderRole role = ReaderRole::Control,
-                                bool data_sharing = true);
+                               bool data_sharing = true);
 
 // Lockstep control-path readers are best-effort (dds.lockstep_control; auto: on the loopback transport).
 bool lockstep_best_effort(const Scenario& s);
@@ -118,7 +118,7 @@ struct ReaderStatus {
   std::atomic<int> matched{0};
   MatchedPeers writers;  // the writers matched now
   std::atomic<int> alive_writers{0};
-  std::atomic<int> lost_writers{0};             // liveliness lost (peer died or hung)
+  std::atomic<int> lost_writers{0};  // liveliness lost (peer died or hung)
   std::atomic<std::uint64_t> deadline_misses{0};
   std::atomic<std::uint64_t> samples{0};
   // Samples a writer published that this reader never got: the middleware's sample-lost count
@@ -136,7 +136,8 @@ struct ReaderStatus {
 // best-effort sample was dropped ("no input for sample k = 0").
 class PeerDirectory : public fdds::DomainParticipantListener {
  public:
-  void on_participant_discovery(fdds::DomainParticipant*, eprosima::fastrtps::rtps::ParticipantDiscoveryInfo&& info) override;
+  void on_participant_discovery(fdds::DomainParticipant*,
+                                eprosima::fastrtps::rtps::ParticipantDiscoveryInfo&& info) override;
   // "" when the participant is unknown.
   std::string name_of(const eprosima::fastrtps::rtps::GuidPrefix_t& prefix) const;
   // Every participant known now, comma-separated.
@@ -200,7 +201,6 @@ class WaitSetLoop {
   std::thread thread_;
 };
 
-
 class Participant {
  public:
   // domain: the run's domain id; name shows up in discovery (e.g. "ncs-sensor/loop0").
@@ -219,7 +219,8 @@ class Participant {
   template <typename T>
   std::unique_ptr<Reader<T>> reader(const std::string& topic, TopicClass cls, std::function<void(const T&)> on_sample,
                                     ReaderRole role = ReaderRole::Control) {
-    return reader_rx<T>(topic, cls, [f = std::move(on_sample)](const T& m, const Received&) { f(m); }, role);
+    return reader_rx<T>(
+        topic, cls, [f = std::move(on_sample)](const T& m, const Received&) { f(m); }, role);
   }
   // The same, the callback also given the sample's reception info.
   template <typename T>
@@ -258,7 +259,7 @@ class Participant {
   PeerDirectory directory_;  // outlives participant_ (deleted in the destructor's body)
   mutable std::mutex waiting_mutex_;
   std::map<std::string, std::string> waiting_;  // note_waiting
-  bool data_sharing_{true};  // dds.data_sharing, off when payloads are protected (dds.security)
+  bool data_sharing_{true};                     // dds.data_sharing, off when payloads are protected (dds.security)
   fdds::DomainParticipant* participant_{nullptr};
   fdds::Publisher* publisher_{nullptr};
   fdds::Subscriber* subscriber_{nullptr};
@@ -279,10 +280,10 @@ class Participant {
 
 template <typename T>
 struct PubSubOf;
-#define NCS_PUBSUB(T)                            \
-  template <>                                    \
-  struct PubSubOf<ncs::msg::T> {                 \
-    using type = ncs::msg::T##PubSubType;        \
+#define NCS_PUBSUB(T)                     \
+  template <>                             \
+  struct PubSubOf<ncs::msg::T> {          \
+    using type = ncs::msg::T##PubSubType; \
   };
 NCS_PUBSUB(PlantState)
 NCS_PUBSUB(RecordAck)
@@ -306,7 +307,7 @@ class WriterListener : public fdds::DataWriterListener {
   }
   std::atomic<int> matched{0};
   std::atomic<std::int64_t> matched_at_ns{0};  // CLOCK_MONOTONIC of the latest new match
-  MatchedPeers readers;  // the readers matched now
+  MatchedPeers readers;                        // the readers matched now
 };
 
 template <typename T>
@@ -455,7 +456,8 @@ std::unique_ptr<Reader<T>> Participant::reader_rx(const std::string& topic_name,
   auto r = std::make_unique<Reader<T>>(*this, std::move(on_sample));
   std::lock_guard<std::mutex> lock(mutex_);
   // With a WaitSet the listener keeps every status but data-available (the WaitSet's thread takes).
-  const fdds::StatusMask mask = waitset_ ? fdds::StatusMask::all() >> fdds::StatusMask::data_available() : fdds::StatusMask::all();
+  const fdds::StatusMask mask =
+      waitset_ ? fdds::StatusMask::all() >> fdds::StatusMask::data_available() : fdds::StatusMask::all();
   r->r_ = subscriber_->create_datareader(t, reader_qos(cls, role), r.get(), mask);
   if (!r->r_) throw Error("cannot create DDS reader on topic " + topic_name);
   if (waitset_) waitset_->attach(r->r_, r.get());

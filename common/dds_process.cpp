@@ -46,8 +46,8 @@ void on_alarm(int) {
   if (g_self_exit_len > 0) (void)!::write(STDERR_FILENO, g_self_exit_msg, g_self_exit_len);
   ::_exit(3);
 }
-bool g_ignore_stop = false;  // negative controls (NCS_TEST_HOOKS builds only): a stop never seen,
-bool g_no_self_exit = false;  // and no self-exit (tests/integration/test_stop_backstop.py)
+bool g_ignore_stop = false;    // negative controls (NCS_TEST_HOOKS builds only): a stop never seen,
+bool g_no_self_exit = false;   // and no self-exit (tests/integration/test_stop_backstop.py)
 bool g_never_matched = false;  // and a plant whose start never matches (test_secure_start.py)
 void arm_self_exit() {
   if (g_self_exit_armed || g_no_self_exit) return;
@@ -90,8 +90,8 @@ constexpr std::int64_t kAliveNs = 100000000LL;  // alive record period
 constexpr std::int64_t kFinalBeatWaitNs = 1500000000LL;
 std::int64_t g_final_beat_deadline_ns = 0;
 
-constexpr std::int64_t kBeatNs = 250000000LL;  // RUNNING heartbeat period
-constexpr std::int64_t kPollNs = 5000000LL;    // reader poll (safety net) period
+constexpr std::int64_t kBeatNs = 250000000LL;      // RUNNING heartbeat period
+constexpr std::int64_t kPollNs = 5000000LL;        // reader poll (safety net) period
 constexpr std::int64_t kRematchNs = 2000000000LL;  // a match lost before the start, not made again: rejoin
 const std::string kRejoin = "\x01rejoin";          // NodeSet::run's answer for "join the domain again"
 
@@ -205,12 +205,15 @@ void load_and_check(ProcessContext& ctx, const std::string& default_role, const 
     throw ScenarioError("ncs-" + default_role + " needs " + choices);
   }
   ctx.domain = cl.domain >= 0 ? cl.domain : ctx.scenario.dds.domain;
-  if (ctx.domain < 0) throw ScenarioError(cl.scenario_file + ": dds.domain is -1 (chosen by the launcher); pass --domain N");
+  if (ctx.domain < 0)
+    throw ScenarioError(cl.scenario_file + ": dds.domain is -1 (chosen by the launcher); pass --domain N");
   if (!ctx.medium.empty()) {  // ncs-medium: the loops with a channel on it (docs/NETWORKS.md)
     if (!find_medium(ctx.scenario, ctx.medium))
-      throw ScenarioError(cl.scenario_file + ": --medium " + ctx.medium + ": expected the name of a medium under 'networks:'");
+      throw ScenarioError(cl.scenario_file + ": --medium " + ctx.medium +
+                          ": expected the name of a medium under 'networks:'");
     if (medium_loops(ctx.scenario, ctx.medium).empty())
-      throw ScenarioError(cl.scenario_file + ": networks." + ctx.medium + ": no channel is attached to this medium (network.medium)");
+      throw ScenarioError(cl.scenario_file + ": networks." + ctx.medium +
+                          ": no channel is attached to this medium (network.medium)");
     if (cl.all_loops || ctx.loops.empty()) ctx.loops = medium_loops(ctx.scenario, ctx.medium);
   }
   if (cl.all_loops || ctx.loops.empty()) {
@@ -219,7 +222,8 @@ void load_and_check(ProcessContext& ctx, const std::string& default_role, const 
   }
   for (const auto& name : ctx.loops) find_loop(ctx.scenario, name);  // throws on unknown names
   if (records_locally(ctx.scenario) && !traits.observer && ctx.out_dir.empty())
-    throw ScenarioError(cl.scenario_file + ": recording.collect is local (the default): every unit writes the "
+    throw ScenarioError(cl.scenario_file +
+                        ": recording.collect is local (the default): every unit writes the "
                         "rows it publishes and needs the run's folder, --out DIR (the recorder's); or set "
                         "recording.collect: observer, or recording.enabled: false");
 }
@@ -260,9 +264,11 @@ void set_scheduling(const ProcessContext& ctx, const ProcessTraits& traits) {
 void raise_main_thread() {
   sched_param sp{};
   int policy = 0;
-  if (pthread_getschedparam(pthread_self(), &policy, &sp) != 0 || policy != SCHED_FIFO || sp.sched_priority >= 98) return;
+  if (pthread_getschedparam(pthread_self(), &policy, &sp) != 0 || policy != SCHED_FIFO || sp.sched_priority >= 98)
+    return;
   if (!set_thread_fifo(pthread_self(), sp.sched_priority + 1))
-    spdlog::warn("real-time setup: the main thread stays at SCHED_FIFO {}: {}", sp.sched_priority, std::strerror(errno));
+    spdlog::warn("real-time setup: the main thread stays at SCHED_FIFO {}: {}", sp.sched_priority,
+                 std::strerror(errno));
 }
 
 // Secured runs: when a process's endpoints have not all matched this long after its start, it
@@ -355,8 +361,10 @@ class NodeSet {
         } else if (unmatched_since == 0) {
           unmatched_since = now;
         } else if (now - unmatched_since > kRematchNs) {
-          spdlog::warn("a match was lost before the loop started and not made again within {:.1f} s ({}): joining "
-                       "the domain again with a new participant", static_cast<double>(kRematchNs) * 1e-9, not_ready());
+          spdlog::warn(
+              "a match was lost before the loop started and not made again within {:.1f} s ({}): joining "
+              "the domain again with a new participant",
+              static_cast<double>(kRematchNs) * 1e-9, not_ready());
           return kRejoin;
         }
       }
@@ -406,7 +414,7 @@ class NodeSet {
       beat_all(msg::STATE_FAILED, failure);
     }
     for (auto& n : nodes_) n->finish();
-    flush_records();  // before DONE: the recorder summarizes the files once every unit is DONE
+    flush_records();                       // before DONE: the recorder summarizes the files once every unit is DONE
     if (records_) records_->close_mcap();  // and merges the MCAP fragments: this one complete
     if (failure.empty()) beat_all(msg::STATE_DONE);
     // Let reliable peers receive the final reports before the participant goes away.
@@ -498,10 +506,10 @@ class NodeSet {
 // with the negative controls of NCS_TEST_HOOKS builds.
 void arm_stop_handling(const ProcessContext& ctx, const ProcessTraits& traits) {
   g_self_exit_s = traits.observer ? 60 : 10;
-  g_self_exit_len = static_cast<std::size_t>(std::snprintf(
-      g_self_exit_msg, sizeof g_self_exit_msg,
-      "ncs-%s: error: still running %u s after the stop signal (a thread blocked, or starved at its CPU): exiting now\n",
-      ctx.role.c_str(), g_self_exit_s));
+  g_self_exit_len = static_cast<std::size_t>(std::snprintf(g_self_exit_msg, sizeof g_self_exit_msg,
+                                                           "ncs-%s: error: still running %u s after the stop signal (a "
+                                                           "thread blocked, or starved at its CPU): exiting now\n",
+                                                           ctx.role.c_str(), g_self_exit_s));
   g_self_exit_len = std::min(g_self_exit_len, sizeof g_self_exit_msg - 1);
   std::signal(SIGALRM, on_alarm);
 #ifdef NCS_TEST_HOOKS
@@ -553,10 +561,13 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
     const auto t_start = dds::monotonic_ns();
     for (int attempt = 0;; ++attempt) {
       // Replaces the participant of an attempt that gave up (its nodes are gone by now).
-      ctx.participant = std::make_unique<dds::Participant>(
-          ctx.scenario, ctx.domain,
-          "ncs-" + ctx.role + "/" + (!ctx.medium.empty() ? ctx.medium : ctx.loops.size() == 1 ? ctx.loops[0] : std::string("*")),
-          static_cast<int>(ctx.loops.size()), !traits.observer, dds::identity_name(ctx.role, ctx.loops, ctx.medium));
+      ctx.participant = std::make_unique<dds::Participant>(ctx.scenario, ctx.domain,
+                                                           "ncs-" + ctx.role + "/" +
+                                                               (!ctx.medium.empty()     ? ctx.medium
+                                                                : ctx.loops.size() == 1 ? ctx.loops[0]
+                                                                                        : std::string("*")),
+                                                           static_cast<int>(ctx.loops.size()), !traits.observer,
+                                                           dds::identity_name(ctx.role, ctx.loops, ctx.medium));
       if (records) ctx.participant->record_locally(records);
       NodeSet nodes(ctx, factory, records);
       raise_main_thread();

@@ -89,11 +89,11 @@ class Node {
 };
 
 struct ProcessContext {
-  std::string role;        // plant, sensor, uplink, controller, downlink, actuator, recorder, bridge, medium
-  std::string medium;      // ncs-medium: the medium of `networks:` it serves (--medium NAME)
+  std::string role;    // plant, sensor, uplink, controller, downlink, actuator, recorder, bridge, medium
+  std::string medium;  // ncs-medium: the medium of `networks:` it serves (--medium NAME)
   Scenario scenario;
   int domain{0};
-  std::string out_dir;     // recorder output folder
+  std::string out_dir;             // recorder output folder
   std::vector<std::string> loops;  // loop names this process serves
   std::unique_ptr<dds::Participant> participant;
   std::atomic<bool> stop{false};
@@ -117,15 +117,15 @@ using NodeFactory = std::function<std::unique_ptr<Node>(ProcessContext&, const L
 
 // What the runtime needs to know of a process, instead of its role's name.
 struct ProcessTraits {
-  bool observer{false};       // reads the loop, publishes no samples (the recorder): keeps the middleware's
-                              // listener threads, writes no local records, and in real time yields the
-                              // CPU (recording.nice) instead of running SCHED_FIFO
+  bool observer{false};            // reads the loop, publishes no samples (the recorder): keeps the middleware's
+                                   // listener threads, writes no local records, and in real time yields the
+                                   // CPU (recording.nice) instead of running SCHED_FIFO
   std::vector<std::string> roles;  // one executable, several roles: --role must name one of these (the channels)
 };
 
-// Parses: --scenario FILE [--domain N] [--loop NAME]... [--all-loops] [--role R] [--medium M] [--out DIR] [--set P=V]...
-// and runs the process. `role` is the default role (with traits.roles, a placeholder that --role
-// must replace by one of them).
+// Parses: --scenario FILE [--domain N] [--loop NAME]... [--all-loops] [--role R] [--medium M] [--out DIR] [--set
+// P=V]... and runs the process. `role` is the default role (with traits.roles, a placeholder that --role must replace
+// by one of them).
 int run_process(const std::string& role, int argc, char** argv, const NodeFactory& factory,
                 const ProcessTraits& traits = {});
 

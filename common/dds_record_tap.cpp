@@ -14,8 +14,9 @@ namespace ncs::dds {
 
 // The DDS-free core (common/records.hpp) keeps copies of the FLAG_* constants of idl/ncs.idl so that it
 // needs no generated header; here, where both are visible, the copies must equal the IDL.
-static_assert(kFlagTransmitted == msg::FLAG_TRANSMITTED && kFlagDropped == msg::FLAG_DROPPED && kFlagHeld == msg::FLAG_HELD &&
-                  kFlagSaturated == msg::FLAG_SATURATED && kFlagTimeout == msg::FLAG_TIMEOUT,
+static_assert(kFlagTransmitted == msg::FLAG_TRANSMITTED && kFlagDropped == msg::FLAG_DROPPED &&
+                  kFlagHeld == msg::FLAG_HELD && kFlagSaturated == msg::FLAG_SATURATED &&
+                  kFlagTimeout == msg::FLAG_TIMEOUT,
               "common/records.hpp kFlag* differ from the FLAG_* constants of idl/ncs.idl");
 
 Stamp stamp_of(const msg::SampleHeader& h, std::int64_t recv_ns) {
@@ -45,8 +46,8 @@ InputRecord record_of(const msg::AppliedInput& m, std::int64_t recv_ns) {
   return InputRecord{stamp_of(m.header(), recv_ns), m.u(), m.u_requested(), m.flags()};
 }
 TelemetryRecord record_of(const msg::Telemetry& m, std::int64_t recv_ns) {
-  return TelemetryRecord{stamp_of(m.header(), recv_ns), from_seq(m.theta_hat()), from_seq(m.z()), m.alpha_n(), m.v(),
-                         m.Vq(), m.step_ns()};
+  return TelemetryRecord{
+      stamp_of(m.header(), recv_ns), from_seq(m.theta_hat()), from_seq(m.z()), m.alpha_n(), m.v(), m.Vq(), m.step_ns()};
 }
 
 LocalRecords::LocalRecords(const Scenario& scenario, std::string out_dir, const std::string& process)
@@ -115,14 +116,22 @@ LocalRecords::Stream* LocalRecords::open_locked(const std::string& topic) {
   const auto n = static_cast<Eigen::Index>(loop->plant.order);
   const auto r = static_cast<Eigen::Index>(loop->controller.theta_hat0.size());
   std::string header;
-  if (signal == "state") header = state_header(n);
-  else if (signal == "measurement") header = measurement_header(n);
-  else if (signal == "measurement_q") header = signal_header(n, "x");
-  else if (signal == "command") header = command_header();
-  else if (signal == "command_q") header = signal_header(1, "v");
-  else if (signal == "input") header = input_header();
-  else if (signal == "telemetry") header = telemetry_header(r, n);
-  else return nullptr;
+  if (signal == "state")
+    header = state_header(n);
+  else if (signal == "measurement")
+    header = measurement_header(n);
+  else if (signal == "measurement_q")
+    header = signal_header(n, "x");
+  else if (signal == "command")
+    header = command_header();
+  else if (signal == "command_q")
+    header = signal_header(1, "v");
+  else if (signal == "input")
+    header = input_header();
+  else if (signal == "telemetry")
+    header = telemetry_header(r, n);
+  else
+    return nullptr;
   Stream& s = streams_[topic];
   if (s.loop.empty()) {
     s.loop = loop_name;

@@ -54,7 +54,7 @@ class LocalRecords {
     virtual ~Queue() = default;
     // Empties the queue: appends the rows to *rows (if given), the samples to *mcap (if given).
     virtual void format(std::string* rows, McapSink* mcap, const std::string& topic, const std::string& loop) = 0;
-    virtual std::uint64_t lost() const = 0;     // rows refused by a full queue
+    virtual std::uint64_t lost() const = 0;  // rows refused by a full queue
   };
   template <typename R>
   class TypedQueue : public Queue {
@@ -89,8 +89,7 @@ class LocalRecords {
     if (!s) return nullptr;
     if (!s->queue) {
       auto q = std::make_unique<TypedQueue<R>>();
-      if constexpr (std::is_same_v<R, StateRecord>)
-        q->complete = [e = s->errors](StateRecord& r) { r.z = (*e)(r.x); };
+      if constexpr (std::is_same_v<R, StateRecord>) q->complete = [e = s->errors](StateRecord& r) { r.z = (*e)(r.x); };
       s->queue = std::move(q);
     }
     return dynamic_cast<TypedQueue<R>*>(s->queue.get());
@@ -117,8 +116,8 @@ class LocalRecords {
 
   const Scenario& scenario_;
   std::string out_dir_;
-  mutable std::mutex mutex_;  // streams_
-  std::mutex flush_mutex_;  // one flush at a time
+  mutable std::mutex mutex_;               // streams_
+  std::mutex flush_mutex_;                 // one flush at a time
   std::map<std::string, Stream> streams_;  // by topic
   std::string rows_;
   std::uint64_t reported_lost_{0};

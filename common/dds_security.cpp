@@ -29,7 +29,8 @@ void role_topics(const Scenario& s, const std::string& role, const std::string& 
 
 std::vector<Identity> run_identities(const Scenario& s) {
   std::vector<Identity> out;
-  const auto add = [&](const std::string& role, const std::vector<std::string>& loops, const std::string& instance = {}) {
+  const auto add = [&](const std::string& role, const std::vector<std::string>& loops,
+                       const std::string& instance = {}) {
     if (loops.empty()) return;
     Identity id{identity_name(role, loops, instance), role, loops, {}, {}};
     for (const auto& l : loops) role_topics(s, role, l, id.publish, id.subscribe);
@@ -60,14 +61,21 @@ std::vector<Identity> run_identities(const Scenario& s) {
 IdentityFiles identity_files(const SecurityConfig& c, const std::string& identity) {
   const std::string k = c.keystore + "/";
   const std::string e = k + "enclaves/" + identity + "/";
-  return {k + "public/identity_ca.cert.pem", e + "cert.pem", e + "key.pem", k + "public/permissions_ca.cert.pem",
-          k + "governance/governance_" + c.protection + ".p7s", e + "permissions.p7s"};
+  return {k + "public/identity_ca.cert.pem",
+          e + "cert.pem",
+          e + "key.pem",
+          k + "public/permissions_ca.cert.pem",
+          k + "governance/governance_" + c.protection + ".p7s",
+          e + "permissions.p7s"};
 }
 
-void apply_security(eprosima::fastdds::dds::DomainParticipantQos& q, const SecurityConfig& c, const std::string& identity) {
-  if (identity.empty()) throw Error("dds.security.enabled: this participant has no identity (a program outside the run?)");
+void apply_security(eprosima::fastdds::dds::DomainParticipantQos& q, const SecurityConfig& c,
+                    const std::string& identity) {
+  if (identity.empty())
+    throw Error("dds.security.enabled: this participant has no identity (a program outside the run?)");
   const IdentityFiles f = identity_files(c, identity);
-  for (const std::string* p : {&f.identity_ca, &f.identity_certificate, &f.private_key, &f.permissions_ca, &f.governance, &f.permissions}) {
+  for (const std::string* p :
+       {&f.identity_ca, &f.identity_certificate, &f.private_key, &f.permissions_ca, &f.governance, &f.permissions}) {
     std::ifstream in(*p);
     if (!in)
       throw Error("DDS Security: identity '" + identity + "': cannot read " + *p +

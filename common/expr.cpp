@@ -63,8 +63,7 @@ ExpressionError translate(const mu::ParserError& e, const std::string& what, con
 ExpressionError::ExpressionError(const std::string& msg, std::string text, int position)
     : std::invalid_argument(msg), text_(std::move(text)), position_(position) {}
 
-Expression::Expression(const std::string& text, int n, const std::string& what)
-    : text_(text), what_(what), n_(n) {
+Expression::Expression(const std::string& text, int n, const std::string& what) : text_(text), what_(what), n_(n) {
   if (n < 0) throw std::invalid_argument(what + ": expected n >= 0 state variables, got " + std::to_string(n));
   for (int k = 0; k < n; ++k) names_.push_back("x" + std::to_string(k + 1));
   compile(true);
@@ -131,8 +130,8 @@ double Expression::operator()(const Eigen::Ref<const Eigen::VectorXd>& x, double
 
 double Expression::eval_checked(const Eigen::Ref<const Eigen::VectorXd>& x, double t) const {
   if (x.size() != n_) {
-    throw std::invalid_argument(what_ + ": expression '" + text_ + "' expects a state of size " +
-                                std::to_string(n_) + ", got " + std::to_string(x.size()));
+    throw std::invalid_argument(what_ + ": expression '" + text_ + "' expects a state of size " + std::to_string(n_) +
+                                ", got " + std::to_string(x.size()));
   }
   return (*this)(x, t);
 }
@@ -179,8 +178,8 @@ const std::vector<std::string>& model_preset_names() {
 ModelFunctions make_model_preset(const std::string& name, int n) {
   auto require_n = [&](int expected) {
     if (n != expected) {
-      throw std::invalid_argument("model preset '" + name + "': expected plant order n = " +
-                                  std::to_string(expected) + ", got " + std::to_string(n));
+      throw std::invalid_argument("model preset '" + name + "': expected plant order n = " + std::to_string(expected) +
+                                  ", got " + std::to_string(n));
     }
   };
   if (name == "qbot") {
@@ -197,8 +196,7 @@ ModelFunctions make_model_preset(const std::string& name, int n) {
   }
   if (name == "linear" || name == "integrator") {
     if (n < 1) {
-      throw std::invalid_argument("model preset '" + name + "': expected plant order n >= 1, got " +
-                                  std::to_string(n));
+      throw std::invalid_argument("model preset '" + name + "': expected plant order n >= 1, got " + std::to_string(n));
     }
     std::vector<std::string> phi;
     if (name == "linear") {

@@ -61,7 +61,7 @@ class Expression {
 
   const std::string& text() const { return text_; }
   int n() const { return n_; }
-  bool uses_time() const { return uses_time_; }          // does the text reference t?
+  bool uses_time() const { return uses_time_; }                         // does the text reference t?
   const std::vector<int>& used_states() const { return used_states_; }  // sorted 1-based indices k of used x_k
 
  private:

@@ -54,7 +54,9 @@ class HoldQueue {
     return out;
   }
   // When the earliest held item is due; the far future when none is held.
-  std::int64_t next_due() const { return held_.empty() ? std::numeric_limits<std::int64_t>::max() : held_.front().first; }
+  std::int64_t next_due() const {
+    return held_.empty() ? std::numeric_limits<std::int64_t>::max() : held_.front().first;
+  }
   std::size_t size() const { return held_.size(); }
 
  private:

@@ -14,7 +14,8 @@ namespace ncs {
 class LatenessCount {
  public:
   explicit LatenessCount(const ClockConfig& c)
-      : on_(c.mode == ClockMode::Realtime), tolerance_ns_(static_cast<std::int64_t>(std::llround(c.timing_tolerance * 1e9))) {}
+      : on_(c.mode == ClockMode::Realtime),
+        tolerance_ns_(static_cast<std::int64_t>(std::llround(c.timing_tolerance * 1e9))) {}
   // A sample intended at intended_ns (0: no intended time, lockstep or an external unit's) acted on at now_ns.
   void add(std::int64_t intended_ns, std::int64_t now_ns) {
     if (on_ && intended_ns > 0 && now_ns - intended_ns > tolerance_ns_) late_.fetch_add(1, std::memory_order_relaxed);

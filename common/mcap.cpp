@@ -378,7 +378,8 @@ ScanResult scan(const std::string& path) {
   if (!f) throw std::runtime_error("cannot read " + path);
   std::string bytes(static_cast<std::size_t>(f.tellg()), '\0');
   f.seekg(0);
-  if (!f.read(bytes.data(), static_cast<std::streamsize>(bytes.size()))) throw std::runtime_error("cannot read " + path);
+  if (!f.read(bytes.data(), static_cast<std::streamsize>(bytes.size())))
+    throw std::runtime_error("cannot read " + path);
   try {
     return scan_bytes(std::move(bytes));
   } catch (const std::exception& e) {
@@ -545,7 +546,8 @@ ScanResult scan_bytes(std::string bytes) {
     return r;
   }
   if (!data_end) {
-    if (r.problem.empty()) r.problem = "no data end record (the file was cut short at byte " + std::to_string(end) + ")";
+    if (r.problem.empty())
+      r.problem = "no data end record (the file was cut short at byte " + std::to_string(end) + ")";
     return r;
   }
   check_end(r, b, data_crc, data_end_at);

@@ -36,7 +36,8 @@ void prefault_heap(std::size_t bytes) {
 bool fifo_permitted(int priority) {
   if (geteuid() == 0) return true;
   rlimit r{};
-  return getrlimit(RLIMIT_RTPRIO, &r) == 0 && (r.rlim_cur == RLIM_INFINITY || r.rlim_cur >= static_cast<rlim_t>(priority));
+  return getrlimit(RLIMIT_RTPRIO, &r) == 0 &&
+         (r.rlim_cur == RLIM_INFINITY || r.rlim_cur >= static_cast<rlim_t>(priority));
 }
 
 bool memory_lock_permitted() {

@@ -12,10 +12,10 @@
 namespace ncs {
 
 struct RealtimeSetup {
-  int priority{0};       // SCHED_FIFO priority in effect (0: normal scheduling)
-  bool locked{false};    // mlockall in effect
+  int priority{0};        // SCHED_FIFO priority in effect (0: normal scheduling)
+  bool locked{false};     // mlockall in effect
   std::vector<int> cpus;  // affinity in effect (empty: all CPUs)
-  std::string notes;     // what was asked for and refused, and why ("" when everything took)
+  std::string notes;      // what was asked for and refused, and why ("" when everything took)
   std::string describe() const;
 };
 

@@ -83,7 +83,8 @@ std::string state_header(Eigen::Index n) {
 }
 std::string measurement_header(Eigen::Index n) { return kStampHeader + vec_header("y", n) + "\n"; }
 std::string signal_header(Eigen::Index n, const std::string& name) {
-  return kStampHeader + vec_header(name + "q", n) + vec_header("sign", n) + vec_header("level", n) + ",flags,source_k,bits\n";
+  return kStampHeader + vec_header(name + "q", n) + vec_header("sign", n) + vec_header("level", n) +
+         ",flags,source_k,bits\n";
 }
 std::string command_header() { return kStampHeader + ",v\n"; }
 std::string input_header() { return kStampHeader + ",u,u_requested,flags\n"; }
@@ -226,8 +227,8 @@ Theorem1Result theorem1_for_loop(const Scenario& s, const LoopConfig& loop) {
   if (s.recording.L_psi) {
     in.L_psi = *s.recording.L_psi;
   } else {
-    const auto e = estimate_lipschitz_detailed([&](const Eigen::VectorXd& x) { return Eigen::VectorXd::Constant(1, model.psi(x)); },
-                                               lo, hi, 4000, 1);
+    const auto e = estimate_lipschitz_detailed(
+        [&](const Eigen::VectorXd& x) { return Eigen::VectorXd::Constant(1, model.psi(x)); }, lo, hi, 4000, 1);
     in.L_psi = e.value;
     how = "L_psi " + e.how;
   }
@@ -254,9 +255,14 @@ double percentile(std::vector<double> v, double p) {
 // ---------------------------------------------------------------- run metadata
 namespace {
 nlohmann::json counters_json(const ChannelCounters& c) {
-  return {{"samples", c.samples},     {"transmissions", c.transmissions}, {"bits_sent", c.bits_sent},
-          {"raw_bits", c.raw_bits},   {"drops", c.drops},                 {"holds", c.holds},
-          {"saturations", c.saturations}, {"late", c.late}};
+  return {{"samples", c.samples},
+          {"transmissions", c.transmissions},
+          {"bits_sent", c.bits_sent},
+          {"raw_bits", c.raw_bits},
+          {"drops", c.drops},
+          {"holds", c.holds},
+          {"saturations", c.saturations},
+          {"late", c.late}};
 }
 ChannelCounters counters_of(const nlohmann::json& j) {
   ChannelCounters c;
@@ -277,7 +283,7 @@ nlohmann::json meta_to_json(const RunMeta& m) {
   for (const auto& l : m.loops) {
     nlohmann::json procs = nlohmann::json::object();
     for (const auto& [role, p] : l.processes)
-      procs[role] = {{"pid", p.pid},   {"state", p.state},     {"k", p.k}, {"deadline_misses", p.deadline_misses},
+      procs[role] = {{"pid", p.pid},           {"state", p.state},  {"k", p.k}, {"deadline_misses", p.deadline_misses},
                      {"timeouts", p.timeouts}, {"detail", p.detail}};
     loops.push_back({{"name", l.name},
                      {"uplink", counters_json(l.uplink)},
@@ -286,7 +292,8 @@ nlohmann::json meta_to_json(const RunMeta& m) {
                      {"recorder_rejected", l.recorder_rejected},
                      {"lost_middleware", l.lost_middleware}});
   }
-  return {{"mode", m.mode}, {"wall_seconds", m.wall_seconds}, {"status", m.status}, {"reason", m.reason}, {"loops", loops}};
+  return {
+      {"mode", m.mode}, {"wall_seconds", m.wall_seconds}, {"status", m.status}, {"reason", m.reason}, {"loops", loops}};
 }
 
 RunMeta meta_from_json(const nlohmann::json& j) {
@@ -321,7 +328,8 @@ RunMeta meta_of(const RunRecord& run) {
   RunMeta m;
   m.mode = run.mode;
   m.wall_seconds = run.wall_seconds;
-  for (const auto& l : run.loops) m.loops.push_back(LoopMeta{l.name, l.uplink, l.downlink, l.processes, l.recorder_rejected, {}});
+  for (const auto& l : run.loops)
+    m.loops.push_back(LoopMeta{l.name, l.uplink, l.downlink, l.processes, l.recorder_rejected, {}});
   return m;
 }
 
@@ -440,9 +448,7 @@ struct Extent {
   }
 };
 
-std::uint64_t lockstep_steps(const Scenario& s) {
-  return s.clock.last_sample();
-}
+std::uint64_t lockstep_steps(const Scenario& s) { return s.clock.last_sample(); }
 
 nlohmann::json rejections_json(const std::map<std::string, RejectTable>& by_role) {
   nlohmann::json o = nlohmann::json::object();
@@ -481,9 +487,12 @@ struct TimingTally {
   // More than 1 % of the samples later than the tolerance.
   bool degraded() const { return lateness.count() > 0 && 100 * late > lateness.count(); }
   nlohmann::json json() const {
-    return {{"samples", lateness.count()},          {"late_samples", late},
-            {"lateness_p50_us", lateness.percentile(50)}, {"lateness_p99_us", lateness.percentile(99)},
-            {"lateness_p999_us", lateness.percentile(99.9)}, {"lateness_max_us", lateness.max()}};
+    return {{"samples", lateness.count()},
+            {"late_samples", late},
+            {"lateness_p50_us", lateness.percentile(50)},
+            {"lateness_p99_us", lateness.percentile(99)},
+            {"lateness_p999_us", lateness.percentile(99.9)},
+            {"lateness_max_us", lateness.max()}};
   }
 };
 
@@ -551,12 +560,13 @@ void processes_json(const LoopMeta& m, nlohmann::json& L) {
     RejectTable t = parse_rejections(p.detail);
     std::uint64_t total = 0;
     for (const auto& [key, n] : t) total += n;
-    procs[role] = {{"pid", p.pid},           {"state", p.state},       {"k", p.k},
-                   {"deadline_misses", p.deadline_misses}, {"timeouts", p.timeouts}, {"rejected", total},
-                   {"detail", p.detail}};
+    procs[role] = {
+        {"pid", p.pid},           {"state", p.state},  {"k", p.k},          {"deadline_misses", p.deadline_misses},
+        {"timeouts", p.timeouts}, {"rejected", total}, {"detail", p.detail}};
     if (total) rejected[role] = std::move(t);
   }
-  if (!m.recorder_rejected.empty()) rejected["recorder"] = RejectTable(m.recorder_rejected.begin(), m.recorder_rejected.end());
+  if (!m.recorder_rejected.empty())
+    rejected["recorder"] = RejectTable(m.recorder_rejected.begin(), m.recorder_rejected.end());
   L["deadline_misses"] = misses;
   L["actuator_timeouts"] = timeouts;
   L["processes"] = procs;
@@ -582,9 +592,12 @@ std::uint64_t records_json(const LoopConfig& loop, const LoopScan& sc, const Loo
     const Extent& e = sc.ext.at(sig);
     const auto it = m.lost_middleware.find(sig);
     const std::uint64_t lost = it == m.lost_middleware.end() ? 0 : it->second;
-    nlohmann::json r = {{"rows", e.rows}, {"first_k", e.rows ? nlohmann::json(e.first_k) : nlohmann::json(nullptr)},
+    nlohmann::json r = {{"rows", e.rows},
+                        {"first_k", e.rows ? nlohmann::json(e.first_k) : nlohmann::json(nullptr)},
                         {"last_k", e.rows ? nlohmann::json(e.last_k) : nlohmann::json(nullptr)},
-                        {"k_gaps", e.k_gaps}, {"disordered", e.disordered}, {"lost", lost}};
+                        {"k_gaps", e.k_gaps},
+                        {"disordered", e.disordered},
+                        {"lost", lost}};
     if (e.rows == 0 && !telemetry_available(loop, sc) && std::string(sig) == "telemetry") {
       r["available"] = false;
       r["reason"] = kNoTelemetry;
@@ -625,8 +638,8 @@ void timing_json(const Scenario& s, const LoopConfig& loop, const LoopScan& sc, 
       // just below the tolerance when the late samples are barely over 1 %.
       r << std::fixed << std::setprecision(0) << sig << ": " << t.late << " of " << t.lateness.count()
         << " samples later than clock.timing_tolerance " << tolerance_us << " us (" << std::setprecision(1)
-        << 100.0 * static_cast<double>(t.late) / static_cast<double>(t.lateness.count()) << " %, more than 1 %; lateness p99 "
-        << std::setprecision(0) << t.lateness.percentile(99) << " us)";
+        << 100.0 * static_cast<double>(t.late) / static_cast<double>(t.lateness.count())
+        << " %, more than 1 %; lateness p99 " << std::setprecision(0) << t.lateness.percentile(99) << " us)";
       reason = r.str();
     }
   }
@@ -642,7 +655,8 @@ void timing_json(const Scenario& s, const LoopConfig& loop, const LoopScan& sc, 
   T["reason"] = reason;
   T["signals"] = signals;
   L["timing"] = T;
-  for (const auto& [dir, sig, c] : {std::tuple{"uplink", "measurement_q", &m.uplink}, std::tuple{"downlink", "command_q", &m.downlink}}) {
+  for (const auto& [dir, sig, c] :
+       {std::tuple{"uplink", "measurement_q", &m.uplink}, std::tuple{"downlink", "command_q", &m.downlink}}) {
     nlohmann::json ct = tally(sig).json();
     ct["late_hops"] = c->late;
     // Published this much before the delivery, the consumer holding it (the channel's intended
@@ -671,17 +685,18 @@ nlohmann::json loop_json(const Scenario& s, const LoopConfig& loop, const LoopSc
   L["max_z_after_transient"] = sc.max_z_after;
   const Theorem1Result bound = theorem1_for_loop(s, loop);
   const bool held = bound.condition_holds && sc.max_z_after <= bound.bound + kBoundTolerance;
-  L["theorem1"] = {{"condition_49_holds", bound.condition_holds},
-                   {"bound", bound.bound},
-                   {"held", (!bound.condition_holds || bound.bound == 0.0) ? nlohmann::json(nullptr) : nlohmann::json(held)},
-                   {"margin", bound.margin},
-                   {"lipschitz", bound.in.lipschitz_source}};
+  L["theorem1"] = {
+      {"condition_49_holds", bound.condition_holds},
+      {"bound", bound.bound},
+      {"held", (!bound.condition_holds || bound.bound == 0.0) ? nlohmann::json(nullptr) : nlohmann::json(held)},
+      {"margin", bound.margin},
+      {"lipschitz", bound.in.lipschitz_source}};
   L["uplink"] = channel_json(m.uplink);
   L["downlink"] = channel_json(m.downlink);
   L["saturated_inputs"] = sc.saturated;
   const LogHistogram& lat = sc.latency;
-  L["latency_us"] = {{"count", lat.count()},         {"p50", lat.percentile(50)},   {"p90", lat.percentile(90)},
-                     {"p99", lat.percentile(99)},    {"p999", lat.percentile(99.9)}, {"max", lat.max()}};
+  L["latency_us"] = {{"count", lat.count()},      {"p50", lat.percentile(50)},    {"p90", lat.percentile(90)},
+                     {"p99", lat.percentile(99)}, {"p999", lat.percentile(99.9)}, {"max", lat.max()}};
   processes_json(m, L);
   if (s.clock.mode == ClockMode::Realtime) timing_json(s, loop, sc, m, L);
   return L;
@@ -747,8 +762,11 @@ nlohmann::json media_json(const Scenario& s, const std::filesystem::path& dir) {
         }
       }
     }
-    nlohmann::json j = {{"name", m.name}, {"mac", to_string(m.config.mac)}, {"bit_rate", m.config.bit_rate},
-                        {"overhead_bits", m.config.overhead_bits}, {"queue", m.config.queue}};
+    nlohmann::json j = {{"name", m.name},
+                        {"mac", to_string(m.config.mac)},
+                        {"bit_rate", m.config.bit_rate},
+                        {"overhead_bits", m.config.overhead_bits},
+                        {"queue", m.config.queue}};
     j.update(all.json(run_time));
     nlohmann::json pc = nlohmann::json::object();
     for (const auto& c : medium_channels(s, m.name)) pc[c.name] = per[c.name].json(run_time);
@@ -808,7 +826,8 @@ nlohmann::json summarize_records(const Scenario& s, const std::string& dir, cons
     for (const auto& L : loops)
       if (why.empty() && L.contains("timing") && L["timing"]["verdict"] == "degraded")
         why = L["name"].get<std::string>() + ": " + L["timing"]["reason"].get<std::string>();
-    out["timing"] = {{"verdict", why.empty() ? "ok" : "degraded"}, {"reason", why},
+    out["timing"] = {{"verdict", why.empty() ? "ok" : "degraded"},
+                     {"reason", why},
                      {"tolerance_us", s.clock.timing_tolerance * 1e6}};
   }
   return out;
@@ -817,9 +836,10 @@ nlohmann::json summarize_records(const Scenario& s, const std::string& dir, cons
 std::string summary_table(const nlohmann::json& sum) {
   std::ostringstream o;
   o << std::left << std::setw(14) << "loop" << std::right << std::setw(9) << "samples" << std::setw(11) << "final x1"
-    << std::setw(11) << "|e(T)|" << std::setw(10) << "oversh." << std::setw(12) << "max||z||" << std::setw(11) << "Thm1 bnd"
-    << std::setw(7) << "held" << std::setw(10) << "up bits%" << std::setw(10) << "dn bits%" << std::setw(9) << "misses"
-    << std::setw(11) << "p99 [us]" << std::setw(12) << "late p99" << "\n";
+    << std::setw(11) << "|e(T)|" << std::setw(10) << "oversh." << std::setw(12) << "max||z||" << std::setw(11)
+    << "Thm1 bnd" << std::setw(7) << "held" << std::setw(10) << "up bits%" << std::setw(10) << "dn bits%"
+    << std::setw(9) << "misses" << std::setw(11) << "p99 [us]" << std::setw(12) << "late p99"
+    << "\n";
   const auto d = [](const nlohmann::json& j) { return j.is_number() ? j.get<double>() : std::nan(""); };
   for (const auto& L : sum["loops"]) {
     const auto& th = L["theorem1"];
@@ -828,13 +848,13 @@ std::string summary_table(const nlohmann::json& sum) {
       return raw > 0 ? 100.0 * d(c["bits_sent"]) / raw : 0.0;
     };
     const bool cond = th["condition_49_holds"].get<bool>();
-    o << std::left << std::setw(14) << L["name"].get<std::string>() << std::right << std::setw(9) << L["samples"].get<std::uint64_t>()
-      << std::fixed << std::setprecision(4) << std::setw(11) << d(L["final_x1"]) << std::setw(11) << d(L["final_error"])
-      << std::setw(10) << d(L["overshoot"]) << std::setw(12) << d(L["max_z_after_transient"]) << std::setw(11)
-      << (cond ? d(th["bound"]) : std::nan("")) << std::setw(7)
-      << (th["held"].is_null() ? "n/a" : (th["held"].get<bool>() ? "yes" : "NO")) << std::setprecision(1) << std::setw(10)
-      << pct(L["uplink"]) << std::setw(10) << pct(L["downlink"]) << std::setw(9) << L["deadline_misses"].get<std::uint64_t>()
-      << std::setw(11) << d(L["latency_us"]["p99"]);
+    o << std::left << std::setw(14) << L["name"].get<std::string>() << std::right << std::setw(9)
+      << L["samples"].get<std::uint64_t>() << std::fixed << std::setprecision(4) << std::setw(11) << d(L["final_x1"])
+      << std::setw(11) << d(L["final_error"]) << std::setw(10) << d(L["overshoot"]) << std::setw(12)
+      << d(L["max_z_after_transient"]) << std::setw(11) << (cond ? d(th["bound"]) : std::nan("")) << std::setw(7)
+      << (th["held"].is_null() ? "n/a" : (th["held"].get<bool>() ? "yes" : "NO")) << std::setprecision(1)
+      << std::setw(10) << pct(L["uplink"]) << std::setw(10) << pct(L["downlink"]) << std::setw(9)
+      << L["deadline_misses"].get<std::uint64_t>() << std::setw(11) << d(L["latency_us"]["p99"]);
     if (L.contains("timing"))
       o << std::setw(12) << d(L["timing"]["lateness_p99_us"]);
     else
@@ -848,8 +868,8 @@ std::string summary_table(const nlohmann::json& sum) {
     for (const auto& m : sum["media"])
       o << "medium " << m["name"].get<std::string>() << " (" << m["mac"].get<std::string>() << "): utilization "
         << std::setprecision(3) << d(m["utilization"]) << ", " << m["frames"].get<std::uint64_t>() << " frames, "
-        << m["drops"].get<std::uint64_t>() << " dropped, queueing delay p50 " << 1e3 * d(m["queue_delay_p50"]) << " ms, p99 "
-        << 1e3 * d(m["queue_delay_p99"]) << " ms, max " << 1e3 * d(m["queue_delay_max"]) << " ms\n";
+        << m["drops"].get<std::uint64_t>() << " dropped, queueing delay p50 " << 1e3 * d(m["queue_delay_p50"])
+        << " ms, p99 " << 1e3 * d(m["queue_delay_p99"]) << " ms, max " << 1e3 * d(m["queue_delay_max"]) << " ms\n";
   return o.str();
 }
 

@@ -45,15 +45,24 @@ inline std::uint32_t flags_of(const Delivery& d) {
 struct Stamp {
   std::uint64_t k{0};
   double t{0.0};
-  std::int64_t sensor_ns{0};   // CLOCK_MONOTONIC at sampling (0 in ncs-sim)
-  std::int64_t send_ns{0};     // when published
-  std::int64_t recv_ns{0};     // when the recorder received it
-  std::int64_t intended_ns{0}; // real time: when the emulated system means it to be published (0: lockstep)
+  std::int64_t sensor_ns{0};    // CLOCK_MONOTONIC at sampling (0 in ncs-sim)
+  std::int64_t send_ns{0};      // when published
+  std::int64_t recv_ns{0};      // when the recorder received it
+  std::int64_t intended_ns{0};  // real time: when the emulated system means it to be published (0: lockstep)
 };
 
 // z: the backstepping errors of the true state x ((8)-(9), z_1 = x_1 - x_s), see TrueErrors.
-struct StateRecord { Stamp s; Eigen::VectorXd x; Eigen::Vector3d pose{0, 0, 0}; double u_applied{0}; Eigen::VectorXd z; };
-struct MeasurementRecord { Stamp s; Eigen::VectorXd y; };
+struct StateRecord {
+  Stamp s;
+  Eigen::VectorXd x;
+  Eigen::Vector3d pose{0, 0, 0};
+  double u_applied{0};
+  Eigen::VectorXd z;
+};
+struct MeasurementRecord {
+  Stamp s;
+  Eigen::VectorXd y;
+};
 struct SignalRecord {
   Stamp s;
   Eigen::VectorXd value;
@@ -63,9 +72,22 @@ struct SignalRecord {
   std::uint64_t source_k{0};
   std::uint32_t bits{0};
 };
-struct CommandRecord { Stamp s; double v{0}; };
-struct InputRecord { Stamp s; double u{0}; double u_requested{0}; std::uint32_t flags{0}; };
-struct TelemetryRecord { Stamp s; Eigen::VectorXd theta_hat; Eigen::VectorXd z; double alpha_n{0}, v{0}, V{0}, step_ns{0}; };
+struct CommandRecord {
+  Stamp s;
+  double v{0};
+};
+struct InputRecord {
+  Stamp s;
+  double u{0};
+  double u_requested{0};
+  std::uint32_t flags{0};
+};
+struct TelemetryRecord {
+  Stamp s;
+  Eigen::VectorXd theta_hat;
+  Eigen::VectorXd z;
+  double alpha_n{0}, v{0}, V{0}, step_ns{0};
+};
 
 struct ProcessReport {
   std::string role;
@@ -102,7 +124,7 @@ struct MediumRecord {
 };
 
 struct RunRecord {
-  std::string mode;              // "lockstep", "realtime" or "sim"
+  std::string mode;  // "lockstep", "realtime" or "sim"
   std::vector<LoopRecord> loops;
   std::vector<MediumRecord> media;
   double wall_seconds{0};

@@ -9,10 +9,12 @@
 namespace ncs {
 namespace {
 
-constexpr const char* kNames[kRejectReasons] = {"wrong_loop", "non_finite", "bad_length", "bad_field", "stale_k", "future_k"};
+constexpr const char* kNames[kRejectReasons] = {"wrong_loop", "non_finite", "bad_length",
+                                                "bad_field",  "stale_k",    "future_k"};
 
 std::int64_t steady_ns() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch()).count();
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch())
+      .count();
 }
 
 std::string num(double v) {
@@ -91,7 +93,8 @@ SampleCheck& SampleCheck::finite(double v, const char* what) {
 
 SampleCheck& SampleCheck::length(std::size_t got, std::size_t want, const char* what) {
   if (got == want) return *this;
-  if (fail(Reject::BadLength)) what_ = std::string(what) + " has " + std::to_string(got) + " values, expected " + std::to_string(want);
+  if (fail(Reject::BadLength))
+    what_ = std::string(what) + " has " + std::to_string(got) + " values, expected " + std::to_string(want);
   return *this;
 }
 
@@ -245,7 +248,8 @@ std::string first_non_finite(std::initializer_list<Quantity> qs) {
   for (const auto& q : qs)
     for (std::size_t i = 0; i < q.size; ++i)
       if (!std::isfinite(q.data[i]))
-        return std::string(q.name) + (q.size > 1 ? "[" + std::to_string(i) + "]" : std::string()) + " = " + num(q.data[i]);
+        return std::string(q.name) + (q.size > 1 ? "[" + std::to_string(i) + "]" : std::string()) + " = " +
+               num(q.data[i]);
   return {};
 }
 

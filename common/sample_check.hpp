@@ -36,12 +36,12 @@ inline constexpr std::uint64_t kRealtimeKWindow = 3;
 inline constexpr std::int64_t kRejectLogIntervalNs = 5000000000LL;
 
 struct SampleRules {
-  std::string topic;           // the signal guarded ("state", "input", ...): names counts and logs
-  std::string loop;            // the loop the topic belongs to
-  bool lockstep{true};         // lockstep: k must equal the expected k; real time: monotonic and bounded
-  bool check_k{true};          // false for topics without a sample index (heartbeat, statistics)
-  bool strict{true};           // real time: k must exceed the last accepted k (false: may repeat it)
-  std::uint64_t last_k{0};     // real time: the largest k of the run
+  std::string topic;        // the signal guarded ("state", "input", ...): names counts and logs
+  std::string loop;         // the loop the topic belongs to
+  bool lockstep{true};      // lockstep: k must equal the expected k; real time: monotonic and bounded
+  bool check_k{true};       // false for topics without a sample index (heartbeat, statistics)
+  bool strict{true};        // real time: k must exceed the last accepted k (false: may repeat it)
+  std::uint64_t last_k{0};  // real time: the largest k of the run
   std::uint64_t window{kRealtimeKWindow};
 };
 

@@ -59,7 +59,9 @@ class Reader {
         if (kv.first.IsScalar() && kv.first.Scalar() == key && kv.first.Mark().line >= 0) return kv.first.Mark().line;
     return line_of(YAML::Node());
   }
-  [[noreturn]] void fail(const std::string& msg, const YAML::Node& at = YAML::Node()) const { fail_at(msg, line_of(at)); }
+  [[noreturn]] void fail(const std::string& msg, const YAML::Node& at = YAML::Node()) const {
+    fail_at(msg, line_of(at));
+  }
   [[noreturn]] void fail_at(const std::string& msg, int line) const {
     std::ostringstream os;
     os << file_;
@@ -82,7 +84,8 @@ class Reader {
     used_.insert(key);
     // `key:` with nothing after it is almost always a cut or mangled file: say so (`key: {}` means defaults).
     if (has(key) && child(key).IsNull())
-      fail_key(key, "expected a mapping, got nothing (null); write '" + key + ": {}' for the defaults or remove the key");
+      fail_key(key,
+               "expected a mapping, got nothing (null); write '" + key + ": {}' for the defaults or remove the key");
     return Reader(child(key), join(key), file_);
   }
 
@@ -118,9 +121,11 @@ class Reader {
     if (n.IsScalar()) return Eigen::VectorXd::Constant(1, as<double>(key, n));
     if (!n.IsSequence()) fail_key(key, "expected a number or a list of numbers");
     if (n.size() > static_cast<std::size_t>(kMaxDim))
-      fail_key(key, "expected at most " + std::to_string(kMaxDim) + " values (MAX_DIM of idl/ncs.idl), got " + std::to_string(n.size()));
+      fail_key(key, "expected at most " + std::to_string(kMaxDim) + " values (MAX_DIM of idl/ncs.idl), got " +
+                        std::to_string(n.size()));
     Eigen::VectorXd v(static_cast<Eigen::Index>(n.size()));
-    for (std::size_t i = 0; i < n.size(); ++i) v(static_cast<Eigen::Index>(i)) = as<double>(key + "[" + std::to_string(i) + "]", n[i]);
+    for (std::size_t i = 0; i < n.size(); ++i)
+      v(static_cast<Eigen::Index>(i)) = as<double>(key + "[" + std::to_string(i) + "]", n[i]);
     return v;
   }
 
@@ -131,7 +136,8 @@ class Reader {
     YAML::Node n = child(key);
     if (n.IsScalar()) return as<double>(key, n) * Eigen::MatrixXd::Identity(dim, dim);
     if (!n.IsSequence()) fail_key(key, "expected a number, a list (diagonal) or a list of rows");
-    if (n.size() > static_cast<std::size_t>(kMaxDim) || (n.size() > 0 && n[0].IsSequence() && n[0].size() > static_cast<std::size_t>(kMaxDim)))
+    if (n.size() > static_cast<std::size_t>(kMaxDim) ||
+        (n.size() > 0 && n[0].IsSequence() && n[0].size() > static_cast<std::size_t>(kMaxDim)))
       fail_key(key, "expected at most " + std::to_string(kMaxDim) + " rows and columns (MAX_DIM of idl/ncs.idl)");
     if (n.size() > 0 && n[0].IsSequence()) {
       Eigen::MatrixXd m(static_cast<Eigen::Index>(n.size()), static_cast<Eigen::Index>(n[0].size()));
@@ -155,10 +161,11 @@ class Reader {
     if (!n.IsSequence()) fail_key(key, "expected a string or a list of strings");
     if (n.size() > max_entries)
       fail_key(key, "expected at most " + std::to_string(max_entries) + " entries" +
-                        (max_entries == static_cast<std::size_t>(kMaxDim) ? " (MAX_DIM of idl/ncs.idl)" : "") + ", got " +
-                        std::to_string(n.size()));
+                        (max_entries == static_cast<std::size_t>(kMaxDim) ? " (MAX_DIM of idl/ncs.idl)" : "") +
+                        ", got " + std::to_string(n.size()));
     std::vector<std::string> out;
-    for (std::size_t i = 0; i < n.size(); ++i) out.push_back(as<std::string>(key + "[" + std::to_string(i) + "]", n[i]));
+    for (std::size_t i = 0; i < n.size(); ++i)
+      out.push_back(as<std::string>(key + "[" + std::to_string(i) + "]", n[i]));
     return out;
   }
 
@@ -185,7 +192,8 @@ class Reader {
         out = n.as<bool>();
       } else if constexpr (std::is_floating_point_v<T>) {
         const auto s = n.as<std::string>();
-        if (s == "inf" || s == ".inf" || s == "+inf" || s == "+.inf" || s == ".Inf" || s == ".INF" || s == "+.Inf" || s == "+.INF")
+        if (s == "inf" || s == ".inf" || s == "+inf" || s == "+.inf" || s == ".Inf" || s == ".INF" || s == "+.Inf" ||
+            s == "+.INF")
           out = std::numeric_limits<T>::infinity();
         else if (s == "-inf" || s == "-.inf" || s == "-.Inf" || s == "-.INF")
           out = -std::numeric_limits<T>::infinity();
@@ -193,24 +201,26 @@ class Reader {
           out = n.as<T>();
       } else if constexpr (std::is_integral_v<T> && std::is_unsigned_v<T>) {
         const auto s = n.as<std::string>();
-        if (s.empty() || s.find_first_not_of("0123456789") != std::string::npos) throw YAML::Exception(n.Mark(), "not unsigned");
+        if (s.empty() || s.find_first_not_of("0123456789") != std::string::npos)
+          throw YAML::Exception(n.Mark(), "not unsigned");
         out = n.as<T>();
       } else {
         out = n.as<T>();
       }
     } catch (const YAML::Exception&) {
-      std::string what = std::is_same_v<T, bool> ? "true or false"
+      std::string what = std::is_same_v<T, bool>       ? "true or false"
                          : std::is_floating_point_v<T> ? "a number"
                          : std::is_integral_v<T>       ? (std::is_unsigned_v<T> ? "an integer >= 0" : "an integer")
                                                        : "a string";
-      std::string got = n.IsScalar() ? "'" + n.Scalar() + "'"
+      std::string got = n.IsScalar()     ? "'" + n.Scalar() + "'"
                         : n.IsSequence() ? "a list"
                         : n.IsMap()      ? "a mapping"
                                          : "nothing (null)";
       Reader(YAML::Node(), join(key), file_).fail("expected " + what + ", got " + got, n);
     }
     if constexpr (std::is_floating_point_v<T>) {
-      if (std::isnan(out)) Reader(YAML::Node(), join(key), file_).fail("expected a finite number, got '" + n.Scalar() + "'", n);
+      if (std::isnan(out))
+        Reader(YAML::Node(), join(key), file_).fail("expected a finite number, got '" + n.Scalar() + "'", n);
       if (std::isinf(out) && !allow_inf)
         Reader(YAML::Node(), join(key), file_).fail("expected a finite number, got '" + n.Scalar() + "'", n);
       if (std::isfinite(out) && !(std::fabs(out) <= kMaxMagnitude))
@@ -283,7 +293,9 @@ class YamlReadArchive {
   void Visit(const Field<T>& f) {
     *f.value = read(f);
     if (f.check_now_fn) report(f.name, f.check_now_fn(*f.value));
-    if (f.check_fn) checks_.push_back([this, name = std::string(f.name), check = f.check_fn, value = f.value] { report(name, check(*value)); });
+    if (f.check_fn)
+      checks_.push_back(
+          [this, name = std::string(f.name), check = f.check_fn, value = f.value] { report(name, check(*value)); });
   }
   // Unknown keys, then the range checks.
   void finish() {
@@ -308,7 +320,8 @@ class YamlReadArchive {
       if (r_.has(name) && r_.child(name).IsSequence()) {
         r_.touch(name);
         const YAML::Node n = r_.child(name);
-        if (n.size() != 2) r_.fail_key(name, "expected [x, y] or {x: ..., y: ...}, got a list of " + std::to_string(n.size()));
+        if (n.size() != 2)
+          r_.fail_key(name, "expected [x, y] or {x: ..., y: ...}, got a list of " + std::to_string(n.size()));
         // A number is checked as one (finite, |v| <= 1e9: the error names its line) and kept as its text.
         const auto coordinate = [&](std::size_t i) {
           const std::string key = name + "[" + std::to_string(i) + "]";
@@ -422,8 +435,7 @@ LoopConfig decode_loop(Reader r) {
   l.actuator = decode<ActuatorConfig>(r.sub("actuator"));
   l.bridge = decode<BridgeConfig>(r.sub("bridge"));
   r.finish();
-  if (l.plant_process == "bridge" && l.plant.model != "qbot")
-    r.fail("plant_process 'bridge' needs plant.model 'qbot'");
+  if (l.plant_process == "bridge" && l.plant.model != "qbot") r.fail("plant_process 'bridge' needs plant.model 'qbot'");
   return l;
 }
 
@@ -472,7 +484,9 @@ std::uint64_t seed_of(const YAML::Node& n, const std::string& path, const std::s
     if (!s.empty() && s.find_first_not_of("0123456789") == std::string::npos) return n.as<std::uint64_t>();
   } catch (const YAML::Exception&) {
   }
-  Reader(YAML::Node(), path, file).fail("expected an integer >= 0, got " + (n.IsScalar() ? "'" + n.Scalar() + "'" : std::string("a non-scalar")), n);
+  Reader(YAML::Node(), path, file)
+      .fail("expected an integer >= 0, got " + (n.IsScalar() ? "'" + n.Scalar() + "'" : std::string("a non-scalar")),
+            n);
 }
 
 // loop_defaults merged into each loop; `replicate: N` expands a loop into name0..name{N-1}
@@ -499,9 +513,11 @@ YAML::Node expand_loops(const YAML::Node& root, const std::string& file) {
     }
     if (count < 1 || count > 1024)
       Reader(YAML::Node(), where + ".replicate", file).fail("expected an integer 1..1024", l["replicate"]);
-    if (l["name"] && !l["name"].IsScalar()) Reader(YAML::Node(), where + ".name", file).fail("expected a string", l["name"]);
+    if (l["name"] && !l["name"].IsScalar())
+      Reader(YAML::Node(), where + ".name", file).fail("expected a string", l["name"]);
     const std::string base = l["name"] ? l["name"].as<std::string>() : "loop";
-    const std::uint64_t sensor_seed = l["sensor"] && l["sensor"].IsMap() ? seed_of(l["sensor"]["seed"], where + ".sensor.seed", file) : 1;
+    const std::uint64_t sensor_seed =
+        l["sensor"] && l["sensor"].IsMap() ? seed_of(l["sensor"]["seed"], where + ".sensor.seed", file) : 1;
     std::uint64_t net_seed[2] = {1, 1};
     const char* channels[2] = {"uplink", "downlink"};
     for (int ch = 0; ch < 2; ++ch) {
@@ -533,20 +549,24 @@ void check_keys(const YAML::Node& n, const std::string& path, const std::string&
   if (++count > 1000000 || depth > 64)
     Reader(YAML::Node(), path.empty() ? "<top>" : path, file).fail("document too large or too deeply nested", n);
   if (n.IsSequence()) {
-    for (std::size_t i = 0; i < n.size(); ++i) check_keys(n[i], path + "[" + std::to_string(i) + "]", file, count, depth + 1);
+    for (std::size_t i = 0; i < n.size(); ++i)
+      check_keys(n[i], path + "[" + std::to_string(i) + "]", file, count, depth + 1);
     return;
   }
   if (!n.IsMap()) return;
   std::map<std::string, int> first_line;
   for (const auto& kv : n) {
     if (!kv.first.IsScalar())
-      Reader(YAML::Node(), path.empty() ? "<top>" : path, file).fail("expected a plain key (a string), got a complex key", kv.first);
+      Reader(YAML::Node(), path.empty() ? "<top>" : path, file)
+          .fail("expected a plain key (a string), got a complex key", kv.first);
     const std::string key = kv.first.Scalar();
     const std::string where = path.empty() ? key : path + "." + key;
     const auto [it, inserted] = first_line.emplace(key, kv.first.Mark().line);
     if (!inserted)
       Reader(YAML::Node(), where, file)
-          .fail(it->second >= 0 ? "duplicate key (first at line " + std::to_string(it->second + 1) + ")" : "duplicate key", kv.first);
+          .fail(it->second >= 0 ? "duplicate key (first at line " + std::to_string(it->second + 1) + ")"
+                                : "duplicate key",
+                kv.first);
     check_keys(kv.second, where, file, count, depth + 1);
   }
 }
@@ -558,7 +578,8 @@ void check_tabs(const std::string& text, const std::string& file) {
     const std::size_t end = std::min(text.find('\n', i), text.size());
     const std::size_t first = text.find_first_not_of(" \t", i);
     if (first < end && text.find('\t', i) < first && text[first] != '\r')
-      throw ScenarioError(file + ":" + std::to_string(line) + ": tab character in indentation (YAML indents with spaces only)");
+      throw ScenarioError(file + ":" + std::to_string(line) +
+                          ": tab character in indentation (YAML indents with spaces only)");
     i = end + 1;
     ++line;
   }
@@ -568,7 +589,8 @@ void check_tabs(const std::string& text, const std::string& file) {
 void apply_override(YAML::Node root, const std::string& spec, const std::string& file) {
   const auto eq = spec.find('=');
   if (eq == std::string::npos || eq == 0)
-    throw ScenarioError(file + ": override '" + spec + "': expected PATH=VALUE (e.g. loops.0.uplink.quantizer.delta=0.1)");
+    throw ScenarioError(file + ": override '" + spec +
+                        "': expected PATH=VALUE (e.g. loops.0.uplink.quantizer.delta=0.1)");
   const std::string path = spec.substr(0, eq);
   YAML::Node value;
   try {
@@ -584,7 +606,8 @@ void apply_override(YAML::Node root, const std::string& spec, const std::string&
   std::stringstream ss(path);
   for (std::string p; std::getline(ss, p, '.');) parts.push_back(p);
 
-  std::function<void(YAML::Node, std::size_t, const std::string&)> walk = [&](YAML::Node node, std::size_t i, const std::string& where) {
+  std::function<void(YAML::Node, std::size_t, const std::string&)> walk = [&](YAML::Node node, std::size_t i,
+                                                                              const std::string& where) {
     const std::string& key = parts[i];
     const bool last = i + 1 == parts.size();
     if (node.IsSequence()) {
@@ -728,8 +751,10 @@ void resolve_security(Scenario& s, const YAML::Node& root, const std::string& pa
   }
   if (*sec.enabled && s.dds.transport == Transport::DiscoveryServer)
     Reader(root["dds"], "dds.security.enabled", path)
-        .fail(std::string(sec.default_reason.empty() ? "" : "the discovery-server transport is reachable from the network, so "
-                                                           "security is on by default; but ") +
+        .fail(std::string(sec.default_reason.empty()
+                              ? ""
+                              : "the discovery-server transport is reachable from the network, so "
+                                "security is on by default; but ") +
               "Fast DDS 2.9.1 cannot secure discovery through a server (a secured client's endpoints are refused by "
               "the security manager, docs/SECURITY.md): use transport udp with security, or write "
               "dds.security.enabled: false to run it unprotected");
@@ -740,13 +765,92 @@ void resolve_security(Scenario& s, const YAML::Node& root, const std::string& pa
       char buf[4096];
       if (getcwd(buf, sizeof buf)) dir = buf;
     }
-    if (dir.empty()) Reader(root["dds"], "dds.security.keystore", path).fail("cannot resolve the relative keystore path");
+    if (dir.empty())
+      Reader(root["dds"], "dds.security.keystore", path).fail("cannot resolve the relative keystore path");
     sec.keystore = dir + "/" + sec.keystore;
   }
 }
 
 // networks: NAME -> medium; every channel's network.medium names one of them; a tdma schedule
 // names attached channels (docs/NETWORKS.md).
+// The network of loop i's uplink (up) or downlink: its medium exists (`names`: the media
+// defined), suits the channel (not external; ports of a switch; positions only on a wireless one).
+void check_channel_network(const Scenario& s, std::size_t i, bool up, const YAML::Node& root, const std::string& path,
+                           const std::string& names) {
+  const ChannelConfig& ch = up ? s.loops[i].uplink : s.loops[i].downlink;
+  const NetworkConfig& n = ch.network;
+  if (!n.medium.empty() && ch.external)  // the medium talks to ncs-channel over its own topics
+    Reader(root["loops"][i], "loops[" + std::to_string(i) + "]." + (up ? "uplink" : "downlink") + ".network", path)
+        .fail_key("medium",
+                  "expected no shared medium on an external channel (ncs-medium exchanges frames with "
+                  "ncs-channel only; docs/NETWORKS.md), got '" +
+                      n.medium + "'");
+  const NamedMedium* on = n.medium.empty() ? nullptr : find_medium(s, n.medium);
+  if (on && on->config.mac == MacKind::Switched) {
+    const auto chans = medium_channels(s, n.medium);
+    const std::string name = s.loops[i].name + (up ? ".uplink" : ".downlink");
+    for (const auto& c : chans)
+      if (c.name == name && c.port_from == c.port_to)
+        Reader(root["loops"][i], "loops[" + std::to_string(i) + "]." + (up ? "uplink" : "downlink") + ".network", path)
+            .fail_key("port_to",
+                      "expected another port than port_from ('" + c.port_from + "'): a frame crosses the switch");
+  }
+  if (on && on->config.mac == MacKind::Wireless) {
+    Reader where(root["loops"][i], "loops[" + std::to_string(i) + "]." + (up ? "uplink" : "downlink") + ".network",
+                 path);
+    const int order = s.loops[i].plant.order;
+    for (const auto& [key, pos] : {std::pair<const char*, const PositionConfig*>{"position_from", &n.position_from},
+                                   {"position_to", &n.position_to}})
+      for (const auto* e : {&pos->x, &pos->y}) {
+        if (e->empty()) continue;
+        try {
+          const Expression ex(*e, order, std::string(key) + (e == &pos->x ? ".x" : ".y"));
+          // A downlink's positions are evaluated on its loop's uplink samples: the uplink must be on the medium.
+          if (!up && (!ex.used_states().empty() || ex.uses_time()) && s.loops[i].uplink.network.medium != n.medium)
+            where.fail_key(key, "expected a fixed position: the loop's uplink is not on medium '" + n.medium +
+                                    "', whose samples a downlink's position is evaluated on, got '" + *e + "'");
+        } catch (const ExpressionError& err) {
+          where.fail_key(key, err.what());
+        }
+      }
+  } else if (on && !(n.position_from.empty() && n.position_to.empty())) {
+    Reader(root["loops"][i], "loops[" + std::to_string(i) + "]." + (up ? "uplink" : "downlink") + ".network", path)
+        .fail_key(
+            n.position_from.empty() ? "position_to" : "position_from",
+            "expected no position on a " + to_string(on->config.mac) + " medium (positions are for mac: wireless)");
+  }
+  if (n.medium.empty() || on) return;
+  Reader(root["loops"][i], "loops[" + std::to_string(i) + "]." + (up ? "uplink" : "downlink") + ".network", path)
+      .fail_key("medium", "expected the name of a medium under 'networks:' (" +
+                              (names.empty() ? "none defined" : names) + "), got '" + n.medium + "'");
+}
+
+// A medium's schedule names its attached channels, and each of them when the MAC needs it.
+void check_medium(const Scenario& s, const NamedMedium& m, const YAML::Node& nets, const std::string& path) {
+  std::vector<std::string> channels;
+  for (const auto& c : medium_channels(s, m.name)) channels.push_back(c.name);
+  for (const auto& e : m.config.schedule)
+    if (std::find(channels.begin(), channels.end(), e) == channels.end())
+      Reader(nets[m.name], "networks." + m.name, path)
+          .fail_key("schedule", "expected channels attached to this medium (LOOP.uplink or LOOP.downlink: " +
+                                    (channels.empty() ? std::string("none attached") : channels.front() + ", ...") +
+                                    "), got '" + e + "'");
+  const MacKind mac = m.config.mac;
+  if (mac == MacKind::Wireless && m.config.max_be < m.config.min_be)
+    Reader(nets[m.name], "networks." + m.name, path)
+        .fail_key("max_be", "expected max_be >= min_be (" + std::to_string(m.config.min_be) + "), got " +
+                                std::to_string(m.config.max_be));
+  if ((mac == MacKind::Tdma || mac == MacKind::RoundRobin || mac == MacKind::Fdma) && !m.config.schedule.empty())
+    for (const auto& c : channels)
+      if (std::find(m.config.schedule.begin(), m.config.schedule.end(), c) == m.config.schedule.end())
+        Reader(nets[m.name], "networks." + m.name, path)
+            .fail_key("schedule", std::string("expected ") +
+                                      (mac == MacKind::Tdma         ? "a slot"
+                                       : mac == MacKind::RoundRobin ? "a turn of the token"
+                                                                    : "a band") +
+                                      " for every attached channel, '" + c + "' has none");
+}
+
 void decode_networks(Scenario& s, Reader& r, const YAML::Node& root, const std::string& path) {
   r.touch("networks");
   const YAML::Node nets = root["networks"];
@@ -756,75 +860,15 @@ void decode_networks(Scenario& s, Reader& r, const YAML::Node& root, const std::
     const std::string name = it->first.as<std::string>();
     // The medium process's heartbeat role is "medium:NAME" (31 characters on the wire).
     if (!valid_scenario_name(name) || name.size() > 24)
-      Reader(it->first, "networks", path).fail("expected medium names of 1-24 characters from [A-Za-z0-9_-], got '" + name + "'");
+      Reader(it->first, "networks", path)
+          .fail("expected medium names of 1-24 characters from [A-Za-z0-9_-], got '" + name + "'");
     s.networks.push_back({name, decode<MediumConfig>(Reader(it->second, "networks." + name, path))});
   }
   std::string names;
   for (const auto& m : s.networks) names += (names.empty() ? "" : ", ") + m.name;
   for (std::size_t i = 0; i < s.loops.size(); ++i)
-    for (const bool up : {true, false}) {
-      const ChannelConfig& ch = up ? s.loops[i].uplink : s.loops[i].downlink;
-      const NetworkConfig& n = ch.network;
-      if (!n.medium.empty() && ch.external)  // the medium talks to ncs-channel over its own topics
-        Reader(root["loops"][i], "loops[" + std::to_string(i) + "]." + (up ? "uplink" : "downlink") + ".network", path)
-            .fail_key("medium", "expected no shared medium on an external channel (ncs-medium exchanges frames with "
-                                "ncs-channel only; docs/NETWORKS.md), got '" + n.medium + "'");
-      const NamedMedium* on = n.medium.empty() ? nullptr : find_medium(s, n.medium);
-      if (on && on->config.mac == MacKind::Switched) {
-        const auto chans = medium_channels(s, n.medium);
-        const std::string name = s.loops[i].name + (up ? ".uplink" : ".downlink");
-        for (const auto& c : chans)
-          if (c.name == name && c.port_from == c.port_to)
-            Reader(root["loops"][i], "loops[" + std::to_string(i) + "]." + (up ? "uplink" : "downlink") + ".network", path)
-                .fail_key("port_to", "expected another port than port_from ('" + c.port_from + "'): a frame crosses the switch");
-      }
-      if (on && on->config.mac == MacKind::Wireless) {
-        Reader where(root["loops"][i], "loops[" + std::to_string(i) + "]." + (up ? "uplink" : "downlink") + ".network", path);
-        const int order = s.loops[i].plant.order;
-        for (const auto& [key, pos] : {std::pair<const char*, const PositionConfig*>{"position_from", &n.position_from},
-                                       {"position_to", &n.position_to}})
-          for (const auto* e : {&pos->x, &pos->y}) {
-            if (e->empty()) continue;
-            try {
-              const Expression ex(*e, order, std::string(key) + (e == &pos->x ? ".x" : ".y"));
-              // A downlink's positions are evaluated on its loop's uplink samples: the uplink must be on the medium.
-              if (!up && (!ex.used_states().empty() || ex.uses_time()) && s.loops[i].uplink.network.medium != n.medium)
-                where.fail_key(key, "expected a fixed position: the loop's uplink is not on medium '" + n.medium +
-                                        "', whose samples a downlink's position is evaluated on, got '" + *e + "'");
-            } catch (const ExpressionError& err) {
-              where.fail_key(key, err.what());
-            }
-          }
-      } else if (on && !(n.position_from.empty() && n.position_to.empty())) {
-        Reader(root["loops"][i], "loops[" + std::to_string(i) + "]." + (up ? "uplink" : "downlink") + ".network", path)
-            .fail_key(n.position_from.empty() ? "position_to" : "position_from",
-                      "expected no position on a " + to_string(on->config.mac) + " medium (positions are for mac: wireless)");
-      }
-      if (n.medium.empty() || on) continue;
-      Reader(root["loops"][i], "loops[" + std::to_string(i) + "]." + (up ? "uplink" : "downlink") + ".network", path)
-          .fail_key("medium", "expected the name of a medium under 'networks:' (" + (names.empty() ? "none defined" : names) +
-                                  "), got '" + n.medium + "'");
-    }
-  for (const auto& m : s.networks) {
-    std::vector<std::string> channels;
-    for (const auto& c : medium_channels(s, m.name)) channels.push_back(c.name);
-    for (const auto& e : m.config.schedule)
-      if (std::find(channels.begin(), channels.end(), e) == channels.end())
-        Reader(nets[m.name], "networks." + m.name, path)
-            .fail_key("schedule", "expected channels attached to this medium (LOOP.uplink or LOOP.downlink: " +
-                                      (channels.empty() ? std::string("none attached") : channels.front() + ", ...") + "), got '" + e + "'");
-    const MacKind mac = m.config.mac;
-    if (mac == MacKind::Wireless && m.config.max_be < m.config.min_be)
-      Reader(nets[m.name], "networks." + m.name, path)
-          .fail_key("max_be", "expected max_be >= min_be (" + std::to_string(m.config.min_be) + "), got " + std::to_string(m.config.max_be));
-    if ((mac == MacKind::Tdma || mac == MacKind::RoundRobin || mac == MacKind::Fdma) && !m.config.schedule.empty())
-      for (const auto& c : channels)
-        if (std::find(m.config.schedule.begin(), m.config.schedule.end(), c) == m.config.schedule.end())
-          Reader(nets[m.name], "networks." + m.name, path)
-              .fail_key("schedule", std::string("expected ") +
-                                        (mac == MacKind::Tdma ? "a slot" : mac == MacKind::RoundRobin ? "a turn of the token" : "a band") +
-                                        " for every attached channel, '" + c + "' has none");
-  }
+    for (const bool up : {true, false}) check_channel_network(s, i, up, root, path, names);
+  for (const auto& m : s.networks) check_medium(s, m, nets, path);
 }
 
 // The scenario file's YAML tree, its keys checked, with the overrides applied (loops expanded).
@@ -871,7 +915,8 @@ void resolve_profiles_file(Scenario& s, Reader& r, const std::string& path) {
   if (pf.is_relative()) pf = std::filesystem::absolute(std::filesystem::path(path).parent_path() / pf);
   std::error_code ec;
   if (!std::filesystem::is_regular_file(pf, ec))
-    r.sub("dds").fail_key("profiles_file", "expected a Fast DDS XML profiles file, '" + pf.string() + "' does not exist");
+    r.sub("dds").fail_key("profiles_file",
+                          "expected a Fast DDS XML profiles file, '" + pf.string() + "' does not exist");
   s.dds.profiles_file = pf.lexically_normal().string();
 }
 
@@ -883,7 +928,8 @@ void decode_loops(Scenario& s, Reader& r, YAML::Node& root, const std::string& p
   for (std::size_t i = 0; i < loops.size(); ++i) {
     s.loops.push_back(decode_loop(Reader(loops[i], "loops[" + std::to_string(i) + "]", path)));
     if (!names.insert(s.loops.back().name).second)
-      Reader(loops[i], "loops[" + std::to_string(i) + "].name", path).fail("duplicate loop name '" + s.loops.back().name + "'");
+      Reader(loops[i], "loops[" + std::to_string(i) + "].name", path)
+          .fail("duplicate loop name '" + s.loops.back().name + "'");
   }
 }
 
@@ -896,7 +942,8 @@ void decode_variants(Scenario& s, Reader& r, YAML::Node& root, const std::string
     Variant var;
     var.name = v.require<std::string>("name");
     if (!valid_scenario_name(var.name))
-      v.fail_key("name", "expected 1-31 characters from [A-Za-z0-9_-] (it names the output folder), got '" + var.name + "'");
+      v.fail_key("name",
+                 "expected 1-31 characters from [A-Za-z0-9_-] (it names the output folder), got '" + var.name + "'");
     for (const auto& other : s.variants)
       if (other.name == var.name) v.fail_key("name", "duplicate variant name '" + var.name + "'");
     var.sets = v.strings("set", {}, 1000);
@@ -936,7 +983,8 @@ Scenario load_unchecked(const std::string& path, const std::vector<std::string>&
   for (std::size_t i = 0; i < s.loops.size(); ++i)
     if (s.loops[i].plant_process == "bridge" && s.clock.mode != ClockMode::Realtime)
       Reader(root["clock"], "clock.mode", path)
-          .fail("loop '" + s.loops[i].name + "' runs through the QBot bridge (plant_process: bridge), which needs 'realtime', got 'lockstep'");
+          .fail("loop '" + s.loops[i].name +
+                "' runs through the QBot bridge (plant_process: bridge), which needs 'realtime', got 'lockstep'");
   return s;
 }
 }  // namespace
@@ -1000,7 +1048,8 @@ Scenario load_scenario(const std::string& path, const std::vector<std::string>& 
   try {
     return load_unchecked(path, overrides);
   } catch (const YAML::Exception& e) {  // a structure the decoders did not expect (e.g. a list where a map belongs)
-    throw ScenarioError(path + ":" + std::to_string(std::max(e.mark.line, 0) + 1) + ": unexpected YAML structure: " + e.msg);
+    throw ScenarioError(path + ":" + std::to_string(std::max(e.mark.line, 0) + 1) +
+                        ": unexpected YAML structure: " + e.msg);
   }
 }
 
@@ -1079,7 +1128,8 @@ class DocArchive {
       const YAML::Node n = w.node()[f.name];
       std::string text;
       bool sized_by_plant = false;  // c, gamma, theta_hat0, x0: their defaults depend on n and r
-      if constexpr (std::is_same_v<T, Eigen::VectorXd> || std::is_same_v<T, Eigen::MatrixXd>) sized_by_plant = f.value->size() == 0;
+      if constexpr (std::is_same_v<T, Eigen::VectorXd> || std::is_same_v<T, Eigen::MatrixXd>)
+        sized_by_plant = f.value->size() == 0;
       if (n && !sized_by_plant) {
         YAML::Emitter e;
         e.SetDoublePrecision(17);
@@ -1166,7 +1216,8 @@ std::vector<int> ClockConfig::parse_cpus(const std::string& list) {
   const auto number = [&](std::size_t& at) {
     std::size_t end = at;
     while (end < list.size() && std::isdigit(static_cast<unsigned char>(list[end]))) ++end;
-    if (end == at || end - at > 4) throw std::invalid_argument("a CPU number expected at position " + std::to_string(at + 1));
+    if (end == at || end - at > 4)
+      throw std::invalid_argument("a CPU number expected at position " + std::to_string(at + 1));
     const int v = std::stoi(list.substr(at, end - at));
     at = end;
     return v;

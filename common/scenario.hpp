@@ -48,17 +48,18 @@ Transport parse_transport(const std::string& s);
 ClockMode parse_clock_mode(const std::string& s);
 
 struct DdsConfig {
-  int domain{-1};                        // -1: the launcher chooses a free one
+  int domain{-1};  // -1: the launcher chooses a free one
   Transport transport{Transport::Loopback};
   std::string discovery_server{"127.0.0.1:11811"};  // discovery-server: address:port of `fastdds discovery`
-  int participant_range{64};             // loopback: initial peers per host (participant ids probed)
-  bool shared_memory{true};              // loopback/udp: add the shared-memory transport
-  bool data_sharing{true};               // data-sharing delivery for bounded types on one host
-  int history_depth{64};                 // realtime: KEEP_LAST depth of sample writers and of the recorder's readers
-  int reader_depth{1};                   // realtime: KEEP_LAST depth of the control path's readers (1: latest value)
-  bool reliable_control{false};          // realtime: control path readers RELIABLE (false: BEST_EFFORT; the recorder is always reliable)
-  double liveliness_lease{2.0};          // [s] automatic liveliness lease of every writer
-  double deadline_factor{3.0};           // realtime: reader deadline = factor * period
+  int participant_range{64};                        // loopback: initial peers per host (participant ids probed)
+  bool shared_memory{true};                         // loopback/udp: add the shared-memory transport
+  bool data_sharing{true};                          // data-sharing delivery for bounded types on one host
+  int history_depth{64};  // realtime: KEEP_LAST depth of sample writers and of the recorder's readers
+  int reader_depth{1};    // realtime: KEEP_LAST depth of the control path's readers (1: latest value)
+  bool reliable_control{
+      false};  // realtime: control path readers RELIABLE (false: BEST_EFFORT; the recorder is always reliable)
+  double liveliness_lease{2.0};  // [s] automatic liveliness lease of every writer
+  double deadline_factor{3.0};   // realtime: reader deadline = factor * period
   // How samples reach the nodes: "listener" (on the middleware's receive threads), "worker" (one
   // thread of the process runs every callback), "waitset" (one thread of the process waits on a
   // DDS WaitSet of every reader and takes), "auto" (worker for a lockstep process serving several
@@ -72,73 +73,93 @@ struct DdsConfig {
   // History memory of every sample endpoint: "preallocated-realloc" (default), "preallocated",
   // "dynamic" or "dynamic-reusable" (the dynamic ones rule data-sharing out).
   std::string history_memory{"preallocated-realloc"};
-  std::string publish_mode{"sync"};      // "sync": write() delivers in the caller's thread; "async": a publisher thread does
-  std::string layout{"per-loop"};        // "per-loop": one process per role per loop; "per-role": one process per role serving all loops
-  std::string profiles_file;             // a Fast DDS XML profiles file: its default participant profile replaces dds.transport
-  bool ros2_names{false};                // ROS 2 conventions: topics "rt/ncs/<loop>/<signal>", types "ncs::msg::dds_::<T>_"
-  SecurityConfig security;               // DDS Security (common/security_config.hpp, docs/SECURITY.md)
+  std::string publish_mode{
+      "sync"};  // "sync": write() delivers in the caller's thread; "async": a publisher thread does
+  std::string layout{
+      "per-loop"};  // "per-loop": one process per role per loop; "per-role": one process per role serving all loops
+  std::string profiles_file;  // a Fast DDS XML profiles file: its default participant profile replaces dds.transport
+  bool ros2_names{false};     // ROS 2 conventions: topics "rt/ncs/<loop>/<signal>", types "ncs::msg::dds_::<T>_"
+  SecurityConfig security;    // DDS Security (common/security_config.hpp, docs/SECURITY.md)
 
   template <typename Archive>
   void Serialize(Archive* a) {
     a->Visit(NCS_NVP(domain).doc("DDS domain 0..232 (-1: the launcher chooses a free one)").check([](const int& v) {
       return expect(v >= -1 && v <= 232, "expected 0..232 (or -1: chosen by the launcher)");
     }));
-    a->Visit(NCS_NVP(transport)
-                 .doc("loopback, udp or discovery-server")
-                 .text_as(parse_transport, [](const Transport& t) { return to_string(t); }));
-    a->Visit(NCS_NVP(discovery_server).doc("discovery-server: HOST:PORT of `fastdds discovery`").check([](const std::string& v) {
-      const auto colon = v.rfind(':');
-      const std::string port = colon == std::string::npos ? "" : v.substr(colon + 1);
-      const bool ok = colon != std::string::npos && colon != 0 && !port.empty() && port.size() <= 5 &&
-                      port.find_first_not_of("0123456789") == std::string::npos && std::stoi(port) >= 1 && std::stoi(port) <= 65535;
-      return expect(ok, "expected HOST:PORT with a port 1..65535, got '" + v + "'");
-    }));
-    a->Visit(NCS_NVP(participant_range).doc("loopback: initial peers per host (participant ids probed)").check([](const int& v) {
-      return expect(v >= 2 && v <= 512, "expected 2..512");
-    }));
+    a->Visit(
+        NCS_NVP(transport).doc("loopback, udp or discovery-server").text_as(parse_transport, [](const Transport& t) {
+          return to_string(t);
+        }));
+    a->Visit(NCS_NVP(discovery_server)
+                 .doc("discovery-server: HOST:PORT of `fastdds discovery`")
+                 .check([](const std::string& v) {
+                   const auto colon = v.rfind(':');
+                   const std::string port = colon == std::string::npos ? "" : v.substr(colon + 1);
+                   const bool ok = colon != std::string::npos && colon != 0 && !port.empty() && port.size() <= 5 &&
+                                   port.find_first_not_of("0123456789") == std::string::npos && std::stoi(port) >= 1 &&
+                                   std::stoi(port) <= 65535;
+                   return expect(ok, "expected HOST:PORT with a port 1..65535, got '" + v + "'");
+                 }));
+    a->Visit(NCS_NVP(participant_range)
+                 .doc("loopback: initial peers per host (participant ids probed)")
+                 .check([](const int& v) { return expect(v >= 2 && v <= 512, "expected 2..512"); }));
     a->Visit(NCS_NVP(shared_memory).doc("loopback/udp: add the shared-memory transport"));
     a->Visit(NCS_NVP(data_sharing).doc("data-sharing delivery for bounded types on one host"));
-    a->Visit(NCS_NVP(history_depth).doc("realtime: KEEP_LAST depth of sample writers and of the recorder's readers").check([](const int& v) {
-      return expect(v >= 1 && v <= 10000, "expected 1..10000");
-    }));
-    a->Visit(NCS_NVP(reader_depth).doc("realtime: KEEP_LAST depth of the control path's readers").check([this](const int& v) {
-      return expect(v >= 1 && v <= history_depth, "expected 1..history_depth (" + std::to_string(history_depth) + ")");
-    }));
+    a->Visit(NCS_NVP(history_depth)
+                 .doc("realtime: KEEP_LAST depth of sample writers and of the recorder's readers")
+                 .check([](const int& v) { return expect(v >= 1 && v <= 10000, "expected 1..10000"); }));
+    a->Visit(NCS_NVP(reader_depth)
+                 .doc("realtime: KEEP_LAST depth of the control path's readers")
+                 .check([this](const int& v) {
+                   return expect(v >= 1 && v <= history_depth,
+                                 "expected 1..history_depth (" + std::to_string(history_depth) + ")");
+                 }));
     a->Visit(NCS_NVP(reliable_control).doc("realtime: control path readers RELIABLE (false: BEST_EFFORT)"));
     a->Visit(NCS_NVP(liveliness_lease).doc("[s] automatic liveliness lease of every writer").check([](const double& v) {
-      return expect(v >= 1e-3 && v <= kConfigMaxTimeout, "expected 0.001 <= liveliness_lease <= 3600 s, got " + config_number(v));
+      return expect(v >= 1e-3 && v <= kConfigMaxTimeout,
+                    "expected 0.001 <= liveliness_lease <= 3600 s, got " + config_number(v));
     }));
     a->Visit(NCS_NVP(deadline_factor).doc("realtime: reader deadline = factor * period").check([](const double& v) {
       return expect(v >= 1 && v <= 1000, "expected 1 <= deadline_factor <= 1000, got " + config_number(v));
     }));
-    a->Visit(NCS_NVP(layout).doc("per-loop or per-role (one process per role serving all loops)").check([](const std::string& v) {
-      return expect(v == "per-loop" || v == "per-role", "expected per-loop or per-role");
-    }));
+    a->Visit(NCS_NVP(layout)
+                 .doc("per-loop or per-role (one process per role serving all loops)")
+                 .check([](const std::string& v) {
+                   return expect(v == "per-loop" || v == "per-role", "expected per-loop or per-role");
+                 }));
     a->Visit(NCS_NVP(profiles_file)
-                 .doc("Fast DDS XML profiles file (\"\": none); its default participant profile sets the transport instead of dds.transport")
+                 .doc("Fast DDS XML profiles file (\"\": none); its default participant profile sets the transport "
+                      "instead of dds.transport")
                  .check([](const std::string& v) {
                    return expect(v.empty() || v.find('\n') == std::string::npos, "expected a file path");
                  }));
     a->Visit(NCS_NVP(ros2_names).doc("ROS 2 names: topics rt/ncs/<loop>/<signal>, types ncs::msg::dds_::<Type>_"));
-    a->Visit(NCS_NVP(dispatch).doc("auto, listener, worker or waitset: which thread runs the sample callbacks").check([](const std::string& v) {
-      return expect(v == "auto" || v == "listener" || v == "worker" || v == "waitset",
-                    "expected auto, listener, worker or waitset, got '" + v + "'");
-    }));
+    a->Visit(NCS_NVP(dispatch)
+                 .doc("auto, listener, worker or waitset: which thread runs the sample callbacks")
+                 .check([](const std::string& v) {
+                   return expect(v == "auto" || v == "listener" || v == "worker" || v == "waitset",
+                                 "expected auto, listener, worker or waitset, got '" + v + "'");
+                 }));
     a->Visit(NCS_NVP(lockstep_control)
-                 .doc("lockstep control-path readers: auto (best-effort on loopback, reliable across hosts), best-effort or reliable")
+                 .doc("lockstep control-path readers: auto (best-effort on loopback, reliable across hosts), "
+                      "best-effort or reliable")
                  .check([](const std::string& v) {
                    return expect(v == "auto" || v == "best-effort" || v == "reliable",
                                  "expected auto, best-effort or reliable, got '" + v + "'");
                  }));
-    a->Visit(NCS_NVP(history_memory)
-                 .doc("history memory of sample endpoints: preallocated-realloc, preallocated, dynamic or dynamic-reusable")
+    a->Visit(
+        NCS_NVP(history_memory)
+            .doc("history memory of sample endpoints: preallocated-realloc, preallocated, dynamic or dynamic-reusable")
+            .check([](const std::string& v) {
+              return expect(
+                  v == "preallocated-realloc" || v == "preallocated" || v == "dynamic" || v == "dynamic-reusable",
+                  "expected preallocated-realloc, preallocated, dynamic or dynamic-reusable, got '" + v + "'");
+            }));
+    a->Visit(NCS_NVP(publish_mode)
+                 .doc("sync (write delivers in the caller's thread) or async (a publisher thread)")
                  .check([](const std::string& v) {
-                   return expect(v == "preallocated-realloc" || v == "preallocated" || v == "dynamic" || v == "dynamic-reusable",
-                                 "expected preallocated-realloc, preallocated, dynamic or dynamic-reusable, got '" + v + "'");
+                   return expect(v == "sync" || v == "async", "expected sync or async, got '" + v + "'");
                  }));
-    a->Visit(NCS_NVP(publish_mode).doc("sync (write delivers in the caller's thread) or async (a publisher thread)").check([](const std::string& v) {
-      return expect(v == "sync" || v == "async", "expected sync or async, got '" + v + "'");
-    }));
     a->Visit(NCS_NVP(security).doc("DDS Security: authentication, access control, encryption (docs/SECURITY.md)"));
   }
 };
@@ -150,32 +171,35 @@ struct ClockConfig {
     return static_cast<std::uint64_t>(std::llround(duration / period * per_period));
   }
   ClockMode mode{ClockMode::Lockstep};
-  double period{0.01};                   // sample period T [s]
-  double duration{10.0};                 // simulated (lockstep) or wall (realtime) length [s]
-  double step_timeout{5.0};              // lockstep: bounded wait for a peer [s]
-  double startup_timeout{20.0};          // every process: wait for its peers to match [s]
-  double realtime_step{1e-3};            // realtime plant: internal integration step [s]
-  double state_rate_factor{1.0};         // realtime plant: publish state this many times per period
-  int realtime_priority{0};              // SCHED_FIFO priority (1..99) of the loop's processes; 0: normal scheduling
-                                         // (default: 50 in real time, 0 in lockstep)
-  bool lock_memory{false};               // mlockall + pre-faulted stack and heap (default: true in real time)
-  std::string cpus;                      // CPU list the loop's processes are pinned to ("1", "0-1", "0,2"); "": no pinning
-  bool anchoring{true};                  // real time: deliveries at the sample's intended time (false: arrival + delay)
-  double timing_tolerance{0.0};          // real time: lateness a sample may have [s] (default: period / 10)
-  double delivery_lead{0.001};           // real time: a channel publishes this early, its consumer holds [s] (0: off)
+  double period{0.01};            // sample period T [s]
+  double duration{10.0};          // simulated (lockstep) or wall (realtime) length [s]
+  double step_timeout{5.0};       // lockstep: bounded wait for a peer [s]
+  double startup_timeout{20.0};   // every process: wait for its peers to match [s]
+  double realtime_step{1e-3};     // realtime plant: internal integration step [s]
+  double state_rate_factor{1.0};  // realtime plant: publish state this many times per period
+  int realtime_priority{0};       // SCHED_FIFO priority (1..99) of the loop's processes; 0: normal scheduling
+                                  // (default: 50 in real time, 0 in lockstep)
+  bool lock_memory{false};        // mlockall + pre-faulted stack and heap (default: true in real time)
+  std::string cpus;               // CPU list the loop's processes are pinned to ("1", "0-1", "0,2"); "": no pinning
+  bool anchoring{true};           // real time: deliveries at the sample's intended time (false: arrival + delay)
+  double timing_tolerance{0.0};   // real time: lateness a sample may have [s] (default: period / 10)
+  double delivery_lead{0.001};    // real time: a channel publishes this early, its consumer holds [s] (0: off)
 
   // The CPUs of `cpus` (empty: no pinning); throws std::invalid_argument on a malformed list.
   static std::vector<int> parse_cpus(const std::string& list);
 
   template <typename Archive>
   void Serialize(Archive* a) {
-    a->Visit(NCS_NVP(mode).doc("lockstep or realtime").text_as(parse_clock_mode, [](const ClockMode& m) { return to_string(m); }));
+    a->Visit(NCS_NVP(mode).doc("lockstep or realtime").text_as(parse_clock_mode, [](const ClockMode& m) {
+      return to_string(m);
+    }));
     a->Visit(NCS_NVP(period).doc("sample period T [s]").check([](const double& v) {
       return expect(v >= 1e-6 && v <= 10, "expected 1e-6 <= period <= 10 s, got " + config_number(v));
     }));
     a->Visit(NCS_NVP(duration).doc("simulated (lockstep) or wall (realtime) length [s]").check([this](const double& v) {
       if (!(v > 0)) return "expected duration > 0 s, got " + config_number(v);
-      return expect(v / period <= 1e8, "expected at most 1e8 samples (duration / period), got " + config_number(v / period));
+      return expect(v / period <= 1e8,
+                    "expected at most 1e8 samples (duration / period), got " + config_number(v / period));
     }));
     a->Visit(NCS_NVP(step_timeout).doc("lockstep: bounded wait for a peer [s]").check([](const double& v) {
       return expect(v > 0 && v <= kConfigMaxTimeout, "expected 0 < step_timeout <= 3600 s, got " + config_number(v));
@@ -187,40 +211,50 @@ struct ClockConfig {
                  .doc("realtime plant: internal integration step [s] (default: min(1 ms, period))")
                  .fallback([this] { return std::min(realtime_step, period); })
                  .check([this](const double& v) {
-                   return expect(v >= 1e-6 && v <= period, "expected 1e-6 <= realtime_step <= period (" + config_number(period) +
-                                                               " s), got " + config_number(v));
+                   return expect(v >= 1e-6 && v <= period, "expected 1e-6 <= realtime_step <= period (" +
+                                                               config_number(period) + " s), got " + config_number(v));
                  }));
-    a->Visit(NCS_NVP(state_rate_factor).doc("realtime plant: publish state this many times per period").check([](const double& v) {
-      return expect(v >= 1 && v <= 1000, "expected 1 <= state_rate_factor <= 1000, got " + config_number(v));
-    }));
+    a->Visit(NCS_NVP(state_rate_factor)
+                 .doc("realtime plant: publish state this many times per period")
+                 .check([](const double& v) {
+                   return expect(v >= 1 && v <= 1000,
+                                 "expected 1 <= state_rate_factor <= 1000, got " + config_number(v));
+                 }));
     a->Visit(NCS_NVP(realtime_priority)
                  .doc("SCHED_FIFO priority 1..99 of the loop's processes (0: normal scheduling; default 50 in real "
                       "time, 0 in lockstep; refused without privileges: the run says so and goes on)")
                  .fallback([this] { return mode == ClockMode::Realtime ? 50 : 0; })
-                 .check([](const int& v) { return expect(v >= 0 && v <= 99, "expected 0 (off) or a SCHED_FIFO priority 1..99"); }));
+                 .check([](const int& v) {
+                   return expect(v >= 0 && v <= 99, "expected 0 (off) or a SCHED_FIFO priority 1..99");
+                 }));
     a->Visit(NCS_NVP(lock_memory)
                  .doc("lock the loop's processes in memory, stack and heap pre-faulted (mlockall; default true in real "
                       "time; needs root or an unlimited memlock limit, else the run says so and goes on)")
                  .fallback([this] { return mode == ClockMode::Realtime; }));
-    a->Visit(NCS_NVP(cpus).doc("CPUs the loop's processes are pinned to, as taskset lists them (\"1\", \"0-1\", \"0,2\"); "
-                               "\"\": no pinning").check([](const std::string& v) {
-      try {
-        parse_cpus(v);
-        return std::string();
-      } catch (const std::exception& e) {
-        return std::string("expected a CPU list such as \"1\", \"0-1\" or \"0,2\" (") + e.what() + "), got '" + v + "'";
-      }
-    }));
-    a->Visit(NCS_NVP(anchoring).doc("real time: each channel delivers a sample at its intended time (sensor stamp + "
-                                    "the delays on its path + the controller's computation), absorbing the emulator's "
-                                    "own hops; false: at arrival + delay (the hops add to the delay)"));
-    a->Visit(NCS_NVP(timing_tolerance)
-                 .doc("real time: lateness a sample may have [s] before the run's timing is degraded (default: period / 10)")
-                 .fallback([this] { return 0.1 * period; })
-                 .check([this](const double& v) {
-                   return expect(v > 0 && v <= period, "expected 0 < timing_tolerance <= period (" + config_number(period) +
-                                                           " s), got " + config_number(v));
+    a->Visit(NCS_NVP(cpus)
+                 .doc("CPUs the loop's processes are pinned to, as taskset lists them (\"1\", \"0-1\", \"0,2\"); "
+                      "\"\": no pinning")
+                 .check([](const std::string& v) {
+                   try {
+                     parse_cpus(v);
+                     return std::string();
+                   } catch (const std::exception& e) {
+                     return std::string("expected a CPU list such as \"1\", \"0-1\" or \"0,2\" (") + e.what() +
+                            "), got '" + v + "'";
+                   }
                  }));
+    a->Visit(
+        NCS_NVP(anchoring).doc("real time: each channel delivers a sample at its intended time (sensor stamp + "
+                               "the delays on its path + the controller's computation), absorbing the emulator's "
+                               "own hops; false: at arrival + delay (the hops add to the delay)"));
+    a->Visit(
+        NCS_NVP(timing_tolerance)
+            .doc("real time: lateness a sample may have [s] before the run's timing is degraded (default: period / 10)")
+            .fallback([this] { return 0.1 * period; })
+            .check([this](const double& v) {
+              return expect(v > 0 && v <= period, "expected 0 < timing_tolerance <= period (" + config_number(period) +
+                                                      " s), got " + config_number(v));
+            }));
     a->Visit(NCS_NVP(delivery_lead)
                  .doc("real time: each channel publishes a sample this much before its intended delivery (at most its "
                       "network.delay) and the consumer (controller, actuator) holds it until then, so the hop to the "
@@ -233,7 +267,7 @@ struct ClockConfig {
 
 struct LoopConfig {
   std::string name;
-  std::string plant_process{"plant"};    // "plant" (simulated) or "bridge" (QBot 2e hardware in the loop)
+  std::string plant_process{"plant"};  // "plant" (simulated) or "bridge" (QBot 2e hardware in the loop)
   PlantConfig plant;
   // What the controller knows of psi/phi: by default the plant's own functions.
   std::optional<std::string> controller_psi;
@@ -248,10 +282,10 @@ struct LoopConfig {
 
 struct RecordingConfig {
   bool enabled{true};
-  double transient{-1.0};                // [s] after this, max ||z|| is compared with Theorem 1 (-1: half the duration)
-  double lipschitz_region{2.0};          // half-width of the box around (x_s, 0, ...) for estimated Lipschitz constants
-  int nice{10};                          // realtime: nice value of ncs-record: the loop's processes take the CPU first
-  bool allow_loss{false};                // realtime: a run whose recorder lost samples still succeeds (the loss is reported)
+  double transient{-1.0};        // [s] after this, max ||z|| is compared with Theorem 1 (-1: half the duration)
+  double lipschitz_region{2.0};  // half-width of the box around (x_s, 0, ...) for estimated Lipschitz constants
+  int nice{10};                  // realtime: nice value of ncs-record: the loop's processes take the CPU first
+  bool allow_loss{false};        // realtime: a run whose recorder lost samples still succeeds (the loss is reported)
   // Who writes the signal files: "local" (lockstep: each unit appends the rows of the samples it
   // publishes to the run's folder, so nothing on the control path waits for an observer),
   // "observer" (ncs-record subscribes to every topic; the plant waits for its acknowledgments in
@@ -260,7 +294,7 @@ struct RecordingConfig {
   // What the signal rows are written as: "csv" (<out>/<loop>/<signal>.csv), "mcap" (<out>/run.mcap,
   // the samples' CDR bytes, docs/RECORDING.md) or "both".
   std::string format{"both"};
-  std::optional<double> L_psi;           // given Lipschitz constants (else estimated on the region)
+  std::optional<double> L_psi;  // given Lipschitz constants (else estimated on the region)
   std::optional<double> L_phi;
 
   // transient -1 and collect auto are resolved by load_scenario (they depend on the clock).
@@ -268,35 +302,52 @@ struct RecordingConfig {
   void Serialize(Archive* a) {
     a->Visit(NCS_NVP(enabled).doc("record the signals and write the summary"));
     // >= duration is allowed: `--set clock.duration=2` on a file with transient 10.
-    a->Visit(NCS_NVP(transient).doc("[s] after this, max ||z|| is compared with Theorem 1 (-1: half the duration)").check([](const double& v) {
-      return expect(v == -1.0 || v >= 0, "expected -1 (half the duration) or a time >= 0 s, got " + config_number(v));
+    a->Visit(NCS_NVP(transient)
+                 .doc("[s] after this, max ||z|| is compared with Theorem 1 (-1: half the duration)")
+                 .check([](const double& v) {
+                   return expect(v == -1.0 || v >= 0,
+                                 "expected -1 (half the duration) or a time >= 0 s, got " + config_number(v));
+                 }));
+    a->Visit(NCS_NVP(lipschitz_region)
+                 .doc("half-width of the box around (x_s, 0, ...) for estimated Lipschitz constants")
+                 .check([](const double& v) {
+                   return expect(v > 0 && v <= 1e6, "expected 0 < lipschitz_region <= 1e6, got " + config_number(v));
+                 }));
+    a->Visit(NCS_NVP(nice).doc("realtime: nice value 0..19 of ncs-record").check([](const int& v) {
+      return expect(v >= 0 && v <= 19, "expected 0..19");
     }));
-    a->Visit(NCS_NVP(lipschitz_region).doc("half-width of the box around (x_s, 0, ...) for estimated Lipschitz constants").check([](const double& v) {
-      return expect(v > 0 && v <= 1e6, "expected 0 < lipschitz_region <= 1e6, got " + config_number(v));
-    }));
-    a->Visit(NCS_NVP(nice).doc("realtime: nice value 0..19 of ncs-record").check([](const int& v) { return expect(v >= 0 && v <= 19, "expected 0..19"); }));
     a->Visit(NCS_NVP(allow_loss).doc("realtime: a run whose recorder lost samples still succeeds"));
-    a->Visit(NCS_NVP(collect).doc("auto (= local), local (the units write the rows of what they publish, off the control path) or observer (ncs-record subscribes to every signal)").check([](const std::string& v) {
-      return expect(v == "auto" || v == "local" || v == "observer", "expected auto, local or observer, got '" + v + "'");
-    }));
+    a->Visit(NCS_NVP(collect)
+                 .doc("auto (= local), local (the units write the rows of what they publish, off the control path) or "
+                      "observer (ncs-record subscribes to every signal)")
+                 .check([](const std::string& v) {
+                   return expect(v == "auto" || v == "local" || v == "observer",
+                                 "expected auto, local or observer, got '" + v + "'");
+                 }));
     a->Visit(NCS_NVP(format)
                  .doc("csv (<out>/<loop>/<signal>.csv), mcap (<out>/run.mcap, docs/RECORDING.md) or both")
                  .check([](const std::string& v) {
                    return expect(v == "csv" || v == "mcap" || v == "both",
                                  "expected csv, mcap or both, got '" + v + "'");
                  }));
-    a->Visit(NCS_NVP(L_psi).doc("given Lipschitz constant of psi (else estimated on the region)").check([](const std::optional<double>& v) {
-      return expect(!v || *v >= 0, "expected a Lipschitz constant >= 0, got " + config_number(v.value_or(0)));
-    }));
-    a->Visit(NCS_NVP(L_phi).doc("given Lipschitz constant of phi (else estimated on the region)").check([](const std::optional<double>& v) {
-      return expect(!v || *v >= 0, "expected a Lipschitz constant >= 0, got " + config_number(v.value_or(0)));
-    }));
+    a->Visit(NCS_NVP(L_psi)
+                 .doc("given Lipschitz constant of psi (else estimated on the region)")
+                 .check([](const std::optional<double>& v) {
+                   return expect(!v || *v >= 0,
+                                 "expected a Lipschitz constant >= 0, got " + config_number(v.value_or(0)));
+                 }));
+    a->Visit(NCS_NVP(L_phi)
+                 .doc("given Lipschitz constant of phi (else estimated on the region)")
+                 .check([](const std::optional<double>& v) {
+                   return expect(!v || *v >= 0,
+                                 "expected a Lipschitz constant >= 0, got " + config_number(v.value_or(0)));
+                 }));
   }
 };
 
 struct Variant {
   std::string name;
-  std::vector<std::string> sets;         // PATH=VALUE overrides
+  std::vector<std::string> sets;  // PATH=VALUE overrides
 };
 
 struct NamedMedium {
@@ -307,13 +358,13 @@ struct NamedMedium {
 struct Scenario {
   std::string name;
   std::string description;
-  std::string source;                    // file it came from
+  std::string source;  // file it came from
   DdsConfig dds;
   ClockConfig clock;
   RecordingConfig recording;
   std::vector<LoopConfig> loops;
   std::vector<Variant> variants;
-  std::vector<NamedMedium> networks;     // shared media (docs/NETWORKS.md), in file order
+  std::vector<NamedMedium> networks;  // shared media (docs/NETWORKS.md), in file order
 };
 
 // The channels attached to a medium, in index order: loop order, uplink before downlink, named

@@ -28,12 +28,16 @@ struct SecurityConfig {
   void Serialize(Archive* a) {
     a->Visit(NCS_NVP(enabled).doc(
         "DDS Security on (default: false on loopback, true for udp, discovery-server and a bridge on a real device)"));
-    a->Visit(NCS_NVP(keystore).doc("keystore of `tools/ncs keys` (relative: beside out/)").check([](const std::string& v) {
-      return expect(!v.empty(), "expected a folder (the keystore of `tools/ncs keys`), got an empty string");
-    }));
-    a->Visit(NCS_NVP(protection).doc("encrypt, sign or none: payload protection (discovery is always authenticated)").check([](const std::string& v) {
-      return expect(v == "encrypt" || v == "sign" || v == "none", "expected encrypt, sign or none, got '" + v + "'");
-    }));
+    a->Visit(
+        NCS_NVP(keystore).doc("keystore of `tools/ncs keys` (relative: beside out/)").check([](const std::string& v) {
+          return expect(!v.empty(), "expected a folder (the keystore of `tools/ncs keys`), got an empty string");
+        }));
+    a->Visit(NCS_NVP(protection)
+                 .doc("encrypt, sign or none: payload protection (discovery is always authenticated)")
+                 .check([](const std::string& v) {
+                   return expect(v == "encrypt" || v == "sign" || v == "none",
+                                 "expected encrypt, sign or none, got '" + v + "'");
+                 }));
   }
 };
 

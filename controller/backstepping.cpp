@@ -78,11 +78,11 @@ Eigen::VectorXd project_ball(const Eigen::VectorXd& theta_hat, const Eigen::Vect
          std::to_string(gamma.cols()) + ") of the same size");
   }
   const double P = theta_hat.squaredNorm() - L * L;  // (25) P(theta) = theta^T theta - L^2
-  const double gtau = theta_hat.dot(tau);             // grad P^T tau / 2
-  if (P < 0.0 || gtau <= 0.0) return tau;             // (25) interior, or pointing inward
-  const Eigen::VectorXd Gg = gamma * theta_hat;       // Gamma grad P / 2
-  const double gGg = theta_hat.dot(Gg);               // grad P^T Gamma grad P / 4 > 0 (||theta_hat|| >= L > 0)
-  return tau - Gg * (gtau / gGg);                     // (25) (I - Gamma g g^T / (g^T Gamma g)) tau
+  const double gtau = theta_hat.dot(tau);            // grad P^T tau / 2
+  if (P < 0.0 || gtau <= 0.0) return tau;            // (25) interior, or pointing inward
+  const Eigen::VectorXd Gg = gamma * theta_hat;      // Gamma grad P / 2
+  const double gGg = theta_hat.dot(Gg);              // grad P^T Gamma grad P / 4 > 0 (||theta_hat|| >= L > 0)
+  return tau - Gg * (gtau / gGg);                    // (25) (I - Gamma g g^T / (g^T Gamma g)) tau
 }
 
 bool clamp_to_ball(Eigen::VectorXd& theta, double L) {
@@ -101,8 +101,8 @@ BacksteppingController::BacksteppingController(ControllerConfig cfg, ModelFuncti
   r_ = model_.r;
   A_ = backstepping_gains(cfg_.c);
   T_ = backstepping_error_matrix(cfg_.c);
-  gamma_inv_ = r_ > 0 ? Eigen::MatrixXd(cfg_.gamma.llt().solve(Eigen::MatrixXd::Identity(r_, r_)))
-                      : Eigen::MatrixXd(0, 0);
+  gamma_inv_ =
+      r_ > 0 ? Eigen::MatrixXd(cfg_.gamma.llt().solve(Eigen::MatrixXd::Identity(r_, r_))) : Eigen::MatrixXd(0, 0);
 }
 
 void BacksteppingController::check_sizes(const Eigen::VectorXd& x, const char* what) const {
@@ -122,8 +122,8 @@ void BacksteppingController::check_theta(const Eigen::VectorXd& theta, const cha
 double BacksteppingController::compute_errors(const Eigen::VectorXd& x, Eigen::VectorXd& z) const {
   z.resize(n_);
   const Eigen::VectorXd& c = cfg_.c;
-  z[0] = x[0] - cfg_.setpoint;   // (19) z_1^q = x_1^q - x_s  ((8) on the true state)
-  double alpha = -c[0] * z[0];   // (21) alpha_1^q = -c_1 z_1^q
+  z[0] = x[0] - cfg_.setpoint;    // (19) z_1^q = x_1^q - x_s  ((8) on the true state)
+  double alpha = -c[0] * z[0];    // (21) alpha_1^q = -c_1 z_1^q
   for (int i = 1; i < n_; ++i) {  // 0-based i: step i+1 of the recursion
     z[i] = x[i] - alpha;          // (20) z_i^q = x_i^q - alpha_{i-1}^q
     double sum = 0.0;             // (22) sum_k d alpha_{i-1}/d x_k * x_{k+1}^q
@@ -153,13 +153,13 @@ void BacksteppingController::step(const Eigen::VectorXd& xq, const Eigen::Vector
   if (phi.size() != r_) {
     fail("model.phi: expected r = " + std::to_string(r_) + " components, got " + std::to_string(phi.size()));
   }
-  out.v = out.alpha_n - psi - theta_hat.dot(phi);        // (24) v = alpha_n^q - psi(x^q) - theta_hat^T phi(x^q)
+  out.v = out.alpha_n - psi - theta_hat.dot(phi);  // (24) v = alpha_n^q - psi(x^q) - theta_hat^T phi(x^q)
   out.tau.noalias() = cfg_.gamma * phi;
-  out.tau *= out.z[n_ - 1];                              // (25) tau = Gamma phi(x^q) z_n^q
+  out.tau *= out.z[n_ - 1];  // (25) tau = Gamma phi(x^q) z_n^q
   if (cfg_.projection) {
     const Eigen::VectorXd p = project_ball(theta_hat, out.tau, cfg_.gamma, cfg_.L_theta);  // (25) Proj{tau}
     out.projected = (p.array() != out.tau.array()).any();
-    out.theta_hat_next.noalias() += dt * p;              // explicit Euler step of (25)
+    out.theta_hat_next.noalias() += dt * p;                                     // explicit Euler step of (25)
     if (clamp_to_ball(out.theta_hat_next, cfg_.L_theta)) out.projected = true;  // keep ||theta_hat|| <= L_theta
   } else {
     out.theta_hat_next.noalias() += dt * out.tau;

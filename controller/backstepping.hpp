@@ -49,8 +49,8 @@ class BacksteppingController {
   // (58): 0.5 ||z(x)||^2 + 0.5 (theta - theta_hat)^T Gamma^{-1} (theta - theta_hat).
   double lyapunov(const Eigen::VectorXd& x, const Eigen::VectorXd& theta_hat, const Eigen::VectorXd& theta) const;
 
-  const Eigen::MatrixXd& gains() const { return A_; }              // backstepping_gains(c)
-  const Eigen::MatrixXd& error_matrix() const { return T_; }       // backstepping_error_matrix(c)
+  const Eigen::MatrixXd& gains() const { return A_; }         // backstepping_gains(c)
+  const Eigen::MatrixXd& error_matrix() const { return T_; }  // backstepping_error_matrix(c)
   const Eigen::MatrixXd& gamma_inverse() const { return gamma_inv_; }
   const ControllerConfig& config() const { return cfg_; }
   const ModelFunctions& model() const { return model_; }

@@ -23,12 +23,14 @@ struct ControllerConfig {
   template <typename Archive>
   void Serialize(Archive* a) {
     a->Visit(NCS_NVP(c).doc("gains c_1..c_n > 0"));
-    a->Visit(NCS_NVP(gamma).doc("adaptation gain: r x r symmetric positive definite (scalar: times identity, list: diagonal)"));
+    a->Visit(NCS_NVP(gamma).doc(
+        "adaptation gain: r x r symmetric positive definite (scalar: times identity, list: diagonal)"));
     a->Visit(NCS_NVP(L_theta).doc("projection radius: ||theta_hat|| <= L_theta"));
     a->Visit(NCS_NVP(theta_hat0).doc("initial estimate (r values), ||theta_hat0|| <= L_theta"));
     a->Visit(NCS_NVP(setpoint).doc("x_s: z_1 = x_1 - x_s"));
     a->Visit(NCS_NVP(projection).doc("false: plain integrator theta' = tau (no ball, no radial map)"));
-    a->Visit(NCS_NVP(external).doc("true: your own program serves this unit over the topics (docs/EXTERNAL.md); the launcher does not start it"));
+    a->Visit(NCS_NVP(external).doc(
+        "true: your own program serves this unit over the topics (docs/EXTERNAL.md); the launcher does not start it"));
   }
 };
 

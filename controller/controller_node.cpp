@@ -27,10 +27,11 @@ class ControllerNode : public Node {
     cmd_ = own(p.writer<msg::Command>(dds::topic_name(loop.name, "command"), dds::TopicClass::Sample));
     tel_ = own(p.writer<msg::Telemetry>(dds::topic_name(loop.name, "telemetry"), dds::TopicClass::Sample));
     in_ = own(p.reader<msg::QuantizedSignal>(dds::topic_name(loop.name, "measurement_q"), dds::TopicClass::Sample,
-                                         [this](const msg::QuantizedSignal& q) { on_sample(q); }));
+                                             [this](const msg::QuantizedSignal& q) { on_sample(q); }));
   }
   bool ready() const override {
-    return dds::reader_ready(in_, ctx_, loop_, "measurement_q") && dds::writer_ready(cmd_, dds::expected_readers(ctx_.scenario, 1), loop_, "command") &&
+    return dds::reader_ready(in_, ctx_, loop_, "measurement_q") &&
+           dds::writer_ready(cmd_, dds::expected_readers(ctx_.scenario, 1), loop_, "command") &&
            dds::writer_ready(tel_, dds::expected_readers(ctx_.scenario, 0));
   }
   std::uint64_t last_k() const override { return k_; }
@@ -58,8 +59,9 @@ class ControllerNode : public Node {
   void on_sample(const msg::QuantizedSignal& q) {
     if (!valid(q)) return;
     std::lock_guard<std::mutex> lock(mutex_);
-    held_.receive(q, q.header().intended_ns(), dds::monotonic_ns(),
-                  [this](const msg::QuantizedSignal& s, std::int64_t due) { act(s, due); }, [this] { ctx_.wake(); });
+    held_.receive(
+        q, q.header().intended_ns(), dds::monotonic_ns(),
+        [this](const msg::QuantizedSignal& s, std::int64_t due) { act(s, due); }, [this] { ctx_.wake(); });
   }
 
   // Under mutex_: the control law on q now; due its intended delivery (0: none, lockstep or an
@@ -106,8 +108,8 @@ class ControllerNode : public Node {
   dds::Writer<msg::Command>* cmd_{nullptr};
   dds::Writer<msg::Telemetry>* tel_{nullptr};
   dds::Reader<msg::QuantizedSignal>* in_{nullptr};
-  SampleCheck check_;    // the measurement_q reader's callback only
-  LatenessCount late_;   // real time: samples acted on later than intended + tolerance
+  SampleCheck check_;                     // the measurement_q reader's callback only
+  LatenessCount late_;                    // real time: samples acted on later than intended + tolerance
   HoldQueue<msg::QuantizedSignal> held_;  // samples that came before their intended delivery (the uplink's lead)
   bool stopped_{false};
   msg::Command cmd_msg_;
@@ -117,6 +119,8 @@ class ControllerNode : public Node {
 
 }  // namespace
 
-std::unique_ptr<Node> make_controller_node(ProcessContext& ctx, const LoopConfig& loop) { return std::make_unique<ControllerNode>(ctx, loop); }
+std::unique_ptr<Node> make_controller_node(ProcessContext& ctx, const LoopConfig& loop) {
+  return std::make_unique<ControllerNode>(ctx, loop);
+}
 
 }  // namespace ncs

@@ -16,12 +16,12 @@ ControllerOutput ControllerUnit::step(std::uint64_t k, double t, const Eigen::Ve
   prev_t_ = t;
   law_.step(xq, theta_hat_, dt, step_);
   ControllerOutput o;
-  const std::string what =
-      first_non_finite({{"v", &step_.v, 1},
-                        {"theta_hat_next", step_.theta_hat_next.data(), static_cast<std::size_t>(step_.theta_hat_next.size())},
-                        {"alpha_n", &step_.alpha_n, 1},
-                        {"z", step_.z.data(), static_cast<std::size_t>(step_.z.size())},
-                        {"V", &step_.V, 1}});
+  const std::string what = first_non_finite(
+      {{"v", &step_.v, 1},
+       {"theta_hat_next", step_.theta_hat_next.data(), static_cast<std::size_t>(step_.theta_hat_next.size())},
+       {"alpha_n", &step_.alpha_n, 1},
+       {"z", step_.z.data(), static_cast<std::size_t>(step_.z.size())},
+       {"V", &step_.V, 1}});
   if (!what.empty()) {
     const ModelFunctions& m = law_.model();
     std::string phi;

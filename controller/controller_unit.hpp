@@ -14,12 +14,12 @@
 namespace ncs {
 
 struct ControllerOutput {
-  double v{0.0};               // (24), to the downlink
-  Eigen::VectorXd theta_hat;   // the estimate the step used (recorded with it)
-  Eigen::VectorXd z;           // z^q
+  double v{0.0};              // (24), to the downlink
+  Eigen::VectorXd theta_hat;  // the estimate the step used (recorded with it)
+  Eigen::VectorXd z;          // z^q
   double alpha_n{0.0};
   double V{0.0};
-  std::string failure;         // non-empty: the law gave a non-finite value; nothing is to go out
+  std::string failure;  // non-empty: the law gave a non-finite value; nothing is to go out
 };
 
 class ControllerUnit {

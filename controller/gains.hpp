@@ -1,9 +1,11 @@
 // Constant partial derivatives of the backstepping virtual controls (10)-(11).
 //
-// With z_1 = x_1 - x_s (docs/paper/errata.md: set-point regulation) every alpha_i is linear in (x_1 - x_s, x_2, ..., x_i):
+// With z_1 = x_1 - x_s (docs/paper/errata.md: set-point regulation) every alpha_i is linear in (x_1 - x_s, x_2, ...,
+// x_i):
 //   alpha_i(x) = sum_k A(i-1, k-1) * (x_k - x_s [k == 1]),
 // so d alpha_i / d x_k = A(i-1, k-1) are constants depending only on c. They are derived by carrying alpha_i
-// as a coefficient vector through (10)-(11), NOT by the printed Remark 1 recursion (wrong for i >= 3, docs/paper/errata.md).
+// as a coefficient vector through (10)-(11), NOT by the printed Remark 1 recursion (wrong for i >= 3,
+// docs/paper/errata.md).
 #pragma once
 
 #include <Eigen/Dense>

@@ -12,8 +12,9 @@
 //   (like (60)) uses |psi(y)| <= L_psi ||y||, ||phi(y)|| <= L_phi ||y||: psi(0) = 0, phi(0) = 0 is implied.
 //
 // Lemma 2 (Appendix B). |Q1(x_i) - x_i| <= Delta1 + delta1 |x_i| with |x_i| <= L_{x_i} ||zbar_i||:
-//   |z_i^q - z_i| <= |x_i^q - x_i| + |alpha_{i-1}^q - alpha_{i-1}|  ->  (42), (44), (45) (docs/paper/errata.md reading),
-//   |alpha_i^q - alpha_i| <= c_i |z_i^q - z_i| + |z_{i-1}^q - z_{i-1}| + sum_k |d alpha_{i-1}/d x_k| |x_{k+1}^q - x_{k+1}|
+//   |z_i^q - z_i| <= |x_i^q - x_i| + |alpha_{i-1}^q - alpha_{i-1}|  ->  (42), (44), (45) (docs/paper/errata.md
+//   reading), |alpha_i^q - alpha_i| <= c_i |z_i^q - z_i| + |z_{i-1}^q - z_{i-1}| + sum_k |d alpha_{i-1}/d x_k|
+//   |x_{k+1}^q - x_{k+1}|
 //     -> (46) and (47) with L_{x_{k+1}} in the last sum: (83) has exactly that for i = 2 (|d alpha_1/dx_1| L_{x_2});
 //   the printed L_{x_k} of (47) would under-estimate delta1 |x_{k+1}|. `printed_sums` reproduces the print.
 //
@@ -43,8 +44,8 @@
 // (S* = margin/2 when M0 = 0). f -> inf at both ends and has one stationary point, so S* is the minimiser.
 // a_j = 0 terms need no budget; their r_j get a negligible 1e-12 margin (r_i > 0 is required).
 //
-// Set point x_s (docs/paper/errata.md: z_1 = x_1 - x_s, the uplink quantizes the absolute x_1). With xbar_s = (x_s, 0, .., 0)
-// every bound above holds for xbar - xbar_s in place of xbar, except |Q1(x_1) - x_1| <= Delta1 + delta1 |x_1|
+// Set point x_s (docs/paper/errata.md: z_1 = x_1 - x_s, the uplink quantizes the absolute x_1). With xbar_s = (x_s, 0,
+// .., 0) every bound above holds for xbar - xbar_s in place of xbar, except |Q1(x_1) - x_1| <= Delta1 + delta1 |x_1|
 // <= (Delta1 + delta1 |x_s|) + delta1 |z_1|. So the whole theorem holds with Delta1_eff = Delta1 + delta1 |x_s| for
 // Delta1 (only M changes, (49) does not), provided psi(xbar_s) = 0 and phi(xbar_s) = 0 (true for the robot).
 //
@@ -170,7 +171,7 @@ Theorem1Constants theorem1_constants(const Theorem1Input& in) {
       sum += std::abs(A(i - 1, j)) * (in.printed_sums ? k.L_x_i[i] : k.L_x_i[j + 1]);
     k.L_alpha_i[i] = c[i] + 1.0 + sum;
   }
-  k.L_x = k.L_x_i.norm();                                                    // (30)
+  k.L_x = k.L_x_i.norm();                                                         // (30)
   k.L_v = k.L_alpha_i[n - 1] + in.L_psi * k.L_x + in.L_theta * in.L_phi * k.L_x;  // (31)
 
   // Lemma 2: (40)-(48).
@@ -182,11 +183,11 @@ Theorem1Constants theorem1_constants(const Theorem1Input& in) {
   k.Delta2_z_i = Eigen::VectorXd::Zero(n);
   k.Delta1_alpha_i = Eigen::VectorXd::Zero(n);
   k.Delta2_alpha_i = Eigen::VectorXd::Zero(n);
-  k.Delta1_z_i[0] = k.Delta2_z_i[0] = 1.0;      // (42)
+  k.Delta1_z_i[0] = k.Delta2_z_i[0] = 1.0;           // (42)
   k.Delta1_alpha_i[0] = k.Delta2_alpha_i[0] = c[0];  // (43)
   for (int i = 1; i < n; ++i) {
-    k.Delta1_z_i[i] = 1.0 + k.Delta1_alpha_i[i - 1];           // (44), docs/paper/errata.md
-    k.Delta2_z_i[i] = k.L_x_i[i] + k.Delta2_alpha_i[i - 1];    // (45)
+    k.Delta1_z_i[i] = 1.0 + k.Delta1_alpha_i[i - 1];         // (44), docs/paper/errata.md
+    k.Delta2_z_i[i] = k.L_x_i[i] + k.Delta2_alpha_i[i - 1];  // (45)
     double s1 = 0.0, s2 = 0.0;
     for (int j = 0; j < i; ++j) {
       const double g = std::abs(A(i - 1, j));
@@ -204,12 +205,11 @@ Theorem1Constants theorem1_constants(const Theorem1Input& in) {
   const double d1 = in.delta1;
   const double Dz1n = k.Delta1_z_i[n - 1], Dz2n = k.Delta2_z_i[n - 1];
   k.B0 = kappa * in.L_theta * k.Delta1_phi * Dz1n;
-  k.B1 = in.L_theta * k.Delta1_phi +
-         kappa * in.L_theta * in.L_phi * (d1 * Dz2n + (1.0 + d1) * k.L_x * Dz1n);
+  k.B1 = in.L_theta * k.Delta1_phi + kappa * in.L_theta * in.L_phi * (d1 * Dz2n + (1.0 + d1) * k.L_x * Dz1n);
   k.B2 = in.L_theta * k.Delta2_phi + kappa * in.L_theta * in.L_phi * (1.0 + d1) * k.L_x * Dz2n;
   k.beta1 = k.L_v * (1.0 + d1 * k.Delta2_z);
   k.beta2 = k.Delta2_alpha_i[n - 1] + k.Delta2_psi + k.B2;  // (52), docs/paper/errata.md
-  k.c_min = c.minCoeff();                                     // (50), docs/paper/errata.md
+  k.c_min = c.minCoeff();                                   // (50), docs/paper/errata.md
   k.Delta1_eff = in.Delta1 + d1 * std::abs(in.setpoint);
   return k;
 }
@@ -233,8 +233,7 @@ Theorem1Result theorem1(const Theorem1Input& in) {
   const int n = k.n;
   const double D1 = k.Delta1_eff;
   res.margin = k.c_min - in.delta2 * k.beta1 - in.delta1 * k.beta2;
-  res.a = {in.Delta2, in.delta2 * k.L_v * D1 * k.Delta1_z, D1 * k.Delta1_alpha_i[n - 1], D1 * k.Delta1_psi,
-           D1 * k.B1};
+  res.a = {in.Delta2, in.delta2 * k.L_v * D1 * k.Delta1_z, D1 * k.Delta1_alpha_i[n - 1], D1 * k.Delta1_psi, D1 * k.B1};
   res.M0 = D1 * D1 * k.B0;
   res.condition_holds = res.margin > 0.0;
   if (!res.condition_holds) {
@@ -284,11 +283,11 @@ std::string Theorem1Result::table() const {
   std::ostringstream os;
   os << "Theorem 1 (sufficient condition (49), ultimate bound (53))\n";
   os << "  inputs:  n = " << K.n << ", c = " << text_vec(in.c) << "\n";
-  os << "           delta1 = " << fmt(in.delta1) << ", Delta1 = " << fmt(in.Delta1)
-     << ", delta2 = " << fmt(in.delta2) << ", Delta2 = " << fmt(in.Delta2) << "\n";
+  os << "           delta1 = " << fmt(in.delta1) << ", Delta1 = " << fmt(in.Delta1) << ", delta2 = " << fmt(in.delta2)
+     << ", Delta2 = " << fmt(in.Delta2) << "\n";
   if (in.setpoint != 0.0)
-    os << "           set point x_s = " << fmt(in.setpoint) << ": Delta1_eff = Delta1 + delta1 |x_s| = "
-       << fmt(K.Delta1_eff) << " (used for Delta1 below)\n";
+    os << "           set point x_s = " << fmt(in.setpoint)
+       << ": Delta1_eff = Delta1 + delta1 |x_s| = " << fmt(K.Delta1_eff) << " (used for Delta1 below)\n";
   os << "           L_psi = " << fmt(in.L_psi) << ", L_phi = " << fmt(in.L_phi) << ", L_theta = " << fmt(in.L_theta)
      << "  [Lipschitz constants: " << (in.lipschitz_source.empty() ? "not stated" : in.lipschitz_source) << "]\n";
   os << "           ||theta_tilde|| <= " << fmt(in.theta_tilde_factor) << " L_theta"
@@ -480,8 +479,8 @@ Theorem1Solution theorem1_solve_gain_scale(const Theorem1Input& base) {
   sol.upper = end_ok == last ? std::numeric_limits<double>::infinity()
                              : bisect(margin, grid(end_ok), grid(end_ok + 1), sol.evaluations);
   sol.note = std::string("smallest common gain scale s (c -> s c) with (49): log scan of [1e-3, 1e3], then bisection") +
-             (first_ok == 0 ? " (certified already at the scan's lower end 1e-3)" : "") +
-             "; certified for s in [" + fmt(sol.value) + ", " + fmt(sol.upper) + "]";
+             (first_ok == 0 ? " (certified already at the scan's lower end 1e-3)" : "") + "; certified for s in [" +
+             fmt(sol.value) + ", " + fmt(sol.upper) + "]";
   sol.result = theorem1(with_scale(base, sol.value));
   sol.margin = sol.result.margin;
   for (double f : {1.1, 1.25, 1.5, 2.0}) {
@@ -495,8 +494,8 @@ Theorem1Solution theorem1_solve_gain_scale(const Theorem1Input& base) {
 std::string Theorem1Solution::table() const {
   std::ostringstream os;
   const bool is_delta = parameter == "delta";
-  os << "Certified design: solve (49) for " << (is_delta ? "delta1 = delta2 = delta" : "a common gain scale s (c -> s c)")
-     << "\n  " << note << "\n";
+  os << "Certified design: solve (49) for "
+     << (is_delta ? "delta1 = delta2 = delta" : "a common gain scale s (c -> s c)") << "\n  " << note << "\n";
   if (found) {
     os << "  " << (is_delta ? "delta* = " : "s* = ") << fmt(value);
     if (!is_delta) os << " (c = " << text_vec(result.in.c) << "), certified up to s = " << fmt(upper);
@@ -522,8 +521,7 @@ std::string Theorem1Solution::json() const {
   for (std::size_t i = 0; i < ladder.size(); ++i)
     os << (i ? ", " : "") << "{\"value\": " << json_num(ladder[i][0]) << ", \"margin\": " << json_num(ladder[i][1])
        << ", \"bound\": " << json_num(ladder[i][2]) << "}";
-  os << "],\n\"result\": " << result.json()
-     << "}";
+  os << "],\n\"result\": " << result.json() << "}";
   return os.str();
 }
 
@@ -670,8 +668,8 @@ struct JacobianSearch {
 }  // namespace
 
 LipschitzEstimate estimate_lipschitz_detailed(const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& f,
-                                              const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
-                                              int samples, std::uint64_t seed) {
+                                              const Eigen::VectorXd& lower, const Eigen::VectorXd& upper, int samples,
+                                              std::uint64_t seed) {
   check_lipschitz_args(f, lower, upper, samples);
   const Eigen::Index n = lower.size();
   LipschitzEstimate est;
@@ -702,8 +700,8 @@ LipschitzEstimate estimate_lipschitz_detailed(const std::function<Eigen::VectorX
   for (Eigen::Index i = 0; i < n; ++i) how << (i ? " x " : "") << "[" << fmt(lower[i]) << ", " << fmt(upper[i]) << "]";
   how << ": max of " << samples << " random difference quotients (" << fmt(est.pair_max)
       << ") and ||J||_2 by central differences at " << (corners ? std::to_string(1L << n) + " corners, " : "")
-      << samples << " random points and " << refine_steps << " refinement points (" << fmt(est.jacobian_max)
-      << " at " << text_vec(est.argmax) << "); seed " << seed << "; sampled, not certified";
+      << samples << " random points and " << refine_steps << " refinement points (" << fmt(est.jacobian_max) << " at "
+      << text_vec(est.argmax) << "); seed " << seed << "; sampled, not certified";
   est.how = how.str();
   return est;
 }

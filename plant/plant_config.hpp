@@ -12,16 +12,16 @@
 namespace ncs {
 
 struct PlantConfig {
-  std::string model{"nth-order"};    // "nth-order" (eq. 7) or "qbot" (eqs. 64-65, n=2, hardware-in-the-loop model)
-  int order{2};                      // n (qbot: must be 2)
-  std::string psi{"0"};              // nth-order: expression in x1..xn
-  std::vector<std::string> phi;      // nth-order: r expressions
-  Eigen::VectorXd theta;             // true parameter (r)
-  Eigen::VectorXd x0;                // initial state (n)
-  std::string disturbance{"0"};      // additive d(t, x) on xdot_n: expression in t, x1..xn
-  std::string damping{"v2"};         // qbot: "v2" -> -theta v^2 as printed (65); "v-abs-v" -> -theta v|v|
-  std::string integrator{"rk4"};     // "rk4": fixed step with `substeps` per sample period (lockstep-reproducible);
-                                     // "dopri5": error-controlled (abs_tol, rel_tol)
+  std::string model{"nth-order"};  // "nth-order" (eq. 7) or "qbot" (eqs. 64-65, n=2, hardware-in-the-loop model)
+  int order{2};                    // n (qbot: must be 2)
+  std::string psi{"0"};            // nth-order: expression in x1..xn
+  std::vector<std::string> phi;    // nth-order: r expressions
+  Eigen::VectorXd theta;           // true parameter (r)
+  Eigen::VectorXd x0;              // initial state (n)
+  std::string disturbance{"0"};    // additive d(t, x) on xdot_n: expression in t, x1..xn
+  std::string damping{"v2"};       // qbot: "v2" -> -theta v^2 as printed (65); "v-abs-v" -> -theta v|v|
+  std::string integrator{"rk4"};   // "rk4": fixed step with `substeps` per sample period (lockstep-reproducible);
+                                   // "dopri5": error-controlled (abs_tol, rel_tol)
   int substeps{10};
   double abs_tol{1e-9}, rel_tol{1e-9};
 
@@ -33,7 +33,8 @@ struct PlantConfig {
                  .fallback([this] { return model == "qbot" ? 2 : order; })
                  .check_now([](const int& v) {  // x0's default has this size
                    return expect(v >= 1 && v <= kScenarioMaxDim, "expected 1.." + std::to_string(kScenarioMaxDim) +
-                                                                     " (MAX_DIM of idl/ncs.idl), got " + std::to_string(v));
+                                                                     " (MAX_DIM of idl/ncs.idl), got " +
+                                                                     std::to_string(v));
                  }));
     a->Visit(NCS_NVP(psi).doc("nth-order: expression in x1..xn"));
     a->Visit(NCS_NVP(phi).doc("nth-order: the r regressor expressions"));

@@ -161,8 +161,7 @@ void Plant::reset() {
 }
 
 void Plant::set_state(const Eigen::VectorXd& x, double t) {
-  if (x.size() != n_)
-    fail("x", "expected " + std::to_string(n_) + " values (order), got " + std::to_string(x.size()));
+  if (x.size() != n_) fail("x", "expected " + std::to_string(n_) + " values (order), got " + std::to_string(x.size()));
   if (!x.allFinite() || !std::isfinite(t)) fail("x", "expected a finite state and time");
   x_ = x;
   t_ = t;
@@ -186,8 +185,7 @@ void Plant::rhs(const Eigen::VectorXd& x, Eigen::VectorXd& dxdt, double u, doubl
 }
 
 Eigen::VectorXd Plant::derivative(const Eigen::VectorXd& x, double u, double t) const {
-  if (x.size() != n_)
-    fail("x", "expected " + std::to_string(n_) + " values (order), got " + std::to_string(x.size()));
+  if (x.size() != n_) fail("x", "expected " + std::to_string(n_) + " values (order), got " + std::to_string(x.size()));
   Eigen::VectorXd dxdt(n_);
   rhs(x, dxdt, u, t);
   return dxdt;

@@ -32,16 +32,16 @@ class PlantNode : public Node {
     steps_ = c.last_sample();
     out_ = own(p.writer<msg::PlantState>(dds::topic_name(loop.name, "state"), dds::TopicClass::Sample));
     in_ = own(p.reader<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample,
-                                      [this](const msg::AppliedInput& u) { on_input(u); }));
+                                          [this](const msg::AppliedInput& u) { on_input(u); }));
     peers_ = own(p.reader<msg::Heartbeat>(dds::topic_name(loop.name, "heartbeat"), dds::TopicClass::Status,
-                                      [this](const msg::Heartbeat& h) { on_heartbeat(h); }));
+                                          [this](const msg::Heartbeat& h) { on_heartbeat(h); }));
     peers_ready_.expect(loop_peer_roles(ctx.scenario, &loop));
     // Lockstep with a recorder: state k is published only once the recorder acknowledged k - W
     // (every topic recorded up to it), so a slow recorder slows the run instead of losing rows.
     // (Local recording, recording.collect: local: the units write the files, nothing to wait for.)
     if (c.mode == ClockMode::Lockstep && ctx.scenario.recording.enabled && !records_locally(ctx.scenario))
       ack_ = own(p.reader<msg::RecordAck>(dds::topic_name(loop.name, "record_ack"), dds::TopicClass::Sample,
-                                      [this](const msg::RecordAck& a) { on_ack(a); }));
+                                          [this](const msg::RecordAck& a) { on_ack(a); }));
   }
 
   std::vector<std::string> peers_unheard() const override {
@@ -49,7 +49,9 @@ class PlantNode : public Node {
   }
   std::string waiting_for() const override { return peers_ready_.waiting_for(); }
   bool ready() const override {
-    if (!dds::reader_ready(in_, ctx_, loop_, "input") || !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_, "state")) return false;
+    if (!dds::reader_ready(in_, ctx_, loop_, "input") ||
+        !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_, "state"))
+      return false;
     if (ack_ && !dds::reader_ready(ack_, ctx_, loop_, "record_ack")) return false;
     return peers_ready_.all_ready();
   }
@@ -66,8 +68,10 @@ class PlantNode : public Node {
       std::lock_guard<std::mutex> lock(mutex_);
       if (done_) return;
       if (now - last_progress_ns_ > static_cast<std::int64_t>(ctx_.scenario.clock.step_timeout * 1e9) && waiting_)
-        fail("lockstep: the recorder fell behind: state k = " + std::to_string(k_ + 1) + " waits for the recorder to "
-             "acknowledge k = " + std::to_string(k_ + 1 - kRecordWindow) + ", it acknowledged " +
+        fail("lockstep: the recorder fell behind: state k = " + std::to_string(k_ + 1) +
+             " waits for the recorder to "
+             "acknowledge k = " +
+             std::to_string(k_ + 1 - kRecordWindow) + ", it acknowledged " +
              (acked_rows_ ? "k = " + std::to_string(acked_rows_ - 1) : std::string("nothing")) +
              " within clock.step_timeout = " + std::to_string(ctx_.scenario.clock.step_timeout) + " s");
       else if (now - last_progress_ns_ > static_cast<std::int64_t>(ctx_.scenario.clock.step_timeout * 1e9))
@@ -110,8 +114,7 @@ class PlantNode : public Node {
     if (!beat_check_.begin(h.loop().c_str()).accept()) return;
     const std::string role = h.role().to_string();
     peers_ready_.heard(role, h.state());
-    if (h.state() == msg::STATE_FAILED)
-      fail(role + " of loop " + loop_.name + " failed: " + h.detail().to_string());
+    if (h.state() == msg::STATE_FAILED) fail(role + " of loop " + loop_.name + " failed: " + h.detail().to_string());
   }
 
   void on_input(const msg::AppliedInput& u) {
@@ -245,14 +248,14 @@ class PlantNode : public Node {
   dds::Reader<msg::Heartbeat>* peers_{nullptr};
   dds::Reader<msg::RecordAck>* ack_{nullptr};
   SampleCheck input_check_, beat_check_;  // used under mutex_
-  LatenessCount late_;  // real time: inputs later than intended + tolerance
+  LatenessCount late_;                    // real time: inputs later than intended + tolerance
   mutable std::mutex mutex_;
   dds::PeerRoles peers_ready_;  // its own lock
   msg::PlantState state_;
   std::atomic<std::uint64_t> k_{0};
   bool done_{false};
-  bool waiting_{false};           // lockstep: state k_ + 1 integrated, waiting for the recorder's acknowledgment
-  std::uint64_t acked_rows_{0};   // the recorder has every topic up to k = acked_rows_ - 1
+  bool waiting_{false};          // lockstep: state k_ + 1 integrated, waiting for the recorder's acknowledgment
+  std::uint64_t acked_rows_{0};  // the recorder has every topic up to k = acked_rows_ - 1
   std::int64_t t0_ns_{0};
   std::int64_t last_progress_ns_{0};
 };

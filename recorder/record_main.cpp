@@ -60,17 +60,20 @@ int main(int argc, char** argv) {
   std::string mode;
   ncs::ProcessTraits observer;
   observer.observer = true;
-  const int code = ncs::run_process("recorder", argc, argv, [&](ncs::ProcessContext& ctx, const ncs::LoopConfig& loop) {
-    if (!collector) {
-      collector = std::make_unique<ncs::RunCollector>(out, ctx.scenario.clock.duration);
-      mode = ncs::to_string(ctx.scenario.clock.mode);
-      collector->set_mode(mode);
-      if (ncs::records_mcap(ctx.scenario))
-        collector->mcap =
-            std::make_unique<ncs::dds::McapSink>((std::filesystem::path(out) / "mcap" / "recorder.mcap").string());
-    }
-    return ncs::make_recorder_node(ctx, loop, *collector);
-  }, observer);
+  const int code = ncs::run_process(
+      "recorder", argc, argv,
+      [&](ncs::ProcessContext& ctx, const ncs::LoopConfig& loop) {
+        if (!collector) {
+          collector = std::make_unique<ncs::RunCollector>(out, ctx.scenario.clock.duration);
+          mode = ncs::to_string(ctx.scenario.clock.mode);
+          collector->set_mode(mode);
+          if (ncs::records_mcap(ctx.scenario))
+            collector->mcap =
+                std::make_unique<ncs::dds::McapSink>((std::filesystem::path(out) / "mcap" / "recorder.mcap").string());
+        }
+        return ncs::make_recorder_node(ctx, loop, *collector);
+      },
+      observer);
   if (mode.empty() || !collector) return code;  // never started (bad arguments or scenario)
   try {
     if (collector->mcap) collector->mcap->close();  // its fragment complete before any merge

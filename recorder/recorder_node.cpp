@@ -109,8 +109,11 @@ class RecorderNode : public Node {
     // (docs/EXTERNAL.md), which write no files: recording.collect per topic.
     for (auto& o : observe_) o = !local_;
     if (local_) {
-      const std::pair<const char*, std::vector<Topic>> published[] = {
-          {"sensor", {kMeas}}, {"uplink", {kMq}}, {"controller", {kCmd, kTel}}, {"downlink", {kCq}}, {"actuator", {kIn}}};
+      const std::pair<const char*, std::vector<Topic>> published[] = {{"sensor", {kMeas}},
+                                                                      {"uplink", {kMq}},
+                                                                      {"controller", {kCmd, kTel}},
+                                                                      {"downlink", {kCq}},
+                                                                      {"actuator", {kIn}}};
       for (const auto& [role, topics] : published)
         if (unit_external(loop, role))
           for (auto i : topics) observe_[i] = true;
@@ -155,31 +158,37 @@ class RecorderNode : public Node {
   // past the last recorded of the topic, real time newer than it and within the run.
   void sample_readers(const LoopConfig& loop) {
     const std::size_t n = n_, r = r_;
-    state_ = own(record<msg::PlantState>(loop, kState, [this, n](const auto& m) { return check_sample(c_state_, m, n).accept(); }));
-    meas_ = own(record<msg::Measurement>(loop, kMeas, [this, n](const auto& m) { return check_sample(c_meas_, m, n).accept(); }));
-    mq_ = own(record<msg::QuantizedSignal>(loop, kMq, [this, n](const auto& m) { return check_sample(c_mq_, m, n).accept(); }));
+    state_ = own(record<msg::PlantState>(loop, kState,
+                                         [this, n](const auto& m) { return check_sample(c_state_, m, n).accept(); }));
+    meas_ = own(record<msg::Measurement>(loop, kMeas,
+                                         [this, n](const auto& m) { return check_sample(c_meas_, m, n).accept(); }));
+    mq_ = own(record<msg::QuantizedSignal>(loop, kMq,
+                                           [this, n](const auto& m) { return check_sample(c_mq_, m, n).accept(); }));
     cmd_ = own(record<msg::Command>(loop, kCmd, [this](const auto& m) { return check_sample(c_cmd_, m).accept(); }));
-    cq_ = own(record<msg::QuantizedSignal>(loop, kCq, [this](const auto& m) { return check_sample(c_cq_, m, 1).accept(); }));
+    cq_ = own(
+        record<msg::QuantizedSignal>(loop, kCq, [this](const auto& m) { return check_sample(c_cq_, m, 1).accept(); }));
     in_ = own(record<msg::AppliedInput>(loop, kIn, [this](const auto& m) { return check_sample(c_in_, m).accept(); }));
-    tel_ = own(record<msg::Telemetry>(loop, kTel, [this, n, r](const auto& m) { return check_sample(c_tel_, m, n, r).accept(); }));
+    tel_ = own(record<msg::Telemetry>(loop, kTel,
+                                      [this, n, r](const auto& m) { return check_sample(c_tel_, m, n, r).accept(); }));
   }
 
   // A reader of topic i that records every sample the check accepts, with its reception time.
   template <typename M, typename Check>
   std::unique_ptr<dds::Reader<M>> record(const LoopConfig& loop, int i, Check check) {
     if (!observe_[i]) return nullptr;  // written by the unit that publishes it (local recording)
-    return ctx_.participant->reader_rx<M>(dds::topic_name(loop.name, kSignals[i]), dds::TopicClass::Sample,
-                                          [this, i, check](const M& m, const dds::Received& rx) {
-                                            std::lock_guard<std::mutex> lock(mutex_);
-                                            if (!check(m)) return;
-                                            auto row = received(m, rx);
-                                            complete(row);
-                                            if (sinks_[i]) sinks_[i]->append(row);
-                                            if (collector_.mcap) collector_.mcap->add(topics_[i], loop_.name, row);
-                                            recorded(i);
-                                            after_record(m);
-                                          },
-                                          dds::ReaderRole::Record);
+    return ctx_.participant->reader_rx<M>(
+        dds::topic_name(loop.name, kSignals[i]), dds::TopicClass::Sample,
+        [this, i, check](const M& m, const dds::Received& rx) {
+          std::lock_guard<std::mutex> lock(mutex_);
+          if (!check(m)) return;
+          auto row = received(m, rx);
+          complete(row);
+          if (sinks_[i]) sinks_[i]->append(row);
+          if (collector_.mcap) collector_.mcap->add(topics_[i], loop_.name, row);
+          recorded(i);
+          after_record(m);
+        },
+        dds::ReaderRole::Record);
   }
   template <typename R>
   void complete(R&) const {}
@@ -202,26 +211,25 @@ class RecorderNode : public Node {
     using dds::TopicClass;
     for (const char* dir : {"uplink", "downlink"}) {
       const bool up = std::string(dir) == "uplink";
-      stats_.push_back(own(p.reader<msg::ChannelStats>(t(up ? "uplink_stats" : "downlink_stats"), TopicClass::Status,
-                                                   [this, up](const msg::ChannelStats& m) {
-                                                     std::lock_guard<std::mutex> lock(mutex_);
-                                                     if (!(up ? c_up_ : c_down_)
-                                                              .begin(m.loop().c_str())
-                                                              .field(std::string_view(m.direction().c_str()) == (up ? "uplink" : "downlink"),
-                                                                     "direction")
-                                                              .accept())
-                                                       return;
-                                                     (up ? meta_.uplink : meta_.downlink) = counters(m);
-                                                     if (m.final_report()) (up ? final_up_ : final_down_) = true;
-                                                   })));
+      stats_.push_back(own(p.reader<msg::ChannelStats>(
+          t(up ? "uplink_stats" : "downlink_stats"), TopicClass::Status, [this, up](const msg::ChannelStats& m) {
+            std::lock_guard<std::mutex> lock(mutex_);
+            if (!(up ? c_up_ : c_down_)
+                     .begin(m.loop().c_str())
+                     .field(std::string_view(m.direction().c_str()) == (up ? "uplink" : "downlink"), "direction")
+                     .accept())
+              return;
+            (up ? meta_.uplink : meta_.downlink) = counters(m);
+            if (m.final_report()) (up ? final_up_ : final_down_) = true;
+          })));
     }
     beats_ = own(p.reader<msg::Heartbeat>(t("heartbeat"), TopicClass::Status, [this](const msg::Heartbeat& h) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!c_beat_.begin(h.loop().c_str()).accept()) return;
       const std::string role = h.role().to_string();
       if (role == "recorder") return;
-      meta_.processes[role] = ProcessReport{role, h.pid(), h.state(), h.k(), h.deadline_misses(), h.timeouts(),
-                                           h.detail().to_string()};
+      meta_.processes[role] =
+          ProcessReport{role, h.pid(), h.state(), h.k(), h.deadline_misses(), h.timeouts(), h.detail().to_string()};
       if ((role == "plant" || role == "bridge") && h.state() >= msg::STATE_DONE && plant_done_ns_ == 0)
         plant_done_ns_ = dds::monotonic_ns();
       if (local_ && (role == "plant" || role == "bridge"))
@@ -286,7 +294,8 @@ class RecorderNode : public Node {
   }
   std::string detail() const override {
     std::lock_guard<std::mutex> lock(mutex_);
-    return rejection_detail({&c_state_, &c_meas_, &c_mq_, &c_cmd_, &c_cq_, &c_in_, &c_tel_, &c_up_, &c_down_, &c_beat_});
+    return rejection_detail(
+        {&c_state_, &c_meas_, &c_mq_, &c_cmd_, &c_cq_, &c_in_, &c_tel_, &c_up_, &c_down_, &c_beat_});
   }
 
  private:
@@ -324,7 +333,8 @@ class RecorderNode : public Node {
     for (auto* c : const_cast<RecorderNode*>(this)->checks()) add_counts(*c, m.recorder_rejected);
     if (!observes_any_) return m;  // nothing observed, nothing lost
     const auto lost = [](const auto& r) { return r ? r->status.lost() : 0; };
-    const std::uint64_t losts[kTopics] = {lost(state_), lost(meas_), lost(mq_), lost(cmd_), lost(cq_), lost(in_), lost(tel_)};
+    const std::uint64_t losts[kTopics] = {lost(state_), lost(meas_), lost(mq_), lost(cmd_),
+                                          lost(cq_),    lost(in_),   lost(tel_)};
     for (int i = 0; i < kTopics; ++i)
       if (observe_[i]) m.lost_middleware[kSignals[i]] = losts[i];
     return m;
@@ -356,9 +366,9 @@ class RecorderNode : public Node {
   ProcessContext& ctx_;
   const LoopConfig& loop_;
   bool lockstep_;
-  bool local_;                      // recording.collect: local (the units write the signal files)
-  bool observe_[kTopics]{};         // topics this recorder subscribes to and writes
-  bool optional_[kTopics]{};        // observed topics an external unit may leave out (telemetry)
+  bool local_;                // recording.collect: local (the units write the signal files)
+  bool observe_[kTopics]{};   // topics this recorder subscribes to and writes
+  bool optional_[kTopics]{};  // observed topics an external unit may leave out (telemetry)
   // Endpoints, owned by the Node base (own(): closed by the runtime before the node is destroyed).
   dds::Writer<msg::RecordAck>* ack_{nullptr};
   dds::Reader<msg::PlantState>* state_{nullptr};
@@ -373,7 +383,7 @@ class RecorderNode : public Node {
   bool observes_any_{false};
   std::vector<std::string> roles_;  // every role of the loop
   RunCollector& collector_;
-  std::size_t n_, r_;  // plant order, parameter dimension
+  std::size_t n_, r_;       // plant order, parameter dimension
   TrueErrors true_errors_;  // the z columns of state.csv
   SampleCheck c_state_, c_meas_, c_mq_, c_cmd_, c_cq_, c_in_, c_tel_, c_up_, c_down_, c_beat_;
   mutable std::mutex mutex_;

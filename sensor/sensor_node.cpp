@@ -19,17 +19,17 @@ class SensorNode : public Node {
       : ctx_(ctx),
         loop_(loop),
         realtime_(ctx.scenario.clock.mode == ClockMode::Realtime),
-        unit_(loop.sensor, ctx.scenario.clock.period,
-              ctx.scenario.clock.last_sample()),
+        unit_(loop.sensor, ctx.scenario.clock.period, ctx.scenario.clock.last_sample()),
         check_(sample_rules(ctx.scenario, loop, "state")),
         late_(ctx.scenario.clock) {
     auto& p = *ctx.participant;
     out_ = own(p.writer<msg::Measurement>(dds::topic_name(loop.name, "measurement"), dds::TopicClass::Sample));
     in_ = own(p.reader<msg::PlantState>(dds::topic_name(loop.name, "state"), dds::TopicClass::Sample,
-                                    [this](const msg::PlantState& s) { on_state(s); }));
+                                        [this](const msg::PlantState& s) { on_state(s); }));
   }
   bool ready() const override {
-    return dds::reader_ready(in_, ctx_, loop_, "state") && dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_, "measurement");
+    return dds::reader_ready(in_, ctx_, loop_, "state") &&
+           dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_, "measurement");
   }
   void start() override { started_ = true; }
   void tick(std::int64_t now) override {
@@ -93,7 +93,7 @@ class SensorNode : public Node {
   dds::Reader<msg::PlantState>* in_{nullptr};
   mutable std::mutex mutex_;  // real time: unit_, latest_, m_
   SensorUnit unit_;
-  SampleCheck check_;  // used by the state reader's callback only
+  SampleCheck check_;   // used by the state reader's callback only
   LatenessCount late_;  // real time: sampling instants missed by more than the tolerance
   msg::PlantState latest_;
   msg::Measurement m_;
@@ -103,6 +103,8 @@ class SensorNode : public Node {
 
 }  // namespace
 
-std::unique_ptr<Node> make_sensor_node(ProcessContext& ctx, const LoopConfig& loop) { return std::make_unique<SensorNode>(ctx, loop); }
+std::unique_ptr<Node> make_sensor_node(ProcessContext& ctx, const LoopConfig& loop) {
+  return std::make_unique<SensorNode>(ctx, loop);
+}
 
 }  // namespace ncs

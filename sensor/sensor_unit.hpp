@@ -15,7 +15,7 @@ namespace ncs {
 
 struct SampleDue {
   std::uint64_t k{0};
-  double t{0.0};  // [s] since t0
+  double t{0.0};                // [s] since t0
   std::int64_t intended_ns{0};  // the sampling instant t0 + k T
 };
 

@@ -49,7 +49,8 @@ class Media {
   // channel's input sample (an uplink's places its loop's radios on a wireless medium, sent or not).
   void offer(std::size_t loop, bool uplink, LockstepLink& link, const Packet& p, double t, const Eigen::VectorXd& y) {
     const Port& pt = port_of(loop, uplink);
-    if (pt.medium >= 0 && uplink) positions_[static_cast<std::size_t>(pt.medium)]->sample(static_cast<std::size_t>(pt.channel), y, t);
+    if (pt.medium >= 0 && uplink)
+      positions_[static_cast<std::size_t>(pt.medium)]->sample(static_cast<std::size_t>(pt.channel), y, t);
     if (!p.transmitted) return;
     if (pt.medium < 0) return link.outcome(p.k, true, 0.0);
     const auto m = static_cast<std::size_t>(pt.medium);
@@ -98,12 +99,17 @@ class Media {
 class LoopRun {
  public:
   LoopRun(const Scenario& s, const LoopConfig& loop)
-      : loop_(loop), T_(s.clock.period), N_(s.clock.last_sample()),
-        n_(loop.plant.order), unit_(loop.plant, s.clock), sensor_(loop.sensor, T_, N_),
+      : loop_(loop),
+        T_(s.clock.period),
+        N_(s.clock.last_sample()),
+        n_(loop.plant.order),
+        unit_(loop.plant, s.clock),
+        sensor_(loop.sensor, T_, N_),
         up_(loop.uplink.quantizer, loop.uplink.network, n_, T_,
             loop.plant.x0.size() == n_ ? loop.plant.x0 : Eigen::VectorXd::Zero(n_)),
         down_(loop.downlink.quantizer, loop.downlink.network, 1, T_, Eigen::VectorXd::Zero(1)),
-        controller_(loop.controller, controller_model(loop), T_, false), actuator_(loop.actuator, T_, N_, false),
+        controller_(loop.controller, controller_model(loop), T_, false),
+        actuator_(loop.actuator, T_, N_, false),
         true_errors_(loop) {
     rec_.name = loop.name;
   }

@@ -48,7 +48,8 @@ Json roles_json(const ncs::Scenario& s) {
     if (role == "recorder") continue;
     // A role external in every loop has no process at all; otherwise the launcher leaves out the
     // loops where it is external (per-loop layout) or the process skips them (per-role).
-    if (std::all_of(s.loops.begin(), s.loops.end(), [&](const auto& l) { return ncs::unit_external(l, role); })) continue;
+    if (std::all_of(s.loops.begin(), s.loops.end(), [&](const auto& l) { return ncs::unit_external(l, role); }))
+      continue;
     const bool channel = role == "uplink" || role == "downlink";
     roles.push_back({{"role", role},
                      {"exe", channel ? std::string("ncs-channel") : "ncs-" + role},
@@ -66,7 +67,10 @@ Json loops_json(const ncs::Scenario& s) {
     for (const auto& role : ncs::external_roles(l)) {
       Json eps = Json::array();
       for (const auto& e : ncs::dds::external_contract(s, l, role))
-        eps.push_back({{"direction", e.direction}, {"topic", e.topic}, {"type", e.type}, {"qos", e.qos},
+        eps.push_back({{"direction", e.direction},
+                       {"topic", e.topic},
+                       {"type", e.type},
+                       {"qos", e.qos},
                        {"required", e.required}});
       ext.push_back({{"role", role}, {"endpoints", eps}});
     }
@@ -90,8 +94,10 @@ Json plan_json(const ncs::Scenario& s) {
   j["state_rate_factor"] = s.clock.state_rate_factor;
   j["step_timeout"] = s.clock.step_timeout;
   j["startup_timeout"] = s.clock.startup_timeout;
-  j["realtime"] = {{"priority", s.clock.realtime_priority}, {"lock_memory", s.clock.lock_memory},
-                   {"cpus", s.clock.cpus}, {"anchoring", s.clock.anchoring},
+  j["realtime"] = {{"priority", s.clock.realtime_priority},
+                   {"lock_memory", s.clock.lock_memory},
+                   {"cpus", s.clock.cpus},
+                   {"anchoring", s.clock.anchoring},
                    {"timing_tolerance", s.clock.timing_tolerance},
                    {"fifo_permitted", s.clock.realtime_priority <= 0 || ncs::fifo_permitted(s.clock.realtime_priority)},
                    {"lock_permitted", !s.clock.lock_memory || ncs::memory_lock_permitted()}};
@@ -108,8 +114,11 @@ Json plan_json(const ncs::Scenario& s) {
   // (role_endpoints, defined once): `tools/ncs keys` grants exactly these.
   j["identities"] = Json::array();
   for (const auto& id : ncs::dds::run_identities(s))
-    j["identities"].push_back({{"name", id.name}, {"role", id.role}, {"loops", id.loops},
-                               {"publish", id.publish}, {"subscribe", id.subscribe}});
+    j["identities"].push_back({{"name", id.name},
+                               {"role", id.role},
+                               {"loops", id.loops},
+                               {"publish", id.publish},
+                               {"subscribe", id.subscribe}});
   j["variants"] = Json::array();
   for (const auto& v : s.variants) j["variants"].push_back({{"name", v.name}, {"set", v.sets}});
   j["roles"] = roles_json(s);

@@ -21,9 +21,11 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MAX_COLUMNS = 120
 MAX_FUNCTION_LINES = 80
 CPP = (".cpp", ".hpp", ".h", ".c", ".cc")
-# Not the product: tests and their fixtures, the benchmark programs, the external examples, and
+# Not the product: tests and their fixtures (the attackers and the bad-sample injector of the
+# security and input tests, never installed), the benchmark programs, the external examples, and
 # what the build generates.
-NOT_PRODUCT = ("tests/", "tools/bench/", "examples/", "build/", "idl/generated/")
+NOT_PRODUCT = ("tests/", "tools/bench/", "examples/", "build/", "idl/generated/", "tools/cyclone/",
+               "tools/inject_main.cpp", "tools/intruder_main.cpp")
 
 
 def source_files(root=ROOT):

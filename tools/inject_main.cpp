@@ -95,7 +95,8 @@ class Injector {
       {
         std::lock_guard<std::mutex> lock(mutex_);
         if (plant_state_ >= msg::STATE_DONE) {
-          std::cerr << "ncs-inject: the loop ended (plant state " << plant_state_ << ") before k = " << o_.after_k << "\n";
+          std::cerr << "ncs-inject: the loop ended (plant state " << plant_state_ << ") before k = " << o_.after_k
+                    << "\n";
           return false;
         }
         if (plant_state_ == msg::STATE_RUNNING && plant_k_ >= o_.after_k) {
@@ -159,7 +160,8 @@ class Injector {
   bool wait_matched(W& w, int expected, const std::string& topic) {
     while (w->matched() < expected) {
       if (dds::monotonic_ns() > deadline_) {
-        std::cerr << "ncs-inject: " << topic << ": " << w->matched() << " readers matched, expected " << expected << "\n";
+        std::cerr << "ncs-inject: " << topic << ": " << w->matched() << " readers matched, expected " << expected
+                  << "\n";
         return false;
       }
       sleep_ms(5);

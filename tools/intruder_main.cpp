@@ -38,19 +38,24 @@ constexpr std::int64_t kForgedMark = 0x0BADC0DE;
 
 template <typename T>
 bool own_forgery(const T& m) {
-  if constexpr (std::is_same_v<T, msg::Heartbeat>) return false;
-  else return m.header().sensor_stamp_ns() == kForgedMark;
+  if constexpr (std::is_same_v<T, msg::Heartbeat>)
+    return false;
+  else
+    return m.header().sensor_stamp_ns() == kForgedMark;
 }
 
 template <typename T>
 std::unique_ptr<dds::Reader<T>> spy(dds::Participant& p, const std::string& topic, dds::TopicClass cls,
                                     std::function<void(const T&)> also = {}) {
   g_received[topic] = 0;
-  return p.reader<T>(topic, cls, [topic, also](const T& m) {
-    if (own_forgery(m)) return;
-    g_received[topic]++;
-    if (also) also(m);
-  }, dds::ReaderRole::Record);
+  return p.reader<T>(
+      topic, cls,
+      [topic, also](const T& m) {
+        if (own_forgery(m)) return;
+        g_received[topic]++;
+        if (also) also(m);
+      },
+      dds::ReaderRole::Record);
 }
 
 struct Options {

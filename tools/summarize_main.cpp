@@ -65,8 +65,10 @@ int main(int argc, char** argv) {
       if (!merged.empty()) std::cerr << "ncs-summarize: " << merged << "\n";
     }
     if (print) std::cout << ncs::summary_table(summary);
-    std::cerr << "ncs-summarize: " << (fs::path(out) / "summary.json").string() << ": status " << summary["status"].get<std::string>()
-              << (summary["reason"].get<std::string>().empty() ? "" : " (" + summary["reason"].get<std::string>() + ")") << "\n";
+    std::cerr << "ncs-summarize: " << (fs::path(out) / "summary.json").string() << ": status "
+              << summary["status"].get<std::string>()
+              << (summary["reason"].get<std::string>().empty() ? "" : " (" + summary["reason"].get<std::string>() + ")")
+              << "\n";
   } catch (const std::exception& e) {
     std::cerr << "ncs-summarize: error: " << e.what() << "\n";
     return 2;

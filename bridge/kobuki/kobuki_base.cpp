@@ -8,8 +8,7 @@ using Clock = std::chrono::steady_clock;
 
 KobukiBase::KobukiBase() : KobukiBase(Options{}) {}
 
-KobukiBase::KobukiBase(const Options& opt)
-    : opt_(opt), odom_(opt.ticks_per_metre, opt.wheelbase) {
+KobukiBase::KobukiBase(const Options& opt) : opt_(opt), odom_(opt.ticks_per_metre, opt.wheelbase) {
   if (!(opt.max_speed > 0.0))
     throw std::invalid_argument("kobuki.max_speed: expected > 0 m/s, got " + std::to_string(opt.max_speed));
 }
@@ -38,8 +37,7 @@ void KobukiBase::open(const std::string& path, std::chrono::milliseconds timeout
     PollResult r = poll(left.count() > 0 ? left : std::chrono::milliseconds(0));
     if (r.packets > 0) return;
     if (r.hangup) {
-      throw KobukiError("kobuki " + path + ": serial line hung up while waiting for feedback (" +
-                        r.error + ")");
+      throw KobukiError("kobuki " + path + ": serial line hung up while waiting for feedback (" + r.error + ")");
     }
     if (Clock::now() >= deadline) {
       const auto& s = parser_.stats();

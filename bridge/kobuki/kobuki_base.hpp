@@ -30,8 +30,8 @@ class KobukiError : public std::runtime_error {
 
 struct KobukiCounters {
   std::uint64_t bytes_received = 0;
-  std::uint64_t packets = 0;              // valid frames
-  std::uint64_t core_sensors = 0;         // CoreSensors sub-payloads decoded
+  std::uint64_t packets = 0;       // valid frames
+  std::uint64_t core_sensors = 0;  // CoreSensors sub-payloads decoded
   std::uint64_t garbage_bytes = 0;
   std::uint64_t checksum_errors = 0;
   std::uint64_t length_errors = 0;
@@ -43,20 +43,20 @@ struct KobukiCounters {
 };
 
 struct PollResult {
-  std::size_t packets = 0;              // CoreSensors packets processed by this call
-  std::optional<CoreSensors> latest;    // newest CoreSensors of this call
-  std::vector<CoreSensors> samples;     // every CoreSensors of this call, oldest first
+  std::size_t packets = 0;            // CoreSensors packets processed by this call
+  std::optional<CoreSensors> latest;  // newest CoreSensors of this call
+  std::vector<CoreSensors> samples;   // every CoreSensors of this call, oldest first
   // OR of the flags over every CoreSensors of this call (a 20 ms bump is not missed).
   std::uint8_t bumper = 0, wheel_drop = 0, cliff = 0;
-  bool hangup = false;                  // serial line hung up during this call (port closed)
-  std::string error;                    // read error or hang-up text, empty if none
+  bool hangup = false;  // serial line hung up during this call (port closed)
+  std::string error;    // read error or hang-up text, empty if none
   bool hazard() const { return bumper != 0 || wheel_drop != 0 || cliff != 0; }
 };
 
 class KobukiBase {
  public:
   struct Options {
-    double max_speed = kMaxSpeed;          // [m/s] command clamp
+    double max_speed = kMaxSpeed;  // [m/s] command clamp
     double ticks_per_metre = kTicksPerMetre;
     double wheelbase = kWheelbase;
     unsigned baud = kBaudRate;

@@ -41,20 +41,30 @@ constexpr double kPi = 3.14159265358979323846;
 bool is_known_id(Direction dir, std::uint8_t id) {
   if (dir == Direction::Feedback) {
     switch (id) {
-      case fb::kCoreSensors: case fb::kDockInfraRed: case fb::kInertia: case fb::kCliff:
-      case fb::kCurrent: case fb::kHardware: case fb::kFirmware: case fb::kThreeAxisGyro:
-      case fb::kEeprom: case fb::kGpInput: case fb::kUniqueDeviceId: case fb::kControllerInfo:
-        return true;
-      default:
-        return false;
+      case fb::kCoreSensors:
+      case fb::kDockInfraRed:
+      case fb::kInertia:
+      case fb::kCliff:
+      case fb::kCurrent:
+      case fb::kHardware:
+      case fb::kFirmware:
+      case fb::kThreeAxisGyro:
+      case fb::kEeprom:
+      case fb::kGpInput:
+      case fb::kUniqueDeviceId:
+      case fb::kControllerInfo: return true;
+      default: return false;
     }
   }
   switch (id) {
-    case cmd::kBaseControl: case cmd::kSound: case cmd::kSoundSequence: case cmd::kRequestExtra:
-    case cmd::kGeneralPurposeOutput: case cmd::kSetControllerGain: case cmd::kGetControllerGain:
-      return true;
-    default:
-      return false;
+    case cmd::kBaseControl:
+    case cmd::kSound:
+    case cmd::kSoundSequence:
+    case cmd::kRequestExtra:
+    case cmd::kGeneralPurposeOutput:
+    case cmd::kSetControllerGain:
+    case cmd::kGetControllerGain: return true;
+    default: return false;
   }
 }
 
@@ -98,8 +108,7 @@ BaseControl base_control_from_si(double speed_mps, double radius_m, double max_s
   if (std::isnan(speed_mps) || std::isinf(speed_mps))
     throw std::invalid_argument("kobuki BaseControl speed: expected a finite value in m/s, got " +
                                 std::to_string(speed_mps));
-  if (std::isnan(radius_m))
-    throw std::invalid_argument("kobuki BaseControl radius: expected a number in m, got NaN");
+  if (std::isnan(radius_m)) throw std::invalid_argument("kobuki BaseControl radius: expected a number in m, got NaN");
   if (!(max_speed > 0.0) || std::isinf(max_speed))
     throw std::invalid_argument("kobuki BaseControl max_speed: expected 0 < max_speed, got " +
                                 std::to_string(max_speed));
@@ -166,10 +175,10 @@ WheelSpeeds wheel_speeds(const BaseControl& c, double wheelbase) {
 }
 
 bool CoreSensors::operator==(const CoreSensors& o) const {
-  return timestamp_ms == o.timestamp_ms && bumper == o.bumper && wheel_drop == o.wheel_drop &&
-         cliff == o.cliff && left_encoder == o.left_encoder && right_encoder == o.right_encoder &&
-         left_pwm == o.left_pwm && right_pwm == o.right_pwm && buttons == o.buttons &&
-         charger == o.charger && battery == o.battery && over_current == o.over_current;
+  return timestamp_ms == o.timestamp_ms && bumper == o.bumper && wheel_drop == o.wheel_drop && cliff == o.cliff &&
+         left_encoder == o.left_encoder && right_encoder == o.right_encoder && left_pwm == o.left_pwm &&
+         right_pwm == o.right_pwm && buttons == o.buttons && charger == o.charger && battery == o.battery &&
+         over_current == o.over_current;
 }
 
 std::optional<CoreSensors> decode_core_sensors(const std::uint8_t* d, std::size_t n) {
@@ -356,8 +365,7 @@ std::int16_t tick_diff(std::uint16_t now, std::uint16_t before) {
 Odometry::Odometry(double ticks_per_metre, double wheelbase)
     : ticks_per_metre_(ticks_per_metre), wheelbase_(wheelbase) {
   if (!(ticks_per_metre > 0.0) || std::isinf(ticks_per_metre))
-    throw std::invalid_argument("odometry.ticks_per_metre: expected > 0, got " +
-                                std::to_string(ticks_per_metre));
+    throw std::invalid_argument("odometry.ticks_per_metre: expected > 0, got " + std::to_string(ticks_per_metre));
   if (!(wheelbase > 0.0) || std::isinf(wheelbase))
     throw std::invalid_argument("odometry.wheelbase: expected > 0 m, got " + std::to_string(wheelbase));
 }

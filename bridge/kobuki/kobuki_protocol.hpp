@@ -24,14 +24,14 @@ using Bytes = std::vector<std::uint8_t>;
 inline constexpr std::uint8_t kHeader0 = 0xAA;
 inline constexpr std::uint8_t kHeader1 = 0x55;
 inline constexpr unsigned kBaudRate = 115200;
-inline constexpr double kFeedbackRateHz = 50.0;              // one feedback packet every 20 ms
-inline constexpr double kWheelRadius = 0.035;                // [m]
-inline constexpr double kWheelbase = 0.230;                  // [m] "bias", wheel to wheel
-inline constexpr double kTickToRad = 0.002436916871363930187454;   // [rad/tick]
+inline constexpr double kFeedbackRateHz = 50.0;                       // one feedback packet every 20 ms
+inline constexpr double kWheelRadius = 0.035;                         // [m]
+inline constexpr double kWheelbase = 0.230;                           // [m] "bias", wheel to wheel
+inline constexpr double kTickToRad = 0.002436916871363930187454;      // [rad/tick]
 inline constexpr double kTicksPerMetre = 11724.41658029856624751591;  // 1/(kTickToRad*kWheelRadius)
-inline constexpr double kTicksPerRevolution = 2578.33;       // 2*pi/kTickToRad (approx.)
-inline constexpr double kMaxSpeed = 0.7;                     // [m/s] maximum translational speed
-inline constexpr std::size_t kMinPacketLength = 3;           // smallest legal length byte (doc)
+inline constexpr double kTicksPerRevolution = 2578.33;                // 2*pi/kTickToRad (approx.)
+inline constexpr double kMaxSpeed = 0.7;                              // [m/s] maximum translational speed
+inline constexpr std::size_t kMinPacketLength = 3;                    // smallest legal length byte (doc)
 
 // Command sub-payload identifiers (host -> base).
 namespace cmd {
@@ -89,9 +89,7 @@ Bytes encode_packet(const std::vector<SubPayload>& subs);
 struct BaseControl {
   std::int16_t speed_mm_s = 0;
   std::int16_t radius_mm = 0;
-  bool operator==(const BaseControl& o) const {
-    return speed_mm_s == o.speed_mm_s && radius_mm == o.radius_mm;
-  }
+  bool operator==(const BaseControl& o) const { return speed_mm_s == o.speed_mm_s && radius_mm == o.radius_mm; }
 };
 
 // SI -> wire units. speed is clamped to +-max_speed, then rounded to mm/s. radius: 0 (or +-inf)
@@ -128,12 +126,12 @@ struct CoreSensors {
   std::uint8_t cliff = 0;          // 0x01 right, 0x02 centre, 0x04 left
   std::uint16_t left_encoder = 0;  // accumulated ticks, wraps at 65536, increases forward
   std::uint16_t right_encoder = 0;
-  std::int8_t left_pwm = 0;        // signed, negative = backwards
+  std::int8_t left_pwm = 0;  // signed, negative = backwards
   std::int8_t right_pwm = 0;
-  std::uint8_t buttons = 0;        // 0x01 B0, 0x02 B1, 0x04 B2
-  std::uint8_t charger = 0;        // 0 discharging, 2/6 docking charged/charging, 18/22 adapter
-  std::uint8_t battery = 0;        // [0.1 V]
-  std::uint8_t over_current = 0;   // 0x01 left, 0x02 right
+  std::uint8_t buttons = 0;       // 0x01 B0, 0x02 B1, 0x04 B2
+  std::uint8_t charger = 0;       // 0 discharging, 2/6 docking charged/charging, 18/22 adapter
+  std::uint8_t battery = 0;       // [0.1 V]
+  std::uint8_t over_current = 0;  // 0x01 left, 0x02 right
 
   double battery_volts() const { return battery * 0.1; }
   bool hazard() const { return bumper != 0 || wheel_drop != 0 || cliff != 0; }
@@ -149,8 +147,8 @@ std::optional<CoreSensors> decode_core_sensors(const std::uint8_t* data, std::si
 SubPayload encode_core_sensors(const CoreSensors& s);
 
 struct Inertia {
-  std::int16_t angle_centideg = 0;       // heading, hundredths of a degree
-  std::int16_t rate_centideg_s = 0;      // yaw rate, hundredths of a degree per second
+  std::int16_t angle_centideg = 0;   // heading, hundredths of a degree
+  std::int16_t rate_centideg_s = 0;  // yaw rate, hundredths of a degree per second
 };
 std::optional<Inertia> decode_inertia(const std::uint8_t* data, std::size_t n);
 SubPayload encode_inertia(const Inertia& i);
@@ -159,19 +157,19 @@ SubPayload encode_inertia(const Inertia& i);
 // Incremental parser
 // ---------------------------------------------------------------------------------------------
 struct Packet {
-  Bytes payload;                    // the checksummed payload as received
-  std::vector<SubPayload> subs;     // well-formed sub-payloads, in order
-  bool malformed = false;           // a sub-payload ran past the end of the payload
+  Bytes payload;                 // the checksummed payload as received
+  std::vector<SubPayload> subs;  // well-formed sub-payloads, in order
+  bool malformed = false;        // a sub-payload ran past the end of the payload
 };
 
 struct ParserStats {
-  std::uint64_t bytes_in = 0;            // every byte fed
-  std::uint64_t packets = 0;             // frames with a valid checksum
-  std::uint64_t garbage_bytes = 0;       // bytes discarded while (re)synchronising
-  std::uint64_t checksum_errors = 0;     // complete frames whose checksum did not match
-  std::uint64_t length_errors = 0;       // frames with an impossible length byte (< 3)
-  std::uint64_t unknown_subpayloads = 0; // well-formed sub-payloads with an unknown id (skipped)
-  std::uint64_t malformed_payloads = 0;  // valid checksum but sub-payloads overrun the payload
+  std::uint64_t bytes_in = 0;             // every byte fed
+  std::uint64_t packets = 0;              // frames with a valid checksum
+  std::uint64_t garbage_bytes = 0;        // bytes discarded while (re)synchronising
+  std::uint64_t checksum_errors = 0;      // complete frames whose checksum did not match
+  std::uint64_t length_errors = 0;        // frames with an impossible length byte (< 3)
+  std::uint64_t unknown_subpayloads = 0;  // well-formed sub-payloads with an unknown id (skipped)
+  std::uint64_t malformed_payloads = 0;   // valid checksum but sub-payloads overrun the payload
 };
 
 // Feed arbitrary chunks; complete packets come out. Never throws on input content, never reads
@@ -236,9 +234,9 @@ class Odometry {
   double x() const { return x_; }
   double y() const { return y_; }
   double heading() const { return heading_; }
-  double distance() const { return distance_; }           // signed path length [m]
-  double linear_velocity() const { return v_; }           // [m/s], from the last update
-  double angular_velocity() const { return w_; }          // [rad/s], from the last update
+  double distance() const { return distance_; }            // signed path length [m]
+  double linear_velocity() const { return v_; }            // [m/s], from the last update
+  double angular_velocity() const { return w_; }           // [rad/s], from the last update
   std::int64_t left_ticks() const { return left_total_; }  // unwrapped since baseline
   std::int64_t right_ticks() const { return right_total_; }
   bool initialised() const { return initialised_; }

@@ -62,7 +62,7 @@ std::string SerialPort::err(const std::string& what, int errnum) const {
 }
 
 std::string device_holders(const std::string& path) {
-  struct stat st{};
+  struct stat st {};
   if (::stat(path.c_str(), &st) != 0) return {};
   std::ifstream locks("/proc/locks");
   std::string line, out;
@@ -91,8 +91,8 @@ void lock_exclusive(int fd, const std::string& path) {
     if (e == EWOULDBLOCK) {
       const std::string who = device_holders(path);
       throw SerialError(SerialError::Kind::Busy, "serial " + path + ": in use by " +
-                                                      (who.empty() ? std::string("another process") : who) +
-                                                      " (exclusive lock held); stop that run first");
+                                                     (who.empty() ? std::string("another process") : who) +
+                                                     " (exclusive lock held); stop that run first");
     }
     throw SerialError(SerialError::Kind::Open, "serial " + path + ": flock failed: " + std::strerror(e));
   }
@@ -110,8 +110,8 @@ void SerialPort::open(const std::string& path, unsigned baud, bool exclusive) {
     if (e == EBUSY) {  // TIOCEXCL of another process (root is not refused by it; flock below is)
       const std::string who = device_holders(path);
       throw SerialError(SerialError::Kind::Busy, "serial " + path + ": in use by " +
-                                                      (who.empty() ? std::string("another process") : who) +
-                                                      " (opened exclusively); stop that run first");
+                                                     (who.empty() ? std::string("another process") : who) +
+                                                     " (opened exclusively); stop that run first");
     }
     throw SerialError(SerialError::Kind::Open, err("open failed", e));
   }
@@ -123,8 +123,8 @@ void SerialPort::adopt(int fd, const std::string& path, unsigned baud) {
   path_ = path;
   hung_up_ = false;
   if (::fcntl(fd, F_GETFD) < 0)
-    throw SerialError(SerialError::Kind::Open, "serial " + path + ": inherited descriptor " + std::to_string(fd) +
-                                                   " is not open");
+    throw SerialError(SerialError::Kind::Open,
+                      "serial " + path + ": inherited descriptor " + std::to_string(fd) + " is not open");
   ::fcntl(fd, F_SETFD, FD_CLOEXEC);
   ::fcntl(fd, F_SETFL, ::fcntl(fd, F_GETFL) | O_NONBLOCK);
   take(fd, path, baud, false);
@@ -144,8 +144,7 @@ void SerialPort::take(int fd, const std::string& path, unsigned baud, bool lock)
 void SerialPort::configure(int fd, const std::string& path, unsigned baud) {
   const speed_t speed = baud_constant(baud);
   if (speed == 0)
-    throw SerialError(SerialError::Kind::Config,
-                      "serial " + path + ": unsupported baud rate " + std::to_string(baud));
+    throw SerialError(SerialError::Kind::Config, "serial " + path + ": unsupported baud rate " + std::to_string(baud));
   if (!::isatty(fd)) throw SerialError(SerialError::Kind::Config, err("not a terminal device", errno ? errno : ENOTTY));
   termios tio{};
   if (::tcgetattr(fd, &tio) != 0) throw SerialError(SerialError::Kind::Config, err("tcgetattr failed", errno));
@@ -234,8 +233,7 @@ ReadResult SerialPort::read(std::uint8_t* buf, std::size_t cap, std::chrono::mil
 void SerialPort::write_all(const std::uint8_t* data, std::size_t n, std::chrono::milliseconds timeout) {
   if (fd_ < 0)
     throw SerialError(hung_up_ ? SerialError::Kind::HangUp : SerialError::Kind::NotOpen,
-                      "serial " + path_ + ": write on a port that is not open" +
-                          (hung_up_ ? " (hung up)" : ""));
+                      "serial " + path_ + ": write on a port that is not open" + (hung_up_ ? " (hung up)" : ""));
   const auto deadline = std::chrono::steady_clock::now() + timeout;
   std::size_t done = 0;
   while (done < n) {
@@ -252,12 +250,11 @@ void SerialPort::write_all(const std::uint8_t* data, std::size_t n, std::chrono:
       throw SerialError(SerialError::Kind::HangUp, msg);
     }
     if (e != EAGAIN && e != EWOULDBLOCK) throw SerialError(SerialError::Kind::Io, err("write failed", e));
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
-        deadline - std::chrono::steady_clock::now());
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
     if (left.count() <= 0)
-      throw SerialError(SerialError::Kind::Timeout,
-                        "serial " + path_ + ": write timed out after " + std::to_string(done) + " of " +
-                            std::to_string(n) + " bytes");
+      throw SerialError(SerialError::Kind::Timeout, "serial " + path_ + ": write timed out after " +
+                                                        std::to_string(done) + " of " + std::to_string(n) + " bytes");
     pollfd pfd{fd_, POLLOUT, 0};
     const int pr = ::poll(&pfd, 1, poll_ms(left));
     if (pr < 0 && errno != EINTR) throw SerialError(SerialError::Kind::Io, err("poll failed", errno));

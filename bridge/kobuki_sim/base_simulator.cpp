@@ -70,8 +70,7 @@ bool parse_seconds(const std::string& s, double& out) {
 
 void DriveConfig::validate() const {
   auto bad = [](const std::string& field, const std::string& expect, double got) {
-    throw std::invalid_argument("kobuki-sim drive." + field + ": expected " + expect + ", got " +
-                                std::to_string(got));
+    throw std::invalid_argument("kobuki-sim drive." + field + ": expected " + expect + ", got " + std::to_string(got));
   };
   if (!(wheelbase > 0.0) || std::isinf(wheelbase)) bad("wheelbase", "> 0 m", wheelbase);
   if (!(ticks_per_metre > 0.0) || std::isinf(ticks_per_metre)) bad("ticks_per_metre", "> 0", ticks_per_metre);
@@ -359,7 +358,9 @@ std::string BaseSimulator::control(const std::string& line) {
     return {};
   };
   const auto now = Clock::now();
-  auto until = [&](double s) { return now + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s)); };
+  auto until = [&](double s) {
+    return now + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s));
+  };
 
   std::string err;
   std::lock_guard<std::mutex> lk(mu_);
@@ -370,7 +371,9 @@ std::string BaseSimulator::control(const std::string& line) {
   } else if (verb == "bump" || verb == "wheeldrop" || verb == "cliff") {
     double s = 0;
     if (!(err = secs_arg(0.5, s)).empty()) return err;
-    (verb == "bump" ? faults_.bump_until : verb == "wheeldrop" ? faults_.wheeldrop_until : faults_.cliff_until) = until(s);
+    (verb == "bump"        ? faults_.bump_until
+     : verb == "wheeldrop" ? faults_.wheeldrop_until
+                           : faults_.cliff_until) = until(s);
   } else if (verb == "silent") {
     double s = 0;
     if (!(err = secs_arg(0.0, s)).empty()) return err;
@@ -532,8 +535,8 @@ std::vector<SubPayload> BaseSimulator::feedback(Clock::time_point now, std::uint
   double deg = std::remainder(model_.heading(), 2.0 * kPi) * 180.0 / kPi;
   Inertia in;
   in.angle_centideg = static_cast<std::int16_t>(std::clamp(std::round(deg * 100.0), -18000.0, 18000.0));
-  in.rate_centideg_s = static_cast<std::int16_t>(
-      std::clamp(std::round(model_.yaw_rate() * 180.0 / kPi * 100.0), -32768.0, 32767.0));
+  in.rate_centideg_s =
+      static_cast<std::int16_t>(std::clamp(std::round(model_.yaw_rate() * 180.0 / kPi * 100.0), -32768.0, 32767.0));
   subs.push_back(encode_inertia(in));
   auto amps = [&](double v) {
     return static_cast<std::uint8_t>(std::min(255.0, 5.0 + 60.0 * std::abs(v) / cfg_.drive.max_speed));
@@ -541,8 +544,8 @@ std::vector<SubPayload> BaseSimulator::feedback(Clock::time_point now, std::uint
   subs.push_back(SubPayload{fb::kCurrent, {amps(model_.left_speed()), amps(model_.right_speed())}});
   if (version_requested_) {
     version_requested_ = false;
-    subs.push_back(SubPayload{fb::kHardware, {4, 0, 1, 0}});   // hardware 1.0.4
-    subs.push_back(SubPayload{fb::kFirmware, {0, 2, 1, 0}});   // firmware 1.2.0
+    subs.push_back(SubPayload{fb::kHardware, {4, 0, 1, 0}});  // hardware 1.0.4
+    subs.push_back(SubPayload{fb::kFirmware, {0, 2, 1, 0}});  // firmware 1.2.0
     subs.push_back(SubPayload{fb::kUniqueDeviceId, {0x53, 0x49, 0x4D, 0, 1, 0, 0, 0, 2, 0, 0, 0}});
   }
   if (cfg_.unknown_every > 0 && tick_count_ % cfg_.unknown_every == 0) {
@@ -616,7 +619,8 @@ void BaseSimulator::tick(Clock::time_point now, double dt) {
 
 void BaseSimulator::run() {
   open();
-  const auto period = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / cfg_.feedback_hz));
+  const auto period =
+      std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / cfg_.feedback_hz));
   auto next = Clock::now() + period;
   while (!stop_.load()) {
     // Deferred actions requested by control().

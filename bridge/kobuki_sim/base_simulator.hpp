@@ -28,15 +28,15 @@
 namespace ncs::kobuki {
 
 struct DriveConfig {
-  double wheelbase = kWheelbase;            // [m]
+  double wheelbase = kWheelbase;  // [m]
   double ticks_per_metre = kTicksPerMetre;
-  double max_speed = kMaxSpeed;             // [m/s] per wheel; both wheels scaled together
-  double accel = 0.5;                       // [m/s^2] wheel reference rate limit, 0 = none
-                                            // (kobuki_core AccelerationLimiter default 0.5)
-  double tau = 0.05;                        // [s] first-order motor lag, 0 = none
+  double max_speed = kMaxSpeed;  // [m/s] per wheel; both wheels scaled together
+  double accel = 0.5;            // [m/s^2] wheel reference rate limit, 0 = none
+                                 // (kobuki_core AccelerationLimiter default 0.5)
+  double tau = 0.05;             // [s] first-order motor lag, 0 = none
   std::uint16_t initial_left = 0;
   std::uint16_t initial_right = 0;
-  void validate() const;                    // throws std::invalid_argument naming the field
+  void validate() const;  // throws std::invalid_argument naming the field
 };
 
 class DriveModel {
@@ -53,18 +53,18 @@ class DriveModel {
   double right_speed() const { return vr_; }
   double target_left() const { return tl_; }
   double target_right() const { return tr_; }
-  double heading() const { return heading_; }                 // [rad], unwrapped
+  double heading() const { return heading_; }  // [rad], unwrapped
   double yaw_rate() const { return (vr_ - vl_) / cfg_.wheelbase; }
-  double left_distance() const { return sl_; }                // [m] travelled since start
+  double left_distance() const { return sl_; }  // [m] travelled since start
   double right_distance() const { return sr_; }
   const DriveConfig& config() const { return cfg_; }
 
  private:
   DriveConfig cfg_;
-  double tl_ = 0, tr_ = 0;    // targets
-  double rl_ = 0, rr_ = 0;    // rate-limited references
-  double vl_ = 0, vr_ = 0;    // actual wheel speeds
-  double sl_ = 0, sr_ = 0;    // distances
+  double tl_ = 0, tr_ = 0;  // targets
+  double rl_ = 0, rr_ = 0;  // rate-limited references
+  double vl_ = 0, vr_ = 0;  // actual wheel speeds
+  double sl_ = 0, sr_ = 0;  // distances
   double heading_ = 0;
   std::int64_t off_l_ = 0, off_r_ = 0;  // encoder offsets (initial value / set_encoders)
 };
@@ -72,21 +72,21 @@ class DriveModel {
 struct SimConfig {
   DriveConfig drive;
   double feedback_hz = kFeedbackRateHz;
-  unsigned unknown_every = 7;        // add an unknown sub-payload every N packets, 0 = never
-  std::string link_path;             // symlink -> slave, replaced if it is a symlink, removed at exit
-  std::string control_path;          // FIFO for control lines, created if missing, removed at exit
-  std::string log_path;              // CSV of received BaseControl: mono_ns,speed_mm_s,radius_mm
-  double cmd_timeout = 0.0;          // [s] stop wheels if no BaseControl for this long, 0 = never
+  unsigned unknown_every = 7;  // add an unknown sub-payload every N packets, 0 = never
+  std::string link_path;       // symlink -> slave, replaced if it is a symlink, removed at exit
+  std::string control_path;    // FIFO for control lines, created if missing, removed at exit
+  std::string log_path;        // CSV of received BaseControl: mono_ns,speed_mm_s,radius_mm
+  double cmd_timeout = 0.0;    // [s] stop wheels if no BaseControl for this long, 0 = never
   std::uint32_t seed = 12345;
-  std::uint8_t battery = 165;        // [0.1 V]
+  std::uint8_t battery = 165;                          // [0.1 V]
   std::function<void(const std::string&)> on_new_pty;  // called with the slave path (loop thread)
   void validate() const;
 };
 
 struct SimStats {
-  std::uint64_t commands = 0;          // valid BaseControl received
-  std::uint64_t other_commands = 0;    // valid packets with other known command ids
-  std::uint64_t bad_commands = 0;      // checksum + length errors + malformed + bad BaseControl length
+  std::uint64_t commands = 0;        // valid BaseControl received
+  std::uint64_t other_commands = 0;  // valid packets with other known command ids
+  std::uint64_t bad_commands = 0;    // checksum + length errors + malformed + bad BaseControl length
   std::uint64_t rx_checksum_errors = 0;
   std::uint64_t rx_garbage_bytes = 0;
   std::uint64_t rx_unknown_subpayloads = 0;
@@ -115,9 +115,9 @@ class BaseSimulator {
   // Creates the pty (slave set to raw 115200 8N1), the symlink, the FIFO and the CSV log.
   // Throws std::runtime_error with path and errno text on failure.
   void open();
-  void run();             // blocking main loop until request_stop()/"quit"
-  void start();           // open() if not yet, then run() on a background thread
-  void request_stop();    // thread-safe and async-signal-safe
+  void run();           // blocking main loop until request_stop()/"quit"
+  void start();         // open() if not yet, then run() on a background thread
+  void request_stop();  // thread-safe and async-signal-safe
   void join();
   bool stopped() const { return stop_.load(); }
 

@@ -205,8 +205,8 @@ int main(int argc, char** argv) {
     sim.join();
     g_sim = nullptr;
     const auto s = sim.stats();
-    spdlog::info("kobuki-sim: exit; {} commands ({} bad), {} feedback packets sent", s.commands,
-                 s.bad_commands, s.feedback_sent);
+    spdlog::info("kobuki-sim: exit; {} commands ({} bad), {} feedback packets sent", s.commands, s.bad_commands,
+                 s.feedback_sent);
   } catch (const std::exception& e) {
     g_sim = nullptr;
     spdlog::error("{}", e.what());

@@ -38,9 +38,11 @@
 #include "loopback.h"
 #include "section5_law.h"
 
-
 static volatile sig_atomic_t stop = 0;
-static void on_signal(int s) { (void)s; stop = 1; }
+static void on_signal(int s) {
+  (void)s;
+  stop = 1;
+}
 
 static long long monotonic_ns(void) {
   struct timespec ts;
@@ -48,9 +50,9 @@ static long long monotonic_ns(void) {
   return (long long)ts.tv_sec * 1000000000LL + ts.tv_nsec;
 }
 
-static int parse_list(const char *s, double *out, int max) {
+static int parse_list(const char* s, double* out, int max) {
   int n = 0;
-  char *end;
+  char* end;
   while (*s && n < max) {
     out[n++] = strtod(s, &end);
     if (end == s) return -1;
@@ -60,18 +62,19 @@ static int parse_list(const char *s, double *out, int max) {
   return *s ? -1 : n;
 }
 
-static void usage(const char *argv0) {
+static void usage(const char* argv0) {
   fprintf(stderr,
           "usage: %s --domain N --loop NAME [--realtime] [--period T] [--c c1,c2,...] [--gamma G]\n"
           "          [--L-theta L] [--theta-hat0 TH] [--setpoint XS] [--damping v2|v-abs-v]\n"
-          "          [--deadline S] [--lease S] [--count K] [--ros2-names] [--no-telemetry] [--readers N]\n", argv0);
+          "          [--deadline S] [--lease S] [--count K] [--ros2-names] [--no-telemetry] [--readers N]\n",
+          argv0);
 }
 
-int main(int argc, char **argv) {
+int main(int argc, char** argv) {
   struct ncs_law w;
   memset(&w, 0, sizeof w);
   int domain = -1, realtime = 0, ros2 = 0, telemetry = 1, readers = 2;
-  const char *loop = NULL;
+  const char* loop = NULL;
   double period = 0.01, deadline = -1.0, lease = 2.0;
   long long count = -1;
   w.n = 2;
@@ -82,27 +85,59 @@ int main(int argc, char **argv) {
   w.theta_hat = 0.0;
   w.setpoint = 1.0;
   for (int i = 1; i < argc; ++i) {
-    const char *a = argv[i];
-    const char *v = i + 1 < argc ? argv[i + 1] : NULL;
-    if (!strcmp(a, "--realtime")) { realtime = 1; continue; }
-    if (!strcmp(a, "--ros2-names")) { ros2 = 1; continue; }
-    if (!strcmp(a, "--no-telemetry")) { telemetry = 0; continue; }
-    if (!v) { usage(argv[0]); return 2; }
+    const char* a = argv[i];
+    const char* v = i + 1 < argc ? argv[i + 1] : NULL;
+    if (!strcmp(a, "--realtime")) {
+      realtime = 1;
+      continue;
+    }
+    if (!strcmp(a, "--ros2-names")) {
+      ros2 = 1;
+      continue;
+    }
+    if (!strcmp(a, "--no-telemetry")) {
+      telemetry = 0;
+      continue;
+    }
+    if (!v) {
+      usage(argv[0]);
+      return 2;
+    }
     ++i;
-    if (!strcmp(a, "--domain")) domain = atoi(v);
-    else if (!strcmp(a, "--loop")) loop = v;
-    else if (!strcmp(a, "--period")) period = atof(v);
-    else if (!strcmp(a, "--c")) { w.n = parse_list(v, w.c, MAXN); if (w.n < 2) { fprintf(stderr, "--c: expected 2..32 gains c1,c2,...\n"); return 2; } }
-    else if (!strcmp(a, "--gamma")) w.gamma = atof(v);
-    else if (!strcmp(a, "--L-theta")) w.L = atof(v);
-    else if (!strcmp(a, "--theta-hat0")) w.theta_hat = atof(v);
-    else if (!strcmp(a, "--setpoint")) w.setpoint = atof(v);
-    else if (!strcmp(a, "--damping")) w.abs_damping = !strcmp(v, "v-abs-v");
-    else if (!strcmp(a, "--deadline")) deadline = atof(v);
-    else if (!strcmp(a, "--lease")) lease = atof(v);
-    else if (!strcmp(a, "--count")) count = atoll(v);
-    else if (!strcmp(a, "--readers")) readers = atoi(v);
-    else { usage(argv[0]); return 2; }
+    if (!strcmp(a, "--domain"))
+      domain = atoi(v);
+    else if (!strcmp(a, "--loop"))
+      loop = v;
+    else if (!strcmp(a, "--period"))
+      period = atof(v);
+    else if (!strcmp(a, "--c")) {
+      w.n = parse_list(v, w.c, MAXN);
+      if (w.n < 2) {
+        fprintf(stderr, "--c: expected 2..32 gains c1,c2,...\n");
+        return 2;
+      }
+    } else if (!strcmp(a, "--gamma"))
+      w.gamma = atof(v);
+    else if (!strcmp(a, "--L-theta"))
+      w.L = atof(v);
+    else if (!strcmp(a, "--theta-hat0"))
+      w.theta_hat = atof(v);
+    else if (!strcmp(a, "--setpoint"))
+      w.setpoint = atof(v);
+    else if (!strcmp(a, "--damping"))
+      w.abs_damping = !strcmp(v, "v-abs-v");
+    else if (!strcmp(a, "--deadline"))
+      deadline = atof(v);
+    else if (!strcmp(a, "--lease"))
+      lease = atof(v);
+    else if (!strcmp(a, "--count"))
+      count = atoll(v);
+    else if (!strcmp(a, "--readers"))
+      readers = atoi(v);
+    else {
+      usage(argv[0]);
+      return 2;
+    }
   }
   if (domain < 0 || domain > 232 || !loop || strlen(loop) > 31 || !(period > 0)) {
     usage(argv[0]);
@@ -117,18 +152,25 @@ int main(int argc, char **argv) {
 
   if (!getenv("CYCLONEDDS_URI")) {
     dds_entity_t d = dds_create_domain((dds_domainid_t)domain, LOOPBACK_CONFIG);
-    if (d < 0) { fprintf(stderr, "dds_create_domain: %s\n", dds_strretcode(d)); return 1; }
+    if (d < 0) {
+      fprintf(stderr, "dds_create_domain: %s\n", dds_strretcode(d));
+      return 1;
+    }
   }
   dds_entity_t pp = dds_create_participant((dds_domainid_t)domain, NULL, NULL);
-  if (pp < 0) { fprintf(stderr, "dds_create_participant: %s\n", dds_strretcode(pp)); return 1; }
+  if (pp < 0) {
+    fprintf(stderr, "dds_create_participant: %s\n", dds_strretcode(pp));
+    return 1;
+  }
 
   char t_in[96], t_cmd[96], t_tel[96];
-  const char *pre = ros2 ? "rt/" : "";
+  const char* pre = ros2 ? "rt/" : "";
   snprintf(t_in, sizeof t_in, "%sncs/%s/measurement_q", pre, loop);
   snprintf(t_cmd, sizeof t_cmd, "%sncs/%s/command", pre, loop);
   snprintf(t_tel, sizeof t_tel, "%sncs/%s/telemetry", pre, loop);
   /* With --ros2-names the type names are the ROS 2 ones as well (docs/EXTERNAL.md). */
-  dds_topic_descriptor_t d_in = ncs_msg_QuantizedSignal_desc, d_cmd = ncs_msg_Command_desc, d_tel = ncs_msg_Telemetry_desc;
+  dds_topic_descriptor_t d_in = ncs_msg_QuantizedSignal_desc, d_cmd = ncs_msg_Command_desc,
+                         d_tel = ncs_msg_Telemetry_desc;
   if (ros2) {
     d_in.m_typename = "ncs::msg::dds_::QuantizedSignal_";
     d_cmd.m_typename = "ncs::msg::dds_::Command_";
@@ -137,24 +179,29 @@ int main(int argc, char **argv) {
   dds_entity_t tp_in = dds_create_topic(pp, &d_in, t_in, NULL, NULL);
   dds_entity_t tp_cmd = dds_create_topic(pp, &d_cmd, t_cmd, NULL, NULL);
   dds_entity_t tp_tel = dds_create_topic(pp, &d_tel, t_tel, NULL, NULL);
-  if (tp_in < 0 || tp_cmd < 0 || tp_tel < 0) { fprintf(stderr, "dds_create_topic failed\n"); return 1; }
+  if (tp_in < 0 || tp_cmd < 0 || tp_tel < 0) {
+    fprintf(stderr, "dds_create_topic failed\n");
+    return 1;
+  }
 
   /* The QoS contract (docs/EXTERNAL.md). Writers: RELIABLE, lockstep KEEP_ALL / real time
    * KEEP_LAST 64, VOLATILE, deadline <= the readers' (real time 3 T), AUTOMATIC liveliness with a
    * lease <= 2 s, XCDR1. A writer with default QoS offers no deadline and an infinite lease and
    * never matches the emulator's real-time readers. */
   dds_data_representation_id_t xcdr1 = DDS_DATA_REPRESENTATION_XCDR1;
-  dds_qos_t *wq = dds_create_qos();
+  dds_qos_t* wq = dds_create_qos();
   dds_qset_reliability(wq, DDS_RELIABILITY_RELIABLE, DDS_SECS(5));
-  if (realtime) dds_qset_history(wq, DDS_HISTORY_KEEP_LAST, 64);
-  else dds_qset_history(wq, DDS_HISTORY_KEEP_ALL, 0);
+  if (realtime)
+    dds_qset_history(wq, DDS_HISTORY_KEEP_LAST, 64);
+  else
+    dds_qset_history(wq, DDS_HISTORY_KEEP_ALL, 0);
   dds_qset_durability(wq, DDS_DURABILITY_VOLATILE);
   if (deadline > 0) dds_qset_deadline(wq, (dds_duration_t)(deadline * 1e9));
   dds_qset_liveliness(wq, DDS_LIVELINESS_AUTOMATIC, (dds_duration_t)(lease * 1e9));
   dds_qset_data_representation(wq, 1, &xcdr1);
   /* Reader: lockstep RELIABLE KEEP_ALL (every k, in order); real time BEST_EFFORT KEEP_LAST 1
    * (the latest sample). Requests no deadline and an infinite lease: matches any writer. */
-  dds_qos_t *rq = dds_create_qos();
+  dds_qos_t* rq = dds_create_qos();
   if (realtime) {
     dds_qset_reliability(rq, DDS_RELIABILITY_BEST_EFFORT, 0);
     dds_qset_history(rq, DDS_HISTORY_KEEP_LAST, 1);
@@ -170,7 +217,10 @@ int main(int argc, char **argv) {
   dds_entity_t w_tel = telemetry ? dds_create_writer(pp, tp_tel, wq, NULL) : 0;
   dds_delete_qos(wq);
   dds_delete_qos(rq);
-  if (rd < 0 || w_cmd < 0 || w_tel < 0) { fprintf(stderr, "dds_create_reader/writer failed\n"); return 1; }
+  if (rd < 0 || w_cmd < 0 || w_tel < 0) {
+    fprintf(stderr, "dds_create_reader/writer failed\n");
+    return 1;
+  }
 
   dds_entity_t ws = dds_create_waitset(pp);
   dds_entity_t rc = dds_create_readcondition(rd, DDS_ANY_STATE);
@@ -195,12 +245,12 @@ int main(int argc, char **argv) {
   int code = 0;
   while (!stop && (count < 0 || handled < count)) {
     dds_waitset_wait(ws, NULL, 0, DDS_MSECS(100));
-    void *samples[1] = {NULL};
+    void* samples[1] = {NULL};
     dds_sample_info_t info;
     while (!stop && (count < 0 || handled < count)) {
       int n = dds_take(rd, samples, &info, 1, 1);
       if (n <= 0) break;
-      const ncs_msg_QuantizedSignal *q = samples[0];
+      const ncs_msg_QuantizedSignal* q = samples[0];
       if (info.valid_data && strcmp(q->header.loop, loop) == 0 && (int)q->value._length == w.n) {
         const unsigned long long k = q->header.k;
         /* Lockstep: exactly the next k; real time: anything newer than the last. */
@@ -228,7 +278,11 @@ int main(int argc, char **argv) {
             cmd.header = q->header; /* loop, k, t, sensor stamp: carried through */
             cmd.header.send_stamp_ns = monotonic_ns();
             cmd.v = o.v;
-            if (dds_write(w_cmd, &cmd) < 0) { fprintf(stderr, "dds_write command failed\n"); code = 1; stop = 1; }
+            if (dds_write(w_cmd, &cmd) < 0) {
+              fprintf(stderr, "dds_write command failed\n");
+              code = 1;
+              stop = 1;
+            }
             if (telemetry) {
               ncs_msg_Telemetry tel;
               memset(&tel, 0, sizeof tel);
@@ -242,7 +296,11 @@ int main(int argc, char **argv) {
               tel.Vq = o.V;
               tel.step_ns = (double)(monotonic_ns() - t0);
               tel.header.send_stamp_ns = monotonic_ns();
-              if (dds_write(w_tel, &tel) < 0) { fprintf(stderr, "dds_write telemetry failed\n"); code = 1; stop = 1; }
+              if (dds_write(w_tel, &tel) < 0) {
+                fprintf(stderr, "dds_write telemetry failed\n");
+                code = 1;
+                stop = 1;
+              }
             }
             expect_k = k + 1;
             last_k = (long long)k;

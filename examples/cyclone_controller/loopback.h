@@ -3,7 +3,7 @@
 #ifndef NCS_EXAMPLES_CYCLONE_LOOPBACK_H
 #define NCS_EXAMPLES_CYCLONE_LOOPBACK_H
 
-static const char *LOOPBACK_CONFIG =
+static const char* LOOPBACK_CONFIG =
     "<CycloneDDS><Domain id=\"any\">"
     "<General><Interfaces><NetworkInterface address=\"127.0.0.1\"/></Interfaces>"
     "<AllowMulticast>false</AllowMulticast></General>"

@@ -13,18 +13,22 @@
 #include "ncs.h"
 #include "loopback.h"
 
-
-int main(int argc, char **argv) {
+int main(int argc, char** argv) {
   int domain = -1, ros2 = 0;
-  const char *loop = NULL;
+  const char* loop = NULL;
   long count = 10;
   double timeout = 30.0;
   for (int i = 1; i < argc; ++i) {
-    if (!strcmp(argv[i], "--ros2-names")) ros2 = 1;
-    else if (i + 1 < argc && !strcmp(argv[i], "--domain")) domain = atoi(argv[++i]);
-    else if (i + 1 < argc && !strcmp(argv[i], "--loop")) loop = argv[++i];
-    else if (i + 1 < argc && !strcmp(argv[i], "--count")) count = atol(argv[++i]);
-    else if (i + 1 < argc && !strcmp(argv[i], "--timeout")) timeout = atof(argv[++i]);
+    if (!strcmp(argv[i], "--ros2-names"))
+      ros2 = 1;
+    else if (i + 1 < argc && !strcmp(argv[i], "--domain"))
+      domain = atoi(argv[++i]);
+    else if (i + 1 < argc && !strcmp(argv[i], "--loop"))
+      loop = argv[++i];
+    else if (i + 1 < argc && !strcmp(argv[i], "--count"))
+      count = atol(argv[++i]);
+    else if (i + 1 < argc && !strcmp(argv[i], "--timeout"))
+      timeout = atof(argv[++i]);
     else {
       fprintf(stderr, "usage: %s --domain N --loop NAME [--count K] [--timeout S] [--ros2-names]\n", argv[0]);
       return 2;
@@ -46,7 +50,7 @@ int main(int argc, char **argv) {
    * is BEST_EFFORT: an observer must not take part in the lockstep flow control. A RELIABLE
    * reader of a lockstep run is waited for by the KEEP_ALL writers: one that stops taking (or
    * leaves without the writer noticing) stalls the loop once 256 samples are unacknowledged. */
-  dds_qos_t *q = dds_create_qos();
+  dds_qos_t* q = dds_create_qos();
   dds_data_representation_id_t xcdr1 = DDS_DATA_REPRESENTATION_XCDR1;
   dds_qset_reliability(q, DDS_RELIABILITY_BEST_EFFORT, 0);
   dds_qset_history(q, DDS_HISTORY_KEEP_LAST, 64);
@@ -61,12 +65,12 @@ int main(int argc, char **argv) {
   const dds_time_t end = dds_time() + (dds_duration_t)(timeout * 1e9);
   while (got < count && dds_time() < end) {
     dds_waitset_wait(ws, NULL, 0, DDS_MSECS(100));
-    void *s[1] = {NULL};
+    void* s[1] = {NULL};
     dds_sample_info_t info;
     int n;
     while (got < count && (n = dds_take(rd, s, &info, 1, 1)) > 0) {
       if (info.valid_data) {
-        const ncs_msg_PlantState *m = s[0];
+        const ncs_msg_PlantState* m = s[0];
         printf("%llu,%.17g", (unsigned long long)m->header.k, m->header.t);
         for (uint32_t i = 0; i < m->x._length; ++i) printf(",%.17g", m->x._buffer[i]);
         printf("\n");

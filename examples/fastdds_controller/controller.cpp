@@ -82,29 +82,48 @@ int main(int argc, char** argv) {
   long long count = -1;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--realtime") { realtime = true; continue; }
-    if (a == "--ros2-names") { ros2 = true; continue; }
+    if (a == "--realtime") {
+      realtime = true;
+      continue;
+    }
+    if (a == "--ros2-names") {
+      ros2 = true;
+      continue;
+    }
     if (i + 1 >= argc) return usage(argv[0]);
     const std::string v = argv[++i];
-    if (a == "--domain") domain = std::atoi(v.c_str());
-    else if (a == "--loop") loop = v;
-    else if (a == "--period") period = std::atof(v.c_str());
-    else if (a == "--profiles") profiles = v;
+    if (a == "--domain")
+      domain = std::atoi(v.c_str());
+    else if (a == "--loop")
+      loop = v;
+    else if (a == "--period")
+      period = std::atof(v.c_str());
+    else if (a == "--profiles")
+      profiles = v;
     else if (a == "--c") {
       std::stringstream ss(v);
       std::string item;
       w.n = 0;
       while (std::getline(ss, item, ',') && w.n < MAXN) w.c[w.n++] = std::atof(item.c_str());
       if (w.n < 2) return usage(argv[0]);
-    } else if (a == "--gamma") w.gamma = std::atof(v.c_str());
-    else if (a == "--L-theta") w.L = std::atof(v.c_str());
-    else if (a == "--theta-hat0") w.theta_hat = std::atof(v.c_str());
-    else if (a == "--setpoint") w.setpoint = std::atof(v.c_str());
-    else if (a == "--damping") w.abs_damping = v == "v-abs-v";
-    else if (a == "--deadline") deadline = std::atof(v.c_str());
-    else if (a == "--lease") lease = std::atof(v.c_str());
-    else if (a == "--count") count = std::atoll(v.c_str());
-    else return usage(argv[0]);
+    } else if (a == "--gamma")
+      w.gamma = std::atof(v.c_str());
+    else if (a == "--L-theta")
+      w.L = std::atof(v.c_str());
+    else if (a == "--theta-hat0")
+      w.theta_hat = std::atof(v.c_str());
+    else if (a == "--setpoint")
+      w.setpoint = std::atof(v.c_str());
+    else if (a == "--damping")
+      w.abs_damping = v == "v-abs-v";
+    else if (a == "--deadline")
+      deadline = std::atof(v.c_str());
+    else if (a == "--lease")
+      lease = std::atof(v.c_str());
+    else if (a == "--count")
+      count = std::atoll(v.c_str());
+    else
+      return usage(argv[0]);
   }
   if (domain < 0 || domain > 232 || loop.empty() || loop.size() > 31 || !(period > 0)) return usage(argv[0]);
   // The emulator's readers request dds.deadline_factor x T (3 T), rounded down to the nanosecond
@@ -116,7 +135,8 @@ int main(int argc, char** argv) {
 
   // The participant: the default profile of the user's XML file, or the emulator's loopback profile.
   auto* factory = DomainParticipantFactory::get_instance();
-  if (profiles.empty() && std::getenv("FASTRTPS_DEFAULT_PROFILES_FILE")) profiles = std::getenv("FASTRTPS_DEFAULT_PROFILES_FILE");
+  if (profiles.empty() && std::getenv("FASTRTPS_DEFAULT_PROFILES_FILE"))
+    profiles = std::getenv("FASTRTPS_DEFAULT_PROFILES_FILE");
   if (profiles.empty()) profiles = NCS_LOOPBACK_PROFILE;
   if (profiles.empty() || factory->load_XML_profiles_file(profiles) != ReturnCode_t::RETCODE_OK) {
     std::cerr << "cannot load the Fast DDS profiles '" << profiles
@@ -194,7 +214,8 @@ int main(int argc, char** argv) {
     ws.wait(active, Duration_t(0.1));
     SampleInfo info;
     while (!g_stop && (count < 0 || handled < count) && rd->take_next_sample(&q, &info) == ReturnCode_t::RETCODE_OK) {
-      if (!info.valid_data || q.header().loop().to_string() != loop || static_cast<int>(q.value().size()) != w.n) continue;
+      if (!info.valid_data || q.header().loop().to_string() != loop || static_cast<int>(q.value().size()) != w.n)
+        continue;
       const unsigned long long k = q.header().k();
       bool ok = realtime ? static_cast<long long>(k) > last_k : k == expect_k;  // lockstep: exactly the next k
       for (double x : q.value()) ok = ok && std::isfinite(x);

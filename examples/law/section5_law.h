@@ -27,7 +27,7 @@ struct ncs_law {
   double theta_hat;
 };
 
-static inline void ncs_law_gains(struct ncs_law *w) {
+static inline void ncs_law_gains(struct ncs_law* w) {
   double z[MAXN], z_prev[MAXN], a[MAXN];
   memset(z, 0, sizeof z);
   int n = w->n;
@@ -49,14 +49,14 @@ struct step_out {
 };
 
 /* One step of (19)-(25) on x^q with step length dt; moves theta_hat on. */
-static inline void ncs_law_step(struct ncs_law *w, const double *xq, double dt, struct step_out *o) {
+static inline void ncs_law_step(struct ncs_law* w, const double* xq, double dt, struct step_out* o) {
   const int n = w->n;
   double alpha;
-  o->z[0] = xq[0] - w->setpoint;                  /* (19) */
-  alpha = -w->c[0] * o->z[0];                     /* (21) */
+  o->z[0] = xq[0] - w->setpoint; /* (19) */
+  alpha = -w->c[0] * o->z[0];    /* (21) */
   for (int i = 1; i < n; ++i) {
     double sum = 0.0;
-    o->z[i] = xq[i] - alpha;                      /* (20) */
+    o->z[i] = xq[i] - alpha; /* (20) */
     for (int k = 0; k < i; ++k) sum += w->A[i - 1][k] * xq[k + 1];
     alpha = -w->c[i] * o->z[i] - o->z[i - 1] + sum; /* (22) */
   }
@@ -73,10 +73,10 @@ static inline void ncs_law_step(struct ncs_law *w, const double *xq, double dt, 
     const double th = w->theta_hat;
     double tau, p, next;
     o->theta_used = th;
-    o->v = o->alpha_n - psi - th * phi;           /* (24) */
+    o->v = o->alpha_n - psi - th * phi; /* (24) */
     tau = w->gamma * phi;
-    tau *= o->z[n - 1];                           /* (25) tau = Gamma phi z_n */
-    {                                             /* (25) projection onto the ball ||theta|| <= L */
+    tau *= o->z[n - 1]; /* (25) tau = Gamma phi z_n */
+    {                   /* (25) projection onto the ball ||theta|| <= L */
       const double P = th * th - w->L * w->L;
       const double gtau = th * tau;
       if (P < 0.0 || gtau <= 0.0) {
@@ -87,8 +87,8 @@ static inline void ncs_law_step(struct ncs_law *w, const double *xq, double dt, 
         p = tau - Gg * (gtau / gGg);
       }
     }
-    next = th + dt * p;                           /* explicit Euler step */
-    {                                             /* radial map back into the ball */
+    next = th + dt * p; /* explicit Euler step */
+    {                   /* radial map back into the ball */
       const double nrm = sqrt(next * next);
       if (nrm > w->L) {
         next *= w->L / nrm;

@@ -89,10 +89,11 @@ TEST(DdsLayer, TypedRoundTripCarriesTheHeader) {
   Participant a(s, test_domain(), "a"), b(s, test_domain(), "b");
   std::mutex m;
   std::vector<ncs::msg::Measurement> got;
-  auto r = b.reader<ncs::msg::Measurement>("ncs/test/measurement", TopicClass::Sample, [&](const ncs::msg::Measurement& x) {
-    std::lock_guard<std::mutex> lock(m);
-    got.push_back(x);
-  });
+  auto r =
+      b.reader<ncs::msg::Measurement>("ncs/test/measurement", TopicClass::Sample, [&](const ncs::msg::Measurement& x) {
+        std::lock_guard<std::mutex> lock(m);
+        got.push_back(x);
+      });
   auto w = a.writer<ncs::msg::Measurement>("ncs/test/measurement", TopicClass::Sample);
   for (int i = 0; i < 500 && (w->matched() < 1 || r->status.matched < 1); ++i)
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
@@ -149,16 +150,19 @@ TEST(DdsLayer, ReaderReadinessNamesTheUpstreamWriter) {
   const auto s = scenario(ncs::ClockMode::Lockstep);
   const std::string topic = "ncs/test/command_q";
   Participant actuator(s, test_domain(), "ncs-actuator/test"), stray(s, test_domain(), "ncs-inject/test");
-  auto r = actuator.reader<ncs::msg::QuantizedSignal>(topic, TopicClass::Sample, [](const ncs::msg::QuantizedSignal&) {});
+  auto r =
+      actuator.reader<ncs::msg::QuantizedSignal>(topic, TopicClass::Sample, [](const ncs::msg::QuantizedSignal&) {});
   auto ws = stray.writer<ncs::msg::QuantizedSignal>(topic, TopicClass::Sample);
   const auto wait_for = [](const std::function<bool()>& cond) {
     for (int i = 0; i < 1000 && !cond(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
     return cond();
   };
   // Negative control: the count alone (what readiness used to be) says ready.
-  ASSERT_TRUE(wait_for([&] { return r->status.matched >= 1 && actuator.matched_peer_of(r->status.writers, {"ncs-inject/"}); }))
-      << "the stray writer did not match, or its participant's name was not learnt from discovery";
-  EXPECT_FALSE(actuator.matched_peer_of(r->status.writers, {"ncs-downlink/"})) << "a stray writer made the reader ready";
+  ASSERT_TRUE(wait_for([&] {
+    return r->status.matched >= 1 && actuator.matched_peer_of(r->status.writers, {"ncs-inject/"});
+  })) << "the stray writer did not match, or its participant's name was not learnt from discovery";
+  EXPECT_FALSE(actuator.matched_peer_of(r->status.writers, {"ncs-downlink/"}))
+      << "a stray writer made the reader ready";
   {
     Participant downlink(s, test_domain(), "ncs-downlink/test");
     auto wd = downlink.writer<ncs::msg::QuantizedSignal>(topic, TopicClass::Sample);

@@ -15,12 +15,13 @@
 #include "common/dds_security.hpp"
 #include "common/scenario.hpp"
 
-
 namespace {
 
 #define EXPECT_CONTAINS(text, part) EXPECT_NE(std::string(text).find(part), std::string::npos) << (text)
 
-std::string write(const std::string& name, const std::string& text) { return ncs::testing::write_test_file("security", name, text); }
+std::string write(const std::string& name, const std::string& text) {
+  return ncs::testing::write_test_file("security", name, text);
+}
 
 const char* kScenario = R"(name: sec
 clock: {mode: lockstep, period: 0.01, duration: 1.0}
@@ -30,7 +31,9 @@ loops:
     controller: {c: [1.5, 0.9], gamma: 0.1, L_theta: 0.2, setpoint: 1.0}
 )";
 
-ncs::Scenario load(const std::vector<std::string>& sets = {}) { return ncs::load_scenario(write("s.yaml", kScenario), sets); }
+ncs::Scenario load(const std::vector<std::string>& sets = {}) {
+  return ncs::load_scenario(write("s.yaml", kScenario), sets);
+}
 
 std::string error_of(const std::vector<std::string>& sets) {
   try {

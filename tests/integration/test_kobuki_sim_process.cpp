@@ -61,8 +61,8 @@ TEST(KobukiSimProcess, CommandLineLinkLogFifoAndCleanExit) {
     ::dup2(out[1], STDOUT_FILENO);
     ::close(out[0]);
     ::close(out[1]);
-    ::execl(exe.c_str(), exe.c_str(), "--link", link.c_str(), "--print-path", "--log", log.c_str(),
-            "--control", ctl.c_str(), "--initial-encoder", "65000,500", "--quiet", static_cast<char*>(nullptr));
+    ::execl(exe.c_str(), exe.c_str(), "--link", link.c_str(), "--print-path", "--log", log.c_str(), "--control",
+            ctl.c_str(), "--initial-encoder", "65000,500", "--quiet", static_cast<char*>(nullptr));
     std::_Exit(127);
   }
   ::close(out[1]);

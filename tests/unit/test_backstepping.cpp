@@ -57,7 +57,7 @@ Eigen::VectorXd rk4(const Rhs& f, const Eigen::VectorXd& y, double h) {
 Eigen::VectorXd plant_rhs(const ModelFunctions& m, const Eigen::VectorXd& theta, const Eigen::VectorXd& x, double u) {
   const int n = static_cast<int>(x.size());
   Eigen::VectorXd dx(n);
-  for (int i = 0; i + 1 < n; ++i) dx[i] = x[i + 1];  // (7) x_i' = x_{i+1}
+  for (int i = 0; i + 1 < n; ++i) dx[i] = x[i + 1];                  // (7) x_i' = x_{i+1}
   dx[n - 1] = u + m.psi(x) + (m.r > 0 ? theta.dot(m.phi(x)) : 0.0);  // (7) x_n' = u + psi + theta^T phi
   return dx;
 }
@@ -71,9 +71,8 @@ Eigen::VectorXd section5_closed_loop(const BacksteppingController& ctrl, const M
   const ncs::ControlStep s = ctrl.step(x, th, 0.0);  // identity quantizers: x^q = x, u = v
   Eigen::VectorXd dy(4);
   dy.head(2) = plant_rhs(m, vec({kTheta}), x, s.v);
-  const Eigen::VectorXd proj = ctrl.config().projection
-                                   ? ncs::project_ball(th, s.tau, ctrl.config().gamma, ctrl.config().L_theta)
-                                   : s.tau;
+  const Eigen::VectorXd proj =
+      ctrl.config().projection ? ncs::project_ball(th, s.tau, ctrl.config().gamma, ctrl.config().L_theta) : s.tau;
   dy[2] = proj[0];  // (13)/(25)
   dy[3] = kC1 * Section5Hand::z1(x) * Section5Hand::z1(x) + kC2 * Section5Hand::z2(x) * Section5Hand::z2(x);
   return dy;
@@ -114,7 +113,8 @@ TEST(BacksteppingSection5, ContinuousClosedLoopVDecreasesAndRegulates) {
   };
   // The paper's numbers (theta_hat stays near 0.015, the projection never acts), then a faster adaptation from
   // x1(0) = -2 that drives theta_hat onto the boundary, where (15) becomes "<=" through (26).
-  for (const Case& cs : {Case{false, kGamma, 0.0, false}, Case{true, kGamma, 0.0, false}, Case{true, 1.0, -2.0, true}}) {
+  for (const Case& cs :
+       {Case{false, kGamma, 0.0, false}, Case{true, kGamma, 0.0, false}, Case{true, 1.0, -2.0, true}}) {
     SCOPED_TRACE("projection " + std::to_string(cs.projection) + " gamma " + std::to_string(cs.gamma));
     ControllerConfig cfg = section5_config();
     cfg.projection = cs.projection;
@@ -285,7 +285,7 @@ TEST(Projection, Property26AndTangency) {
     if ((p - tau).norm() > 0.0) {
       ++active;
       EXPECT_NEAR(theta_hat.dot(p), 0.0, 1e-9 * (1.0 + tau.norm()));  // tangent to the sphere
-      EXPECT_GT(theta_hat.dot(tau), 0.0);                              // only outward tau is modified
+      EXPECT_GT(theta_hat.dot(tau), 0.0);                             // only outward tau is modified
     }
   }
   EXPECT_GT(active, 500);  // the projection branch was really exercised

@@ -30,7 +30,7 @@ struct Oracle {
     return -c[i - 1] * z(i, x) - z(i - 1, x) + sum;  // (11)
   }
   double z(int i, const Eigen::VectorXd& x) const {
-    if (i == 1) return x[0] - xs;      // (8), set point per docs/paper/errata.md
+    if (i == 1) return x[0] - xs;       // (8), set point per docs/paper/errata.md
     return x[i - 1] - alpha(i - 1, x);  // (9)
   }
   // d alpha_i / d x_k, central difference

@@ -73,12 +73,12 @@ TEST(KobukiEncode, LittleEndianSignedFields) {
 
 TEST(KobukiEncode, SiConversionClampsAndKeepsSpinDistinctFromStraight) {
   EXPECT_EQ(base_control_from_si(0.25, 0.0), (BaseControl{250, 0}));
-  EXPECT_EQ(base_control_from_si(2.0, 0.0), (BaseControl{700, 0}));    // max speed 0.7 m/s
+  EXPECT_EQ(base_control_from_si(2.0, 0.0), (BaseControl{700, 0}));  // max speed 0.7 m/s
   EXPECT_EQ(base_control_from_si(-3.0, 0.0), (BaseControl{-700, 0}));
   EXPECT_EQ(base_control_from_si(1.0, 0.0, 0.3), (BaseControl{300, 0}));
   EXPECT_EQ(base_control_from_si(0.1, 0.5), (BaseControl{100, 500}));
   EXPECT_EQ(base_control_from_si(0.1, -0.5), (BaseControl{100, -500}));
-  EXPECT_EQ(base_control_from_si(0.1, 0.0004), (BaseControl{100, 1}));   // never rounds to straight
+  EXPECT_EQ(base_control_from_si(0.1, 0.0004), (BaseControl{100, 1}));  // never rounds to straight
   EXPECT_EQ(base_control_from_si(0.1, -0.0004), (BaseControl{100, -1}));
   EXPECT_EQ(base_control_from_si(0.1, 100.0), (BaseControl{100, 32767}));
   EXPECT_EQ(base_control_from_si(0.1, -100.0), (BaseControl{100, -32768}));
@@ -92,9 +92,9 @@ TEST(KobukiEncode, SiConversionClampsAndKeepsSpinDistinctFromStraight) {
 TEST(KobukiEncode, TwistConversionFollowsDiffDrive) {
   // kobuki_core DiffDrive::velocityCommands(vx, wz).
   EXPECT_EQ(base_control_from_twist(0.1, 0.0), (BaseControl{100, 0}));
-  EXPECT_EQ(base_control_from_twist(0.0, 1.0), (BaseControl{115, 1}));   // 1000*b*w/2, radius 1
+  EXPECT_EQ(base_control_from_twist(0.0, 1.0), (BaseControl{115, 1}));  // 1000*b*w/2, radius 1
   EXPECT_EQ(base_control_from_twist(0.0, -1.0), (BaseControl{-115, 1}));
-  EXPECT_EQ(base_control_from_twist(0.2, 0.5), (BaseControl{257, 400}));   // (R + b/2) w, truncated
+  EXPECT_EQ(base_control_from_twist(0.2, 0.5), (BaseControl{257, 400}));    // (R + b/2) w, truncated
   EXPECT_EQ(base_control_from_twist(0.2, -0.5), (BaseControl{257, -400}));  // (R - b/2) w
   EXPECT_EQ(base_control_from_twist(-0.2, 0.5), (BaseControl{-257, -400}));
 }
@@ -468,7 +468,7 @@ TEST(KobukiDriveModel, AccelerationLimitAndLagDelayButReachCommandedSpeed) {
   DriveModel m(cfg);
   m.set_command(base_control_from_si(0.2, 0.0));
   m.step(0.02);
-  EXPECT_LT(m.left_speed(), 0.2 * 0.1);  // barely moving after one period
+  EXPECT_LT(m.left_speed(), 0.2 * 0.1);        // barely moving after one period
   for (int i = 0; i < 299; ++i) m.step(0.02);  // 6 s total
   EXPECT_NEAR(m.left_speed(), 0.2, 1e-6);
   // Distance lags the ideal by v*(v/(2a) + tau) once the transient is over.

@@ -304,7 +304,7 @@ TEST(KobukiSim, SimulatorCountsBadCommandsAndAnswersVersionRequest) {
   Bytes bad = encode_base_control(77, 0);
   bad.back() ^= 0xFF;
   stream.insert(stream.end(), bad.begin(), bad.end());
-  for (std::uint8_t i = 1; i <= 10; ++i) stream.push_back(i);           // 10 garbage bytes
+  for (std::uint8_t i = 1; i <= 10; ++i) stream.push_back(i);                        // 10 garbage bytes
   const Bytes short_bc = encode_packet({SubPayload{cmd::kBaseControl, {1, 2, 3}}});  // wrong length
   stream.insert(stream.end(), short_bc.begin(), short_bc.end());
   const Bytes extra = encode_packet({SubPayload{cmd::kRequestExtra, {0x0B, 0x00}}});
@@ -319,7 +319,7 @@ TEST(KobukiSim, SimulatorCountsBadCommandsAndAnswersVersionRequest) {
   EXPECT_EQ(s.commands, 1u);
   EXPECT_EQ(s.last_command, (BaseControl{150, 0}));
   EXPECT_EQ(s.rx_checksum_errors, 1u);
-  EXPECT_EQ(s.bad_commands, 2u);          // checksum + BaseControl with 3 data bytes
+  EXPECT_EQ(s.bad_commands, 2u);  // checksum + BaseControl with 3 data bytes
   EXPECT_EQ(s.rx_garbage_bytes, 10u + bad.size());
   EXPECT_EQ(s.other_commands, 1u);
 
@@ -381,8 +381,7 @@ TEST(KobukiSim, SlowReaderNeverSeesTruncatedFrames) {
   sim.start();
   SerialPort port;
   port.open(sim.slave_path());
-  ASSERT_TRUE(wait_until([&] { return sim.stats().feedback_unsent > 0; }, 10000ms))
-      << "pty buffer never filled";
+  ASSERT_TRUE(wait_until([&] { return sim.stats().feedback_unsent > 0; }, 10000ms)) << "pty buffer never filled";
   PacketParser parser;
   std::vector<Packet> pkts;
   std::uint8_t buf[4096];
@@ -419,8 +418,8 @@ TEST(KobukiSim, CommandTimeoutStopsTheWheels) {
       break;
     }
   }
-  EXPECT_GT(base.odometry().x(), 0.0);   // it did move
-  EXPECT_LT(base.odometry().x(), 0.1);   // but stopped well before 1.5 s at 0.3 m/s (0.45 m)
+  EXPECT_GT(base.odometry().x(), 0.0);  // it did move
+  EXPECT_LT(base.odometry().x(), 0.1);  // but stopped well before 1.5 s at 0.3 m/s (0.45 m)
   EXPECT_EQ(a.left_encoder, b.left_encoder);
 }
 

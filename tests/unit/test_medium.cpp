@@ -213,8 +213,8 @@ TEST(Medium, AFullQueueDropsAndCounts) {
   Medium m(c, kTwo);
   m.offer(frame(0, 0, 0.0, 10));
   m.offer(frame(1, 0, 0.0, 10));
-  m.offer(frame(0, 1, 0.0, 10));   // two are waiting: dropped
-  m.offer(frame(1, 1, 0.025, 10)); // the first started at 0, one waits: accepted
+  m.offer(frame(0, 1, 0.0, 10));    // two are waiting: dropped
+  m.offer(frame(1, 1, 0.025, 10));  // the first started at 0, one waits: accepted
   const auto out = m.advance(1.0);
   ASSERT_EQ(out.size(), 4u);
   EXPECT_EQ(out[0].fate, FrameFate::QueueFull);
@@ -246,8 +246,8 @@ TEST(Medium, UtilizationIsTheSumOfFrameTimesOverTheRun) {
 }
 
 TEST(Medium, AdvancingInSmallStepsGivesTheSameScheduleAsAtOnce) {
-  for (const MacKind mac : {MacKind::Fifo, MacKind::Priority, MacKind::Tdma, MacKind::Csma, MacKind::RoundRobin, MacKind::Fdma,
-                            MacKind::Switched}) {
+  for (const MacKind mac : {MacKind::Fifo, MacKind::Priority, MacKind::Tdma, MacKind::Csma, MacKind::RoundRobin,
+                            MacKind::Fdma, MacKind::Switched}) {
     MediumConfig c = cfg(mac);
     c.slot = 0.03;
     c.propagation = 0.0005;
@@ -307,10 +307,10 @@ TEST(Medium, RoundRobinFollowsTheScheduleAndCountsOnlyFramesAsBusy) {
   m.offer(frame(1, 0, 0.0, 10));
   const auto out = m.advance(1.0);
   ASSERT_EQ(out.size(), 4u);
-  expect_frame(out[0], 0, 0, 0.000, 0.020);  // position 0 (a)
-  expect_frame(out[1], 0, 1, 0.031, 0.051);  // position 1 (a)
-  expect_frame(out[2], 1, 0, 0.062, 0.082);  // position 2 (downlink)
-  expect_frame(out[3], 0, 2, 0.093, 0.113);  // position 0 again
+  expect_frame(out[0], 0, 0, 0.000, 0.020);        // position 0 (a)
+  expect_frame(out[1], 0, 1, 0.031, 0.051);        // position 1 (a)
+  expect_frame(out[2], 1, 0, 0.062, 0.082);        // position 2 (downlink)
+  expect_frame(out[3], 0, 2, 0.093, 0.113);        // position 0 again
   EXPECT_NEAR(m.stats().busy_time, 0.080, 1e-12);  // the token's passes are not frames
 }
 
@@ -349,8 +349,8 @@ TEST(Medium, FdmaChannelsSendAtTheirShareWithoutWaitingForEachOther) {
   const auto out = m.advance(1.0);
   ASSERT_EQ(out.size(), 3u);
   expect_frame(out[0], 0, 0, 0.000, 0.040);
-  expect_frame(out[1], 1, 0, 0.000, 0.080);  // at the same time, on its own band
-  expect_frame(out[2], 0, 1, 0.040, 0.080);  // waits for its own band only
+  expect_frame(out[1], 1, 0, 0.000, 0.080);        // at the same time, on its own band
+  expect_frame(out[2], 0, 1, 0.040, 0.080);        // waits for its own band only
   EXPECT_NEAR(m.stats().busy_time, 0.080, 1e-12);  // 80 bits at 1000 bit/s
 }
 
@@ -480,8 +480,8 @@ constexpr double kUs = 1e-6;
 TEST(Wireless, RadioModelFollowsItsEquations) {
   const MediumConfig c = wireless_cfg();
   EXPECT_DOUBLE_EQ(received_dbm(c, 1.0), -40.0);
-  EXPECT_DOUBLE_EQ(received_dbm(c, 0.2), -40.0);          // closer than d0 counts as d0
-  EXPECT_NEAR(received_dbm(c, 10.0), -70.0, 1e-12);        // a = 3: 30 dB per decade
+  EXPECT_DOUBLE_EQ(received_dbm(c, 0.2), -40.0);                            // closer than d0 counts as d0
+  EXPECT_NEAR(received_dbm(c, 10.0), -70.0, 1e-12);                         // a = 3: 30 dB per decade
   EXPECT_NEAR(sensitivity_distance(c), std::pow(10.0, 45.0 / 30.0), 1e-9);  // -85 dBm at 31.6 m
   EXPECT_NEAR(received_dbm(c, sensitivity_distance(c)), c.sensitivity, 1e-9);
   // 802.15.4 Annex E at 0 dB and -3 dB (values of the formula, summed by hand in double precision).
@@ -502,8 +502,8 @@ TEST(Wireless, RadioModelFollowsItsEquations) {
 TEST(Wireless, OneFrameAloneBacksOffSensesSendsAndIsAcknowledged) {
   Medium m(wireless_cfg(), kTwo);
   EXPECT_NEAR(m.frame_time(32), 672 * kUs, 1e-15);
-  m.offer(radio(0, 0, 0.0, 32, {1, 0}, {0, 0}));         // 1 m: -40 dBm, SNR 60 dB, PER 0
-  m.offer(radio(0, 1, 100 * kUs, 32, {1, 0}, {0, 0}));   // waits for the first's ACK
+  m.offer(radio(0, 0, 0.0, 32, {1, 0}, {0, 0}));        // 1 m: -40 dBm, SNR 60 dB, PER 0
+  m.offer(radio(0, 1, 100 * kUs, 32, {1, 0}, {0, 0}));  // waits for the first's ACK
   const auto out = m.advance(1.0);
   std::mt19937_64 g(7);  // the draws in event order: backoff, data reception, ACK reception, backoff
   const double r0 = static_cast<double>(g() % 8);
@@ -580,15 +580,15 @@ TEST(Wireless, ABusyChannelAtEveryCcaDropsTheFrameForChannelAccess) {
   MediumConfig c = wireless_cfg();
   c.min_be = c.max_be = 0;
   Medium m(c, kTwo);
-  m.offer(radio(1, 0, 0.0, 100000, {1, 0}, {2, 0}));       // b on the air from 320 us for 0.4 s
-  m.offer(radio(0, 0, 1000 * kUs, 32, {0, 0}, {0, 1}));   // a senses -40 dBm >= -75 dBm five times
+  m.offer(radio(1, 0, 0.0, 100000, {1, 0}, {2, 0}));     // b on the air from 320 us for 0.4 s
+  m.offer(radio(0, 0, 1000 * kUs, 32, {0, 0}, {0, 1}));  // a senses -40 dBm >= -75 dBm five times
   const auto out = m.advance(0.1);
   ASSERT_EQ(out.size(), 1u);
   EXPECT_EQ(out[0].channel, 0);
   EXPECT_EQ(out[0].fate, FrameFate::ChannelAccess);
   EXPECT_EQ(to_string(out[0].fate), "channel_access");
   EXPECT_EQ(m.air()->stats().busy_cca, 5u);  // NB 1..5 > macMaxCSMABackoffs 4
-  EXPECT_EQ(m.waiting(), 1u);                 // b still on the air
+  EXPECT_EQ(m.waiting(), 1u);                // b still on the air
   const auto rest = m.still_waiting();
   ASSERT_EQ(rest.size(), 1u);
   EXPECT_EQ(rest[0].channel, 1);

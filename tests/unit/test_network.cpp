@@ -319,7 +319,8 @@ TEST(ChannelSendOnChange, RefreshResendsAConstantValueAndRecoversFromALoss) {
   // A seed whose first packet is lost (Bernoulli 0.5).
   net.loss = LossModel::Bernoulli;
   net.loss_probability = 0.5;
-  for (net.seed = 1; ChannelEncoder(log_cfg(), net, 1).encode(0, Eigen::VectorXd::Constant(1, 0.5)).dropped == false; ++net.seed) {
+  for (net.seed = 1; ChannelEncoder(log_cfg(), net, 1).encode(0, Eigen::VectorXd::Constant(1, 0.5)).dropped == false;
+       ++net.seed) {
   }
   for (const double refresh : {0.0, 1.0}) {
     net.send_on_change_refresh = refresh;

@@ -20,7 +20,8 @@ using ::testing::StartsWith;
 
 using ncs::testing::vec;
 
-PlantConfig nth(int n, const std::string& psi, std::vector<std::string> phi, Eigen::VectorXd theta, Eigen::VectorXd x0) {
+PlantConfig nth(int n, const std::string& psi, std::vector<std::string> phi, Eigen::VectorXd theta,
+                Eigen::VectorXd x0) {
   PlantConfig cfg;
   cfg.model = "nth-order";
   cfg.order = n;
@@ -186,7 +187,8 @@ std::vector<double> input_sequence(int n, std::uint64_t seed) {
 }
 
 bool bit_identical(const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
-  return a.size() == b.size() && std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0;
+  return a.size() == b.size() &&
+         std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0;
 }
 
 TEST(Plant, RunsAreBitIdentical) {

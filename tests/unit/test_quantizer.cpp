@@ -1,5 +1,5 @@
-// Quantizers: sector bound (6), reference levels of Section V (docs/paper/errata.md), hysteresis table (docs/paper/quantizers.md),
-// saturation, validation, symbol lengths.
+// Quantizers: sector bound (6), reference levels of Section V (docs/paper/errata.md), hysteresis table
+// (docs/paper/quantizers.md), saturation, validation, symbol lengths.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -20,7 +20,7 @@ namespace {
 
 using ::testing::HasSubstr;
 
-constexpr double kDelta = 0.06;     // Section V
+constexpr double kDelta = 0.06;  // Section V
 constexpr double kYminState = 0.04;
 constexpr double kYminInput = 0.08;
 
@@ -239,7 +239,7 @@ TEST(QuantizerSectionV, ReferenceLevelsAndDeadZones) {
     EXPECT_EQ(u(sign * std::nextafter(dz_u, 1.0)).value, sign * 0.08);
     EXPECT_EQ(s(sign * 0.0377).value, 0.0);
     EXPECT_EQ(s(sign * 0.0378).level, 1);
-    EXPECT_EQ(s(sign * 0.0425).level, 1);   // 0.04/(1-0.06) = 0.042553 is the edge to level 2
+    EXPECT_EQ(s(sign * 0.0425).level, 1);  // 0.04/(1-0.06) = 0.042553 is the edge to level 2
     EXPECT_EQ(s(sign * 0.0426).level, 2);
     EXPECT_EQ(s(sign * 0.0426).sign, sign > 0 ? 1 : -1);
     EXPECT_NEAR(s(sign * 0.0430).value, sign * 0.045106, 5e-7);
@@ -349,8 +349,9 @@ TEST(QuantizerUniform, CodesAndValues) {
 }
 
 // --------------------------------------------------------------------------------------------------------------
-// The hysteresis table of docs/paper/quantizers.md, point by point. Grid G_0 = y_min/(1+d), G_{2i-1} = y_i, G_{2i} = y_i/(1-d);
-// y increasing on (G_m, G_{m+1}] gives a_m, decreasing gives a_{m+1}; a_0 = 0, a_{2i-1} = y_i, a_{2i} = y_i(1+d).
+// The hysteresis table of docs/paper/quantizers.md, point by point. Grid G_0 = y_min/(1+d), G_{2i-1} = y_i, G_{2i} =
+// y_i/(1-d); y increasing on (G_m, G_{m+1}] gives a_m, decreasing gives a_{m+1}; a_0 = 0, a_{2i-1} = y_i, a_{2i} =
+// y_i(1+d).
 TEST(QuantizerHysteresis, FollowsTheTableOfQuantizersMd) {
   const double d = kDelta, ym = kYminState, rho = (1 - d) / (1 + d);
   auto y = [&](long i) { return ym * std::pow(rho, static_cast<double>(1 - i)); };
@@ -359,7 +360,7 @@ TEST(QuantizerHysteresis, FollowsTheTableOfQuantizersMd) {
   };
   std::vector<Row> rows{{ym / (1 + d), y(1), 0.0, y(1)}};
   for (long i = 1; i <= 6; ++i) {
-    rows.push_back({y(i), y(i) / (1 - d), y(i), y(i) * (1 + d)});                    // y_i < |y| <= y_i/(1-d)
+    rows.push_back({y(i), y(i) / (1 - d), y(i), y(i) * (1 + d)});          // y_i < |y| <= y_i/(1-d)
     rows.push_back({y(i) / (1 - d), y(i + 1), y(i) * (1 + d), y(i + 1)});  // up to y_i(1+d)/(1-d) = y_{i+1}
   }
   Quantizer q(hyst_cfg(false));
@@ -409,8 +410,8 @@ TEST(QuantizerHysteresis, FirstSampleIsStaticAndResetForgets) {
 
 TEST(QuantizerHysteresis, UncoveredCaseAfterAJumpFallsBackToStatic) {
   Quantizer q(hyst_cfg(false));
-  q(-5.0);                                  // output near -5
-  const QuantizedValue v = q(0.01);         // y' > 0 and |y| < y_min/(1+d): "keep previous" would break (6)
+  q(-5.0);                           // output near -5
+  const QuantizedValue v = q(0.01);  // y' > 0 and |y| < y_min/(1+d): "keep previous" would break (6)
   EXPECT_EQ(v.value, 0.0);
   EXPECT_TRUE(in_sector(q, 0.01, v));
   q.reset();
@@ -425,7 +426,7 @@ TEST(QuantizerHysteresis, LatchedKeepsOutputInsideItsBand) {
   Quantizer q(hyst_cfg(true));
   const double y3 = q.level_value(3);
   q(0.9 * y3);
-  const QuantizedValue up = q(1.01 * y3);   // increasing in (y_3, y_3/(1-d)] -> y_3
+  const QuantizedValue up = q(1.01 * y3);  // increasing in (y_3, y_3/(1-d)] -> y_3
   EXPECT_NEAR(up.value, y3, 1e-15);
   // Ripple inside the band of y_3, (y_3/(1+d), y_3/(1-d)], in both directions: no change.
   for (double f : {1.03, 0.97, 1.05, 0.95, 1.0, 1.06, 0.944}) EXPECT_EQ(q(f * y3).value, up.value) << f;
@@ -478,7 +479,8 @@ TEST(QuantizerHysteresis, LiteralTableChangesTwiceAsOftenAndChattersWithNoise) {
   const int s = count_changes(log_cfg(), 0.0);
   const int h = count_changes(hyst_cfg(false), 0.0);
   const int l = count_changes(hyst_cfg(true), 0.0);
-  std::cout << "clean slow sinusoid, output changes: static " << s << ", literal table " << h << ", latched " << l << "\n";
+  std::cout << "clean slow sinusoid, output changes: static " << s << ", literal table " << h << ", latched " << l
+            << "\n";
   EXPECT_GT(h, 18 * s / 10) << "static " << s << ", literal " << h;
   EXPECT_LE(h, 2 * s + 8);
   EXPECT_LE(l, h);  // the latched one does not jump at the turning points
@@ -634,15 +636,13 @@ TEST(QuantizerSaturation, ReportedAndOutputClamps) {
 // Saturation is exactly the loss of (6): unsaturated outputs always satisfy it, outputs never exceed the range.
 TEST(QuantizerSaturation, UnsaturatedOutputsSatisfyTheBoundNearTheLimit) {
   const std::vector<QuantizerConfig> cfgs{log_cfg(kYminState, 15), log_cfg(kYminInput, 0, 0.5), hyst_cfg(false, 10),
-                                          hyst_cfg(true, 0, 0.3), uni_cfg(0.05, 20), uh_cfg(0.05, 0.7)};
+                                          hyst_cfg(true, 0, 0.3),  uni_cfg(0.05, 20),           uh_cfg(0.05, 0.7)};
   for (const auto& c : cfgs) {
     Quantizer q(c);
     double limit = 0.0;  // largest allowed |output|
     switch (c.kind) {
       case QuantizerKind::Logarithmic: limit = q.level_value(q.max_index()); break;
-      case QuantizerKind::Hysteresis:
-        limit = q.decode(1, q.max_index());
-        break;
+      case QuantizerKind::Hysteresis: limit = q.decode(1, q.max_index()); break;
       case QuantizerKind::Uniform: limit = q.level_value(q.max_index()); break;
       default: limit = c.max_magnitude;
     }
@@ -669,9 +669,9 @@ TEST(QuantizerBits, FixedLengthForFiniteRange) {
   EXPECT_EQ(Quantizer(log_cfg(kYminState, 15)).symbol_bits(any), 5);  // ceil(log2(2*15+1))
   EXPECT_EQ(Quantizer(log_cfg(kYminState, 16)).symbol_bits(any), 6);  // 33 symbols
   EXPECT_EQ(Quantizer(log_cfg(kYminState, 1)).symbol_bits(any), 2);   // {-y_1, 0, y_1}
-  EXPECT_EQ(Quantizer(hyst_cfg(false, 15)).symbol_bits(any), 6);       // 2*30+1 = 61 symbols
-  EXPECT_EQ(Quantizer(uni_cfg(0.1, 7)).symbol_bits(any), 4);           // 15 codes
-  EXPECT_EQ(Quantizer(uni_cfg(0.1, 8)).symbol_bits(any), 5);           // 17 codes
+  EXPECT_EQ(Quantizer(hyst_cfg(false, 15)).symbol_bits(any), 6);      // 2*30+1 = 61 symbols
+  EXPECT_EQ(Quantizer(uni_cfg(0.1, 7)).symbol_bits(any), 4);          // 15 codes
+  EXPECT_EQ(Quantizer(uni_cfg(0.1, 8)).symbol_bits(any), 5);          // 17 codes
   EXPECT_EQ(Quantizer(QuantizerConfig{}).symbol_bits(any), 64);
   EXPECT_EQ(Quantizer(uh_cfg(0.1, 1.0)).symbol_bits(any), 64);
   Quantizer q(log_cfg(kYminState, 15));
@@ -697,8 +697,8 @@ TEST(QuantizerBits, VariableLengthCodeForUnboundedRangeIsPrefixFree) {
 }
 
 TEST(QuantizerDecode, SymbolsDecodeToTheQuantizedValue) {
-  for (const auto& cfg : {log_cfg(), log_cfg(kYminState, 15), hyst_cfg(false), hyst_cfg(true, 12), uni_cfg(0.01),
-                          uni_cfg(0.3, 9)}) {
+  for (const auto& cfg :
+       {log_cfg(), log_cfg(kYminState, 15), hyst_cfg(false), hyst_cfg(true, 12), uni_cfg(0.01), uni_cfg(0.3, 9)}) {
     Quantizer q(cfg);
     for (double y : random_walk(50000, 4)) {
       const auto v = q(y);

@@ -87,9 +87,10 @@ TEST(Scenario, ErrorsNameFileLinePathAndExpectation) {
   EXPECT_THAT(e4, HasSubstr("loops[0].controller"));
   EXPECT_THAT(e4, HasSubstr("3"));
 
-  const auto e5 = error_of(write("expr.yaml", with("plant: {model: qbot, theta: [0.1], x0: [0.0, 0.0]}",
-                                                   "plant: {model: nth-order, order: 2, psi: 'x1 + x3', phi: ['-x2^2'], "
-                                                   "theta: [0.1], x0: [0.0, 0.0]}")));
+  const auto e5 =
+      error_of(write("expr.yaml", with("plant: {model: qbot, theta: [0.1], x0: [0.0, 0.0]}",
+                                       "plant: {model: nth-order, order: 2, psi: 'x1 + x3', phi: ['-x2^2'], "
+                                       "theta: [0.1], x0: [0.0, 0.0]}")));
   expect_contains(e5, {"loops[0].plant", "x1 + x3", "position"});
 
   const auto e6 = error_of(write("depth.yaml", with("period: 0.01", "period: 0.01, realtime_priority: 120")));
@@ -144,7 +145,7 @@ TEST(Scenario, ResolvedCopyLoadsToTheSameScenario) {
 
 TEST(Scenario, BridgeLoopsNeedTheRobotModel) {
   const auto e = error_of(write("br.yaml", kSection5), {"loops.0.plant_process=bridge", "loops.0.plant.model=nth-order",
-                                                         "loops.0.plant.phi=['-x2^2']", "loops.0.plant.psi=0"});
+                                                        "loops.0.plant.phi=['-x2^2']", "loops.0.plant.psi=0"});
   EXPECT_THAT(e, HasSubstr("bridge"));
   EXPECT_THAT(error_of(write("wd.yaml", kSection5), {"loops.0.bridge.watchdog=0.9"}), HasSubstr("watchdog"));
 }
@@ -156,15 +157,15 @@ TEST(ScenarioValidation, NonFiniteNumbersAreRefusedPerFieldKind) {
     std::string set, field;
   };
   const std::vector<Case> cases = {
-      {"recording.transient=.nan", "recording.transient"},          // scalar float
+      {"recording.transient=.nan", "recording.transient"},  // scalar float
       {"recording.lipschitz_region=.inf", "recording.lipschitz_region"},
-      {"recording.L_psi=-.inf", "recording.L_psi"},                 // optional float
+      {"recording.L_psi=-.inf", "recording.L_psi"},  // optional float
       {"loops.0.actuator.safe_input=.nan", "loops[0].actuator.safe_input"},
       {"loops.0.actuator.timeout=.inf", "loops[0].actuator.timeout"},
-      {"loops.0.actuator.u_max=.nan", "loops[0].actuator.u_max"},    // may be +inf, never NaN
-      {"loops.0.plant.x0=[0, .nan]", "loops[0].plant.x0[1]"},        // vector entry
+      {"loops.0.actuator.u_max=.nan", "loops[0].actuator.u_max"},                // may be +inf, never NaN
+      {"loops.0.plant.x0=[0, .nan]", "loops[0].plant.x0[1]"},                    // vector entry
       {"loops.0.controller.gamma=[[.inf]]", "loops[0].controller.gamma[0][0]"},  // matrix entry
-      {"loops.0.controller.gamma=.nan", "loops[0].controller.gamma"},  // matrix as scalar
+      {"loops.0.controller.gamma=.nan", "loops[0].controller.gamma"},            // matrix as scalar
       {"loops.0.uplink.network.delay=.inf", "loops[0].uplink.network.delay"},
       {"loops.0.uplink.quantizer.max_magnitude=.inf", "loops[0].uplink.quantizer.max_magnitude"},
       {"clock.period=.nan", "clock.period"},
@@ -199,7 +200,7 @@ TEST(ScenarioValidation, RangesWithUpperBounds) {
       {"clock.duration=2e6", "clock.duration"},  // 2e8 samples
       {"clock.step_timeout=0", "clock.step_timeout"},
       {"clock.startup_timeout=7200", "clock.startup_timeout"},
-      {"recording.transient=2e9", "recording.transient"},  // beyond |x| <= 1e9
+      {"recording.transient=2e9", "recording.transient"},   // beyond |x| <= 1e9
       {"recording.transient=-0.5", "recording.transient"},  // only -1 means "default"
       {"loops.0.actuator.timeout=-1", "loops[0].actuator.timeout"},
       {"loops.0.bridge.connect_timeout=0", "loops[0].bridge.connect_timeout"},
@@ -225,8 +226,9 @@ TEST(ScenarioValidation, OrderAndSizesAtMostMaxDim) {
   std::string x0 = "[0";
   for (int i = 1; i < 33; ++i) x0 += ", 0";
   x0 += "]";
-  const auto f = write("order.yaml", with("plant: {model: qbot, theta: [0.1], x0: [0.0, 0.0]}",
-                                          "plant: {model: nth-order, order: 33, phi: ['x1'], theta: [0.1], x0: " + x0 + "}"));
+  const auto f =
+      write("order.yaml", with("plant: {model: qbot, theta: [0.1], x0: [0.0, 0.0]}",
+                               "plant: {model: nth-order, order: 33, phi: ['x1'], theta: [0.1], x0: " + x0 + "}"));
   const auto e = error_of(f);
   EXPECT_THAT(e, HasSubstr("order.yaml:5: loops[0].plant.order: expected 1..32"));
   const auto g = write("x0big.yaml", with("x0: [0.0, 0.0]", "x0: " + x0));
@@ -237,7 +239,8 @@ TEST(ScenarioValidation, OrderAndSizesAtMostMaxDim) {
 TEST(ScenarioValidation, DuplicateKeysNameBothLines) {
   const std::string text = "name: d\nclock:\n  period: 0.01\n  duration: 1.0\n  period: 0.02\n" +
                            std::string(kSection5).substr(std::string(kSection5).find("loops:"));
-  EXPECT_THAT(error_of(write("dupkey.yaml", text)), HasSubstr("dupkey.yaml:5: clock.period: duplicate key (first at line 3)"));
+  EXPECT_THAT(error_of(write("dupkey.yaml", text)),
+              HasSubstr("dupkey.yaml:5: clock.period: duplicate key (first at line 3)"));
   // In a flow map inside a loop, and inside variants.
   EXPECT_THAT(error_of(write("dupflow.yaml", with("setpoint: 1.0", "setpoint: 1.0, c: [1, 1]"))),
               HasSubstr("dupflow.yaml:7: loops[0].controller.c: duplicate key (first at line 7)"));
@@ -245,7 +248,8 @@ TEST(ScenarioValidation, DuplicateKeysNameBothLines) {
               HasSubstr("dupvar.yaml:10: variants[0].name: duplicate key (first at line 10)"));
   EXPECT_THAT(error_of(write("duptop.yaml", std::string(kSection5) + "name: again\n")),
               HasSubstr("duptop.yaml:9: name: duplicate key (first at line 1)"));
-  EXPECT_THAT(error_of(write("dupset.yaml", kSection5), {"loops.0.actuator={u_max: 1, u_max: 2}"}), HasSubstr("duplicate key"));
+  EXPECT_THAT(error_of(write("dupset.yaml", kSection5), {"loops.0.actuator={u_max: 1, u_max: 2}"}),
+              HasSubstr("duplicate key"));
 }
 
 TEST(ScenarioValidation, TabsAndTruncationNameTheLine) {
@@ -268,7 +272,8 @@ TEST(ScenarioValidation, TabsAndTruncationNameTheLine) {
 TEST(ScenarioValidation, LoopAndVariantNames) {
   EXPECT_THAT(error_of(write("ln.yaml", with("name: qbot", "name: ../x"))),
               HasSubstr("ln.yaml:4: loops[0].name: expected 1-31 characters from [A-Za-z0-9_-], got '../x'"));
-  EXPECT_THAT(error_of(write("ln2.yaml", with("name: qbot", "name: " + std::string(32, 'a')))), HasSubstr("loops[0].name"));
+  EXPECT_THAT(error_of(write("ln2.yaml", with("name: qbot", "name: " + std::string(32, 'a')))),
+              HasSubstr("loops[0].name"));
   EXPECT_THAT(error_of(write("vn.yaml", std::string(kSection5) + "variants:\n  - {name: ../x, set: []}\n")),
               HasSubstr("vn.yaml:10: variants[0].name: expected 1-31 characters"));
   EXPECT_THAT(error_of(write("vn2.yaml", std::string(kSection5) + "variants:\n  - {name: a}\n  - {name: a}\n")),
@@ -283,10 +288,12 @@ TEST(ScenarioValidation, LoopAndVariantNames) {
 }
 
 TEST(ScenarioValidation, LoopDefaultsKeepLinesAndLoopsStayIndependent) {
-  const std::string text = "name: multi\nloop_defaults:\n  plant: {model: qbot, theta: [0.1]}\n"
-                           "  controller: {c: [1.5, 0.9], gamma: 0.1, L_theta: 0.2, setpoint: .nan}\n"
-                           "loops:\n  - {name: a, replicate: 2}\n";
-  EXPECT_THAT(error_of(write("ld.yaml", text)), HasSubstr("ld.yaml:4: loops[0].controller.setpoint: expected a finite number"));
+  const std::string text =
+      "name: multi\nloop_defaults:\n  plant: {model: qbot, theta: [0.1]}\n"
+      "  controller: {c: [1.5, 0.9], gamma: 0.1, L_theta: 0.2, setpoint: .nan}\n"
+      "loops:\n  - {name: a, replicate: 2}\n";
+  EXPECT_THAT(error_of(write("ld.yaml", text)),
+              HasSubstr("ld.yaml:4: loops[0].controller.setpoint: expected a finite number"));
   std::string ok = text;
   ok.replace(ok.find(".nan"), 4, "1.0");
   const auto f = write("ld_ok.yaml", ok);
@@ -310,7 +317,8 @@ TEST(Scenario, FieldReferenceCoversEveryKey) {
   EXPECT_TRUE(paths.count("loops[].downlink.network.seed"));
   const YAML::Node n = YAML::Load(ncs::to_yaml(load_scenario(write("fields.yaml", kSection5))));
   for (const char* section : {"dds", "clock", "recording"})
-    for (const auto& kv : n[section]) EXPECT_TRUE(paths.count(std::string(section) + "." + kv.first.as<std::string>())) << kv.first;
+    for (const auto& kv : n[section])
+      EXPECT_TRUE(paths.count(std::string(section) + "." + kv.first.as<std::string>())) << kv.first;
   for (const auto& unit : n["loops"][0]) {
     if (!unit.second.IsMap()) continue;
     for (const auto& kv : unit.second) {
@@ -358,7 +366,9 @@ TEST(Scenario, NetworksAttachChannelsAndRoundTrip) {
   const std::string text = [&] {
     std::string t = net;
     const auto i = t.find("uplink: {quantizer: {kind: logarithmic, delta: 0.06, y_min: 0.04}}");
-    return t.replace(i, 66, "uplink: {quantizer: {kind: logarithmic, delta: 0.06, y_min: 0.04}, network: {medium: bus, priority: 3}}");
+    return t.replace(
+        i, 66,
+        "uplink: {quantizer: {kind: logarithmic, delta: 0.06, y_min: 0.04}, network: {medium: bus, priority: 3}}");
   }();
   const auto s = load_scenario(write("net.yaml", text));
   ASSERT_EQ(s.networks.size(), 1u);
@@ -375,11 +385,13 @@ TEST(Scenario, NetworksAttachChannelsAndRoundTrip) {
   // Without networks the resolved file has none.
   EXPECT_EQ(ncs::to_yaml(load_scenario(write("nonet.yaml", kSection5))).find("networks"), std::string::npos);
 
-  expect_contains(error_of(write("net-bad.yaml", text), {"loops.0.uplink.network.medium=nope"}),
-                  {"loops[0].uplink.network.medium", "expected the name of a medium under 'networks:' (bus)", "'nope'"});
+  expect_contains(
+      error_of(write("net-bad.yaml", text), {"loops.0.uplink.network.medium=nope"}),
+      {"loops[0].uplink.network.medium", "expected the name of a medium under 'networks:' (bus)", "'nope'"});
   expect_contains(error_of(write("net-bad.yaml", text), {"networks.bus.schedule=[qbot.downlink]"}),
                   {"networks.bus.schedule", "'qbot.downlink'"});
-  expect_contains(error_of(write("net-bad.yaml", text), {"networks.bus.slot=0"}), {"networks.bus.slot", "for mac tdma"});
+  expect_contains(error_of(write("net-bad.yaml", text), {"networks.bus.slot=0"}),
+                  {"networks.bus.slot", "for mac tdma"});
   expect_contains(error_of(write("net-bad.yaml", text), {"networks.bus.mac=ring"}),
                   {"networks.bus", "expected one of fifo, priority, tdma, csma"});
   expect_contains(error_of(write("net-bad.yaml", text), {"networks.bus.bit_rate=0"}), {"networks.bus.bit_rate"});
@@ -407,9 +419,10 @@ TEST(Scenario, RecordingFormat) {
 }
 
 TEST(Scenario, PathLossExpressionIsCompiledWhenRead) {
-  const std::string text = with("uplink: {quantizer: {kind: logarithmic, delta: 0.06, y_min: 0.04}}",
-                                "uplink: {quantizer: {kind: logarithmic, delta: 0.06, y_min: 0.04}, network: {medium: air}}") +
-                           "networks:\n  air: {mac: wireless, path_loss_expr: \"40 + 30 * log10(max(d, 1))\"}\n";
+  const std::string text =
+      with("uplink: {quantizer: {kind: logarithmic, delta: 0.06, y_min: 0.04}}",
+           "uplink: {quantizer: {kind: logarithmic, delta: 0.06, y_min: 0.04}, network: {medium: air}}") +
+      "networks:\n  air: {mac: wireless, path_loss_expr: \"40 + 30 * log10(max(d, 1))\"}\n";
   const std::string file = write("pathloss.yaml", text);
   const auto s = load_scenario(file);
   ASSERT_EQ(s.networks.size(), 1u);

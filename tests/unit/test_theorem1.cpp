@@ -46,10 +46,12 @@ void expect_near(std::initializer_list<Expected> all) {
 struct Sector {
   double delta, Delta;
 };
-Theorem1Input input(const Eigen::VectorXd& c, Sector state_q, Sector input_q, double L_psi, double L_phi, double L_theta) {
+Theorem1Input input(const Eigen::VectorXd& c, Sector state_q, Sector input_q, double L_psi, double L_phi,
+                    double L_theta) {
   Theorem1Input in;
   in.c = c;
-  std::tie(in.delta1, in.Delta1, in.delta2, in.Delta2) = std::make_tuple(state_q.delta, state_q.Delta, input_q.delta, input_q.Delta);
+  std::tie(in.delta1, in.Delta1, in.delta2, in.Delta2) =
+      std::make_tuple(state_q.delta, state_q.Delta, input_q.delta, input_q.Delta);
   std::tie(in.L_psi, in.L_phi, in.L_theta) = std::make_tuple(L_psi, L_phi, L_theta);
   return in;
 }
@@ -75,13 +77,25 @@ TEST(Theorem1, FirstOrderByHand) {
   const Theorem1Result res = ncs::theorem1(first_order());
   const auto& k = res.constants;
   EXPECT_EQ(k.n, 1);
-  expect_near({
-      {"L_x_i[0]", k.L_x_i[0], 1.0}, {"L_alpha_i[0]", k.L_alpha_i[0], 2.0}, {"L_x", k.L_x, 1.0}, {"L_v", k.L_v, 2.8},
-      {"Delta1_z", k.Delta1_z, 1.0}, {"Delta2_z", k.Delta2_z, 1.0}, {"Delta1_alpha_i[0]", k.Delta1_alpha_i[0], 2.0}, {"Delta2_alpha_i[0]", k.Delta2_alpha_i[0], 2.0},
-      {"Delta1_psi", k.Delta1_psi, 0.5}, {"Delta2_psi", k.Delta2_psi, 0.5}, {"Delta1_phi", k.Delta1_phi, 1.0}, {"Delta2_phi", k.Delta2_phi, 1.0},
-      {"B0", k.B0, 0.3}, {"B1", k.B1, 0.66}, {"B2", k.B2, 0.63}, {"beta1", k.beta1, 3.08},
-      {"beta2", k.beta2, 3.13}, {"c_min", k.c_min, 2.0}, {"margin", res.margin, 1.533}
-  });
+  expect_near({{"L_x_i[0]", k.L_x_i[0], 1.0},
+               {"L_alpha_i[0]", k.L_alpha_i[0], 2.0},
+               {"L_x", k.L_x, 1.0},
+               {"L_v", k.L_v, 2.8},
+               {"Delta1_z", k.Delta1_z, 1.0},
+               {"Delta2_z", k.Delta2_z, 1.0},
+               {"Delta1_alpha_i[0]", k.Delta1_alpha_i[0], 2.0},
+               {"Delta2_alpha_i[0]", k.Delta2_alpha_i[0], 2.0},
+               {"Delta1_psi", k.Delta1_psi, 0.5},
+               {"Delta2_psi", k.Delta2_psi, 0.5},
+               {"Delta1_phi", k.Delta1_phi, 1.0},
+               {"Delta2_phi", k.Delta2_phi, 1.0},
+               {"B0", k.B0, 0.3},
+               {"B1", k.B1, 0.66},
+               {"B2", k.B2, 0.63},
+               {"beta1", k.beta1, 3.08},
+               {"beta2", k.beta2, 3.13},
+               {"c_min", k.c_min, 2.0},
+               {"margin", res.margin, 1.533}});
   const std::array<double, 5> a{0.04, 0.0028, 0.04, 0.01, 0.0132};
   for (int j = 0; j < 5; ++j) EXPECT_NEAR(res.a[j], a[j], kTol) << "a_" << j + 1;
   EXPECT_NEAR(res.M0, 0.00012, kTol);
@@ -112,21 +126,28 @@ TEST(Theorem1, SecondOrderByHand) {
   const Theorem1Result res = ncs::theorem1(in);
   const auto& k = res.constants;
   const double s10 = std::sqrt(10.0), s26 = std::sqrt(26.0);
-  expect_near({
-      {"dalpha(0, 0)", k.dalpha(0, 0), -2.0}, {"dalpha(1, 0)", k.dalpha(1, 0), -7.0}, {"dalpha(1, 1)", k.dalpha(1, 1), -5.0}, {"L_x_i[1]", k.L_x_i[1], 3.0},
-      {"L_alpha_i[1]", k.L_alpha_i[1], 10.0}, {"L_x", k.L_x, s10}
-  });
+  expect_near({{"dalpha(0, 0)", k.dalpha(0, 0), -2.0},
+               {"dalpha(1, 0)", k.dalpha(1, 0), -7.0},
+               {"dalpha(1, 1)", k.dalpha(1, 1), -5.0},
+               {"L_x_i[1]", k.L_x_i[1], 3.0},
+               {"L_alpha_i[1]", k.L_alpha_i[1], 10.0},
+               {"L_x", k.L_x, s10}});
   const double Lv = 10.0 + 0.8 * s10;
-  expect_near({
-      {"L_v", k.L_v, Lv}, {"Delta1_z_i[1]", k.Delta1_z_i[1], 3.0}, {"Delta2_z_i[1]", k.Delta2_z_i[1], 5.0}, {"Delta1_z", k.Delta1_z, s10},
-      {"Delta2_z", k.Delta2_z, s26}, {"Delta1_alpha_i[1]", k.Delta1_alpha_i[1], 12.0}, {"Delta2_alpha_i[1]", k.Delta2_alpha_i[1], 22.0}
-  });
+  expect_near({{"L_v", k.L_v, Lv},
+               {"Delta1_z_i[1]", k.Delta1_z_i[1], 3.0},
+               {"Delta2_z_i[1]", k.Delta2_z_i[1], 5.0},
+               {"Delta1_z", k.Delta1_z, s10},
+               {"Delta2_z", k.Delta2_z, s26},
+               {"Delta1_alpha_i[1]", k.Delta1_alpha_i[1], 12.0},
+               {"Delta2_alpha_i[1]", k.Delta2_alpha_i[1], 22.0}});
   const double B1 = 0.3 + 0.3 * (0.01 * 5.0 + 1.01 * s10 * 3.0);
   const double B2 = 0.3 * s10 + 0.3 * 1.01 * s10 * 5.0;
-  expect_near({
-      {"B0", k.B0, 0.9}, {"B1", k.B1, B1}, {"B2", k.B2, B2}, {"beta1", k.beta1, Lv * (1.0 + 0.01 * s26)},
-      {"beta2", k.beta2, 22.0 + 0.5 * s10 + B2}, {"margin", res.margin, 2.0 - 0.02 * Lv * (1.0 + 0.01 * s26) - 0.01 * (22.0 + 0.5 * s10 + B2)}
-  });
+  expect_near({{"B0", k.B0, 0.9},
+               {"B1", k.B1, B1},
+               {"B2", k.B2, B2},
+               {"beta1", k.beta1, Lv * (1.0 + 0.01 * s26)},
+               {"beta2", k.beta2, 22.0 + 0.5 * s10 + B2},
+               {"margin", res.margin, 2.0 - 0.02 * Lv * (1.0 + 0.01 * s26) - 0.01 * (22.0 + 0.5 * s10 + B2)}});
   EXPECT_TRUE(res.condition_holds);
 
   in.printed_sums = true;  // the print of (47): |d alpha1/dx1| L_x1
@@ -139,7 +160,8 @@ TEST(Theorem1, SecondOrderByHand) {
 //   terms) gives 1 + 1 + 2*5 + 2*5 = 22.
 //   Delta^1_z = (1, 2, 5), Delta^1_alpha = (1, 1*2 + 1 + 1 = 4, 1*5 + 2 + 2 + 2 = 11).
 //   Delta^2_z = (1, 2 + 1 = 3, 5 + 6 = 11), Delta^2_alpha = (1, 3 + 1 + 1*L_x2 = 6, 11 + 3 + 2 L_x2 + 2 L_x3 = 28).
-//   Printed (47) (L_x_k): Delta^2_alpha2 = 3 + 1 + L_x1 = 5, Delta^2_z3 = 5 + 5 = 10, Delta^2_alpha3 = 10 + 3 + 2 + 4 = 19.
+//   Printed (47) (L_x_k): Delta^2_alpha2 = 3 + 1 + L_x1 = 5, Delta^2_z3 = 5 + 5 = 10, Delta^2_alpha3 = 10 + 3 + 2 + 4
+//   = 19.
 TEST(Theorem1, ThirdOrderByHandAndTheIndexOfTheSums) {
   Theorem1Input in;
   in.c = vec({1.0, 1.0, 1.0});
@@ -191,7 +213,7 @@ TEST(Theorem1, LemmaInequalitiesHoldOnSamples) {
       ASSERT_LE(x.norm(), k.L_x * z.norm() * (1 + 1e-12) + 1e-15);  // (27)
       for (int i = 0; i < n; ++i) {
         const double zbar = z.head(i + 1).norm();
-        ASSERT_LE(std::abs(x[i]), k.L_x_i[i] * zbar * (1 + 1e-12) + 1e-15);      // (70)
+        ASSERT_LE(std::abs(x[i]), k.L_x_i[i] * zbar * (1 + 1e-12) + 1e-15);       // (70)
         ASSERT_LE(std::abs(al[i]), k.L_alpha_i[i] * zbar * (1 + 1e-12) + 1e-15);  // (71)
         ASSERT_LE(std::abs(zq[i] - z[i]), in.Delta1 * k.Delta1_z_i[i] + in.delta1 * k.Delta2_z_i[i] * zbar + 1e-12);
         ASSERT_LE(std::abs(alq[i] - al[i]),
@@ -228,9 +250,9 @@ TEST(Theorem1, SectionVConditionDoesNotHold) {
   std::cout << res.table();
 
   // By hand (derived sums): L_x2 = 2.5, L_alpha2 = 0.9 + 1 + 1.5 * 2.5 = 5.65, L_x = sqrt(7.25),
-  // L_v = 5.65 + 0.2 * 2 * sqrt(7.25) = 6.72703; Delta^2_z = (1, 4) -> sqrt(17); beta1 = L_v (1 + 0.06 sqrt(17)) = 8.39121;
-  // Delta^2_alpha2 = 0.9 * 4 + 1 + 1.5 * 2.5 = 8.35; B2 = 0.2 * 2 sqrt(7.25) + 0.2 * 2 * 1.06 sqrt(7.25) * 4 = 5.64365;
-  // beta2 = 8.35 + 0 + 5.64365 = 13.99365; margin = 0.9 - 0.06 * 8.39121 - 0.06 * 13.99365 = -0.44309.
+  // L_v = 5.65 + 0.2 * 2 * sqrt(7.25) = 6.72703; Delta^2_z = (1, 4) -> sqrt(17); beta1 = L_v (1 + 0.06 sqrt(17))
+  // = 8.39121; Delta^2_alpha2 = 0.9 * 4 + 1 + 1.5 * 2.5 = 8.35; B2 = 0.2 * 2 sqrt(7.25) + 0.2 * 2 * 1.06 sqrt(7.25) * 4
+  // = 5.64365; beta2 = 8.35 + 0 + 5.64365 = 13.99365; margin = 0.9 - 0.06 * 8.39121 - 0.06 * 13.99365 = -0.44309.
   EXPECT_NEAR(res.constants.L_v, 5.65 + 0.4 * std::sqrt(7.25), 1e-5);
   EXPECT_NEAR(res.constants.beta1, 8.391209, 1e-5);
   EXPECT_NEAR(res.constants.beta2, 13.993653, 1e-5);
@@ -281,8 +303,8 @@ void check_choice_is_optimal(const Theorem1Result& res) {
     sum_r += r;
   }
   EXPECT_GT(res.epsilon, 0.0);
-  const double residual =
-      res.constants.c_min - res.in.delta2 * res.constants.beta1 - res.in.delta1 * res.constants.beta2 - sum_r - res.epsilon;
+  const double residual = res.constants.c_min - res.in.delta2 * res.constants.beta1 -
+                          res.in.delta1 * res.constants.beta2 - sum_r - res.epsilon;
   EXPECT_NEAR(residual, 0.0, 1e-14);
   EXPECT_NEAR(res.residual, 0.0, 1e-14);
   // The bound is reproduced by the evaluator, which refuses choices that violate (49).
@@ -322,7 +344,10 @@ void check_choice_is_optimal(const Theorem1Result& res) {
   const double g = (std::sqrt(5.0) - 1) / 2;
   for (int it = 0; it < 200; ++it) {
     const double m1 = hi - g * (hi - lo), m2 = lo + g * (hi - lo);
-    if (f(m1) < f(m2)) hi = m2; else lo = m1;
+    if (f(m1) < f(m2))
+      hi = m2;
+    else
+      lo = m1;
   }
   EXPECT_NEAR(f(0.5 * (lo + hi)), res.bound, 1e-9 * res.bound);
 }
@@ -372,9 +397,9 @@ TEST(Theorem1, BoundShrinksWithFinerQuantizers) {
 TEST(Theorem1, ReportsContainEveryConstant) {
   const Theorem1Result res = ncs::theorem1(third_order());
   const std::string t = res.table();
-  for (const char* key : {"L_x_i", "L_alpha_i", "Delta1_z_i", "Delta2_alpha_i", "L_x =", "L_v =", "B0 =", "B1 =",
-                          "B2 =", "beta1 =", "beta2 =", "c = min c_i", "margin", "eps =", "r = [", "M =", "sqrt(M/eps)",
-                          "Lipschitz constants: scenario (global"})
+  for (const char* key : {"L_x_i", "L_alpha_i", "Delta1_z_i", "Delta2_alpha_i",
+                          "L_x =", "L_v =", "B0 =", "B1 =", "B2 =", "beta1 =", "beta2 =", "c = min c_i", "margin",
+                          "eps =", "r = [", "M =", "sqrt(M/eps)", "Lipschitz constants: scenario (global"})
     EXPECT_THAT(t, HasSubstr(key));
   const std::string j = res.json();
   for (const char* key : {"\"L_x_i\": [1, 2, 5]", "\"L_v\":", "\"Delta1_z\":", "\"Delta2_z\":", "\"Delta1_psi\":",
@@ -488,8 +513,8 @@ LoopResult run_loop(const ncs::PlantConfig& pcfg, const ncs::ControllerConfig& c
     out.final_z = zn;
     if (k == steps) break;
     for (int i = 0; i < n; ++i) xq[i] = qx[static_cast<std::size_t>(i)](x[i]).value;  // uplink (2)
-    const ncs::ControlStep st = ctl.step(xq, theta_hat, T);                              // (24)-(25)
-    const double u = qu(st.v).value;                                                      // downlink (3)
+    const ncs::ControlStep st = ctl.step(xq, theta_hat, T);                           // (24)-(25)
+    const double u = qu(st.v).value;                                                  // downlink (3)
     theta_hat = st.theta_hat_next;
     out.max_theta_hat = std::max(out.max_theta_hat, theta_hat.norm());
     plant.advance(u, T);
@@ -522,7 +547,8 @@ TEST(Theorem1ClosedLoop, ThirdOrderStaysWithinTheBound) {
   c.gamma = Eigen::MatrixXd::Identity(1, 1);  // gamma_min = 1
   c.L_theta = in.L_theta;
   c.theta_hat0 = vec({0.0});
-  const LoopResult r = run_loop(p, c, log_quantizer(in.delta1, in.Delta1), log_quantizer(in.delta2, in.Delta2), 30.0, 15.0);
+  const LoopResult r =
+      run_loop(p, c, log_quantizer(in.delta1, in.Delta1), log_quantizer(in.delta2, in.Delta2), 30.0, 15.0);
   std::cout << "third order: max ||z|| after 15 s = " << r.max_z_after << ", final " << r.final_z
             << ", bound sqrt(M/eps) = " << res.bound << ", with the estimator term " << res.bound_lyapunov << "\n";
   EXPECT_LE(r.max_theta_hat, in.L_theta + 1e-12);
@@ -542,7 +568,8 @@ TEST(Theorem1ClosedLoop, RobotWithFineQuantizersStaysWithinTheBound) {
   std::cout << res.table();
   ASSERT_TRUE(res.condition_holds);
 
-  const LoopResult r = run_loop(robot(), robot_controller(in.c, in.L_theta), log_quantizer(in.delta1, in.Delta1), log_quantizer(in.delta2, in.Delta2), 30.0, 15.0);
+  const LoopResult r = run_loop(robot(), robot_controller(in.c, in.L_theta), log_quantizer(in.delta1, in.Delta1),
+                                log_quantizer(in.delta2, in.Delta2), 30.0, 15.0);
   std::cout << "robot: max |x2| = " << r.max_abs_x2 << ", max ||z|| after 15 s = " << r.max_z_after
             << ", bound = " << res.bound << "\n";
   ASSERT_LE(r.max_abs_x2, 1.0);  // the Lipschitz region the bound was computed for
@@ -552,7 +579,8 @@ TEST(Theorem1ClosedLoop, RobotWithFineQuantizersStaysWithinTheBound) {
 TEST(Theorem1ClosedLoop, SectionVRunLeavesThePrintedReadingRegion) {
   // The Section V loop itself (where (49) fails): bounded and regulated in simulation, but its velocity exceeds
   // the |x2| <= 0.265 on which even the printed sums would make (49) hold, so the theorem does not cover it.
-  const LoopResult r = run_loop(robot(), robot_controller(vec({1.5, 0.9}), 0.2), log_quantizer(0.06, 0.04), log_quantizer(0.06, 0.08), 30.0, 15.0);
+  const LoopResult r = run_loop(robot(), robot_controller(vec({1.5, 0.9}), 0.2), log_quantizer(0.06, 0.04),
+                                log_quantizer(0.06, 0.08), 30.0, 15.0);
   std::cout << "Section V loop: max |x2| = " << r.max_abs_x2 << ", max ||z|| after 15 s = " << r.max_z_after << "\n";
   EXPECT_GT(r.max_abs_x2, 0.265);
   // It does stay bounded near the set point (the theorem is only sufficient). With y_min = 0.04 and rho = 0.887

@@ -193,8 +193,8 @@ TEST(Anchoring, JitterKeepsTheNewestValue) {
   std::uint64_t last = 0;
   bool any = false;
   for (std::uint64_t k = 0; k < 200; ++k)
-    for (const auto& d : l.send(k, one(1), 0, static_cast<std::int64_t>(k) * kMs + 500000,
-                                static_cast<std::int64_t>(k) * kMs, true)) {
+    for (const auto& d :
+         l.send(k, one(1), 0, static_cast<std::int64_t>(k) * kMs + 500000, static_cast<std::int64_t>(k) * kMs, true)) {
       EXPECT_TRUE(!any || d.packet.k > last);
       last = d.packet.k, any = true;
     }
@@ -216,7 +216,7 @@ TEST(Lateness, CountsSamplesBeyondTheTolerance) {
   n.add(10 * kMs, 11 * kMs + 1);  // one nanosecond more: late
   n.add(0, 99 * kMs);             // no intended time: not counted
   EXPECT_EQ(n.late(), 1u);
-  c.mode = ClockMode::Lockstep;   // lockstep has no wall-clock timing
+  c.mode = ClockMode::Lockstep;  // lockstep has no wall-clock timing
   LatenessCount l(c);
   l.add(10 * kMs, 50 * kMs);
   EXPECT_EQ(l.late(), 0u);

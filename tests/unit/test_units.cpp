@@ -79,7 +79,7 @@ TEST(ActuatorUnit, WatchdogAppliesTheSafeInputOncePerTimeout) {
 TEST(ActuatorUnit, WatchdogDefaultsToFivePeriodsAndStopsAfterTheLastSample) {
   ActuatorUnit a(actuator_config(-1, 1, 0, 0), 0.01, 10, true);
   a.command(9, 0.09, 0.5, false, 0);
-  EXPECT_EQ(a.next_tick(), 50 * kMs);  // 5 T
+  EXPECT_EQ(a.next_tick(), 50 * kMs);         // 5 T
   a.command(10, 0.10, 0.5, false, 10 * kMs);  // the command of the last sample
   EXPECT_FALSE(a.tick(1000 * kMs));
   EXPECT_EQ(a.timeouts(), 0u);
@@ -224,7 +224,7 @@ TEST(RealtimeLink, OnAMediumThePacketWaitsForTheReportThenItsOwnDelay) {
   ASSERT_NE(p, nullptr);
   EXPECT_GT(p->bits, 0u);
   EXPECT_EQ(l.on_medium(), 1u);
-  EXPECT_TRUE(l.poll(100 * kMs).empty());  // nothing goes before the medium reports
+  EXPECT_TRUE(l.poll(100 * kMs).empty());            // nothing goes before the medium reports
   EXPECT_TRUE(l.outcome(3, true, 1 * kMs).empty());  // no frame of sample 3 waits: ignored
   bool first = false;
   EXPECT_TRUE(l.outcome(0, true, 4 * kMs, &first).empty());
@@ -260,8 +260,8 @@ namespace {
 
 TEST(SensorUnit, SamplesOnItsTimerFromTheFirstStateToTheLastSample) {
   SensorUnit s(SensorConfig{}, 0.01, 3);  // samples 0..3
-  EXPECT_FALSE(s.due(0));                // no state yet: nothing to sample
-  EXPECT_EQ(s.next_tick(0), 1 * kMs);    // poll again soon
+  EXPECT_FALSE(s.due(0));                 // no state yet: nothing to sample
+  EXPECT_EQ(s.next_tick(0), 1 * kMs);     // poll again soon
   s.state_known();
   EXPECT_EQ(s.next_tick(5 * kMs), 5 * kMs);  // t0 is the next tick
   auto d = s.due(5 * kMs);
@@ -344,7 +344,7 @@ TEST(PlantUnit, LockstepStepIsOnePeriodOfTheIntegratorWithTheInputHeld) {
 TEST(PlantUnit, RealTimeCatchesUpInFixedStepsAndSwitchesInputsAtArrival) {
   PlantUnit unit(qbot_plant(), clock_of(ClockMode::Realtime));
   Plant ref(qbot_plant());
-  unit.hold(1.0);  // an input before the start acts from the start
+  unit.hold(1.0);         // an input before the start acts from the start
   unit.catch_up(0.0105);  // 10 steps of 1 ms (the 11th would pass the wall clock)
   for (int i = 0; i < 10; ++i) ref.advance(1.0, 0.001);
   EXPECT_EQ(unit.plant().x(), ref.x());
@@ -360,7 +360,7 @@ TEST(PlantUnit, RealTimeCatchesUpInFixedStepsAndSwitchesInputsAtArrival) {
 
 TEST(PlantUnit, RealTimeStatesAreDueEveryPeriodOverTheRateFactor) {
   PlantUnit unit(qbot_plant(), clock_of(ClockMode::Realtime));
-  EXPECT_EQ(unit.publish_time(1), 0.005);  // T / 2
+  EXPECT_EQ(unit.publish_time(1), 0.005);   // T / 2
   EXPECT_EQ(unit.publish_time(1000), 1.0);  // never past the run
   EXPECT_FALSE(unit.state_due(1));
   unit.catch_up(0.0049);
@@ -374,16 +374,16 @@ TEST(PlantUnit, RealTimeStatesAreDueEveryPeriodOverTheRateFactor) {
 
 // The bridge's serial-thread policy (bridge/base_safety.hpp): limits, watchdog, feedback silence.
 TEST(BridgeSpeedLimiter, ClampsToMaxSpeedAndRampsAtMaxAccel) {
-  SpeedLimiter l(0.5, 1.0);                   // 0.5 m/s, 1 m/s^2
+  SpeedLimiter l(0.5, 1.0);                          // 0.5 m/s, 1 m/s^2
   EXPECT_DOUBLE_EQ(l.limit(2.0, 1000 * kMs), 0.02);  // first command: dt = 20 ms -> 0.02 m/s
   EXPECT_EQ(l.speed_limited(), 1u);
   EXPECT_EQ(l.accel_limited(), 1u);
   EXPECT_DOUBLE_EQ(l.limit(2.0, 1010 * kMs), 0.03);  // +10 ms -> +0.01 m/s
   EXPECT_DOUBLE_EQ(l.limit(2.0, 2000 * kMs), 0.08);  // a long gap counts as 50 ms at most
   for (int i = 0; i < 100; ++i) l.limit(2.0, (2050 + 50 * i) * kMs);
-  EXPECT_DOUBLE_EQ(l.last(), 0.5);                   // never above max_speed
+  EXPECT_DOUBLE_EQ(l.last(), 0.5);                    // never above max_speed
   EXPECT_DOUBLE_EQ(l.limit(-0.5, 8000 * kMs), 0.45);  // reversing is ramped too
-  EXPECT_DOUBLE_EQ(l.zero(8001 * kMs), 0.0);         // a stop is not ramped
+  EXPECT_DOUBLE_EQ(l.zero(8001 * kMs), 0.0);          // a stop is not ramped
   EXPECT_DOUBLE_EQ(l.limit(0.01, 8011 * kMs), 0.01);  // within one step: not limited
 }
 
@@ -414,7 +414,7 @@ TEST(BridgeFeedbackWatch, CommandsZeroEvery100msWhileSilentAndGivesUpAfterTheLos
   EXPECT_FALSE(v.command_zero);  // 50 ms after the last zero
   EXPECT_TRUE(f.no_packet(1201 * kMs, 351 * kMs).command_zero);
   EXPECT_TRUE(f.no_packet(2000 * kMs, 1001 * kMs).lost);
-  EXPECT_TRUE(f.packet());   // ends the silence
+  EXPECT_TRUE(f.packet());  // ends the silence
   EXPECT_FALSE(f.packet());
   EXPECT_TRUE(f.no_packet(3000 * kMs, 300 * kMs).went_silent);
 }

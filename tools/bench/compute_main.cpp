@@ -104,9 +104,10 @@ int main(int argc, char** argv) {
     std::ostringstream j;
     j << "{\"scenario\": \"" << s.name << "\", \"n\": " << n << ", \"steps\": " << steps << ",\n \"us\": {"
       << "\"sensor\": " << stats_json(t_sensor) << ",\n  \"uplink\": " << stats_json(t_up)
-      << ",\n  \"controller_as_node\": " << stats_json(t_ctrl_node) << ",\n  \"controller_no_alloc\": " << stats_json(t_ctrl_noalloc)
-      << ",\n  \"downlink\": " << stats_json(t_down) << ",\n  \"actuator\": " << stats_json(t_act)
-      << ",\n  \"plant\": " << stats_json(t_plant) << ",\n  \"sample_total\": " << stats_json(t_total) << "}}\n";
+      << ",\n  \"controller_as_node\": " << stats_json(t_ctrl_node)
+      << ",\n  \"controller_no_alloc\": " << stats_json(t_ctrl_noalloc) << ",\n  \"downlink\": " << stats_json(t_down)
+      << ",\n  \"actuator\": " << stats_json(t_act) << ",\n  \"plant\": " << stats_json(t_plant)
+      << ",\n  \"sample_total\": " << stats_json(t_total) << "}}\n";
     if (!json.empty()) std::ofstream(json) << j.str();
     if (!quiet) std::cout << j.str();
   } catch (const std::exception& e) {

@@ -63,21 +63,22 @@ namespace fdds = eprosima::fastdds::dds;
 // ------------------------------------------------------------------ options
 struct Options {
   std::string mode{"pingpong"};
-  int hops{-1};             // ring: processes (= hops); chain: hops (processes = hops + 1)
-  long samples{20000};      // measured samples (pingpong, ring)
-  long warmup{1000};        // discarded samples first
-  double rate{1000.0};      // chain: source rate [Hz]
-  double duration{10.0};    // chain: measured seconds
-  int shm{1};               // loopback: shared-memory transport
-  int data_sharing{1};      // data-sharing delivery
-  std::string qos;          // lockstep (KEEP_ALL) | realtime (KEEP_LAST + deadline); default by mode
-  double period{-1};        // realtime QoS: period for the deadline (default 1/rate)
-  std::string scenario;     // optional: take dds.* and clock.* from this scenario
-  int priority{0};          // SCHED_FIFO priority of the stages (0: normal scheduling)
+  int hops{-1};           // ring: processes (= hops); chain: hops (processes = hops + 1)
+  long samples{20000};    // measured samples (pingpong, ring)
+  long warmup{1000};      // discarded samples first
+  double rate{1000.0};    // chain: source rate [Hz]
+  double duration{10.0};  // chain: measured seconds
+  int shm{1};             // loopback: shared-memory transport
+  int data_sharing{1};    // data-sharing delivery
+  std::string qos;        // lockstep (KEEP_ALL) | realtime (KEEP_LAST + deadline); default by mode
+  double period{-1};      // realtime QoS: period for the deadline (default 1/rate)
+  std::string scenario;   // optional: take dds.* and clock.* from this scenario
+  int priority{0};        // SCHED_FIFO priority of the stages (0: normal scheduling)
   std::vector<std::string> sets;
-  std::string types{"emulator"};  // emulator: each hop carries the emulator's type of that hop; plantstate: all PlantState
+  std::string types{
+      "emulator"};  // emulator: each hop carries the emulator's type of that hop; plantstate: all PlantState
   std::string affinity{"none"};  // none | spread (stage i on CPU i mod n) | one (every stage on CPU 0)
-  int observer{0};          // 1: one more process reading every hop topic, as ncs-record does
+  int observer{0};               // 1: one more process reading every hop topic, as ncs-record does
   int domain{-1};
   std::string json;
   bool quiet{false};
@@ -89,9 +90,9 @@ struct Options {
 };
 
 // ------------------------------------------------------------------ stats
+using ncs::percentile;
 using ncs::bench::num;
 using ncs::bench::stats_json;
-using ncs::percentile;
 
 std::vector<double> to_us(const std::vector<std::int64_t>& ns, double divide = 1.0) {
   std::vector<double> out;
@@ -103,7 +104,8 @@ std::vector<double> to_us(const std::vector<std::int64_t>& ns, double divide = 1
 // ------------------------------------------------------------------ types of the hops
 // The emulator's lockstep ring: state, measurement, measurement_q, command, command_q, input.
 enum class Ty { PlantState, Measurement, QuantizedSignal, Command, AppliedInput };
-const Ty kRing[6] = {Ty::PlantState, Ty::Measurement, Ty::QuantizedSignal, Ty::Command, Ty::QuantizedSignal, Ty::AppliedInput};
+const Ty kRing[6] = {Ty::PlantState, Ty::Measurement,     Ty::QuantizedSignal,
+                     Ty::Command,    Ty::QuantizedSignal, Ty::AppliedInput};
 
 template <typename T>
 struct Tag {
@@ -155,8 +157,10 @@ void say(const std::string& line) {  // one line to the coordinator
 
 ncs::Scenario stage_scenario(const Options& o) {
   ncs::Scenario s;
-  if (!o.scenario.empty()) s = ncs::load_scenario(o.scenario, o.sets);
-  else if (!o.sets.empty()) throw std::invalid_argument("--set needs --scenario (the scenario the overrides apply to)");
+  if (!o.scenario.empty())
+    s = ncs::load_scenario(o.scenario, o.sets);
+  else if (!o.sets.empty())
+    throw std::invalid_argument("--set needs --scenario (the scenario the overrides apply to)");
   s.dds.transport = ncs::Transport::Loopback;
   s.dds.shared_memory = o.shm != 0;
   s.dds.data_sharing = o.data_sharing != 0;
@@ -226,7 +230,9 @@ class Stage {
 
   std::uint64_t deadline_misses() const {
     if constexpr (!std::is_void_v<In>)
-      if (in_) return misses_snapshot_ >= 0 ? static_cast<std::uint64_t>(misses_snapshot_) : in_->status.deadline_misses.load();
+      if (in_)
+        return misses_snapshot_ >= 0 ? static_cast<std::uint64_t>(misses_snapshot_)
+                                     : in_->status.deadline_misses.load();
     return 0;
   }
 
@@ -313,7 +319,8 @@ class Stage {
         return true;
       } catch (const std::exception& e) {
         failed_ = true;
-        say(std::string("FAIL stage ") + std::to_string(o_.index) + " after " + std::to_string(sent_) + " samples: " + e.what());
+        say(std::string("FAIL stage ") + std::to_string(o_.index) + " after " + std::to_string(sent_) +
+            " samples: " + e.what());
       }
     }
     return false;
@@ -449,7 +456,8 @@ int run_observer(const Options& o, ncs::dds::Participant& p, int hops, HopType h
         const std::string name = "bench/" + o.tag + "/h" + std::to_string(j);
         fdds::Topic* topic = p.raw()->create_topic(name, type.get_type_name(), fdds::TOPIC_QOS_DEFAULT);
         auto pr = std::make_unique<PolledReader<T>>();
-        pr->r = sub->create_datareader(topic, p.reader_qos(ncs::dds::TopicClass::Sample, ncs::dds::ReaderRole::Record), nullptr);
+        pr->r = sub->create_datareader(topic, p.reader_qos(ncs::dds::TopicClass::Sample, ncs::dds::ReaderRole::Record),
+                                       nullptr);
         pr->rec = &records[static_cast<std::size_t>(j)];
         auto* raw = pr.get();
         polls.push_back([raw] { raw->poll(); });
@@ -461,10 +469,13 @@ int run_observer(const Options& o, ncs::dds::Participant& p, int hops, HopType h
       using T = typename decltype(tag)::type;
       auto tr = std::make_unique<TypedReader<T>>();
       auto* rec = &records[static_cast<std::size_t>(j)];
-      tr->r = p.reader<T>("bench/" + o.tag + "/h" + std::to_string(j), ncs::dds::TopicClass::Sample, [&m, rec](const T& smp) {
-        std::lock_guard<std::mutex> lock(m);
-        rec->push_back({smp.header().k(), smp.header().send_stamp_ns(), monotonic_ns()});
-      }, ncs::dds::ReaderRole::Record);
+      tr->r = p.reader<T>(
+          "bench/" + o.tag + "/h" + std::to_string(j), ncs::dds::TopicClass::Sample,
+          [&m, rec](const T& smp) {
+            std::lock_guard<std::mutex> lock(m);
+            rec->push_back({smp.header().k(), smp.header().send_stamp_ns(), monotonic_ns()});
+          },
+          ncs::dds::ReaderRole::Record);
       readers.push_back(std::move(tr));
     });
   }
@@ -515,7 +526,8 @@ void set_affinity(const Options& o, int index) {
   CPU_ZERO(&set);
   CPU_SET(o.affinity == "one" ? 0 : static_cast<int>(index % std::max(1L, n)), &set);
   if (sched_setaffinity(0, sizeof set, &set) != 0)
-    std::fprintf(stderr, "ncs-bench-pingpong: --affinity %s: sched_setaffinity failed: %s\n", o.affinity.c_str(), std::strerror(errno));
+    std::fprintf(stderr, "ncs-bench-pingpong: --affinity %s: sched_setaffinity failed: %s\n", o.affinity.c_str(),
+                 std::strerror(errno));
 }
 
 bool set_fifo(int priority) {
@@ -602,15 +614,18 @@ int run_pipe_ring(const Options& o) {
   std::ostringstream j;
   j << "{\n  \"mode\": \"pipe-ring\", \"processes\": " << K << ", \"hops\": " << K << ", \"affinity\": \"" << o.affinity
     << "\", \"priority\": " << o.priority << ",\n  \"samples\": " << step.size() << ", \"sent\": " << total
-    << ", \"received\": " << total << ",\n  \"steps_per_s\": " << num(rate) << ",\n  \"step_us\": " << stats_json(to_us(step))
+    << ", \"received\": " << total << ",\n  \"steps_per_s\": " << num(rate)
+    << ",\n  \"step_us\": " << stats_json(to_us(step))
     << ",\n  \"per_hop_us\": " << stats_json(to_us(step, static_cast<double>(K))) << "\n}\n";
   if (!o.json.empty()) {
     std::ofstream f(o.json);
     f << j.str();
   }
   if (!o.quiet)
-    std::printf("ncs-bench-pingpong pipe-ring: %d processes over pipes (affinity %s)\n  closed loop: %.0f steps/s, %.1f us per hop (mean)\n",
-                K, o.affinity.c_str(), rate, 1e6 / rate / K);
+    std::printf(
+        "ncs-bench-pingpong pipe-ring: %d processes over pipes (affinity %s)\n  closed loop: %.0f steps/s, %.1f us per "
+        "hop (mean)\n",
+        K, o.affinity.c_str(), rate, 1e6 / rate / K);
   return 0;
 }
 
@@ -639,9 +654,12 @@ int run_stage(const Options& o) {
     with_type(out_t, [&](auto out) {
       using I = typename decltype(in)::type;
       using O = typename decltype(out)::type;
-      if (has_in && has_out) rc = run_stage_typed<I, O>(o, p, true, true);
-      else if (has_in) rc = run_stage_typed<I, void>(o, p, true, false);
-      else rc = run_stage_typed<void, O>(o, p, false, true);
+      if (has_in && has_out)
+        rc = run_stage_typed<I, O>(o, p, true, true);
+      else if (has_in)
+        rc = run_stage_typed<I, void>(o, p, true, false);
+      else
+        rc = run_stage_typed<void, O>(o, p, false, true);
     });
   });
   return rc;
@@ -704,8 +722,10 @@ ProcUsage usage(pid_t pid) {
   std::ifstream st("/proc/" + std::to_string(pid) + "/status");
   std::string key;
   while (st >> key) {
-    if (key == "VmHWM:") st >> u.vm_hwm_kb;
-    else if (key == "VmRSS:") st >> u.vm_rss_kb;
+    if (key == "VmHWM:")
+      st >> u.vm_hwm_kb;
+    else if (key == "VmRSS:")
+      st >> u.vm_rss_kb;
     std::string rest;
     std::getline(st, rest);
   }
@@ -767,14 +787,43 @@ std::string self_exe() {
 }
 
 std::vector<std::string> stage_args(const Options& o, int index) {
-  std::vector<std::string> a = {self_exe(), "--role", "stage", "--mode", o.mode, "--index", std::to_string(index),
-                                "--nproc", std::to_string(o.nproc), "--domain", std::to_string(o.domain),
-                                "--samples", std::to_string(o.samples), "--warmup", std::to_string(o.warmup),
-                                "--rate", num(o.rate), "--duration", num(o.duration), "--shm", std::to_string(o.shm),
-                                "--data-sharing", std::to_string(o.data_sharing), "--qos", o.qos,
-                                "--period", num(o.period), "--types", o.types, "--tag", o.tag,
-                                "--observer", std::to_string(o.observer), "--priority", std::to_string(o.priority),
-                                "--affinity", o.affinity};
+  std::vector<std::string> a = {self_exe(),
+                                "--role",
+                                "stage",
+                                "--mode",
+                                o.mode,
+                                "--index",
+                                std::to_string(index),
+                                "--nproc",
+                                std::to_string(o.nproc),
+                                "--domain",
+                                std::to_string(o.domain),
+                                "--samples",
+                                std::to_string(o.samples),
+                                "--warmup",
+                                std::to_string(o.warmup),
+                                "--rate",
+                                num(o.rate),
+                                "--duration",
+                                num(o.duration),
+                                "--shm",
+                                std::to_string(o.shm),
+                                "--data-sharing",
+                                std::to_string(o.data_sharing),
+                                "--qos",
+                                o.qos,
+                                "--period",
+                                num(o.period),
+                                "--types",
+                                o.types,
+                                "--tag",
+                                o.tag,
+                                "--observer",
+                                std::to_string(o.observer),
+                                "--priority",
+                                std::to_string(o.priority),
+                                "--affinity",
+                                o.affinity};
   if (!o.scenario.empty()) {
     a.push_back("--scenario");
     a.push_back(o.scenario);
@@ -845,10 +894,12 @@ int run_coordinator(Options o) {
   if (o.hops < 1) throw std::invalid_argument("--hops: expected >= 1");
   o.nproc = o.mode == "chain" ? o.hops + 1 : o.hops;
   if (o.qos.empty()) o.qos = o.mode == "chain" ? "realtime" : "lockstep";
-  if (o.qos != "lockstep" && o.qos != "realtime") throw std::invalid_argument("--qos: expected lockstep or realtime, got '" + o.qos + "'");
+  if (o.qos != "lockstep" && o.qos != "realtime")
+    throw std::invalid_argument("--qos: expected lockstep or realtime, got '" + o.qos + "'");
   if (o.mode == "pingpong" && o.types == "emulator") o.types = "plantstate";
   if (o.period <= 0) o.period = o.mode == "chain" ? 1.0 / o.rate : 0.01;
-  if (o.rate <= 0 || o.duration <= 0 || o.samples < 1 || o.warmup < 0) throw std::invalid_argument("--rate, --duration, --samples: expected > 0");
+  if (o.rate <= 0 || o.duration <= 0 || o.samples < 1 || o.warmup < 0)
+    throw std::invalid_argument("--rate, --duration, --samples: expected > 0");
   int lock_fd = -1;
   if (o.domain < 0) o.domain = pick_domain(lock_fd);
   {
@@ -913,8 +964,10 @@ int run_coordinator(Options o) {
   if (!wait_all("DONE", budget, {0})) {
     std::string why;
     for (auto& c : cs) {
-      if (has_line(c, "FAIL ")) why += line_with(c, "FAIL ") + "; ";
-      else if (c.eof) why += "a stage process exited; ";
+      if (has_line(c, "FAIL "))
+        why += line_with(c, "FAIL ") + "; ";
+      else if (c.eof)
+        why += "a stage process exited; ";
     }
     std::cerr << "ncs-bench-pingpong: the run did not finish"
               << (why.empty() ? " within " + num(budget) + " s (a sample was lost?)" : ": " + why) << "\n";
@@ -922,7 +975,8 @@ int run_coordinator(Options o) {
     cleanup();
     return 1;
   }
-  if (o.mode == "chain") std::this_thread::sleep_for(std::chrono::milliseconds(200));  // the last samples reach the sink
+  if (o.mode == "chain")
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));  // the last samples reach the sink
   const double run_s = static_cast<double>(monotonic_ns() - t_go) * 1e-9;
   std::vector<ProcUsage> after;
   for (auto& c : cs) after.push_back(usage(c.pid));
@@ -941,9 +995,11 @@ int run_coordinator(Options o) {
   std::ostringstream j;
   const bool shm = o.shm != 0, ds = o.data_sharing != 0;
   const std::string transport = ds ? (shm ? "data-sharing+shm+udp" : "data-sharing+udp") : (shm ? "shm+udp" : "udp");
-  j << "{\n  \"mode\": \"" << o.mode << "\", \"domain\": " << o.domain << ", \"processes\": " << o.nproc << ", \"hops\": " << (o.mode == "chain" ? o.hops : o.nproc)
-    << ", \"observer\": " << o.observer << ", \"qos\": \"" << o.qos << "\", \"types\": \"" << o.types << "\",\n  \"transport\": {\"kind\": \"loopback\", \"shared_memory\": "
-    << (shm ? "true" : "false") << ", \"data_sharing\": " << (ds ? "true" : "false") << ", \"label\": \"" << transport << "\"},\n"
+  j << "{\n  \"mode\": \"" << o.mode << "\", \"domain\": " << o.domain << ", \"processes\": " << o.nproc
+    << ", \"hops\": " << (o.mode == "chain" ? o.hops : o.nproc) << ", \"observer\": " << o.observer << ", \"qos\": \""
+    << o.qos << "\", \"types\": \"" << o.types
+    << "\",\n  \"transport\": {\"kind\": \"loopback\", \"shared_memory\": " << (shm ? "true" : "false")
+    << ", \"data_sharing\": " << (ds ? "true" : "false") << ", \"label\": \"" << transport << "\"},\n"
     << "  \"affinity\": \"" << o.affinity << "\", \"priority\": " << o.priority << ", \"sets\": [";
   for (std::size_t i = 0; i < o.sets.size(); ++i) j << (i ? ", " : "") << "\"" << o.sets[i] << "\"";
   j << "],\n"
@@ -972,9 +1028,10 @@ int run_coordinator(Options o) {
     const auto& sink = results[static_cast<std::size_t>(o.nproc - 1)];
     const double sent = json_number(results[0], "sent");
     const double recv = json_number(sink, "received");
-    j << ",\n  \"rate_hz\": " << num(o.rate) << ", \"duration_s\": " << num(o.duration) << ", \"period_s\": " << num(o.period)
-      << ",\n  \"sent\": " << num(sent) << ", \"received\": " << num(recv) << ", \"lost\": " << num(sent - recv)
-      << ",\n  \"latency_us\": " << json_object(sink, "latency_us") << ",\n  \"per_hop_us\": " << json_object(sink, "per_hop_us")
+    j << ",\n  \"rate_hz\": " << num(o.rate) << ", \"duration_s\": " << num(o.duration)
+      << ", \"period_s\": " << num(o.period) << ",\n  \"sent\": " << num(sent) << ", \"received\": " << num(recv)
+      << ", \"lost\": " << num(sent - recv) << ",\n  \"latency_us\": " << json_object(sink, "latency_us")
+      << ",\n  \"per_hop_us\": " << json_object(sink, "per_hop_us")
       << ",\n  \"source_late_ticks\": " << num(json_number(results[0], "late_ticks"))
       << ", \"source_max_tick_lateness_us\": " << num(json_number(results[0], "max_tick_lateness_us"));
   }
@@ -987,8 +1044,8 @@ int run_coordinator(Options o) {
   j << "],\n  \"resources\": [";
   for (std::size_t i = 0; i < cs.size(); ++i) {
     const double cpu = after[i].cpu_s - before[i].cpu_s;
-    j << (i ? ", " : "") << "\n    {\"stage\": " << i << ", \"vm_hwm_kb\": " << after[i].vm_hwm_kb << ", \"cpu_s\": " << num(cpu)
-      << ", \"cpu_pct\": " << num(run_s > 0 ? 100.0 * cpu / run_s : std::nan("")) << "}";
+    j << (i ? ", " : "") << "\n    {\"stage\": " << i << ", \"vm_hwm_kb\": " << after[i].vm_hwm_kb
+      << ", \"cpu_s\": " << num(cpu) << ", \"cpu_pct\": " << num(run_s > 0 ? 100.0 * cpu / run_s : std::nan("")) << "}";
   }
   j << "]\n}\n";
   if (!o.json.empty()) {
@@ -997,8 +1054,8 @@ int run_coordinator(Options o) {
   }
   if (!o.quiet) {
     const std::string r0 = results[0];
-    std::printf("ncs-bench-pingpong %s: %d processes, %s, qos %s, types %s\n", o.mode.c_str(), o.nproc, transport.c_str(),
-                o.qos.c_str(), o.types.c_str());
+    std::printf("ncs-bench-pingpong %s: %d processes, %s, qos %s, types %s\n", o.mode.c_str(), o.nproc,
+                transport.c_str(), o.qos.c_str(), o.types.c_str());
     auto line = [](const char* what, const std::string& s) {
       std::printf("  %-22s p50 %8.1f  p90 %8.1f  p99 %8.1f  p99.9 %8.1f  max %8.1f us  (n = %.0f)\n", what,
                   json_number(s, "p50"), json_number(s, "p90"), json_number(s, "p99"), json_number(s, "p999"),
@@ -1038,15 +1095,18 @@ int main(int argc, char** argv) {
   app.add_option("--duration", o.duration, "chain: measured seconds");
   app.add_option("--shm", o.shm, "1: shared-memory transport (dds.shared_memory); 0: UDPv4 on 127.0.0.1 only");
   app.add_option("--data-sharing", o.data_sharing, "1: data-sharing delivery (dds.data_sharing)");
-  app.add_option("--qos", o.qos, "lockstep (KEEP_ALL) or realtime (KEEP_LAST + deadline); default lockstep, chain realtime");
+  app.add_option("--qos", o.qos,
+                 "lockstep (KEEP_ALL) or realtime (KEEP_LAST + deadline); default lockstep, chain realtime");
   app.add_option("--period", o.period, "clock.period for the realtime deadline (default chain 1/rate, else 0.01)");
   app.add_option("--scenario", o.scenario, "take dds.* and clock.* from this scenario (then --shm etc. apply)");
   app.add_option("--set", o.sets, "scenario override PATH=VALUE");
   app.add_option("--types", o.types, "emulator (each hop the emulator's type) or plantstate");
-  app.add_option("--observer", o.observer, "1: one more process reading every hop topic (as ncs-record, listener); "
+  app.add_option("--observer", o.observer,
+                 "1: one more process reading every hop topic (as ncs-record, listener); "
                  "2: the same, taking batches every 20 ms without listener");
   app.add_option("--priority", o.priority, "SCHED_FIFO priority of the stages (as clock.realtime_priority; 0: off)");
-  app.add_option("--affinity", o.affinity, "CPU affinity of the processes: none, spread (process i on CPU i mod n) or one (all on CPU 0)");
+  app.add_option("--affinity", o.affinity,
+                 "CPU affinity of the processes: none, spread (process i on CPU i mod n) or one (all on CPU 0)");
   app.add_option("--domain", o.domain, "DDS domain (default: a free one, as the launcher picks)");
   app.add_option("--json", o.json, "write the figures as JSON here");
   app.add_flag("--quiet", o.quiet, "print nothing");

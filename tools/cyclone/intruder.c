@@ -115,9 +115,11 @@ int main(int argc, char** argv) {
   dds_subscription_matched_status_t sm;
   dds_get_publication_matched_status(w_in, &pm);
   dds_get_subscription_matched_status(r_state, &sm);
-  printf("{\"vendor\": \"cyclonedds\", \"received\": {\"state\": %lu, \"heartbeat\": %lu}, \"published\": {\"input\": %lu}, "
-         "\"refused\": {}, \"matched\": {\"input\": %u, \"state\": %u}}\n",
-         got_state, got_beat, published, (unsigned)pm.current_count, (unsigned)sm.current_count);
+  printf(
+      "{\"vendor\": \"cyclonedds\", \"received\": {\"state\": %lu, \"heartbeat\": %lu}, \"published\": {\"input\": "
+      "%lu}, "
+      "\"refused\": {}, \"matched\": {\"input\": %u, \"state\": %u}}\n",
+      got_state, got_beat, published, (unsigned)pm.current_count, (unsigned)sm.current_count);
   fflush(stdout);
   dds_delete_qos(q);
   dds_delete_qos(qb);

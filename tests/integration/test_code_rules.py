@@ -1,0 +1,76 @@
+#!/usr/bin/python3
+"""The code rules of tools/code_rules.py hold for the whole tree: C++ formatted by .clang-format,
+no product line over 120 columns, no product function over 80 lines. Each check first finds an
+offence planted on purpose (its negative control), so a checker that finds nothing proves
+something."""
+import os
+import shutil
+import sys
+import tempfile
+import unittest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import ncs_testlib as t  # noqa: E402
+
+sys.path.insert(0, os.path.join(t.ROOT, "tools"))
+import code_rules as rules  # noqa: E402
+
+
+def cpp_function(lines):
+    """A C++ function whose body spans `lines` lines from its opening brace to its closing one,
+    with braces inside a string and a comment that must not count."""
+    body = ['  const char* s = "}}}";  // {{ not a brace', "  int x = 0;"]
+    body += [f"  x += {i};" for i in range(lines - 2 - len(body) - 1)]
+    return "\n".join(["int f(int a,", "      int b) {"] + body + ["  return x;", "}", ""])
+
+
+class CodeRules(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.tmp = tempfile.mkdtemp(prefix="ncs-integ-code-rules-")
+        shutil.copy(os.path.join(t.ROOT, ".clang-format"), cls.tmp)
+
+    @classmethod
+    def tearDownClass(cls):
+        shutil.rmtree(cls.tmp, ignore_errors=True)
+
+    def write(self, name, text):
+        with open(os.path.join(self.tmp, name), "w") as f:
+            f.write(text)
+        return name
+
+    def test_function_length_check_fires(self):
+        ok = self.write("ok.cpp", cpp_function(80))
+        long = self.write("long.cpp", cpp_function(81))
+        with open(os.path.join(self.tmp, ok)) as f:
+            self.assertEqual([n for _, n, _ in rules.cpp_functions(f.read())], [80])
+        found = rules.long_functions(self.tmp, [ok, long])
+        self.assertEqual(len(found), 1, found)
+        self.assertTrue(found[0].startswith("long.cpp:2: function of 81 lines"), found)
+        py = self.write("long.py", "def g():\n" + "".join(f"    x{i} = {i}\n" for i in range(80)))
+        self.assertEqual(len(rules.long_functions(self.tmp, [py])), 1)
+        # Tests and benchmarks are not the product.
+        os.makedirs(os.path.join(self.tmp, "tests"), exist_ok=True)
+        self.assertEqual(rules.long_functions(self.tmp, [self.write("tests/long.cpp", cpp_function(81))]), [])
+
+    def test_line_length_check_fires(self):
+        f = self.write("wide.py", "x = 1\n" + "y = '" + "a" * 120 + "'\n")
+        self.assertEqual(rules.long_lines(self.tmp, [f]), ["wide.py:2: 126 columns (at most 120)"])
+
+    def test_format_check_fires(self):
+        good = self.write("good.cpp", "int f(int a) { return a + 1; }\n")
+        bad = self.write("bad.cpp", "int   f( int a ){return a+1;}\n")
+        self.assertEqual(rules.unformatted(self.tmp, [good]), [])
+        found = rules.unformatted(self.tmp, [good, bad])
+        self.assertEqual(len(found), 1, found)
+        self.assertTrue(found[0].startswith("bad.cpp: not formatted"), found)
+
+    def test_the_tree_keeps_the_rules(self):
+        files = rules.source_files()
+        self.assertGreater(len([f for f in files if f.endswith(rules.CPP)]), 100, "the tree's C++ files were not found")
+        problems = rules.unformatted(files=files) + rules.long_lines(files=files) + rules.long_functions(files=files)
+        self.assertEqual(problems, [], "\n".join(problems[:40]))
+
+
+if __name__ == "__main__":
+    unittest.main(verbosity=2)
