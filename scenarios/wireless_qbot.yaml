@@ -1,4 +1,4 @@
-# Issue 26: the Section V QBot on a wireless link whose quality depends on where the robot is.
+# The Section V QBot on a wireless link whose quality depends on where the robot is.
 # An access point at the origin serves two loops on one 802.15.4-like channel (mac: wireless,
 # unslotted CSMA/CA, ACK, 3 retries; docs/NETWORKS.md):
 #   qbot  regulates to x_s = 3 m, driving away from the access point: its radio is at (x1, 0),
