@@ -30,6 +30,7 @@ import yaml
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import ncs_testlib as t  # noqa: E402
+from ncslib import procs  # noqa: E402  (ncs_testlib puts tools/ on the path)
 
 GOOD = """\
 name: launcher-test
@@ -171,13 +172,8 @@ FAILURE_LINE = re.compile(r"^ncs: (\S+)(?: \(pid \d+ under pid \d+\))? (failed \
 
 
 def stopped_now(pid):
-    """The process is in state T (stopped) now."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            st = f.read()
-    except OSError:
-        return False
-    return st[st.rfind(")") + 2:][:1] == "T"
+    """The process is in state T (stopped) now (the launcher's own reading of /proc/PID/stat)."""
+    return (procs.process_state(pid) or "").startswith("T ")
 
 
 class CompareNamesTheScenarioAsRun(t.RunTestCase):
