@@ -21,13 +21,18 @@ const char kMagic[8] = {'\x89', 'M', 'C', 'A', 'P', '0', '\r', '\n'};
 
 namespace {
 
-std::array<std::uint32_t, 256> crc_table() {
-  std::array<std::uint32_t, 256> t{};
+// Slicing-by-8 tables of CRC-32 (ISO-HDLC, reflected 0xEDB88320): t[0] is the bytewise table,
+// t[k][i] the CRC of byte i followed by k zero bytes, so eight bytes fold in one step.
+using CrcTables = std::array<std::array<std::uint32_t, 256>, 8>;
+CrcTables crc_tables() {
+  CrcTables t{};
   for (std::uint32_t i = 0; i < 256; ++i) {
     std::uint32_t c = i;
     for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
-    t[i] = c;
+    t[0][i] = c;
   }
+  for (std::uint32_t i = 0; i < 256; ++i)
+    for (std::size_t k = 1; k < 8; ++k) t[k][i] = (t[k - 1][i] >> 8) ^ t[0][t[k - 1][i] & 0xFF];
   return t;
 }
 
@@ -129,10 +134,17 @@ struct Cursor {
 }  // namespace
 
 std::uint32_t crc32(const void* data, std::size_t n, std::uint32_t crc) {
-  static const auto table = crc_table();
+  static const CrcTables t = crc_tables();
   const auto* b = static_cast<const unsigned char*>(data);
   crc = ~crc;
-  for (std::size_t i = 0; i < n; ++i) crc = table[(crc ^ b[i]) & 0xFF] ^ (crc >> 8);
+  // Eight bytes at a time (the bytes' order within a word is explicit: any host endianness).
+  for (; n >= 8; n -= 8, b += 8) {
+    const std::uint32_t lo = crc ^ (static_cast<std::uint32_t>(b[0]) | static_cast<std::uint32_t>(b[1]) << 8 |
+                                    static_cast<std::uint32_t>(b[2]) << 16 | static_cast<std::uint32_t>(b[3]) << 24);
+    crc = t[7][lo & 0xFF] ^ t[6][(lo >> 8) & 0xFF] ^ t[5][(lo >> 16) & 0xFF] ^ t[4][lo >> 24] ^ t[3][b[4]] ^
+          t[2][b[5]] ^ t[1][b[6]] ^ t[0][b[7]];
+  }
+  for (; n > 0; --n, ++b) crc = t[0][(crc ^ *b) & 0xFF] ^ (crc >> 8);
   return ~crc;
 }
 

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -24,14 +25,18 @@ const char* const kSignals[7] = {"state", "measurement", "measurement_q", "comma
 
 namespace {
 
+// std::to_chars with chars_format::general and precision 17 is printf's %.17g in the C locale,
+// character for character, without stdio's machinery (the rows of a run are millions of cells).
 void num(std::string& o, double d) {
-  char buf[32];
-  const int n = std::snprintf(buf, sizeof buf, "%.17g", d);
-  o.append(buf, static_cast<std::size_t>(n));
+  char buf[40];
+  const auto r = std::to_chars(buf, buf + sizeof buf, d, std::chars_format::general, 17);
+  o.append(buf, static_cast<std::size_t>(r.ptr - buf));
 }
 template <typename I>
 void integer(std::string& o, I v) {
-  o += std::to_string(v);
+  char buf[24];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v);
+  o.append(buf, static_cast<std::size_t>(r.ptr - buf));
 }
 // Cells after the first of a row: each preceded by a comma (numbers as %.17g, integers exact,
 // vectors one cell per element).

@@ -6,6 +6,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <vector>
 
 #include "common/mcap.hpp"
 
@@ -62,6 +63,29 @@ TEST(Mcap, Crc32OfTheCheckString) {
   EXPECT_EQ(crc32("123456789", 9), 0xCBF43926u);                // CRC-32/ISO-HDLC check value
   EXPECT_EQ(crc32("6789", 4, crc32("12345", 5)), 0xCBF43926u);  // incremental
   EXPECT_EQ(crc32("", 0), 0u);
+}
+
+// The eight-bytes-at-a-time CRC equals the plain bitwise definition at every length and split,
+// including the tails of 1..7 bytes and unaligned starts.
+TEST(Mcap, Crc32EqualsTheBitwiseDefinition) {
+  const auto bitwise = [](const unsigned char* b, std::size_t n, std::uint32_t crc) {
+    crc = ~crc;
+    for (std::size_t i = 0; i < n; ++i) {
+      crc ^= b[i];
+      for (int k = 0; k < 8; ++k) crc = (crc & 1) ? 0xEDB88320u ^ (crc >> 1) : crc >> 1;
+    }
+    return ~crc;
+  };
+  std::vector<unsigned char> data(300);
+  std::uint32_t x = 12345;
+  for (auto& c : data) c = static_cast<unsigned char>((x = x * 1103515245u + 12345u) >> 16);
+  for (std::size_t start = 0; start < 9; ++start)
+    for (std::size_t n = 0; start + n <= data.size(); n += 1 + n / 8) {
+      const std::uint32_t want = bitwise(data.data() + start, n, 0);
+      ASSERT_EQ(crc32(data.data() + start, n), want) << "start " << start << ", length " << n;
+      const std::size_t half = n / 3;
+      ASSERT_EQ(crc32(data.data() + start + half, n - half, crc32(data.data() + start, half)), want);
+    }
 }
 
 TEST(Mcap, LayoutMagicHeaderFooter) {

@@ -11,6 +11,10 @@
 
 #include <cmath>
 #include <limits>
+#include <cstdio>
+#include <string>
+
+#include "common/records.hpp"
 
 using namespace ncs;
 using ::testing::HasSubstr;
@@ -417,4 +421,43 @@ TEST(BridgeFeedbackWatch, CommandsZeroEvery100msWhileSilentAndGivesUpAfterTheLos
   EXPECT_TRUE(f.packet());  // ends the silence
   EXPECT_FALSE(f.packet());
   EXPECT_TRUE(f.no_packet(3000 * kMs, 300 * kMs).went_silent);
+}
+
+// The rows' numbers are printf's %.17g and the integers exact, character for character (the files
+// of ncs-sim and of the DDS units are compared as text), extreme and special values included.
+TEST(Records, RowsFormatNumbersAsPrintf17g) {
+  const double values[] = {0.0,
+                           -0.0,
+                           0.1,
+                           1.0 / 3.0,
+                           -2.5e-310,
+                           1e300,
+                           6.02214076e23,
+                           123456789012345678.0,
+                           1e-5,
+                           0.00012,
+                           1e16,
+                           -1.5,
+                           std::numeric_limits<double>::infinity(),
+                           -std::numeric_limits<double>::infinity(),
+                           std::numeric_limits<double>::quiet_NaN(),
+                           std::numeric_limits<double>::max(),
+                           std::numeric_limits<double>::denorm_min()};
+  for (const double v : values) {
+    ncs::CommandRecord r;
+    r.s.k = 18446744073709551615ULL;
+    r.s.t = v;
+    r.s.sensor_ns = -9223372036854775807LL - 1;
+    r.s.send_ns = 0;
+    r.s.recv_ns = 42;
+    r.s.intended_ns = 9223372036854775807LL;
+    r.v = -v;
+    std::string row;
+    ncs::append_row(row, r);
+    char t[40], mv[40];
+    std::snprintf(t, sizeof t, "%.17g", v);
+    std::snprintf(mv, sizeof mv, "%.17g", -v);
+    EXPECT_EQ(row,
+              std::string("18446744073709551615,") + t + ",-9223372036854775808,0,42,9223372036854775807," + mv + "\n");
+  }
 }

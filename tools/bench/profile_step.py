@@ -55,10 +55,11 @@ def category(dso):
     return "other (" + d + ")"
 
 
-def report(data, keys):
+def report(data, keys, per_comm=None):
     """(samples, key tuple) of the loop's processes, summed over them, largest first. (perf's
     --comms filter drops most shared objects when sorting by dso in 2.9-era perf 6.1: the
-    comm is a sort key here and filtered in Python.)"""
+    comm is a sort key here and filtered in Python.) per_comm: a dict that gets the samples of
+    each (comm, key tuple)."""
     p = subprocess.run(["perf", "report", "-i", data, "--stdio", "--no-children", "-q", "-t", "|",
                         "--sort", "comm," + keys, "-F", "sample,comm," + keys],
                        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
@@ -69,11 +70,23 @@ def report(data, keys):
             continue
         key = tuple(parts[2:]) if keys != "" else ()
         agg[key] = agg.get(key, 0) + int(parts[0])
+        if per_comm is not None:
+            per_comm[(parts[1], key)] = per_comm.get((parts[1], key), 0) + int(parts[0])
         agg.setdefault(("__comm__", parts[1]), 0)
         agg[("__comm__", parts[1])] += int(parts[0])
     comms = {k[1]: v for k, v in agg.items() if k[0] == "__comm__"}
     rows = sorted(((v, k) for k, v in agg.items() if k[0] != "__comm__"), reverse=True)
     return rows, comms
+
+
+def by_process_part(comm_dso, us):
+    """{process: {part: CPU us per step}}: each process but the channel's two handles one hop of
+    the step, so this is the per-hop breakdown (the channels' figure covers both of them)."""
+    out = {}
+    for (comm, (d,)), n in comm_dso.items():
+        parts = out.setdefault(comm, {})
+        parts[category(d)] = parts.get(category(d), 0.0) + us(n)
+    return out
 
 
 def steps_of(run_dir, realtime):
@@ -100,8 +113,9 @@ def profile(name, scenario, sets, out, realtime):
     if p.returncode != 0:
         raise SystemExit(f"profile_step: {name}: the run failed:\n{p.stderr[-2000:]}")
     steps = steps_of(run_dir, realtime)
-    by_dso, by_comm = report(data, "dso")
-    by_sym, _ = report(data, "dso,sym")
+    comm_dso, comm_sym = {}, {}
+    by_dso, by_comm = report(data, "dso", comm_dso)
+    by_sym, _ = report(data, "dso,sym", comm_sym)
     total = sum(n for n, _ in by_dso)
     us = lambda n: n / FREQ * 1e6 / steps if steps else None  # noqa: E731
     cats = {}
@@ -111,7 +125,10 @@ def profile(name, scenario, sets, out, realtime):
            "cpu_us_per_step": us(total),
            "by_category_us": {k: us(v) for k, v in sorted(cats.items(), key=lambda kv: -kv[1])},
            "by_process_us": {c: us(n) for c, n in sorted(by_comm.items(), key=lambda kv: -kv[1])},
-           "top_symbols": [{"pct": 100.0 * n / total, "us": us(n), "symbol": f"{d} {sym}"} for n, (d, sym) in by_sym[:25]]}
+           "top_symbols": [{"pct": 100.0 * n / total, "us": us(n), "symbol": f"{d} {sym}"} for n, (d, sym) in by_sym[:25]],
+           "by_process_part_us": by_process_part(comm_dso, us),
+           "top_emulator_symbols": [{"us": us(n), "symbol": f"{d} {sym}"} for n, (d, sym) in by_sym
+                                    if category(d) == "emulator"][:15]}
     os.remove(data)
     shutil.rmtree(run_dir, ignore_errors=True)
     return res
@@ -131,6 +148,21 @@ def markdown(results):
         for k, v in r["by_process_us"].items():
             o.append(f"| {k} | {v:.1f} |")
         o.append("")
+        pp = r.get("by_process_part_us") or {}
+        cols = ["kernel", "Fast DDS", "C library", "C++ library", "emulator"]
+        o.append("| process (hop) | " + " | ".join(cols) + " | other | all |")
+        o.append("|---" * (len(cols) + 3) + "|")
+        for comm in sorted(pp, key=lambda c: -sum(pp[c].values())):
+            v = pp[comm]
+            other = sum(x for k, x in v.items() if k not in cols)
+            o.append(f"| {comm} | " + " | ".join(f"{v.get(c, 0.0):.1f}" for c in cols) +
+                     f" | {other:.1f} | {sum(v.values()):.1f} |")
+        o.append("")
+        o.append("| the emulator's own code: top symbols | us per step |")
+        o.append("|---|---|")
+        for e in r.get("top_emulator_symbols", [])[:10]:
+            o.append(f"| `{e['symbol'][:100]}` | {e['us']:.2f} |")
+        o.append("")
         o.append("| top symbols | % | us per step |")
         o.append("|---|---|---|")
         for s in r["top_symbols"][:15]:
@@ -144,6 +176,7 @@ def main():
     ap.add_argument("--out", default=os.path.join(ROOT, "results", "profile"))
     ap.add_argument("--seconds", type=float, default=200.0, help="simulated seconds of each lockstep run (100 steps per s)")
     ap.add_argument("--realtime-seconds", type=float, default=10.0)
+    ap.add_argument("--only", default="", help="comma-separated profile names (default: all three)")
     a = ap.parse_args()
     if not shutil.which("perf"):
         raise SystemExit("profile_step: perf is missing: apt-get install linux-perf (tools/deps.sh)")
@@ -151,10 +184,15 @@ def main():
     out = os.path.abspath(a.out)
     os.makedirs(out, exist_ok=True)
     d = f"clock.duration={a.seconds}"
-    results = [profile("lockstep_reliable", "section5.yaml", [d, "dds.lockstep_control=reliable"], out, False),
-               profile("lockstep_best_effort", "section5.yaml", [d], out, False),
-               profile("realtime_1khz", "section5_realtime.yaml",
-                       [f"clock.duration={a.realtime_seconds}", "clock.period=0.001", "recording.allow_loss=true"], out, True)]
+    runs = {"lockstep_reliable": ("section5.yaml", [d, "dds.lockstep_control=reliable"], False),
+            "lockstep_best_effort": ("section5.yaml", [d], False),
+            "realtime_1khz": ("section5_realtime.yaml",
+                              [f"clock.duration={a.realtime_seconds}", "clock.period=0.001", "recording.allow_loss=true"], True)}
+    only = [x for x in a.only.split(",") if x]
+    for x in only:
+        if x not in runs:
+            raise SystemExit(f"profile_step: --only: no profile '{x}' (one of {', '.join(runs)})")
+    results = [profile(name, scen, sets, out, rt) for name, (scen, sets, rt) in runs.items() if not only or name in only]
     with open(os.path.join(out, "profile.json"), "w") as f:
         json.dump(results, f, indent=1)
     md = markdown(results)
