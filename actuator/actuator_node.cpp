@@ -22,7 +22,7 @@ class ActuatorNode : public Node {
         loop_(loop),
         unit_(loop.actuator, ctx.scenario.clock.period, ctx.scenario.clock.last_sample(),
               ctx.scenario.clock.mode == ClockMode::Realtime),
-        check_(sample_rules(ctx.scenario, loop, "command_q")),
+        check_(sample_rules(ctx.scenario.clock, loop.name, "command_q")),
         late_(ctx.scenario.clock),
         held_(delivery_lead_ns(ctx.scenario, loop, false)) {
     auto& p = *ctx.participant;

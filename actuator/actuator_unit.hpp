@@ -10,7 +10,7 @@
 #include <optional>
 
 #include "actuator/actuator_model.hpp"
-#include "common/records.hpp"
+#include "common/sample_flags.hpp"
 
 namespace ncs {
 

@@ -37,7 +37,7 @@ class ChannelNode : public Node {
         loop_(loop),
         uplink_(uplink),
         cfg_(uplink ? loop.uplink : loop.downlink),
-        check_(sample_rules(ctx.scenario, loop, uplink ? "measurement" : "command")),
+        check_(sample_rules(ctx.scenario.clock, loop.name, uplink ? "measurement" : "command")),
         anchored_(ctx.scenario.clock.anchoring),
         late_(ctx.scenario.clock) {
     const int dim = uplink ? loop.plant.order : 1;

@@ -6,6 +6,8 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Dense>
+
 #include "common/config_archive.hpp"
 
 namespace ncs {
@@ -259,6 +261,22 @@ struct MediumConfig {
                  .fallback([this] { return wireless() ? profile_defaults().ber : ber; })
                  .text_as(parse_ber_model, [](const BerModel& m) { return to_string(m); }));
   }
+};
+
+// The channels attached to a medium, in index order: loop order, uplink before downlink, named
+// "LOOP.uplink" / "LOOP.downlink" (the names of a tdma schedule).
+struct MediumChannel {
+  std::string name;
+  std::size_t loop{0};
+  bool uplink{true};
+  long priority{0};
+  std::string port_from, port_to;  // switched medium: resolved (LOOP.plant / LOOP.controller by default)
+  // wireless medium: the sender's and the receiver's position, expressions of the loop's plant
+  // state (resolved: "0" by default, a downlink's from its uplink's), the plant's order and x0
+  // (what the positions are evaluated on before the loop's first uplink sample).
+  std::string from_x{"0"}, from_y{"0"}, to_x{"0"}, to_y{"0"};
+  int order{1};
+  Eigen::VectorXd x0;
 };
 
 }  // namespace ncs

@@ -16,7 +16,7 @@
 
 #include "channel/medium.hpp"
 #include "common/expr.hpp"
-#include "common/scenario.hpp"
+#include "channel/medium_config.hpp"
 
 namespace ncs {
 

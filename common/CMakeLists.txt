@@ -1,5 +1,6 @@
 # ncs_core: everything without DDS (pure maths, units, scenario, records, the reference run).
 set(NCS_CORE_SOURCES
+  ${CMAKE_SOURCE_DIR}/common/clock_config.cpp
   ${CMAKE_SOURCE_DIR}/common/expr.cpp
   ${CMAKE_SOURCE_DIR}/common/mcap.cpp
   ${CMAKE_SOURCE_DIR}/common/realtime_setup.cpp

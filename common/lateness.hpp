@@ -7,7 +7,7 @@
 #include <cmath>
 #include <cstdint>
 
-#include "common/scenario.hpp"
+#include "common/clock_config.hpp"
 
 namespace ncs {
 

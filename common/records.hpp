@@ -15,6 +15,7 @@
 
 #include "channel/medium.hpp"
 #include "channel/network.hpp"
+#include "common/sample_flags.hpp"
 #include "common/scenario.hpp"
 #include "controller/theorem1.hpp"
 
@@ -34,9 +35,7 @@ class TrueErrors {
   std::shared_ptr<const BacksteppingController> law_;
 };
 
-// Sample flags: copies of the FLAG_* constants of idl/ncs.idl (the core includes no generated header);
-// common/dds_record_tap.cpp static_asserts that they are equal.
-constexpr std::uint32_t kFlagTransmitted = 1, kFlagDropped = 2, kFlagHeld = 4, kFlagSaturated = 8, kFlagTimeout = 16;
+// The flags of a delivery (common/sample_flags.hpp).
 inline std::uint32_t flags_of(const Delivery& d) {
   return (d.transmitted ? kFlagTransmitted : 0u) | (d.dropped ? kFlagDropped : 0u) | (d.held ? kFlagHeld : 0u) |
          (d.saturated ? kFlagSaturated : 0u);

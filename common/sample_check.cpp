@@ -31,15 +31,15 @@ bool ends_with(const std::string& s, const std::string& tail) {
 
 const char* to_string(Reject r) { return kNames[static_cast<std::size_t>(r)]; }
 
-SampleRules sample_rules(const Scenario& s, const LoopConfig& loop, const std::string& topic) {
+SampleRules sample_rules(const ClockConfig& clock, const std::string& loop, const std::string& topic) {
   SampleRules r;
   r.topic = topic;
-  r.loop = loop.name;
-  r.lockstep = s.clock.mode == ClockMode::Lockstep;
+  r.loop = loop;
+  r.lockstep = clock.mode == ClockMode::Lockstep;
   r.check_k = !(topic == "heartbeat" || ends_with(topic, "_stats"));
   r.strict = topic != "input";  // the real-time actuator repeats the last k when it applies the safe input
-  const double per_period = (!r.lockstep && topic == "state") ? s.clock.state_rate_factor : 1.0;
-  r.last_k = s.clock.last_sample(per_period);
+  const double per_period = (!r.lockstep && topic == "state") ? clock.state_rate_factor : 1.0;
+  r.last_k = clock.last_sample(per_period);
   return r;
 }
 

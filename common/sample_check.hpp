@@ -14,7 +14,7 @@
 #include <string>
 #include <string_view>
 
-#include "common/scenario.hpp"
+#include "common/clock_config.hpp"
 
 namespace ncs {
 
@@ -48,7 +48,7 @@ struct SampleRules {
 // The rules of one input topic of a loop: "state", "measurement", "measurement_q", "command",
 // "command_q", "input", "telemetry", "uplink_stats", "downlink_stats", "heartbeat".
 // Real-time last k: duration / period samples, times clock.state_rate_factor for the state.
-SampleRules sample_rules(const Scenario& s, const LoopConfig& loop, const std::string& topic);
+SampleRules sample_rules(const ClockConfig& clock, const std::string& loop, const std::string& topic);
 
 // Checks samples of one topic. Use from one thread at a time (a reader's callback); the counts
 // may be read from any thread. Per sample: begin(), the checks, then accept().

@@ -20,7 +20,7 @@ class ControllerNode : public Node {
         loop_(loop),
         unit_(loop.controller, controller_model(loop), ctx.scenario.clock.period,
               ctx.scenario.clock.mode == ClockMode::Realtime),
-        check_(sample_rules(ctx.scenario, loop, "measurement_q")),
+        check_(sample_rules(ctx.scenario.clock, loop.name, "measurement_q")),
         late_(ctx.scenario.clock),
         held_(delivery_lead_ns(ctx.scenario, loop, true)) {
     auto& p = *ctx.participant;

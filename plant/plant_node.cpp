@@ -24,8 +24,8 @@ class PlantNode : public Node {
       : ctx_(ctx),
         loop_(loop),
         unit_(loop.plant, ctx.scenario.clock),
-        input_check_(sample_rules(ctx.scenario, loop, "input")),
-        beat_check_(sample_rules(ctx.scenario, loop, "heartbeat")),
+        input_check_(sample_rules(ctx.scenario.clock, loop.name, "input")),
+        beat_check_(sample_rules(ctx.scenario.clock, loop.name, "heartbeat")),
         late_(ctx.scenario.clock) {
     auto& p = *ctx.participant;
     const ClockConfig& c = ctx.scenario.clock;

@@ -9,7 +9,7 @@
 #include <cmath>
 #include <cstdint>
 
-#include "common/scenario.hpp"
+#include "common/clock_config.hpp"
 #include "plant/plant_model.hpp"
 
 namespace ncs {

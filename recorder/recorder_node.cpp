@@ -88,16 +88,16 @@ class RecorderNode : public Node {
         n_(static_cast<std::size_t>(loop.plant.order)),
         r_(static_cast<std::size_t>(loop.controller.theta_hat0.size())),
         true_errors_(loop),
-        c_state_(sample_rules(ctx.scenario, loop, "state")),
-        c_meas_(sample_rules(ctx.scenario, loop, "measurement")),
-        c_mq_(sample_rules(ctx.scenario, loop, "measurement_q")),
-        c_cmd_(sample_rules(ctx.scenario, loop, "command")),
-        c_cq_(sample_rules(ctx.scenario, loop, "command_q")),
-        c_in_(sample_rules(ctx.scenario, loop, "input")),
-        c_tel_(sample_rules(ctx.scenario, loop, "telemetry")),
-        c_up_(sample_rules(ctx.scenario, loop, "uplink_stats")),
-        c_down_(sample_rules(ctx.scenario, loop, "downlink_stats")),
-        c_beat_(sample_rules(ctx.scenario, loop, "heartbeat")) {
+        c_state_(sample_rules(ctx.scenario.clock, loop.name, "state")),
+        c_meas_(sample_rules(ctx.scenario.clock, loop.name, "measurement")),
+        c_mq_(sample_rules(ctx.scenario.clock, loop.name, "measurement_q")),
+        c_cmd_(sample_rules(ctx.scenario.clock, loop.name, "command")),
+        c_cq_(sample_rules(ctx.scenario.clock, loop.name, "command_q")),
+        c_in_(sample_rules(ctx.scenario.clock, loop.name, "input")),
+        c_tel_(sample_rules(ctx.scenario.clock, loop.name, "telemetry")),
+        c_up_(sample_rules(ctx.scenario.clock, loop.name, "uplink_stats")),
+        c_down_(sample_rules(ctx.scenario.clock, loop.name, "downlink_stats")),
+        c_beat_(sample_rules(ctx.scenario.clock, loop.name, "heartbeat")) {
     meta_.name = loop.name;
     roles_ = loop_peer_roles(ctx.scenario, &loop);
     // An external channel (docs/EXTERNAL.md) need not publish statistics: no final report to wait for.

@@ -20,7 +20,7 @@ class SensorNode : public Node {
         loop_(loop),
         realtime_(ctx.scenario.clock.mode == ClockMode::Realtime),
         unit_(loop.sensor, ctx.scenario.clock.period, ctx.scenario.clock.last_sample()),
-        check_(sample_rules(ctx.scenario, loop, "state")),
+        check_(sample_rules(ctx.scenario.clock, loop.name, "state")),
         late_(ctx.scenario.clock) {
     auto& p = *ctx.participant;
     out_ = own(p.writer<msg::Measurement>(dds::topic_name(loop.name, "measurement"), dds::TopicClass::Sample));

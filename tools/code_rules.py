@@ -7,6 +7,8 @@
 - No line of the product's C++ or Python is longer than 120 columns.
 - No function of the product (C++ or Python; tests, examples and benchmarks aside) is longer than
   80 lines: from the line of its opening brace (C++) or `def` (Python) to its end.
+- The C++ product is in layers (LAYERS below, docs/ARCHITECTURE.md "Layers"): a file includes only
+  files of its own layer or of the layers below it, and every product file has a layer.
 
 Exit 0 when every rule holds, else 1 with one line per offence (file:line: what).
 """
@@ -123,6 +125,66 @@ def long_lines(root=ROOT, files=None, limit=MAX_COLUMNS):
     return out
 
 
+# ---------------------------------------------------------------- layers
+# The C++ product's layers, lowest first: (name, what lives there, the files: fnmatch patterns of
+# paths, the generated IDL headers by name). A file is in the first layer that matches it.
+LAYERS = [
+    ("base", "no scenario, no unit: expressions, the config archive, text helpers, queues, the MCAP format, "
+     "the real-time setup",
+     ["common/expr.*", "common/config_archive.hpp", "common/field_text.hpp", "common/enum_names.hpp",
+      "common/cli_args.hpp", "common/mpmc_queue.hpp", "common/sample_flags.hpp", "common/mcap.*",
+      "common/realtime_setup.*", "common/security_config.hpp", "common/clock_config.*"]),
+    ("units", "the units of Fig. 1 without DDS: their maths, configs and input checks",
+     ["common/sample_check.*", "common/lateness.hpp", "common/hold_queue.hpp",
+      "sensor/sensor_config.hpp", "sensor/sensor_model.hpp", "sensor/sensor_unit.hpp",
+      "actuator/actuator_config.hpp", "actuator/actuator_model.hpp", "actuator/actuator_unit.hpp",
+      "plant/plant_config.hpp", "plant/plant_model.*", "plant/plant_unit.hpp",
+      "controller/controller_config.hpp", "controller/backstepping.*", "controller/gains.*",
+      "controller/theorem1.*", "controller/controller_unit.*",
+      "channel/channel_config.hpp", "channel/medium_config.hpp", "channel/quantizer.*", "channel/network.*",
+      "channel/medium.*", "channel/medium_positions.*", "channel/wireless.*", "channel/realtime_link.hpp",
+      "bridge/bridge_config.hpp", "bridge/base_safety.hpp", "bridge/kobuki/*", "bridge/kobuki_sim/base_simulator.*"]),
+    ("scenario", "the run description composed of the units' configs", ["common/scenario*"]),
+    ("records", "what a run leaves: record types, CSV, the summary; the reference run (ncs-sim's loop)",
+     ["common/records.*", "sim/reference_run.*"]),
+    ("dds", "the middleware: participants, QoS, the process runtime, record taps, security; the generated types",
+     ["common/dds_*", "common/sample_fields.hpp", "ncs.h", "ncsPubSubTypes.h", "ncs_idl_text.hpp", "ncs_types.h"]),
+    ("processes", "the nodes and the programs' mains",
+     ["*/*_node.*", "*/main.cpp", "*/*_main.cpp", "bridge/kobuki_sim/sim_main.cpp", "tools/*.cpp"]),
+]
+_INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"', re.M)
+
+
+def layer_of(path):
+    """The index of path's layer in LAYERS, or None."""
+    import fnmatch
+    for i, (_, _, patterns) in enumerate(LAYERS):
+        if any(fnmatch.fnmatchcase(path, p) for p in patterns):
+            return i
+    return None
+
+
+def layering(root=ROOT, files=None):
+    """Includes of a higher layer, and product C++ files in no layer."""
+    out = []
+    for f in product(files if files is not None else source_files(root)):
+        if not f.endswith(CPP):
+            continue
+        mine = layer_of(f)
+        if mine is None:
+            out.append(f"{f}: in no layer (tools/code_rules.py LAYERS)")
+            continue
+        with open(os.path.join(root, f), errors="replace") as fh:
+            text = fh.read()
+        for m in _INCLUDE.finditer(text):
+            theirs = layer_of(m.group(1))
+            if theirs is not None and theirs > mine:
+                line = text.count("\n", 0, m.start()) + 1
+                out.append(f"{f}:{line}: {LAYERS[mine][0]} includes {m.group(1)} of the higher layer "
+                           f"{LAYERS[theirs][0]}")
+    return out
+
+
 # ---------------------------------------------------------------- clang-format
 def clang_format():
     exe = shutil.which("clang-format-14") or shutil.which("clang-format")
@@ -147,7 +209,7 @@ def unformatted(root=ROOT, files=None, fix=False):
 
 def main(argv):
     fix = "--fix" in argv
-    problems = unformatted(fix=fix) + long_lines() + long_functions()
+    problems = unformatted(fix=fix) + long_lines() + long_functions() + layering()
     for p in problems:
         print(p)
     print(f"code rules: {len(problems)} offence(s)", file=sys.stderr)

@@ -1,6 +1,7 @@
 #!/usr/bin/python3
 """The code rules of tools/code_rules.py hold for the whole tree: C++ formatted by .clang-format,
-no product line over 120 columns, no product function over 80 lines. Each check first finds an
+no product line over 120 columns, no product function over 80 lines, no C++ file including one of
+a higher layer. Each check first finds an
 offence planted on purpose (its negative control), so a checker that finds nothing proves
 something."""
 import os
@@ -65,10 +66,29 @@ class CodeRules(unittest.TestCase):
         self.assertEqual(len(found), 1, found)
         self.assertTrue(found[0].startswith("bad.cpp: not formatted"), found)
 
+    def test_layering_check_fires(self):
+        """A unit that includes the scenario (upward), and a file in no layer, are found; the same unit
+        including a base header (downward) and a node including a unit pass."""
+        for d in ("channel", "common", "sensor"):
+            os.makedirs(os.path.join(self.tmp, d), exist_ok=True)
+        up = self.write("channel/quantizer.cpp", '#include "channel/quantizer.hpp"\n#include "common/expr.hpp"\n'
+                        '#include <vector>\n#include "common/scenario.hpp"  // upward\n')
+        down = self.write("channel/network.cpp", '#include "channel/network.hpp"\n#include "common/field_text.hpp"\n')
+        node = self.write("sensor/sensor_node.cpp", '#include "sensor/sensor_unit.hpp"\n#include "ncs.h"\n')
+        stray = self.write("common/stray.hpp", "#pragma once\n")
+        self.assertEqual(rules.layering(self.tmp, [down, node]), [])
+        found = rules.layering(self.tmp, [up, down, node, stray])
+        self.assertEqual(found, ["channel/quantizer.cpp:4: units includes common/scenario.hpp of the higher layer scenario",
+                                 "common/stray.hpp: in no layer (tools/code_rules.py LAYERS)"], found)
+        # The units may not reach the generated DDS types either.
+        dds = self.write("channel/medium.cpp", '#include "ncs.h"\n')
+        self.assertEqual(len(rules.layering(self.tmp, [dds])), 1)
+
     def test_the_tree_keeps_the_rules(self):
         files = rules.source_files()
         self.assertGreater(len([f for f in files if f.endswith(rules.CPP)]), 100, "the tree's C++ files were not found")
         problems = rules.unformatted(files=files) + rules.long_lines(files=files) + rules.long_functions(files=files)
+        problems += rules.layering(files=files)
         self.assertEqual(problems, [], "\n".join(problems[:40]))
 
 

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "common/sample_check.hpp"
+#include "common/scenario.hpp"
 
 namespace ncs {
 namespace {
@@ -187,19 +188,19 @@ TEST(SampleRulesFor, LastKPerTopicAndMode) {
   s.clock.state_rate_factor = 2.0;
   LoopConfig loop;
   loop.name = "qbot";
-  const SampleRules st = sample_rules(s, loop, "state");
+  const SampleRules st = sample_rules(s.clock, loop.name, "state");
   EXPECT_FALSE(st.lockstep);
   EXPECT_EQ(st.last_k, 1000u);
   EXPECT_TRUE(st.strict);
   EXPECT_EQ(st.loop, "qbot");
-  EXPECT_EQ(sample_rules(s, loop, "measurement").last_k, 500u);
-  EXPECT_FALSE(sample_rules(s, loop, "input").strict);
-  EXPECT_FALSE(sample_rules(s, loop, "heartbeat").check_k);
-  EXPECT_FALSE(sample_rules(s, loop, "uplink_stats").check_k);
-  EXPECT_TRUE(sample_rules(s, loop, "telemetry").check_k);
+  EXPECT_EQ(sample_rules(s.clock, loop.name, "measurement").last_k, 500u);
+  EXPECT_FALSE(sample_rules(s.clock, loop.name, "input").strict);
+  EXPECT_FALSE(sample_rules(s.clock, loop.name, "heartbeat").check_k);
+  EXPECT_FALSE(sample_rules(s.clock, loop.name, "uplink_stats").check_k);
+  EXPECT_TRUE(sample_rules(s.clock, loop.name, "telemetry").check_k);
   s.clock.mode = ClockMode::Lockstep;
-  EXPECT_TRUE(sample_rules(s, loop, "state").lockstep);
-  EXPECT_EQ(sample_rules(s, loop, "state").last_k, 500u);
+  EXPECT_TRUE(sample_rules(s.clock, loop.name, "state").lockstep);
+  EXPECT_EQ(sample_rules(s.clock, loop.name, "state").last_k, 500u);
 }
 
 TEST(FirstNonFinite, NamesTheQuantity) {
