@@ -94,6 +94,12 @@ class SecureStart(unittest.TestCase):
             self.assertIn("peers did not match within clock.startup_timeout", f.read())
         with open(os.path.join(r.out, "logs", "plant_qbot.log")) as f:
             self.assertIn("ready: every endpoint matched", f.read())
+        # The same folder run in again (a start that needs no restart): the earlier run's failed
+        # start is not left there to pass for this one's.
+        again = t.finish_launcher(t.start_launcher(t.scenario("section5.yaml"), r.out, ["clock.duration=0.2"]),
+                                  timeout=120)
+        self.assertEqual(again.returncode, 0, again.describe())
+        self.assertFalse(os.path.exists(os.path.join(r.out, "start-attempt-1")), "a stale start-attempt-1/ was kept")
         for name in ("no-restart", "unsecured"):
             r = results[name]
             self.assertNotEqual(r.returncode, 0, f"{name}: the never-matching start did not fail the run\n" + r.describe())

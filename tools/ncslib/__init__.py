@@ -8,6 +8,7 @@
   supervise  a run: plan, start, supervision (failures, hangs), stop, summary; the secured restart
   shm        shared-memory files: tracking and cleanup
   report     progress, the summary table, missing-record warnings, ncs-summarize
+  figures    the figure scripts (plot.py, sweep_plot.py), started from here only
   sweep      ncs sweep: a scenario over a grid of overrides, on ncs-sim or the emulator, local or Dask
   live       the live view: HTTP server of the page in tools/live (ncs run --live, ncs view)
   commands   the ncs subcommands and main()

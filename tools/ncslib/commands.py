@@ -27,13 +27,13 @@ import subprocess
 import sys
 
 from .bootstrap import MAIN_TARGETS, bootstrap, build_seconds, minutes
-from .paths import OUT_BASE, PYTHON, binary, build_dir, data_path, log
+from .paths import OUT_BASE, binary, build_dir, data_path, log
 from .live import add_run_options, add_view_command, live_from_args
 from .plan import plan
 from .report import summarize
 from .shm import clean_shm
 from .supervise import run_scenario
-from . import media
+from . import figures, media
 
 
 def cmd_summarize(a):
@@ -49,7 +49,7 @@ def cmd_summarize(a):
         print(f"ncs: {os.path.join(a.out, 'summary.json')}: status {s.get('status')}"
               + (f" ({s['reason']})" if s.get("reason") else ""))
     if not a.no_plot:
-        return subprocess.run([PYTHON, data_path("tools", "plot.py"), a.out]).returncode
+        return figures.run(a.out)
     return 0
 
 
@@ -123,7 +123,7 @@ def cmd_compare(a, variants=None, out=None, sim=False, targets=None):
         code = code or c
         dirs.append(f"{name}={d}")
     if code == 0:
-        subprocess.run([PYTHON, data_path("tools", "plot.py"), "--compare", "--out", out] + dirs)
+        figures.compare(out, dirs)
         print(f"ncs: figures and summaries in {out}")
     return code
 

@@ -7,12 +7,12 @@ error |x1(T) - x_s| over the loops and the medium's utilization; sweep.json hold
 """
 import json
 import os
-import subprocess
 
 import yaml
 
+from . import figures
 from .bootstrap import bootstrap
-from .paths import OUT_BASE, PYTHON, data_path
+from .paths import OUT_BASE
 from .sweep import SweepError
 from .sweep import sweep as point_sweep
 
@@ -65,8 +65,7 @@ def cmd_media_sweep(a):
         name, _, rest = v.partition(":")
         variants.append((name, [x for x in rest.split(",") if x]))
     sweep(a.scenario, parse_counts(a.loops), variants, a.set or [], out)
-    code = subprocess.run([PYTHON, data_path("tools", "plot.py"), "--sweep", os.path.join(out, "sweep.json"),
-                           "--out", out]).returncode
+    code = figures.media_sweep(os.path.join(out, "sweep.json"), out)
     print(f"ncs: sweep figures and numbers in {out}")
     return code
 

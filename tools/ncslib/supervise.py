@@ -1,6 +1,7 @@
 """A run of a scenario (run_scenario): its plan, the processes it starts, their supervision
 (failures, hangs, the end of the plant), their stop and the run's summary. The process mechanics
 (Proc, AlivePipe, terminate) are in procs.py."""
+import glob
 import json
 import os
 import re
@@ -12,11 +13,11 @@ import time
 
 from .domains import DomainLock
 from .keys import require_keystore
-from .paths import PYTHON, binary, data_path, log, test_break
+from .paths import binary, log, test_break
 from .plan import plan
 from .live import LiveError
 from .procs import AlivePipe, Proc, exit_text, process_state, terminate, thread_report
-from . import wall
+from . import figures, wall
 from .report import print_summary, show_progress, summarize, warn_incomplete_records
 from .shm import clean_domain_ports, clean_shm, remove_run_shm, shm_files_of
 
@@ -113,7 +114,10 @@ START_ATTEMPTS = 3
 def run_scenario(scenario, sets, out, quiet=False, timeout=None, plot=True, label=None, live=None):
     """One run: returns (exit code, summary dict or None). live: a factory of the live view.
     A secured start that did not match is made again (START_ATTEMPTS); the failed start's logs are
-    kept in out/start-attempt-N/, and summary.json says "start_attempts"."""
+    kept in out/start-attempt-N/, and summary.json says "start_attempts". A folder run in before keeps
+    no start-attempt-N/ of an earlier run (it would pass for this run's)."""
+    for old in glob.glob(os.path.join(out, "start-attempt-*")):
+        shutil.rmtree(old, ignore_errors=True)
     for attempt in range(1, START_ATTEMPTS + 1):
         # The live view serves one run; NCS_TEST_BREAK_NO_RESTART: the negative control of the restart.
         may_restart = attempt < START_ATTEMPTS and live is None and not test_break("NO_RESTART")
@@ -542,7 +546,7 @@ class _Run:
         times = wall.measure(self.out, self.loop_names, self.began_ns, time.monotonic_ns()) if ok else None
         if ok and plot and summary:
             t_fig = time.monotonic()
-            subprocess.run([PYTHON, data_path("tools", "plot.py"), self.out])
+            figures.run(self.out)
             if times:
                 times["figures_s"] = time.monotonic() - t_fig
         if times:

@@ -23,7 +23,8 @@ import sys
 import tempfile
 import time
 
-from .paths import OUT_BASE, PYTHON, ROOT, binary, data_path, log
+from . import figures
+from .paths import OUT_BASE, PYTHON, ROOT, binary, log
 
 # The metric columns of results.csv, after `index` and the swept paths. wall_seconds stays last.
 METRICS = ["status", "reason", "final_error", "overshoot", "ultimate_band", "max_z_after_transient",
@@ -434,7 +435,7 @@ def sweep(scenario, out, grids=(), points_file=None, sets=(), engine="sim", jobs
     failed = sum(1 for r in rows.values() if r["status"] != "ok")
     log(f"sweep: {res_path}: {len(rows)} row(s), {failed} failed")
     if plot:
-        subprocess.run([PYTHON, data_path("tools", "sweep_plot.py"), out])
+        figures.sweep(out)
     return res_path, rows
 
 
