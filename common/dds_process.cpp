@@ -22,6 +22,7 @@
 
 #include "common/cli_args.hpp"
 #include "common/realtime_setup.hpp"
+#include "common/roles.hpp"
 #include <spdlog/spdlog.h>
 
 namespace ncs {
@@ -99,7 +100,7 @@ const std::string kRejoin = "\x01rejoin";          // NodeSet::run's answer for 
 
 std::vector<std::string> loop_peer_roles(const Scenario& s, const LoopConfig* loop) {
   std::vector<std::string> roles;
-  for (const char* r : {"sensor", "uplink", "controller", "downlink", "actuator"})
+  for (const char* r : kMiddleRoles)
     if (!loop || !unit_external(*loop, r)) roles.emplace_back(r);  // external: readiness from matched endpoints
   if (s.recording.enabled) roles.push_back("recorder");
   if (loop)

@@ -5,6 +5,7 @@
 #include <fstream>
 
 #include "common/dds_participant.hpp"
+#include "common/roles.hpp"
 
 namespace ncs::dds {
 
@@ -41,7 +42,7 @@ std::vector<Identity> run_identities(const Scenario& s) {
     all.push_back(l.name);
     if (l.plant_process == "plant") sim.push_back(l.name);
   }
-  const std::vector<std::string> middle{"sensor", "uplink", "controller", "downlink", "actuator"};
+  const std::vector<std::string> middle(kMiddleRoles.begin(), kMiddleRoles.end());
   if (s.recording.enabled) add("recorder", all);
   if (s.dds.layout == "per-role") {
     for (const auto& role : middle) add(role, all);

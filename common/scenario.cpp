@@ -20,6 +20,7 @@
 
 #include "common/enum_names.hpp"
 #include "common/expr.hpp"
+#include "common/roles.hpp"
 #include "common/scenario_fields.hpp"
 #include "plant/plant_model.hpp"
 
@@ -690,12 +691,12 @@ ModelFunctions controller_model(const LoopConfig& loop) {
 }
 
 std::vector<std::string> external_roles(const LoopConfig& l) {
+  const bool external[] = {l.sensor.external, l.uplink.external, l.controller.external, l.downlink.external,
+                           l.actuator.external};  // in the order of kMiddleRoles
+  static_assert(sizeof external / sizeof external[0] == kMiddleRoles.size());
   std::vector<std::string> out;
-  if (l.sensor.external) out.emplace_back("sensor");
-  if (l.uplink.external) out.emplace_back("uplink");
-  if (l.controller.external) out.emplace_back("controller");
-  if (l.downlink.external) out.emplace_back("downlink");
-  if (l.actuator.external) out.emplace_back("actuator");
+  for (std::size_t i = 0; i < kMiddleRoles.size(); ++i)
+    if (external[i]) out.emplace_back(kMiddleRoles[i]);
   return out;
 }
 

@@ -28,7 +28,6 @@ DEFAULT_PORT = 8765
 MAX_POINTS = 2000      # per series, whole run
 REFRESH_S = 0.05       # files re-read at most every 50 ms (20 updates a second)
 DYGRAPHS = os.environ.get("NCS_DYGRAPHS_DIR", "/usr/share/javascript/dygraphs")
-ROLES = ("plant", "sensor", "uplink", "controller", "downlink", "actuator")
 STATE_NAMES = {0: "starting", 1: "ready", 2: "running", 3: "done", 4: "failed"}
 
 

@@ -204,7 +204,9 @@ def markdown(R):
                 res.append((f"{sec} {k}", v["resources"]))
     if res:
         o.append("## Resources per process (sampled from /proc: peak RSS = VmHWM, CPU = (utime+stime) / lifetime)\n")
-        roles = ["plant", "sensor", "uplink", "controller", "downlink", "actuator", "recorder"]
+        roles = []  # as the runs report them (the launcher's order of start), no list of our own
+        for _, r in res:
+            roles += [role for role in r["by_role"] if role not in roles]
         o.append("| run | " + " | ".join(roles) + " |")
         o.append("|---|" + "---|" * len(roles))
         for name, r in res:
