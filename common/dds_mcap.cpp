@@ -33,32 +33,9 @@ void header(msg::SampleHeader& h, const Stamp& s, const std::string& loop) {
   h.intended_ns(s.intended_ns);
 }
 
+// The generated type support of each sample type: PubSubOf (common/dds_participant.hpp).
 template <typename M>
-struct TypeOf;
-template <>
-struct TypeOf<msg::PlantState> {
-  using T = msg::PlantStatePubSubType;
-};
-template <>
-struct TypeOf<msg::Measurement> {
-  using T = msg::MeasurementPubSubType;
-};
-template <>
-struct TypeOf<msg::QuantizedSignal> {
-  using T = msg::QuantizedSignalPubSubType;
-};
-template <>
-struct TypeOf<msg::Command> {
-  using T = msg::CommandPubSubType;
-};
-template <>
-struct TypeOf<msg::AppliedInput> {
-  using T = msg::AppliedInputPubSubType;
-};
-template <>
-struct TypeOf<msg::Telemetry> {
-  using T = msg::TelemetryPubSubType;
-};
+using TypeOf = PubSubOf<M>;
 }  // namespace
 
 msg::PlantState msg_of(const StateRecord& r, const std::string& loop) {
@@ -114,7 +91,7 @@ msg::Telemetry msg_of(const TelemetryRecord& r, const std::string& loop) {
 
 template <typename M>
 void serialize_cdr(const M& m, std::string& out) {
-  static thread_local typename TypeOf<M>::T type;
+  static thread_local typename TypeOf<M>::type type;
   static thread_local eprosima::fastrtps::rtps::SerializedPayload_t payload(type.m_typeSize);
   if (!type.serialize(const_cast<M*>(&m), &payload)) throw std::runtime_error("CDR serialization failed");
   out.assign(reinterpret_cast<const char*>(payload.data), payload.length);
@@ -134,7 +111,7 @@ struct CsvOut {
 };
 template <typename M>
 M deserialize_cdr(std::string_view data) {
-  static thread_local typename TypeOf<M>::T type;
+  static thread_local typename TypeOf<M>::type type;
   eprosima::fastrtps::rtps::SerializedPayload_t payload(static_cast<std::uint32_t>(data.size()));
   std::memcpy(payload.data, data.data(), data.size());
   payload.length = static_cast<std::uint32_t>(data.size());
@@ -252,7 +229,7 @@ void McapSink::write(const std::string& topic, const M& m, const Stamp& s) {
   auto& w = writer();
   auto it = channels_.find(topic);
   if (it == channels_.end()) {
-    static const typename TypeOf<M>::T type;
+    static const typename TypeOf<M>::type type;
     const auto schema = w.add_schema(type.getName(), "omgidl", ncs_idl_text());
     it = channels_.emplace(topic, w.add_channel(schema, topic, "cdr")).first;
   }

@@ -73,6 +73,16 @@ def note_failed(fig, failed):
         fig.text(0.99, 0.01, f"{failed} failed point(s) not drawn", ha="right", va="bottom", fontsize=8, color="red")
 
 
+def save(fig, out, name, failed):
+    """The figure, with its note of failed points, as out/name; returns the path."""
+    note_failed(fig, failed)
+    fig.tight_layout()
+    path = os.path.join(out, name)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def line_plot(ax, rows, x, groups, metric):
     keys = sorted({group_key(r, groups) for r in rows})
     for k in keys:
@@ -133,12 +143,7 @@ def metric_figures(out, rows, paths, failed, title):
             ax.set_xticklabels([group_label(k, other) for k in keys], rotation=30, ha="right", fontsize=7)
             ax.set_ylabel(label)
             ax.set_title(title)
-        note_failed(fig, failed)
-        fig.tight_layout()
-        path = os.path.join(out, f"metric_{metric}.png")
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        made.append(path)
+        made.append(save(fig, out, f"metric_{metric}.png", failed))
     return made
 
 
@@ -173,12 +178,7 @@ def tradeoff_figure(out, rows, paths, failed, title):
     ax.grid(True, alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7)
-    note_failed(fig, failed)
-    fig.tight_layout()
-    path = os.path.join(out, "tradeoff.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return [path]
+    return [save(fig, out, "tradeoff.png", failed)]
 
 
 def bound_figure(out, rows, paths, failed, title):
@@ -205,12 +205,7 @@ def bound_figure(out, rows, paths, failed, title):
         ax.grid(True, alpha=0.3, which="both")
         ax.legend(fontsize=7)
         ax.set_title(f"{title}: where (49) holds ({len(held)} of {len(rows)} points)")
-    note_failed(fig, failed)
-    fig.tight_layout()
-    path = os.path.join(out, "bound.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return [path]
+    return [save(fig, out, "bound.png", failed)]
 
 
 def main():
