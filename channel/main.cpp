@@ -4,5 +4,5 @@
 int main(int argc, char** argv) {
   ncs::ProcessTraits traits;
   traits.roles = {"uplink", "downlink"};
-  return ncs::run_process("channel", argc, argv, ncs::make_channel_node, traits);
+  ncs::end_process(ncs::run_process("channel", argc, argv, ncs::make_channel_node, traits));
 }

@@ -2,4 +2,6 @@
 // process between the channel processes of every loop attached to it: --medium NAME.
 #include "channel/medium_node.hpp"
 
-int main(int argc, char** argv) { return ncs::run_process("medium", argc, argv, ncs::medium_node_factory()); }
+int main(int argc, char** argv) {
+  ncs::end_process(ncs::run_process("medium", argc, argv, ncs::medium_node_factory()));
+}

@@ -530,6 +530,14 @@ void arm_stop_handling(const ProcessContext& ctx, const ProcessTraits& traits) {
 
 }  // namespace
 
+void end_process(int code) {
+  spdlog::shutdown();  // flushes every logger
+  std::cout.flush();
+  std::cerr.flush();
+  std::fflush(nullptr);
+  std::_Exit(code);
+}
+
 int run_process(const std::string& default_role, int argc, char** argv, const NodeFactory& factory,
                 const ProcessTraits& traits) {
   ProcessContext ctx;

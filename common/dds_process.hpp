@@ -123,6 +123,14 @@ struct ProcessTraits {
   std::vector<std::string> roles;  // one executable, several roles: --role must name one of these (the channels)
 };
 
+// Ends the process with `code` after run_process has returned (every participant of the process
+// is deleted by then, its shared-memory segments with it): the logs and the standard streams
+// flushed, then _exit, without the middleware's static teardown. In Fast DDS 2.9.1 that teardown
+// (the participant factory's destructor, RTPSDomainImpl::stopAll) only sleeps 100 ms once no
+// participant is left: a tenth of a second of every process's end, every run. Each process's
+// main ends with it.
+[[noreturn]] void end_process(int code);
+
 // Parses: --scenario FILE [--domain N] [--loop NAME]... [--all-loops] [--role R] [--medium M] [--out DIR] [--set
 // P=V]... and runs the process. `role` is the default role (with traits.roles, a placeholder that --role must replace
 // by one of them).

@@ -52,7 +52,8 @@ void merge_mcap(const std::string& out) {
 }
 }  // namespace
 
-int main(int argc, char** argv) {
+// The recorder's run and its files; everything of it (the collector, its streams) is closed when it returns.
+static int record(int argc, char** argv) {
   const std::string out = out_dir_of(argc, argv);
   std::filesystem::create_directories(out);
   std::unique_ptr<ncs::RunCollector> collector;
@@ -97,3 +98,5 @@ int main(int argc, char** argv) {
   }
   return code;
 }
+
+int main(int argc, char** argv) { ncs::end_process(record(argc, argv)); }

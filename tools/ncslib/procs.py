@@ -96,6 +96,22 @@ class AlivePipe:
                 self.child_failed.setdefault(pid, arg)
         self.buf = self.buf[n:]
 
+    def wait(self, timeout, ending=()):
+        """Reads records for up to `timeout` s; returns as soon as one of the pids `ending` said 'E'
+        (it is about to exit: the caller looks again soon) or a guard sent 'X'."""
+        import select
+        deadline = time.monotonic() + timeout
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return
+            ready, _, _ = select.select([self.r], [], [], left)
+            if not ready:
+                return
+            self.read()
+            if self.child_failed or any(pid in self.ended for pid in ending):
+                return
+
     def _silent(self, procs, longer_than):
         """(owner proc, pid, seconds silent, state) of every live pid of the run (a process or a
         child it reported) silent for longer than `longer_than` s, longest silent first; pids gone

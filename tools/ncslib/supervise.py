@@ -347,7 +347,14 @@ class _Run:
             if not self.quiet and time.monotonic() - last_shown > 1.0:
                 last_shown = time.monotonic()
                 show_progress(self.out, info["duration"])
-            time.sleep(0.1)
+            # Every 0.1 s, and within a few milliseconds of a plant's end: a plant that said it is
+            # ending ('E') is looked at every 5 ms until it has exited (the run's end is not
+            # delayed by this loop's period).
+            plants = [p.p.pid for p in self.procs if p.kind == "plant"]
+            if any(pid in self.alive.ended for pid in plants):
+                time.sleep(0.005)
+            else:
+                self.alive.wait(0.1, ending=plants)
         if self.live:
             self.live.update(self.procs, self.alive, self.loop_names)  # the cause of a failure, before the others stop
 
