@@ -93,6 +93,17 @@ std::vector<std::string> publishing_roles(const std::string& signal) {
   return roles;
 }
 
+void check_role_endpoint(const std::string& role, const std::string& topic, bool writer) {
+  const std::size_t slash = topic.rfind('/');
+  const std::string signal = slash == std::string::npos ? topic : topic.substr(slash + 1);
+  if (signal == "heartbeat") return;
+  for (const auto& e : role_endpoints(role))
+    if (signal == e.signal && e.publish == writer) return;
+  throw Error("ncs-" + role + ": a " + (writer ? "writer" : "reader") + " of " + topic +
+              " is not in the role/topic table (common/dds_contract.cpp): the external contract, the security "
+              "permissions and ncs-check would not know it");
+}
+
 std::vector<std::string> subscribing_roles(const std::string& signal) {
   std::vector<std::string> roles;
   for (const auto& [role, endpoints] : endpoint_table())

@@ -25,6 +25,10 @@ struct RoleEndpoint {
 // sensor, uplink, controller, downlink, actuator, plant, bridge, recorder, medium (ncs-medium: the
 // endpoints of both channels of each loop it serves); throws Error for another.
 const std::vector<RoleEndpoint>& role_endpoints(const std::string& role);
+// Throws Error unless the table lets `role`'s process have a writer (writer: true) or a reader of
+// `topic` ("ncs/<loop>/<signal>"; every role's "heartbeat" is everyone's): a node cannot create an
+// endpoint that the external contract, DDS Security's permissions and ncs-check do not know of.
+void check_role_endpoint(const std::string& role, const std::string& topic, bool writer);
 // The roles that publish `signal` in a loop (from the same table): "state" -> plant, bridge.
 std::vector<std::string> publishing_roles(const std::string& signal);
 // The roles that subscribe to `signal` in a loop: "measurement_q" -> controller, recorder.

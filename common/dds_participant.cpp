@@ -493,6 +493,13 @@ fdds::DataWriterQos writer_qos(const Scenario& scenario_, TopicClass cls, bool d
 fdds::DataReaderQos reader_qos(const Scenario& scenario_, TopicClass cls, ReaderRole role, bool data_sharing) {
   fdds::DataReaderQos q = fdds::DATAREADER_QOS_DEFAULT;
   common_qos(q, cls, scenario_, data_sharing);
+  // Status topics have one instance that every process of the loop writes (the heartbeats; a
+  // writer keeps its latest only). A reader keeps more than one: with KEEP_LAST 1, a sample not
+  // yet taken was replaced by the next process's (a WaitSet dispatch takes later than a listener,
+  // and two writers' deliveries can meet in a listener too): the recorder lost the plant's DONE
+  // and waited for it until the launcher gave up (CI, dds.dispatch: waitset). Matching is not
+  // affected (history is not a matched QoS).
+  if (cls == TopicClass::Status) q.history().depth = 32;
   // Real time: the control path acts on the latest sample; a backlog would only add latency.
   if (cls == TopicClass::Sample && scenario_.clock.mode == ClockMode::Realtime && role == ReaderRole::Control) {
     q.history().depth = scenario_.dds.reader_depth;

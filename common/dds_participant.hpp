@@ -249,6 +249,12 @@ class Participant {
   // Local recording: every Sample writer created after this appends the rows of what it
   // publishes to `records` (common/dds_record_tap.hpp).
   void record_locally(std::shared_ptr<LocalRecords> records) { local_records_ = std::move(records); }
+  // Every writer and reader created after this is first shown to `check` (its topic, and whether
+  // it is a writer), which throws for an endpoint the process may not have: the runtime holds the
+  // emulator's processes to the role/topic table (dds::check_role_endpoint, dds_contract.hpp).
+  void keep_endpoints_to(std::function<void(const std::string& topic, bool writer)> check) {
+    endpoint_check_ = std::move(check);
+  }
 
  private:
   fdds::Topic* topic(const std::string& name, const std::string& type_name);
@@ -270,6 +276,7 @@ class Participant {
   std::unique_ptr<Dispatcher> dispatcher_;
   std::unique_ptr<WaitSetLoop> waitset_;
   std::shared_ptr<LocalRecords> local_records_;
+  std::function<void(const std::string&, bool)> endpoint_check_;  // keep_endpoints_to
   void forget(Pollable* r);
 
   template <typename T>
@@ -437,6 +444,7 @@ std::string Participant::register_type() {
 
 template <typename T>
 std::unique_ptr<Writer<T>> Participant::writer(const std::string& topic_name, TopicClass cls) {
+  if (endpoint_check_) endpoint_check_(topic_name, true);
   const std::string type = register_type<typename PubSubOf<T>::type>();
   fdds::Topic* t = topic(topic_name, type);
   auto w = std::make_unique<Writer<T>>(*this, nullptr);
@@ -451,6 +459,7 @@ template <typename T>
 std::unique_ptr<Reader<T>> Participant::reader_rx(const std::string& topic_name, TopicClass cls,
                                                   std::function<void(const T&, const Received&)> on_sample,
                                                   ReaderRole role) {
+  if (endpoint_check_) endpoint_check_(topic_name, false);
   const std::string type = register_type<typename PubSubOf<T>::type>();
   fdds::Topic* t = topic(topic_name, type);
   auto r = std::make_unique<Reader<T>>(*this, std::move(on_sample));

@@ -21,6 +21,7 @@
 #include <thread>
 
 #include "common/cli_args.hpp"
+#include "common/dds_contract.hpp"
 #include "common/realtime_setup.hpp"
 #include "common/roles.hpp"
 #include <spdlog/spdlog.h>
@@ -578,6 +579,8 @@ int run_process(const std::string& default_role, int argc, char** argv, const No
                                                            static_cast<int>(ctx.loops.size()), !traits.observer,
                                                            dds::identity_name(ctx.role, ctx.loops, ctx.medium));
       if (records) ctx.participant->record_locally(records);
+      ctx.participant->keep_endpoints_to(
+          [role = ctx.role](const std::string& topic, bool writer) { dds::check_role_endpoint(role, topic, writer); });
       NodeSet nodes(ctx, factory, records);
       raise_main_thread();
       if (!nodes.start(t_start, rejoin_at(ctx.scenario, t_start, attempt))) continue;

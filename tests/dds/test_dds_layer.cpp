@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include "common/dds_contract.hpp"
 #include "common/dds_participant.hpp"
 
 namespace fdds = eprosima::fastdds::dds;
@@ -172,4 +173,85 @@ TEST(DdsLayer, ReaderReadinessNamesTheUpstreamWriter) {
   EXPECT_TRUE(wait_for([&] { return !actuator.matched_peer_of(r->status.writers, {"ncs-downlink/"}); }));
   auto own = actuator.writer<ncs::msg::QuantizedSignal>(topic, TopicClass::Sample);
   EXPECT_TRUE(wait_for([&] { return actuator.matched_peer_of(r->status.writers, {"ncs-actuator/"}); }));
+}
+
+// The runtime holds each process to the role/topic table: an endpoint the table does not give
+// its role is refused when it is created (negative control: the same participant without the
+// check creates it).
+TEST(DdsLayer, EndpointsOutsideTheRoleTableAreRefused) {
+  using ncs::dds::check_role_endpoint;
+  EXPECT_NO_THROW(check_role_endpoint("sensor", "ncs/qbot/measurement", true));
+  EXPECT_NO_THROW(check_role_endpoint("sensor", "ncs/qbot/state", false));
+  EXPECT_NO_THROW(check_role_endpoint("sensor", "ncs/qbot/heartbeat", true));
+  EXPECT_NO_THROW(check_role_endpoint("recorder", "ncs/qbot/uplink_stats", false));
+  EXPECT_THROW(check_role_endpoint("sensor", "ncs/qbot/command", true), ncs::dds::Error);
+  EXPECT_THROW(check_role_endpoint("sensor", "ncs/qbot/measurement", false), ncs::dds::Error);  // its own output
+  EXPECT_THROW(check_role_endpoint("actuator", "ncs/qbot/state", false), ncs::dds::Error);
+
+  const auto s = scenario(ncs::ClockMode::Lockstep);
+  Participant open(s, test_domain(), "open");
+  EXPECT_NE(open.writer<ncs::msg::Command>("ncs/qbot/command", TopicClass::Sample), nullptr);
+  Participant p(s, test_domain(), "ncs-sensor/qbot");
+  p.keep_endpoints_to([](const std::string& topic, bool writer) { check_role_endpoint("sensor", topic, writer); });
+  EXPECT_NE(p.writer<ncs::msg::Measurement>("ncs/qbot/measurement", TopicClass::Sample), nullptr);
+  try {
+    p.writer<ncs::msg::Command>("ncs/qbot/command", TopicClass::Sample);
+    FAIL() << "a sensor's writer of the command was created";
+  } catch (const ncs::dds::Error& e) {
+    EXPECT_NE(std::string(e.what()).find("ncs/qbot/command is not in the role/topic table"), std::string::npos)
+        << e.what();
+  }
+}
+
+// Every process of a loop writes the one instance of its heartbeat topic. A status reader that
+// takes late (a WaitSet's thread, busy) still finds each writer's sample: the reader keeps more
+// than the last one. Negative control: the same reader with KEEP_LAST 1 keeps only the last
+// (the recorder lost the plant's DONE that way).
+TEST(DdsLayer, StatusReaderKeepsEveryWritersSampleUntilTaken) {
+  const auto s = scenario(ncs::ClockMode::Lockstep);
+  Participant a(s, test_domain(), "writers"), b(s, test_domain(), "readers");
+  std::vector<std::unique_ptr<ncs::dds::Writer<ncs::msg::Heartbeat>>> ws;
+  for (int i = 0; i < 3; ++i) ws.push_back(a.writer<ncs::msg::Heartbeat>("ncs/status/heartbeat", TopicClass::Status));
+  // The topic is b's once one of its own endpoints made it; the two readers under test are raw
+  // ones that nobody takes from until every writer has published.
+  auto probe = b.reader<ncs::msg::Heartbeat>("ncs/status/heartbeat", TopicClass::Status, [](const auto&) {});
+  fdds::Subscriber* sub = b.raw()->create_subscriber(fdds::SUBSCRIBER_QOS_DEFAULT);
+  ASSERT_NE(sub, nullptr);
+  fdds::TopicDescription* topic = b.raw()->lookup_topicdescription("ncs/status/heartbeat");
+  ASSERT_NE(topic, nullptr);
+  fdds::DataReaderQos one = b.reader_qos(TopicClass::Status);
+  one.history().depth = 1;
+  fdds::DataReader* ours = sub->create_datareader(topic, b.reader_qos(TopicClass::Status));
+  fdds::DataReader* last_only = sub->create_datareader(topic, one);
+  ASSERT_TRUE(ours && last_only);
+  const auto matched = [](fdds::DataReader* r) {
+    fdds::SubscriptionMatchedStatus st;
+    r->get_subscription_matched_status(st);
+    return st.current_count;
+  };
+  for (int i = 0; i < 500 && (matched(ours) < 3 || matched(last_only) < 3); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ASSERT_EQ(matched(ours), 3);
+  ASSERT_EQ(matched(last_only), 3);
+  for (int i = 0; i < 3; ++i) {
+    ncs::msg::Heartbeat h;
+    h.loop("status");
+    h.role(std::string("role") + std::to_string(i));
+    h.state(3);
+    ws[static_cast<std::size_t>(i)]->publish(h);
+    ws[static_cast<std::size_t>(i)]->flush(2.0);  // every reader has it (acknowledged)
+  }
+  const auto roles = [](fdds::DataReader* r) {
+    std::vector<std::string> got;
+    ncs::msg::Heartbeat h;
+    fdds::SampleInfo info;
+    while (r->take_next_sample(&h, &info) == ReturnCode_t::RETCODE_OK)
+      if (info.valid_data) got.push_back(h.role().to_string());
+    return got;
+  };
+  EXPECT_EQ(roles(ours), (std::vector<std::string>{"role0", "role1", "role2"}));
+  EXPECT_EQ(roles(last_only), (std::vector<std::string>{"role2"}));  // the negative control
+  sub->delete_datareader(ours);
+  sub->delete_datareader(last_only);
+  b.raw()->delete_subscriber(sub);
 }

@@ -98,7 +98,12 @@ def collect(procs):
         so, se = p.communicate(timeout=120)
         if p.returncode != 0:
             raise AssertionError(f"intruder {name} exit {p.returncode}:\n{se}\n{so}")
-        res[name] = json.loads(so.strip().splitlines()[-1])
+        # The intruder's figures are its last JSON line: the middleware may log to stdout after it
+        # (Fast DDS's log consumer writes there, e.g. a security warning at the participant's end).
+        lines = [l for l in so.strip().splitlines() if l.startswith("{")]
+        if not lines:
+            raise AssertionError(f"intruder {name} printed no JSON line:\n{so}\n{se}")
+        res[name] = json.loads(lines[-1])
         res[name]["stderr"] = se
     return res
 
