@@ -98,9 +98,11 @@ class AlivePipe:
 
     def wait(self, timeout, ending=()):
         """Reads records for up to `timeout` s; returns as soon as one of the pids `ending` said 'E'
-        (it is about to exit: the caller looks again soon) or a guard sent 'X'."""
+        (it is about to exit: the caller looks again soon) or a guard sent a new 'X' (one it had
+        already sent does not cut the wait short again: no busy loop while the run stops)."""
         import select
         deadline = time.monotonic() + timeout
+        failed_before = len(self.child_failed)
         while True:
             left = deadline - time.monotonic()
             if left <= 0:
@@ -109,7 +111,7 @@ class AlivePipe:
             if not ready:
                 return
             self.read()
-            if self.child_failed or any(pid in self.ended for pid in ending):
+            if len(self.child_failed) > failed_before or any(pid in self.ended for pid in ending):
                 return
 
     def _silent(self, procs, longer_than):
