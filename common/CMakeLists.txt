@@ -9,6 +9,7 @@ set(NCS_CORE_SOURCES
   ${CMAKE_SOURCE_DIR}/common/scenario.cpp
   ${CMAKE_SOURCE_DIR}/channel/medium.cpp
   ${CMAKE_SOURCE_DIR}/channel/medium_positions.cpp
+  ${CMAKE_SOURCE_DIR}/channel/medium_unit.cpp
   ${CMAKE_SOURCE_DIR}/channel/wireless.cpp
   ${CMAKE_SOURCE_DIR}/channel/network.cpp
   ${CMAKE_SOURCE_DIR}/channel/quantizer.cpp

@@ -6,8 +6,7 @@
 #include <stdexcept>
 
 #include "actuator/actuator_unit.hpp"
-#include "channel/medium.hpp"
-#include "channel/medium_positions.hpp"
+#include "channel/medium_unit.hpp"
 #include "controller/controller_unit.hpp"
 #include "plant/plant_unit.hpp"
 #include "sensor/sensor_unit.hpp"
@@ -22,72 +21,63 @@ SignalRecord signal(const Stamp& st, const Delivery& d) {
 struct Port {
   int medium{-1};
   int channel{-1};
-  long priority{0};
 };
 
-// The media of a run and the lockstep timing of docs/NETWORKS.md: the uplink frames of step k are
-// offered at kT, the downlink frames at kT + T/2; before a phase delivers, every medium decides
-// every start before the end of that phase's half period.
+// The media of a run, each a MediumUnit (channel/medium_unit.hpp: the lockstep schedule of
+// docs/NETWORKS.md, the one ncs-medium runs): a medium's phase runs once the last of its channels
+// offered, and each channel's link hears then what became of its frames.
 class Media {
  public:
   explicit Media(const Scenario& s) {
     for (const auto& m : s.networks) {
-      std::vector<std::string> names;
-      const auto channels = medium_channels(s, m.name);
-      for (const auto& c : channels) names.push_back(c.name);
-      media_.push_back(std::make_unique<Medium>(m.config, names, medium_ports(channels)));
-      positions_.push_back(std::make_unique<MediumPositions>(channels, m.config.mac == MacKind::Wireless));
+      auto channels = medium_channels(s, m.name);
       MediumRecord r;
       r.name = m.name;
-      r.channels = names;
+      for (const auto& c : channels) r.channels.push_back(c.name);
       records_.push_back(r);
+      channels_.push_back(channels);
+      units_.push_back(
+          std::make_unique<MediumUnit>(m.config, std::move(channels), s.clock.period, s.clock.last_sample()));
+      units_.back()->on_decided(
+          [this, i = units_.size() - 1](const FrameOutcome& o) { records_[i].frames.push_back(o); });
     }
     for (std::size_t i = 0; i < s.loops.size(); ++i) ports_.push_back({port(s, i, true), port(s, i, false)});
   }
-  const Port& port_of(std::size_t loop, bool uplink) const { return ports_[loop][uplink ? 0 : 1]; }
-  // Offers the packet of sample k (if transmitted) or hands it straight to its own link. y: the
-  // channel's input sample (an uplink's places its loop's radios on a wireless medium, sent or not).
-  void offer(std::size_t loop, bool uplink, LockstepLink& link, const Packet& p, double t, const Eigen::VectorXd& y) {
-    const Port& pt = port_of(loop, uplink);
-    if (pt.medium >= 0 && uplink)
-      positions_[static_cast<std::size_t>(pt.medium)]->sample(static_cast<std::size_t>(pt.channel), y, t);
-    if (!p.transmitted) return;
-    if (pt.medium < 0) return link.outcome(p.k, true, 0.0);
-    const auto m = static_cast<std::size_t>(pt.medium);
-    media_[m]->offer(positions_[m]->place({pt.channel, p.k, t, p.bits, static_cast<int>(pt.priority), {}, {}}));
-  }
-  // Decides every medium up to horizon and tells each channel what became of its frames.
+  // Offers the packet of sample k (transmitted or not; y: the channel's input sample) to its
+  // medium, or hands it straight to its own link.
   template <typename LinkOf>
-  void advance(double horizon, LinkOf link_of) {
-    for (std::size_t m = 0; m < media_.size(); ++m)
-      for (const FrameOutcome& o : media_[m]->advance(horizon)) {
-        const MediumChannel& c = channels_[m][static_cast<std::size_t>(o.channel)];
-        link_of(c.loop, c.uplink).outcome(o.k, o.delivered(), o.medium_delay());
-        records_[m].frames.push_back(o);
-      }
+  void offer(std::size_t loop, bool uplink, const Packet& p, const Eigen::VectorXd& y, LinkOf link_of) {
+    const Port& pt = ports_[loop][uplink ? 0 : 1];
+    if (pt.medium < 0) {
+      if (p.transmitted) link_of(loop, uplink).outcome(p.k, true, 0.0);
+      return;
+    }
+    const auto m = static_cast<std::size_t>(pt.medium);
+    for (const ChannelReport& r :
+         units_[m]->offer_lockstep(static_cast<std::size_t>(pt.channel), p.k, p.transmitted, p.bits, y)) {
+      const MediumChannel& c = channels_[m][r.channel];
+      for (const FrameOutcome& o : r.frames) link_of(c.loop, c.uplink).outcome(o.k, o.delivered(), o.medium_delay());
+    }
   }
   std::vector<MediumRecord> finish() {
-    for (std::size_t m = 0; m < media_.size(); ++m)
-      for (const auto& o : media_[m]->still_waiting()) records_[m].frames.push_back(o);
+    for (std::size_t m = 0; m < units_.size(); ++m)
+      for (const auto& o : units_[m]->still_waiting()) records_[m].frames.push_back(o);
     return records_;
   }
 
  private:
-  Port port(const Scenario& s, std::size_t loop, bool uplink) {
+  Port port(const Scenario& s, std::size_t loop, bool uplink) const {
     const std::string& name = (uplink ? s.loops[loop].uplink : s.loops[loop].downlink).network.medium;
     if (name.empty()) return {};
     for (std::size_t m = 0; m < s.networks.size(); ++m) {
       if (s.networks[m].name != name) continue;
-      if (channels_.size() <= m) channels_.resize(s.networks.size());
-      if (channels_[m].empty()) channels_[m] = medium_channels(s, name);
       for (std::size_t c = 0; c < channels_[m].size(); ++c)
         if (channels_[m][c].loop == loop && channels_[m][c].uplink == uplink)
-          return {static_cast<int>(m), static_cast<int>(c), channels_[m][c].priority};
+          return {static_cast<int>(m), static_cast<int>(c)};
     }
     throw std::logic_error("medium '" + name + "' not found");
   }
-  std::vector<std::unique_ptr<Medium>> media_;
-  std::vector<std::unique_ptr<MediumPositions>> positions_;
+  std::vector<std::unique_ptr<MediumUnit>> units_;
   std::vector<std::vector<MediumChannel>> channels_;
   std::vector<std::array<Port, 2>> ports_;
   std::vector<MediumRecord> records_;
@@ -177,24 +167,20 @@ LoopRecord reference_loop(const Scenario& s, const LoopConfig& loop) {
 }
 
 RunRecord reference_run(const Scenario& s) {
-  const double T = s.clock.period;
   const auto N = s.clock.last_sample();
   std::vector<std::unique_ptr<LoopRun>> loops;
   for (const auto& loop : s.loops) loops.push_back(std::make_unique<LoopRun>(s, loop));
   Media media(s);
   const auto link_of = [&](std::size_t loop, bool uplink) -> LockstepLink& { return loops[loop]->link(uplink); };
   for (std::uint64_t k = 0; k <= N; ++k) {
-    const double t = static_cast<double>(k) * T;
     for (std::size_t i = 0; i < loops.size(); ++i) {
       const Packet& p = loops[i]->sense(k);
-      media.offer(i, true, loops[i]->link(true), p, t, loops[i]->input(true));
+      media.offer(i, true, p, loops[i]->input(true), link_of);
     }
-    media.advance(t + 0.5 * T, link_of);
     for (std::size_t i = 0; i < loops.size(); ++i) {
       const Packet& p = loops[i]->control(k);
-      media.offer(i, false, loops[i]->link(false), p, t + 0.5 * T, loops[i]->input(false));
+      media.offer(i, false, p, loops[i]->input(false), link_of);
     }
-    media.advance(static_cast<double>(k + 1) * T, link_of);
     for (auto& l : loops) l->actuate(k);
   }
   RunRecord run;
