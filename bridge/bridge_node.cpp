@@ -29,7 +29,7 @@
 #include "common/realtime_setup.hpp"
 #include "common/records.hpp"
 #include "common/sample_fields.hpp"
-#include "plant/plant_model.hpp"
+#include "plant/plant_unit.hpp"
 
 namespace ncs {
 namespace {
@@ -84,9 +84,8 @@ class BridgeNode : public Node {
       : ctx_(ctx),
         loop_(loop),
         cfg_(loop.bridge),
-        plant_(loop.plant),
+        unit_(loop.plant, ctx.scenario.clock),
         input_check_(sample_rules(ctx.scenario.clock, loop.name, "input")),
-        beat_check_(sample_rules(ctx.scenario.clock, loop.name, "heartbeat")),
         late_(ctx.scenario.clock),
         limiter_(loop.bridge.max_speed, loop.bridge.max_accel),
         watchdog_(static_cast<std::int64_t>(loop.bridge.watchdog * 1e9)),
@@ -133,11 +132,8 @@ class BridgeNode : public Node {
     auto& p = *ctx.participant;
     out_ = own(p.writer<msg::PlantState>(dds::topic_name(loop.name, "state"), dds::TopicClass::Sample));
     beat_ = own(p.writer<msg::Heartbeat>(dds::topic_name(loop.name, "heartbeat"), dds::TopicClass::Status));
-    peers_ready_.expect(loop_peer_roles(ctx.scenario, &loop));
     in_ = own(p.reader<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample,
                                           [this](const msg::AppliedInput& u) { on_input(u); }));
-    peers_ = own(p.reader<msg::Heartbeat>(dds::topic_name(loop.name, "heartbeat"), dds::TopicClass::Status,
-                                          [this](const msg::Heartbeat& h) { on_heartbeat(h); }));
     serial_ = std::thread([this] { serial_loop(); });
     if (base_csv_) base_writer_ = std::thread([this] { base_writer_loop(); });
   }
@@ -150,16 +146,9 @@ class BridgeNode : public Node {
   // The runtime closes the endpoints after the process's final heartbeat: one more, with the counters.
   void before_close() override { publish_final_heartbeat(); }
 
-  std::vector<std::string> peers_unheard() const override {
-    return peers_ready_.unheard(*ctx_.participant, peers_->status.writers);
-  }
-  std::string waiting_for() const override { return peers_ready_.waiting_for(); }
   bool ready() const override {
-    if (halted_) return true;  // let the process start and report the failure through the normal path
-    if (!dds::reader_ready(in_, ctx_, loop_, "input") ||
-        !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_, "state"))
-      return false;
-    return peers_ready_.all_ready();
+    return dds::reader_ready(in_, ctx_, loop_, "input") &&
+           dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_, "state");
   }
 
   void start() override {
@@ -178,16 +167,16 @@ class BridgeNode : public Node {
     if (!started_ || done_) return;
     const ClockConfig& c = ctx_.scenario.clock;
     const double elapsed = static_cast<double>(now - t0_ns_) * 1e-9;
-    const double h = c.realtime_step;
     try {
-      // The virtual velocity dynamics (65) on the wall clock, latest input held (zero-order hold).
-      while (plant_.t() + h <= elapsed + 1e-12) plant_.advance(u_, h);
-      target_v_ = plant_.x()(1);  // handed to the serial thread without a lock
+      // The virtual velocity dynamics (65) on the wall clock, latest input held (zero-order hold):
+      // the real-time rule of ncs-plant's unit.
+      unit_.catch_up(elapsed);
+      target_v_ = unit_.plant().x()(1);  // handed to the serial thread without a lock
     } catch (const std::exception& e) {
       fail_and_halt(std::string("bridge: virtual plant: ") + e.what());
       return;
     }
-    if (plant_.t() + 1e-12 >= static_cast<double>(k_ + 1) * publish_period_) {
+    if (unit_.state_due(k_ + 1)) {
       try {
         publish_state(k_ + 1);
       } catch (const std::exception& e) {
@@ -208,18 +197,17 @@ class BridgeNode : public Node {
   void finish() override {
     finished_ = true;
     input_check_.report_pending();
-    beat_check_.report_pending();
     stop_serial();
     const bool stopped = base_.stop();
     const kb::KobukiCounters k = base_.counters();
     {
       std::lock_guard<std::mutex> lock(mutex_);
-      const double virt = plant_.x()(0);
+      const double virt = unit_.plant().x()(0);
       const double odo = started_ ? position(load_pose()) : x_offset_;
       spdlog::info(
           "loop {}: finished: x odometry {:.4f} m, x virtual {:.4f} m, v virtual {:.4f} m/s; {} fresh inputs, "
           "{} watchdog trips, {} speed-limited and {} accel-limited commands; final stop {}",
-          loop_.name, odo, virt, plant_.x()(1), fresh_inputs_, watchdog_.trips(), limiter_.speed_limited(),
+          loop_.name, odo, virt, unit_.plant().x()(1), fresh_inputs_, watchdog_.trips(), limiter_.speed_limited(),
           limiter_.accel_limited(), stopped ? "sent" : "NOT sent (line lost)");
     }
     spdlog::info("loop {}: serial counters: {}", loop_.name, counters_text(k));
@@ -229,7 +217,7 @@ class BridgeNode : public Node {
   }
 
   std::uint64_t last_k() const override { return k_; }
-  std::string detail() const override { return rejection_detail({&input_check_, &beat_check_}); }
+  std::string detail() const override { return rejection_detail({&input_check_, &heartbeats().check()}); }
   // Inputs that arrived later than intended + clock.timing_tolerance (the bridge runs in real time).
   std::uint64_t deadline_misses() const override { return late_.late(); }
   std::uint64_t timeouts() const override { return watchdog_.trips(); }
@@ -262,15 +250,8 @@ class BridgeNode : public Node {
     if (serial_.joinable()) serial_.join();
   }
 
-  void on_heartbeat(const msg::Heartbeat& h) {
-    const std::string role = h.role().to_string();
-    if (role == ctx_.role) return;  // our own (process or final) heartbeats
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (!beat_check_.begin(h.loop().c_str()).accept()) return;  // another loop's: counted, ignored
-    peers_ready_.heard(role, h.state());
-    if (h.state() == msg::STATE_FAILED)
-      fail_and_halt(role + " of loop " + loop_.name + " failed: " + h.detail().to_string());
-  }
+  // A peer said FAILED (the runtime's heartbeat link): the base stops at once, the run ends.
+  void peer_failed(const std::string& why) override { fail_and_halt(why); }
 
   void on_input(const msg::AppliedInput& u) {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -278,7 +259,7 @@ class BridgeNode : public Node {
     // a rejected sample is counted and logged, never applied, and never feeds the watchdog.
     if (!check_sample(input_check_, u).accept()) return;
     late_.add(u.header().intended_ns(), dds::monotonic_ns());
-    u_ = u.u();
+    unit_.hold(u.u());  // integrated from the next tick on
     // The actuator's own timeout samples (safe input) are applied but are not fresh: they do not feed the watchdog.
     if ((u.flags() & msg::FLAG_TIMEOUT) == 0) {
       last_fresh_ns_ = dds::monotonic_ns();
@@ -402,14 +383,14 @@ class BridgeNode : public Node {
   // Caller holds mutex_.
   void publish_state(std::uint64_t k) {
     k_ = k;
-    dds::fill_header(state_.header(), loop_.name, k, plant_.t(), 0);
+    dds::fill_header(state_.header(), loop_.name, k, unit_.plant().t(), 0);
     state_.header().intended_ns(t0_ns_ +
                                 static_cast<std::int64_t>(std::ceil(static_cast<double>(k) * publish_period_ * 1e9)));
     const Eigen::Vector3d pose = relative_pose(load_pose());
-    const double xs[2] = {pose(0), plant_.x()(1)};
+    const double xs[2] = {pose(0), unit_.plant().x()(1)};
     state_.x().assign(xs, xs + 2);
     state_.pose().assign(pose.data(), pose.data() + 3);
-    state_.u_applied(u_);
+    state_.u_applied(unit_.u());
     out_->publish(state_);
   }
 
@@ -562,7 +543,7 @@ class BridgeNode : public Node {
       const std::string why = failure();
       std::string counters =
           "serial " + counters_text(base_.counters()) + " watchdog_trips=" + std::to_string(watchdog_.trips());
-      const std::string rejected = rejection_detail({&input_check_, &beat_check_});
+      const std::string rejected = rejection_detail({&input_check_, &heartbeats().check()});
       if (!rejected.empty()) counters += " " + rejected;
       msg::Heartbeat h;
       h.loop(loop_.name);
@@ -587,18 +568,15 @@ class BridgeNode : public Node {
   dds::Writer<msg::PlantState>* out_{nullptr};
   dds::Writer<msg::Heartbeat>* beat_{nullptr};
   dds::Reader<msg::AppliedInput>* in_{nullptr};
-  dds::Reader<msg::Heartbeat>* peers_{nullptr};
   double x_offset_{0.0};
   double publish_period_{0.01};
 
-  mutable std::mutex mutex_;    // main and DDS threads only (never the serial thread): up to t0_ns_
-  Plant plant_;                 // virtual velocity dynamics (x_1 of it is the virtual position, for diagnostics)
-  dds::PeerRoles peers_ready_;  // its own lock
+  mutable std::mutex mutex_;  // main and DDS threads only (never the serial thread): up to t0_ns_
+  PlantUnit unit_;            // virtual velocity dynamics (x_1 of it is the virtual position, for diagnostics)
   msg::PlantState state_;
-  double u_{0.0};
   std::uint64_t fresh_inputs_{0};
   std::int64_t t0_ns_{0};
-  SampleCheck input_check_, beat_check_;            // before the readers whose callbacks use them
+  SampleCheck input_check_;                         // before the reader whose callback uses it
   LatenessCount late_;                              // inputs later than intended + tolerance
   Eigen::Vector3d pose0_{Eigen::Vector3d::Zero()};  // raw pose at start(), written before started_
 

@@ -103,7 +103,7 @@ class ChannelNode : public Node {
     publish_stats(true);
     stats_->flush(1.0);
   }
-  std::string detail() const override { return rejection_detail({&check_}); }
+  std::string detail() const override { return rejection_detail({&check_, &heartbeats().check()}); }
   std::uint64_t last_k() const override { return k_; }
   // Real time: deliveries published later than their intended time + clock.timing_tolerance.
   std::uint64_t deadline_misses() const override {

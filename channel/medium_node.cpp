@@ -215,7 +215,10 @@ class MediumPort : public Node {
   }
   void finish() override { engine_->finish(); }
   std::uint64_t last_k() const override { return engine_->step(); }
-  std::string detail() const override { return engine_->detail(); }
+  std::string detail() const override {
+    const std::string rejected = rejection_detail({&heartbeats().check()});
+    return engine_->detail() + (rejected.empty() ? "" : " " + rejected);
+  }
 
  private:
   // Another loop's offer may complete a phase and report on this loop's writers: detach them first.

@@ -31,8 +31,8 @@ MediumUnit::MediumUnit(const MediumConfig& cfg, std::vector<MediumChannel> chann
       pending_(channels_.size()),
       unreported_(channels_.size()) {}
 
-std::vector<ChannelReport> MediumUnit::offer_lockstep(std::size_t c, std::uint64_t k, bool transmitted,
-                                                      unsigned bits, const Eigen::VectorXd& y) {
+std::vector<ChannelReport> MediumUnit::offer_lockstep(std::size_t c, std::uint64_t k, bool transmitted, unsigned bits,
+                                                      const Eigen::VectorXd& y) {
   if (done_)
     throw std::runtime_error("an offer of sample " + std::to_string(k) + " after the last step " +
                              std::to_string(last_step_));
@@ -91,8 +91,7 @@ void MediumUnit::offer_realtime(std::size_t c, std::uint64_t k, double t_k, unsi
   const double t = std::max(seconds(now_ns), last_offer_);
   last_offer_ = t;
   if (channels_.at(c).uplink) positions_->sample(c, y, t_k);
-  medium_->offer(positions_->place(
-      {static_cast<int>(c), k, t, bits, static_cast<int>(channels_[c].priority), {}, {}}));
+  medium_->offer(positions_->place({static_cast<int>(c), k, t, bits, static_cast<int>(channels_[c].priority), {}, {}}));
   decided(medium_->advance(t), now_ns);
 }
 

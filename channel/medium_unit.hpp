@@ -58,8 +58,8 @@ class MediumUnit {
 
   // Real time: a transmitted frame of channel c (sample k at sample time t_k) that arrived at
   // now_ns (monotonic); its report is due from due() (a dropped frame's at once).
-  void offer_realtime(std::size_t c, std::uint64_t k, double t_k, unsigned bits,
-                                            const Eigen::VectorXd& y, std::int64_t now_ns);
+  void offer_realtime(std::size_t c, std::uint64_t k, double t_k, unsigned bits, const Eigen::VectorXd& y,
+                      std::int64_t now_ns);
   // Real time: decides up to now_ns and returns the reports due by then, one per channel.
   std::vector<ChannelReport> due(std::int64_t now_ns);
   // Real time: when due() must run next: the next report due, every 200 us while frames wait.

@@ -21,3 +21,23 @@ function(ncs_library name)
   target_link_libraries(${name} PUBLIC ${L_LIBS})
   set_target_properties(${name} PROPERTIES POSITION_INDEPENDENT_CODE ON)
 endfunction()
+
+# ncs_layer(NAME SOURCES ... BELOW lib ... LIBS lib ...): a library of one layer of the product
+# (docs/ARCHITECTURE.md "Layers"): ncs_library with the layers below it linked PRIVATE, and its
+# link check NAME_link_check: an empty program that links every object of the layer (the whole
+# archive) with only the layers below it and the external LIBS. A reference from the layer to a
+# symbol of a higher layer is an undefined reference there, and the build fails.
+function(ncs_layer name)
+  cmake_parse_arguments(L "" "" "SOURCES;BELOW;LIBS" ${ARGN})
+  ncs_library(${name} SOURCES ${L_SOURCES} LIBS ${L_LIBS})
+  if(L_BELOW)
+    target_link_libraries(${name} PRIVATE ${L_BELOW})
+  endif()
+  set(main ${CMAKE_BINARY_DIR}/layer_check/empty_main.cpp)
+  if(NOT EXISTS ${main})
+    file(WRITE ${main} "int main() { return 0; }\n")
+  endif()
+  add_executable(${name}_link_check ${main})
+  target_link_libraries(${name}_link_check PRIVATE "$<LINK_LIBRARY:WHOLE_ARCHIVE,${name}>" ${L_BELOW} ${L_LIBS})
+  set_target_properties(${name}_link_check PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/layer_check)
+endfunction()

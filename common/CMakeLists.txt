@@ -1,26 +1,33 @@
-# ncs_core: everything without DDS (pure maths, units, scenario, records, the reference run).
-set(NCS_CORE_SOURCES
-  ${CMAKE_SOURCE_DIR}/common/clock_config.cpp
-  ${CMAKE_SOURCE_DIR}/common/expr.cpp
-  ${CMAKE_SOURCE_DIR}/common/mcap.cpp
-  ${CMAKE_SOURCE_DIR}/common/realtime_setup.cpp
-  ${CMAKE_SOURCE_DIR}/common/records.cpp
-  ${CMAKE_SOURCE_DIR}/common/sample_check.cpp
-  ${CMAKE_SOURCE_DIR}/common/scenario.cpp
-  ${CMAKE_SOURCE_DIR}/channel/medium.cpp
-  ${CMAKE_SOURCE_DIR}/channel/medium_positions.cpp
-  ${CMAKE_SOURCE_DIR}/channel/medium_unit.cpp
-  ${CMAKE_SOURCE_DIR}/channel/wireless.cpp
-  ${CMAKE_SOURCE_DIR}/channel/network.cpp
-  ${CMAKE_SOURCE_DIR}/channel/quantizer.cpp
-  ${CMAKE_SOURCE_DIR}/controller/backstepping.cpp
-  ${CMAKE_SOURCE_DIR}/controller/controller_unit.cpp
-  ${CMAKE_SOURCE_DIR}/controller/gains.cpp
-  ${CMAKE_SOURCE_DIR}/controller/theorem1.cpp
-  ${CMAKE_SOURCE_DIR}/plant/plant_model.cpp
-  ${CMAKE_SOURCE_DIR}/sim/reference_run.cpp)
-ncs_library(ncs_core SOURCES ${NCS_CORE_SOURCES}
-  LIBS Eigen3::Eigen yaml-cpp muparser::muparser spdlog::spdlog Boost::headers Threads::Threads nlohmann_json::nlohmann_json)
+# The layers below the middleware (docs/ARCHITECTURE.md "Layers"; the include rule is checked by
+# tools/code_rules.py), one static library each, lowest first. Each links only the layer below it,
+# PRIVATE, and ncs_layer's link check (cmake/NcsTargets.cmake) links every object of a layer with
+# only the layers below it: a call from a layer into a higher one fails the build.
+set(NCS_EXTERNAL_LIBS Eigen3::Eigen yaml-cpp muparser::muparser spdlog::spdlog Boost::headers Threads::Threads
+    nlohmann_json::nlohmann_json)
+# base: nothing of the scenario or of a unit.
+ncs_layer(ncs_base
+  SOURCES ${CMAKE_SOURCE_DIR}/common/clock_config.cpp ${CMAKE_SOURCE_DIR}/common/expr.cpp
+          ${CMAKE_SOURCE_DIR}/common/mcap.cpp ${CMAKE_SOURCE_DIR}/common/realtime_setup.cpp
+  LIBS ${NCS_EXTERNAL_LIBS})
+# units: the units of Fig. 1 without DDS (their maths, configs, input checks).
+ncs_layer(ncs_units
+  SOURCES ${CMAKE_SOURCE_DIR}/common/sample_check.cpp
+          ${CMAKE_SOURCE_DIR}/channel/medium.cpp ${CMAKE_SOURCE_DIR}/channel/medium_positions.cpp
+          ${CMAKE_SOURCE_DIR}/channel/medium_unit.cpp ${CMAKE_SOURCE_DIR}/channel/wireless.cpp
+          ${CMAKE_SOURCE_DIR}/channel/network.cpp ${CMAKE_SOURCE_DIR}/channel/quantizer.cpp
+          ${CMAKE_SOURCE_DIR}/controller/backstepping.cpp ${CMAKE_SOURCE_DIR}/controller/controller_unit.cpp
+          ${CMAKE_SOURCE_DIR}/controller/gains.cpp ${CMAKE_SOURCE_DIR}/controller/theorem1.cpp
+          ${CMAKE_SOURCE_DIR}/plant/plant_model.cpp
+  BELOW ncs_base LIBS ${NCS_EXTERNAL_LIBS})
+# scenario: the run description composed of the units' configs.
+ncs_layer(ncs_scenario SOURCES ${CMAKE_SOURCE_DIR}/common/scenario.cpp BELOW ncs_units ncs_base
+  LIBS ${NCS_EXTERNAL_LIBS})
+# records: what a run leaves, and the reference run that ncs-sim drives.
+ncs_layer(ncs_records SOURCES ${CMAKE_SOURCE_DIR}/common/records.cpp ${CMAKE_SOURCE_DIR}/sim/reference_run.cpp
+  BELOW ncs_scenario ncs_units ncs_base LIBS ${NCS_EXTERNAL_LIBS})
+# ncs_core: every layer below the middleware, for the programs and tests that use them all.
+add_library(ncs_core INTERFACE)
+target_link_libraries(ncs_core INTERFACE ncs_records ncs_scenario ncs_units ncs_base)
 
 # ncs_dds: participants, QoS, transports, generated IDL types.
 set(NCS_DDS_SOURCES

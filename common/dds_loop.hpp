@@ -33,50 +33,6 @@ inline std::vector<std::string> unmatched_roles(const Participant& p, const Matc
   return out;
 }
 
-// The runtime's peer gating: the loop's peers heard READY (or later, but not FAILED) on the
-// loop's heartbeats, what the loop's clock (plant, bridge) waits for before its first state.
-// Thread-safe (its own lock): the heartbeat listener writes, the start-up loop reads.
-class PeerRoles {
- public:
-  void expect(std::vector<std::string> roles) {
-    std::lock_guard<std::mutex> lock(mutex_);
-    roles_ = std::move(roles);
-  }
-  void heard(const std::string& role, short state) {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (state >= msg::STATE_READY && state != msg::STATE_FAILED) ready_.insert(role);
-  }
-  bool all_ready() const { return missing_roles().empty(); }
-  std::vector<std::string> missing_roles() const {
-    std::lock_guard<std::mutex> lock(mutex_);
-    std::vector<std::string> m;
-    for (const auto& r : roles_)
-      if (!ready_.count(r)) m.push_back(r);
-    return m;
-  }
-  // The roles not heard READY yet, comma-separated ("" when none).
-  std::string missing() const {
-    std::string s;
-    for (const auto& r : missing_roles()) s += (s.empty() ? "" : ", ") + r;
-    return s;
-  }
-  // Node::waiting_for: what the start-up still waits for on the heartbeats ("" when nothing).
-  std::string waiting_for() const {
-    const std::string m = missing();
-    return m.empty() ? std::string() : "peers not READY on the heartbeats: " + m;
-  }
-  // Node::peers_unheard: the peers not READY yet whose heartbeat writer `heartbeats` (the
-  // loop's heartbeat reader) never matched: a handshake that did not complete.
-  std::vector<std::string> unheard(const Participant& p, const MatchedPeers& heartbeats) const {
-    return unmatched_roles(p, heartbeats, missing_roles());
-  }
-
- private:
-  mutable std::mutex mutex_;
-  std::vector<std::string> roles_;
-  std::set<std::string> ready_;
-};
-
 inline void fill_header(msg::SampleHeader& h, const std::string& loop, std::uint64_t k, double t,
                         std::int64_t sensor_ns) {
   h.loop(loop);

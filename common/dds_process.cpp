@@ -1,4 +1,5 @@
 #include "common/dds_process.hpp"
+#include "common/dds_loop.hpp"
 
 #include "common/dds_security.hpp"
 
@@ -112,20 +113,39 @@ std::vector<std::string> loop_peer_roles(const Scenario& s, const LoopConfig* lo
   return roles;
 }
 
-HeartbeatLink::HeartbeatLink(ProcessContext& ctx, const std::string& loop)
-    : ctx_(ctx), loop_(loop), clock_role_(find_loop(ctx.scenario, loop).plant_process) {
-  const auto topic = dds::topic_name(loop, "heartbeat");
+HeartbeatLink::HeartbeatLink(ProcessContext& ctx, const LoopConfig& loop, Node& node, bool gates)
+    : ctx_(ctx),
+      loop_(loop.name),
+      clock_role_(loop.plant_process),
+      node_(node),
+      gates_(gates ? loop_peer_roles(ctx.scenario, &loop) : std::vector<std::string>{}),
+      check_(sample_rules(ctx.scenario.clock, loop.name, "heartbeat")) {
+  const auto topic = dds::topic_name(loop_, "heartbeat");
   writer_ = ctx.participant->writer<msg::Heartbeat>(topic, dds::TopicClass::Status);
-  reader_ = ctx.participant->reader<msg::Heartbeat>(topic, dds::TopicClass::Status, [this](const msg::Heartbeat& h) {
-    if (h.loop().to_string() != loop_) return;  // another loop's name on this loop's topic: ignored
+  reader_ = ctx.participant->reader<msg::Heartbeat>(topic, dds::TopicClass::Status,
+                                                    [this](const msg::Heartbeat& h) { on_heartbeat(h); });
+}
+
+void HeartbeatLink::on_heartbeat(const msg::Heartbeat& h) {
+  std::string failed;
+  {
     std::lock_guard<std::mutex> lock(mutex_);
-    for (auto& [role, state] : seen_)
-      if (role == h.role().to_string()) {
+    if (!check_.begin(h.loop().c_str()).accept()) return;  // another loop's (its FAILED stops nothing here)
+    const std::string role = h.role().to_string();
+    bool known = false;
+    for (auto& [r, state] : seen_)
+      if (r == role) {
         state = h.state();
-        return;
+        known = true;
       }
-    seen_.emplace_back(h.role().to_string(), h.state());
-  });
+    if (!known) seen_.emplace_back(role, h.state());
+    if (h.state() >= msg::STATE_READY && h.state() != msg::STATE_FAILED &&
+        std::find(ready_.begin(), ready_.end(), role) == ready_.end())
+      ready_.push_back(role);
+    if (!gates_.empty() && h.state() == msg::STATE_FAILED && role != ctx_.beat_role())
+      failed = role + " of loop " + loop_ + " failed: " + h.detail().to_string();
+  }
+  if (!failed.empty()) node_.peer_failed(failed);
 }
 
 void HeartbeatLink::publish(short state, std::uint64_t k, std::uint64_t misses, std::uint64_t timeouts,
@@ -154,17 +174,32 @@ short HeartbeatLink::state_of(const std::string& role) const {
   return -1;
 }
 
-bool HeartbeatLink::peers_at_least(const std::vector<std::string>& roles, short state) const {
-  for (const auto& r : roles)
-    if (state_of(r) < state) return false;
-  return true;
+std::vector<std::string> HeartbeatLink::missing_roles() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::vector<std::string> m;
+  for (const auto& r : gates_)
+    if (std::find(ready_.begin(), ready_.end(), r) == ready_.end()) m.push_back(r);
+  return m;
 }
 
-std::string HeartbeatLink::missing(const std::vector<std::string>& roles, short state) const {
-  std::string out;
-  for (const auto& r : roles)
-    if (state_of(r) < state) out += (out.empty() ? "" : ", ") + r;
-  return out;
+std::string HeartbeatLink::peers_missing() const {
+  std::string s;
+  for (const auto& r : missing_roles()) s += (s.empty() ? "" : ", ") + r;
+  return s;
+}
+
+std::string HeartbeatLink::waiting_for() const {
+  const std::string m = peers_missing();
+  return m.empty() ? std::string() : "peers not READY on the heartbeats: " + m;
+}
+
+std::vector<std::string> HeartbeatLink::peers_unheard() const {
+  return dds::unmatched_roles(*ctx_.participant, reader_->status.writers, missing_roles());
+}
+
+void HeartbeatLink::finish() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  check_.report_pending();
 }
 
 namespace {
@@ -304,9 +339,11 @@ class NodeSet {
       auto node = factory(ctx, loop);
       if (!node) continue;  // the role does not apply to this loop
       node->set_waker([&ctx] { ctx.wake(); });
+      // The loop's clock (its plant or bridge) is gated on its peers' heartbeats: the runtime's.
+      beats_.push_back(std::make_unique<HeartbeatLink>(ctx, loop, *node, loop.plant_process == ctx.role));
+      node->set_heartbeats(beats_.back().get());
       nodes_.push_back(std::move(node));
       alive_record('A');  // building many loops' endpoints takes a while: still alive
-      beats_.push_back(std::make_unique<HeartbeatLink>(ctx, name));
     }
     if (nodes_.empty()) throw ScenarioError("ncs-" + ctx.role + ": none of the requested loops has a " + ctx.role);
     frozen_misses_.assign(nodes_.size(), -1);
@@ -319,7 +356,7 @@ class NodeSet {
     beat_all(msg::STATE_STARTING);
     alive();
     const auto startup_ns = static_cast<std::int64_t>(ctx_.scenario.clock.startup_timeout * 1e9);
-    while (!ctx_.stop && !(all_ready() && !g_never_matched)) {
+    while (!ctx_.stop && !(all_ready() && !g_never_matched) && first_failure().empty()) {
       if (rejoin_at > 0 && dds::monotonic_ns() > rejoin_at && should_rejoin()) {
         spdlog::warn("not every endpoint matched after {:.1f} s ({}): joining the domain again with a new participant",
                      static_cast<double>(dds::monotonic_ns() - t0) * 1e-9, not_ready());
@@ -331,9 +368,10 @@ class NodeSet {
       if (dds::monotonic_ns() - last_alive_ >= kAliveNs) alive();
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }
-    // Stopped while waiting (a peer failed, the launcher stops the run): not ready, nothing starts
-    // (a plant would otherwise publish its first state on the way out).
-    if (ctx_.stop) return true;
+    // Stopped while waiting (the launcher stops the run) or failed (a peer said FAILED): not ready,
+    // nothing starts (a plant would otherwise publish its first state on the way out).
+    if (ctx_.stop || !first_failure().empty()) return true;
+    started_ = true;
     spdlog::info("ready: every endpoint matched after {:.2f} s", static_cast<double>(dds::monotonic_ns() - t0) * 1e-9);
     beat_all(msg::STATE_READY);
     for (auto& n : nodes_) n->start();
@@ -354,6 +392,7 @@ class NodeSet {
     std::int64_t last_poll = last_beat;
     std::int64_t unmatched_since = 0;
     std::string failure;
+    if (!started_) return first_failure();  // failed before the start (or stopped)
     while (!ctx_.stop) {
       const auto now = dds::monotonic_ns();
       if (may_rejoin && clock_started()) may_rejoin = false;  // once: nothing on the loop's path after the start
@@ -416,6 +455,7 @@ class NodeSet {
       beat_all(msg::STATE_FAILED, failure);
     }
     for (auto& n : nodes_) n->finish();
+    for (auto& b : beats_) b->finish();
     flush_records();                       // before DONE: the recorder summarizes the files once every unit is DONE
     if (records_) records_->close_mcap();  // and merges the MCAP fragments: this one complete
     if (failure.empty()) beat_all(msg::STATE_DONE);
@@ -426,10 +466,18 @@ class NodeSet {
   ~NodeSet() { close(); }
 
  private:
+  // Every node's endpoints matched, and the loops' clocks heard their peers READY.
   bool all_ready() const {
-    for (const auto& n : nodes_)
-      if (!n->ready()) return false;
+    for (std::size_t i = 0; i < nodes_.size(); ++i)
+      if (!nodes_[i]->ready() || !beats_[i]->peers_ready()) return false;
     return true;
+  }
+  std::string first_failure() const {
+    for (const auto& n : nodes_) {
+      std::string f = n->failure();
+      if (!f.empty()) return f;
+    }
+    return {};
   }
   // Whether the clock of every loop of this process (its plant or bridge) has said READY or later:
   // from then on the loop may be running, and nothing rejoins. The clock itself has started once
@@ -446,21 +494,21 @@ class NodeSet {
   bool should_rejoin() const {
     bool waiting = false;
     for (const auto& n : nodes_) waiting = !n->ready() || waiting;  // every node notes its endpoints
+    for (const auto& b : beats_) waiting = waiting || !b->peers_ready();
     if (!waiting) return false;
     if (ctx_.participant->any_waiting()) return true;
-    for (const auto& n : nodes_)
-      if (!n->peers_unheard().empty()) return true;
+    for (const auto& b : beats_)
+      if (!b->peers_unheard().empty()) return true;
     return false;
   }
   // What the start-up waits for: every endpoint not matched (all nodes asked, so that each notes
   // its own), or the peers whose READY heartbeat has not come.
   std::string not_ready() const {
     std::string peers;
-    for (const auto& n : nodes_)
-      if (!n->ready()) {
-        const std::string w = n->waiting_for();
-        if (!w.empty()) peers += (peers.empty() ? "" : "; ") + w;
-      }
+    for (const auto& b : beats_) {
+      const std::string w = b->waiting_for();
+      if (!w.empty()) peers += (peers.empty() ? "" : "; ") + w;
+    }
     return ctx_.participant->waiting_report() + (peers.empty() ? "" : "; " + peers);
   }
   // Deadline misses count while the loop runs: once its plant is DONE, the silence of the
@@ -502,6 +550,7 @@ class NodeSet {
   std::vector<std::unique_ptr<HeartbeatLink>> beats_;
   std::vector<std::int64_t> frozen_misses_;
   std::int64_t last_alive_{dds::monotonic_ns()};
+  bool started_{false};
 };
 
 // The stop signals (on_signal) and the self-exit after one (on_alarm, 10 s; the recorder 60 s),

@@ -11,9 +11,12 @@
 #include <vector>
 
 #include "common/dds_participant.hpp"
+#include "common/sample_check.hpp"
 #include "common/scenario.hpp"
 
 namespace ncs {
+
+class HeartbeatLink;
 
 // One unit of Fig. 1 serving one loop inside a process.
 class Node {
@@ -21,11 +24,9 @@ class Node {
   virtual ~Node() = default;
   // True when every reader and writer of the node has matched its peers.
   virtual bool ready() const = 0;
-  // Besides the endpoints (which note themselves): what else ready() waits for, in words.
-  virtual std::string waiting_for() const { return {}; }
-  // The peer roles whose READY heartbeat ready() still waits for and whose heartbeat writer this
-  // node's heartbeat reader has not matched (the loop's clock).
-  virtual std::vector<std::string> peers_unheard() const { return {}; }
+  // The loop's clock (plant, bridge) only: a peer of its loop said FAILED on the loop's
+  // heartbeats (from a middleware thread). The default fails the node; the run stops.
+  virtual void peer_failed(const std::string& why) { fail(why); }
   // Called once when the process is ready (all of its nodes ready).
   virtual void start() {}
   // Called from the main thread: timers, timeouts, watchdogs. The main thread sleeps between
@@ -80,9 +81,17 @@ class Node {
   }
   // Set by the process runtime: wakes its main thread (see ProcessContext::wake).
   void set_waker(std::function<void()> w) { waker_ = std::move(w); }
+  // Set by the process runtime: the loop's heartbeats (it outlives the node's endpoints).
+  void set_heartbeats(const HeartbeatLink* h) { heartbeats_ = h; }
+
+ protected:
+  // The runtime's link to the loop's heartbeats: its input check (for the node's detail, the
+  // rejection counts) and, for the loop's clock, the peers it gated the start on.
+  const HeartbeatLink& heartbeats() const { return *heartbeats_; }
 
  private:
   std::function<void()> waker_;
+  const HeartbeatLink* heartbeats_{nullptr};
   std::vector<std::shared_ptr<void>> endpoints_;  // see own()
   mutable std::mutex failure_mutex_;
   std::string failure_;
@@ -137,15 +146,16 @@ struct ProcessTraits {
 int run_process(const std::string& role, int argc, char** argv, const NodeFactory& factory,
                 const ProcessTraits& traits = {});
 
-// Publishes heartbeats of one (loop, role) and tracks the heartbeats of the loop's peers.
+// Publishes heartbeats of one (loop, role) and tracks the heartbeats of the loop's peers, checked
+// (another loop's heartbeat on this loop's topic is counted and ignored). For the loop's clock
+// (its plant, or the bridge in its place: `gates`) it is the runtime's peer gating: the clock
+// starts once every peer of loop_peer_roles was heard READY (or later, not FAILED), and a peer's
+// FAILED calls the clock's Node::peer_failed.
 class HeartbeatLink {
  public:
-  HeartbeatLink(ProcessContext& ctx, const std::string& loop);
+  HeartbeatLink(ProcessContext& ctx, const LoopConfig& loop, Node& node, bool gates);
   void publish(short state, std::uint64_t k, std::uint64_t deadline_misses, std::uint64_t timeouts,
                const std::string& detail = {});
-  // Roles of this loop last seen in the given state or later.
-  bool peers_at_least(const std::vector<std::string>& roles, short state) const;
-  std::string missing(const std::vector<std::string>& roles, short state) const;
   short state_of(const std::string& role) const;
   // The loop's clock (its plant, or the bridge in its place) said DONE: the run is over for the loop.
   bool clock_done() const { return state_of(clock_role_) == msg::STATE_DONE; }
@@ -153,14 +163,34 @@ class HeartbeatLink {
   bool clock_at_least(short state) const { return state_of(clock_role_) >= state; }
   const std::string& clock_role() const { return clock_role_; }
 
+  // Gating (a link without gates is always ready): every peer heard READY once.
+  bool peers_ready() const { return peers_missing().empty(); }
+  // The peers not heard READY yet, comma-separated ("" when none).
+  std::string peers_missing() const;
+  // What the start-up still waits for on the heartbeats, in words ("" when nothing).
+  std::string waiting_for() const;
+  // The peers not READY yet whose heartbeat writer the loop's heartbeat reader never matched: a
+  // handshake that did not complete.
+  std::vector<std::string> peers_unheard() const;
+  // The rejection counts of the heartbeat check (a node's detail: rejection_detail({..., &check()})).
+  const SampleCheck& check() const { return check_; }
+  void finish();  // logs the rejections not logged yet
+
  private:
+  void on_heartbeat(const msg::Heartbeat& h);
+  std::vector<std::string> missing_roles() const;
+
   ProcessContext& ctx_;
   std::string loop_;
   std::string clock_role_;  // loop.plant_process
+  Node& node_;
+  std::vector<std::string> gates_;  // the clock: loop_peer_roles; else empty
+  mutable std::mutex mutex_;
+  SampleCheck check_;  // under mutex_
+  std::vector<std::pair<std::string, short>> seen_;
+  std::vector<std::string> ready_;  // heard READY or later (not FAILED) once
   std::unique_ptr<dds::Writer<msg::Heartbeat>> writer_;
   std::unique_ptr<dds::Reader<msg::Heartbeat>> reader_;
-  mutable std::mutex mutex_;
-  std::vector<std::pair<std::string, short>> seen_;
 };
 
 // The roles that must be READY before a loop's plant publishes its first state. With a loop, its

@@ -39,7 +39,7 @@ class ControllerNode : public Node {
   std::uint64_t deadline_misses() const override {
     return ctx_.scenario.clock.mode == ClockMode::Realtime ? late_.late() : in_->status.deadline_misses.load();
   }
-  std::string detail() const override { return rejection_detail({&check_}); }
+  std::string detail() const override { return rejection_detail({&check_, &heartbeats().check()}); }
   void finish() override { check_.report_pending(); }
   void tick(std::int64_t now) override {
     std::lock_guard<std::mutex> lock(mutex_);

@@ -25,7 +25,6 @@ class PlantNode : public Node {
         loop_(loop),
         unit_(loop.plant, ctx.scenario.clock),
         input_check_(sample_rules(ctx.scenario.clock, loop.name, "input")),
-        beat_check_(sample_rules(ctx.scenario.clock, loop.name, "heartbeat")),
         late_(ctx.scenario.clock) {
     auto& p = *ctx.participant;
     const ClockConfig& c = ctx.scenario.clock;
@@ -33,9 +32,6 @@ class PlantNode : public Node {
     out_ = own(p.writer<msg::PlantState>(dds::topic_name(loop.name, "state"), dds::TopicClass::Sample));
     in_ = own(p.reader<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample,
                                           [this](const msg::AppliedInput& u) { on_input(u); }));
-    peers_ = own(p.reader<msg::Heartbeat>(dds::topic_name(loop.name, "heartbeat"), dds::TopicClass::Status,
-                                          [this](const msg::Heartbeat& h) { on_heartbeat(h); }));
-    peers_ready_.expect(loop_peer_roles(ctx.scenario, &loop));
     // Lockstep with a recorder: state k is published only once the recorder acknowledged k - W
     // (every topic recorded up to it), so a slow recorder slows the run instead of losing rows.
     // (Local recording, recording.collect: local: the units write the files, nothing to wait for.)
@@ -44,16 +40,11 @@ class PlantNode : public Node {
                                           [this](const msg::RecordAck& a) { on_ack(a); }));
   }
 
-  std::vector<std::string> peers_unheard() const override {
-    return peers_ready_.unheard(*ctx_.participant, peers_->status.writers);
-  }
-  std::string waiting_for() const override { return peers_ready_.waiting_for(); }
   bool ready() const override {
     if (!dds::reader_ready(in_, ctx_, loop_, "input") ||
         !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_, "state"))
       return false;
-    if (ack_ && !dds::reader_ready(ack_, ctx_, loop_, "record_ack")) return false;
-    return peers_ready_.all_ready();
+    return !ack_ || dds::reader_ready(ack_, ctx_, loop_, "record_ack");
   }
 
   void start() override {
@@ -97,10 +88,9 @@ class PlantNode : public Node {
   }
   void finish() override {
     input_check_.report_pending();
-    beat_check_.report_pending();
     out_->flush(1.0);
   }
-  std::string detail() const override { return rejection_detail({&input_check_, &beat_check_}); }
+  std::string detail() const override { return rejection_detail({&input_check_, &heartbeats().check()}); }
   std::uint64_t last_k() const override { return k_; }
   // Real time: inputs that arrived later than intended + clock.timing_tolerance.
   std::uint64_t deadline_misses() const override {
@@ -108,15 +98,6 @@ class PlantNode : public Node {
   }
 
  private:
-  void on_heartbeat(const msg::Heartbeat& h) {
-    std::lock_guard<std::mutex> lock(mutex_);
-    // Another loop's heartbeat (its FAILED would stop this loop) is counted and dropped.
-    if (!beat_check_.begin(h.loop().c_str()).accept()) return;
-    const std::string role = h.role().to_string();
-    peers_ready_.heard(role, h.state());
-    if (h.state() == msg::STATE_FAILED) fail(role + " of loop " + loop_.name + " failed: " + h.detail().to_string());
-  }
-
   void on_input(const msg::AppliedInput& u) {
     std::lock_guard<std::mutex> lock(mutex_);
     const bool lockstep = ctx_.scenario.clock.mode == ClockMode::Lockstep;
@@ -229,7 +210,7 @@ class PlantNode : public Node {
   }
 
   std::string stale_roles() const {
-    const std::string s = peers_ready_.missing();
+    const std::string s = heartbeats().peers_missing();
     // External units publish no heartbeat (docs/EXTERNAL.md): they are the suspects then.
     std::string ext;
     for (const auto& r : external_roles(loop_)) ext += (ext.empty() ? "" : ", ") + r;
@@ -245,12 +226,10 @@ class PlantNode : public Node {
   // Endpoints, owned by the Node base (own(): closed by the runtime before the node is destroyed).
   dds::Writer<msg::PlantState>* out_{nullptr};
   dds::Reader<msg::AppliedInput>* in_{nullptr};
-  dds::Reader<msg::Heartbeat>* peers_{nullptr};
   dds::Reader<msg::RecordAck>* ack_{nullptr};
-  SampleCheck input_check_, beat_check_;  // used under mutex_
-  LatenessCount late_;                    // real time: inputs later than intended + tolerance
+  SampleCheck input_check_;  // used under mutex_
+  LatenessCount late_;       // real time: inputs later than intended + tolerance
   mutable std::mutex mutex_;
-  dds::PeerRoles peers_ready_;  // its own lock
   msg::PlantState state_;
   std::atomic<std::uint64_t> k_{0};
   bool done_{false};

@@ -51,7 +51,7 @@ class SensorNode : public Node {
     if (realtime_) return late_.late();
     return in_->status.deadline_misses;
   }
-  std::string detail() const override { return rejection_detail({&check_}); }
+  std::string detail() const override { return rejection_detail({&check_, &heartbeats().check()}); }
   void finish() override { check_.report_pending(); }
 
  private:

@@ -33,7 +33,9 @@ READERS = {
     "telemetry": ["recorder"],
     "uplink_stats": ["recorder"],
     "downlink_stats": ["recorder"],
-    "heartbeat": ["plant", "recorder"],
+    # every process reads its loop's heartbeats (the runtime's link: the plant's start gating and
+    # peer failures, the others' end of the run)
+    "heartbeat": ["plant", "sensor", "uplink", "controller", "downlink", "actuator", "recorder"],
 }
 STATUS_TOPICS = {"uplink_stats", "downlink_stats", "heartbeat"}  # KEEP_LAST(1): a sample may be replaced
 # As tests/integration/test_realtime.py: 3 % of the unit step.

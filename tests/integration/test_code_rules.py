@@ -1,11 +1,14 @@
 #!/usr/bin/python3
 """The code rules of tools/code_rules.py hold for the whole tree: C++ formatted by .clang-format,
 no product line over 120 columns, no product function over 80 lines, no C++ file including one of
-a higher layer. Each check first finds an
+a higher layer, no library of a layer calling into a higher one (the build's link checks). Each
+check first finds an
 offence planted on purpose (its negative control), so a checker that finds nothing proves
 something."""
 import os
+import shlex
 import shutil
+import subprocess
 import sys
 import tempfile
 import unittest
@@ -83,6 +86,34 @@ class CodeRules(unittest.TestCase):
         # The units may not reach the generated DDS types either.
         dds = self.write("channel/medium.cpp", '#include "ncs.h"\n')
         self.assertEqual(len(rules.layering(self.tmp, [dds])), 1)
+
+    def test_layer_link_check_fires(self):
+        """The build's link check of the units layer (cmake/NcsTargets.cmake ncs_layer) links every
+        object of ncs_units with the base alone. The same link with a planted units object that calls
+        the scenario's find_loop fails on exactly that symbol; with the scenario's library added it
+        links (so the failure is the layer, not the planted object)."""
+        folder = os.path.join(t.BUILD, "common")
+        with open(os.path.join(folder, "CMakeFiles", "ncs_units_link_check.dir", "link.txt")) as f:
+            cmd = shlex.split(f.read())
+        out = os.path.join(self.tmp, "link_check")
+        cmd[cmd.index("-o") + 1] = out
+
+        def link(*extra):  # extra: before the layer's archive (the libraries after it resolve theirs)
+            at = next(i for i, a in enumerate(cmd) if "whole-archive" in a)
+            return subprocess.run(cmd[:at] + list(extra) + cmd[at:], cwd=folder, stdout=subprocess.PIPE,
+                                  stderr=subprocess.STDOUT, text=True)
+        r = link()
+        self.assertEqual(r.returncode, 0, r.stdout)  # the tree keeps the rule
+        planted = self.write("planted_unit.cpp", "#include <string>\nnamespace ncs {\nstruct Scenario;\n"
+                             "struct LoopConfig;\nconst LoopConfig& find_loop(const Scenario& s, const std::string& name);\n"
+                             "const void* planted_upward_call(const Scenario& s) { return &find_loop(s, \"x\"); }\n}\n")
+        obj = os.path.join(self.tmp, "planted_unit.o")
+        subprocess.run(["c++", "-std=c++17", "-c", os.path.join(self.tmp, planted), "-o", obj], check=True)
+        r = link(obj)
+        self.assertNotEqual(r.returncode, 0, "a units object calling into the scenario linked without it")
+        self.assertIn("undefined reference to `ncs::find_loop(", r.stdout)
+        r = link(obj, os.path.join(folder, "libncs_scenario.a"))
+        self.assertEqual(r.returncode, 0, r.stdout)
 
     def test_the_tree_keeps_the_rules(self):
         files = rules.source_files()

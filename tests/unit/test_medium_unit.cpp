@@ -21,10 +21,7 @@ constexpr double kT = 0.1;
 // 1000 bit/s and 10 header bits: a frame of p payload bits takes (p + 10) ms.
 MediumConfig fifo(unsigned queue = 16) {
   MediumConfig c;
-  c.mac = MacKind::Fifo;
-  c.bit_rate = 1000.0;
-  c.overhead_bits = 10;
-  c.queue = queue;
+  c.mac = MacKind::Fifo, c.bit_rate = 1000.0, c.overhead_bits = 10, c.queue = queue;
   return c;
 }
 
@@ -74,8 +71,8 @@ TEST(MediumUnit, APhaseRunsOnlyWhenItsLastChannelOffered) {
 
 TEST(MediumUnit, AFrameDecidedInALaterPhaseIsReportedThere) {
   MediumUnit m(fifo(), two_loops(), kT, 3);
-  m.offer_lockstep(0, 0, true, 60, kY);   // 70 ms from t = 0
-  m.offer_lockstep(2, 0, true, 10, kY);   // waits for it: starts at 70 ms, after T/2
+  m.offer_lockstep(0, 0, true, 60, kY);  // 70 ms from t = 0
+  m.offer_lockstep(2, 0, true, 10, kY);  // waits for it: starts at 70 ms, after T/2
   m.offer_lockstep(1, 0, false, 10, kY);
   const auto down = m.offer_lockstep(3, 0, false, 10, kY);
   ASSERT_EQ(down.size(), 2u);
