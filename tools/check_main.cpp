@@ -1,6 +1,7 @@
 // ncs-check: validates a scenario (with overrides) and every variant it lists, writes the fully
 // resolved copy and prints what the launcher needs to start the run, as JSON. Exit 2 on any error.
 #include <algorithm>
+#include <cstdio>
 #include <fstream>
 #include <iostream>
 
@@ -39,23 +40,133 @@ void check_variants_and_write(const ncs::Scenario& s, const std::string& file, c
   ncs::load_scenario(resolved);
 }
 
-// The middle processes of a loop: the roles its plant waits for (loop_peer_roles, defined once),
-// but the recorder, started once for every loop. One process per role (layout per-role, with
-// --all-loops) or one per loop and role (per-loop, with --loop NAME); channels take --role.
-Json roles_json(const ncs::Scenario& s) {
-  Json roles = Json::array();
-  for (const auto& role : ncs::loop_peer_roles(s)) {
-    if (role == "recorder") continue;
-    // A role external in every loop has no process at all; otherwise the launcher leaves out the
-    // loops where it is external (per-loop layout) or the process skips them (per-role).
-    if (std::all_of(s.loops.begin(), s.loops.end(), [&](const auto& l) { return ncs::unit_external(l, role); }))
-      continue;
-    const bool channel = role == "uplink" || role == "downlink";
-    roles.push_back({{"role", role},
-                     {"exe", channel ? std::string("ncs-channel") : "ncs-" + role},
-                     {"args", channel ? std::vector<std::string>{"--role", role} : std::vector<std::string>{}}});
+// The whole process plan (docs/ARCHITECTURE.md, "The run plan"): every process of the run in the
+// order the launcher starts it, with its program and arguments and the peer roles it waits for. The
+// launcher fills in what only the run knows: "@bin:NAME" is the program NAME of the build,
+// "@program:NAME" one on PATH, "@common" stands for --scenario RESOLVED --domain D --out OUT, and
+// "{domain}" and "{out}" in an argument are replaced. kind: sim (a stand-in the loop's units do not
+// see: a simulated base, the discovery server), recorder, middle, plant (the loop's clock).
+std::string shortest(double v) {  // printf's %g
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%g", v);
+  return buf;
+}
+
+struct PlanBuilder {
+  const ncs::Scenario& s;
+  Json out = Json::array();
+  int fifo{0};  // the loop's SCHED_FIFO priority, when permitted
+
+  void add(const std::string& name, const std::string& kind, std::vector<std::string> argv,
+           std::vector<std::string> loops, std::vector<std::string> waits_for = {}) {
+    out.push_back({{"name", name}, {"kind", kind}, {"argv", argv}, {"loops", loops}, {"waits_for", waits_for}});
   }
-  return roles;
+  static std::string kobuki_link(const ncs::LoopConfig& l) { return "/tmp/ncs-kobuki-{domain}-" + l.name; }
+  static bool simulated_base(const ncs::LoopConfig& l) {
+    return l.plant_process == "bridge" && l.bridge.device == "sim";
+  }
+
+  // The simulated Kobuki base of each loop whose bridge drives `sim`, on a pseudo-terminal whose link
+  // the launcher waits for. --linger: it outlives the launcher's death like a real base, so the
+  // last commands of the bridge and its guard are received and logged. It stands in for the robot's
+  // own microcontroller, which no load on this computer slows down: SCHED_FIFO above the loop.
+  void kobuki_sims() {
+    for (const auto& l : s.loops) {
+      if (!simulated_base(l)) continue;
+      add("kobuki-sim/" + l.name, "sim",
+          {"@bin:ncs-kobuki-sim", "--link", kobuki_link(l), "--linger", "3", "--log",
+           "{out}/" + l.name + "_kobuki_commands.csv"},
+          {l.name});
+      out.back()["fifo"] = fifo > 0 ? std::min(97, fifo + 10) : 0;
+      out.back()["wait_for_path"] = kobuki_link(l);
+    }
+  }
+  // The run's own discovery server (Debian's fastdds-tools): the server binary itself, not the
+  // `fastdds discovery` wrapper, whose child survived the wrapper's SIGTERM. A variable names
+  // one of the user's instead.
+  void discovery_server() {
+    if (s.dds.transport != ncs::Transport::DiscoveryServer) return;
+    const auto colon = s.dds.discovery_server.rfind(':');
+    const std::vector<std::string> where = {
+        "-i", "0", "-l", s.dds.discovery_server.substr(0, colon), "-p", s.dds.discovery_server.substr(colon + 1)};
+    std::vector<std::string> argv = {"@program:fast-discovery-server"}, fallback = {"@program:fastdds", "discovery"};
+    argv.insert(argv.end(), where.begin(), where.end());
+    fallback.insert(fallback.end(), where.begin(), where.end());
+    add("discovery-server", "sim", argv, {});
+    out.back()["fallback_argv"] = fallback;
+    out.back()["replaced_by_env"] = "NCS_EXTERNAL_DISCOVERY_SERVER";
+    out.back()["settle_s"] = 0.5;  // a UDP server: nothing to wait on
+  }
+  // The middle roles (loop_peer_roles, defined once; the recorder is started once for every loop):
+  // one process per loop and role, or with layout per-role one per role for every loop. A unit
+  // external in a loop is the user's own program (docs/EXTERNAL.md): not started for it.
+  void middle() {
+    std::vector<std::string> all, roles;
+    for (const auto& l : s.loops) all.push_back(l.name);
+    for (const auto& role : ncs::loop_peer_roles(s))
+      if (role != "recorder") roles.push_back(role);
+    const auto argv = [](const std::string& role, std::vector<std::string> which) {
+      const bool channel = role == "uplink" || role == "downlink";
+      std::vector<std::string> a = {channel ? "@bin:ncs-channel" : "@bin:ncs-" + role, "@common"};
+      a.insert(a.end(), which.begin(), which.end());
+      if (channel) a.insert(a.end(), {"--role", role});
+      return a;
+    };
+    if (s.dds.layout == "per-role") {
+      for (const auto& role : roles)
+        if (std::any_of(s.loops.begin(), s.loops.end(), [&](const auto& l) { return !ncs::unit_external(l, role); }))
+          add(role, "middle", argv(role, {"--all-loops"}), all);
+    } else {
+      for (const auto& l : s.loops)
+        for (const auto& role : roles)
+          if (!ncs::unit_external(l, role))
+            add(role + "/" + l.name, "middle", argv(role, {"--loop", l.name}), {l.name});
+    }
+    // One ncs-medium per shared medium in use, between the channels of every loop on it (docs/NETWORKS.md).
+    for (const auto& m : s.networks) {
+      const auto on = ncs::medium_loops(s, m.name);
+      if (!on.empty()) add("medium/" + m.name, "middle", {"@bin:ncs-medium", "@common", "--medium", m.name}, on);
+    }
+  }
+  // The loops' clocks: ncs-plant, or ncs-bridge under ncs-bridge-guard, which holds the device for
+  // the whole run and stops the base whatever happens to the bridge (bridge/README.md), above the
+  // loop (and the bridge's serial thread) when the loop is SCHED_FIFO.
+  void clocks() {
+    std::vector<std::string> plants;
+    for (const auto& l : s.loops) {
+      if (l.plant_process == "plant") {
+        if (s.dds.layout != "per-role")
+          add("plant/" + l.name, "plant", {"@bin:ncs-plant", "@common", "--loop", l.name}, {l.name},
+              ncs::loop_peer_roles(s, &l));
+        plants.push_back(l.name);
+        continue;
+      }
+      const std::string device = simulated_base(l) ? kobuki_link(l) : l.bridge.device;
+      std::vector<std::string> argv = {"@bin:ncs-bridge-guard", "--device", device, "--hang-timeout",
+                                       shortest(std::min(0.15, l.bridge.watchdog))};
+      if (fifo > 0) argv.insert(argv.end(), {"--priority", std::to_string(std::min(98, fifo + 20))});
+      argv.insert(argv.end(), {"--", "@bin:ncs-bridge", "@common", "--loop", l.name});
+      if (simulated_base(l)) argv.insert(argv.end(), {"--set", "loops." + l.name + ".bridge.device=" + device});
+      add("bridge/" + l.name, "plant", argv, {l.name}, ncs::loop_peer_roles(s, &l));
+    }
+    if (s.dds.layout == "per-role" && !plants.empty()) {
+      std::vector<std::string> argv = {"@bin:ncs-plant", "@common"};
+      for (const auto& n : plants) argv.insert(argv.end(), {"--loop", n});
+      add("plant", "plant", argv, plants, ncs::loop_peer_roles(s));
+    }
+  }
+};
+
+Json processes_json(const ncs::Scenario& s) {
+  PlanBuilder b{s};
+  const int prio = s.clock.realtime_priority;
+  b.fifo = prio > 0 && ncs::fifo_permitted(prio) ? prio : 0;
+  b.kobuki_sims();
+  b.discovery_server();
+  if (s.recording.enabled) b.add("recorder", "recorder", {"@bin:ncs-record", "@common", "--all-loops"}, {});
+  b.middle();
+  b.clocks();
+  return b.out;
 }
 
 // Per loop: what the launcher needs, and the external units (docs/EXTERNAL.md): not started; what
@@ -74,12 +185,8 @@ Json loops_json(const ncs::Scenario& s) {
                        {"required", e.required}});
       ext.push_back({{"role", role}, {"endpoints", eps}});
     }
-    loops.push_back({{"name", l.name},
-                     {"plant_process", l.plant_process},
-                     {"bridge_device", l.bridge.device},
-                     {"setpoint", l.controller.setpoint},
-                     {"bridge_watchdog", l.bridge.watchdog},
-                     {"external", ext}});
+    loops.push_back(
+        {{"name", l.name}, {"plant_process", l.plant_process}, {"setpoint", l.controller.setpoint}, {"external", ext}});
   }
   return loops;
 }
@@ -121,7 +228,7 @@ Json plan_json(const ncs::Scenario& s) {
                                {"subscribe", id.subscribe}});
   j["variants"] = Json::array();
   for (const auto& v : s.variants) j["variants"].push_back({{"name", v.name}, {"set", v.sets}});
-  j["roles"] = roles_json(s);
+  j["processes"] = processes_json(s);
   j["loops"] = loops_json(s);
   j["networks"] = Json::array();  // shared media (docs/NETWORKS.md) and the channels attached to each
   for (const auto& m : s.networks) {

@@ -168,6 +168,66 @@ class Overrides(t.RunTestCase):
         self.assertLessEqual(w["startup_s"] + w["loop_s"] + w["shutdown_s"], r.seconds)
 
 
+class ThePlanIsEveryProcess(t.RunTestCase):
+    """ncs-check emits the whole process plan (every process, its program and arguments, the peers
+    it waits for), and the launcher starts exactly what it says."""
+    SCRATCH = "launcher-plan"
+
+    def plan(self, scenario, sets=()):
+        cmd = [os.path.join(t.BIN, "ncs-check"), t.scenario(scenario)] + [a for x in sets for a in ("--set", x)]
+        p = subprocess.run(cmd, capture_output=True, text=True, env=t.env())
+        self.assertEqual(p.returncode, 0, p.stderr)
+        return json.loads(p.stdout)["processes"]
+
+    def test_check_emits_every_process(self):
+        middle = ["sensor", "uplink", "controller", "downlink", "actuator"]
+        plan = self.plan("section5.yaml")
+        self.assertEqual([p["name"] for p in plan], ["recorder"] + [f"{r}/qbot" for r in middle] + ["plant/qbot"])
+        self.assertEqual(plan[-1]["waits_for"], middle + ["recorder"])
+        self.assertEqual(plan[2]["argv"], ["@bin:ncs-channel", "@common", "--loop", "qbot", "--role", "uplink"])
+        # An external controller is the user's program: not in the plan, not waited for on heartbeats.
+        plan = self.plan("section5.yaml", ["loops.qbot.controller.external=true", "recording.enabled=false"])
+        self.assertNotIn("controller/qbot", [p["name"] for p in plan])
+        self.assertEqual(plan[-1]["waits_for"], ["sensor", "uplink", "downlink", "actuator"])
+        # A bridge on the simulated base: the base first, the bridge under its guard on the base's link.
+        plan = self.plan("section5_bridge.yaml")
+        self.assertEqual(plan[0]["name"], "kobuki-sim/qbot")
+        self.assertEqual(plan[0]["wait_for_path"], "/tmp/ncs-kobuki-{domain}-qbot")
+        bridge = plan[-1]
+        self.assertEqual((bridge["name"], bridge["kind"]), ("bridge/qbot", "plant"))
+        argv = bridge["argv"]
+        self.assertEqual(argv[:3], ["@bin:ncs-bridge-guard", "--device", "/tmp/ncs-kobuki-{domain}-qbot"])
+        self.assertEqual(argv[argv.index("--") + 1:argv.index("--") + 3], ["@bin:ncs-bridge", "@common"])
+        self.assertEqual(argv[-2:], ["--set", "loops.qbot.bridge.device=/tmp/ncs-kobuki-{domain}-qbot"])
+        # One process per role for every loop, and one plant.
+        plan = self.plan("multiloop.yaml", ["dds.layout=per-role"])
+        self.assertEqual([p["name"] for p in plan], ["recorder"] + middle + ["plant"])
+        self.assertIn("--all-loops", plan[1]["argv"])
+        # A shared medium has its process; a discovery server comes before every participant.
+        self.assertIn("medium/bus", [p["name"] for p in self.plan("shared_bus.yaml")])
+        plan = self.plan("section5.yaml", ["dds.transport=discovery-server", "dds.security.enabled=false"])
+        self.assertEqual(plan[0]["name"], "discovery-server")
+        self.assertEqual(plan[0]["fallback_argv"][:2], ["@program:fastdds", "discovery"])
+
+    def test_the_run_starts_the_plan(self):
+        out = self.scratch.sub("run")
+        r = t.run_launcher(t.scenario("section5_bridge.yaml"), out, ["clock.duration=0.5"])
+        self.assertEqual(r.returncode, 0, r.describe())
+        plan = self.plan("section5_bridge.yaml", ["clock.duration=0.5"])
+        logs = sorted(os.listdir(os.path.join(out, "logs")))
+        self.assertEqual(logs, sorted(p["name"].replace("/", "_") + ".log" for p in plan))
+        with open(os.path.join(out, "logs", "bridge_qbot.log")) as f:
+            started = f.readline().split()[1:]
+        m = re.search(r"domain (\d+)", r.stderr)
+        self.assertIsNotNone(m, r.stderr)
+        common = ["--scenario", os.path.join(out, "scenario.resolved.yaml"), "--domain", m.group(1), "--out", out]
+        want = []
+        for a in plan[-1]["argv"]:
+            want += common if a == "@common" else [os.path.join(t.BIN, a[5:]) if a.startswith("@bin:") else
+                                                   a.replace("{domain}", m.group(1))]
+        self.assertEqual(started, want)
+
+
 FAILURE_LINE = re.compile(r"^ncs: (\S+)(?: \(pid \d+ under pid \d+\))? (failed \(.*|stopped answering.*)$", re.M)
 
 
@@ -341,7 +401,7 @@ class BuildOutput(unittest.TestCase):
                                 os.path.join(tmp, "r.yaml")], capture_output=True, text=True, env=t.env())
         self.assertEqual(p.returncode, 0, p.stderr)
         info = json.loads(p.stdout)
-        needed = {r["exe"] for r in info["roles"]} | {"ncs-" + l["plant_process"] for l in info["loops"]}
+        needed = {a[5:] for p in info["processes"] for a in p["argv"] if a.startswith("@bin:")}
         needed |= {"ncs-record", "ncs-check", "ncs-bounds", "ncs-summarize"}
         self.assertEqual(sorted(needed - programs), [], "programs of a Section V run that ncs main would not build")
         self.assertEqual(sorted(x for x in programs if not os.access(os.path.join(t.BIN, x), os.X_OK)), [])

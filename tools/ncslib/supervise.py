@@ -217,102 +217,50 @@ class _Run:
 
     # ------------------------------------------------------------------ start
     def start_processes(self):
-        """Every process of the plan: simulated bases and the discovery server first, then the
-        recorder, the middle units, the shared media, the plants and bridges."""
-        bridge_sets, bridge_devices = self._start_kobuki_sims()
-        self._start_discovery_server()
-        if self.info["recording"]:
-            self._proc("recorder", [binary("ncs-record")] + self.common + ["--all-loops"], "recorder")
-        self._start_middle()
-        # One ncs-medium per shared medium in use, between the channels of every loop on it (docs/NETWORKS.md).
-        for m in self.info.get("networks", []):
-            if m["channels"]:
-                self._proc(f"medium/{m['name']}", [binary("ncs-medium")] + self.common + ["--medium", m["name"]],
-                           "middle")
-        for l in self.info["loops"]:
-            if l["plant_process"] == "bridge":
-                self._start_bridge(l, bridge_devices.get(l["name"], l["bridge_device"]),
-                                   bridge_sets.get(l["name"], []))
-            elif self.info["layout"] != "per-role":
-                self._proc(f"plant/{l['name']}", [binary("ncs-plant")] + self.common + ["--loop", l["name"]], "plant")
+        """Every process of the plan (ncs-check's `processes`, in its order: simulated bases and the
+        discovery server, the recorder, the middle units, the shared media, the plants and bridges),
+        started as it says, with only what the run knows filled in (expand)."""
+        for entry in self.info["processes"]:
+            if entry.get("replaced_by_env") and os.environ.get(entry["replaced_by_env"]):
+                continue  # the user's own (the discovery server)
+            cmd = self.expand(entry)
+            if entry.get("fifo", 0) > 0 and shutil.which("chrt"):
+                cmd = ["chrt", "-f", str(entry["fifo"])] + cmd
+            proc = Proc(entry["name"], cmd, self.logdir, entry["kind"], self.alive if entry["kind"] != "sim" else None)
+            (self.sims if entry["kind"] == "sim" else self.procs).append(proc)
+            self._settle(entry)
         self.externals = print_external_contract(self.info["loops"], self.domain, self.info["startup_timeout"])
 
-    def _proc(self, name, cmd, kind):
-        self.procs.append(Proc(name, cmd, self.logdir, kind, self.alive))
+    def expand(self, entry):
+        """A plan entry's command: @bin:NAME the build's program, @program:NAME one on PATH (else the
+        entry's fallback_argv), @common the run's --scenario/--domain/--out, {domain} and {out}."""
+        argv = entry["argv"]
+        if any(a.startswith("@program:") and not shutil.which(a[9:]) for a in argv) and entry.get("fallback_argv"):
+            argv = entry["fallback_argv"]
+        cmd = []
+        for a in argv:
+            if a == "@common":
+                cmd += self.common
+            elif a.startswith("@bin:"):
+                cmd.append(binary(a[5:]))
+            elif a.startswith("@program:"):
+                cmd.append(shutil.which(a[9:]) or a[9:])
+            else:
+                cmd.append(a.replace("{domain}", str(self.domain)).replace("{out}", self.out))
+        return cmd
 
-    def _fifo_priority(self):
-        """The loop's SCHED_FIFO priority when it is permitted, else 0."""
-        rt = self.info.get("realtime", {})
-        return int(rt.get("priority", 0)) if rt.get("fifo_permitted") else 0
-
-    def _start_kobuki_sims(self):
-        """The simulated Kobuki base of each loop whose bridge drives `sim`: (loop -> the bridge's
-        --set of its device, loop -> the device)."""
-        bridge_sets, bridge_devices = {}, {}
-        for l in self.info["loops"]:
-            if l["plant_process"] != "bridge" or l["bridge_device"] != "sim":
-                continue
-            link = f"/tmp/ncs-kobuki-{self.domain}-{l['name']}"
-            # --linger: the simulated base outlives the launcher's death like a real one does,
-            # so the last commands of the bridge and its guard are received and logged.
-            # The simulated base stands in for the robot's own microcontroller, which no load on
-            # this computer slows down: with a SCHED_FIFO loop it runs SCHED_FIFO too (chrt).
-            prio = self._fifo_priority()
-            chrt = ["chrt", "-f", str(min(97, prio + 10))] if prio > 0 and shutil.which("chrt") else []
-            self.sims.append(Proc(f"kobuki-sim/{l['name']}", chrt + [
-                binary("ncs-kobuki-sim"), "--link", link, "--linger", "3",
-                "--log", os.path.join(self.out, l["name"] + "_kobuki_commands.csv")], self.logdir, "sim"))
-            bridge_sets[l["name"]] = ["--set", f"loops.{l['name']}.bridge.device={link}"]
-            bridge_devices[l["name"]] = link
+    def _settle(self, entry):
+        """What the plan says to wait for once the process started: a path it creates (a simulated
+        base's pseudo-terminal link, 2 s at most), or a time (a server with nothing to wait on)."""
+        path = entry.get("wait_for_path")
+        if path:
+            path = path.replace("{domain}", str(self.domain)).replace("{out}", self.out)
             for _ in range(100):
-                if os.path.exists(link):
+                if os.path.exists(path):
                     break
                 time.sleep(0.02)
-        return bridge_sets, bridge_devices
-
-    def _start_discovery_server(self):
-        """The run's own discovery server (Debian's fastdds-tools); set NCS_EXTERNAL_DISCOVERY_SERVER to use yours."""
-        if self.info["transport"] != "discovery-server" or os.environ.get("NCS_EXTERNAL_DISCOVERY_SERVER"):
-            return
-        ip, port = self.info["discovery_server"].rsplit(":", 1)
-        # The server binary itself, not the `fastdds discovery` wrapper: the wrapper is a Python
-        # script whose child survived the wrapper's SIGTERM (a leftover server per run).
-        server = shutil.which("fast-discovery-server")
-        cmd = [server] if server else [shutil.which("fastdds") or "fastdds", "discovery"]
-        self.sims.append(Proc("discovery-server", cmd + ["-i", "0", "-l", ip, "-p", port], self.logdir, "sim"))
-        time.sleep(0.5)
-
-    def _start_middle(self):
-        """The middle roles of each loop, from ncs-check (loop_peer_roles in C++: the roles the
-        plant waits for); with layout per-role one process per role (and one plant) for every loop."""
-        roles = [(r["role"], r["exe"], list(r["args"])) for r in self.info["roles"]]
-        loops = self.info["loops"]
-        if self.info["layout"] == "per-role":
-            sim_loops = [l["name"] for l in loops if l["plant_process"] == "plant"]
-            for role, exe, extra in roles:
-                self._proc(role, [binary(exe)] + self.common + ["--all-loops"] + extra, "middle")
-            if sim_loops:
-                self._proc("plant", [binary("ncs-plant")] + self.common + [a for n in sim_loops for a in ("--loop", n)],
-                           "plant")
-            return
-        for l in loops:
-            external = {e["role"] for e in l.get("external", [])}
-            for role, exe, extra in roles:
-                if role not in external:  # else the user's own program (docs/EXTERNAL.md)
-                    self._proc(f"{role}/{l['name']}", [binary(exe)] + self.common + ["--loop", l["name"]] + extra,
-                               "middle")
-
-    def _start_bridge(self, l, device, sets):
-        """ncs-bridge-guard holds the device for the whole run and stops the base whatever happens
-        to the bridge (killed, aborted, hung: see bridge/README.md)."""
-        hang = min(0.15, float(l.get("bridge_watchdog", 0.2)))
-        guard = [binary("ncs-bridge-guard"), "--device", device, "--hang-timeout", f"{hang:g}"]
-        # The guard runs above the loop (and the bridge's serial thread) when the loop is SCHED_FIFO.
-        prio = self._fifo_priority()
-        if prio > 0:
-            guard += ["--priority", str(min(98, prio + 20))]
-        self._proc(f"bridge/{l['name']}", guard + ["--", binary("ncs-bridge")] + self.common + ["--loop", l["name"]]
-                   + sets, "plant")
+        if entry.get("settle_s"):
+            time.sleep(float(entry["settle_s"]))
 
     # ------------------------------------------------------------------ supervise
     def supervise(self, timeout):
