@@ -7,6 +7,7 @@
 #include "common/hold_queue.hpp"
 #include "common/lateness.hpp"
 #include "common/sample_fields.hpp"
+#include "common/topics.hpp"
 
 namespace ncs {
 namespace {
@@ -22,16 +23,16 @@ class ActuatorNode : public Node {
         loop_(loop),
         unit_(loop.actuator, ctx.scenario.clock.period, ctx.scenario.clock.last_sample(),
               ctx.scenario.clock.mode == ClockMode::Realtime),
-        check_(sample_rules(ctx.scenario.clock, loop.name, "command_q")),
+        check_(sample_rules(ctx.scenario.clock, loop.name, topic::kCommandQ)),
         late_(ctx.scenario.clock),
         held_(delivery_lead_ns(ctx.scenario, loop, false)) {
     auto& p = *ctx.participant;
-    out_ = own(p.writer<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample));
-    in_ = own(p.reader<msg::QuantizedSignal>(dds::topic_name(loop.name, "command_q"), dds::TopicClass::Sample,
+    out_ = own(p.writer<msg::AppliedInput>(dds::topic_name(loop.name, topic::kInput), dds::TopicClass::Sample));
+    in_ = own(p.reader<msg::QuantizedSignal>(dds::topic_name(loop.name, topic::kCommandQ), dds::TopicClass::Sample,
                                              [this](const msg::QuantizedSignal& q) { on_command(q); }));
   }
   bool ready() const override {
-    return dds::reader_ready(in_, ctx_, loop_, "command_q") &&
+    return dds::reader_ready(in_, ctx_, loop_, topic::kCommandQ) &&
            dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1));
   }
   void tick(std::int64_t now) override {

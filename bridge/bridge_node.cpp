@@ -29,6 +29,7 @@
 #include "common/realtime_setup.hpp"
 #include "common/records.hpp"
 #include "common/sample_fields.hpp"
+#include "common/topics.hpp"
 #include "plant/plant_unit.hpp"
 
 namespace ncs {
@@ -85,7 +86,7 @@ class BridgeNode : public Node {
         loop_(loop),
         cfg_(loop.bridge),
         unit_(loop.plant, ctx.scenario.clock),
-        input_check_(sample_rules(ctx.scenario.clock, loop.name, "input")),
+        input_check_(sample_rules(ctx.scenario.clock, loop.name, topic::kInput)),
         late_(ctx.scenario.clock),
         limiter_(loop.bridge.max_speed, loop.bridge.max_accel),
         watchdog_(static_cast<std::int64_t>(loop.bridge.watchdog * 1e9)),
@@ -130,9 +131,9 @@ class BridgeNode : public Node {
     }
 
     auto& p = *ctx.participant;
-    out_ = own(p.writer<msg::PlantState>(dds::topic_name(loop.name, "state"), dds::TopicClass::Sample));
-    beat_ = own(p.writer<msg::Heartbeat>(dds::topic_name(loop.name, "heartbeat"), dds::TopicClass::Status));
-    in_ = own(p.reader<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample,
+    out_ = own(p.writer<msg::PlantState>(dds::topic_name(loop.name, topic::kState), dds::TopicClass::Sample));
+    beat_ = own(p.writer<msg::Heartbeat>(dds::topic_name(loop.name, topic::kHeartbeat), dds::TopicClass::Status));
+    in_ = own(p.reader<msg::AppliedInput>(dds::topic_name(loop.name, topic::kInput), dds::TopicClass::Sample,
                                           [this](const msg::AppliedInput& u) { on_input(u); }));
     serial_ = std::thread([this] { serial_loop(); });
     if (base_csv_) base_writer_ = std::thread([this] { base_writer_loop(); });
@@ -147,8 +148,8 @@ class BridgeNode : public Node {
   void before_close() override { publish_final_heartbeat(); }
 
   bool ready() const override {
-    return dds::reader_ready(in_, ctx_, loop_, "input") &&
-           dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_, "state");
+    return dds::reader_ready(in_, ctx_, loop_, topic::kInput) &&
+           dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_, topic::kState);
   }
 
   void start() override {

@@ -8,6 +8,7 @@
 #include "common/lateness.hpp"
 #include "common/records.hpp"
 #include "common/sample_fields.hpp"
+#include "common/topics.hpp"
 
 namespace ncs {
 namespace {
@@ -37,7 +38,7 @@ class ChannelNode : public Node {
         loop_(loop),
         uplink_(uplink),
         cfg_(uplink ? loop.uplink : loop.downlink),
-        check_(sample_rules(ctx.scenario.clock, loop.name, uplink ? "measurement" : "command")),
+        check_(sample_rules(ctx.scenario.clock, loop.name, uplink ? topic::kMeasurement : topic::kCommand)),
         anchored_(ctx.scenario.clock.anchoring),
         late_(ctx.scenario.clock) {
     const int dim = uplink ? loop.plant.order : 1;
@@ -48,18 +49,18 @@ class ChannelNode : public Node {
       rt_ = std::make_unique<RealtimeLink<msg::SampleHeader>>(cfg_.quantizer, cfg_.network, dim, T);
     if (rt_) rt_->set_lead(delivery_lead_ns(ctx.scenario, loop, uplink));  // the consumer holds until the delivery
     auto& p = *ctx.participant;
-    out_ = own(p.writer<msg::QuantizedSignal>(dds::topic_name(loop.name, uplink ? "measurement_q" : "command_q"),
-                                              dds::TopicClass::Sample));
-    stats_ = own(p.writer<msg::ChannelStats>(dds::topic_name(loop.name, uplink ? "uplink_stats" : "downlink_stats"),
-                                             dds::TopicClass::Status));
+    out_ = own(p.writer<msg::QuantizedSignal>(
+        dds::topic_name(loop.name, uplink ? topic::kMeasurementQ : topic::kCommandQ), dds::TopicClass::Sample));
+    stats_ =
+        own(p.writer<msg::ChannelStats>(dds::topic_name(loop.name, topic::stats(uplink)), dds::TopicClass::Status));
     if (uplink)
       in_m_ = own(p.reader<msg::Measurement>(
-          dds::topic_name(loop.name, "measurement"), dds::TopicClass::Sample, [this](const msg::Measurement& m) {
+          dds::topic_name(loop.name, topic::kMeasurement), dds::TopicClass::Sample, [this](const msg::Measurement& m) {
             if (!check_sample(check_, m, static_cast<std::size_t>(loop_.plant.order)).accept()) return;
             on_input(m.header(), dds::from_seq(m.y()));
           }));
     else
-      in_c_ = own(p.reader<msg::Command>(dds::topic_name(loop.name, "command"), dds::TopicClass::Sample,
+      in_c_ = own(p.reader<msg::Command>(dds::topic_name(loop.name, topic::kCommand), dds::TopicClass::Sample,
                                          [this](const msg::Command& c) {
                                            if (!check_sample(check_, c).accept()) return;
                                            on_input(c.header(), Eigen::VectorXd::Constant(1, c.v()));
@@ -74,13 +75,12 @@ class ChannelNode : public Node {
   }
 
   bool ready() const override {
-    const bool in = uplink_ ? dds::reader_ready(in_m_, ctx_, loop_, "measurement")
-                            : dds::reader_ready(in_c_, ctx_, loop_, "command");
-    if (offer_ && !(dds::reader_ready(medium_in_, ctx_, loop_, uplink_ ? "uplink_medium" : "downlink_medium") &&
-                    dds::writer_ready(offer_, 1)))
+    const bool in = uplink_ ? dds::reader_ready(in_m_, ctx_, loop_, topic::kMeasurement)
+                            : dds::reader_ready(in_c_, ctx_, loop_, topic::kCommand);
+    if (offer_ && !(dds::reader_ready(medium_in_, ctx_, loop_, topic::medium(uplink_)) && dds::writer_ready(offer_, 1)))
       return false;
     return in && dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_,
-                                   uplink_ ? "measurement_q" : "command_q");
+                                   uplink_ ? topic::kMeasurementQ : topic::kCommandQ);
   }
 
   void tick(std::int64_t now) override {

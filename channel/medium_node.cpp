@@ -10,6 +10,7 @@
 #include "channel/medium_unit.hpp"
 #include "common/dds_loop.hpp"
 #include "common/records.hpp"
+#include "common/topics.hpp"
 
 namespace ncs {
 namespace {
@@ -186,14 +187,15 @@ class MediumPort : public Node {
     const auto& ch = engine_->channels();
     for (std::size_t c = 0; c < ch.size(); ++c) {
       if (ctx.scenario.loops[ch[c].loop].name != loop.name) continue;
-      const std::string dir = ch[c].uplink ? "uplink" : "downlink";
-      auto* w = own(p.writer<msg::MediumOutcome>(dds::topic_name(loop.name, dir + "_medium"), dds::TopicClass::Sample));
+      const bool up = ch[c].uplink;
+      auto* w =
+          own(p.writer<msg::MediumOutcome>(dds::topic_name(loop.name, topic::medium(up)), dds::TopicClass::Sample));
       engine_->attach(c, w);
       attached_.push_back(c);
       writers_.push_back(w);
-      signals_.push_back(dir + "_offer");
+      signals_.push_back(topic::offer(up));
       readers_.push_back(
-          own(p.reader<msg::MediumOffer>(dds::topic_name(loop.name, dir + "_offer"), dds::TopicClass::Sample,
+          own(p.reader<msg::MediumOffer>(dds::topic_name(loop.name, topic::offer(up)), dds::TopicClass::Sample,
                                          [e = engine_.get(), c](const msg::MediumOffer& m) { e->on_offer(c, m); })));
     }
   }

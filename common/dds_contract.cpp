@@ -4,6 +4,7 @@
 #include <sstream>
 
 #include "common/dds_participant.hpp"
+#include "common/topics.hpp"
 
 namespace ncs::dds {
 namespace {
@@ -41,46 +42,48 @@ std::string describe(const Qos& q, bool writer) {
 
 namespace {
 const std::map<std::string, std::vector<RoleEndpoint>>& endpoint_table() {
-  static const std::vector<RoleEndpoint> clock = {{"state", "PlantState", true, true, true},
-                                                  {"input", "AppliedInput", false, true, true},
-                                                  {"record_ack", "RecordAck", false, true, false}};
+  static const std::vector<RoleEndpoint> clock = {{topic::kState, "PlantState", true, true, true},
+                                                  {topic::kInput, "AppliedInput", false, true, true},
+                                                  {topic::kRecordAck, "RecordAck", false, true, false}};
   static const std::map<std::string, std::vector<RoleEndpoint>> table = {
-      {"sensor", {{"state", "PlantState", false, true, true}, {"measurement", "Measurement", true, true, true}}},
+      {"sensor",
+       {{topic::kState, "PlantState", false, true, true}, {topic::kMeasurement, "Measurement", true, true, true}}},
       {"uplink",
-       {{"measurement", "Measurement", false, true, true},
-        {"measurement_q", "QuantizedSignal", true, true, true},
-        {"uplink_stats", "ChannelStats", true, false, false},
-        {"uplink_offer", "MediumOffer", true, true, false, true},
-        {"uplink_medium", "MediumOutcome", false, true, false, true}}},
+       {{topic::kMeasurement, "Measurement", false, true, true},
+        {topic::kMeasurementQ, "QuantizedSignal", true, true, true},
+        {topic::kUplinkStats, "ChannelStats", true, false, false},
+        {topic::kUplinkOffer, "MediumOffer", true, true, false, true},
+        {topic::kUplinkMedium, "MediumOutcome", false, true, false, true}}},
       {"controller",
-       {{"measurement_q", "QuantizedSignal", false, true, true},
-        {"command", "Command", true, true, true},
-        {"telemetry", "Telemetry", true, true, false}}},
+       {{topic::kMeasurementQ, "QuantizedSignal", false, true, true},
+        {topic::kCommand, "Command", true, true, true},
+        {topic::kTelemetry, "Telemetry", true, true, false}}},
       {"downlink",
-       {{"command", "Command", false, true, true},
-        {"command_q", "QuantizedSignal", true, true, true},
-        {"downlink_stats", "ChannelStats", true, false, false},
-        {"downlink_offer", "MediumOffer", true, true, false, true},
-        {"downlink_medium", "MediumOutcome", false, true, false, true}}},
-      {"actuator", {{"command_q", "QuantizedSignal", false, true, true}, {"input", "AppliedInput", true, true, true}}},
+       {{topic::kCommand, "Command", false, true, true},
+        {topic::kCommandQ, "QuantizedSignal", true, true, true},
+        {topic::kDownlinkStats, "ChannelStats", true, false, false},
+        {topic::kDownlinkOffer, "MediumOffer", true, true, false, true},
+        {topic::kDownlinkMedium, "MediumOutcome", false, true, false, true}}},
+      {"actuator",
+       {{topic::kCommandQ, "QuantizedSignal", false, true, true}, {topic::kInput, "AppliedInput", true, true, true}}},
       {"medium",
-       {{"uplink_offer", "MediumOffer", false, true, true, true},
-        {"uplink_medium", "MediumOutcome", true, true, true, true},
-        {"downlink_offer", "MediumOffer", false, true, true, true},
-        {"downlink_medium", "MediumOutcome", true, true, true, true}}},
+       {{topic::kUplinkOffer, "MediumOffer", false, true, true, true},
+        {topic::kUplinkMedium, "MediumOutcome", true, true, true, true},
+        {topic::kDownlinkOffer, "MediumOffer", false, true, true, true},
+        {topic::kDownlinkMedium, "MediumOutcome", true, true, true, true}}},
       {"plant", clock},
       {"bridge", clock},
       {"recorder",
-       {{"uplink_stats", "ChannelStats", false, false, true},
-        {"downlink_stats", "ChannelStats", false, false, true},
-        {"state", "PlantState", false, true, true},
-        {"measurement", "Measurement", false, true, true},
-        {"measurement_q", "QuantizedSignal", false, true, true},
-        {"command", "Command", false, true, true},
-        {"telemetry", "Telemetry", false, true, true},
-        {"command_q", "QuantizedSignal", false, true, true},
-        {"input", "AppliedInput", false, true, true},
-        {"record_ack", "RecordAck", true, true, false}}}};
+       {{topic::kUplinkStats, "ChannelStats", false, false, true},
+        {topic::kDownlinkStats, "ChannelStats", false, false, true},
+        {topic::kState, "PlantState", false, true, true},
+        {topic::kMeasurement, "Measurement", false, true, true},
+        {topic::kMeasurementQ, "QuantizedSignal", false, true, true},
+        {topic::kCommand, "Command", false, true, true},
+        {topic::kTelemetry, "Telemetry", false, true, true},
+        {topic::kCommandQ, "QuantizedSignal", false, true, true},
+        {topic::kInput, "AppliedInput", false, true, true},
+        {topic::kRecordAck, "RecordAck", true, true, false}}}};
   return table;
 }
 }  // namespace
@@ -96,7 +99,7 @@ std::vector<std::string> publishing_roles(const std::string& signal) {
 void check_role_endpoint(const std::string& role, const std::string& topic, bool writer) {
   const std::size_t slash = topic.rfind('/');
   const std::string signal = slash == std::string::npos ? topic : topic.substr(slash + 1);
-  if (signal == "heartbeat") return;
+  if (signal == topic::kHeartbeat) return;
   for (const auto& e : role_endpoints(role))
     if (signal == e.signal && e.publish == writer) return;
   throw Error("ncs-" + role + ": a " + (writer ? "writer" : "reader") + " of " + topic +
@@ -128,7 +131,7 @@ std::vector<EndpointContract> external_contract(const Scenario& s, const LoopCon
   if (role == "plant" || role == "bridge" || role == "recorder" || role == "medium")
     throw Error("external_contract: no contract for role '" + role +
                 "' (the loop's clock, the recorder and a shared medium cannot be external)");
-  io.push_back({"heartbeat", "Heartbeat", true, false, false});
+  io.push_back({topic::kHeartbeat, "Heartbeat", true, false, false});
   std::vector<EndpointContract> out;
   for (const auto& e : io) {
     if (e.medium) continue;  // an external channel cannot be attached to a shared medium (scenario check)

@@ -10,6 +10,7 @@
 
 #include "common/dds_participant.hpp"
 #include "common/dds_record_tap.hpp"
+#include "common/topics.hpp"
 #include "ncs_idl_text.hpp"  // generated from idl/ncs.idl (common/CMakeLists.txt)
 
 namespace ncs::dds {
@@ -141,7 +142,7 @@ std::uint64_t mcap_to_csv(const std::string& mcap_path, const Scenario& s, const
           o.csv = std::make_unique<CsvStream>(path, header);
           csv = o.csv.get();
         };
-        if (sig == "state") {
+        if (sig == topic::kState) {
           open(state_header(n));
           auto e = std::make_shared<const TrueErrors>(loop);
           o.add = [csv, e](std::string_view b, std::int64_t t) {
@@ -149,22 +150,22 @@ std::uint64_t mcap_to_csv(const std::string& mcap_path, const Scenario& s, const
             row.z = (*e)(row.x);
             csv->append(row);
           };
-        } else if (sig == "measurement") {
+        } else if (sig == topic::kMeasurement) {
           open(measurement_header(n));
           o.add = [csv](std::string_view b, std::int64_t t) {
             csv->append(record_of(deserialize_cdr<msg::Measurement>(b), t));
           };
-        } else if (sig == "measurement_q" || sig == "command_q") {
-          open(sig == "command_q" ? signal_header(1, "v") : signal_header(n, "x"));
+        } else if (sig == topic::kMeasurementQ || sig == topic::kCommandQ) {
+          open(sig == topic::kCommandQ ? signal_header(1, "v") : signal_header(n, "x"));
           o.add = [csv](std::string_view b, std::int64_t t) {
             csv->append(record_of(deserialize_cdr<msg::QuantizedSignal>(b), t));
           };
-        } else if (sig == "command") {
+        } else if (sig == topic::kCommand) {
           open(command_header());
           o.add = [csv](std::string_view b, std::int64_t t) {
             csv->append(record_of(deserialize_cdr<msg::Command>(b), t));
           };
-        } else if (sig == "input") {
+        } else if (sig == topic::kInput) {
           open(input_header());
           o.add = [csv](std::string_view b, std::int64_t t) {
             csv->append(record_of(deserialize_cdr<msg::AppliedInput>(b), t));

@@ -25,6 +25,7 @@
 #include "common/dds_contract.hpp"
 #include "common/realtime_setup.hpp"
 #include "common/roles.hpp"
+#include "common/topics.hpp"
 #include <spdlog/spdlog.h>
 
 namespace ncs {
@@ -119,8 +120,8 @@ HeartbeatLink::HeartbeatLink(ProcessContext& ctx, const LoopConfig& loop, Node& 
       clock_role_(loop.plant_process),
       node_(node),
       gates_(gates ? loop_peer_roles(ctx.scenario, &loop) : std::vector<std::string>{}),
-      check_(sample_rules(ctx.scenario.clock, loop.name, "heartbeat")) {
-  const auto topic = dds::topic_name(loop_, "heartbeat");
+      check_(sample_rules(ctx.scenario.clock, loop.name, topic::kHeartbeat)) {
+  const auto topic = dds::topic_name(loop_, topic::kHeartbeat);
   writer_ = ctx.participant->writer<msg::Heartbeat>(topic, dds::TopicClass::Status);
   reader_ = ctx.participant->reader<msg::Heartbeat>(topic, dds::TopicClass::Status,
                                                     [this](const msg::Heartbeat& h) { on_heartbeat(h); });

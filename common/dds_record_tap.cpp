@@ -9,6 +9,7 @@
 #include "common/realtime_setup.hpp"
 
 #include "common/dds_participant.hpp"
+#include "common/topics.hpp"
 
 namespace ncs::dds {
 
@@ -116,19 +117,19 @@ LocalRecords::Stream* LocalRecords::open_locked(const std::string& topic) {
   const auto n = static_cast<Eigen::Index>(loop->plant.order);
   const auto r = static_cast<Eigen::Index>(loop->controller.theta_hat0.size());
   std::string header;
-  if (signal == "state")
+  if (signal == topic::kState)
     header = state_header(n);
-  else if (signal == "measurement")
+  else if (signal == topic::kMeasurement)
     header = measurement_header(n);
-  else if (signal == "measurement_q")
+  else if (signal == topic::kMeasurementQ)
     header = signal_header(n, "x");
-  else if (signal == "command")
+  else if (signal == topic::kCommand)
     header = command_header();
-  else if (signal == "command_q")
+  else if (signal == topic::kCommandQ)
     header = signal_header(1, "v");
-  else if (signal == "input")
+  else if (signal == topic::kInput)
     header = input_header();
-  else if (signal == "telemetry")
+  else if (signal == topic::kTelemetry)
     header = telemetry_header(r, n);
   else
     return nullptr;
@@ -140,7 +141,7 @@ LocalRecords::Stream* LocalRecords::open_locked(const std::string& topic) {
       std::filesystem::create_directories(dir);
       s.csv = std::make_unique<CsvStream>((dir / (signal + ".csv")).string(), header);
     }
-    if (signal == "state") s.errors = std::make_shared<const TrueErrors>(*loop);
+    if (signal == topic::kState) s.errors = std::make_shared<const TrueErrors>(*loop);
   }
   return &s;
 }

@@ -6,6 +6,7 @@
 
 #include "common/dds_participant.hpp"
 #include "common/roles.hpp"
+#include "common/topics.hpp"
 
 namespace ncs::dds {
 
@@ -23,8 +24,8 @@ void role_topics(const Scenario& s, const std::string& role, const std::string& 
   // recording.collect: observer) and the recorder may read every signal (not read with local
   // recording). Nothing beyond docs/TOPICS.md's publisher/subscriber columns.
   // Every process publishes and reads its loop's heartbeats (common/dds_process.cpp, HeartbeatLink).
-  pub.push_back(t("heartbeat"));
-  sub.push_back(t("heartbeat"));
+  pub.push_back(t(topic::kHeartbeat));
+  sub.push_back(t(topic::kHeartbeat));
   for (const RoleEndpoint& e : role_endpoints(role)) (e.publish ? pub : sub).push_back(t(e.signal));
 }
 

@@ -1,4 +1,5 @@
 #include "common/sample_check.hpp"
+#include "common/topics.hpp"
 
 #include <chrono>
 #include <cstdio>
@@ -36,9 +37,9 @@ SampleRules sample_rules(const ClockConfig& clock, const std::string& loop, cons
   r.topic = topic;
   r.loop = loop;
   r.lockstep = clock.mode == ClockMode::Lockstep;
-  r.check_k = !(topic == "heartbeat" || ends_with(topic, "_stats"));
-  r.strict = topic != "input";  // the real-time actuator repeats the last k when it applies the safe input
-  const double per_period = (!r.lockstep && topic == "state") ? clock.state_rate_factor : 1.0;
+  r.check_k = !(topic == topic::kHeartbeat || ends_with(topic, "_stats"));
+  r.strict = topic != topic::kInput;  // the real-time actuator repeats the last k when it applies the safe input
+  const double per_period = (!r.lockstep && topic == topic::kState) ? clock.state_rate_factor : 1.0;
   r.last_k = clock.last_sample(per_period);
   return r;
 }

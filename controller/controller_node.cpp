@@ -4,6 +4,7 @@
 #include "common/hold_queue.hpp"
 #include "common/lateness.hpp"
 #include "common/sample_fields.hpp"
+#include "common/topics.hpp"
 #include "controller/controller_unit.hpp"
 
 namespace ncs {
@@ -20,18 +21,18 @@ class ControllerNode : public Node {
         loop_(loop),
         unit_(loop.controller, controller_model(loop), ctx.scenario.clock.period,
               ctx.scenario.clock.mode == ClockMode::Realtime),
-        check_(sample_rules(ctx.scenario.clock, loop.name, "measurement_q")),
+        check_(sample_rules(ctx.scenario.clock, loop.name, topic::kMeasurementQ)),
         late_(ctx.scenario.clock),
         held_(delivery_lead_ns(ctx.scenario, loop, true)) {
     auto& p = *ctx.participant;
-    cmd_ = own(p.writer<msg::Command>(dds::topic_name(loop.name, "command"), dds::TopicClass::Sample));
-    tel_ = own(p.writer<msg::Telemetry>(dds::topic_name(loop.name, "telemetry"), dds::TopicClass::Sample));
-    in_ = own(p.reader<msg::QuantizedSignal>(dds::topic_name(loop.name, "measurement_q"), dds::TopicClass::Sample,
+    cmd_ = own(p.writer<msg::Command>(dds::topic_name(loop.name, topic::kCommand), dds::TopicClass::Sample));
+    tel_ = own(p.writer<msg::Telemetry>(dds::topic_name(loop.name, topic::kTelemetry), dds::TopicClass::Sample));
+    in_ = own(p.reader<msg::QuantizedSignal>(dds::topic_name(loop.name, topic::kMeasurementQ), dds::TopicClass::Sample,
                                              [this](const msg::QuantizedSignal& q) { on_sample(q); }));
   }
   bool ready() const override {
-    return dds::reader_ready(in_, ctx_, loop_, "measurement_q") &&
-           dds::writer_ready(cmd_, dds::expected_readers(ctx_.scenario, 1), loop_, "command") &&
+    return dds::reader_ready(in_, ctx_, loop_, topic::kMeasurementQ) &&
+           dds::writer_ready(cmd_, dds::expected_readers(ctx_.scenario, 1), loop_, topic::kCommand) &&
            dds::writer_ready(tel_, dds::expected_readers(ctx_.scenario, 0));
   }
   std::uint64_t last_k() const override { return k_; }

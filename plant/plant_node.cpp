@@ -10,6 +10,7 @@
 #include "common/dds_loop.hpp"
 #include "common/lateness.hpp"
 #include "common/sample_fields.hpp"
+#include "common/topics.hpp"
 #include "plant/plant_unit.hpp"
 
 namespace ncs {
@@ -24,27 +25,27 @@ class PlantNode : public Node {
       : ctx_(ctx),
         loop_(loop),
         unit_(loop.plant, ctx.scenario.clock),
-        input_check_(sample_rules(ctx.scenario.clock, loop.name, "input")),
+        input_check_(sample_rules(ctx.scenario.clock, loop.name, topic::kInput)),
         late_(ctx.scenario.clock) {
     auto& p = *ctx.participant;
     const ClockConfig& c = ctx.scenario.clock;
     steps_ = c.last_sample();
-    out_ = own(p.writer<msg::PlantState>(dds::topic_name(loop.name, "state"), dds::TopicClass::Sample));
-    in_ = own(p.reader<msg::AppliedInput>(dds::topic_name(loop.name, "input"), dds::TopicClass::Sample,
+    out_ = own(p.writer<msg::PlantState>(dds::topic_name(loop.name, topic::kState), dds::TopicClass::Sample));
+    in_ = own(p.reader<msg::AppliedInput>(dds::topic_name(loop.name, topic::kInput), dds::TopicClass::Sample,
                                           [this](const msg::AppliedInput& u) { on_input(u); }));
     // Lockstep with a recorder: state k is published only once the recorder acknowledged k - W
     // (every topic recorded up to it), so a slow recorder slows the run instead of losing rows.
     // (Local recording, recording.collect: local: the units write the files, nothing to wait for.)
     if (c.mode == ClockMode::Lockstep && ctx.scenario.recording.enabled && !records_locally(ctx.scenario))
-      ack_ = own(p.reader<msg::RecordAck>(dds::topic_name(loop.name, "record_ack"), dds::TopicClass::Sample,
+      ack_ = own(p.reader<msg::RecordAck>(dds::topic_name(loop.name, topic::kRecordAck), dds::TopicClass::Sample,
                                           [this](const msg::RecordAck& a) { on_ack(a); }));
   }
 
   bool ready() const override {
-    if (!dds::reader_ready(in_, ctx_, loop_, "input") ||
-        !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_, "state"))
+    if (!dds::reader_ready(in_, ctx_, loop_, topic::kInput) ||
+        !dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_, topic::kState))
       return false;
-    return !ack_ || dds::reader_ready(ack_, ctx_, loop_, "record_ack");
+    return !ack_ || dds::reader_ready(ack_, ctx_, loop_, topic::kRecordAck);
   }
 
   void start() override {

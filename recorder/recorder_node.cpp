@@ -9,6 +9,7 @@
 
 #include "common/dds_loop.hpp"
 #include "common/sample_fields.hpp"
+#include "common/topics.hpp"
 
 namespace ncs {
 
@@ -88,16 +89,16 @@ class RecorderNode : public Node {
         n_(static_cast<std::size_t>(loop.plant.order)),
         r_(static_cast<std::size_t>(loop.controller.theta_hat0.size())),
         true_errors_(loop),
-        c_state_(sample_rules(ctx.scenario.clock, loop.name, "state")),
-        c_meas_(sample_rules(ctx.scenario.clock, loop.name, "measurement")),
-        c_mq_(sample_rules(ctx.scenario.clock, loop.name, "measurement_q")),
-        c_cmd_(sample_rules(ctx.scenario.clock, loop.name, "command")),
-        c_cq_(sample_rules(ctx.scenario.clock, loop.name, "command_q")),
-        c_in_(sample_rules(ctx.scenario.clock, loop.name, "input")),
-        c_tel_(sample_rules(ctx.scenario.clock, loop.name, "telemetry")),
-        c_up_(sample_rules(ctx.scenario.clock, loop.name, "uplink_stats")),
-        c_down_(sample_rules(ctx.scenario.clock, loop.name, "downlink_stats")),
-        c_beat_(sample_rules(ctx.scenario.clock, loop.name, "heartbeat")) {
+        c_state_(sample_rules(ctx.scenario.clock, loop.name, topic::kState)),
+        c_meas_(sample_rules(ctx.scenario.clock, loop.name, topic::kMeasurement)),
+        c_mq_(sample_rules(ctx.scenario.clock, loop.name, topic::kMeasurementQ)),
+        c_cmd_(sample_rules(ctx.scenario.clock, loop.name, topic::kCommand)),
+        c_cq_(sample_rules(ctx.scenario.clock, loop.name, topic::kCommandQ)),
+        c_in_(sample_rules(ctx.scenario.clock, loop.name, topic::kInput)),
+        c_tel_(sample_rules(ctx.scenario.clock, loop.name, topic::kTelemetry)),
+        c_up_(sample_rules(ctx.scenario.clock, loop.name, topic::kUplinkStats)),
+        c_down_(sample_rules(ctx.scenario.clock, loop.name, topic::kDownlinkStats)),
+        c_beat_(sample_rules(ctx.scenario.clock, loop.name, topic::kHeartbeat)) {
     meta_.name = loop.name;
     roles_ = loop_peer_roles(ctx.scenario, &loop);
     // An external channel (docs/EXTERNAL.md) need not publish statistics: no final report to wait for.
@@ -128,13 +129,13 @@ class RecorderNode : public Node {
       std::filesystem::create_directories(dir);
       const auto f = [&](const char* sig) { return (dir / (std::string(sig) + ".csv")).string(); };
       const auto n = static_cast<Eigen::Index>(n_), r = static_cast<Eigen::Index>(r_);
-      if (observe_[kState]) sinks_[kState] = std::make_unique<CsvStream>(f("state"), state_header(n));
-      if (observe_[kMeas]) sinks_[kMeas] = std::make_unique<CsvStream>(f("measurement"), measurement_header(n));
-      if (observe_[kMq]) sinks_[kMq] = std::make_unique<CsvStream>(f("measurement_q"), signal_header(n, "x"));
-      if (observe_[kCmd]) sinks_[kCmd] = std::make_unique<CsvStream>(f("command"), command_header());
-      if (observe_[kCq]) sinks_[kCq] = std::make_unique<CsvStream>(f("command_q"), signal_header(1, "v"));
-      if (observe_[kIn]) sinks_[kIn] = std::make_unique<CsvStream>(f("input"), input_header());
-      if (observe_[kTel]) sinks_[kTel] = std::make_unique<CsvStream>(f("telemetry"), telemetry_header(r, n));
+      if (observe_[kState]) sinks_[kState] = std::make_unique<CsvStream>(f(topic::kState), state_header(n));
+      if (observe_[kMeas]) sinks_[kMeas] = std::make_unique<CsvStream>(f(topic::kMeasurement), measurement_header(n));
+      if (observe_[kMq]) sinks_[kMq] = std::make_unique<CsvStream>(f(topic::kMeasurementQ), signal_header(n, "x"));
+      if (observe_[kCmd]) sinks_[kCmd] = std::make_unique<CsvStream>(f(topic::kCommand), command_header());
+      if (observe_[kCq]) sinks_[kCq] = std::make_unique<CsvStream>(f(topic::kCommandQ), signal_header(1, "v"));
+      if (observe_[kIn]) sinks_[kIn] = std::make_unique<CsvStream>(f(topic::kInput), input_header());
+      if (observe_[kTel]) sinks_[kTel] = std::make_unique<CsvStream>(f(topic::kTelemetry), telemetry_header(r, n));
     }
     {
       const ClockConfig& c = ctx.scenario.clock;
@@ -148,7 +149,7 @@ class RecorderNode : public Node {
     // Sample QoS (lockstep: reliable KEEP_ALL, 20 ms writer heartbeats), as the chain: with the
     // Status QoS (KEEP_LAST 1, default heartbeats) a write could wait for the previous one to be
     // acknowledged.
-    if (lockstep_ && !local_) ack_ = own(p.writer<msg::RecordAck>(t("record_ack"), TopicClass::Sample));
+    if (lockstep_ && !local_) ack_ = own(p.writer<msg::RecordAck>(t(topic::kRecordAck), TopicClass::Sample));
     if (observes_any_) sample_readers(loop);
     status_readers(loop);
   }
@@ -211,8 +212,8 @@ class RecorderNode : public Node {
     using dds::TopicClass;
     for (const char* dir : {"uplink", "downlink"}) {
       const bool up = std::string(dir) == "uplink";
-      stats_.push_back(own(p.reader<msg::ChannelStats>(
-          t(up ? "uplink_stats" : "downlink_stats"), TopicClass::Status, [this, up](const msg::ChannelStats& m) {
+      stats_.push_back(own(
+          p.reader<msg::ChannelStats>(t(topic::stats(up)), TopicClass::Status, [this, up](const msg::ChannelStats& m) {
             std::lock_guard<std::mutex> lock(mutex_);
             if (!(up ? c_up_ : c_down_)
                      .begin(m.loop().c_str())
@@ -223,7 +224,7 @@ class RecorderNode : public Node {
             if (m.final_report()) (up ? final_up_ : final_down_) = true;
           })));
     }
-    beats_ = own(p.reader<msg::Heartbeat>(t("heartbeat"), TopicClass::Status, [this](const msg::Heartbeat& h) {
+    beats_ = own(p.reader<msg::Heartbeat>(t(topic::kHeartbeat), TopicClass::Status, [this](const msg::Heartbeat& h) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!c_beat_.begin(h.loop().c_str()).accept()) return;
       const std::string role = h.role().to_string();
@@ -241,10 +242,11 @@ class RecorderNode : public Node {
   // Every observed topic's reader matched its writer (none observed: local recording).
   bool ready() const override {
     const auto ready = [this](const auto& r, const char* signal) { return dds::reader_ready(r, ctx_, loop_, signal); };
-    return (!observe_[kState] || ready(state_, "state")) && (!observe_[kMeas] || ready(meas_, "measurement")) &&
-           (!observe_[kMq] || ready(mq_, "measurement_q")) && (!observe_[kCmd] || ready(cmd_, "command")) &&
-           (!observe_[kCq] || ready(cq_, "command_q")) && (!observe_[kIn] || ready(in_, "input")) &&
-           (!observe_[kTel] || optional_[kTel] || ready(tel_, "telemetry"));
+    return (!observe_[kState] || ready(state_, topic::kState)) &&
+           (!observe_[kMeas] || ready(meas_, topic::kMeasurement)) &&
+           (!observe_[kMq] || ready(mq_, topic::kMeasurementQ)) && (!observe_[kCmd] || ready(cmd_, topic::kCommand)) &&
+           (!observe_[kCq] || ready(cq_, topic::kCommandQ)) && (!observe_[kIn] || ready(in_, topic::kInput)) &&
+           (!observe_[kTel] || optional_[kTel] || ready(tel_, topic::kTelemetry));
   }
   // Done once the plant finished, both channels sent their final report and every unit of
   // the loop said DONE (or FAILED), or 5 s after the plant finished.

@@ -5,6 +5,7 @@
 #include "common/dds_loop.hpp"
 #include "common/lateness.hpp"
 #include "common/sample_fields.hpp"
+#include "common/topics.hpp"
 #include "sensor/sensor_unit.hpp"
 
 namespace ncs {
@@ -20,16 +21,16 @@ class SensorNode : public Node {
         loop_(loop),
         realtime_(ctx.scenario.clock.mode == ClockMode::Realtime),
         unit_(loop.sensor, ctx.scenario.clock.period, ctx.scenario.clock.last_sample()),
-        check_(sample_rules(ctx.scenario.clock, loop.name, "state")),
+        check_(sample_rules(ctx.scenario.clock, loop.name, topic::kState)),
         late_(ctx.scenario.clock) {
     auto& p = *ctx.participant;
-    out_ = own(p.writer<msg::Measurement>(dds::topic_name(loop.name, "measurement"), dds::TopicClass::Sample));
-    in_ = own(p.reader<msg::PlantState>(dds::topic_name(loop.name, "state"), dds::TopicClass::Sample,
+    out_ = own(p.writer<msg::Measurement>(dds::topic_name(loop.name, topic::kMeasurement), dds::TopicClass::Sample));
+    in_ = own(p.reader<msg::PlantState>(dds::topic_name(loop.name, topic::kState), dds::TopicClass::Sample,
                                         [this](const msg::PlantState& s) { on_state(s); }));
   }
   bool ready() const override {
-    return dds::reader_ready(in_, ctx_, loop_, "state") &&
-           dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_, "measurement");
+    return dds::reader_ready(in_, ctx_, loop_, topic::kState) &&
+           dds::writer_ready(out_, dds::expected_readers(ctx_.scenario, 1), loop_, topic::kMeasurement);
   }
   void start() override { started_ = true; }
   void tick(std::int64_t now) override {

@@ -133,7 +133,7 @@ LAYERS = [
      "the real-time setup",
      ["common/expr.*", "common/config_archive.hpp", "common/field_text.hpp", "common/enum_names.hpp",
       "common/cli_args.hpp", "common/mpmc_queue.hpp", "common/roles.hpp", "common/sample_flags.hpp", "common/mcap.*",
-      "common/realtime_setup.*", "common/security_config.hpp", "common/clock_config.*"]),
+      "common/realtime_setup.*", "common/security_config.hpp", "common/clock_config.*", "common/topics.hpp"]),
     ("units", "the units of Fig. 1 without DDS: their maths, configs and input checks",
      ["common/sample_check.*", "common/lateness.hpp", "common/hold_queue.hpp",
       "sensor/sensor_config.hpp", "sensor/sensor_model.hpp", "sensor/sensor_unit.hpp",
