@@ -5,6 +5,10 @@ ncs_library(ncs_kobuki
           ${CMAKE_CURRENT_SOURCE_DIR}/kobuki/kobuki_base.cpp ${CMAKE_CURRENT_SOURCE_DIR}/kobuki_sim/base_simulator.cpp
   LIBS Threads::Threads spdlog::spdlog)
 
+# ncs_bridge_unit: the base side of ncs-bridge without DDS (the serial thread, its safety, the odometry).
+ncs_layer(ncs_bridge_unit SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/bridge_unit.cpp BELOW ncs_kobuki ncs_base
+  LIBS Eigen3::Eigen spdlog::spdlog Threads::Threads)
+
 # The simulated base on a pseudo-terminal.
 add_executable(ncs-kobuki-sim ${CMAKE_CURRENT_SOURCE_DIR}/kobuki_sim/sim_main.cpp)
 target_compile_options(ncs-kobuki-sim PRIVATE ${NCS_WARNINGS})
@@ -22,5 +26,5 @@ install(TARGETS ncs-bridge-guard RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
 # The DDS bridge process ncs-bridge: the loop's plant when it drives a Kobuki base (bridge/README.md).
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp)
-  ncs_process(bridge SOURCES main.cpp bridge_node.cpp LIBS ncs_kobuki)
+  ncs_process(bridge SOURCES main.cpp bridge_node.cpp LIBS ncs_bridge_unit ncs_kobuki)
 endif()

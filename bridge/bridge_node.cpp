@@ -1,29 +1,21 @@
 #include "bridge/bridge_node.hpp"
 
-#include <pthread.h>
-#include <sched.h>
-#include <sys/socket.h>
 #include <unistd.h>
 
-#include <algorithm>
-#include <array>
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <cstring>
 #include <filesystem>
 #include <memory>
-#include <set>
 #include <stdexcept>
 #include <thread>
 
 #include <spdlog/spdlog.h>
 
-#include "bridge/base_safety.hpp"
-#include "bridge/kobuki/kobuki_base.hpp"
+#include "bridge/bridge_unit.hpp"
 #include "common/dds_loop.hpp"
 #include "common/lateness.hpp"
 #include "common/realtime_setup.hpp"
@@ -35,32 +27,6 @@
 namespace ncs {
 namespace {
 
-namespace kb = ncs::kobuki;
-constexpr double kPi = 3.14159265358979323846;
-
-std::string fmt_double(double v, int digits = 3) {
-  char b[64];
-  std::snprintf(b, sizeof b, "%.*f", digits, v);
-  return b;
-}
-
-std::string hazard_text(std::uint8_t bumper, std::uint8_t wheel_drop, std::uint8_t cliff) {
-  std::string s;
-  auto add = [&s](const std::string& what) { s += (s.empty() ? "" : ", ") + what; };
-  auto sides = [](std::uint8_t bits, std::uint8_t right, std::uint8_t centre, std::uint8_t left) {
-    std::string w;
-    auto put = [&w](const char* n) { w += (w.empty() ? "" : "+") + std::string(n); };
-    if (bits & right) put("right");
-    if (centre && (bits & centre)) put("centre");
-    if (bits & left) put("left");
-    return w;
-  };
-  if (bumper) add("bumper pressed (" + sides(bumper, kb::kBumperRight, kb::kBumperCentre, kb::kBumperLeft) + ")");
-  if (wheel_drop) add("wheel drop (" + sides(wheel_drop, kb::kWheelDropRight, 0, kb::kWheelDropLeft) + ")");
-  if (cliff) add("cliff detected (" + sides(cliff, kb::kCliffRight, kb::kCliffCentre, kb::kCliffLeft) + ")");
-  return s;
-}
-
 // Reads an inherited descriptor number from the environment (set by ncs-bridge-guard), -1 if none.
 int env_fd(const char* name) {
   const char* v = std::getenv(name);
@@ -71,14 +37,13 @@ int env_fd(const char* name) {
 }
 
 // The QBot 2e in the loop (see bridge_node.hpp). Threads:
-//  - DDS listener threads: on_input / on_heartbeat store values under mutex_ (never touch the port);
-//  - the main thread (tick): integrates the virtual velocity dynamics and publishes the state
-//    under mutex_;
-//  - the serial thread (serial_loop): the only user of base_ once the node is built: reads feedback,
-//    updates odometry, runs the watchdog and the limits, sends one BaseControl per feedback packet,
-//    and beats to ncs-bridge-guard. It never takes mutex_: the newest target velocity, the time of
-//    the last fresh input and the run state reach it through atomics, the odometry goes back
-//    through a sequence lock, so no publish on the DDS side can delay a command or a stop.
+//  - DDS listener threads: on_input stores the input under mutex_ (never touches the base);
+//  - the main thread (tick): integrates the virtual velocity dynamics (a PlantUnit, ncs-plant's
+//    real-time rule) and publishes the state under mutex_;
+//  - the base's serial thread (BridgeUnit, bridge_unit.hpp): the only user of the serial line;
+//    the target velocity, the fresh inputs and the run's start and end reach it through atomics,
+//    so no publish on the DDS side can delay a command or a stop;
+//  - the base.csv writer at normal scheduling (below the loop), from the unit's lock-free ring.
 class BridgeNode : public Node {
  public:
   BridgeNode(ProcessContext& ctx, const LoopConfig& loop)
@@ -87,47 +52,21 @@ class BridgeNode : public Node {
         cfg_(loop.bridge),
         unit_(loop.plant, ctx.scenario.clock),
         input_check_(sample_rules(ctx.scenario.clock, loop.name, topic::kInput)),
-        late_(ctx.scenario.clock),
-        limiter_(loop.bridge.max_speed, loop.bridge.max_accel),
-        watchdog_(static_cast<std::int64_t>(loop.bridge.watchdog * 1e9)),
-        feedback_(static_cast<std::int64_t>(loop.bridge.watchdog * 1e9),
-                  static_cast<std::int64_t>(std::max(loop.bridge.connect_timeout, 0.1) * 1e9)),
-        base_(base_options(loop.bridge)) {
+        late_(ctx.scenario.clock) {
     const ClockConfig& c = ctx.scenario.clock;
-    x_offset_ = loop.plant.x0.size() > 0 ? loop.plant.x0(0) : 0.0;
     publish_period_ = c.period / c.state_rate_factor;
-
     // Connect first: refuse to run (before any peer waits for us) if the base does not answer.
     if (cfg_.device.empty() || cfg_.device == "sim")
       throw std::invalid_argument("bridge.device: expected a serial device path, got '" + cfg_.device +
                                   "' ('sim' is replaced by the launcher with the simulator's pty link)");
-    const auto timeout = std::chrono::milliseconds(static_cast<long long>(std::llround(cfg_.connect_timeout * 1e3)));
-    guard_fd_ = env_fd("NCS_GUARD_FD");
-    const int device_fd = env_fd("NCS_BRIDGE_FD");
-    try {
-      base_.open(cfg_.device, timeout, device_fd);
-    } catch (const kb::KobukiError& e) {
-      throw std::runtime_error("bridge.device '" + cfg_.device +
-                               "': the base did not answer within bridge.connect_timeout = " +
-                               fmt_double(cfg_.connect_timeout, 2) + " s (" + e.what() + ")");
-    } catch (const kb::SerialError& e) {
-      if (e.kind() == kb::SerialError::Kind::Busy)
-        throw std::runtime_error("bridge.device '" + cfg_.device + "': refused: " + e.what());
-      throw std::runtime_error("bridge.device '" + cfg_.device + "': cannot open the serial line (" + e.what() + ")");
-    }
-    if (!base_.stop())  // a known state: stopped
-      throw std::runtime_error("bridge.device '" + cfg_.device + "': cannot send the initial stop command");
-    store_pose();
-    spdlog::info(
-        "loop {}: base on {} answered (battery {} V); watchdog {} s, max speed {} m/s, max accel {} m/s^2, "
-        "position from {}",
-        loop_.name, cfg_.device, base_.latest() ? fmt_double(base_.latest()->battery_volts(), 1) : "?", cfg_.watchdog,
-        cfg_.max_speed, cfg_.max_accel, cfg_.position_source);
-
+    base_ = std::make_unique<BridgeUnit>(cfg_, loop.name, loop.plant.x0.size() > 0 ? loop.plant.x0(0) : 0.0,
+                                         env_fd("NCS_BRIDGE_FD"), env_fd("NCS_GUARD_FD"),
+                                         [this](const std::string& why) { fail(why); });
     if (!ctx.out_dir.empty()) {  // <out>/<loop>/base.csv: what the base did (docs/LIVE.md)
       const auto dir = std::filesystem::path(ctx.out_dir) / loop.name;
       std::filesystem::create_directories(dir);
       base_csv_ = std::make_unique<CsvStream>((dir / "base.csv").string(), "t,mono_ns,speed_cmd,speed_meas,battery\n");
+      base_->record_base_rows();
     }
 
     auto& p = *ctx.participant;
@@ -135,14 +74,13 @@ class BridgeNode : public Node {
     beat_ = own(p.writer<msg::Heartbeat>(dds::topic_name(loop.name, topic::kHeartbeat), dds::TopicClass::Status));
     in_ = own(p.reader<msg::AppliedInput>(dds::topic_name(loop.name, topic::kInput), dds::TopicClass::Sample,
                                           [this](const msg::AppliedInput& u) { on_input(u); }));
-    serial_ = std::thread([this] { serial_loop(); });
+    base_->run(c.realtime_priority, ctx.stop);
     if (base_csv_) base_writer_ = std::thread([this] { base_writer_loop(); });
   }
 
   ~BridgeNode() override {
     stop_base_writer();
-    stop_serial();
-    base_.stop();  // again (the KobukiBase destructor does it too)
+    base_.reset();  // its serial thread, then a last stop
   }
   // The runtime closes the endpoints after the process's final heartbeat: one more, with the counters.
   void before_close() override { publish_final_heartbeat(); }
@@ -155,12 +93,9 @@ class BridgeNode : public Node {
   void start() override {
     std::lock_guard<std::mutex> lock(mutex_);
     t0_ns_ = dds::monotonic_ns();
-    last_fresh_ns_ = t0_ns_;  // the watchdog runs from the start
-    pose0_ = load_pose();
-    started_ = true;  // release: pose0_ is visible to the serial thread from here
+    base_->start(t0_ns_);  // the watchdog runs from the start
+    started_ = true;
     publish_state(0);
-    spdlog::info("loop {}: started (x from odometry, relative to the pose at start ({:.4f} m, {:.4f} m, {:.4f} rad))",
-                 loop_.name, pose0_(0), pose0_(1), pose0_(2));
   }
 
   void tick(std::int64_t now) override {
@@ -172,7 +107,7 @@ class BridgeNode : public Node {
       // The virtual velocity dynamics (65) on the wall clock, latest input held (zero-order hold):
       // the real-time rule of ncs-plant's unit.
       unit_.catch_up(elapsed);
-      target_v_ = unit_.plant().x()(1);  // handed to the serial thread without a lock
+      base_->target(unit_.plant().x()(1));  // handed to the serial thread without a lock
     } catch (const std::exception& e) {
       fail_and_halt(std::string("bridge: virtual plant: ") + e.what());
       return;
@@ -185,7 +120,10 @@ class BridgeNode : public Node {
         return;
       }
     }
-    if (elapsed >= c.duration) done_ = true;  // the serial thread commands zero from now on
+    if (elapsed >= c.duration) {
+      done_ = true;
+      base_->end();  // the serial thread commands zero from now on
+    }
   }
 
   // The virtual plant (65) is integrated from here at clock.realtime_step.
@@ -198,22 +136,19 @@ class BridgeNode : public Node {
   void finish() override {
     finished_ = true;
     input_check_.report_pending();
-    stop_serial();
-    const bool stopped = base_.stop();
-    const kb::KobukiCounters k = base_.counters();
+    const bool stopped = base_->finish();
     {
       std::lock_guard<std::mutex> lock(mutex_);
-      const double virt = unit_.plant().x()(0);
-      const double odo = started_ ? position(load_pose()) : x_offset_;
       spdlog::info(
           "loop {}: finished: x odometry {:.4f} m, x virtual {:.4f} m, v virtual {:.4f} m/s; {} fresh inputs, "
           "{} watchdog trips, {} speed-limited and {} accel-limited commands; final stop {}",
-          loop_.name, odo, virt, unit_.plant().x()(1), fresh_inputs_, watchdog_.trips(), limiter_.speed_limited(),
-          limiter_.accel_limited(), stopped ? "sent" : "NOT sent (line lost)");
+          loop_.name, base_->position(), unit_.plant().x()(0), unit_.plant().x()(1), fresh_inputs_,
+          base_->watchdog_trips(), base_->speed_limited(), base_->accel_limited(),
+          stopped ? "sent" : "NOT sent (line lost)");
     }
-    spdlog::info("loop {}: serial counters: {}", loop_.name, counters_text(k));
+    spdlog::info("loop {}: serial counters: {}", loop_.name, base_->counters_text());
     stop_base_writer();
-    if (base_csv_) write_base_rows();  // after stop_serial() and the writer: the ring's last rows
+    if (base_csv_) write_base_rows();  // after the serial thread and the writer: the ring's last rows
     if (out_) out_->flush(1.0);
   }
 
@@ -221,34 +156,13 @@ class BridgeNode : public Node {
   std::string detail() const override { return rejection_detail({&input_check_, &heartbeats().check()}); }
   // Inputs that arrived later than intended + clock.timing_tolerance (the bridge runs in real time).
   std::uint64_t deadline_misses() const override { return late_.late(); }
-  std::uint64_t timeouts() const override { return watchdog_.trips(); }
+  std::uint64_t timeouts() const override { return base_->watchdog_trips(); }
 
  private:
-  static kb::KobukiBase::Options base_options(const BridgeConfig& b) {
-    kb::KobukiBase::Options o;
-    o.max_speed = b.max_speed;
-    return o;
-  }
-
-  static std::string counters_text(const kb::KobukiCounters& k) {
-    return "packets=" + std::to_string(k.packets) + " core_sensors=" + std::to_string(k.core_sensors) +
-           " garbage_bytes=" + std::to_string(k.garbage_bytes) +
-           " checksum_errors=" + std::to_string(k.checksum_errors) +
-           " length_errors=" + std::to_string(k.length_errors) +
-           " unknown_subpayloads=" + std::to_string(k.unknown_subpayloads) +
-           " malformed=" + std::to_string(k.malformed_payloads) + " commands=" + std::to_string(k.commands_sent) +
-           " write_errors=" + std::to_string(k.write_errors) + " bytes=" + std::to_string(k.bytes_received);
-  }
-
   // Records the failure and makes the serial thread stop the base at once.
   void fail_and_halt(const std::string& why) {
+    base_->halt();
     fail(why);
-    halted_ = true;
-  }
-
-  void stop_serial() {
-    quit_ = true;
-    if (serial_.joinable()) serial_.join();
   }
 
   // A peer said FAILED (the runtime's heartbeat link): the base stops at once, the run ends.
@@ -263,69 +177,11 @@ class BridgeNode : public Node {
     unit_.hold(u.u());  // integrated from the next tick on
     // The actuator's own timeout samples (safe input) are applied but are not fresh: they do not feed the watchdog.
     if ((u.flags() & msg::FLAG_TIMEOUT) == 0) {
-      last_fresh_ns_ = dds::monotonic_ns();
+      base_->fresh(dds::monotonic_ns());
       fresh_inputs_++;
     }
   }
 
-  // Odometry pose (frame of open()) from the serial thread to the others: a sequence lock (the
-  // writer never waits; a reader retries while a write is in progress).
-  void store_pose() {
-    const auto& o = base_.odometry();
-    pose_seq_.fetch_add(1, std::memory_order_acq_rel);  // odd: writing
-    pose_x_.store(o.x(), std::memory_order_relaxed);
-    pose_y_.store(o.y(), std::memory_order_relaxed);
-    pose_h_.store(o.heading(), std::memory_order_relaxed);
-    pose_seq_.fetch_add(1, std::memory_order_release);  // even: consistent
-  }
-  Eigen::Vector3d load_pose() const {
-    for (;;) {
-      const std::uint32_t a = pose_seq_.load(std::memory_order_acquire);
-      const Eigen::Vector3d p(pose_x_.load(std::memory_order_relaxed), pose_y_.load(std::memory_order_relaxed),
-                              pose_h_.load(std::memory_order_relaxed));
-      std::atomic_thread_fence(std::memory_order_acquire);
-      if ((a & 1U) == 0 && pose_seq_.load(std::memory_order_relaxed) == a) return p;
-      std::this_thread::yield();
-    }
-  }
-
-  // x_1 = x0 + displacement since start projected on the heading at start (pose0_ is set before started_).
-  double position(const Eigen::Vector3d& raw) const {
-    const double dx = raw(0) - pose0_(0), dy = raw(1) - pose0_(1);
-    return x_offset_ + dx * std::cos(pose0_(2)) + dy * std::sin(pose0_(2));
-  }
-  Eigen::Vector3d relative_pose(const Eigen::Vector3d& raw) const {
-    const double dx = raw(0) - pose0_(0), dy = raw(1) - pose0_(1);
-    const double c = std::cos(pose0_(2)), s = std::sin(pose0_(2));
-    return Eigen::Vector3d(x_offset_ + c * dx + s * dy, -s * dx + c * dy,
-                           std::remainder(raw(2) - pose0_(2), 2.0 * kPi));
-  }
-
-  // One row of base.csv per feedback packet once the run started: commanded speed, measured
-  // speed (odometry displacement along the heading over the firmware's clock since the previous
-  // packet), battery. The serial thread only fills a slot of a single-producer ring (no lock, no
-  // allocation, no I/O: it never waits for the main thread); the main thread formats and writes.
-  void record_base(std::int64_t now, double cmd) {
-    const auto& fb = base_.latest();
-    if (!base_csv_ || !fb || !started_) return;
-    const auto& o = base_.odometry();
-    double speed = std::nan("");
-    const auto dt_ms = static_cast<std::uint16_t>(fb->timestamp_ms - last_fb_ms_);
-    if (have_last_fb_ && dt_ms > 0)
-      speed = ((o.x() - last_fb_x_) * std::cos(o.heading()) + (o.y() - last_fb_y_) * std::sin(o.heading())) /
-              (dt_ms * 1e-3);
-    have_last_fb_ = true;
-    last_fb_ms_ = fb->timestamp_ms;
-    last_fb_x_ = o.x();
-    last_fb_y_ = o.y();
-    const std::uint64_t head = base_head_.load(std::memory_order_relaxed);
-    if (head - base_tail_.load(std::memory_order_acquire) >= base_ring_.size()) {
-      base_dropped_.fetch_add(1, std::memory_order_relaxed);  // the main thread is 10 s late: drop, never wait
-      return;
-    }
-    base_ring_[head % base_ring_.size()] = BaseRow{now - t0_ns_, now, cmd, speed, fb->battery_volts()};
-    base_head_.store(head + 1, std::memory_order_release);
-  }
   // The base's rows reach base.csv every 100 ms from a thread of their own at normal scheduling
   // (below the loop): no file write on the main thread, which integrates and publishes the state.
   void base_writer_loop() {
@@ -351,34 +207,12 @@ class BridgeNode : public Node {
     base_writer_cv_.notify_all();
     if (base_writer_.joinable()) base_writer_.join();
   }
-  // The ring's rows to base.csv (the writer thread; at the end, the main thread once it is joined).
+  // The unit's rows to base.csv (the writer thread; at the end, the main thread once it is joined).
   void write_base_rows() {
-    const std::uint64_t head = base_head_.load(std::memory_order_acquire);
-    std::uint64_t tail = base_tail_.load(std::memory_order_relaxed);
-    std::string rows;
-    char row[160];
-    for (; tail != head; ++tail) {
-      const BaseRow& r = base_ring_[tail % base_ring_.size()];
-      std::snprintf(row, sizeof row, "%.17g,%lld,%.17g,%.17g,%.1f\n", static_cast<double>(r.t_ns) * 1e-9,
-                    static_cast<long long>(r.mono_ns), r.cmd, r.speed, r.battery);
-      rows += row;
-    }
-    base_tail_.store(tail, std::memory_order_release);
-    base_csv_->append_rows(rows);
+    std::uint64_t dropped = 0;
+    base_csv_->append_rows(base_->take_base_rows(&dropped));
     base_csv_->flush();
-    if (const std::uint64_t d = base_dropped_.exchange(0))
-      spdlog::warn("loop {}: base.csv: {} rows dropped", loop_.name, d);
-  }
-
-  // One byte to ncs-bridge-guard every 20 ms from the serial thread: the guard takes a silence
-  // as a hung bridge (kills it and stops the base itself). False when the guard is gone.
-  bool beat_guard(std::int64_t now) {
-    if (guard_fd_ < 0 || now - last_guard_beat_ns_ < 20000000LL) return true;
-    last_guard_beat_ns_ = now;
-    const char b = 'a';
-    const ssize_t n = ::send(guard_fd_, &b, 1, MSG_NOSIGNAL | MSG_DONTWAIT);
-    if (n == 1 || errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) return true;
-    return false;
+    if (dropped) spdlog::warn("loop {}: base.csv: {} rows dropped", loop_.name, dropped);
   }
 
   // Caller holds mutex_.
@@ -387,153 +221,12 @@ class BridgeNode : public Node {
     dds::fill_header(state_.header(), loop_.name, k, unit_.plant().t(), 0);
     state_.header().intended_ns(t0_ns_ +
                                 static_cast<std::int64_t>(std::ceil(static_cast<double>(k) * publish_period_ * 1e9)));
-    const Eigen::Vector3d pose = relative_pose(load_pose());
+    const Eigen::Vector3d pose = base_->relative_pose();
     const double xs[2] = {pose(0), unit_.plant().x()(1)};
     state_.x().assign(xs, xs + 2);
     state_.pose().assign(pose.data(), pose.data() + 3);
     state_.u_applied(unit_.u());
     out_->publish(state_);
-  }
-
-  // The watchdog, evaluated by the serial thread alone every few milliseconds (not only on
-  // feedback). Returns true while the loop runs and no fresh input arrived within bridge.watchdog.
-  bool stale(std::int64_t now) {
-    const std::int64_t fresh = last_fresh_ns_.load();
-    switch (watchdog_.update(started_ && !done_, now, fresh)) {
-      case InputWatchdog::Change::Tripped:
-        spdlog::warn(
-            "loop {}: watchdog: no fresh input for {:.1f} ms (bridge.watchdog = {} s, last fresh input at "
-            "mono_ns={}): commanding zero speed",
-            loop_.name, static_cast<double>(now - fresh) * 1e-6, cfg_.watchdog, fresh);
-        break;
-      case InputWatchdog::Change::Recovered:
-        spdlog::info(
-            "loop {}: watchdog: fresh input again at mono_ns={}; commanding the virtual velocity again "
-            "(ramped at bridge.max_accel)",
-            loop_.name, fresh);
-        break;
-      case InputWatchdog::Change::None: break;
-    }
-    return started_ && !done_ && watchdog_.tripped();
-  }
-
-  // What to command after a feedback packet: zero at once (not started, done, watchdog), else the
-  // virtual velocity through the limits.
-  double command_for_packet(std::int64_t now) {
-    store_pose();
-    if (!started_ || done_ || stale(now)) return limiter_.zero(now);
-    return limiter_.limit(target_v_, now);
-  }
-
-  // One poll of the serial line and what follows from it. False when the serial thread must end
-  // (the run failed; the base was stopped, or the line is gone).
-  bool serial_step() {
-    const kb::PollResult r = base_.poll(std::chrono::milliseconds(5));
-    const std::int64_t now = dds::monotonic_ns();
-    if (!beat_guard(now)) {
-      base_.stop();
-      return halt(
-          "ncs-bridge-guard (the process that stops the base if this one dies) is gone: "
-          "commanding zero speed and stopping the run");
-    }
-    if (r.hangup)
-      return halt("serial line " + cfg_.device + " lost: " + r.error + " (" + counters_text(base_.counters()) + ")");
-    if (!r.error.empty()) {
-      base_.stop();
-      return halt("serial line " + cfg_.device + ": read error: " + r.error);
-    }
-    if (r.hazard()) {
-      const bool sent = base_.stop();
-      store_pose();
-      const double x = started_ ? position(load_pose()) : x_offset_;
-      return halt("safety stop: " + hazard_text(r.bumper, r.wheel_drop, r.cliff) + " at x = " + fmt_double(x) + " m; " +
-                  (sent ? "the base was commanded zero speed" : "the stop command could NOT be sent"));
-    }
-    if (r.packets > 0) {
-      if (feedback_.packet()) spdlog::info("loop {}: feedback from the base again", loop_.name);
-      const double cmd = command_for_packet(now);
-      base_.command(cmd, 0.0);  // one command per feedback packet, as kobuki_core does
-      record_base(now, cmd);
-      return true;
-    }
-    const bool was_tripped = watchdog_.tripped();
-    if (stale(now) && !was_tripped) {  // tripped just now: zero at once, not at the next packet
-      base_.command(limiter_.zero(now), 0.0);
-      return true;
-    }
-    const std::int64_t age = std::chrono::duration_cast<std::chrono::nanoseconds>(base_.last_feedback_age()).count();
-    const FeedbackWatch::Verdict v = feedback_.no_packet(now, age);
-    if (v.went_silent)
-      spdlog::warn("loop {}: no feedback from the base for {:.0f} ms: commanding zero speed", loop_.name, age * 1e-6);
-    if (v.command_zero) base_.command(limiter_.zero(now), 0.0);
-    if (v.lost) {
-      base_.stop();
-      return halt("base on " + cfg_.device + " stopped answering: no feedback for " + fmt_double(age * 1e-9, 2) +
-                  " s (more than bridge.connect_timeout = " + fmt_double(cfg_.connect_timeout, 2) + " s)");
-    }
-    return true;
-  }
-
-  // Once a second: the serial line's error counters, if they grew.
-  void report_line_errors(std::int64_t now) {
-    if (now - last_report_ns_ <= 1000000000LL) return;
-    last_report_ns_ = now;
-    const kb::KobukiCounters k = base_.counters();
-    const kb::KobukiCounters& r = reported_;
-    if (k.garbage_bytes == r.garbage_bytes && k.checksum_errors == r.checksum_errors &&
-        k.length_errors == r.length_errors && k.malformed_payloads == r.malformed_payloads)
-      return;
-    spdlog::warn("loop {}: serial line errors: +{} garbage bytes, +{} checksum errors, +{} length errors; counters: {}",
-                 loop_.name, k.garbage_bytes - r.garbage_bytes, k.checksum_errors - r.checksum_errors,
-                 k.length_errors - r.length_errors, counters_text(k));
-    reported_ = k;
-  }
-
-  bool halt(const std::string& why) {
-    fail_and_halt(why);
-    return false;
-  }
-
-  void serial_loop() {
-    // Above the loop's other threads: the base's commands and the guard's beats must not wait for
-    // a busy machine (the process's SCHED_FIFO priority + 10, when it runs SCHED_FIFO).
-    if (const int prio = ctx_.scenario.clock.realtime_priority; prio > 0) {
-      sched_param sp{};
-      int policy = 0;
-      if (pthread_getschedparam(pthread_self(), &policy, &sp) == 0 && policy == SCHED_FIFO &&
-          !set_thread_fifo(pthread_self(), std::min(97, prio + 10)))
-        spdlog::warn("loop {}: serial thread: SCHED_FIFO {} refused: {}", loop_.name, std::min(97, prio + 10),
-                     std::strerror(errno));
-    }
-    last_report_ns_ = dds::monotonic_ns();
-    reported_ = base_.counters();
-    try {
-      while (!quit_) {
-        if (halted_ || ctx_.stop) {
-          base_.stop();  // safety first: zero at once, then let the main thread wind down
-          break;
-        }
-        if (!serial_step()) break;
-        report_line_errors(dds::monotonic_ns());
-      }
-    } catch (const kb::SerialError& e) {
-      if (e.hangup())
-        fail_and_halt("serial line " + cfg_.device + " lost: " + e.what() + " (" + counters_text(base_.counters()) +
-                      ")");
-      else {
-        base_.stop();
-        fail_and_halt("serial line " + cfg_.device + ": " + e.what());
-      }
-    } catch (const std::exception& e) {
-      base_.stop();
-      fail_and_halt(std::string("bridge: serial thread: ") + e.what());
-    }
-    // The serial thread ends only after a stop; the guard need not take its silence for a hang.
-    base_.stop();
-    if (guard_fd_ >= 0) {
-      const char e = 'e';
-      (void)!::send(guard_fd_, &e, 1, MSG_NOSIGNAL | MSG_DONTWAIT);
-    }
   }
 
   // The process's last heartbeat carries no detail; this one, published after it (before_close: the
@@ -543,7 +236,7 @@ class BridgeNode : public Node {
       if (!beat_ || !finished_) return;  // only after the process's own final heartbeat
       const std::string why = failure();
       std::string counters =
-          "serial " + counters_text(base_.counters()) + " watchdog_trips=" + std::to_string(watchdog_.trips());
+          "serial " + base_->counters_text() + " watchdog_trips=" + std::to_string(base_->watchdog_trips());
       const std::string rejected = rejection_detail({&input_check_, &heartbeats().check()});
       if (!rejected.empty()) counters += " " + rejected;
       msg::Heartbeat h;
@@ -553,7 +246,7 @@ class BridgeNode : public Node {
       h.state(why.empty() ? msg::STATE_DONE : msg::STATE_FAILED);
       h.k(k_);
       h.deadline_misses(deadline_misses());
-      h.timeouts(watchdog_.trips());
+      h.timeouts(base_->watchdog_trips());
       std::string detail = why.empty() ? counters : why.substr(0, 150) + " | " + counters;
       h.detail(detail.substr(0, 255));
       beat_->publish(h);
@@ -569,56 +262,26 @@ class BridgeNode : public Node {
   dds::Writer<msg::PlantState>* out_{nullptr};
   dds::Writer<msg::Heartbeat>* beat_{nullptr};
   dds::Reader<msg::AppliedInput>* in_{nullptr};
-  double x_offset_{0.0};
   double publish_period_{0.01};
 
-  mutable std::mutex mutex_;  // main and DDS threads only (never the serial thread): up to t0_ns_
+  mutable std::mutex mutex_;  // main and DDS threads only (never the serial thread)
   PlantUnit unit_;            // virtual velocity dynamics (x_1 of it is the virtual position, for diagnostics)
   msg::PlantState state_;
   std::uint64_t fresh_inputs_{0};
   std::int64_t t0_ns_{0};
-  SampleCheck input_check_;                         // before the reader whose callback uses it
-  LatenessCount late_;                              // inputs later than intended + tolerance
-  Eigen::Vector3d pose0_{Eigen::Vector3d::Zero()};  // raw pose at start(), written before started_
-
-  // Handed between the threads without a lock.
-  std::atomic<std::int64_t> last_fresh_ns_{0};
-  std::atomic<double> target_v_{0.0};
+  SampleCheck input_check_;  // before the reader whose callback uses it
+  LatenessCount late_;       // inputs later than intended + tolerance
   std::atomic<bool> started_{false};
   std::atomic<bool> done_{false};
-  std::atomic<std::uint32_t> pose_seq_{0};
-  std::atomic<double> pose_x_{0.0}, pose_y_{0.0}, pose_h_{0.0};  // odometry, frame of open()
-
-  // Serial thread only (their counters are atomics, read by the main thread).
-  SpeedLimiter limiter_;
-  InputWatchdog watchdog_;
-  FeedbackWatch feedback_;
-  int guard_fd_{-1};
-  std::int64_t last_guard_beat_ns_{0};
-  std::int64_t last_report_ns_{0};
-  kb::KobukiCounters reported_{};
-
   std::atomic<std::uint64_t> k_{0};
-  std::atomic<bool> halted_{false};
-  std::atomic<bool> quit_{false};
   std::atomic<bool> finished_{false};
 
-  kb::KobukiBase base_;                  // serial thread only (constructor, finish() and destructor after the join)
+  std::unique_ptr<BridgeUnit> base_;     // the base and its serial thread
   std::unique_ptr<CsvStream> base_csv_;  // the base writer thread (constructor, base_writer_loop, finish)
   std::thread base_writer_;
   std::mutex base_writer_mutex_;
   std::condition_variable base_writer_cv_;
   bool base_writer_quit_{false};
-  struct BaseRow {
-    std::int64_t t_ns, mono_ns;
-    double cmd, speed, battery;
-  };
-  std::array<BaseRow, 512> base_ring_{};  // serial thread writes slot head, main thread reads up to head
-  std::atomic<std::uint64_t> base_head_{0}, base_tail_{0}, base_dropped_{0};
-  bool have_last_fb_{false};  // serial thread: the previous packet, for the measured speed
-  std::uint16_t last_fb_ms_{0};
-  double last_fb_x_{0.0}, last_fb_y_{0.0};
-  std::thread serial_;
 };
 
 }  // namespace

@@ -5,20 +5,20 @@
 
 namespace ncs::topic {
 
-inline constexpr const char* kState = "state";                  // PlantState: plant (or bridge) -> sensor
-inline constexpr const char* kMeasurement = "measurement";      // Measurement: sensor -> uplink
-inline constexpr const char* kMeasurementQ = "measurement_q";   // QuantizedSignal: uplink -> controller
-inline constexpr const char* kCommand = "command";              // Command: controller -> downlink
-inline constexpr const char* kCommandQ = "command_q";           // QuantizedSignal: downlink -> actuator
-inline constexpr const char* kInput = "input";                  // AppliedInput: actuator -> plant
-inline constexpr const char* kTelemetry = "telemetry";          // Telemetry: the controller's state
-inline constexpr const char* kUplinkStats = "uplink_stats";     // ChannelStats of the uplink
-inline constexpr const char* kDownlinkStats = "downlink_stats"; // ChannelStats of the downlink
-inline constexpr const char* kHeartbeat = "heartbeat";          // Heartbeat: every process of the loop
-inline constexpr const char* kRecordAck = "record_ack";         // RecordAck: recorder -> plant (lockstep)
-inline constexpr const char* kUplinkOffer = "uplink_offer";     // MediumOffer: uplink -> its shared medium
-inline constexpr const char* kUplinkMedium = "uplink_medium";   // MediumOutcome: the medium -> uplink
-inline constexpr const char* kDownlinkOffer = "downlink_offer"; // MediumOffer: downlink -> its shared medium
+inline constexpr const char* kState = "state";                     // PlantState: plant (or bridge) -> sensor
+inline constexpr const char* kMeasurement = "measurement";         // Measurement: sensor -> uplink
+inline constexpr const char* kMeasurementQ = "measurement_q";      // QuantizedSignal: uplink -> controller
+inline constexpr const char* kCommand = "command";                 // Command: controller -> downlink
+inline constexpr const char* kCommandQ = "command_q";              // QuantizedSignal: downlink -> actuator
+inline constexpr const char* kInput = "input";                     // AppliedInput: actuator -> plant
+inline constexpr const char* kTelemetry = "telemetry";             // Telemetry: the controller's state
+inline constexpr const char* kUplinkStats = "uplink_stats";        // ChannelStats of the uplink
+inline constexpr const char* kDownlinkStats = "downlink_stats";    // ChannelStats of the downlink
+inline constexpr const char* kHeartbeat = "heartbeat";             // Heartbeat: every process of the loop
+inline constexpr const char* kRecordAck = "record_ack";            // RecordAck: recorder -> plant (lockstep)
+inline constexpr const char* kUplinkOffer = "uplink_offer";        // MediumOffer: uplink -> its shared medium
+inline constexpr const char* kUplinkMedium = "uplink_medium";      // MediumOutcome: the medium -> uplink
+inline constexpr const char* kDownlinkOffer = "downlink_offer";    // MediumOffer: downlink -> its shared medium
 inline constexpr const char* kDownlinkMedium = "downlink_medium";  // MediumOutcome: the medium -> downlink
 
 // A channel's own topics by its direction.
