@@ -171,8 +171,8 @@ void BridgeUnit::record_base(std::int64_t now, double cmd) {
   double speed = std::nan("");
   const auto dt_ms = static_cast<std::uint16_t>(fb->timestamp_ms - last_fb_ms_);
   if (have_last_fb_ && dt_ms > 0)
-    speed = ((o.x() - last_fb_x_) * std::cos(o.heading()) + (o.y() - last_fb_y_) * std::sin(o.heading())) /
-            (dt_ms * 1e-3);
+    speed =
+        ((o.x() - last_fb_x_) * std::cos(o.heading()) + (o.y() - last_fb_y_) * std::sin(o.heading())) / (dt_ms * 1e-3);
   have_last_fb_ = true;
   last_fb_ms_ = fb->timestamp_ms;
   last_fb_x_ = o.x();
@@ -259,8 +259,7 @@ bool BridgeUnit::serial_step() {
         "ncs-bridge-guard (the process that stops the base if this one dies) is gone: "
         "commanding zero speed and stopping the run");
   }
-  if (r.hangup)
-    return fail("serial line " + cfg_.device + " lost: " + r.error + " (" + counters_text() + ")");
+  if (r.hangup) return fail("serial line " + cfg_.device + " lost: " + r.error + " (" + counters_text() + ")");
   if (!r.error.empty()) {
     base_.stop();
     return fail("serial line " + cfg_.device + ": read error: " + r.error);

@@ -47,7 +47,7 @@ class BridgeUnit {
 
   // The run starts at t0_ns: the pose now is the frame of the positions from here on.
   void start(std::int64_t t0_ns);
-  void target(double v) { target_v_ = v; }                     // the virtual velocity to command
+  void target(double v) { target_v_ = v; }                      // the virtual velocity to command
   void fresh(std::int64_t now_ns) { last_fresh_ns_ = now_ns; }  // a fresh input arrived (the watchdog)
   void end() { done_ = true; }                                  // the run is over: zero from now on
   void halt() { halted_ = true; }                               // stop the base at once

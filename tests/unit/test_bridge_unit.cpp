@@ -9,12 +9,14 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <functional>
 #include <mutex>
 #include <string>
 #include <thread>
 
 #include "bridge/bridge_unit.hpp"
 #include "bridge/kobuki_sim/base_simulator.hpp"
+#include "tests/kobuki_test_util.hpp"
 
 namespace ncs {
 namespace {
@@ -27,14 +29,8 @@ std::int64_t now_ns() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
 }
 
-template <class Pred>
-bool wait_until(Pred pred, std::chrono::milliseconds deadline = 5000ms) {
-  const auto end = Clock::now() + deadline;
-  while (Clock::now() < end) {
-    if (pred()) return true;
-    std::this_thread::sleep_for(5ms);
-  }
-  return pred();
+bool wait_until(const std::function<bool()>& pred, std::chrono::milliseconds deadline = 5000ms) {
+  return kobuki::testing::wait_until(pred, deadline);
 }
 
 // A simulated base, and a bridge unit on its pseudo-terminal whose halts are kept.
@@ -65,6 +61,13 @@ struct Rig {
   std::string halt_reason() {
     std::lock_guard<std::mutex> lock(mutex);
     return halted;
+  }
+  // The run started, driving at v (fresh inputs meanwhile): true once the base is commanded v.
+  bool driving(double v) {
+    unit->run(0, stop);
+    unit->target(v);
+    unit->start(now_ns());
+    return feed_until([&] { return commanded_mm_s() == static_cast<int>(v * 1000); });
   }
   // Fresh inputs every 20 ms until `until` holds or the deadline passes.
   template <class Pred>
@@ -118,10 +121,7 @@ TEST(BridgeUnit, TheTargetReachesTheWheelsOnlyOnceStartedAndRampedByTheLimit) {
 
 TEST(BridgeUnit, TheWatchdogCommandsZeroWhenFreshInputsStop) {
   Rig r(0.1);
-  r.unit->run(0, r.stop);
-  r.unit->target(0.2);
-  r.unit->start(now_ns());
-  ASSERT_TRUE(r.feed_until([&] { return r.commanded_mm_s() == 200; })) << r.commanded_mm_s();
+  ASSERT_TRUE(r.driving(0.2)) << r.commanded_mm_s();
   // No fresh input from here: zero within the watchdog (0.1 s) and a feedback period or two.
   const auto t0 = Clock::now();
   ASSERT_TRUE(wait_until([&] { return r.commanded_mm_s() == 0; }, 2000ms));
@@ -134,10 +134,7 @@ TEST(BridgeUnit, TheWatchdogCommandsZeroWhenFreshInputsStop) {
 
 TEST(BridgeUnit, ABumperHaltsTheRunWithItsReasonAndStopsTheBase) {
   Rig r;
-  r.unit->run(0, r.stop);
-  r.unit->target(0.2);
-  r.unit->start(now_ns());
-  ASSERT_TRUE(r.feed_until([&] { return r.commanded_mm_s() == 200; })) << r.commanded_mm_s();
+  ASSERT_TRUE(r.driving(0.2)) << r.commanded_mm_s();
   EXPECT_TRUE(r.halt_reason().empty()) << "halted before the bumper: " << r.halt_reason();
   ASSERT_EQ(r.sim.control("bump 1"), "ok");
   ASSERT_TRUE(r.feed_until([&] { return !r.halt_reason().empty(); }));
@@ -148,10 +145,7 @@ TEST(BridgeUnit, ABumperHaltsTheRunWithItsReasonAndStopsTheBase) {
 
 TEST(BridgeUnit, TheProcessStopFlagStopsTheBase) {
   Rig r;
-  r.unit->run(0, r.stop);
-  r.unit->target(0.2);
-  r.unit->start(now_ns());
-  ASSERT_TRUE(r.feed_until([&] { return r.commanded_mm_s() == 200; })) << r.commanded_mm_s();
+  ASSERT_TRUE(r.driving(0.2)) << r.commanded_mm_s();
   r.stop = true;
   EXPECT_TRUE(r.feed_until([&] { return r.commanded_mm_s() == 0; })) << "still driving after the stop";
   EXPECT_TRUE(r.halt_reason().empty()) << r.halt_reason();

@@ -34,6 +34,7 @@ using Clock = std::chrono::steady_clock;
 namespace {
 
 using ncs::kobuki::testing::collect;
+using ncs::kobuki::testing::wait_until;
 
 // Polls (re-commanding `speed`) until the firmware clock has advanced by `ms` from `from`.
 CoreSensors run_for_sim_ms(KobukiBase& b, std::uint16_t from, int ms, double speed) {
@@ -49,16 +50,6 @@ CoreSensors run_for_sim_ms(KobukiBase& b, std::uint16_t from, int ms, double spe
   }
   ADD_FAILURE() << "simulator clock did not advance " << ms << " ms";
   return last;
-}
-
-template <class Pred>
-bool wait_until(Pred pred, std::chrono::milliseconds deadline = 3000ms) {
-  const auto end = Clock::now() + deadline;
-  while (Clock::now() < end) {
-    if (pred()) return true;
-    std::this_thread::sleep_for(5ms);
-  }
-  return pred();
 }
 
 SimConfig quiet_config() {
