@@ -1,7 +1,7 @@
 """Where a run's wall-clock time goes: start-up (from the start of the `ncs` process to the loops'
-first step: packages and build checked, the scenario resolved, the processes started and matched),
-the loop (first step to last), shut-down (last step to every process of the run ended and the
-summary read) and the figures. Written to <out>/wall.json and printed after the summary table.
+first step: packages and build checked, the scenario resolved, the processes started and matched;
+a build that ran is left out), the loop (first step to last), shut-down (last step to every
+process of the run ended and the summary read) and the figures. Written to <out>/wall.json and printed after the summary table.
 
 The steps' times are the plant's own stamps (send_ns of the first and the last row of each loop's
 state.csv, CLOCK_MONOTONIC like time.monotonic_ns here), not the launcher's view of them."""
@@ -28,10 +28,13 @@ def process_start_ns():
 
 def run_began_ns():
     """Where a run's start-up begins: the start of this process for its first run, now for any later
-    one (a process that runs several, e.g. a sweep point by point)."""
+    one (a process that runs several, e.g. a sweep point by point). A build that this process ran
+    before the run (a stale tree) is not start-up: its time is left out (the command's last line
+    names it)."""
     if _first_run[0]:
         _first_run[0] = False
-        return process_start_ns()
+        from .bootstrap import build_seconds
+        return process_start_ns() + int(build_seconds[0] * 1e9)
     return time.monotonic_ns()
 
 
