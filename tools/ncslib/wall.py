@@ -1,7 +1,8 @@
 """Where a run's wall-clock time goes: start-up (from the start of the `ncs` process to the loops'
 first step: packages and build checked, the scenario resolved, the processes started and matched;
 a build that ran is left out), the loop (first step to last), shut-down (last step to every
-process of the run ended and the summary read) and the figures. Written to <out>/wall.json and printed after the summary table.
+process of the run ended and the summary read) and the figures. Written to <out>/wall.json and
+printed after the summary table.
 
 The steps' times are the plant's own stamps (send_ns of the first and the last row of each loop's
 state.csv, CLOCK_MONOTONIC like time.monotonic_ns here), not the launcher's view of them."""
