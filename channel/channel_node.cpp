@@ -66,10 +66,10 @@ class ChannelNode : public Node {
                                            on_input(c.header(), Eigen::VectorXd::Constant(1, c.v()));
                                          }));
     if (!cfg_.network.medium.empty()) {
-      const std::string dir = uplink ? "uplink" : "downlink";
-      offer_ = own(p.writer<msg::MediumOffer>(dds::topic_name(loop.name, dir + "_offer"), dds::TopicClass::Sample));
+      offer_ =
+          own(p.writer<msg::MediumOffer>(dds::topic_name(loop.name, topic::offer(uplink)), dds::TopicClass::Sample));
       medium_in_ =
-          own(p.reader<msg::MediumOutcome>(dds::topic_name(loop.name, dir + "_medium"), dds::TopicClass::Sample,
+          own(p.reader<msg::MediumOutcome>(dds::topic_name(loop.name, topic::medium(uplink)), dds::TopicClass::Sample,
                                            [this](const msg::MediumOutcome& o) { on_outcome(o); }));
     }
   }
