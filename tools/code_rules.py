@@ -31,9 +31,11 @@ NOT_PRODUCT = ("tests/", "tools/bench/", "examples/", "build/", "idl/generated/"
 
 
 def source_files(root=ROOT):
-    """The files git tracks (a clean clone's), else every file under root; relative paths."""
+    """The files git tracks and the new ones it does not ignore (a file not yet added is checked too),
+    else every file under root; relative paths."""
     try:
-        out = subprocess.run(["git", "-C", root, "ls-files"], capture_output=True, text=True, check=True).stdout
+        out = subprocess.run(["git", "-C", root, "ls-files", "--cached", "--others", "--exclude-standard"],
+                             capture_output=True, text=True, check=True).stdout
         files = [f for f in out.splitlines() if os.path.isfile(os.path.join(root, f))]
     except (OSError, subprocess.CalledProcessError):
         files = [os.path.relpath(os.path.join(d, f), root) for d, _, fs in os.walk(root) for f in fs
