@@ -14,6 +14,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "common/monotonic.hpp"
 #include "common/realtime_setup.hpp"
 
 namespace ncs {
@@ -21,11 +22,6 @@ namespace {
 
 namespace kb = ncs::kobuki;
 constexpr double kPi = 3.14159265358979323846;
-
-std::int64_t monotonic_ns() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch())
-      .count();
-}
 
 std::string fixed(double v, int digits) {
   char b[64];

@@ -1,9 +1,7 @@
 #include "channel/medium_node.hpp"
 
 #include <algorithm>
-#include <cmath>
 #include <filesystem>
-#include <map>
 #include <memory>
 #include <mutex>
 

@@ -1,8 +1,6 @@
 // Helpers shared by the loop nodes: header filling, expected match counts.
 #pragma once
 
-#include <mutex>
-#include <set>
 #include <string>
 #include <vector>
 

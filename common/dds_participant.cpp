@@ -1,3 +1,4 @@
+#include "common/monotonic.hpp"
 #include "common/dds_participant.hpp"
 
 #include "common/dds_security.hpp"
@@ -27,11 +28,7 @@ std::string type_name(const Scenario& s, const std::string& short_type) {
   return s.dds.ros2_names ? "ncs::msg::dds_::" + short_type + "_" : "ncs::msg::" + short_type;
 }
 
-std::int64_t monotonic_ns() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
-}
+std::int64_t monotonic_ns() { return ncs::monotonic_ns(); }
 
 namespace detail {
 // Fast DDS stamps receptions with the system clock: shift it onto the monotonic clock. A stamp

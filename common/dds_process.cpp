@@ -119,6 +119,7 @@ HeartbeatLink::HeartbeatLink(ProcessContext& ctx, const LoopConfig& loop, Node& 
       loop_(loop.name),
       clock_role_(loop.plant_process),
       node_(node),
+      gates_clock_(gates),
       gates_(gates ? loop_peer_roles(ctx.scenario, &loop) : std::vector<std::string>{}),
       check_(sample_rules(ctx.scenario.clock, loop.name, topic::kHeartbeat)) {
   const auto topic = dds::topic_name(loop_, topic::kHeartbeat);
@@ -133,17 +134,15 @@ void HeartbeatLink::on_heartbeat(const msg::Heartbeat& h) {
     std::lock_guard<std::mutex> lock(mutex_);
     if (!check_.begin(h.loop().c_str()).accept()) return;  // another loop's (its FAILED stops nothing here)
     const std::string role = h.role().to_string();
-    bool known = false;
-    for (auto& [r, state] : seen_)
-      if (r == role) {
-        state = h.state();
-        known = true;
-      }
-    if (!known) seen_.emplace_back(role, h.state());
+    const auto seen = std::find_if(seen_.begin(), seen_.end(), [&](const auto& s) { return s.first == role; });
+    if (seen != seen_.end())
+      seen->second = h.state();
+    else
+      seen_.emplace_back(role, h.state());
     if (h.state() >= msg::STATE_READY && h.state() != msg::STATE_FAILED &&
         std::find(ready_.begin(), ready_.end(), role) == ready_.end())
       ready_.push_back(role);
-    if (!gates_.empty() && h.state() == msg::STATE_FAILED && role != ctx_.beat_role())
+    if (gates_clock_ && h.state() == msg::STATE_FAILED && role != ctx_.beat_role())
       failed = role + " of loop " + loop_ + " failed: " + h.detail().to_string();
   }
   if (!failed.empty()) node_.peer_failed(failed);

@@ -184,6 +184,7 @@ class HeartbeatLink {
   std::string loop_;
   std::string clock_role_;  // loop.plant_process
   Node& node_;
+  bool gates_clock_;                // this link is the loop's clock's: it gates its start, hears peer failures
   std::vector<std::string> gates_;  // the clock: loop_peer_roles; else empty
   mutable std::mutex mutex_;
   SampleCheck check_;  // under mutex_

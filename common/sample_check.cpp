@@ -1,3 +1,4 @@
+#include "common/monotonic.hpp"
 #include "common/sample_check.hpp"
 #include "common/topics.hpp"
 
@@ -12,11 +13,6 @@ namespace {
 
 constexpr const char* kNames[kRejectReasons] = {"wrong_loop", "non_finite", "bad_length",
                                                 "bad_field",  "stale_k",    "future_k"};
-
-std::int64_t steady_ns() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch())
-      .count();
-}
 
 std::string num(double v) {
   char buf[40];
@@ -113,7 +109,7 @@ SampleCheck& SampleCheck::field(bool ok, const char* what) {
   return *this;
 }
 
-bool SampleCheck::accept() { return accept(steady_ns()); }
+bool SampleCheck::accept() { return accept(monotonic_ns()); }
 
 bool SampleCheck::accept(std::int64_t now_ns) {
   if (failed_ == 0 && rules_.check_k) {

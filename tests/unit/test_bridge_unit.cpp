@@ -113,7 +113,7 @@ TEST(BridgeUnit, TheTargetReachesTheWheelsOnlyOnceStartedAndRampedByTheLimit) {
     const std::size_t c1 = rows.find(',', at), c2 = rows.find(',', c1 + 1);
     top = std::max(top, std::stod(rows.substr(c2 + 1)));
   }
-  EXPECT_GE(n, 10u) << rows;
+  EXPECT_GE(n, 6u) << rows;  // 0.3 m/s at 1 m/s^2 in steps of at most 50 ms: 6 commands at the least
   EXPECT_NEAR(top, 0.3, 0.021) << rows;
   EXPECT_TRUE(r.unit->finish()) << "the final stop was not sent";
   EXPECT_TRUE(wait_until([&] { return r.commanded_mm_s() == 0; })) << "still driving after finish()";

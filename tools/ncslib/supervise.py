@@ -246,15 +246,19 @@ class _Run:
             elif a.startswith("@program:"):
                 cmd.append(shutil.which(a[9:]) or a[9:])
             else:
-                cmd.append(a.replace("{domain}", str(self.domain)).replace("{out}", self.out))
+                cmd.append(self._fill(a))
         return cmd
+
+    def _fill(self, text):
+        """{domain} and {out} of a plan entry's text: this run's."""
+        return text.replace("{domain}", str(self.domain)).replace("{out}", self.out)
 
     def _settle(self, entry):
         """What the plan says to wait for once the process started: a path it creates (a simulated
         base's pseudo-terminal link, 2 s at most), or a time (a server with nothing to wait on)."""
         path = entry.get("wait_for_path")
         if path:
-            path = path.replace("{domain}", str(self.domain)).replace("{out}", self.out)
+            path = self._fill(path)
             for _ in range(100):
                 if os.path.exists(path):
                     break
