@@ -373,8 +373,52 @@ class Reader : public fdds::DataReaderListener, public Pollable {
       p_.subscriber_->delete_datareader(r_);
     }
   }
+  // Fast DDS calls this holding the reader's own lock, and a poll (below) takes that lock inside
+  // take_mutex_: waiting here for take_mutex_ would close the circle (the main thread's poll
+  // waiting for the reader's lock, the middleware's thread for take_mutex_: a hang seen in
+  // CI). So a middleware thread never waits: a poll holds take_mutex_ and takes this sample.
   void on_data_available(fdds::DataReader* reader) override {
-    std::lock_guard<std::mutex> lock(take_mutex_);
+    std::unique_lock<std::mutex> lock(take_mutex_, std::try_to_lock);
+    if (!lock.owns_lock()) {
+      missed_ = true;  // the poll that holds it takes again before it returns
+      return;
+    }
+    take_all(reader);
+  }
+  std::string topic() const { return r_ ? r_->get_topicdescription()->get_name() : std::string(); }
+  Participant& participant() const { return p_; }
+  // Takes what is waiting without a notification (a safety net: the process runtime calls it
+  // every few milliseconds, so a coalesced data-available notification cannot stall a loop; and
+  // dds.dispatch: waitset's thread). Never blocks on a middleware thread that is taking.
+  void poll() override {
+    if (!r_) return;
+    do {
+      if (!missed_ && r_->get_unread_count() == 0) return;
+      std::unique_lock<std::mutex> lock(take_mutex_, std::try_to_lock);
+      if (!lock.owns_lock()) return;  // a middleware thread is taking (it holds the reader's lock)
+      missed_ = false;
+      take_all(r_);
+    } while (missed_);
+  }
+  void on_subscription_matched(fdds::DataReader*, const fdds::SubscriptionMatchedStatus& s) override {
+    status.writers.change(eprosima::fastrtps::rtps::iHandle2GUID(s.last_publication_handle), s.current_count_change);
+    status.matched = s.current_count;
+  }
+  void on_sample_lost(fdds::DataReader*, const fdds::SampleLostStatus& s) override {
+    if (s.total_count_change > 0) status.lost_reported += static_cast<std::uint64_t>(s.total_count_change);
+  }
+  void on_requested_deadline_missed(fdds::DataReader*, const fdds::RequestedDeadlineMissedStatus&) override {
+    if (deadlines_armed()) status.deadline_misses++;
+  }
+  void on_liveliness_changed(fdds::DataReader*, const fdds::LivelinessChangedStatus& s) override {
+    status.alive_writers = s.alive_count;
+    if (s.not_alive_count_change > 0) status.lost_writers += s.not_alive_count_change;
+  }
+  ReaderStatus status;
+
+ private:
+  // Under take_mutex_: every waiting sample to the callback (or the dispatcher).
+  void take_all(fdds::DataReader* reader) {
     fdds::SampleInfo info;
     while (reader->take_next_sample(&sample_, &info) == ReturnCode_t::RETCODE_OK) {
       if (!info.valid_data) continue;
@@ -396,34 +440,11 @@ class Reader : public fdds::DataReaderListener, public Pollable {
       cb_(sample_, rx);
     }
   }
-  std::string topic() const { return r_ ? r_->get_topicdescription()->get_name() : std::string(); }
-  Participant& participant() const { return p_; }
-  // Takes what is waiting without a notification (a safety net: the process runtime calls it
-  // every few milliseconds, so a coalesced data-available notification cannot stall a loop).
-  void poll() override {
-    if (r_ && r_->get_unread_count() > 0) on_data_available(r_);
-  }
-  void on_subscription_matched(fdds::DataReader*, const fdds::SubscriptionMatchedStatus& s) override {
-    status.writers.change(eprosima::fastrtps::rtps::iHandle2GUID(s.last_publication_handle), s.current_count_change);
-    status.matched = s.current_count;
-  }
-  void on_sample_lost(fdds::DataReader*, const fdds::SampleLostStatus& s) override {
-    if (s.total_count_change > 0) status.lost_reported += static_cast<std::uint64_t>(s.total_count_change);
-  }
-  void on_requested_deadline_missed(fdds::DataReader*, const fdds::RequestedDeadlineMissedStatus&) override {
-    if (deadlines_armed()) status.deadline_misses++;
-  }
-  void on_liveliness_changed(fdds::DataReader*, const fdds::LivelinessChangedStatus& s) override {
-    status.alive_writers = s.alive_count;
-    if (s.not_alive_count_change > 0) status.lost_writers += s.not_alive_count_change;
-  }
-  ReaderStatus status;
-
- private:
   Participant& p_;
   std::function<void(const T&, const Received&)> cb_;
   fdds::DataReader* r_{nullptr};
   std::mutex take_mutex_;
+  std::atomic<bool> missed_{false};  // a middleware thread found take_mutex_ held by a poll
   T sample_;
   std::map<eprosima::fastrtps::rtps::GUID_t, std::uint64_t> last_seq_;  // per writer, under take_mutex_
   friend class Participant;

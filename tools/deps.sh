@@ -13,6 +13,7 @@ PACKAGES=(
   openssl
   python3-distributed chromium libjs-dygraphs libjs-chart.js fonts-dejavu-core linux-perf
   rt-tests stress-ng clang-format
+  gdb
 )
 # Foxglove's MCAP readers for tests/integration/test_mcap.py, the exact versions of tests/mcap/package-lock.json,
 # into tests/mcap/node_modules (gitignored); again only when the lock file is newer than the installed tree.

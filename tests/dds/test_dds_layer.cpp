@@ -1,8 +1,12 @@
 // The middleware layer in one process: the loopback participant's transport and QoS as
 // docs/TOPICS.md states them, the installed XML profile, and a typed round trip.
+#include <atomic>
 #include <chrono>
+#include <cstdio>
+#include <cstdlib>
 #include <functional>
 #include <thread>
+#include <vector>
 
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
@@ -254,4 +258,70 @@ TEST(DdsLayer, StatusReaderKeepsEveryWritersSampleUntilTaken) {
   sub->delete_datareader(ours);
   sub->delete_datareader(last_only);
   b.raw()->delete_subscriber(sub);
+}
+
+// The runtime's main thread polls every reader every few milliseconds (a safety net for a
+// coalesced data-available notification) while the middleware's threads deliver on theirs, and
+// Fast DDS calls on_data_available holding the reader's own lock. A poll that held the take lock
+// while it waited for the reader's lock, and a delivery that held the reader's lock while it
+// waited for the take lock, hung a channel's main thread in CI. Here a writer of this process
+// delivers at full speed (on its own thread, under the reader's lock) while two threads poll
+// without pause: every sample arrives once and in order, and the pollers never stop.
+TEST(DdsLayer, PollsAndDeliveriesNeverWaitForEachOther) {
+  const auto s = scenario(ncs::ClockMode::Lockstep);  // reliable, KEEP_ALL: every sample, in order
+  Participant a(s, test_domain(), "writer"), b(s, test_domain(), "pollers");
+  constexpr std::uint64_t kSamples = 20000;
+  std::atomic<std::uint64_t> got{0}, out_of_order{0}, polls{0};
+  auto r = b.reader<ncs::msg::Measurement>(
+      "ncs/test/polled", TopicClass::Sample,
+      [&](const ncs::msg::Measurement& x) {
+        if (x.header().k() != got.load()) out_of_order++;
+        got++;
+      },
+      ReaderRole::Record);
+  auto w = a.writer<ncs::msg::Measurement>("ncs/test/polled", TopicClass::Sample);
+  for (int i = 0; i < 500 && (w->matched() < 1 || r->status.matched < 1); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ASSERT_GE(w->matched(), 1) << "writer and reader did not match over the loopback transport";
+  std::atomic<bool> stop{false};
+  std::vector<std::thread> pollers;
+  for (int i = 0; i < 2; ++i)
+    pollers.emplace_back([&] {
+      while (!stop) {
+        b.poll_readers();
+        polls++;
+      }
+    });
+  std::thread writer([&] {
+    ncs::msg::Measurement x;
+    x.header().loop("test");
+    x.y({1.0, 2.0});
+    for (std::uint64_t k = 0; k < kSamples && !stop; ++k) {
+      x.header().k(k);
+      w->publish(x);
+    }
+  });
+  // Wait on progress: a hang is pollers or deliveries that stop moving for 10 s.
+  std::uint64_t last_polls = 0, last_got = 0;
+  auto moved = std::chrono::steady_clock::now();
+  while (got < kSamples) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    if (polls != last_polls && (got != last_got || got == kSamples)) moved = std::chrono::steady_clock::now();
+    last_polls = polls;
+    last_got = got;
+    if (std::chrono::steady_clock::now() - moved > std::chrono::seconds(10)) {
+      // The stuck threads cannot be joined: say what stopped and end the test binary.
+      std::fprintf(stderr, "HUNG: polls stuck at %llu, samples at %llu of %llu for 10 s\n",
+                   static_cast<unsigned long long>(last_polls), static_cast<unsigned long long>(last_got),
+                   static_cast<unsigned long long>(kSamples));
+      std::fflush(stderr);
+      std::_Exit(1);
+    }
+  }
+  stop = true;
+  writer.join();
+  for (auto& t : pollers) t.join();
+  EXPECT_EQ(got.load(), kSamples);
+  EXPECT_EQ(out_of_order.load(), 0u);
+  EXPECT_GT(polls.load(), 0u);
 }

@@ -2,7 +2,9 @@
 their state, scheduling and threads, and stopping them (terminate). Knows nothing of scenarios."""
 import ctypes
 import os
+import re
 import signal
+import shutil
 import subprocess
 import time
 
@@ -234,6 +236,41 @@ def thread_report(procs):
                 pass
             out.append(line)
     return "\n".join(out) + "\n"
+
+
+def user_stacks(pid, timeout=20.0):
+    """Every thread's call stack of a live process (gdb, as root or with ptrace allowed), or ''.
+    The evidence of a hang that wchan alone does not give: which lock the main thread waits for,
+    and who holds it."""
+    gdb = shutil.which("gdb")
+    if not gdb:
+        return ""
+    try:
+        r = subprocess.run([gdb, "-p", str(pid), "-batch", "-nx", "-ex", "set pagination off",
+                            "-ex", "thread apply all bt 24"], capture_output=True, text=True, timeout=timeout)
+    except (OSError, subprocess.TimeoutExpired):
+        return ""
+    return r.stdout if "Thread " in r.stdout else ""
+
+
+def stack_summary(stacks, frames=6):
+    """gdb's 'thread apply all bt' in one line per thread: its name and innermost functions."""
+    out = []
+    for block in re.split(r"\n(?=Thread \d+ )", stacks.strip()):
+        lines = block.splitlines()
+        if not lines or not lines[0].startswith("Thread "):
+            continue
+        name = re.search(r'"([^"]*)"\)?:?\s*$', lines[0])
+        fns = []
+        for l in lines[1:]:
+            m = re.match(r"#\d+\s+(?:0x[0-9a-f]+ in )?(.+?) \(", l)
+            if m:
+                fns.append(m.group(1)[-70:])
+        # The innermost call (what it waits in), then the named callers (libc's internals and
+        # the stripped middleware's unnamed frames say nothing).
+        named = [f for f in fns[1:] if f != "??" and not f.startswith("_")]
+        out.append(f"{name.group(1) if name else '?'}: " + " < ".join((fns[:1] + named)[:frames]))
+    return out
 
 
 def terminate(procs, grace=5.0, sig=signal.SIGTERM, demote_first=False):

@@ -78,6 +78,11 @@ def clean_shm(min_age=2.0, tool=True):
                 continue
             if f.endswith("_el") or (f.startswith("fastrtps_port") and (f + "_el") in files):
                 continue  # port and segment lock files: fastdds shm clean decides, it tests their locks
+            if f.startswith("sem.fastrtps_port") and f.endswith("_mutex") and f[4:-6] in files:
+                # A port's mutex is open only while a process opens the port: unmapped most of the
+                # time, yet removing it under a port in use lets two processes each create their
+                # own and open the port at once. fastdds shm clean removes it with a zombie port.
+                continue
             # A port whose lock file is gone and that no process maps was left by a killed process.
             os.remove(p)
             removed += 1

@@ -16,7 +16,7 @@ from .keys import require_keystore
 from .paths import binary, log, test_break
 from .plan import plan
 from .live import LiveError
-from .procs import AlivePipe, Proc, exit_text, process_state, terminate, thread_report
+from .procs import AlivePipe, Proc, exit_text, process_state, stack_summary, terminate, thread_report, user_stacks
 from . import figures, wall
 from .report import print_summary, show_progress, summarize, warn_incomplete_records
 from .shm import clean_domain_ports, clean_shm, remove_run_shm, shm_files_of
@@ -383,14 +383,21 @@ class _Run:
             p = next(q for q in self.procs if q is not p)
         who = p.name if pid in (None, p.p.pid) else f"{p.name} (pid {pid} under pid {p.p.pid})"
         report = os.path.join(self.out, "logs", "hang-threads.txt")
+        # A blocked process (sleeping, not stopped by a signal): where its threads wait (gdb,
+        # a few seconds) is the only evidence of a deadlock; a run in CI leaves nothing else.
+        stacks = user_stacks(pid, timeout=8.0) if pid and str(state).startswith(("S", "D")) else ""
         try:
             with open(report, "w") as f:
                 f.write(thread_report(self.procs + self.sims))
+                if stacks:
+                    f.write(f"\n{who}: every thread's call stack (gdb)\n{stacks}")
         except OSError:
             report = None
         self._fail(f"{who} stopped answering: no sign of life for {silent:.1f} s, process state {state}; "
                    f"killing it and stopping the run" + (f" (every thread of the run: {report})" if report else ""),
                    f"{who} stopped answering (process state {state})")
+        for line in stack_summary(stacks)[:16]:  # the evidence, in the log of a run that is gone (CI)
+            sys.stderr.write(f"ncs:   {who} thread {line}\n")
         if self._stopped:  # said after the cause, so that the first failure line stays the stopped one's
             first = self._failed_procs[0]
             how = first.describe_exit() if first.poll() is not None else "reported a failure"
