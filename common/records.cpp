@@ -634,10 +634,17 @@ void timing_json(const Scenario& s, const LoopConfig& loop, const LoopScan& sc, 
   };
   nlohmann::json signals = nlohmann::json::object();
   std::string reason;
+  // Anchored, the measurement's lateness is the hop from the plant to the sensor (it samples the
+  // plant's state of each instant when it arrives): the uplink's delay absorbs it, and what it
+  // does not absorb is measurement_q's lateness. So it is reported, not judged (unless the uplink
+  // is an external unit, which anchors nothing).
+  const bool measurement_absorbed = s.clock.anchoring && !unit_external(loop, "uplink");
   for (const char* sig : kTimedSignals) {
     const TimingTally t = tally(sig);
     signals[sig] = t.json();
-    if (reason.empty() && t.degraded()) {
+    const bool judged = !(measurement_absorbed && std::string(sig) == "measurement");
+    signals[sig]["judged"] = judged;
+    if (judged && reason.empty() && t.degraded()) {
       std::ostringstream r;
       // The count decides (more than 1 %); the p99 of the histogram is its estimate and may sit
       // just below the tolerance when the late samples are barely over 1 %.

@@ -12,8 +12,11 @@ namespace ncs {
 namespace {
 
 // The DDS adapter of the sensor unit (sensor_unit.hpp): state in, measurement out. Lockstep:
-// measures every state sample on arrival. Real time: samples the latest state on the unit's
-// timer every period and stamps the sampling time.
+// measures every state sample on arrival. Real time, anchored: measures the state of each
+// sampling instant of the plant's grid on its arrival (the middleware's thread), stamped with the
+// instant; the main thread's timer takes the latest state for an instant whose state is a whole
+// period late. Not anchored: samples the latest state on the unit's own timer every period and
+// stamps the sampling time.
 class SensorNode : public Node {
  public:
   SensorNode(ProcessContext& ctx, const LoopConfig& loop)
@@ -23,6 +26,8 @@ class SensorNode : public Node {
         unit_(loop.sensor, ctx.scenario.clock.period, ctx.scenario.clock.last_sample()),
         check_(sample_rules(ctx.scenario.clock, loop.name, topic::kState)),
         late_(ctx.scenario.clock) {
+    if (realtime_ && ctx.scenario.clock.anchoring)
+      unit_.anchor_to_plant(ctx.scenario.clock.state_rate_factor, ctx.scenario.clock.duration);
     auto& p = *ctx.participant;
     out_ = own(p.writer<msg::Measurement>(dds::topic_name(loop.name, topic::kMeasurement), dds::TopicClass::Sample));
     in_ = own(p.reader<msg::PlantState>(dds::topic_name(loop.name, topic::kState), dds::TopicClass::Sample,
@@ -36,10 +41,7 @@ class SensorNode : public Node {
   void tick(std::int64_t now) override {
     if (!realtime_ || !started_) return;
     std::lock_guard<std::mutex> lock(mutex_);
-    if (const auto d = unit_.due(now)) {
-      late_.add(d->intended_ns, now);  // the sampling instant t0 + k T missed by more than the tolerance
-      sample(latest_, d->k, d->t, now, d->intended_ns);
-    }
+    if (const auto d = unit_.due(now)) take(*d, now);
   }
   std::int64_t next_tick(std::int64_t now) const override {
     if (!realtime_ || !started_) return Node::next_tick(now);
@@ -47,9 +49,14 @@ class SensorNode : public Node {
     return std::min(unit_.next_tick(now), Node::next_tick(now));
   }
   std::uint64_t last_k() const override { return k_; }
-  // Real time: samples taken later than their instant t0 + k T + clock.timing_tolerance.
+  // Real time: samples taken later than their instant t0 + k T + clock.timing_tolerance; on the
+  // plant's grid, instants whose state came a whole period late or never (the hop from the plant
+  // is lateness the uplink absorbs, docs/TOPICS.md "Timing").
   std::uint64_t deadline_misses() const override {
-    if (realtime_) return late_.late();
+    if (realtime_) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      return unit_.on_plant_grid() ? unit_.misses() : late_.late();
+    }
     return in_->status.deadline_misses;
   }
   std::string detail() const override { return rejection_detail({&check_, &heartbeats().check()}); }
@@ -70,6 +77,14 @@ class SensorNode : public Node {
     std::lock_guard<std::mutex> lock(mutex_);
     latest_ = s;
     unit_.state_known();
+    // A state means the plant has started (it may come before this node's start()).
+    if (const auto d = unit_.state_arrived(s.header().k(), s.header().intended_ns())) take(*d, dds::monotonic_ns());
+  }
+  // Real time (under mutex_): sample d of the latest state. Anchored, the instant is the plant's
+  // and the stamp too (the uplink's delay counts from it: the hop from the plant is absorbed).
+  void take(const SampleDue& d, std::int64_t now) {
+    late_.add(d.intended_ns, now);  // the sampling instant missed by more than the tolerance
+    sample(latest_, d.k, d.t, unit_.on_plant_grid() ? d.intended_ns : now, d.intended_ns);
   }
   // Real time: under mutex_ (from tick); lockstep: from the state callback alone.
   void sample(const msg::PlantState& s, std::uint64_t k, double t, std::int64_t stamp, std::int64_t intended = 0) {

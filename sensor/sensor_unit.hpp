@@ -1,10 +1,17 @@
 // The sensor of Fig. 1 without DDS: measures (SensorModel: x plus seeded noise) and, in real
-// time, its sampling timer: samples k = 0..N (N = duration / period, as in lockstep) at
-// t0 + k T, t0 being the first tick once a state is known; a sample taken more than a whole
-// period after its due time counts as a missed sampling deadline. ncs-sensor (sensor_node.cpp)
-// and ncs-sim compose it.
+// time, its sampling instants: samples k = 0..N (N = duration / period, as in lockstep).
+// Anchored to the plant (clock.anchoring, and states stamped with their intended time): the
+// instants are the plant's own grid t0 + k T (t0 learned from the states' intended times), and
+// sample k is the state whose integration time is the latest at or before k T, measured when it
+// arrives: y_k = x(k T) as in lockstep (for an integer clock.state_rate_factor), the hop from
+// the plant is then lateness the uplink's anchoring absorbs, not a hidden delay. A state that has
+// not come a whole period after its instant is replaced by the latest one (the timer; a missed
+// sampling deadline). Not anchored (or a plant that stamps no intended time): the sensor's own
+// timer, t0 the first tick once a state is known, measuring the latest state, whose age is then
+// anything up to a period plus the hop. ncs-sensor (sensor_node.cpp) and ncs-sim compose it.
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 #include <limits>
 #include <optional>
@@ -22,23 +29,56 @@ struct SampleDue {
 class SensorUnit {
  public:
   SensorUnit(const SensorConfig& cfg, double period, std::uint64_t last_sample)
-      : model_(cfg), period_ns_(static_cast<std::int64_t>(period * 1e9)), last_sample_(last_sample) {}
+      : model_(cfg), period_(period), period_ns_(static_cast<std::int64_t>(period * 1e9)), last_sample_(last_sample) {}
 
   Eigen::VectorXd measure(const Eigen::VectorXd& x) { return model_.measure(x); }
 
-  // Real time: a state is known (the timer starts at the next tick).
+  // Real time: sample on the plant's grid (see above); the plant publishes state j at
+  // t0 + ceil(min(j T / rate, duration)) (plant_unit.hpp's publish_time).
+  void anchor_to_plant(double state_rate_factor, double duration) {
+    anchored_ = true;
+    rate_ = state_rate_factor;
+    duration_ = duration;
+  }
+
+  // Real time: a state is known (the own timer starts at the next tick).
   void state_known() { have_state_ = true; }
 
-  // Real time, at now_ns: the sample due, if any (the caller measures the latest state and
-  // then calls taken(k)).
+  // Real time, anchored: state j, intended (published) at state_intended_ns, arrived. Returns
+  // the sample it completes, if any and not taken yet (the caller measures this state and then
+  // calls taken(k)); nothing when the plant stamps no intended time (the own timer then).
+  std::optional<SampleDue> state_arrived(std::uint64_t j, std::int64_t state_intended_ns) {
+    if (!anchored_ || state_intended_ns <= 0) return std::nullopt;
+    const double sj = static_cast<double>(j) / rate_;  // its integration time, in periods
+    if (plant_t0_ns_ == 0)
+      plant_t0_ns_ = state_intended_ns - ceil_ns(std::min(static_cast<double>(j) * period_ / rate_, duration_));
+    have_state_ = true;
+    // The instant k with j / rate <= k < (j + 1) / rate, if any (at most one: rate >= 1).
+    const double kf = std::ceil(sj - 1e-9);
+    if (kf >= static_cast<double>(j + 1) / rate_ - 1e-9) return std::nullopt;
+    const auto k = static_cast<std::uint64_t>(kf);
+    if (k < k_ || k > last_sample_) return std::nullopt;  // taken already (the timer), or past the end
+    misses_ += k - k_;  // instants whose state never came (nor the timer in time): no sample
+    return SampleDue{k, static_cast<double>(k) * period_s(), instant(k)};
+  }
+
+  // Real time, at now_ns: the sample due on the timer, if any (the caller measures the latest
+  // state and then calls taken(k)). Anchored: a sample whose state is a whole period late.
   std::optional<SampleDue> due(std::int64_t now_ns) {
     if (!have_state_ || k_ > last_sample_) return std::nullopt;
+    if (plant_t0_ns_ != 0) {
+      const std::int64_t at = instant(k_);
+      if (now_ns < at + period_ns_) return std::nullopt;
+      misses_++;
+      return SampleDue{k_, static_cast<double>(k_) * period_s(), at};
+    }
     if (t0_ns_ == 0) t0_ns_ = now_ns;
     const std::int64_t at = t0_ns_ + static_cast<std::int64_t>(k_) * period_ns_;
     if (now_ns < at) return std::nullopt;
     if (now_ns - at > period_ns_) misses_++;  // a whole period late: the sampling deadline was missed
     return SampleDue{k_, static_cast<double>(now_ns - t0_ns_) * 1e-9, at};
   }
+  bool on_plant_grid() const { return plant_t0_ns_ != 0; }
   // Sample k went out: the next one is k + 1 (lockstep too: the node's progress).
   void taken(std::uint64_t k) { k_ = k + 1; }
 
@@ -47,6 +87,7 @@ class SensorUnit {
   std::int64_t next_tick(std::int64_t now_ns) const {
     if (!have_state_) return now_ns + 1000000LL;  // waiting for the plant's first state
     if (k_ > last_sample_) return std::numeric_limits<std::int64_t>::max();
+    if (plant_t0_ns_ != 0) return instant(k_) + period_ns_;  // the fallback: states come on their own
     if (t0_ns_ == 0) return now_ns;
     return t0_ns_ + static_cast<std::int64_t>(k_) * period_ns_;
   }
@@ -54,11 +95,23 @@ class SensorUnit {
   std::uint64_t misses() const { return misses_; }
 
  private:
+  double period_s() const { return period_; }
+  static std::int64_t ceil_ns(double seconds) { return static_cast<std::int64_t>(std::ceil(seconds * 1e9)); }
+  // Sampling instant k on the plant's grid (the plant's own rounding: state k's time for rate 1).
+  std::int64_t instant(std::uint64_t k) const {
+    return plant_t0_ns_ + ceil_ns(std::min(static_cast<double>(k) * period_s(), duration_));
+  }
+
   SensorModel model_;
+  double period_;
   std::int64_t period_ns_;
   std::uint64_t last_sample_;
   bool have_state_{false};
-  std::int64_t t0_ns_{0};
+  std::int64_t t0_ns_{0};  // own timer's t0
+  bool anchored_{false};
+  double rate_{1.0};             // clock.state_rate_factor
+  double duration_{0.0};         // clock.duration
+  std::int64_t plant_t0_ns_{0};  // anchored: the plant's t0, once a stamped state came
   std::uint64_t k_{0};
   std::uint64_t misses_{0};
 };

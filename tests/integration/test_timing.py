@@ -174,7 +174,10 @@ class Timing(t.RunTestCase):
                 self.assertLess(abs(got[key] - percentile(lat, p)), 0.01 * abs(percentile(lat, p)) + 0.01, (sig, key))
             self.assertAlmostEqual(got["lateness_max_us"], max(lat), places=2)
         self.assertEqual(tim["lateness_p99_us"], tim["signals"]["input"]["lateness_p99_us"])
-        degraded = any(100 * tim["signals"][sig]["late_samples"] > tim["signals"][sig]["samples"] for sig in TIMED)
+        # Anchored, the measurement's lateness (the hop from the plant) is absorbed by the uplink: not judged.
+        self.assertEqual([sig for sig in TIMED if not tim["signals"][sig]["judged"]], ["measurement"])
+        degraded = any(100 * tim["signals"][sig]["late_samples"] > tim["signals"][sig]["samples"]
+                       for sig in TIMED if tim["signals"][sig]["judged"])
         self.assertEqual(tim["verdict"], "degraded" if degraded else "ok", json.dumps(tim, indent=1))
         self.assertEqual(s["timing"]["verdict"], tim["verdict"])
         # The channels: their deliveries' figures and the packets whose hops outlasted the delay.

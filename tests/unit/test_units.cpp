@@ -294,6 +294,80 @@ TEST(SensorUnit, SamplesOnItsTimerFromTheFirstStateToTheLastSample) {
   EXPECT_EQ(s.next_tick(1000 * kMs), std::numeric_limits<std::int64_t>::max());
 }
 
+// Anchored to the plant: the instants are the plant's grid, learned from its states' intended
+// times, and sample k is state k measured on its arrival, whenever in the period it arrives.
+// The own timer (the negative control, anchoring off) samples the latest state on a grid of its
+// own: a state that comes after the timer's instant is measured a period later.
+TEST(SensorUnit, AnchoredSamplesAreThePlantsStatesOnThePlantsGrid) {
+  const std::int64_t t0 = 1000 * kMs;  // the plant's t0
+  SensorUnit s(SensorConfig{}, 0.01, 5);
+  s.anchor_to_plant(1.0, 0.05);
+  // State 0 intended at t0, arriving 0.4 ms later: sample 0 at the instant t0.
+  auto d = s.state_arrived(0, t0);
+  ASSERT_TRUE(d);
+  EXPECT_EQ(d->k, 0u);
+  EXPECT_EQ(d->intended_ns, t0);
+  EXPECT_EQ(d->t, 0.0);
+  s.taken(0);
+  EXPECT_EQ(s.next_tick(t0), t0 + 20 * kMs);  // the fallback: instant 1 + a period
+  // State 1 arrives 3 ms after its instant (a slow hop): still sample 1, at instant 1.
+  EXPECT_FALSE(s.due(t0 + 13 * kMs));
+  d = s.state_arrived(1, t0 + 10 * kMs);
+  ASSERT_TRUE(d);
+  EXPECT_EQ(d->k, 1u);
+  EXPECT_EQ(d->intended_ns, t0 + 10 * kMs);
+  EXPECT_NEAR(d->t, 0.01, 1e-15);
+  s.taken(1);
+  EXPECT_EQ(s.misses(), 0u);
+  // State 2 never comes: a period after instant 2 the timer takes the latest state (a miss);
+  // state 2 arriving after that completes nothing, state 3 is sample 3.
+  EXPECT_FALSE(s.due(t0 + 30 * kMs - 1));
+  d = s.due(t0 + 30 * kMs);
+  ASSERT_TRUE(d);
+  EXPECT_EQ(d->k, 2u);
+  EXPECT_EQ(d->intended_ns, t0 + 20 * kMs);
+  s.taken(2);
+  EXPECT_EQ(s.misses(), 1u);
+  EXPECT_FALSE(s.state_arrived(2, t0 + 20 * kMs));
+  d = s.state_arrived(3, t0 + 30 * kMs);
+  ASSERT_TRUE(d);
+  EXPECT_EQ(d->k, 3u);
+  s.taken(3);
+  // The end: sample 5 is the last (duration / period); state 6 completes nothing.
+  s.taken(s.state_arrived(4, t0 + 40 * kMs)->k);
+  s.taken(s.state_arrived(5, t0 + 50 * kMs)->k);
+  EXPECT_FALSE(s.state_arrived(6, t0 + 50 * kMs));
+  EXPECT_FALSE(s.due(t0 + 1000 * kMs));
+
+  // Negative control: the own timer starts at its first tick (0.4 ms after state 0 came) and
+  // samples whatever state is latest then; state 1 arriving 3 ms late is not there at its tick.
+  SensorUnit own(SensorConfig{}, 0.01, 5);
+  own.state_known();
+  EXPECT_FALSE(own.state_arrived(0, t0));  // not anchored: arrivals complete nothing
+  d = own.due(t0 + kMs / 2);
+  ASSERT_TRUE(d);
+  EXPECT_EQ(d->intended_ns, t0 + kMs / 2);  // its own instant, not the plant's
+}
+
+// clock.state_rate_factor 2: states every T / 2; sample k is state 2 k (time k T), the odd
+// states complete no sample.
+TEST(SensorUnit, AnchoredToAFasterStateStream) {
+  const std::int64_t t0 = 7 * kMs;
+  SensorUnit s(SensorConfig{}, 0.01, 10);
+  s.anchor_to_plant(2.0, 0.1);
+  EXPECT_FALSE(s.state_arrived(1, t0 + 5 * kMs));  // the first state seen is odd: t0 learned, no sample
+  auto d = s.state_arrived(2, t0 + 10 * kMs);
+  ASSERT_TRUE(d);
+  EXPECT_EQ(d->k, 1u);
+  EXPECT_EQ(d->intended_ns, t0 + 10 * kMs);
+  EXPECT_EQ(s.misses(), 1u);  // instant 0 had no sample (state 0 never came)
+  s.taken(1);
+  EXPECT_FALSE(s.state_arrived(3, t0 + 15 * kMs));
+  d = s.state_arrived(4, t0 + 20 * kMs);
+  ASSERT_TRUE(d);
+  EXPECT_EQ(d->k, 2u);
+}
+
 TEST(SensorUnit, NoiseIsSeededAndPerComponent) {
   SensorConfig c;
   c.noise_std = 0.1;
