@@ -390,15 +390,17 @@ class Reader : public fdds::DataReaderListener, public Pollable {
   // Takes what is waiting without a notification (a safety net: the process runtime calls it
   // every few milliseconds, so a coalesced data-available notification cannot stall a loop; and
   // dds.dispatch: waitset's thread). Never blocks on a middleware thread that is taking.
+  // After a pass it looks again (get_unread_count takes the reader's lock: a delivery that was
+  // turned away meanwhile is seen), a few passes at most (the next poll takes the rest).
   void poll() override {
     if (!r_) return;
-    do {
+    for (int pass = 0; pass < 4; ++pass) {
       if (!missed_ && r_->get_unread_count() == 0) return;
       std::unique_lock<std::mutex> lock(take_mutex_, std::try_to_lock);
       if (!lock.owns_lock()) return;  // a middleware thread is taking (it holds the reader's lock)
       missed_ = false;
       take_all(r_);
-    } while (missed_);
+    }
   }
   void on_subscription_matched(fdds::DataReader*, const fdds::SubscriptionMatchedStatus& s) override {
     status.writers.change(eprosima::fastrtps::rtps::iHandle2GUID(s.last_publication_handle), s.current_count_change);

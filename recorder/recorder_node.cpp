@@ -246,7 +246,11 @@ class RecorderNode : public Node {
            (!observe_[kMeas] || ready(meas_, topic::kMeasurement)) &&
            (!observe_[kMq] || ready(mq_, topic::kMeasurementQ)) && (!observe_[kCmd] || ready(cmd_, topic::kCommand)) &&
            (!observe_[kCq] || ready(cq_, topic::kCommandQ)) && (!observe_[kIn] || ready(in_, topic::kInput)) &&
-           (!observe_[kTel] || optional_[kTel] || ready(tel_, topic::kTelemetry));
+           (!observe_[kTel] || optional_[kTel] || ready(tel_, topic::kTelemetry)) &&
+           // The channels' reports too (their final one ends the run): a report writer never
+           // matched left a lockstep run's summary without the channel's counters (CI, once).
+           (unit_external(loop_, "uplink") || ready(stats_[0], topic::kUplinkStats)) &&
+           (unit_external(loop_, "downlink") || ready(stats_[1], topic::kDownlinkStats));
   }
   // Done once the plant finished, both channels sent their final report and every unit of
   // the loop said DONE (or FAILED), or 5 s after the plant finished.

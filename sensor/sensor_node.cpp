@@ -1,6 +1,7 @@
 #include "sensor/sensor_node.hpp"
 
 #include <cmath>
+#include <optional>
 
 #include "common/dds_loop.hpp"
 #include "common/lateness.hpp"
@@ -75,16 +76,41 @@ class SensorNode : public Node {
       return;
     }
     std::lock_guard<std::mutex> lock(mutex_);
-    latest_ = s;
-    unit_.state_known();
     // A state means the plant has started (it may come before this node's start()).
-    if (const auto d = unit_.state_arrived(s.header().k(), s.header().intended_ns())) take(*d, dds::monotonic_ns());
+    const auto k = unit_.state_arrived(s.header().k(), s.header().intended_ns());
+    if (k) {
+      const std::int64_t now = dds::monotonic_ns();
+      // Instants before k whose states did not come, and the timer has not taken yet: from the
+      // latest state before this one (no gap in the measurements).
+      while (unit_.next() < *k) {
+        const std::uint64_t missed = unit_.next();
+        unit_.stale();
+        take(unit_.at(missed), now);
+        if (unit_.next() == missed) return;  // the measurement failed (the node has failed)
+      }
+      latest_ = s;
+      ahead_.reset();
+      take(unit_.at(*k), now);
+      return;
+    }
+    if (!unit_.on_plant_grid()) {
+      latest_ = s;
+      unit_.state_known();
+    } else if (unit_.before_next(s.header().k())) {
+      latest_ = s;
+    } else {
+      ahead_ = s;  // later than the next instant: it stands for the instants after it only
+    }
   }
   // Real time (under mutex_): sample d of the latest state. Anchored, the instant is the plant's
   // and the stamp too (the uplink's delay counts from it: the hop from the plant is absorbed).
   void take(const SampleDue& d, std::int64_t now) {
     late_.add(d.intended_ns, now);  // the sampling instant missed by more than the tolerance
     sample(latest_, d.k, d.t, unit_.on_plant_grid() ? d.intended_ns : now, d.intended_ns);
+    if (ahead_ && unit_.before_next(ahead_->header().k())) {
+      latest_ = *ahead_;
+      ahead_.reset();
+    }
   }
   // Real time: under mutex_ (from tick); lockstep: from the state callback alone.
   void sample(const msg::PlantState& s, std::uint64_t k, double t, std::int64_t stamp, std::int64_t intended = 0) {
@@ -109,9 +135,10 @@ class SensorNode : public Node {
   dds::Reader<msg::PlantState>* in_{nullptr};
   mutable std::mutex mutex_;  // real time: unit_, latest_, m_
   SensorUnit unit_;
-  SampleCheck check_;   // used by the state reader's callback only
-  LatenessCount late_;  // real time: sampling instants missed by more than the tolerance
-  msg::PlantState latest_;
+  SampleCheck check_;                     // used by the state reader's callback only
+  LatenessCount late_;                    // real time: sampling instants missed by more than the tolerance
+  msg::PlantState latest_;                // anchored: the latest state not after the next instant
+  std::optional<msg::PlantState> ahead_;  // anchored: a state after the next instant, not yet usable
   msg::Measurement m_;
   std::atomic<bool> started_{false};
   std::atomic<std::uint64_t> k_{0};

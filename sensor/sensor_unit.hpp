@@ -45,32 +45,42 @@ class SensorUnit {
   void state_known() { have_state_ = true; }
 
   // Real time, anchored: state j, intended (published) at state_intended_ns, arrived. Returns
-  // the sample it completes, if any and not taken yet (the caller measures this state and then
-  // calls taken(k)); nothing when the plant stamps no intended time (the own timer then).
-  std::optional<SampleDue> state_arrived(std::uint64_t j, std::int64_t state_intended_ns) {
+  // the instant k it completes, if any, not taken yet and within the run; the caller first takes
+  // every instant before k still waiting (next() < k: their states did not come, measured from
+  // the latest state before this one, each a missed sampling deadline: at()), then k from this
+  // state, each followed by taken(k). Nothing when the plant stamps no intended time (the own
+  // timer then).
+  std::optional<std::uint64_t> state_arrived(std::uint64_t j, std::int64_t state_intended_ns) {
     if (!anchored_ || state_intended_ns <= 0) return std::nullopt;
-    const double sj = static_cast<double>(j) / rate_;  // its integration time, in periods
     if (plant_t0_ns_ == 0)
       plant_t0_ns_ = state_intended_ns - ceil_ns(std::min(static_cast<double>(j) * period_ / rate_, duration_));
     have_state_ = true;
     // The instant k with j / rate <= k < (j + 1) / rate, if any (at most one: rate >= 1).
+    const double sj = static_cast<double>(j) / rate_;
     const double kf = std::ceil(sj - 1e-9);
     if (kf >= static_cast<double>(j + 1) / rate_ - 1e-9) return std::nullopt;
     const auto k = static_cast<std::uint64_t>(kf);
     if (k < k_ || k > last_sample_) return std::nullopt;  // taken already (the timer), or past the end
-    misses_ += k - k_;  // instants whose state never came (nor the timer in time): no sample
-    return SampleDue{k, static_cast<double>(k) * period_s(), instant(k)};
+    if (!sampled_) k_ = k;  // the run's samples start at the first instant a state completes
+    return k;
   }
+  // Anchored: whether state j may stand for the next instant (its time is not after it): the
+  // latest such state is what a late or lost state's instant is measured from.
+  bool before_next(std::uint64_t j) const { return static_cast<double>(j) / rate_ <= static_cast<double>(k_) + 1e-9; }
+  // The next instant to take, and sample k on the plant's grid (anchored).
+  std::uint64_t next() const { return k_; }
+  SampleDue at(std::uint64_t k) const { return SampleDue{k, static_cast<double>(k) * period_s(), instant(k)}; }
+  // Anchored: an instant taken from a state that was not its own (late or lost): a missed deadline.
+  void stale() { misses_++; }
 
   // Real time, at now_ns: the sample due on the timer, if any (the caller measures the latest
   // state and then calls taken(k)). Anchored: a sample whose state is a whole period late.
   std::optional<SampleDue> due(std::int64_t now_ns) {
     if (!have_state_ || k_ > last_sample_) return std::nullopt;
     if (plant_t0_ns_ != 0) {
-      const std::int64_t at = instant(k_);
-      if (now_ns < at + period_ns_) return std::nullopt;
+      if (!sampled_ || now_ns < instant(k_) + period_ns_) return std::nullopt;
       misses_++;
-      return SampleDue{k_, static_cast<double>(k_) * period_s(), at};
+      return at(k_);
     }
     if (t0_ns_ == 0) t0_ns_ = now_ns;
     const std::int64_t at = t0_ns_ + static_cast<std::int64_t>(k_) * period_ns_;
@@ -80,14 +90,18 @@ class SensorUnit {
   }
   bool on_plant_grid() const { return plant_t0_ns_ != 0; }
   // Sample k went out: the next one is k + 1 (lockstep too: the node's progress).
-  void taken(std::uint64_t k) { k_ = k + 1; }
+  void taken(std::uint64_t k) {
+    k_ = k + 1;
+    sampled_ = true;
+  }
 
   // When due() must run next: soon while no state is known, the next sample's time, and the
   // far future once the run's last sample is taken.
   std::int64_t next_tick(std::int64_t now_ns) const {
     if (!have_state_) return now_ns + 1000000LL;  // waiting for the plant's first state
     if (k_ > last_sample_) return std::numeric_limits<std::int64_t>::max();
-    if (plant_t0_ns_ != 0) return instant(k_) + period_ns_;  // the fallback: states come on their own
+    if (plant_t0_ns_ != 0)  // the fallback (states come on their own)
+      return sampled_ ? instant(k_) + period_ns_ : now_ns + period_ns_;
     if (t0_ns_ == 0) return now_ns;
     return t0_ns_ + static_cast<std::int64_t>(k_) * period_ns_;
   }
@@ -112,6 +126,7 @@ class SensorUnit {
   double rate_{1.0};             // clock.state_rate_factor
   double duration_{0.0};         // clock.duration
   std::int64_t plant_t0_ns_{0};  // anchored: the plant's t0, once a stamped state came
+  bool sampled_{false};          // a sample was taken
   std::uint64_t k_{0};
   std::uint64_t misses_{0};
 };

@@ -303,39 +303,39 @@ TEST(SensorUnit, AnchoredSamplesAreThePlantsStatesOnThePlantsGrid) {
   SensorUnit s(SensorConfig{}, 0.01, 5);
   s.anchor_to_plant(1.0, 0.05);
   // State 0 intended at t0, arriving 0.4 ms later: sample 0 at the instant t0.
-  auto d = s.state_arrived(0, t0);
-  ASSERT_TRUE(d);
-  EXPECT_EQ(d->k, 0u);
-  EXPECT_EQ(d->intended_ns, t0);
-  EXPECT_EQ(d->t, 0.0);
+  auto k = s.state_arrived(0, t0);
+  ASSERT_EQ(k, std::optional<std::uint64_t>(0));
+  EXPECT_EQ(s.at(0).intended_ns, t0);
+  EXPECT_EQ(s.at(0).t, 0.0);
   s.taken(0);
   EXPECT_EQ(s.next_tick(t0), t0 + 20 * kMs);  // the fallback: instant 1 + a period
   // State 1 arrives 3 ms after its instant (a slow hop): still sample 1, at instant 1.
   EXPECT_FALSE(s.due(t0 + 13 * kMs));
-  d = s.state_arrived(1, t0 + 10 * kMs);
-  ASSERT_TRUE(d);
-  EXPECT_EQ(d->k, 1u);
-  EXPECT_EQ(d->intended_ns, t0 + 10 * kMs);
-  EXPECT_NEAR(d->t, 0.01, 1e-15);
+  k = s.state_arrived(1, t0 + 10 * kMs);
+  ASSERT_EQ(k, std::optional<std::uint64_t>(1));
+  EXPECT_EQ(s.at(1).intended_ns, t0 + 10 * kMs);
+  EXPECT_NEAR(s.at(1).t, 0.01, 1e-15);
   s.taken(1);
   EXPECT_EQ(s.misses(), 0u);
   // State 2 never comes: a period after instant 2 the timer takes the latest state (a miss);
   // state 2 arriving after that completes nothing, state 3 is sample 3.
   EXPECT_FALSE(s.due(t0 + 30 * kMs - 1));
-  d = s.due(t0 + 30 * kMs);
+  const auto d = s.due(t0 + 30 * kMs);
   ASSERT_TRUE(d);
   EXPECT_EQ(d->k, 2u);
   EXPECT_EQ(d->intended_ns, t0 + 20 * kMs);
   s.taken(2);
   EXPECT_EQ(s.misses(), 1u);
   EXPECT_FALSE(s.state_arrived(2, t0 + 20 * kMs));
-  d = s.state_arrived(3, t0 + 30 * kMs);
-  ASSERT_TRUE(d);
-  EXPECT_EQ(d->k, 3u);
+  ASSERT_EQ(s.state_arrived(3, t0 + 30 * kMs), std::optional<std::uint64_t>(3));
   s.taken(3);
+  // State 4 lost and state 5 first (the timer late too): 5 is returned with instant 4 still
+  // waiting (the caller takes it from the latest state first: no gap).
+  ASSERT_EQ(s.state_arrived(5, t0 + 50 * kMs), std::optional<std::uint64_t>(5));
+  EXPECT_EQ(s.next(), 4u);
+  s.taken(4);
+  s.taken(5);
   // The end: sample 5 is the last (duration / period); state 6 completes nothing.
-  s.taken(s.state_arrived(4, t0 + 40 * kMs)->k);
-  s.taken(s.state_arrived(5, t0 + 50 * kMs)->k);
   EXPECT_FALSE(s.state_arrived(6, t0 + 50 * kMs));
   EXPECT_FALSE(s.due(t0 + 1000 * kMs));
 
@@ -344,28 +344,37 @@ TEST(SensorUnit, AnchoredSamplesAreThePlantsStatesOnThePlantsGrid) {
   SensorUnit own(SensorConfig{}, 0.01, 5);
   own.state_known();
   EXPECT_FALSE(own.state_arrived(0, t0));  // not anchored: arrivals complete nothing
-  d = own.due(t0 + kMs / 2);
-  ASSERT_TRUE(d);
-  EXPECT_EQ(d->intended_ns, t0 + kMs / 2);  // its own instant, not the plant's
+  const auto o = own.due(t0 + kMs / 2);
+  ASSERT_TRUE(o);
+  EXPECT_EQ(o->intended_ns, t0 + kMs / 2);  // its own instant, not the plant's
 }
 
 // clock.state_rate_factor 2: states every T / 2; sample k is state 2 k (time k T), the odd
-// states complete no sample.
+// states complete no sample. The first state seen (odd) sets the grid; the run's samples start
+// at the first instant a state completes.
 TEST(SensorUnit, AnchoredToAFasterStateStream) {
   const std::int64_t t0 = 7 * kMs;
   SensorUnit s(SensorConfig{}, 0.01, 10);
   s.anchor_to_plant(2.0, 0.1);
-  EXPECT_FALSE(s.state_arrived(1, t0 + 5 * kMs));  // the first state seen is odd: t0 learned, no sample
-  auto d = s.state_arrived(2, t0 + 10 * kMs);
-  ASSERT_TRUE(d);
-  EXPECT_EQ(d->k, 1u);
-  EXPECT_EQ(d->intended_ns, t0 + 10 * kMs);
-  EXPECT_EQ(s.misses(), 1u);  // instant 0 had no sample (state 0 never came)
+  EXPECT_FALSE(s.state_arrived(1, t0 + 5 * kMs));
+  ASSERT_EQ(s.state_arrived(2, t0 + 10 * kMs), std::optional<std::uint64_t>(1));
+  EXPECT_EQ(s.at(1).intended_ns, t0 + 10 * kMs);
+  EXPECT_EQ(s.next(), 1u);         // the run starts at the first instant a state completes
+  EXPECT_FALSE(s.before_next(3));  // time 1.5 T: not for instant 1
+  EXPECT_TRUE(s.before_next(2));
   s.taken(1);
+  EXPECT_TRUE(s.before_next(3));  // for instant 2, if state 4 does not come
   EXPECT_FALSE(s.state_arrived(3, t0 + 15 * kMs));
-  d = s.state_arrived(4, t0 + 20 * kMs);
-  ASSERT_TRUE(d);
-  EXPECT_EQ(d->k, 2u);
+  ASSERT_EQ(s.state_arrived(4, t0 + 20 * kMs), std::optional<std::uint64_t>(2));
+}
+
+// The first state covering an instant after 0 (state 0 lost): the run starts at that instant.
+TEST(SensorUnit, AnchoredRunStartsAtTheFirstStateSeen) {
+  SensorUnit s(SensorConfig{}, 0.01, 10);
+  s.anchor_to_plant(1.0, 0.1);
+  ASSERT_EQ(s.state_arrived(3, 40 * kMs), std::optional<std::uint64_t>(3));
+  EXPECT_EQ(s.next(), 3u);
+  EXPECT_EQ(s.at(0).intended_ns, 10 * kMs);  // the grid: t0 = 40 ms - 3 T
 }
 
 TEST(SensorUnit, NoiseIsSeededAndPerComponent) {
