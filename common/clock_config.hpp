@@ -38,7 +38,8 @@ struct ClockConfig {
   std::string cpus;               // CPU list the loop's processes are pinned to ("1", "0-1", "0,2"); "": no pinning
   bool anchoring{true};           // real time: deliveries at the sample's intended time (false: arrival + delay)
   double timing_tolerance{0.0};   // real time: lateness a sample may have [s] (default: period / 10)
-  double delivery_lead{0.001};    // real time: a channel publishes this early, its consumer holds [s] (0: off)
+  double delivery_lead{0.0};      // real time: a channel publishes this early, its consumer holds [s] (0: off;
+                                  // default: 1 ms, at most half the period)
 
   // The CPUs of `cpus` (empty: no pinning); throws std::invalid_argument on a malformed list.
   static std::vector<int> parse_cpus(const std::string& list);
@@ -113,7 +114,10 @@ struct ClockConfig {
     a->Visit(NCS_NVP(delivery_lead)
                  .doc("real time: each channel publishes a sample this much before its intended delivery (at most its "
                       "network.delay) and the consumer (controller, actuator) holds it until then, so the hop to the "
-                      "consumer is absorbed too [s] (0: off; anchored runs, the emulator's own units only)")
+                      "consumer is absorbed too [s] (0: off; anchored runs, the emulator's own units only; default: "
+                      "1 ms, at most half the period, so that the channels' publications fall between the grid's "
+                      "instants, where the plant, the controller and the actuator wake)")
+                 .fallback([this] { return std::min(0.001, 0.5 * period); })
                  .check([](const double& v) {
                    return expect(v >= 0 && v <= 1, "expected 0 <= delivery_lead <= 1 s, got " + config_number(v));
                  }));

@@ -114,6 +114,18 @@ TEST(Scenario, OverridesByIndexNameAndWildcard) {
   EXPECT_THAT(error_of(f, {"clock.period=-1"}), HasSubstr("clock.period"));
 }
 
+// clock.delivery_lead by default: 1 ms, at most half the period (the channels then publish
+// between the grid's instants, where the plant, the controller and the actuator wake); a value
+// given is kept, and so is the tolerance's own default (a tenth of the period).
+TEST(Scenario, DefaultsThatFollowThePeriod) {
+  const auto f = write("lead.yaml", kSection5);
+  EXPECT_DOUBLE_EQ(load_scenario(f, {"clock.period=0.01"}).clock.delivery_lead, 0.001);
+  EXPECT_DOUBLE_EQ(load_scenario(f, {"clock.period=0.001"}).clock.delivery_lead, 0.0005);
+  EXPECT_DOUBLE_EQ(load_scenario(f, {"clock.period=0.001"}).clock.timing_tolerance, 0.0001);
+  EXPECT_DOUBLE_EQ(load_scenario(f, {"clock.period=0.001", "clock.delivery_lead=0.0009"}).clock.delivery_lead, 0.0009);
+  EXPECT_DOUBLE_EQ(load_scenario(f, {"clock.delivery_lead=0"}).clock.delivery_lead, 0.0);
+}
+
 TEST(Scenario, ReplicateAndLoopDefaults) {
   const std::string text = R"(name: multi
 loop_defaults:
