@@ -28,9 +28,12 @@ class PlantUnit {
   }
 
   // Real time: integrate up to `elapsed` [s since the start] in fixed steps, the input held.
+  // Times compare within 1 ns (the wall clock's resolution): the integrator's time is a sum of
+  // steps whose rounding grows with the run (about 1e-11 s after 20 s of 1 ms steps), and a
+  // tighter margin left a step undone at a state's instant, the state then a step late.
   void catch_up(double elapsed) {
     const double h = clock_.realtime_step;
-    while (plant_.t() + h <= elapsed + 1e-12) plant_.advance(u_, h);
+    while (plant_.t() + h <= elapsed + kTimeEps) plant_.advance(u_, h);
   }
   // Real time: an input arriving at `elapsed`: the previous one acted until then.
   void input(double u, double elapsed) {
@@ -45,7 +48,7 @@ class PlantUnit {
   }
   // Real time: state k is due (the integration reached its time).
   bool state_due(std::uint64_t k) const {
-    return plant_.t() + 1e-12 >= static_cast<double>(k) * clock_.period / clock_.state_rate_factor;
+    return plant_.t() + kTimeEps >= static_cast<double>(k) * clock_.period / clock_.state_rate_factor;
   }
 
   // The time stamped on state k: k T in lockstep, the integrator's time in real time.
@@ -54,6 +57,7 @@ class PlantUnit {
   }
 
  private:
+  static constexpr double kTimeEps = 1e-9;  // [s]
   Plant plant_;
   ClockConfig clock_;
   double u_{0.0};

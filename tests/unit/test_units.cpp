@@ -457,6 +457,28 @@ TEST(PlantUnit, RealTimeStatesAreDueEveryPeriodOverTheRateFactor) {
   EXPECT_FALSE(unit.state_due(2));
 }
 
+// A long run: woken at each state's instant (the wall clock in whole ns, as the node does), the
+// integration reaches it every time. With the old 1e-12 s margin the sum of 1 ms steps fell
+// short of about a third of the instants of a 20 s run (each state then published a step late,
+// a third of all states in CI's fidelity figures): the negative control.
+TEST(PlantUnit, RealTimeReachesEveryInstantOfALongRun) {
+  ClockConfig c = clock_of(ClockMode::Realtime);
+  c.duration = 60.0;
+  c.state_rate_factor = 1;
+  PlantUnit unit(qbot_plant(), c);
+  std::uint64_t missed = 0, missed_tight = 0;
+  double t_tight = 0.0;  // the old rule, on the same sum of steps
+  for (std::uint64_t k = 1; k <= 6000; ++k) {
+    const double elapsed = static_cast<double>(static_cast<std::int64_t>(std::ceil(unit.publish_time(k) * 1e9))) * 1e-9;
+    unit.catch_up(elapsed);
+    if (!unit.state_due(k)) missed++;
+    while (t_tight + 0.001 <= elapsed + 1e-12) t_tight += 0.001;
+    if (!(t_tight + 1e-12 >= static_cast<double>(k) * 0.01)) missed_tight++;
+  }
+  EXPECT_EQ(missed, 0u);
+  EXPECT_GT(missed_tight, 100u);  // the old margin does miss (else this test shows nothing)
+}
+
 }  // namespace
 
 // The bridge's serial-thread policy (bridge/base_safety.hpp): limits, watchdog, feedback silence.
