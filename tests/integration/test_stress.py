@@ -107,10 +107,10 @@ class Stress(t.RunTestCase):
 
     def test_realtime_keeps_its_timing_under_load(self):
         out = self.scratch.sub("rt")
-        r = t.run_launcher(RT, out, ["clock.duration=10", f"loops.*.uplink.network.delay={DELAY}",
+        r = t.run_launcher(RT, out, ["clock.duration=15", f"loops.*.uplink.network.delay={DELAY}",
                                      f"loops.*.downlink.network.delay={DELAY}"])
         self.assertEqual(r.returncode, 0, r.describe())
-        self.assert_hogs_ran(10, 1.2)  # two hogs on two cores, below a loop that needs a few percent
+        self.assert_hogs_ran(15, 1.2)  # two hogs on two cores, below a loop that needs a few percent
         self.assert_fifo(out, ("plant", "sensor", "uplink", "controller", "downlink", "actuator"))
         s = r.summary()
         loop = t.loop_summary(s, "qbot")
@@ -120,6 +120,11 @@ class Stress(t.RunTestCase):
               f"latency p99 {loop['latency_us']['p99']:.0f} us; verdict {tim['verdict']} {tim['reason']}",
               file=sys.stderr)
         self.assertEqual(tim["verdict"], "ok", tim["reason"])
+        # The plant's own states are reported, not judged: their timing is checked here. A third
+        # of them once went out a step late from about 11.6 s on (plant/plant_unit.hpp's margin),
+        # unseen by any verdict: hence a run longer than that.
+        st = tim["signals"]["state"]
+        self.assertLess(100 * st["late_samples"], st["samples"], f"the plant's states are late: {st}")
         self.assertEqual(loop["actuator_timeouts"], 0)
         for sig in t.SIGNALS:
             ks = t.load(out, "qbot", sig).col("k")
