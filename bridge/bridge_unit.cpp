@@ -307,6 +307,7 @@ void BridgeUnit::report_line_errors(std::int64_t now) {
 }
 
 void BridgeUnit::serial_loop(int fifo, const std::atomic<bool>& stop) {
+  pthread_setname_np(pthread_self(), "ncs-serial");  // ncs-bridge-guard finds it by this name
   // Above the loop's other threads: the base's commands and the guard's beats must not wait for
   // a busy machine (the process's SCHED_FIFO priority + 10, when it runs SCHED_FIFO).
   if (fifo > 0) {

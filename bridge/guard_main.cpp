@@ -1,13 +1,15 @@
 // ncs-bridge-guard: holds the Kobuki's serial device for the whole run and stops the base
 // whatever happens to ncs-bridge. See bridge/README.md, "Safety when the bridge dies".
 //
-//   ncs-bridge-guard --device PATH [--hang-timeout S] [--hold S] [--priority N] -- ncs-bridge ARGS...
+//   ncs-bridge-guard --device PATH [--hang-timeout S] [--starve-timeout S] [--hold S] [--priority N] -- ncs-bridge
+//   ARGS...
 //
 // The guard opens the device exclusively (flock + TIOCEXCL; a device held by another run is
 // refused naming the holder's pid), commands zero speed, and starts ncs-bridge as its child with
 // the open descriptor (NCS_BRIDGE_FD) and one end of a socket pair (NCS_GUARD_FD) on which the
 // bridge's serial thread beats every 20 ms. When the child exits, is killed (SIGKILL, abort, OOM)
-// or hangs (no beat for --hang-timeout; it is then killed), the guard itself commands zero speed
+// or hangs (no beat for --hang-timeout, or for --starve-timeout while the serial thread is runnable
+// and gets no CPU: the machine's latency, not a hang; it is then killed), the guard itself commands zero speed
 // every 20 ms for --hold seconds on its own descriptor, then exits with the child's status
 // (128 + signal for a signal, 124 for a hang). SIGTERM/SIGINT are passed on to the child.
 // If the guard dies, the bridge notices (its beat fails, and PR_SET_PDEATHSIG sends it SIGTERM)
@@ -22,12 +24,14 @@
 #include <time.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
-#include <fstream>
+#include <dirent.h>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -54,7 +58,8 @@ void say(const std::string& msg) {
 
 [[noreturn]] void usage(const std::string& msg) {
   say(msg);
-  say("usage: ncs-bridge-guard --device PATH [--hang-timeout S] [--hold S] [--priority N] -- ncs-bridge ARGS...");
+  say("usage: ncs-bridge-guard --device PATH [--hang-timeout S] [--starve-timeout S] [--hold S] [--priority N] -- "
+      "ncs-bridge ARGS...");
   std::exit(2);
 }
 
@@ -74,9 +79,20 @@ int priority(const std::string& opt, const char* v) {
   return static_cast<int>(p);
 }
 
+// The whole of a small /proc file; empty when it cannot be read (a thread that ended: no exception,
+// as std::ifstream's read of a vanished task throws).
+std::string read_file(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return {};
+  std::string all;
+  char buf[1024];
+  for (ssize_t n; (n = ::read(fd, buf, sizeof buf)) > 0;) all.append(buf, static_cast<std::size_t>(n));
+  ::close(fd);
+  return all;
+}
+
 std::string proc_state(pid_t pid) {
-  std::ifstream f("/proc/" + std::to_string(pid) + "/stat");
-  std::string all((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  const std::string all = read_file("/proc/" + std::to_string(pid) + "/stat");
   const auto p = all.rfind(')');
   if (p == std::string::npos || p + 2 >= all.size()) return "unknown";
   const char s = all[p + 2];
@@ -90,6 +106,85 @@ std::string proc_state(pid_t pid) {
     default: return std::string(1, s);
   }
 }
+
+// The bridge's serial thread (named "ncs-serial" by bridge_unit.cpp), seen from outside: what the
+// guard can say about a silence before it calls it a hang (docs/TOPICS.md, "The bridge under load").
+struct SerialThread {
+  std::string dir;                         // /proc/<pid>/task/<tid>, empty until found
+  std::int64_t run_ns = -1, wait_ns = -1;  // schedstat at the last beat: on a CPU, waiting for one
+
+  bool find(pid_t pid) {
+    if (!dir.empty()) return true;
+    const std::string tasks = "/proc/" + std::to_string(pid) + "/task";
+    DIR* d = ::opendir(tasks.c_str());
+    if (!d) return false;
+    while (const dirent* e = ::readdir(d)) {
+      if (e->d_name[0] == '.') continue;
+      const std::string t = tasks + "/" + e->d_name;
+      if (read_file(t + "/comm") == "ncs-serial\n") dir = t;
+    }
+    ::closedir(d);
+    return !dir.empty();
+  }
+  bool schedstat(std::int64_t& run, std::int64_t& wait) const {
+    std::istringstream in(read_file(dir + "/schedstat"));
+    return static_cast<bool>(in >> run >> wait);
+  }
+  // At a beat; after a silence, how the thread spent it (the time it waited for a CPU is known only
+  // once it ran again).
+  std::string at_beat(pid_t pid) {
+    std::int64_t run = 0, wait = 0;
+    if (!find(pid) || !schedstat(run, wait)) return {};
+    std::string spent;
+    if (run_ns >= 0)
+      spent = std::to_string((run - run_ns) / 1000000) + " ms on a CPU, " + std::to_string((wait - wait_ns) / 1000000) +
+              " ms runnable waiting for one";
+    run_ns = run;
+    wait_ns = wait;
+    return spent;
+  }
+  // The machine holds it, not the bridge: on a CPU for less than a fifth of the silence since its
+  // last beat, and either runnable (state R: woken, no CPU given), asleep in its own poll or epoll
+  // wait (state S: the serial thread waits at most 20 ms there, so a longer sleep is its timer
+  // firing late), or waiting for the kernel's tty worker (state D in __flush_work: that worker runs
+  // at normal scheduling and the load starves it; bridge/kobuki/serial_port.hpp). A thread stopped
+  // (T), blocked anywhere else (S, D: a deadlock, a blocking call) or spinning (R and on a CPU) is hung.
+  bool starved(pid_t pid, std::int64_t silence_ns) {
+    if (!find(pid) || run_ns < 0) return false;
+    const std::string stat = read_file(dir + "/stat");
+    const auto p = stat.rfind(')');
+    if (p == std::string::npos || p + 2 >= stat.size()) return false;
+    const char state = stat[p + 2];
+    const std::string wchan = read_file(dir + "/wchan");
+    const bool own_timeout =
+        (state == 'S' && (wchan.rfind("poll_schedule_timeout", 0) == 0 || wchan == "do_epoll_wait"));
+    const bool tty_worker = state == 'D' && wchan == "__flush_work";  // the kernel's tty worker, itself starved
+    if (state != 'R' && !own_timeout && !tty_worker) return false;
+    std::int64_t run = 0, wait = 0;
+    return schedstat(run, wait) && (run - run_ns) * 5 < silence_ns;
+  }
+  // One line: its state, where it waits in the kernel, and how it spent the silence.
+  std::string describe(pid_t pid) {
+    if (!find(pid)) return "the serial thread (ncs-serial) not found";
+    const std::string stat = read_file(dir + "/stat");
+    const auto p = stat.rfind(')');
+    std::string s =
+        "serial thread state " + (p == std::string::npos || p + 2 >= stat.size() ? "?" : stat.substr(p + 2, 1));
+    std::string wchan = read_file(dir + "/wchan");
+    s += ", wchan " + (wchan.empty() || wchan == "0" ? std::string("-") : wchan);
+    std::int64_t run = 0, wait = 0;
+    if (run_ns >= 0 && schedstat(run, wait))
+      s += ", " + std::to_string((run - run_ns) / 1000000) + " ms on a CPU since its last beat";
+    std::istringstream stack(read_file(dir + "/stack"));  // root only
+    std::string line, frames;
+    for (int i = 0; i < 6 && std::getline(stack, line); ++i) {
+      const auto sp = line.find(' ');
+      frames += (frames.empty() ? "" : " < ") + (sp == std::string::npos ? line : line.substr(sp + 1));
+    }
+    if (!frames.empty()) s += ", kernel stack " + frames;
+    return s;
+  }
+};
 
 // Liveness records to the launcher (NCS_ALIVE_FD), the same 16-byte records as every process.
 struct Alive {
@@ -154,8 +249,9 @@ class ZeroSender {
 struct Args {
   std::string device;
   double hang_timeout = 0.15, hold = 1.5;
-  int priority = 0;          // SCHED_FIFO priority of the guard once its child runs (0: normal scheduling)
-  char** command = nullptr;  // ncs-bridge ARGS..., null-terminated (argv's tail)
+  double starve_timeout = 0.5;  // how long a starved (runnable, no CPU) serial thread is waited for
+  int priority = 0;             // SCHED_FIFO priority of the guard once its child runs (0: normal scheduling)
+  char** command = nullptr;     // ncs-bridge ARGS..., null-terminated (argv's tail)
 };
 
 Args parse_args(int argc, char** argv) {
@@ -172,6 +268,8 @@ Args parse_args(int argc, char** argv) {
       a.device = argv[++i];
     else if (opt == "--hang-timeout")
       a.hang_timeout = number(opt, argv[++i]);
+    else if (opt == "--starve-timeout")
+      a.starve_timeout = number(opt, argv[++i]);
     else if (opt == "--hold")
       a.hold = number(opt, argv[++i]);
     else if (opt == "--priority")
@@ -218,14 +316,18 @@ pid_t start_child(const kb::SerialPort& port, int beat_fd, char** command) {
 struct Outcome {
   int status = 0;
   bool hung = false, forwarded = false;
+  bool starving = false;  // the current silence was found starved (reset by a beat)
+  unsigned starved = 0;   // silences past --hang-timeout that were starvation
+  std::int64_t longest_starve_ns = 0;
 };
 
 // Until the child ends: reads its beats, passes a stop signal on (and kills a child that does not
 // exit in time), and kills a hung one (zero commanded first).
 Outcome supervise(pid_t child, int beat_fd, const Args& a, const std::string& name, ZeroSender& zeros, Alive& alive) {
   Outcome o;
-  std::int64_t last_beat = 0, term_at = 0;
-  bool beats_seen = false, ended_cleanly = false;
+  std::int64_t last_beat = 0, term_at = 0, silent_from = 0;
+  bool beats_seen = false, ended_cleanly = false, described = false;
+  SerialThread serial;
   for (;;) {
     alive.beat(mono_ns());
     pollfd pfd{beat_fd, POLLIN, 0};
@@ -235,6 +337,12 @@ Outcome supervise(pid_t child, int beat_fd, const Args& a, const std::string& na
       if (n > 0) {
         last_beat = mono_ns();
         beats_seen = true;
+        const std::string spent = serial.at_beat(child);
+        if (described)
+          say(name + ": its serial thread beats again after " + std::to_string((last_beat - silent_from) / 1000000) +
+              " ms (" + spent + ")");
+        described = false;
+        o.starving = false;
         if (std::memchr(buf, 'e', static_cast<std::size_t>(n))) ended_cleanly = true;
       }
     }
@@ -250,14 +358,39 @@ Outcome supervise(pid_t child, int beat_fd, const Args& a, const std::string& na
     // A hang: the serial thread stopped beating before it said it ended (a stopped or deadlocked
     // bridge must not come back and move the base: it is killed).
     const double limit = ended_cleanly ? 10.0 : a.hang_timeout;
+    // Half-way to a hang: what the thread is doing now (a run that recovers says so too).
+    if (beats_seen && !described && !ended_cleanly && t - last_beat > static_cast<std::int64_t>(limit * 0.5e9)) {
+      described = true;
+      silent_from = last_beat;
+      say(name + ": its serial thread silent for " + std::to_string((t - last_beat) / 1000000) +
+          " ms: " + serial.describe(child));
+    }
     if (beats_seen && t - last_beat > static_cast<std::int64_t>(limit * 1e9)) {
+      // Starved, not hung: runnable and given (almost) no CPU since its last beat. The machine holds
+      // it (on a kernel without preemption a woken SCHED_FIFO thread waits for the kernel path on
+      // its CPU to end; cyclictest shows the same stalls beside the same load): a bridge that is
+      // merely late is not killed for it, up to --starve-timeout (docs/TOPICS.md, "The bridge under load").
+      const std::int64_t silence = t - last_beat;
+      if (!ended_cleanly && silence <= static_cast<std::int64_t>(a.starve_timeout * 1e9) &&
+          serial.starved(child, silence)) {
+        if (!o.starving) {
+          o.starving = true;
+          o.starved++;
+          say(name + ": its serial thread starved, not hung: silent for " + std::to_string(silence / 1000000) +
+              " ms, waiting for a CPU or for its own poll timeout, not running (the machine's latency; killed after " +
+              std::to_string(static_cast<int>(a.starve_timeout * 1000)) + " ms)");
+        }
+        o.longest_starve_ns = std::max(o.longest_starve_ns, silence);
+        continue;
+      }
       const std::string state = proc_state(child);
+      const std::string thread = serial.describe(child);
       zeros.send();
       ::kill(child, SIGKILL);
       ::waitpid(child, &o.status, 0);
       o.hung = true;
       say(name + " (pid " + std::to_string(child) + ") hung: its serial thread was silent for " +
-          std::to_string((t - last_beat) / 1000000) + " ms; process state " + state + "; killed it");
+          std::to_string(silence / 1000000) + " ms; process state " + state + " (" + thread + "); killed it");
       return o;
     }
   }
@@ -346,6 +479,9 @@ int main(int argc, char** argv) {
     say(name + " (pid " + std::to_string(child) + ") " + what + ": commanding zero speed on " + a.device + " for " +
         std::to_string(secs).substr(0, 4) + " s");
   hold_zero(zeros, alive, secs);
+  if (o.starved)
+    say("the serial thread was starved (runnable without a CPU past the hang timeout) " + std::to_string(o.starved) +
+        " time(s), the longest " + std::to_string(o.longest_starve_ns / 1000000) + " ms");
   say("sent " + std::to_string(zeros.sent()) + " zero-speed commands; releasing " + a.device);
   alive.send('E');
   return code;

@@ -4,11 +4,13 @@
 #include <poll.h>
 #include <termios.h>
 #include <unistd.h>
+#include <sys/epoll.h>
 #include <sys/file.h>
 #include <sys/ioctl.h>
 #include <sys/stat.h>
 #include <sys/sysmacros.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -45,12 +47,20 @@ int poll_ms(std::chrono::milliseconds t) {
 SerialPort::~SerialPort() { close(); }
 
 SerialPort::SerialPort(SerialPort&& o) noexcept
-    : fd_(std::exchange(o.fd_, -1)), hung_up_(o.hung_up_), path_(std::move(o.path_)) {}
+    : fd_(std::exchange(o.fd_, -1)),
+      ep_(std::exchange(o.ep_, -1)),
+      hup_seen_(o.hup_seen_),
+      readable_(o.readable_),
+      hung_up_(o.hung_up_),
+      path_(std::move(o.path_)) {}
 
 SerialPort& SerialPort::operator=(SerialPort&& o) noexcept {
   if (this != &o) {
     close();
     fd_ = std::exchange(o.fd_, -1);
+    ep_ = std::exchange(o.ep_, -1);
+    hup_seen_ = o.hup_seen_;
+    readable_ = o.readable_;
     hung_up_ = o.hung_up_;
     path_ = std::move(o.path_);
   }
@@ -131,14 +141,24 @@ void SerialPort::adopt(int fd, const std::string& path, unsigned baud) {
 }
 
 void SerialPort::take(int fd, const std::string& path, unsigned baud, bool lock) {
+  hup_seen_ = readable_ = false;
+  int ep = -1;
   try {
     if (lock) lock_exclusive(fd, path);
     configure(fd, path, baud);
+    ep = ::epoll_create1(EPOLL_CLOEXEC);
+    epoll_event ev{};
+    ev.events = EPOLLIN | EPOLLET;  // not EPOLLOUT: a write-space wake-up would make epoll ask the tty
+    ev.data.fd = fd;
+    if (ep < 0 || ::epoll_ctl(ep, EPOLL_CTL_ADD, fd, &ev) != 0)
+      throw SerialError(SerialError::Kind::Config, err("epoll on the line failed", errno));
   } catch (...) {
+    if (ep >= 0) ::close(ep);
     ::close(fd);
     throw;
   }
   fd_ = fd;
+  ep_ = ep;
 }
 
 void SerialPort::configure(int fd, const std::string& path, unsigned baud) {
@@ -160,6 +180,10 @@ void SerialPort::configure(int fd, const std::string& path, unsigned baud) {
 }
 
 void SerialPort::close() noexcept {
+  if (ep_ >= 0) {
+    ::close(ep_);
+    ep_ = -1;
+  }
   if (fd_ >= 0) {
     ::close(fd_);
     fd_ = -1;
@@ -182,50 +206,48 @@ ReadResult SerialPort::read(std::uint8_t* buf, std::size_t cap, std::chrono::mil
     r.message = "serial " + path_ + ": port is not open";
     return r;
   }
-  pollfd pfd{fd_, POLLIN, 0};
-  int pr;
-  do {
-    pr = ::poll(&pfd, 1, poll_ms(timeout));
-  } while (pr < 0 && errno == EINTR);
-  if (pr < 0) {
-    r.status = ReadResult::Status::Error;
-    r.message = err("poll failed", errno);
-    return r;
-  }
-  if (pr == 0) return r;  // timeout
-  if (pfd.revents & POLLNVAL) {
-    r.status = ReadResult::Status::Error;
-    r.message = "serial " + path_ + ": invalid file descriptor";
-    return r;
-  }
-  if ((pfd.revents & POLLIN) && cap > 0) {
-    const ssize_t n = ::read(fd_, buf, cap);
-    if (n > 0) {
-      r.status = ReadResult::Status::Data;
-      r.n = static_cast<std::size_t>(n);
-      return r;  // a pending hang-up is reported by the next call
-    }
-    if (n == 0) {
-      r.status = ReadResult::Status::HangUp;
-      r.message = "serial " + path_ + ": hang-up (end of file)";
-      mark_hangup();
+  if (!readable_ && !hup_seen_) {
+    // Bytes that arrive after the last read mark the edge-triggered epoll ready whenever they
+    // come, before this wait or during it.
+    epoll_event ev{};
+    int n;
+    do {
+      n = ::epoll_wait(ep_, &ev, 1, poll_ms(timeout));
+    } while (n < 0 && errno == EINTR);
+    if (n < 0) {
+      r.status = ReadResult::Status::Error;
+      r.message = err("epoll_wait failed", errno);
       return r;
     }
-    const int e = errno;
-    if (e == EAGAIN || e == EWOULDBLOCK || e == EINTR) return r;
-    r.message = err("read failed", e);
-    if (e == EIO || e == ENXIO || e == ENODEV) {
-      r.status = ReadResult::Status::HangUp;
-      mark_hangup();
-    } else {
-      r.status = ReadResult::Status::Error;
-    }
+    if (n == 0) return r;  // timeout
+    if (ev.events & (EPOLLHUP | EPOLLERR)) hup_seen_ = true;
+    if (ev.events & EPOLLIN) readable_ = true;
+  }
+  if (cap == 0) return r;
+  // epoll saw bytes in the line discipline: this read finds them and does not wait for the worker.
+  const ssize_t n = ::read(fd_, buf, cap);
+  if (n > 0) {
+    readable_ = static_cast<std::size_t>(n) == cap;  // a full buffer: there may be more
+    r.status = ReadResult::Status::Data;
+    r.n = static_cast<std::size_t>(n);
+    return r;  // a pending hang-up is reported by a later call
+  }
+  readable_ = false;
+  if (n == 0) {
+    if (!hup_seen_) return r;  // raw mode, VMIN 0: no byte (the full buffer held all there was)
+    r.status = ReadResult::Status::HangUp;
+    r.message = "serial " + path_ + ": hang-up (end of file)";
+    mark_hangup();
     return r;
   }
-  if (pfd.revents & (POLLHUP | POLLERR)) {
+  const int e = errno;
+  if (e == EAGAIN || e == EWOULDBLOCK || e == EINTR) return r;
+  r.message = err("read failed", e);
+  if (e == EIO || e == ENXIO || e == ENODEV) {
     r.status = ReadResult::Status::HangUp;
-    r.message = "serial " + path_ + ": hang-up (device disconnected)";
     mark_hangup();
+  } else {
+    r.status = ReadResult::Status::Error;
   }
   return r;
 }

@@ -1,5 +1,13 @@
 // Minimal POSIX serial port for the Kobuki link: raw 8N1 at 115200 (termios), non-blocking reads
-// bounded by poll(), write-all with a deadline, hang-up detection (POLLHUP / read()==0 / EIO).
+// bounded by an edge-triggered epoll, write-all with a deadline, hang-up
+// detection (EPOLLHUP / read()==0 / EIO).
+// Why not poll() and read-until-EAGAIN: on Linux both, when the line discipline holds no byte,
+// wait (uninterruptibly, no timeout) for the kernel worker that moves received bytes into it
+// (n_tty_poll and n_tty_read call tty_buffer_flush_work), and TIOCINQ waits for the lock that
+// worker holds while it moves them. That worker runs at normal scheduling: on a busy machine a
+// SCHED_FIFO reader then waits for it, for 150 ms and more. An edge-triggered epoll asks the tty
+// only once bytes arrived, and a read after it finds them, so the reader waits only in epoll_wait,
+// bounded by its timeout (docs/TOPICS.md, "The bridge under load").
 // Works with USB-serial adapters (/dev/ttyUSB*, /dev/kobuki) and pseudo-terminal slaves.
 // Not thread-safe: use one SerialPort from one thread.
 #pragma once
@@ -66,7 +74,8 @@ class SerialPort {
   const std::string& path() const { return path_; }
   int fd() const { return fd_; }
 
-  // Waits up to `timeout` for input, then reads at most `cap` bytes. Never throws.
+  // Waits up to `timeout` for input, then reads at most `cap` bytes of what arrived. Never throws,
+  // never waits for the kernel's tty worker (see the top of this file).
   ReadResult read(std::uint8_t* buf, std::size_t cap, std::chrono::milliseconds timeout);
 
   // Writes all bytes, waiting (poll POLLOUT) up to `timeout` in total. Throws SerialError:
@@ -84,6 +93,9 @@ class SerialPort {
   std::string err(const std::string& what, int errnum) const;
   void mark_hangup() noexcept;
   int fd_ = -1;
+  int ep_ = -1;            // epoll on fd_ (EPOLLIN, edge-triggered)
+  bool hup_seen_ = false;  // epoll reported EPOLLHUP/EPOLLERR (once: edge-triggered); reported when the input is read
+  bool readable_ = false;  // epoll reported bytes that no read has taken yet
   bool hung_up_ = false;
   std::string path_;
 };

@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <poll.h>
+#include <sys/epoll.h>
 #include <sys/stat.h>
 #include <termios.h>
 #include <unistd.h>
@@ -436,6 +437,9 @@ bool BaseSimulator::write_master(const Bytes& b) {
 void BaseSimulator::check_connection() {
   // caller holds mu_
   if (master_ < 0) return;
+  // Connected: only after a hang-up seen by epoll (a poll here could wait for the tty worker).
+  if (stats_.client_connected && !hup_hint_) return;
+  hup_hint_ = false;
   pollfd p{master_, POLLIN, 0};
   if (::poll(&p, 1, 0) < 0) return;
   const bool hup = (p.revents & POLLHUP) != 0;
@@ -465,10 +469,12 @@ void BaseSimulator::handle_rx() {
     if (n <= 0) {
       if (n < 0 && errno == EIO) {
         std::lock_guard<std::mutex> lk(mu_);
+        hup_hint_ = true;
         check_connection();
       }
       break;
     }
+    const bool more = static_cast<std::size_t>(n) == sizeof buf;  // a short read took all there was
     pkts.clear();
     rx_.feed(buf, static_cast<std::size_t>(n), pkts);
     std::lock_guard<std::mutex> lk(mu_);
@@ -498,6 +504,7 @@ void BaseSimulator::handle_rx() {
     stats_.rx_garbage_bytes = rs.garbage_bytes;
     stats_.rx_unknown_subpayloads = rs.unknown_subpayloads;
     stats_.bad_commands = bad_base_len_ + rs.checksum_errors + rs.length_errors + rs.malformed_payloads;
+    if (!more) break;  // not a read of an empty line: that would wait for the tty worker
   }
 }
 
@@ -617,8 +624,40 @@ void BaseSimulator::tick(Clock::time_point now, double dt) {
   }
 }
 
+// The master in the run thread's epoll (edge-triggered), again after it was reopened.
+void BaseSimulator::watch_master() {
+  int m;
+  {
+    std::lock_guard<std::mutex> lk(mu_);
+    m = master_;
+  }
+  if (m == ep_master_) return;
+  ep_master_ = -1;  // a closed descriptor left the epoll by itself
+  if (m < 0) return;
+  epoll_event ev{};
+  ev.events = EPOLLIN | EPOLLET;
+  ev.data.fd = m;
+  if (::epoll_ctl(ep_, EPOLL_CTL_ADD, m, &ev) == 0) {
+    ep_master_ = m;
+  } else {
+    spdlog::error("kobuki-sim: epoll on the pty master: {}", std::strerror(errno));
+  }
+}
+
 void BaseSimulator::run() {
   open();
+  ep_ = ::epoll_create1(EPOLL_CLOEXEC);
+  if (ep_ < 0) {
+    spdlog::error("kobuki-sim: epoll_create1: {}; the simulated base stops", std::strerror(errno));
+    return;
+  }
+  for (const int fd : {wake_[0], fifo_rd_}) {
+    if (fd < 0) continue;
+    epoll_event ev{};
+    ev.events = EPOLLIN;
+    ev.data.fd = fd;
+    ::epoll_ctl(ep_, EPOLL_CTL_ADD, fd, &ev);
+  }
   const auto period =
       std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / cfg_.feedback_hz));
   auto next = Clock::now() + period;
@@ -655,36 +694,31 @@ void BaseSimulator::run() {
       tick(now, dt);
       continue;
     }
-    pollfd fds[3];
-    int nf = 0;
-    fds[nf++] = pollfd{wake_[0], POLLIN, 0};
-    const int fifo_idx = fifo_rd_ >= 0 ? nf : -1;
-    if (fifo_rd_ >= 0) fds[nf++] = pollfd{fifo_rd_, POLLIN, 0};
-    int master_idx = -1;
-    {
-      std::lock_guard<std::mutex> lk(mu_);
-      if (master_ >= 0 && stats_.client_connected) {
-        master_idx = nf;
-        fds[nf++] = pollfd{master_, POLLIN, 0};
-      }
-    }
+    watch_master();
     const auto wait = std::chrono::duration_cast<std::chrono::milliseconds>(next - now).count() + 1;
-    const int pr = ::poll(fds, static_cast<nfds_t>(nf), static_cast<int>(std::max<long long>(0, wait)));
-    if (pr <= 0) continue;
-    if (fds[0].revents & POLLIN) {
-      char b[64];
-      while (::read(wake_[0], b, sizeof b) > 0) {
-      }
-    }
-    if (fifo_idx >= 0 && (fds[fifo_idx].revents & POLLIN)) handle_control_fifo();
-    if (master_idx >= 0 && fds[master_idx].revents) {
-      if (fds[master_idx].revents & POLLIN) handle_rx();
-      if (fds[master_idx].revents & POLLHUP) {
-        std::lock_guard<std::mutex> lk(mu_);
-        check_connection();
+    epoll_event evs[4];
+    const int pr = ::epoll_wait(ep_, evs, 4, static_cast<int>(std::max<long long>(0, wait)));
+    for (int i = 0; i < pr; ++i) {
+      const int fd = evs[i].data.fd;
+      if (fd == wake_[0]) {
+        char b[64];
+        while (::read(wake_[0], b, sizeof b) > 0) {
+        }
+      } else if (fd == fifo_rd_) {
+        handle_control_fifo();
+      } else if (fd == ep_master_) {
+        {
+          std::lock_guard<std::mutex> lk(mu_);
+          if (evs[i].events & (EPOLLHUP | EPOLLERR)) hup_hint_ = true;
+          check_connection();  // bytes from a client that just opened the line: connected now
+        }
+        // Every edge is read (edge-triggered: bytes left unread would raise no new event).
+        if (evs[i].events & EPOLLIN) handle_rx();
       }
     }
   }
+  ::close(ep_);
+  ep_ = ep_master_ = -1;
   // Leave the wheels stopped for anyone inspecting stats after exit.
   std::lock_guard<std::mutex> lk(mu_);
   model_.set_target(0.0, 0.0);

@@ -143,6 +143,7 @@ class BaseSimulator {
   std::vector<SubPayload> feedback(std::chrono::steady_clock::time_point now, std::uint16_t stamp);
   void send_garbage();  // the garbage fault's bytes (under mu_)
   void handle_rx();
+  void watch_master();
   void handle_control_fifo();
   void check_connection();
   bool write_master(const Bytes& b);
@@ -159,6 +160,11 @@ class BaseSimulator {
   std::mt19937 rng_;
   std::ofstream log_;
   int master_ = -1;
+  // The run thread's epoll: the wake pipe and the control FIFO (level-triggered), the master
+  // (edge-triggered). poll() on a pty master whose line discipline holds no byte waits for the
+  // kernel's tty worker (bridge/kobuki/serial_port.hpp): the base's feedback must not wait for it.
+  int ep_ = -1, ep_master_ = -1;
+  bool hup_hint_ = false;  // epoll saw a hang-up on the master: check_connection() polls it
   int fifo_rd_ = -1, fifo_wr_ = -1;
   bool fifo_created_ = false, link_created_ = false;
   int wake_[2] = {-1, -1};

@@ -26,20 +26,17 @@ if(TEST integration.test_stress)
   set_tests_properties(integration.test_stress PROPERTIES LABELS "integration;dds;stress" TIMEOUT 900)
 endif()
 
-# The bridge under two CPU hogs: the fault matrix's bridge cases (24 runs, ~80 s; the base must stop
-# within its bound under load too) and the bridge keeping the base moving (stress_bridge.py). Known to
-# fail now and then on the 2-core CI VM (the bridge's serial thread silent for 150 ms under the hogs,
-# its guard then takes it for hung: docs/TESTING.md, "Known failures"), so registered only with
-# -DNCS_STRESS_BRIDGE=ON (`tools/ncs test -L stress-bridge` then runs them), not in CI's default run.
-option(NCS_STRESS_BRIDGE "register the bridge-under-load tests that still fail now and then" OFF)
-if(NCS_STRESS_BRIDGE)
-  add_test(NAME stress.bridge_keeps_moving COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/stress_bridge.py)
-  set_tests_properties(stress.bridge_keeps_moving PROPERTIES LABELS "stress-bridge;dds" TIMEOUT 300 RUN_SERIAL TRUE
-    ENVIRONMENT "NCS_BUILD_DIR=${CMAKE_BINARY_DIR};NCS_ROOT=${CMAKE_SOURCE_DIR};NCS_NO_BUILD=1")
+# The robot under load (label stress too): the bridge beside the hogs and a headless chromium on the
+# live page (test_stress_bridge.py), and the fault matrix's 24 bridge cases beside the hogs (~80 s;
+# the base must stop within its bound under load too). They ran only with an option until the
+# bridge stopped waiting for the kernel's tty worker and its guard told a starved bridge from a
+# hung one (docs/TOPICS.md, "The bridge under load").
+if(TEST integration.test_stress_bridge)
+  set_tests_properties(integration.test_stress_bridge PROPERTIES LABELS "integration;dds;stress" TIMEOUT 600 RUN_SERIAL TRUE)
 endif()
-if(NCS_STRESS_BRIDGE AND TEST integration.test_fault_matrix)
+if(TEST integration.test_fault_matrix)
   add_test(NAME stress.fault_matrix_bridge COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_fault_matrix.py)
-  set_tests_properties(stress.fault_matrix_bridge PROPERTIES LABELS "stress-bridge;dds;slow" TIMEOUT 900 RUN_SERIAL TRUE
+  set_tests_properties(stress.fault_matrix_bridge PROPERTIES LABELS "integration;dds;slow;stress" TIMEOUT 900 RUN_SERIAL TRUE
     ENVIRONMENT "NCS_BUILD_DIR=${CMAKE_BINARY_DIR};NCS_ROOT=${CMAKE_SOURCE_DIR};NCS_NO_BUILD=1;NCS_FAULT_ONLY=bridge*:*:*;NCS_FAULT_STRESS=2")
 endif()
 
@@ -57,4 +54,17 @@ else()
   target_compile_definitions(test_kobuki_sim_process PRIVATE NCS_KOBUKI_SIM_EXE="$<TARGET_FILE:ncs-kobuki-sim>")
   add_test(NAME integration.test_kobuki_sim_process COMMAND test_kobuki_sim_process)
   set_tests_properties(integration.test_kobuki_sim_process PROPERTIES LABELS "integration" TIMEOUT 300)
+endif()
+
+# The serial port's reads under a CPU starvation made on purpose (SCHED_FIFO hogs on every CPU for
+# 0.4 s): alone, as the wall-clock tests.
+if(TARGET ncs_kobuki)
+  add_executable(test_serial_under_load ${CMAKE_CURRENT_SOURCE_DIR}/test_serial_under_load.cpp)
+  target_compile_options(test_serial_under_load PRIVATE ${NCS_WARNINGS})
+  target_link_libraries(test_serial_under_load PRIVATE ncs_kobuki GTest::gtest GTest::gtest_main)
+  add_test(NAME integration.test_serial_under_load COMMAND test_serial_under_load)
+  set_tests_properties(integration.test_serial_under_load PROPERTIES LABELS "integration;stress" TIMEOUT 120 RUN_SERIAL TRUE)
+else()
+  add_test(NAME integration.test_serial_under_load COMMAND ${CMAKE_COMMAND} -E false)
+  set_tests_properties(integration.test_serial_under_load PROPERTIES LABELS "integration")
 endif()

@@ -7,7 +7,13 @@ base simulator on a pseudo-terminal:
   - the guard dies (SIGKILL of ncs-bridge-guard): the bridge stops the base itself (zero speed
     within 0.3 s) and the launcher fails naming the bridge;
   - the launcher dies (SIGKILL): every process of the run follows it, and the base receives zero
-    speed within 0.3 s.
+    speed within 0.3 s;
+  - the machine starves the bridge's serial thread (runnable, no CPU: a SCHED_FIFO thread above it
+    on its CPU) for 0.3 s, twice the guard's hang timeout: the guard says so and does not take it
+    for hung, the base goes on moving; for 0.8 s, past the guard's --starve-timeout (0.5 s): the
+    guard kills the bridge and the base is at zero within 0.3 s of that timeout (the negative
+    control: starvation is not a licence to hang). A stopped bridge (SIGSTOP, state T) is still a
+    hang after 0.15 s: test_fault_matrix's bridge:bridge:SIGSTOP.
 """
 import os
 import re
@@ -24,6 +30,26 @@ SETS = ["clock.duration=30", "recording.transient=5"]
 
 
 commands = t.kobuki_commands
+
+# A SCHED_FIFO busy loop on one CPU for a while: python3 -c HOG CPU PRIORITY SECONDS.
+HOG = ("import os, sys, time\n"
+       "os.sched_setaffinity(0, {int(sys.argv[1])})\n"
+       "os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(sys.argv[2])))\n"
+       "end = time.monotonic() + float(sys.argv[3])\n"
+       "while time.monotonic() < end:\n"
+       "    pass\n")
+
+
+def serial_thread(pid):
+    """The tid of the bridge's serial thread (named ncs-serial)."""
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{tid}/comm") as f:
+                if f.read().strip() == "ncs-serial":
+                    return int(tid)
+        except OSError:
+            pass
+    raise AssertionError(f"ncs-bridge (pid {pid}) has no thread named ncs-serial")
 
 
 class BridgeSafety(unittest.TestCase):
@@ -120,6 +146,60 @@ class BridgeSafety(unittest.TestCase):
         subprocess.run([t.PYTHON, t.LAUNCHER, "clean-shm"], env=t.env(), stdout=subprocess.DEVNULL)
         # The simulator (a child of the launcher too) is gone, and so is its link.
         self.assertEqual([q for q, a in t.ncs_processes() if "kobuki" in " ".join(a) and out in " ".join(a)], [])
+
+    def starve(self, out, found, seconds):
+        """Pins the serial thread to CPU 0 and runs a SCHED_FIFO 65 busy loop there (above the serial
+        thread's 60, below the guard's 70) for `seconds`; the simulated base (another machine, in
+        truth) goes to CPU 1 so that its feedback goes on. Returns the loop's start (CLOCK_MONOTONIC ns)."""
+        self.assertGreaterEqual(os.cpu_count(), 2, "this test needs two CPUs")
+        sim = [q for q, a in t.run_processes(out) if os.path.basename(a[0]) == "ncs-kobuki-sim"]
+        self.assertTrue(sim, "the simulated base's process was not found")
+        for tid in os.listdir(f"/proc/{sim[0]}/task"):
+            os.sched_setaffinity(int(tid), {1})
+        os.sched_setaffinity(serial_thread(found["ncs-bridge"]), {0})
+        t0 = time.monotonic_ns()
+        subprocess.run([t.PYTHON, "-c", HOG, "0", "65", str(seconds)], check=True, timeout=30)
+        return t0
+
+    def guard_lines(self, out):
+        with open(os.path.join(out, "logs", "bridge_qbot.log"), errors="replace") as f:
+            return [ln for ln in f.read().splitlines() if "ncs-bridge-guard:" in ln]
+
+    def test_a_starved_bridge_is_not_taken_for_hung(self):
+        p, out, found, log = self.start_moving("starved")
+        try:
+            t0 = self.starve(out, found, 0.3)
+            time.sleep(0.5)  # what follows the starvation: the base commanded on (nothing to wait for)
+            self.assertIsNone(p.poll(), "the run ended during the starvation")
+        finally:
+            p.send_signal(signal.SIGINT)
+            r = t.finish_launcher(p, timeout=60)
+        lines = self.guard_lines(out)
+        print("\n  " + "\n  ".join(ln[:200] for ln in lines if "serial thread" in ln), file=sys.stderr)
+        self.assertEqual(r.returncode, 130, r.describe())
+        self.assertTrue([ln for ln in lines if "starved, not hung" in ln], lines)
+        self.assertTrue([ln for ln in lines if "silent for" in ln and "state R" in ln], lines)
+        self.assertFalse([ln for ln in lines if " hung: its serial thread was silent" in ln], lines)
+        # The base moved on after the starvation, and no zero came from a watchdog in between.
+        cmds = commands(log)
+        after = [s for ts, s in cmds if t0 < ts < t0 + 600_000_000]
+        self.assertTrue(after and all(s != 0 for s in after), f"commands in the 0.6 s from the starvation: {after}")
+
+    def test_a_bridge_starved_past_the_starve_timeout_is_killed(self):
+        p, out, found, log = self.start_moving("starved-long")
+        try:
+            t0 = self.starve(out, found, 0.8)
+            r = t.finish_launcher(p, timeout=60)
+        finally:
+            if p.poll() is None:
+                p.kill()
+        lines = self.guard_lines(out)
+        self.assertNotEqual(r.returncode, 0, r.describe())
+        self.assertTrue([ln for ln in lines if "starved, not hung" in ln], lines)
+        self.assertTrue([ln for ln in lines if " hung: its serial thread was silent" in ln], lines)
+        first = self.assert_zero_after(log, t0 + 500_000_000)
+        print(f"\n  starved 0.8 s: zero speed {first * 1e3:.0f} ms after the starve timeout", file=sys.stderr)
+        self.assertIn("bridge/qbot", r.stderr)
 
 
 if __name__ == "__main__":
