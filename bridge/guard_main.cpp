@@ -342,6 +342,8 @@ Outcome supervise(pid_t child, int beat_fd, const Args& a, const std::string& na
           say(name + ": its serial thread beats again after " + std::to_string((last_beat - silent_from) / 1000000) +
               " ms (" + spent + ")");
         described = false;
+        // The launcher counts the starvations into summary.json ('S', arg: the silence in ms).
+        if (o.starving) alive.send('S', static_cast<std::int32_t>((last_beat - silent_from) / 1000000));
         o.starving = false;
         if (std::memchr(buf, 'e', static_cast<std::size_t>(n))) ended_cleanly = true;
       }

@@ -180,6 +180,9 @@ class BridgeSafety(unittest.TestCase):
         self.assertTrue([ln for ln in lines if "starved, not hung" in ln], lines)
         self.assertTrue([ln for ln in lines if "silent for" in ln and "state R" in ln], lines)
         self.assertFalse([ln for ln in lines if " hung: its serial thread was silent" in ln], lines)
+        starved = r.summary().get("bridge_starved", {}).get("bridge/qbot", {})
+        self.assertGreaterEqual(starved.get("episodes", 0), 1, f"summary.json: {starved}")
+        self.assertGreater(starved.get("longest_ms", 0), 250, f"summary.json: {starved}")
         # The base moved on after the starvation, and no zero came from a watchdog in between.
         cmds = commands(log)
         after = [s for ts, s in cmds if t0 < ts < t0 + 600_000_000]

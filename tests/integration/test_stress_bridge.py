@@ -68,6 +68,7 @@ class StressBridge(ts.Stress):
         guard = [ln for ln in log.splitlines() if "ncs-bridge-guard:" in ln and "serial thread" in ln]
         print(f"\n  chromium: {browser.loads} page loads ({len(browser.errors)} failed); guard: "
               + ("; ".join(ln.split("ncs-bridge-guard: ", 1)[1][:160] for ln in guard) or "no silence"), file=sys.stderr)
+        print(f"  summary.json bridge_starved: {r.summary().get('bridge_starved', {})}", file=sys.stderr)
         self.assertEqual(r.returncode, 0, r.describe())
         self.assert_hogs_ran(15, 0.5)  # two hogs and chromium share the two cores, below the loop
         self.assertGreater(browser.loads, 0, f"chromium never loaded the page: {browser.errors}")

@@ -58,7 +58,8 @@ class AlivePipe:
     """One pipe for every process of a run: each process's main thread writes 16-byte records
     {pid, kind, arg, 0} (kind 'A' alive, every 100 ms; 'E' ending; 'C' from ncs-bridge-guard: arg
     is its child, the bridge; 'X' from ncs-bridge-guard: its child failed, arg is the guard's exit
-    code, sent before it holds the base at zero). A process whose records stop while it still
+    code, sent before it holds the base at zero; 'S' from ncs-bridge-guard: its bridge's serial thread
+    was starved, not hung, arg is the silence in ms). A process whose records stop while it still
     exists is hung."""
 
     REC = 16
@@ -73,6 +74,7 @@ class AlivePipe:
         self.ended = set()  # pids that said 'E'
         self.owner = {}     # pid -> pid of the process the launcher started (the guard for a bridge)
         self.child_failed = {}  # guard pid -> its exit code to come (its bridge failed)
+        self.starved = {}  # guard pid -> the silences (ms) of its bridge's serial thread that were starvation
 
     def read(self):
         import struct
@@ -96,6 +98,8 @@ class AlivePipe:
                 self.last[arg] = now
             elif kind == ord("X"):
                 self.child_failed.setdefault(pid, arg)
+            elif kind == ord("S"):
+                self.starved.setdefault(pid, []).append(arg)
         self.buf = self.buf[n:]
 
     def wait(self, timeout, ending=()):

@@ -494,6 +494,7 @@ class _Run:
         if not self.quiet:
             print_summary(summary)
         warn_incomplete_records(summary, info)
+        self._note_starved(spath, summary)
         timing = summary.get("timing", {})
         if timing.get("verdict") == "degraded":
             # Said even with --quiet: the emulator's own lateness must not pass for network delay.
@@ -503,6 +504,27 @@ class _Run:
             log(f"run failed: {summary.get('reason')}")
             self.code = 1
         return summary
+
+    def _note_starved(self, spath, summary):
+        """summary.json's bridge_starved: per bridge, the silences of its serial thread that its guard
+        found starved by the machine, not hung (docs/TOPICS.md, "The bridge under load"); said in a line."""
+        try:
+            self.alive.read()  # the last records, if the pipe is still open
+        except OSError:
+            pass
+        starved = {}
+        for p in self.procs:
+            ms = self.alive.starved.get(p.p.pid)
+            if ms:
+                starved[p.name] = {"episodes": len(ms), "longest_ms": max(ms)}
+                log(f"{p.name}: its serial thread was starved {len(ms)} time(s) (the longest {max(ms)} ms): the "
+                    "machine's latency, not a hang (docs/TOPICS.md, \"The bridge under load\")")
+        if not starved:
+            return
+        summary["bridge_starved"] = starved
+        with open(spath + ".tmp", "w") as f:
+            json.dump(summary, f, indent=2)
+        os.replace(spath + ".tmp", spath)
 
     def finish(self, summary, plot):
         """The live view's end, the figures, wall.json."""
