@@ -12,6 +12,8 @@
 // and gets no CPU: the machine's latency, not a hang; it is then killed), the guard itself commands zero speed
 // every 20 ms for --hold seconds on its own descriptor, then exits with the child's status
 // (128 + signal for a signal, 124 for a hang). SIGTERM/SIGINT are passed on to the child.
+// --tty-workers NICE: the kernel's unbound workers, which move the line's bytes, at that nice value
+// while the device is held (the launcher passes -20 in a SCHED_FIFO run; class TtyWorkers).
 // If the guard dies, the bridge notices (its beat fails, and PR_SET_PDEATHSIG sends it SIGTERM)
 // and stops the base itself: no single process death leaves the base moving.
 #include <fcntl.h>
@@ -19,6 +21,7 @@
 #include <sched.h>
 #include <signal.h>
 #include <sys/prctl.h>
+#include <sys/resource.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <time.h>
@@ -31,6 +34,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <dirent.h>
+#include <map>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -58,8 +62,8 @@ void say(const std::string& msg) {
 
 [[noreturn]] void usage(const std::string& msg) {
   say(msg);
-  say("usage: ncs-bridge-guard --device PATH [--hang-timeout S] [--starve-timeout S] [--hold S] [--priority N] -- "
-      "ncs-bridge ARGS...");
+  say("usage: ncs-bridge-guard --device PATH [--hang-timeout S] [--starve-timeout S] [--hold S] [--priority N] "
+      "[--tty-workers NICE] -- ncs-bridge ARGS...");
   std::exit(2);
 }
 
@@ -89,6 +93,14 @@ std::string read_file(const std::string& path) {
   for (ssize_t n; (n = ::read(fd, buf, sizeof buf)) > 0;) all.append(buf, static_cast<std::size_t>(n));
   ::close(fd);
   return all;
+}
+
+int nice_value(const std::string& opt, const char* v) {
+  char* end = nullptr;
+  const long n = std::strtol(v, &end, 10);
+  if (end == v || *end != '\0' || n < -20 || n > 0)
+    usage(opt + ": expected a nice value -20..0 (0: leave the workers alone), got '" + v + "'");
+  return static_cast<int>(n);
 }
 
 std::string proc_state(pid_t pid) {
@@ -186,6 +198,60 @@ struct SerialThread {
   }
 };
 
+// The kernel's workers of its unbound normal-priority pools ("kworker/uN:M"): they move the bytes of
+// a serial line (a USB adapter's or a pseudo-terminal's) into its buffer, at nice 0. Beside a busy
+// desktop (a headless chromium and two CPU hogs) they waited up to 100 ms for a CPU, and the base's
+// feedback with them; at nice -20 the same line delivered within 3 ms (docs/TOPICS.md, "The bridge
+// under load"). While the guard holds the device it raises them (again every second: the pools grow)
+// and puts back the nice values it found when it releases it.
+class TtyWorkers {
+ public:
+  explicit TtyWorkers(int nice) : nice_(nice) {}
+  bool enabled() const { return nice_ < 0; }
+  void raise(std::int64_t now) {
+    if (!enabled() || now - last_scan_ < 1000000000LL) return;
+    last_scan_ = now;
+    DIR* d = ::opendir("/proc");
+    if (!d) return;
+    while (const dirent* e = ::readdir(d)) {
+      char* end = nullptr;
+      const long pid = std::strtol(e->d_name, &end, 10);
+      if (pid <= 0 || *end != '\0' || old_.count(static_cast<pid_t>(pid))) continue;
+      const std::string comm = read_file(std::string("/proc/") + e->d_name + "/comm");
+      if (comm.rfind("kworker/u", 0) != 0) continue;  // per-CPU pools and rescuers (kworker/R-) are not the line's
+      errno = 0;
+      const int was = ::getpriority(PRIO_PROCESS, static_cast<id_t>(pid));
+      if (errno != 0 || was <= nice_) continue;  // gone, or a high-priority pool already
+      if (::setpriority(PRIO_PROCESS, static_cast<id_t>(pid), nice_) == 0) {
+        old_[static_cast<pid_t>(pid)] = was;
+      } else if (!warned_) {
+        warned_ = true;
+        say("cannot raise the kernel's tty workers to nice " + std::to_string(nice_) + " (" + std::strerror(errno) +
+            "): the base's feedback may wait for a CPU on a busy machine");
+      }
+    }
+    ::closedir(d);
+    if (!said_ && !old_.empty()) {
+      said_ = true;
+      say("the kernel's unbound workers (they move the serial line's bytes) at nice " + std::to_string(nice_) +
+          " while the device is held (" + std::to_string(old_.size()) + " now)");
+    }
+  }
+  void restore() {
+    for (const auto& [pid, was] : old_) {
+      if (read_file("/proc/" + std::to_string(pid) + "/comm").rfind("kworker/u", 0) == 0)
+        (void)::setpriority(PRIO_PROCESS, static_cast<id_t>(pid), was);
+    }
+    old_.clear();
+  }
+
+ private:
+  int nice_;
+  std::map<pid_t, int> old_;  // raised worker -> its nice before
+  std::int64_t last_scan_ = -2000000000LL;
+  bool warned_ = false, said_ = false;
+};
+
 // Liveness records to the launcher (NCS_ALIVE_FD), the same 16-byte records as every process.
 struct Alive {
   int fd = -1;
@@ -250,6 +316,7 @@ struct Args {
   std::string device;
   double hang_timeout = 0.15, hold = 1.5;
   double starve_timeout = 0.5;  // how long a starved (runnable, no CPU) serial thread is waited for
+  int tty_workers = 0;          // nice for the kernel's unbound workers while the device is held (0: leave them)
   int priority = 0;             // SCHED_FIFO priority of the guard once its child runs (0: normal scheduling)
   char** command = nullptr;     // ncs-bridge ARGS..., null-terminated (argv's tail)
 };
@@ -268,6 +335,8 @@ Args parse_args(int argc, char** argv) {
       a.device = argv[++i];
     else if (opt == "--hang-timeout")
       a.hang_timeout = number(opt, argv[++i]);
+    else if (opt == "--tty-workers")
+      a.tty_workers = nice_value(opt, argv[++i]);
     else if (opt == "--starve-timeout")
       a.starve_timeout = number(opt, argv[++i]);
     else if (opt == "--hold")
@@ -323,13 +392,15 @@ struct Outcome {
 
 // Until the child ends: reads its beats, passes a stop signal on (and kills a child that does not
 // exit in time), and kills a hung one (zero commanded first).
-Outcome supervise(pid_t child, int beat_fd, const Args& a, const std::string& name, ZeroSender& zeros, Alive& alive) {
+Outcome supervise(pid_t child, int beat_fd, const Args& a, const std::string& name, ZeroSender& zeros, Alive& alive,
+                  TtyWorkers& workers) {
   Outcome o;
   std::int64_t last_beat = 0, term_at = 0, silent_from = 0;
   bool beats_seen = false, ended_cleanly = false, described = false;
   SerialThread serial;
   for (;;) {
     alive.beat(mono_ns());
+    workers.raise(mono_ns());
     pollfd pfd{beat_fd, POLLIN, 0};
     if (::poll(&pfd, 1, 10) > 0 && (pfd.revents & POLLIN)) {
       char buf[64];
@@ -468,7 +539,9 @@ int main(int argc, char** argv) {
   say("holding " + a.device + " for " + name + " (pid " + std::to_string(child) + "); hang timeout " +
       std::to_string(static_cast<int>(a.hang_timeout * 1000)) + " ms");
 
-  const Outcome o = supervise(child, sv[0], a, name, zeros, alive);
+  TtyWorkers workers(a.tty_workers);
+  workers.raise(mono_ns());
+  const Outcome o = supervise(child, sv[0], a, name, zeros, alive, workers);
   std::string what;
   const int code = exit_code(o, what);
   // The launcher hears at once that the bridge failed ('X', arg = this guard's exit code), not
@@ -481,6 +554,7 @@ int main(int argc, char** argv) {
     say(name + " (pid " + std::to_string(child) + ") " + what + ": commanding zero speed on " + a.device + " for " +
         std::to_string(secs).substr(0, 4) + " s");
   hold_zero(zeros, alive, secs);
+  workers.restore();
   if (o.starved)
     say("the serial thread was starved (runnable without a CPU past the hang timeout) " + std::to_string(o.starved) +
         " time(s), the longest " + std::to_string(o.longest_starve_ns / 1000000) + " ms");

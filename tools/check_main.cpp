@@ -144,7 +144,9 @@ struct PlanBuilder {
       const std::string device = simulated_base(l) ? kobuki_link(l) : l.bridge.device;
       std::vector<std::string> argv = {"@bin:ncs-bridge-guard", "--device", device, "--hang-timeout",
                                        shortest(std::min(0.15, l.bridge.watchdog))};
-      if (fifo > 0) argv.insert(argv.end(), {"--priority", std::to_string(std::min(98, fifo + 20))});
+      // With the loop SCHED_FIFO: the kernel's tty workers at nice -20 too (bridge/guard_main.cpp, TtyWorkers).
+      if (fifo > 0)
+        argv.insert(argv.end(), {"--priority", std::to_string(std::min(98, fifo + 20)), "--tty-workers", "-20"});
       argv.insert(argv.end(), {"--", "@bin:ncs-bridge", "@common", "--loop", l.name});
       if (simulated_base(l)) argv.insert(argv.end(), {"--set", "loops." + l.name + ".bridge.device=" + device});
       add("bridge/" + l.name, "plant", argv, {l.name}, ncs::loop_peer_roles(s, &l));

@@ -46,11 +46,27 @@ class Browser(threading.Thread):
         self.join(120)
 
 
+def kworker_nice():
+    """{pid: nice} of the kernel's unbound workers (kworker/u*), which move a serial line's bytes."""
+    out = {}
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/comm") as f:
+                if f.read().startswith("kworker/u"):
+                    out[int(d)] = os.getpriority(os.PRIO_PROCESS, int(d))
+        except OSError:
+            pass
+    return out
+
+
 class StressBridge(ts.Stress):
     test_realtime_keeps_its_timing_under_load = None
 
     def test_bridge_keeps_moving_under_load(self):
         out = self.scratch.sub("bridge")
+        before = kworker_nice()
         p = t.start_launcher(BRIDGE, out, sets=["clock.duration=15"], extra=["--live", "0", "--live-keep", "0"])
         browser = None
         try:
@@ -70,6 +86,12 @@ class StressBridge(ts.Stress):
               + ("; ".join(ln.split("ncs-bridge-guard: ", 1)[1][:160] for ln in guard) or "no silence"), file=sys.stderr)
         print(f"  summary.json bridge_starved: {r.summary().get('bridge_starved', {})}", file=sys.stderr)
         self.assertEqual(r.returncode, 0, r.describe())
+        # The guard raised the kernel's tty workers while it held the line, and put them back.
+        self.assertRegex(log, r"ncs-bridge-guard: the kernel's unbound workers \(they move the serial line's bytes\) "
+                              r"at nice -20 while the device is held")
+        after = kworker_nice()
+        self.assertEqual({q: n for q, n in after.items() if q in before and before[q] != n}, {},
+                         "kernel workers left at another nice value than before the run")
         self.assert_hogs_ran(15, 0.5)  # two hogs and chromium share the two cores, below the loop
         self.assertGreater(browser.loads, 0, f"chromium never loaded the page: {browser.errors}")
         self.assert_fifo(out, ("bridge", "sensor", "uplink", "controller", "downlink", "actuator"))
