@@ -213,6 +213,7 @@ class TtyWorkers {
     last_scan_ = now;
     DIR* d = ::opendir("/proc");
     if (!d) return;
+    bool changed = false;
     while (const dirent* e = ::readdir(d)) {
       char* end = nullptr;
       const long pid = std::strtol(e->d_name, &end, 10);
@@ -224,6 +225,7 @@ class TtyWorkers {
       if (errno != 0 || was <= nice_) continue;  // gone, or a high-priority pool already
       if (::setpriority(PRIO_PROCESS, static_cast<id_t>(pid), nice_) == 0) {
         old_[static_cast<pid_t>(pid)] = was;
+        changed = true;
       } else if (!warned_) {
         warned_ = true;
         say("cannot raise the kernel's tty workers to nice " + std::to_string(nice_) + " (" + std::strerror(errno) +
@@ -231,6 +233,7 @@ class TtyWorkers {
       }
     }
     ::closedir(d);
+    if (changed) record();
     if (!said_ && !old_.empty()) {
       said_ = true;
       say("the kernel's unbound workers (they move the serial line's bytes) at nice " + std::to_string(nice_) +
@@ -243,6 +246,21 @@ class TtyWorkers {
         (void)::setpriority(PRIO_PROCESS, static_cast<id_t>(pid), was);
     }
     old_.clear();
+    ::unlink(path().c_str());
+  }
+
+  // The raised workers and their nice values before, in a file the launcher reads when this guard
+  // died without restoring them (tools/ncslib/shm.py, restore_tty_workers): "PID NICE" per line.
+  static std::string path() { return "/tmp/ncs-tty-workers-" + std::to_string(getpid()); }
+  void record() const {
+    std::string text = std::to_string(nice_) + "\n";
+    for (const auto& [pid, was] : old_) text += std::to_string(pid) + " " + std::to_string(was) + "\n";
+    const std::string tmp = path() + ".tmp";
+    const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (fd < 0) return;
+    const bool ok = ::write(fd, text.data(), text.size()) == static_cast<ssize_t>(text.size());
+    ::close(fd);
+    if (ok) ::rename(tmp.c_str(), path().c_str());
   }
 
  private:

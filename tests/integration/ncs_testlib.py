@@ -391,6 +391,22 @@ def _zombie(pid):
         return True
 
 
+def kworker_nice():
+    """{pid: nice} of the kernel's unbound workers (kworker/u*), which move a serial line's bytes
+    (ncs-bridge-guard raises them while it holds the device)."""
+    out = {}
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/comm") as f:
+                if f.read().startswith("kworker/u"):
+                    out[int(d)] = os.getpriority(os.PRIO_PROCESS, int(d))
+        except OSError:
+            pass
+    return out
+
+
 def kobuki_commands(path):
     """(mono_ns, speed_mm_s) of every BaseControl the simulated base logged (ncs-kobuki-sim --log)."""
     rows = []

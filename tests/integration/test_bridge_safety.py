@@ -116,7 +116,9 @@ class BridgeSafety(unittest.TestCase):
         self.assertEqual(commands(log)[-1][1], 0, "the first run's base was not left at zero")
 
     def test_guard_death_stops_the_base(self):
+        before = t.kworker_nice()
         p, out, found, log = self.start_moving("guard")
+        raised = {q: n for q, n in t.kworker_nice().items() if q in before and before[q] != n}
         try:
             t_ns = time.monotonic_ns()
             os.kill(found["ncs-bridge-guard"], signal.SIGKILL)
@@ -129,6 +131,12 @@ class BridgeSafety(unittest.TestCase):
         self.assertNotEqual(r.returncode, 0, r.describe())
         self.assertIn("bridge/qbot", r.stderr)
         self.assertEqual(t.run_processes(out), [])
+        # The killed guard could not put the kernel's tty workers back: the launcher did, from its file.
+        self.assertTrue(raised, "the guard did not raise the kernel's tty workers (SCHED_FIFO run)")
+        self.assertFalse(os.path.exists(f"/tmp/ncs-tty-workers-{found['ncs-bridge-guard']}"))
+        after = t.kworker_nice()
+        self.assertEqual({q: n for q, n in after.items() if q in before and before[q] != n}, {},
+                         "kernel workers left raised after the guard was killed")
 
     def test_launcher_death_stops_the_base(self):
         p, out, found, log = self.start_moving("launcher")

@@ -46,27 +46,12 @@ class Browser(threading.Thread):
         self.join(120)
 
 
-def kworker_nice():
-    """{pid: nice} of the kernel's unbound workers (kworker/u*), which move a serial line's bytes."""
-    out = {}
-    for d in os.listdir("/proc"):
-        if not d.isdigit():
-            continue
-        try:
-            with open(f"/proc/{d}/comm") as f:
-                if f.read().startswith("kworker/u"):
-                    out[int(d)] = os.getpriority(os.PRIO_PROCESS, int(d))
-        except OSError:
-            pass
-    return out
-
-
 class StressBridge(ts.Stress):
     test_realtime_keeps_its_timing_under_load = None
 
     def test_bridge_keeps_moving_under_load(self):
         out = self.scratch.sub("bridge")
-        before = kworker_nice()
+        before = t.kworker_nice()
         p = t.start_launcher(BRIDGE, out, sets=["clock.duration=15"], extra=["--live", "0", "--live-keep", "0"])
         browser = None
         try:
@@ -89,7 +74,7 @@ class StressBridge(ts.Stress):
         # The guard raised the kernel's tty workers while it held the line, and put them back.
         self.assertRegex(log, r"ncs-bridge-guard: the kernel's unbound workers \(they move the serial line's bytes\) "
                               r"at nice -20 while the device is held")
-        after = kworker_nice()
+        after = t.kworker_nice()
         self.assertEqual({q: n for q, n in after.items() if q in before and before[q] != n}, {},
                          "kernel workers left at another nice value than before the run")
         self.assert_hogs_ran(15, 0.5)  # two hogs and chromium share the two cores, below the loop

@@ -112,3 +112,43 @@ def clean_domain_ports(domain):
         return digits.isdigit() and base <= int(digits) < base + DG
 
     return _remove(f for f in files if of_domain(f))
+
+
+def restore_tty_workers():
+    """Puts back the kernel workers an ncs-bridge-guard raised (bridge/guard_main.cpp, TtyWorkers)
+    and could not put back itself (it was killed): its file /tmp/ncs-tty-workers-PID lists them
+    ("NICE" on the first line, the raised value; then "PID NICE-BEFORE"). Files of live guards are
+    left alone. Returns how many workers were put back."""
+    import glob
+    restored = 0
+    for path in glob.glob("/tmp/ncs-tty-workers-[0-9]*"):
+        if path.endswith(".tmp"):
+            continue
+        guard = int(path.rsplit("-", 1)[1])
+        try:
+            with open(f"/proc/{guard}/comm") as f:
+                if f.read().strip() == "ncs-bridge-guar":  # alive (comm is cut at 15 characters)
+                    continue
+        except OSError:
+            pass
+        try:
+            with open(path) as f:
+                lines = f.read().split("\n")
+            raised = int(lines[0])
+            for line in lines[1:]:
+                if not line.strip():
+                    continue
+                pid, before = (int(x) for x in line.split())
+                try:
+                    with open(f"/proc/{pid}/comm") as f:
+                        if not f.read().startswith("kworker/u"):
+                            continue
+                    if os.getpriority(os.PRIO_PROCESS, pid) == raised:  # not changed since by anyone else
+                        os.setpriority(os.PRIO_PROCESS, pid, before)
+                        restored += 1
+                except OSError:
+                    pass
+            os.remove(path)
+        except (OSError, ValueError):
+            pass
+    return restored

@@ -19,7 +19,7 @@ from .live import LiveError
 from .procs import AlivePipe, Proc, exit_text, process_state, stack_summary, terminate, thread_report, user_stacks
 from . import figures, wall
 from .report import print_summary, show_progress, summarize, warn_incomplete_records
-from .shm import clean_domain_ports, clean_shm, remove_run_shm, shm_files_of
+from .shm import clean_domain_ports, clean_shm, remove_run_shm, restore_tty_workers, shm_files_of
 
 
 class Interrupted(Exception):
@@ -472,6 +472,7 @@ class _Run:
         self.lock.release()
         if not test_break("KEEP_SHM"):
             clean_shm(tool=False)  # this run's own files went with remove_run_shm and clean_domain_ports
+            restore_tty_workers()  # a guard that was killed could not put them back itself
 
     # ------------------------------------------------------------------ summary
     def summarise(self):
