@@ -242,6 +242,32 @@ def thread_report(procs):
     return "\n".join(out) + "\n"
 
 
+def kernel_stacks(pid, frames=6):
+    """One line per thread of a live process, from /proc (instant, unlike gdb, and what gdb cannot
+    give for a thread in state D): its tid, name, state, wchan and innermost kernel frames (the
+    kernel stack needs root). [] when the process is gone."""
+    out = []
+    try:
+        tids = sorted(os.listdir(f"/proc/{pid}/task"), key=int)
+    except OSError:
+        return out
+    for tid in tids:
+        d = f"/proc/{pid}/task/{tid}"
+
+        def read(name):
+            try:
+                with open(f"{d}/{name}", errors="replace") as f:
+                    return f.read()
+            except OSError:
+                return ""
+        stat = read("stat")
+        state = stat.rsplit(")", 1)[1].split()[0] if ")" in stat else "?"
+        stack = [ln.split(" ", 1)[-1].split("+")[0] for ln in read("stack").splitlines()[:frames]]
+        out.append(f"{tid} {read('comm').strip()!r} state {state}, wchan {read('wchan').strip() or '-'}"
+                   + (f", kernel stack {' < '.join(stack)}" if stack else ""))
+    return out
+
+
 def user_stacks(pid, timeout=20.0):
     """Every thread's call stack of a live process (gdb, as root or with ptrace allowed), or ''.
     The evidence of a hang that wchan alone does not give: which lock the main thread waits for,

@@ -16,7 +16,8 @@ from .keys import require_keystore
 from .paths import binary, log, test_break
 from .plan import plan
 from .live import LiveError
-from .procs import AlivePipe, Proc, exit_text, process_state, stack_summary, terminate, thread_report, user_stacks
+from .procs import (AlivePipe, Proc, exit_text, kernel_stacks, process_state, stack_summary, terminate, thread_report,
+                    user_stacks)
 from . import figures, wall
 from .report import print_summary, show_progress, summarize, warn_incomplete_records
 from .shm import clean_domain_ports, clean_shm, remove_run_shm, restore_tty_workers, shm_files_of
@@ -385,10 +386,15 @@ class _Run:
         report = os.path.join(self.out, "logs", "hang-threads.txt")
         # A blocked process (sleeping, not stopped by a signal): where its threads wait (gdb,
         # a few seconds) is the only evidence of a deadlock; a run in CI leaves nothing else.
+        # Where each thread waits in the kernel first (/proc: instant; gdb cannot stop a thread in
+        # state D, and a CI run once left only "state D" behind).
+        kernel = kernel_stacks(pid) if pid else []
         stacks = user_stacks(pid, timeout=8.0) if pid and str(state).startswith(("S", "D")) else ""
         try:
             with open(report, "w") as f:
                 f.write(thread_report(self.procs + self.sims))
+                if kernel:
+                    f.write(f"\n{who}: every thread in the kernel (/proc)\n" + "\n".join(kernel) + "\n")
                 if stacks:
                     f.write(f"\n{who}: every thread's call stack (gdb)\n{stacks}")
         except OSError:
@@ -396,7 +402,10 @@ class _Run:
         self._fail(f"{who} stopped answering: no sign of life for {silent:.1f} s, process state {state}; "
                    f"killing it and stopping the run" + (f" (every thread of the run: {report})" if report else ""),
                    f"{who} stopped answering (process state {state})")
-        for line in stack_summary(stacks)[:16]:  # the evidence, in the log of a run that is gone (CI)
+        blocked = str(state).startswith("D") or (str(state).startswith("S") and not stacks)
+        for line in kernel[:16] if blocked else []:
+            sys.stderr.write(f"ncs:   {who} thread {line}\n")  # the evidence, in the log of a run that is gone (CI)
+        for line in stack_summary(stacks)[:16]:
             sys.stderr.write(f"ncs:   {who} thread {line}\n")
         if self._stopped:  # said after the cause, so that the first failure line stays the stopped one's
             first = self._failed_procs[0]
