@@ -177,7 +177,12 @@ class BridgeSafety(unittest.TestCase):
         p, out, found, log = self.start_moving("starved")
         try:
             t0 = self.starve(out, found, 0.3)
-            time.sleep(0.5)  # what follows the starvation: the base commanded on (nothing to wait for)
+            # Until the base logged a command 0.6 s after the starvation began (what follows it).
+            deadline = time.time() + 30
+            while not any(ts > t0 + 600_000_000 for ts, _ in commands(log)) and time.time() < deadline:
+                if p.poll() is not None:
+                    break
+                time.sleep(0.02)
             self.assertIsNone(p.poll(), "the run ended during the starvation")
         finally:
             p.send_signal(signal.SIGINT)
